@@ -1,0 +1,30 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'aeropend_control'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/scenarios', glob('aeropend_control/scenarios/*.yaml')),
+    ],
+    package_data={package_name: ['scenarios/*.yaml']},
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='aeropend developers',
+    maintainer_email='aeropend@example.org',
+    description='H-infinity and switched-integral controllers, reference profiles, metrics, scenario runner and the aeropend CLI.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'hinf = aeropend_control.hinf_node:main',
+            'reference = aeropend_control.reference_node:main',
+            'aeropend = aeropend_control.cli:main',
+        ],
+    },
+)

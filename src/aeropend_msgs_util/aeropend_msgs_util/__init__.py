@@ -1,0 +1,1 @@
+"""Recorder, bag reader, QoS profiles and message helpers shared by the aeropend nodes."""

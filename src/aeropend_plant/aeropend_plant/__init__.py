@@ -1,0 +1,1 @@
+"""Aeropendulum rigs, nonlinear model, identification, plant and motor nodes."""
