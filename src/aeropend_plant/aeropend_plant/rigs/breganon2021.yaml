@@ -5,6 +5,7 @@
   ros__parameters:
     rig:
       name: breganon2021
+      model: two_propeller   # eq. 2.1 with J from eq. 2.5
       m1: 0.02       # rod mass
       m2: 0.295      # motor + propeller sets
       l1: 0.1465     # half rod length (rod is 2*l1 long)

@@ -5,6 +5,7 @@
   ros__parameters:
     rig:
       name: yamanaka2024
+      model: counterweight   # eq. 1
       L1: 0.20185    # pivot to centre of mass of rod + motor + propeller
       L2: 0.08548    # pivot to centre of mass of the counterweight
       m1: 0.11827    # rod + motor + propeller

@@ -1,0 +1,46 @@
+# make setup: .venv (Python 3.11) with the pinned requirements, then colcon-build ros2_ws.
+# make demo:  the main job (breganon-pi-step, lockstep, separate processes, recorded).
+# make test:  the test suite.
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+SITE := $(VENV)/lib/python3.11/site-packages
+PACKAGES := aeropend_msgs_util aeropend_plant aeropend_control
+SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.xml' \
+             -o -name '*.cfg' -o -path '*/resource/*' \) -not -path '*/__pycache__/*')
+SCENARIO ?= breganon-pi-step
+
+.PHONY: setup demo test bench clean
+
+setup: ros2_ws/install/.built
+
+$(VENV)/.installed: requirements.txt
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	touch $@
+
+# colcon builds with the venv's interpreter; the .pth file puts the installed packages on
+# the venv's path (what sourcing install/setup.bash does on a full ROS install), and
+# bin/aeropend is the CLI.
+ros2_ws/install/.built: $(VENV)/.installed $(SOURCES)
+	cd ros2_ws && ../$(PY) -m colcon --log-base log build --base-paths src \
+	  --build-base build --install-base install --event-handlers console_direct- \
+	  summary+ > /dev/null
+	for p in $(PACKAGES); do echo "$(CURDIR)/ros2_ws/install/$$p/lib/python3.11/site-packages"; \
+	  done > $(SITE)/aeropend_workspace.pth
+	printf '#!%s\nimport sys\nfrom aeropend_control.cli import main\nsys.exit(main())\n' \
+	  "$(CURDIR)/$(PY)" > $(VENV)/bin/aeropend
+	chmod +x $(VENV)/bin/aeropend
+	touch $@
+
+demo: setup
+	$(VENV)/bin/aeropend scenario $(SCENARIO) --out out/$(SCENARIO)
+
+test: setup
+	$(PY) -m pytest tests -q
+
+bench: setup
+	$(PY) benchmarks/run.py
+
+clean:
+	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log out

@@ -1,0 +1,162 @@
+"""Time series, metrics and figures from any bag the project recorded (ROS-free).
+
+Series are read from header stamps (sim time), not from log times: a lockstep run's
+samples then line up exactly, whatever the recorder's receive times were.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from aeropend_msgs_util.bag import BagError, BagReader
+
+from . import metrics as m
+
+#: topic short name -> (field, how many values per sample)
+SERIES = {
+    'encoder': ('position', 1),
+    'reference': ('position', 1),
+    'torque_command': ('effort', 1),
+    'applied_torque': ('effort', 1),
+    'motor_voltages': ('effort', 2),
+}
+
+
+@dataclass
+class Series:
+    t: np.ndarray   # seconds (header stamps)
+    v: np.ndarray   # (n,) or (n, k)
+
+
+def load_series(bag_path: str | Path) -> dict[str, Series]:
+    """Every known topic of a bag as stamped arrays, keyed by the topic's last segment."""
+    with BagReader(bag_path) as reader:
+        by_short = {}
+        for topic in reader.topics():
+            short = topic.rsplit('/', 1)[-1]
+            if short in SERIES:
+                if short in by_short:
+                    raise BagError(f'{bag_path}: two topics end in {short!r}: '
+                                   f'{by_short[short]} and {topic}')
+                by_short[short] = topic
+        if 'encoder' not in by_short:
+            raise BagError(f'{bag_path}: no encoder topic; topics are {sorted(reader.topics())}')
+        raw: dict[str, tuple[list, list]] = {s: ([], []) for s in by_short}
+        short_of = {v: k for k, v in by_short.items()}
+        for topic, _, msg in reader.decoded(list(by_short.values())):
+            short = short_of[topic]
+            fld, width = SERIES[short]
+            values = list(getattr(msg, fld))
+            if len(values) < width:
+                continue
+            stamp = msg.header.stamp
+            raw[short][0].append(stamp.sec + stamp.nanosec * 1e-9)
+            raw[short][1].append(values[:width] if width > 1 else values[0])
+    out = {}
+    for short, (t, v) in raw.items():
+        t_arr, v_arr = np.asarray(t, dtype=float), np.asarray(v, dtype=float)
+        order = np.argsort(t_arr, kind='stable')
+        out[short] = Series(t_arr[order], v_arr[order])
+    return out
+
+
+def on_encoder_grid(series: dict[str, Series], name: str) -> np.ndarray | None:
+    """A topic's values at the encoder stamps (zero-order hold); None if absent."""
+    if name not in series or len(series[name].t) == 0:
+        return None
+    s, t = series[name], series['encoder'].t
+    idx = np.searchsorted(s.t, t, side='right') - 1
+    idx = np.clip(idx, 0, len(s.t) - 1)
+    return s.v[idx]
+
+
+def bag_metrics(bag_path: str | Path, spec: dict | None = None) -> dict:
+    """Step metrics (kind 'step') or per-step metrics of a profile (kind 'profile').
+
+    With no spec, a single change of the reference is read as a step, several as a profile.
+    """
+    series = load_series(bag_path)
+    t, y = series['encoder'].t, series['encoder'].v
+    r = on_encoder_grid(series, 'reference')
+    if r is None:
+        raise BagError(f'{bag_path}: no reference topic: metrics need one')
+    u = on_encoder_grid(series, 'applied_torque')
+    volts = on_encoder_grid(series, 'motor_voltages')
+    spec = dict(spec or {})
+    changes = np.flatnonzero(np.diff(r) != 0.0) + 1
+    kind = spec.get('kind') or ('step' if len(changes) == 1 else 'profile')
+    band = spec.get('band', 0.02)
+    counts = {k: int(len(v.t)) for k, v in series.items()}
+    result = {'kind': kind, 'samples': counts, 't_end': float(t[-1]),
+              'final_error': float(r[-1] - y[-1])}
+    if u is not None:
+        result['peak_torque'] = float(np.max(np.abs(u)))
+    if volts is not None:
+        result['peak_volts'] = [float(x) for x in np.max(volts, axis=0)]
+    if kind == 'step':
+        if len(changes) == 0:
+            raise BagError(f'{bag_path}: the reference never changes: no step to measure')
+        t_step = float(spec.get('t_step', t[changes[0]]))
+        result['step'] = m.step_metrics(t, y, float(r[-1]), t_step=t_step, band=band,
+                                        u=u, volts=volts)
+    else:
+        result['steps'] = m.profile_metrics(t, y, r, band=band, u=u, volts=volts)
+    return _jsonable(result)
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def plot_bag(bag_path: str | Path, png: str | Path, title: str = '') -> Path:
+    """Angle with reference, error, torque, voltages: the panels of Breganon 2021 Fig. 9."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    series = load_series(bag_path)
+    t, y = series['encoder'].t, series['encoder'].v
+    r = on_encoder_grid(series, 'reference')
+    panels = 4 if 'motor_voltages' in series else 3
+    fig, ax = plt.subplots(panels, 1, figsize=(8, 2.2 * panels), sharex=True)
+    ax[0].plot(t, y, label='θ (encoder)')
+    if r is not None:
+        ax[0].plot(t, r, '--', label='reference')
+        ax[1].plot(t, r - y)
+    ax[0].set_ylabel('angle [rad]')
+    ax[0].legend(loc='lower right')
+    ax[1].set_ylabel('error [rad]')
+    for name, style in (('torque_command', '-'), ('applied_torque', '--')):
+        if name in series:
+            ax[2].plot(series[name].t, series[name].v, style, label=name.replace('_', ' '))
+    ax[2].set_ylabel('torque [N·m]')
+    ax[2].legend(loc='upper right')
+    if panels == 4:
+        v = series['motor_voltages']
+        ax[3].plot(v.t, v.v[:, 0], label='left motor')
+        ax[3].plot(v.t, v.v[:, 1], label='right motor')
+        ax[3].set_ylabel('voltage [V]')
+        ax[3].legend(loc='upper right')
+    ax[-1].set_xlabel('time [s]')
+    for a in ax:
+        a.grid(True, alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    png = Path(png)
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png

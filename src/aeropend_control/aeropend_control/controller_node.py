@@ -1,0 +1,98 @@
+"""What every aeropend controller node shares: rig, encoder/reference pairing, rate, output.
+
+A controller computes at its own sample rate (``rate_hz``) and publishes a torque command
+for *every* encoder sample, holding its last output in between (a zero-order hold), so a
+lockstep plant running faster than the controller still gets an answer each step.
+
+At a sample instant it pairs the encoder sample with the reference sample of the same
+stamp (the reference node publishes one per /clock tick), whichever arrives last: the
+result never depends on message races, which keeps lockstep runs bit-identical.
+"""
+
+from __future__ import annotations
+
+import math
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from aeropend_msgs_util.messages import NS_PER_S, joint_state, stamp_ns
+from aeropend_msgs_util.params import Spec, ValidatedParameters
+from aeropend_msgs_util.qos import CONTROL_QOS
+
+from aeropend_plant.rig_params import declare_rig
+
+
+class ControllerNode(ValidatedParameters, Node):
+    """Subclasses declare their own specs, then call ``start()``, and define ``compute``."""
+
+    def __init__(self, node_name: str, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.rig = declare_rig(self)
+        p = self.declare_validated([
+            Spec('rate_hz', 1000.0, 'controller sample rate [Hz]', min=1.0, max=10000.0,
+                 read_only=True),
+        ])
+        self.dt_ns = int(round(NS_PER_S / p['rate_hz']))
+        self.dt = self.dt_ns / NS_PER_S
+        self.next_sample_ns = 0
+        self.last_encoder_ns = -1
+        self.pending: tuple[int, float] | None = None   # encoder sample awaiting its reference
+        self.reference: tuple[int, float] | None = None  # newest reference sample
+        self.tau = 0.0
+        self.torque_pub = None
+
+    def start(self) -> None:
+        self.torque_pub = self.create_publisher(JointState, 'torque_command', CONTROL_QOS)
+        self.create_subscription(JointState, 'encoder', self._on_encoder, CONTROL_QOS)
+        self.create_subscription(JointState, 'reference', self._on_reference, CONTROL_QOS)
+
+    def compute(self, t_ns: int, theta: float, r: float) -> float:
+        """Torque command at a sample instant."""
+        raise NotImplementedError
+
+    def _on_encoder(self, msg: JointState) -> None:
+        ns = stamp_ns(msg)
+        if ns <= self.last_encoder_ns:
+            return  # duplicate or out of order
+        if not msg.position or not math.isfinite(msg.position[0]):
+            self.get_logger().error('encoder sample without a finite position: ignored '
+                                    '(the motor watchdog takes over)',
+                                    throttle_duration_sec=1.0)
+            return
+        self.last_encoder_ns = ns
+        if ns < self.next_sample_ns:
+            self._publish(ns)  # between samples: hold
+            return
+        self.pending = (ns, float(msg.position[0]))
+        self._try_compute()
+
+    def _on_reference(self, msg: JointState) -> None:
+        if not msg.position or not math.isfinite(msg.position[0]):
+            self.get_logger().error('reference without a finite position: ignored',
+                                    throttle_duration_sec=1.0)
+            return
+        ns = stamp_ns(msg)
+        if self.reference is None or ns >= self.reference[0]:
+            self.reference = (ns, float(msg.position[0]))
+            self._try_compute()
+
+    def _try_compute(self) -> None:
+        if self.pending is None or self.reference is None:
+            return
+        ns, theta = self.pending
+        if self.reference[0] < ns:
+            return  # the reference for this instant has not arrived yet
+        self.pending = None
+        tau = self.compute(ns, theta, self.reference[1])
+        if not math.isfinite(tau):
+            self.get_logger().error(f'controller produced {tau} at t = {ns / NS_PER_S:g} s: '
+                                    f'no command sent (the motor watchdog takes over)')
+            return
+        self.tau = tau
+        while self.next_sample_ns <= ns:
+            self.next_sample_ns += self.dt_ns
+        self._publish(ns)
+
+    def _publish(self, ns: int) -> None:
+        self.torque_pub.publish(joint_state(ns, effort=[self.tau]))

@@ -1,0 +1,412 @@
+"""Mixed-sensitivity H-infinity design of Breganon et al. (2021), Sec. 2-4.
+
+ROS-free: imports only numpy, scipy, python-control and slycot.
+
+Model (eq. 2.1-2.4, 2.15). With the feedback-linearizing torque
+tau = (m1 l1 + m2 l2) g sin(theta) + u (eq. 2.2) the rod obeys
+J theta'' = -b theta' + u (eq. 2.3), i.e.
+
+    Gn(s) = (1/J) / (s^2 + (b/J) s)            (eq. 2.4; 35.46/(s^2+0.305 s), eq. 2.15)
+
+Design (eq. 3.13-3.16). Weights W1 = 0.1125/(s+0.0025), W2 = (0.27 s+5.4)/(s+50),
+no W3. The augmented plant is [z1; z2; e] = [[W1, -W1 G], [0, W2], [1, -G]] [w; u]
+(eq. 3.13, built with ``control.augw``), error e = r - theta, controller u = K e,
+and T_zw = [W1 S; W2 K S] with S = 1/(1 + Gn K) (eq. 3.14/3.15).
+
+Numerical notes (all reproduced by ``tests/test_hinf.py``, nothing hard-coded):
+
+* SLICOT (sb10fd/sb10ad) rejects the pure integrator of Gn: assumption (A4),
+  rank of [A - jwI, B1; C2, D21], fails at w = 0 (slycot info = 2). The synthesis
+  plant therefore uses 1/(s + eps) in place of 1/s; gamma_opt does not depend on
+  eps (1e-3 ... 1e-5). The synthesized K then has a zero at about -eps, which on
+  the true Gn gives a closed-loop pole at about -eps (near-cancelled in r -> theta).
+* Matlab's old ``hinf`` returned the *central* controller for gamma = 1, not the
+  gamma-optimal one: ``sb10fd`` at gamma = 1 reproduces eq. 3.18 to about 0.1 dB
+  over 0.01-1000 rad/s. ``control.hinfsyn`` iterates to gamma_opt ~ 0.047 and gives
+  a faster controller (about 2 % overshoot, about 2.7x the control peak) whose
+  realization has a pole near -3e7 rad/s.
+* ``sb10fd`` does not always detect gamma < gamma_opt: for gamma in roughly
+  (0.018, 0.047) it returns a controller without error that does not stabilize the
+  loop. :func:`synthesize` therefore checks closed-loop stability itself.
+* Discretized controllers have poles at |z| ~ 0.999997 at 1 kHz (the W1 pole at
+  -0.0025 rad/s): keep float64 throughout.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import slycot
+from slycot.exceptions import SlycotError
+
+__all__ = [
+    "HinfDesign",
+    "DiscreteController",
+    "weights",
+    "nominal_plant",
+    "augmented_plant",
+    "published_design",
+    "synthesize",
+    "design",
+    "mixed_sensitivity_norm",
+    "discretize",
+    "linear_step",
+    "DESIGN_NAMES",
+    "SYNTHESIS_METHODS",
+    "DISCRETIZATION_METHODS",
+]
+
+DESIGN_NAMES = ("published", "central", "optimal")
+SYNTHESIS_METHODS = ("central", "optimal")
+DISCRETIZATION_METHODS = ("tustin", "bilinear", "zoh", "foh", "euler", "backward_diff")
+
+# Eq. 3.18 (Breganon et al. 2021): the controller printed in the paper.
+_AC_318 = [
+    [-8.85, -3.798, 32.06, -23.47],
+    [-1.24, -0.6144, 5.28, -3.909],
+    [0.923, 0.9955, -10.64, 10.21],
+    [-1.383, 0.2054, 1.114, -6.558],
+]
+_BC_318 = [[0.05739], [-1.342], [-0.6846], [-0.6302]]
+_CC_318 = [[1.372, 0.6096, -5.165, 3.776]]
+_DC_318 = [[0.0]]
+
+
+# --------------------------------------------------------------------------- checks
+def _positive(name: str, value: float) -> float:
+    """Return ``value`` as float, or raise ValueError unless finite and > 0."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    return v
+
+
+def _non_negative(name: str, value: float) -> float:
+    """Return ``value`` as float, or raise ValueError unless finite and >= 0."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(v) or v < 0.0:
+        raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+    return v
+
+
+def _slycot_message(exc: Exception) -> str:
+    """One-line text of a slycot exception (its docstring-derived message is multi-line)."""
+    text = " ".join(str(exc).split())
+    info = getattr(exc, "info", None)
+    return f"info={info}: {text}" if info is not None else text
+
+
+# --------------------------------------------------------------------------- model
+def weights() -> tuple[control.TransferFunction, control.TransferFunction]:
+    """Weighting functions of eq. 3.16: W1 = 0.1125/(s+0.0025), W2 = (0.27 s+5.4)/(s+50)."""
+    w1 = control.tf([0.1125], [1.0, 0.0025])
+    w2 = control.tf([0.27, 5.4], [1.0, 50.0])
+    return w1, w2
+
+
+def nominal_plant(J: float, b: float, eps: float = 0.0) -> control.TransferFunction:
+    """Feedback-linearized plant Gn(s) = (1/J) / ((s + b/J)(s + eps)) (eq. 2.4 / 2.15).
+
+    ``eps = 0`` gives the true plant of eq. 2.4 (pure integrator); ``eps > 0`` is the
+    regularized synthesis plant, with 1/s replaced by 1/(s + eps).
+    """
+    J = _positive("J", J)
+    b = _positive("b", b)
+    eps = _non_negative("eps", eps)
+    a = b / J
+    return control.tf([1.0 / J], [1.0, a + eps, a * eps])
+
+
+def augmented_plant(J: float, b: float, eps: float) -> control.StateSpace:
+    """Mixed-sensitivity augmented plant P(s) of eq. 3.13 (no W3), via ``control.augw``.
+
+    Inputs [w, u], outputs [z1, z2, e] with z1 = W1 (w - G u), z2 = W2 u, e = w - G u,
+    G = :func:`nominal_plant` (J, b, eps). Equivalent (up to a state transformation)
+    to the ``augtf`` realization printed as eq. 3.17 when ``eps = 0``.
+    """
+    w1, w2 = weights()
+    g = nominal_plant(J, b, eps)
+    with warnings.catch_warnings():
+        # python-control 0.10 augw() still calls the deprecated connect().
+        warnings.simplefilter("ignore", FutureWarning)
+        p = control.augw(g, w1, w2)
+    return control.ss(p)
+
+
+# --------------------------------------------------------------------------- designs
+@dataclass(frozen=True, eq=False)
+class HinfDesign:
+    """A SISO controller K(s) = Cc (sI - Ac)^-1 Bc + Dc acting on e = r - theta.
+
+    ``gamma`` is the gamma used by the synthesis: the bound passed to sb10fd for
+    ``central``, slycot's gamma_opt estimate for ``optimal``; ``None`` for the
+    published eq. 3.18 controller (its achieved norm is what
+    :func:`mixed_sensitivity_norm` computes).
+    """
+
+    name: str
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    gamma: float | None
+
+    def __post_init__(self) -> None:
+        a = np.array(self.A, dtype=np.float64, ndmin=2)
+        b = np.array(self.B, dtype=np.float64, ndmin=2)
+        c = np.array(self.C, dtype=np.float64, ndmin=2)
+        d = np.array(self.D, dtype=np.float64, ndmin=2)
+        n = a.shape[0]
+        if a.shape != (n, n) or b.shape != (n, 1) or c.shape != (1, n) or d.shape != (1, 1):
+            raise ValueError(
+                "HinfDesign must be SISO: A (n,n), B (n,1), C (1,n), D (1,1); got "
+                f"{a.shape}, {b.shape}, {c.shape}, {d.shape}"
+            )
+        for label, m in (("A", a), ("B", b), ("C", c), ("D", d)):
+            if not np.all(np.isfinite(m)):
+                raise ValueError(f"HinfDesign.{label} has non-finite entries")
+        object.__setattr__(self, "A", a)
+        object.__setattr__(self, "B", b)
+        object.__setattr__(self, "C", c)
+        object.__setattr__(self, "D", d)
+        if self.gamma is not None:
+            object.__setattr__(self, "gamma", float(self.gamma))
+
+    def ss(self) -> control.StateSpace:
+        """The controller as a continuous-time ``control.StateSpace``."""
+        return control.ss(self.A, self.B, self.C, self.D)
+
+
+def published_design() -> HinfDesign:
+    """The controller printed in the paper, eq. 3.18 (gamma = None: not given there)."""
+    return HinfDesign("published", _AC_318, _BC_318, _CC_318, _DC_318, None)
+
+
+def _closed_loop(k: control.StateSpace, g: control.StateSpace) -> control.StateSpace:
+    """Unity-feedback loop r -> [theta, u] for u = K (r - theta), strictly proper g."""
+    ag, bg, cg = g.A, g.B, g.C
+    if np.any(g.D != 0.0):
+        raise ValueError("plant must be strictly proper")
+    ak, bk, ck, dk = k.A, k.B, k.C, k.D
+    nk = ak.shape[0]
+    a = np.block([[ag - bg @ dk @ cg, bg @ ck], [-bk @ cg, ak]])
+    b = np.vstack([bg @ dk, bk])
+    c = np.block([[cg, np.zeros((1, nk))], [-dk @ cg, ck]])
+    d = np.vstack([np.zeros((1, 1)), dk])
+    return control.ss(a, b, c, d, dt=g.dt)
+
+
+def synthesize(
+    J: float,
+    b: float,
+    method: str = "central",
+    gamma: float = 1.0,
+    eps: float = 1e-4,
+) -> HinfDesign:
+    """Synthesize K for the augmented plant of eq. 3.13/3.17 with 1/s -> 1/(s+eps).
+
+    ``method='central'``: slycot ``sb10fd`` at the given ``gamma`` (the central
+    controller; gamma = 1 is what Matlab's ``hinf`` returned as eq. 3.18).
+    ``method='optimal'``: gamma iteration with ``control.hinfsyn`` (slycot
+    ``sb10ad``); ``gamma`` is validated but not used (hinfsyn starts from 1e100).
+
+    Raises ValueError for an unknown method or non-positive / non-finite J, b,
+    gamma, eps; RuntimeError carrying slycot's message if the synthesis fails, or
+    if the returned controller does not stabilize the (regularized) loop, which
+    sb10fd does not always report when gamma < gamma_opt.
+    """
+    if method not in SYNTHESIS_METHODS:
+        raise ValueError(f"unknown synthesis method {method!r}; expected one of {SYNTHESIS_METHODS}")
+    J = _positive("J", J)
+    b = _positive("b", b)
+    gamma = _positive("gamma", gamma)
+    eps = _positive("eps (regularization of the plant integrator; SLICOT rejects eps = 0)", eps)
+    p = augmented_plant(J, b, eps)
+    n, m, np_ = p.nstates, p.ninputs, p.noutputs
+    if method == "central":
+        try:
+            ak, bk, ck, dk, _rcond = slycot.sb10fd(n, m, np_, 1, 1, gamma, p.A, p.B, p.C, p.D)
+        except SlycotError as exc:
+            raise RuntimeError(
+                f"slycot sb10fd failed at gamma={gamma:g} (eps={eps:g}): {_slycot_message(exc)}"
+            ) from exc
+        result = HinfDesign("central", ak, bk, ck, dk, gamma)
+    else:
+        try:
+            k, _cl, gam, _rcond = control.hinfsyn(p, 1, 1)
+        except SlycotError as exc:
+            raise RuntimeError(
+                f"control.hinfsyn (slycot sb10ad) failed (eps={eps:g}): {_slycot_message(exc)}"
+            ) from exc
+        result = HinfDesign("optimal", k.A, k.B, k.C, k.D, float(gam))
+    cl = p.lft(result.ss())
+    if np.max(np.linalg.eigvals(cl.A).real) >= 0.0:
+        raise RuntimeError(
+            f"{method} synthesis returned a controller that does not stabilize the loop "
+            f"(gamma={gamma:g}, eps={eps:g}); gamma is probably below gamma_opt"
+        )
+    return result
+
+
+def design(name: str, J: float, b: float) -> HinfDesign:
+    """Named design: 'published' (eq. 3.18; J, b only validated), 'central'
+    (sb10fd at gamma = 1, eps = 1e-4) or 'optimal' (hinfsyn, eps = 1e-4)."""
+    if name not in DESIGN_NAMES:
+        raise ValueError(f"unknown design {name!r}; expected one of {DESIGN_NAMES}")
+    _positive("J", J)
+    _positive("b", b)
+    if name == "published":
+        return published_design()
+    if name == "central":
+        return synthesize(J, b, "central", gamma=1.0)
+    return synthesize(J, b, "optimal")
+
+
+def mixed_sensitivity_norm(design: HinfDesign, J: float, b: float) -> float:
+    """||[W1 S; W2 K S]||_inf (eq. 3.15 without W3) on the TRUE Gn (pure integrator).
+
+    Computed as the lower LFT of :func:`augmented_plant` (J, b, eps=0) with K and
+    slycot's ab13dd (``control.linfnorm``). Returns ``inf`` if K does not stabilize.
+    """
+    p0 = augmented_plant(J, b, 0.0)
+    t = p0.lft(design.ss())
+    if np.max(np.linalg.eigvals(t.A).real) >= 0.0:
+        return math.inf
+    return float(control.linfnorm(t, tol=1e-10)[0])
+
+
+# --------------------------------------------------------------------------- discrete
+def discretize(
+    design: HinfDesign, dt: float, method: str = "tustin"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Discretize K at sample time ``dt`` with ``control.sample_system``
+    (scipy.signal.cont2discrete underneath).
+
+    Returns float64 (Ad, Bd, Cd, Dd). ``method`` in :data:`DISCRETIZATION_METHODS`.
+    """
+    dt = _positive("dt", dt)
+    if method not in DISCRETIZATION_METHODS:
+        raise ValueError(f"unknown discretization method {method!r}; expected one of {DISCRETIZATION_METHODS}")
+    kd = control.sample_system(design.ss(), dt, method=method)
+    return tuple(np.array(m, dtype=np.float64, copy=True) for m in (kd.A, kd.B, kd.C, kd.D))  # type: ignore[return-value]
+
+
+class DiscreteController:
+    """SISO discrete state-space controller, float64, output held (ZOH) between samples.
+
+    ``step(e)`` returns u_k = Cd x_k + Dd e_k, then updates x_{k+1} = Ad x_k + Bd e_k.
+    """
+
+    def __init__(self, Ad: np.ndarray, Bd: np.ndarray, Cd: np.ndarray, Dd: np.ndarray) -> None:
+        a = np.array(Ad, dtype=np.float64, ndmin=2)
+        b = np.array(Bd, dtype=np.float64, ndmin=2)
+        c = np.array(Cd, dtype=np.float64, ndmin=2)
+        d = np.array(Dd, dtype=np.float64, ndmin=2)
+        n = a.shape[0]
+        if b.shape == (1, n) and n != 1:
+            b = b.T
+        if a.shape != (n, n) or b.shape != (n, 1) or c.shape != (1, n) or d.shape != (1, 1):
+            raise ValueError(
+                "DiscreteController is SISO: Ad (n,n), Bd (n,1), Cd (1,n), Dd (1,1); got "
+                f"{a.shape}, {b.shape}, {c.shape}, {d.shape}"
+            )
+        for label, m in (("Ad", a), ("Bd", b), ("Cd", c), ("Dd", d)):
+            if not np.all(np.isfinite(m)):
+                raise ValueError(f"{label} has non-finite entries")
+        self._a, self._b = a, b[:, 0].copy()
+        self._c, self._d = c[0, :].copy(), float(d[0, 0])
+        self._x = np.zeros(n, dtype=np.float64)
+
+    @property
+    def state(self) -> np.ndarray:
+        """Copy of the current state x_k (float64, shape (n,))."""
+        return self._x.copy()
+
+    def reset(self) -> None:
+        """Set the state to zero."""
+        self._x[:] = 0.0
+
+    def step(self, e: float) -> float:
+        """One sample: return u_k = Cd x_k + Dd e_k, then x_{k+1} = Ad x_k + Bd e_k."""
+        ek = float(e)
+        if not math.isfinite(ek):
+            raise ValueError(f"controller input must be finite, got {e!r}")
+        u = float(self._c @ self._x) + self._d * ek
+        self._x = self._a @ self._x + self._b * ek
+        return u
+
+
+# --------------------------------------------------------------------------- step test
+def linear_step(
+    design: HinfDesign,
+    J: float,
+    b: float,
+    amplitude: float = np.pi,
+    t_final: float = 10.0,
+    dt: float | None = None,
+    method: str = "tustin",
+) -> dict:
+    """Step r = amplitude (at t = 0) into the LINEAR loop u = K (r - theta), theta = Gn u.
+
+    This is the loop of Fig. 8 with exact feedback linearization (eq. 2.2), so the
+    sin term cancels; the paper reports 3.386 rad / 7.78 % for r = pi (Sec. 4).
+
+    ``dt is None``: continuous loop on the true Gn (``control.forced_response`` on a
+    20001-point grid). Otherwise a sampled loop: Gn ZOH-discretized at ``dt``, K
+    discretized with ``method`` and run by :class:`DiscreteController`; the peaks are
+    taken at the sample instants.
+
+    Returns a dict with ``peak`` (max theta, rad), ``overshoot_percent``
+    (100 (peak - amplitude)/amplitude; the final value equals the reference because
+    of the plant integrator), ``u_peak`` (max |u|, N m), and the arrays ``t``,
+    ``theta``, ``u``.
+    """
+    J = _positive("J", J)
+    b = _positive("b", b)
+    t_final = _positive("t_final", t_final)
+    amp = float(amplitude)
+    if not math.isfinite(amp) or amp == 0.0:
+        raise ValueError(f"amplitude must be finite and non-zero, got {amplitude!r}")
+    g = control.ss(nominal_plant(J, b, 0.0))
+    if dt is None:
+        t = np.linspace(0.0, t_final, 20001)
+        cl = _closed_loop(design.ss(), g)
+        out = np.asarray(control.forced_response(cl, t, amp * np.ones_like(t)).outputs)
+        theta, u = out[0], out[1]
+    else:
+        dt = _positive("dt", dt)
+        if dt > t_final:
+            raise ValueError(f"dt={dt} exceeds t_final={t_final}")
+        gd = control.sample_system(g, dt, method="zoh")
+        ap, bp, cp = (np.array(m, dtype=np.float64) for m in (gd.A, gd.B, gd.C))
+        bp, cp = bp[:, 0], cp[0, :]
+        ctrl = DiscreteController(*discretize(design, dt, method))
+        n = int(round(t_final / dt)) + 1
+        t = dt * np.arange(n)
+        theta = np.empty(n)
+        u = np.empty(n)
+        xp = np.zeros(ap.shape[0])
+        for k in range(n):
+            theta[k] = cp @ xp
+            u[k] = ctrl.step(amp - theta[k])
+            xp = ap @ xp + bp * u[k]
+    rel = theta / amp
+    peak = amp * float(np.max(rel))
+    return {
+        "peak": peak,
+        "overshoot_percent": 100.0 * (float(np.max(rel)) - 1.0),
+        "u_peak": float(np.max(np.abs(u))),
+        "t": t,
+        "theta": theta,
+        "u": u,
+    }

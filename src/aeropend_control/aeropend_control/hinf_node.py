@@ -1,0 +1,53 @@
+"""hinf: feedback linearization plus the mixed-sensitivity H∞ controller of Breganon 2021.
+
+τ = k_g sin θ + u (eq. 2.2), u = K(z) e with e = r − θ, where K is the published
+controller (eq. 3.18) or one synthesized at start-up from the rig's J and b ('central':
+the γ = 1 central controller that Matlab's ``hinf`` returned; 'optimal': γ-iteration),
+discretized at ``rate_hz`` (Tustin by default) and run in double precision.
+"""
+
+from __future__ import annotations
+
+import math
+
+from aeropend_msgs_util.params import Spec
+from aeropend_msgs_util.spin import node_main
+
+from . import hinf
+from .controller_node import ControllerNode
+
+
+class HinfNode(ControllerNode):
+
+    def __init__(self, **kwargs):
+        super().__init__('hinf', **kwargs)
+        p = self.declare_validated([
+            Spec('design', 'published', 'H-infinity controller: published (eq. 3.18), '
+                 'central (synthesized, gamma = 1) or optimal (gamma-iteration)',
+                 choices=('published', 'central', 'optimal'), read_only=True),
+            Spec('discretization', 'tustin', 'continuous-to-discrete method',
+                 choices=('tustin', 'zoh'), read_only=True),
+            Spec('feedback_linearization', True, 'add k_g sin(theta) to the output '
+                 '(eq. 2.2)'),
+        ])
+        self.design = hinf.design(p['design'], self.rig.J, self.rig.b)
+        self.controller = hinf.DiscreteController(
+            *hinf.discretize(self.design, self.dt, method=p['discretization']))
+        self.get_logger().info(
+            f"H-infinity '{self.design.name}' (gamma = {self.design.gamma}) for "
+            f'{self.rig.name}, {p["discretization"]} at {1.0 / self.dt:g} Hz')
+        self.start()
+
+    def compute(self, t_ns: int, theta: float, r: float) -> float:
+        u = self.controller.step(r - theta)
+        if self.get_parameter('feedback_linearization').value:
+            return self.rig.k_g * math.sin(theta) + u
+        return u
+
+
+def main(args=None):
+    return node_main(HinfNode, args)
+
+
+if __name__ == '__main__':
+    main()

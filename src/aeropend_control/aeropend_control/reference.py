@@ -1,0 +1,71 @@
+"""Reference profiles (ROS-free): steps, staircases, piecewise-constant with optional ramps.
+
+Breganon 2021 Sec. 4: a π step at t = 1 s, and the staircase π/6 … π at t = 10 … 60 s.
+A profile is ``initial`` before ``times[0]``, then ``values[i]`` from ``times[i]`` on.
+With ``ramp_time`` > 0 each change is a linear ramp of that length instead of a jump
+(one documented way to start the switched controller without the first-step transient).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+
+class ReferenceError(ValueError):
+    """A reference profile that cannot be followed: NaN, out of range, or malformed."""
+
+
+@dataclass(frozen=True)
+class PiecewiseProfile:
+    times: tuple[float, ...]
+    values: tuple[float, ...]
+    initial: float = 0.0
+    ramp_time: float = 0.0
+
+    def value(self, t: float) -> float:
+        i = bisect.bisect_right(self.times, t)
+        if i == 0:
+            return self.initial
+        target = self.values[i - 1]
+        if self.ramp_time > 0.0:
+            start = self.values[i - 2] if i >= 2 else self.initial
+            frac = (t - self.times[i - 1]) / self.ramp_time
+            if frac < 1.0:
+                return start + frac * (target - start)
+        return target
+
+
+def make_profile(times: Sequence[float], values: Sequence[float], initial: float = 0.0,
+                 *, ramp_time: float = 0.0, min_value: float = -math.pi,
+                 max_value: float = math.pi) -> PiecewiseProfile:
+    """Validate and build a profile; every value must be finite and in [min, max]."""
+    times, values = list(times), list(values)
+    if len(times) != len(values):
+        raise ReferenceError(f'times ({len(times)}) and values ({len(values)}) '
+                             f'must have the same length')
+    for name, seq in (('times', times), ('values', values)):
+        for i, v in enumerate(seq):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ReferenceError(f'{name}[{i}] must be a finite number, got {v!r}')
+    for name, v in (('initial', initial), ('ramp_time', ramp_time),
+                    ('min_value', min_value), ('max_value', max_value)):
+        if not math.isfinite(v):
+            raise ReferenceError(f'{name} must be finite, got {v!r}')
+    if not min_value < max_value:
+        raise ReferenceError(f'min_value {min_value} must be < max_value {max_value}')
+    if ramp_time < 0.0:
+        raise ReferenceError(f'ramp_time must be >= 0, got {ramp_time}')
+    if any(t < 0.0 for t in times):
+        raise ReferenceError(f'times must be >= 0, got {times}')
+    if any(b <= a for a, b in zip(times, times[1:])):
+        raise ReferenceError(f'times must be strictly increasing, got {times}')
+    if ramp_time > 0.0 and any(b - a < ramp_time for a, b in zip(times, times[1:])):
+        raise ReferenceError(f'ramp_time {ramp_time} is longer than a step of {times}')
+    for name, v in [('initial', initial)] + [(f'values[{i}]', v) for i, v in enumerate(values)]:
+        if not min_value <= v <= max_value:
+            raise ReferenceError(f'{name} = {v} is outside [{min_value}, {max_value}]')
+    return PiecewiseProfile(tuple(float(t) for t in times), tuple(float(v) for v in values),
+                            float(initial), float(ramp_time))

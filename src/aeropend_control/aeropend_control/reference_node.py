@@ -1,0 +1,71 @@
+"""reference: publishes the reference angle on every /clock tick, stamped with that tick.
+
+One sample per tick, stamped like the encoder sample of that instant, lets a controller
+pair encoder and reference by stamp: lockstep runs stay deterministic however the two
+messages race. Default profile: the π step at t = 1 s of Breganon 2021 Sec. 4.
+
+The profile (``times``, ``values``, ``initial``, ``ramp_time``) can change at runtime;
+``times`` and ``values`` must keep equal lengths, so change them together
+(set_parameters_atomically, or a params file). NaN or out-of-range values are refused.
+"""
+
+from __future__ import annotations
+
+import math
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+
+from aeropend_msgs_util.messages import NS_PER_S, joint_state, time_to_ns
+from aeropend_msgs_util.params import Spec, ValidatedParameters
+from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
+from aeropend_msgs_util.spin import node_main
+
+from .reference import ReferenceError, make_profile
+
+
+class ReferenceNode(ValidatedParameters, Node):
+
+    def __init__(self, **kwargs):
+        super().__init__('reference', **kwargs)
+        self.declare_validated([
+            Spec('times', [1.0], 'instants of the reference changes [s]'),
+            Spec('values', [math.pi], 'reference from each instant on [rad]'),
+            Spec('initial', 0.0, 'reference before the first instant [rad]'),
+            Spec('ramp_time', 0.0, 'length of a linear ramp at each change [s]; 0 = steps',
+                 min=0.0, max=1e4),
+            Spec('min_value', -math.pi, 'lowest accepted reference [rad]'),
+            Spec('max_value', math.pi, 'highest accepted reference [rad]'),
+        ])
+        self.profile = self._profile(self.parameter_values())
+        self.pub = self.create_publisher(JointState, 'reference', CONTROL_QOS)
+        self.create_subscription(ClockMsg, '/clock', self._on_clock, CLOCK_QOS)
+
+    @staticmethod
+    def _profile(v):
+        return make_profile(v['times'], v['values'], v['initial'], ramp_time=v['ramp_time'],
+                            min_value=v['min_value'], max_value=v['max_value'])
+
+    def validate(self, values):
+        try:
+            self._profile(values)
+        except ReferenceError as exc:
+            return str(exc)
+        return None
+
+    def on_change(self, changed):
+        self.profile = self._profile(self.parameter_values())
+        self.get_logger().info(f'new reference profile {self.profile}')
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        ns = time_to_ns(msg.clock)
+        self.pub.publish(joint_state(ns, position=[self.profile.value(ns / NS_PER_S)]))
+
+
+def main(args=None):
+    return node_main(ReferenceNode, args)
+
+
+if __name__ == '__main__':
+    main()

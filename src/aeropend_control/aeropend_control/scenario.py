@@ -1,0 +1,392 @@
+"""Scenarios: data files that say which graph to run, with which parameters, for how long.
+
+A scenario runs through the real ROS graph, in a namespace of its own, recorded to a
+rosbag2-layout MCAP bag:
+
+- as separate processes (the executables colcon installed, the default), or
+- in one process (``in_process=True``): the same node classes in one EventsExecutor.
+
+Either way a supervisor node waits until every node is up and the recorder subscribes to
+every topic, unpauses the plant, follows /clock to the scenario's duration, lets the
+recorder drain, and stops the graph (SIGINT, so the recorder finalizes its bag).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+NODES = {
+    # name: (package, executable, module, class)
+    'plant': ('aeropend_plant', 'plant', 'aeropend_plant.plant_node', 'PlantNode'),
+    'motor': ('aeropend_plant', 'motor', 'aeropend_plant.motor_node', 'MotorNode'),
+    'reference': ('aeropend_control', 'reference', 'aeropend_control.reference_node',
+                  'ReferenceNode'),
+    'hinf': ('aeropend_control', 'hinf', 'aeropend_control.hinf_node', 'HinfNode'),
+    'recorder': ('aeropend_msgs_util', 'recorder', 'aeropend_msgs_util.recorder_node',
+                 'Recorder'),
+}
+CONTROLLERS = ('hinf',)
+MODES = ('lockstep', 'realtime')
+
+
+class ScenarioError(RuntimeError):
+    """A scenario that cannot be loaded or did not run to its end."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    rig: str
+    duration: float
+    controller: str
+    nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    metrics: dict[str, Any] = field(default_factory=dict)
+    paper: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def namespace(self) -> str:
+        return '/' + self.name.replace('-', '_')
+
+    @property
+    def graph(self) -> list[str]:
+        return ['plant', 'motor', 'reference', self.controller]
+
+    def parameters(self, node: str, mode: str, bag_dir: Path | None = None) -> dict[str, Any]:
+        """Parameters of one node of this scenario's graph (flat ``a.b`` names)."""
+        params: dict[str, Any] = {'use_sim_time': True}
+        if node != 'recorder':
+            params['rig.name'] = self.rig
+        params.update(self.nodes.get(node, {}))
+        if node == 'plant':
+            params.update(mode=mode, duration=self.duration, paused=True)
+        if node == 'recorder':
+            params['bag_dir'] = str(bag_dir)
+        return params
+
+    def topics(self) -> list[str]:
+        """Absolute names of the topics this graph publishes (all of them are recorded)."""
+        names = ['encoder', 'reference', 'torque_command', 'applied_torque']
+        if self.nodes.get('motor', {}).get('mode', 'differential') != 'passthrough' \
+                and self.rig_has_voltages():
+            names.append('motor_voltages')
+        return [f'{self.namespace}/{n}' for n in names] + ['/clock']
+
+    def rig_has_voltages(self) -> bool:
+        from aeropend_plant.rig import load_rig
+        return load_rig(self.rig).has_voltage_model
+
+
+def _scenario_files() -> dict[str, Any]:
+    folder = resources.files(__package__) / 'scenarios'
+    return {p.name[:-5]: p for p in folder.iterdir() if p.name.endswith('.yaml')}
+
+
+def scenario_names() -> list[str]:
+    return sorted(_scenario_files())
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    files = _scenario_files()
+    if name_or_path in files:
+        source, text = name_or_path, files[name_or_path].read_text()
+    else:
+        path = Path(name_or_path)
+        if not path.is_file():
+            raise ScenarioError(f"unknown scenario '{name_or_path}'; known: {sorted(files)}")
+        source, text = str(path), path.read_text()
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f'{source}: not valid YAML: {exc}') from None
+    if not isinstance(doc, dict):
+        raise ScenarioError(f'{source}: a scenario is a mapping')
+    missing = {'name', 'rig', 'duration', 'controller'} - set(doc)
+    if missing:
+        raise ScenarioError(f'{source}: missing {sorted(missing)}')
+    duration = doc['duration']
+    if isinstance(duration, bool) or not isinstance(duration, (int, float)) \
+            or not math.isfinite(duration) or duration <= 0:
+        raise ScenarioError(f'{source}: duration must be a positive number, got {duration!r}')
+    if doc['controller'] not in CONTROLLERS:
+        raise ScenarioError(f"{source}: controller must be one of {CONTROLLERS}, "
+                            f"got {doc['controller']!r}")
+    nodes = doc.get('nodes') or {}
+    unknown = set(nodes) - set(NODES)
+    if unknown:
+        raise ScenarioError(f'{source}: unknown nodes {sorted(unknown)}')
+    return Scenario(name=str(doc['name']), description=str(doc.get('description', '')),
+                    rig=str(doc['rig']), duration=float(duration),
+                    controller=doc['controller'],
+                    nodes={k: dict(v or {}) for k, v in nodes.items()},
+                    metrics=dict(doc.get('metrics') or {}), paper=dict(doc.get('paper') or {}))
+
+
+def isolate_environment() -> int:
+    """Keep DDS traffic on this host and on a domain of this run's own; return the id."""
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if 'ROS_DOMAIN_ID' not in os.environ:
+        os.environ['ROS_DOMAIN_ID'] = str(10 + os.getpid() % 90)
+    os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+    return int(os.environ['ROS_DOMAIN_ID'])
+
+
+def _nested(flat: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in flat.items():
+        *parents, leaf = key.split('.')
+        d = out
+        for p in parents:
+            d = d.setdefault(p, {})
+        d[leaf] = value
+    return out
+
+
+def write_params_file(scenario: Scenario, mode: str, bag_dir: Path, path: Path) -> None:
+    doc = {f'{scenario.namespace}/{n}': {'ros__parameters': _nested(
+        scenario.parameters(n, mode, bag_dir))} for n in scenario.graph + ['recorder']}
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+
+
+def executable(package: str, name: str) -> Path:
+    """An installed executable: ``<prefix>/lib/<package>/<name>`` as ``ros2 run`` finds it."""
+    import importlib
+    module = importlib.import_module(package)
+    # <prefix>/lib/python3.X/site-packages/<package>/__init__.py -> <prefix>
+    prefix = Path(module.__file__).resolve().parents[4]
+    candidates = [prefix / 'lib' / package / name]
+    for entry in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if entry:
+            candidates.append(Path(entry) / 'lib' / package / name)
+    for c in candidates:
+        if c.is_file() and os.access(c, os.X_OK):
+            return c
+    raise ScenarioError(f'executable {package}/{name} not found (looked in '
+                        f'{[str(c) for c in candidates]}); build the workspace: make setup')
+
+
+class Supervisor:
+    """Drives a scenario's graph from a node of its own; used by both run modes."""
+
+    def __init__(self, node, scenario: Scenario, mode: str, *, discovery_timeout=60.0,
+                 stall_timeout=30.0, drain_time=1.0):
+        from rclpy.parameter import Parameter
+        from rclpy.parameter_client import AsyncParameterClient
+        from rosgraph_msgs.msg import Clock
+
+        from aeropend_msgs_util.messages import time_to_ns
+        from aeropend_msgs_util.qos import CLOCK_QOS
+        self.node, self.scenario, self.mode = node, scenario, mode
+        self.Parameter = Parameter
+        self.params = AsyncParameterClient(node, f'{scenario.namespace}/plant')
+        self.clock_ns = -1
+        self.end_ns = int(round(scenario.duration * 1e9))
+        self.discovery_timeout, self.stall_timeout = discovery_timeout, stall_timeout
+        self.drain_time = drain_time
+        self.state = 'discovering'
+        self.t_state = time.monotonic()
+        self.t_progress = time.monotonic()
+        self.unpause_future = None
+        self.error: str | None = None
+
+        def on_clock(msg):
+            self.clock_ns = time_to_ns(msg.clock)
+            self.t_progress = time.monotonic()
+        node.create_subscription(Clock, '/clock', on_clock, CLOCK_QOS)
+
+    def _graph_ready(self) -> str | None:
+        """What is still missing from the graph, or None."""
+        ns = self.scenario.namespace
+        present = {(n, s) for n, s in self.node.get_node_names_and_namespaces()}
+        for name in self.scenario.graph + ['recorder']:
+            if (name, ns) not in present:
+                return f'node {ns}/{name}'
+        for topic in self.scenario.topics():
+            if not self.node.get_publishers_info_by_topic(topic):
+                return f'a publisher on {topic}'
+            subs = self.node.get_subscriptions_info_by_topic(topic)
+            if not any(s.node_name == 'recorder' and s.node_namespace == ns for s in subs):
+                return f'the recorder on {topic}'
+        return None
+
+    def step(self) -> bool:
+        """Advance the state machine; True once the run is over (see ``error``)."""
+        now = time.monotonic()
+        waited = now - self.t_state
+        if self.state == 'discovering':
+            missing = self._graph_ready()
+            if missing is None:
+                self._enter('settling')
+            elif waited > self.discovery_timeout:
+                self.error = f'graph not ready after {waited:.0f} s: no {missing}'
+                return True
+        elif self.state == 'settling' and waited > 0.5:
+            # Discovery is symmetric but not simultaneous: give the matches a moment.
+            if not self.params.wait_for_services(timeout_sec=0.0):
+                return False
+            self.unpause_future = self.params.set_parameters(
+                [self.Parameter('paused', value=False)])
+            self._enter('running')
+            self.t_progress = now
+        elif self.state == 'running':
+            if self.clock_ns >= self.end_ns:
+                self._enter('draining')
+            elif now - self.t_progress > self.stall_timeout:
+                self.error = (f'simulation stalled at t = {max(self.clock_ns, 0) / 1e9:g} s '
+                              f'(no /clock for {now - self.t_progress:.0f} s)')
+                return True
+        elif self.state == 'draining' and waited > self.drain_time:
+            self._enter('done')
+            return True
+        return False
+
+    def _enter(self, state: str) -> None:
+        self.state, self.t_state = state, time.monotonic()
+
+
+def _make_nodes_in_process(scenario: Scenario, mode: str, bag_dir: Path, context):
+    import importlib
+
+    from rclpy.parameter import Parameter
+    nodes = []
+    for name in scenario.graph + ['recorder']:
+        _, _, module, cls = NODES[name]
+        node_cls = getattr(importlib.import_module(module), cls)
+        overrides = [Parameter(k, value=v)
+                     for k, v in scenario.parameters(name, mode, bag_dir).items()]
+        nodes.append(node_cls(context=context, namespace=scenario.namespace,
+                              parameter_overrides=overrides))
+    return nodes
+
+
+def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
+        in_process: bool = False, log=print) -> Path:
+    """Run a scenario through ROS; return the bag folder."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+
+    if mode not in MODES:
+        raise ScenarioError(f'mode must be one of {MODES}, got {mode!r}')
+    out_dir = Path(out_dir)
+    bag_dir = out_dir / 'bag'
+    if bag_dir.exists():
+        import shutil
+        shutil.rmtree(bag_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    domain = isolate_environment()
+    log(f'{scenario.name}: {scenario.description}')
+    log(f'  {mode}, {"one process" if in_process else "separate processes"}, '
+        f'namespace {scenario.namespace}, ROS_DOMAIN_ID={domain}')
+
+    context = Context()
+    rclpy.init(context=context, domain_id=domain, signal_handler_options=None)
+    executor = EventsExecutor(context=context)
+    nodes, procs, recorder_thread = [], {}, None
+    supervisor_node = rclpy.create_node('scenario_supervisor', namespace=scenario.namespace,
+                                        context=context)
+    executor.add_node(supervisor_node)
+    t0 = time.monotonic()
+    try:
+        if in_process:
+            nodes = _make_nodes_in_process(scenario, mode, bag_dir, context)
+            for n in nodes[:-1]:
+                executor.add_node(n)
+            # Raw (wire-byte) subscriptions crash rclpy 7.1's EventsExecutor ("null
+            # argument to internal routine"): the recorder spins on its own thread.
+            recorder_thread = _spin_in_thread(nodes[-1], context)
+        else:
+            procs = _spawn(scenario, mode, bag_dir, out_dir)
+        supervisor = Supervisor(supervisor_node, scenario, mode)
+        while context.ok():
+            executor.spin_once(timeout_sec=0.01)
+            if supervisor.step():
+                break
+            dead = [n for n, p in procs.items() if p.poll() is not None]
+            if dead:
+                supervisor.error = f'node {dead[0]} exited with code ' \
+                                   f'{procs[dead[0]].returncode}: {_log_tail(out_dir, dead[0])}'
+                break
+        if supervisor.error:
+            raise ScenarioError(f'{scenario.name}: {supervisor.error}')
+        log(f'  ran {scenario.duration:g} s of sim time in {time.monotonic() - t0:.1f} s')
+    finally:
+        if recorder_thread is not None:
+            recorder_thread.stop()
+        for n in nodes:
+            n.destroy_node()   # the recorder finalizes its bag here
+        _stop(procs, out_dir)
+        supervisor_node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
+    return bag_dir
+
+
+class _spin_in_thread:
+    """A SingleThreadedExecutor spinning one node on a thread of its own."""
+
+    def __init__(self, node, context):
+        import threading
+
+        from rclpy.executors import SingleThreadedExecutor
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(node)
+        self.running = True
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while self.running and self.executor.context.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def stop(self):
+        self.running = False
+        self.thread.join()
+        self.executor.shutdown()
+
+
+def _spawn(scenario: Scenario, mode: str, bag_dir: Path, out_dir: Path):
+    params_file = out_dir / 'params.yaml'
+    write_params_file(scenario, mode, bag_dir, params_file)
+    logs = out_dir / 'logs'
+    logs.mkdir(exist_ok=True)
+    procs = {}
+    for name in ['recorder'] + scenario.graph:
+        package, exe, _, _ = NODES[name]
+        cmd = [str(executable(package, exe)), '--ros-args', '-r', f'__ns:={scenario.namespace}',
+               '--params-file', str(params_file)]
+        procs[name] = subprocess.Popen(cmd, stdout=open(logs / f'{name}.log', 'w'),
+                                       stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    return procs
+
+
+def _log_tail(out_dir: Path, name: str, lines: int = 5) -> str:
+    try:
+        return ' | '.join((out_dir / 'logs' / f'{name}.log').read_text().splitlines()[-lines:])
+    except OSError:
+        return ''
+
+
+def _stop(procs: dict, out_dir: Path) -> None:
+    """SIGINT the graph, the recorder last so that it has everything when it finalizes."""
+    order = [n for n in procs if n != 'recorder'] + (['recorder'] if 'recorder' in procs else [])
+    for name in order:
+        p = procs[name]
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()

@@ -1,0 +1,50 @@
+"""Stamped standard messages used on the aeropend topics, and time conversions.
+
+Time is carried as integer nanoseconds: sample k of a run at period dt_ns is stamped
+exactly k * dt_ns, so stamps compare equal across nodes and runs (no float drift).
+
+Joint-space quantities travel as sensor_msgs/JointState: the encoder and the reference
+in ``position`` (rad), torques in ``effort`` (N·m, about the pivot), and the motor
+voltages in ``effort`` of the joints ``left_motor``/``right_motor`` (volts: the effort
+variable of an electric actuator).
+"""
+
+from builtin_interfaces.msg import Time
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+PIVOT = 'pivot'
+NS_PER_S = 1_000_000_000
+
+
+def ns_to_time(ns: int) -> Time:
+    sec, nanosec = divmod(int(ns), NS_PER_S)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def time_to_ns(stamp: Time) -> int:
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def seconds_to_ns(seconds: float) -> int:
+    return int(round(seconds * NS_PER_S))
+
+
+def clock(ns: int) -> Clock:
+    return Clock(clock=ns_to_time(ns))
+
+
+def joint_state(ns: int, names=(PIVOT,), *, position=(), velocity=(), effort=(),
+                frame_id: str = '') -> JointState:
+    msg = JointState()
+    msg.header.stamp = ns_to_time(ns)
+    msg.header.frame_id = frame_id
+    msg.name = list(names)
+    msg.position = [float(v) for v in position]
+    msg.velocity = [float(v) for v in velocity]
+    msg.effort = [float(v) for v in effort]
+    return msg
+
+
+def stamp_ns(msg) -> int:
+    return time_to_ns(msg.header.stamp)

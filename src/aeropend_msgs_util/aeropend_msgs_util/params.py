@@ -1,0 +1,131 @@
+"""Declared, validated ROS parameters for the aeropend nodes.
+
+Every parameter is declared with a descriptor (type, range, description). A set request
+is checked in an on-set callback, per value and then as a whole (``validate`` sees the
+parameters as they would be after the change), so a bad value is refused with a reason
+and changes nothing. Accepted changes reach the node through ``on_change``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+
+class ParameterError(ValueError):
+    """A parameter given at start-up that the node cannot run with."""
+
+
+@dataclass(frozen=True)
+class Spec:
+    name: str
+    default: Any
+    description: str
+    min: float | None = None
+    max: float | None = None
+    choices: tuple[str, ...] | None = None
+    read_only: bool = False
+    check: Callable[[Any], str | None] | None = None
+
+    def descriptor(self) -> ParameterDescriptor:
+        text = self.description
+        if self.choices:
+            text += f" (one of: {', '.join(self.choices)})"
+        d = ParameterDescriptor(description=text, read_only=self.read_only)
+        if self.min is not None and self.max is not None:
+            if isinstance(self.default, bool):
+                pass
+            elif isinstance(self.default, int):
+                d.integer_range = [IntegerRange(from_value=int(self.min), to_value=int(self.max),
+                                                step=0)]
+            elif isinstance(self.default, float):
+                d.floating_point_range = [FloatingPointRange(from_value=float(self.min),
+                                                             to_value=float(self.max), step=0.0)]
+        return d
+
+    def reason(self, value: Any) -> str | None:
+        """Why ``value`` is refused, or None."""
+        if isinstance(value, float) and not math.isfinite(value):
+            return f"'{self.name}' must be finite, got {value}"
+        if isinstance(value, (list, tuple)) and any(
+                isinstance(v, float) and not math.isfinite(v) for v in value):
+            return f"'{self.name}' must hold finite numbers, got {list(value)}"
+        if self.choices is not None and value not in self.choices:
+            return f"'{self.name}' must be one of {list(self.choices)}, got {value!r}"
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if self.min is not None and value < self.min:
+                return f"'{self.name}' must be >= {self.min}, got {value}"
+            if self.max is not None and value > self.max:
+                return f"'{self.name}' must be <= {self.max}, got {value}"
+        return self.check(value) if self.check else None
+
+
+class ValidatedParameters:
+    """Mixin for rclpy nodes: declare specs, validate at start and on every set request."""
+
+    def declare_validated(self: Node, specs: list[Spec]) -> dict[str, Any]:
+        self._specs = getattr(self, '_specs', {})
+        if not getattr(self, '_validation_installed', False):
+            self.add_on_set_parameters_callback(self._on_set_parameters)
+            self.add_post_set_parameters_callback(self._after_set_parameters)
+            self._validation_installed = True
+        self._declaring = True
+        try:
+            for spec in specs:
+                self._specs[spec.name] = spec
+                self.declare_parameter(spec.name, spec.default, spec.descriptor())
+        finally:
+            self._declaring = False
+        values = {s.name: self.get_parameter(s.name).value for s in specs}
+        for spec in specs:
+            why = spec.reason(values[spec.name])
+            if why:
+                raise ParameterError(why)
+        why = self.validate(self.parameter_values())
+        if why:
+            raise ParameterError(why)
+        return values
+
+    def parameter_values(self: Node) -> dict[str, Any]:
+        return {name: self.get_parameter(name).value
+                for name in self._specs if self.has_parameter(name)}
+
+    def validate(self, values: dict[str, Any]) -> str | None:
+        """Cross-parameter check on the would-be values; override in nodes."""
+        return None
+
+    def on_change(self, changed: dict[str, Any]) -> None:
+        """Apply accepted changes; override in nodes."""
+
+    def _on_set_parameters(self: Node, params: list[Parameter]) -> SetParametersResult:
+        proposed = self.parameter_values()
+        for p in params:
+            spec = self._specs.get(p.name)
+            if spec is None:
+                continue
+            if p.type_ == Parameter.Type.NOT_SET:
+                return SetParametersResult(successful=False,
+                                           reason=f"'{p.name}' cannot be undeclared")
+            why = spec.reason(p.value)
+            if why:
+                return SetParametersResult(successful=False, reason=why)
+            proposed[p.name] = p.value
+        if self._declaring:
+            return SetParametersResult(successful=True)
+        why = self.validate(proposed)
+        if why:
+            return SetParametersResult(successful=False, reason=why)
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params: list[Parameter]) -> None:
+        if self._declaring:
+            return
+        changed = {p.name: p.value for p in params if p.name in self._specs}
+        if changed:
+            self.on_change(changed)

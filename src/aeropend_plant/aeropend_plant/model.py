@@ -1,0 +1,83 @@
+"""The nonlinear pendulum model and its fixed-step integrator (ROS-free).
+
+J θ'' = −k_g sin θ − b θ' + τ   (Breganon 2021 eq. 2.1, Yamanaka 2024 eq. 1)
+
+Fixed-step RK4 with substeps, torque held constant over a sample (the motor's zero-order
+hold): the same torque sequence always gives the same trajectory, bit for bit, which is
+what lockstep runs rely on. An adaptive solver would not.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .rig import Rig
+
+
+def acceleration(rig: Rig, theta: float, omega: float, tau: float) -> float:
+    """θ'' from eq. 2.1."""
+    return (-rig.k_g * math.sin(theta) - rig.b * omega + tau) / rig.J
+
+
+def rk4_step(rig: Rig, theta: float, omega: float, tau: float, dt: float) -> tuple[float, float]:
+    """One classical Runge–Kutta step of length dt with τ held constant."""
+    k1t, k1w = omega, acceleration(rig, theta, omega, tau)
+    k2t = omega + 0.5 * dt * k1w
+    k2w = acceleration(rig, theta + 0.5 * dt * k1t, k2t, tau)
+    k3t = omega + 0.5 * dt * k2w
+    k3w = acceleration(rig, theta + 0.5 * dt * k2t, k3t, tau)
+    k4t = omega + dt * k3w
+    k4w = acceleration(rig, theta + dt * k3t, k4t, tau)
+    theta += dt / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
+    omega += dt / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+    return theta, omega
+
+
+@dataclass
+class Pendulum:
+    """State (θ, θ') of the rod, advanced one sample at a time."""
+
+    rig: Rig
+    theta: float = 0.0
+    omega: float = 0.0
+    substeps: int = 10
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.theta) and math.isfinite(self.omega)):
+            raise ValueError(f'initial state must be finite, got ({self.theta}, {self.omega})')
+        if int(self.substeps) != self.substeps or self.substeps < 1:
+            raise ValueError(f'substeps must be a positive integer, got {self.substeps!r}')
+
+    def advance(self, tau: float, dt: float) -> tuple[float, float]:
+        """Integrate over one sample of length dt under constant torque τ."""
+        if not math.isfinite(tau):
+            raise ValueError(f'torque must be finite, got {tau!r}')
+        h = dt / self.substeps
+        theta, omega = self.theta, self.omega
+        for _ in range(self.substeps):
+            theta, omega = rk4_step(self.rig, theta, omega, tau, h)
+        self.theta, self.omega = theta, omega
+        return theta, omega
+
+
+class Encoder:
+    """Quantized, optionally noisy angle measurement (seeded, so runs repeat)."""
+
+    def __init__(self, counts_per_rev: int = 0, noise_std: float = 0.0, seed: int = 0):
+        if counts_per_rev < 0:
+            raise ValueError(f'counts_per_rev must be >= 0, got {counts_per_rev}')
+        if not (math.isfinite(noise_std) and noise_std >= 0.0):
+            raise ValueError(f'noise_std must be finite and >= 0, got {noise_std}')
+        self.resolution = 2.0 * math.pi / counts_per_rev if counts_per_rev else 0.0
+        self.noise_std = noise_std
+        self._rng = np.random.default_rng(seed)
+
+    def measure(self, theta: float) -> float:
+        if self.noise_std:
+            theta += float(self._rng.normal(0.0, self.noise_std))
+        if self.resolution:
+            theta = round(theta / self.resolution) * self.resolution
+        return theta

@@ -1,0 +1,124 @@
+"""Torque → motor voltage allocation with the cubic fits of Breganon 2021 eq. 2.16 (ROS-free).
+
+The controller asks for a torque; the motors only take voltages, clamped to their supply.
+So the torque the rod feels is the one the *clamped* voltages produce, read back through
+the inverse fits: saturation acts inside the loop, as on the real rig.
+
+Allocation modes (two-propeller rig):
+
+- ``differential`` (default): one propeller per direction. τ ≥ 0 drives the left motor,
+  τ < 0 the right one (its thrust acts the other way); the idle motor is off (0 V).
+- ``shared``: both motors take τ/2 with reversible thrust (negative voltage, negative
+  thrust), following the fits on both sides of zero; it needs v_min < 0 to reverse.
+
+Default supply [0, 24] V: the paper gives no limits, and its π step needs about 16.2 V on
+the left motor, so 24 V leaves it unsaturated. With v_min = 0 the right fit's negative
+voltages for |τ| < 0.0037 N·m clamp to 0 V (off): a small dead band, reported as
+saturation.
+
+A motor at exactly 0 V is off and gives no thrust, whatever the fit extrapolates there
+(the right fit gives 0.0037 N·m at 0 V). Below its zero-torque voltage a motor in
+``differential`` mode gives no thrust either: a propeller does not pull backwards.
+
+``passthrough`` is for rigs without a voltage model (Yamanaka 2024: one propeller, no fit
+in the paper): the torque is clamped to [0, τ_max] and no voltage is computed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+MODES = ('differential', 'shared', 'passthrough')
+
+
+class CubicFit:
+    """V(τ) = c3 τ³ + c2 τ² + c1 τ + c0 (eq. 2.16) and its inverse τ(V).
+
+    The rig loader guarantees V'(τ) > 0 everywhere, so τ(V) is the cubic's single real root.
+    """
+
+    def __init__(self, coefficients: tuple[float, float, float, float]):
+        self.c = tuple(float(c) for c in coefficients)
+        c3, c2, c1, _ = self.c
+        if not (c3 > 0 and c1 > 0 and c2 * c2 < 3.0 * c3 * c1):
+            raise ValueError(f'fit {coefficients} is not strictly increasing')
+
+    def voltage(self, tau: float) -> float:
+        c3, c2, c1, c0 = self.c
+        return ((c3 * tau + c2) * tau + c1) * tau + c0
+
+    def torque(self, volts: float) -> float:
+        c3, c2, c1, c0 = self.c
+        roots = np.roots([c3, c2, c1, c0 - volts])
+        tau = float(roots[np.argmin(np.abs(roots.imag))].real)
+        # Polish: np.roots goes through an eigenvalue solver; one Newton step brings the
+        # root to machine precision so V(τ(V)) == V to ~1e-15.
+        return tau - (self.voltage(tau) - volts) / ((3 * c3 * tau + 2 * c2) * tau + c1)
+
+
+@dataclass(frozen=True)
+class MotorOutput:
+    v_left: float   # NaN in passthrough mode: no voltage model
+    v_right: float
+    tau_applied: float
+    saturated: bool
+
+
+class MotorAllocator:
+    """Maps a torque command to clamped voltages and the torque they really produce."""
+
+    def __init__(self, mode: str, *, left_fit=None, right_fit=None,
+                 v_min: float = 0.0, v_max: float = 24.0, tau_max: float | None = None):
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        self.mode = mode
+        if mode == 'passthrough':
+            if tau_max is None or not (math.isfinite(tau_max) and tau_max > 0):
+                raise ValueError(f'passthrough needs tau_max > 0, got {tau_max!r}')
+            self.tau_max = float(tau_max)
+            return
+        if left_fit is None or right_fit is None:
+            raise ValueError(f"mode '{mode}' needs both motor fits; this rig has none "
+                             f"(use 'passthrough')")
+        if not (math.isfinite(v_min) and math.isfinite(v_max) and v_min < v_max):
+            raise ValueError(f'need finite v_min < v_max, got [{v_min}, {v_max}]')
+        self.left, self.right = CubicFit(left_fit), CubicFit(right_fit)
+        self.v_min, self.v_max = float(v_min), float(v_max)
+
+    def _clamp(self, volts: float) -> tuple[float, bool]:
+        clamped = min(max(volts, self.v_min), self.v_max)
+        return clamped, clamped != volts
+
+    @staticmethod
+    def _thrust(fit: CubicFit, volts: float, reversible: bool) -> float:
+        if volts == 0.0:
+            return 0.0
+        tau = fit.torque(volts)
+        return tau if reversible else max(tau, 0.0)
+
+    def allocate(self, tau: float) -> MotorOutput:
+        """Voltages for a torque command, and the torque they produce after clamping."""
+        if not math.isfinite(tau):
+            raise ValueError(f'torque command must be finite, got {tau!r}')
+        if self.mode == 'passthrough':
+            applied = min(max(tau, 0.0), self.tau_max)
+            return MotorOutput(math.nan, math.nan, applied, applied != tau)
+        if self.mode == 'shared':
+            v_l, sat_l = self._clamp(self.left.voltage(0.5 * tau))
+            v_r, sat_r = self._clamp(self.right.voltage(0.5 * tau))
+            applied = self._thrust(self.left, v_l, True) + self._thrust(self.right, v_r, True)
+            return MotorOutput(v_l, v_r, applied, sat_l or sat_r)
+        if tau >= 0.0:
+            v_l, sat = self._clamp(self.left.voltage(tau))
+            return MotorOutput(v_l, 0.0, self._thrust(self.left, v_l, False), sat)
+        v_r, sat = self._clamp(self.right.voltage(-tau))
+        return MotorOutput(0.0, v_r, -self._thrust(self.right, v_r, False), sat)
+
+    def off(self) -> MotorOutput:
+        """Both motors off: the fail-safe state."""
+        if self.mode == 'passthrough':
+            return MotorOutput(math.nan, math.nan, 0.0, False)
+        return MotorOutput(0.0, 0.0, 0.0, False)

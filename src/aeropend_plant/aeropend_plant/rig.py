@@ -1,0 +1,223 @@
+"""Aeropendulum rigs: physical parameters, loaded from ROS parameter files and validated.
+
+Both papers reduce to one pendulum equation (Breganon 2021 eq. 2.1, Yamanaka 2024 eq. 1):
+
+    J θ'' = −k_g sin θ − b θ' + τ
+
+- ``two_propeller`` (Breganon 2021, Sec. 2.1): J from eq. 2.5,
+  k_g = (m1 l1 + m2 l2) g; two motors with cubic torque→voltage fits (eq. 2.16).
+- ``counterweight`` (Yamanaka 2024, Table 1): J = I, k_g = (m1 L1 − m2 L2) g; one
+  propeller whose thrust cannot reverse, parameter intervals for the polytope (eq. 7).
+
+A rig file is a ROS parameter file (``/**: ros__parameters: rig: {...}``) so the same file
+feeds ``--ros-args --params-file`` and this module. Nodes flatten it to ``rig.<key>``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+MODELS = ('two_propeller', 'counterweight')
+
+# key -> (kind, constraint). kind 'float' or 'fit' (4 coefficients) or 'range' ([min, max]).
+_SCHEMA: dict[str, dict[str, tuple[str, str]]] = {
+    'two_propeller': {
+        'm1': ('float', 'positive'), 'm2': ('float', 'positive'),
+        'l1': ('float', 'positive'), 'l2': ('float', 'positive'),
+        'mc': ('float', 'nonnegative'), 'r1': ('float', 'nonnegative'),
+        'r2': ('float', 'nonnegative'), 'b': ('float', 'nonnegative'),
+        'g': ('float', 'positive'),
+        'left_fit': ('fit', 'increasing'), 'right_fit': ('fit', 'increasing'),
+    },
+    'counterweight': {
+        'L1': ('float', 'positive'), 'L2': ('float', 'nonnegative'),
+        'm1': ('float', 'positive'), 'm2': ('float', 'nonnegative'),
+        'I': ('float', 'positive'), 'b': ('float', 'nonnegative'),
+        'g': ('float', 'positive'), 'theta0': ('float', 'angle'),
+        'tau_max': ('float', 'positive'),
+        'L1_range': ('range', 'positive'), 'L2_range': ('range', 'nonnegative'),
+        'm1_range': ('range', 'positive'), 'm2_range': ('range', 'nonnegative'),
+        'I_range': ('range', 'positive'), 'b_range': ('range', 'nonnegative'),
+    },
+}
+
+
+class RigError(ValueError):
+    """A rig file or parameter set is missing a key or holds a bad value."""
+
+
+def inertia_two_propeller(m1: float, m2: float, l1: float, l2: float,
+                          mc: float, r1: float, r2: float) -> float:
+    """Breganon 2021 eq. 2.5: rod about its end, point mass at l2, coupling cylinder."""
+    return (1.0 / 3.0) * m1 * (2.0 * l1) ** 2 + m2 * l2 ** 2 + 0.5 * mc * (r1 ** 2 + r2 ** 2)
+
+
+@dataclass(frozen=True)
+class Rig:
+    """A validated rig; ``J``, ``k_g`` and ``b`` are all the plant model needs."""
+
+    name: str
+    model: str
+    params: Mapping[str, Any] = field(repr=False)
+    J: float
+    k_g: float
+    b: float
+
+    @property
+    def left_fit(self) -> tuple[float, ...] | None:
+        return self.params.get('left_fit')
+
+    @property
+    def right_fit(self) -> tuple[float, ...] | None:
+        return self.params.get('right_fit')
+
+    @property
+    def has_voltage_model(self) -> bool:
+        return self.left_fit is not None and self.right_fit is not None
+
+    @property
+    def tau_max(self) -> float | None:
+        return self.params.get('tau_max')
+
+    @property
+    def theta0(self) -> float | None:
+        return self.params.get('theta0')
+
+    def as_parameters(self) -> dict[str, Any]:
+        """Flat ``rig.<key>`` mapping, the form ROS nodes declare."""
+        out: dict[str, Any] = {'rig.name': self.name, 'rig.model': self.model}
+        for key, value in self.params.items():
+            out[f'rig.{key}'] = list(value) if isinstance(value, tuple) else value
+        return out
+
+
+def _number(key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise RigError(f"rig parameter '{key}' must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise RigError(f"rig parameter '{key}' must be finite, got {value!r}")
+    return value
+
+
+def _check(key: str, value: float, constraint: str) -> None:
+    if constraint == 'positive' and not value > 0.0:
+        raise RigError(f"rig parameter '{key}' must be > 0, got {value!r}")
+    if constraint == 'nonnegative' and not value >= 0.0:
+        raise RigError(f"rig parameter '{key}' must be >= 0, got {value!r}")
+    if constraint == 'angle' and not -math.pi <= value <= math.pi:
+        raise RigError(f"rig parameter '{key}' must lie in [-pi, pi], got {value!r}")
+
+
+def _fit(key: str, value: Any) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)) or len(value) != 4:
+        raise RigError(f"rig parameter '{key}' must be 4 cubic coefficients "
+                       f"(highest power first), got {value!r}")
+    c3, c2, c1, c0 = (_number(f'{key}[{i}]', v) for i, v in enumerate(value))
+    # V'(τ) = 3c3 τ² + 2c2 τ + c1 > 0 for every τ: the inverse (voltage→torque) is unique.
+    if not (c3 > 0.0 and c1 > 0.0 and (2.0 * c2) ** 2 - 12.0 * c3 * c1 < 0.0):
+        raise RigError(f"rig parameter '{key}' must be a strictly increasing cubic "
+                       f"(c3 > 0, c2^2 < 3 c3 c1), got {value!r}")
+    return (c3, c2, c1, c0)
+
+
+def _range(key: str, value: Any, constraint: str) -> tuple[float, float]:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise RigError(f"rig parameter '{key}' must be [min, max], got {value!r}")
+    lo, hi = (_number(f'{key}[{i}]', v) for i, v in enumerate(value))
+    _check(f'{key}[0]', lo, constraint)
+    if not lo <= hi:
+        raise RigError(f"rig parameter '{key}' must have min <= max, got {value!r}")
+    return (lo, hi)
+
+
+def rig_from_params(params: Mapping[str, Any]) -> Rig:
+    """Validate a rig mapping (keys with or without the ``rig.`` prefix) into a Rig."""
+    flat = {k[4:] if k.startswith('rig.') else k: v for k, v in params.items()}
+    name = flat.get('name')
+    if not isinstance(name, str) or not name:
+        raise RigError("rig parameter 'name' must be a non-empty string")
+    model = flat.get('model')
+    if model not in MODELS:
+        raise RigError(f"rig parameter 'model' must be one of {MODELS}, got {model!r}")
+    values: dict[str, Any] = {}
+    for key, (kind, constraint) in _SCHEMA[model].items():
+        if key not in flat:
+            raise RigError(f"rig '{name}' is missing parameter '{key}'")
+        if kind == 'float':
+            values[key] = _number(key, flat[key])
+            _check(key, values[key], constraint)
+        elif kind == 'fit':
+            values[key] = _fit(key, flat[key])
+        else:
+            values[key] = _range(key, flat[key], constraint)
+    unknown = set(flat) - set(_SCHEMA[model]) - {'name', 'model'}
+    if unknown:
+        raise RigError(f"rig '{name}' has unknown parameters {sorted(unknown)}")
+
+    if model == 'two_propeller':
+        J = inertia_two_propeller(values['m1'], values['m2'], values['l1'], values['l2'],
+                                  values['mc'], values['r1'], values['r2'])
+        k_g = (values['m1'] * values['l1'] + values['m2'] * values['l2']) * values['g']
+    else:
+        J = values['I']
+        k_g = (values['m1'] * values['L1'] - values['m2'] * values['L2']) * values['g']
+        for key in ('L1', 'L2', 'm1', 'm2', 'I', 'b'):
+            lo, hi = values[f'{key}_range']
+            if not lo <= values[key] <= hi:
+                raise RigError(f"rig parameter '{key}' = {values[key]} lies outside "
+                               f"'{key}_range' [{lo}, {hi}]")
+    if not J > 0.0:
+        raise RigError(f"rig '{name}' has zero inertia J = {J!r}")
+    return Rig(name=name, model=model, params=values, J=J, k_g=k_g, b=values['b'])
+
+
+def _rig_mapping_from_yaml(text: str, source: str) -> dict[str, Any]:
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise RigError(f'{source}: not valid YAML: {exc}') from None
+    try:
+        (section,) = doc.values()
+        rig = section['ros__parameters']['rig']
+    except (AttributeError, KeyError, TypeError, ValueError):
+        raise RigError(f"{source}: expected '/**: ros__parameters: rig: {{...}}'") from None
+    if not isinstance(rig, dict):
+        raise RigError(f"{source}: 'rig' must be a mapping")
+    return rig
+
+
+def builtin_rig_names() -> list[str]:
+    """Names of the rig files shipped in this package."""
+    folder = resources.files(__package__) / 'rigs'
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith('.yaml'))
+
+
+def rig_file_text(name: str) -> str:
+    """Text of a shipped rig file."""
+    if name not in builtin_rig_names():
+        raise RigError(f"unknown rig '{name}'; known rigs: {builtin_rig_names()}")
+    return (resources.files(__package__) / 'rigs' / f'{name}.yaml').read_text()
+
+
+def rig_defaults(name: str) -> dict[str, Any]:
+    """The shipped rig's parameters as a plain mapping (no ``rig.`` prefix)."""
+    return _rig_mapping_from_yaml(rig_file_text(name), f'rig {name}')
+
+
+def load_rig(name_or_path: str | Path) -> Rig:
+    """A shipped rig by name, or a rig parameter file by path."""
+    path = Path(name_or_path)
+    if path.suffix in ('.yaml', '.yml') or path.exists():
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise RigError(f'{path}: cannot read rig file: {exc.strerror}') from None
+        return rig_from_params(_rig_mapping_from_yaml(text, str(path)))
+    return rig_from_params(rig_defaults(str(name_or_path)))

@@ -1,0 +1,413 @@
+"""Tests for aeropend_msgs_util.bag (rosbag2 MCAP writer/reader) and the Recorder node.
+
+Run: cd /work/main && PYTHONPATH=src/aeropend_msgs_util ROS_AUTOMATIC_DISCOVERY_RANGE=OFF \
+     .venv/bin/python -m pytest tests/test_bag.py -q
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from aeropend_msgs_util.bag import (BagError, BagReader, BagWriter, DEFINITION_SEPARATOR,
+                                    message_definition)
+
+SRC = Path(__file__).resolve().parents[1] / 'src' / 'aeropend_msgs_util'
+
+
+def within(seconds: float, fn, *args):
+    """Run fn in a thread; fail instead of hanging if it takes longer than ``seconds``."""
+    box: dict = {}
+
+    def run():
+        try:
+            box['value'] = fn(*args)
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the caller
+            box['error'] = exc
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    t.join(seconds)
+    assert not t.is_alive(), f'{fn.__name__} did not finish within {seconds} s'
+    if 'error' in box:
+        raise box['error']
+    return box.get('value')
+
+
+def clock_cdr(sec: int, nanosec: int) -> bytes:
+    return b'\x00\x01\x00\x00' + struct.pack('<iI', sec, nanosec)
+
+
+def string_cdr(text: str) -> bytes:
+    raw = text.encode() + b'\x00'
+    return b'\x00\x01\x00\x00' + struct.pack('<I', len(raw)) + raw
+
+
+# ---------------------------------------------------------------------------------------
+# message_definition
+# ---------------------------------------------------------------------------------------
+
+def test_message_definition_joint_state_has_each_dependency_once():
+    text = message_definition('sensor_msgs/msg/JointState')
+    assert text.startswith('# This is a message that holds data')
+    assert 'std_msgs/Header header' in text
+    sections = [line for line in text.splitlines() if line.startswith('MSG: ')]
+    assert sections == ['MSG: std_msgs/Header', 'MSG: builtin_interfaces/Time']
+    assert text.count(f'\n{DEFINITION_SEPARATOR}\nMSG: std_msgs/Header\n') == 1
+    assert text.count(f'\n{DEFINITION_SEPARATOR}\nMSG: builtin_interfaces/Time\n') == 1
+    assert 'uint32 nanosec' in text.split('MSG: builtin_interfaces/Time', 1)[1]
+    # cached, and the short spelling resolves to the same definition
+    assert message_definition('sensor_msgs/msg/JointState') is text
+    assert message_definition('sensor_msgs/JointState') == text
+
+
+def test_message_definition_rules(tmp_path, monkeypatch):
+    msg_dir = tmp_path / 'share' / 'aeropend_fake_msgs' / 'msg'
+    msg_dir.mkdir(parents=True)
+    (msg_dir / 'Sample.msg').write_text(
+        '# unqualified Header means std_msgs/Header\n'
+        'Header header\n'
+        'uint8 MODE_A=1  # a constant\n'
+        'string<=8 tag "dflt"\n'
+        'float64[<=3] small\n'
+        'Part[2] parts\n'
+        'aeropend_fake_msgs/Part[] more_parts\n'
+        'builtin_interfaces/Duration age\n')
+    (msg_dir / 'Part.msg').write_text('int32 id 7\nstd_msgs/Header header\n')
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path))
+    text = message_definition('aeropend_fake_msgs/msg/Sample')
+    sections = [line for line in text.splitlines() if line.startswith('MSG: ')]
+    assert sections == ['MSG: aeropend_fake_msgs/Part', 'MSG: std_msgs/Header',
+                        'MSG: builtin_interfaces/Time', 'MSG: builtin_interfaces/Duration']
+    with pytest.raises(LookupError):
+        message_definition('aeropend_fake_msgs/msg/Missing')
+
+
+# ---------------------------------------------------------------------------------------
+# BagWriter / BagReader round trip
+# ---------------------------------------------------------------------------------------
+
+def test_writer_reader_round_trip(tmp_path):
+    bag_dir = tmp_path / 'run1'
+    qos = ('- history: keep_last\n  depth: 10\n  reliability: reliable\n  durability: volatile\n'
+           '  deadline: {sec: 9223372036, nsec: 854775807}\n'
+           '  lifespan: {sec: 9223372036, nsec: 854775807}\n  liveliness: automatic\n'
+           '  liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}\n'
+           '  avoid_ros_namespace_conventions: false\n')
+    with BagWriter(bag_dir) as bag:
+        bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock', qos)
+        bag.add_topic('/chatter', 'std_msgs/msg/String')
+        bag.add_topic('/unused', 'std_msgs/msg/String')
+        bag.write('/clock', clock_cdr(5, 0), 5_000_000_000)
+        bag.write('/chatter', string_cdr('late'), 7_000_000_000, 6_900_000_000)
+        bag.write('/chatter', string_cdr('early'), 4_000_000_000)
+        bag.write('/clock', clock_cdr(6, 500), 6_000_000_500)
+        with pytest.raises(BagError):
+            bag.write('/nope', b'', 1)
+    bag.close()  # idempotent
+    with pytest.raises(BagError, match='closed'):
+        bag.write('/clock', clock_cdr(1, 0), 1)
+
+    assert sorted(p.name for p in bag_dir.iterdir()) == ['metadata.yaml', 'run1_0.mcap']
+    meta = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['version'] == 9
+    assert meta['storage_identifier'] == 'mcap'
+    assert meta['ros_distro'] == 'jazzy'
+    assert meta['message_count'] == 4
+    assert meta['starting_time'] == {'nanoseconds_since_epoch': 4_000_000_000}
+    assert meta['duration'] == {'nanoseconds': 3_000_000_000}
+    assert meta['relative_file_paths'] == ['run1_0.mcap']
+    assert meta['files'] == [{'path': 'run1_0.mcap',
+                              'starting_time': {'nanoseconds_since_epoch': 4_000_000_000},
+                              'duration': {'nanoseconds': 3_000_000_000}, 'message_count': 4}]
+    assert meta['compression_format'] == '' and meta['compression_mode'] == ''
+    topics = {t['topic_metadata']['name']: t for t in meta['topics_with_message_count']}
+    assert topics['/clock']['message_count'] == 2 and topics['/unused']['message_count'] == 0
+    clock_meta = topics['/clock']['topic_metadata']
+    assert clock_meta['type'] == 'rosgraph_msgs/msg/Clock'
+    assert clock_meta['serialization_format'] == 'cdr'
+    assert clock_meta['offered_qos_profiles'][0]['reliability'] == 'reliable'
+
+    for path in (bag_dir, bag_dir / 'run1_0.mcap'):
+        reader = BagReader(path)
+        assert reader.indexed
+        assert reader.topics() == {'/clock': 'rosgraph_msgs/msg/Clock',
+                                   '/chatter': 'std_msgs/msg/String',
+                                   '/unused': 'std_msgs/msg/String'}
+        assert reader.message_counts() == {'/clock': 2, '/chatter': 2, '/unused': 0}
+        msgs = list(reader.messages())
+        assert [m.log_time_ns for m in msgs] == sorted(m.log_time_ns for m in msgs)
+        assert msgs[0] == ('/chatter', 'std_msgs/msg/String', 4_000_000_000, 4_000_000_000,
+                           string_cdr('early'))
+        assert msgs[-1].publish_time_ns == 6_900_000_000
+        assert [m.topic for m in reader.messages(topics=['/clock'])] == ['/clock', '/clock']
+        decoded = list(reader.decoded())
+        assert [d[2].data for d in decoded if d[0] == '/chatter'] == ['early', 'late']
+        clocks = [d[2].clock for d in decoded if d[0] == '/clock']
+        assert [(c.sec, c.nanosec) for c in clocks] == [(5, 0), (6, 500)]
+        reader.require_topics(['/clock', '/chatter'])
+        with pytest.raises(BagError, match='/missing_a, /missing_b'):
+            reader.require_topics(['/clock', '/missing_a', '/missing_b'])
+
+    with pytest.raises(BagError, match='not empty'):
+        BagWriter(bag_dir)
+
+
+# ---------------------------------------------------------------------------------------
+# Recorder with real CDR from publishers
+# ---------------------------------------------------------------------------------------
+
+N_JOINT_STATES = 20
+N_CLOCKS = 10
+
+
+def _spin_until(executor, predicate, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=0.02)
+    return predicate()
+
+
+@pytest.fixture(scope='module')
+def recorded_bag(tmp_path_factory):
+    """Publish JointState and Clock from a node, record them with Recorder in-process."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from aeropend_msgs_util.recorder_node import Recorder
+
+    bag_dir = tmp_path_factory.mktemp('rec') / 'recorded'
+    ctx = Context()
+    rclpy.init(context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    recorder = talker = None
+    try:
+        talker = rclpy.create_node('talker', context=ctx)
+        js_pub = talker.create_publisher(JointState, 'joint_states', 10)
+        clock_pub = talker.create_publisher(
+            Clock, '/clock', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        # topics unset: record everything in the namespace (+ /clock), by discovery
+        recorder = Recorder(context=ctx,
+                            parameter_overrides=[Parameter('bag_dir', value=str(bag_dir))])
+        executor.add_node(talker)
+        executor.add_node(recorder)
+        assert _spin_until(executor, lambda: recorder.matched(['/joint_states', 'clock']), 5.0)
+        sent_js, sent_clock = [], []
+        for i in range(N_JOINT_STATES):
+            msg = JointState(name=['pivot', 'prop'], position=[0.1 * i, -0.5],
+                             velocity=[float(i), 2.0], effort=[])
+            msg.header.stamp.sec = 100 + i
+            msg.header.stamp.nanosec = 1000 * i
+            msg.header.frame_id = f'frame{i}'
+            js_pub.publish(msg)
+            sent_js.append(msg)
+            if i % 2 == 0:
+                c = Clock()
+                c.clock.sec, c.clock.nanosec = 100 + i, 42
+                clock_pub.publish(c)
+                sent_clock.append(c)
+            executor.spin_once(timeout_sec=0.002)
+        total = N_JOINT_STATES + N_CLOCKS
+        assert _spin_until(executor, lambda: recorder.message_count >= total, 5.0), \
+            f'recorded {recorder.message_count} of {total}'
+        assert recorder.recorded_topics == {'/joint_states': 'sensor_msgs/msg/JointState',
+                                            '/clock': 'rosgraph_msgs/msg/Clock'}
+    finally:
+        if recorder is not None:
+            recorder.destroy_node()   # closes the bag
+        if talker is not None:
+            talker.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=ctx)
+    return bag_dir, sent_js, sent_clock
+
+
+def test_recorded_bag_opens_with_rosbags(recorded_bag):
+    from rosbags.highlevel import AnyReader
+
+    bag_dir, sent_js, sent_clock = recorded_bag
+    with AnyReader([bag_dir]) as reader:
+        conns = {c.topic: c for c in reader.connections}
+        assert set(conns) == {'/joint_states', '/clock'}
+        assert conns['/joint_states'].msgtype == 'sensor_msgs/msg/JointState'
+        assert conns['/clock'].msgtype == 'rosgraph_msgs/msg/Clock'
+        assert conns['/joint_states'].msgcount == N_JOINT_STATES
+        assert conns['/clock'].msgcount == N_CLOCKS
+        got_js, got_clock = [], []
+        for conn, _t, raw in reader.messages(connections=reader.connections):
+            msg = reader.deserialize(raw, conn.msgtype)
+            (got_js if conn.topic == '/joint_states' else got_clock).append(msg)
+    assert len(got_js) == N_JOINT_STATES and len(got_clock) == N_CLOCKS
+    for sent, got in zip(sent_js, got_js):
+        assert list(got.name) == list(sent.name)
+        assert list(got.position) == pytest.approx(list(sent.position))
+        assert list(got.velocity) == pytest.approx(list(sent.velocity))
+        assert len(got.effort) == 0
+        assert (got.header.stamp.sec, got.header.stamp.nanosec) == \
+            (sent.header.stamp.sec, sent.header.stamp.nanosec)
+        assert got.header.frame_id == sent.header.frame_id
+    assert [(c.clock.sec, c.clock.nanosec) for c in got_clock] == \
+        [(c.clock.sec, c.clock.nanosec) for c in sent_clock]
+
+
+def test_recorded_mcap_opens_with_mcap_ros2(recorded_bag):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    bag_dir, sent_js, sent_clock = recorded_bag
+    mcap_path = bag_dir / 'recorded_0.mcap'
+    with open(mcap_path, 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == 'ros2'
+        summary = reader.get_summary()
+        assert summary.statistics.message_count == N_JOINT_STATES + N_CLOCKS
+        assert summary.chunk_indexes
+        assert {s.encoding for s in summary.schemas.values()} == {'ros2msg'}
+        assert {c.message_encoding for c in summary.channels.values()} == {'cdr'}
+        assert all('offered_qos_profiles' in c.metadata for c in summary.channels.values())
+        js = [x.decoded_message for x in reader.iter_decoded_messages()
+              if x.channel.topic == '/joint_states']
+    assert [m.header.frame_id for m in js] == [m.header.frame_id for m in sent_js]
+    assert [list(m.position) for m in js] == [list(m.position) for m in sent_js]
+
+    reader = BagReader(bag_dir)
+    assert reader.message_counts() == {'/joint_states': N_JOINT_STATES, '/clock': N_CLOCKS}
+    clocks = [m.clock.sec for t, _lt, m in reader.decoded(['/clock'])]
+    assert clocks == [c.clock.sec for c in sent_clock]
+    meta = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    for entry in meta['topics_with_message_count']:
+        tm = entry['topic_metadata']
+        assert tm['type_description_hash'].startswith('RIHS01_')
+        assert tm['offered_qos_profiles'][0]['reliability'] == 'reliable'
+
+
+# ---------------------------------------------------------------------------------------
+# Bad bags
+# ---------------------------------------------------------------------------------------
+
+def test_missing_path(tmp_path):
+    missing = tmp_path / 'nope'
+    with pytest.raises(BagError, match='nope.*does not exist'):
+        within(5, BagReader, missing)
+
+
+def test_empty_dir(tmp_path):
+    empty = tmp_path / 'empty_bag'
+    empty.mkdir()
+    with pytest.raises(BagError, match='empty_bag.*no metadata.yaml and no .mcap'):
+        within(5, BagReader, empty)
+
+
+def test_text_file_renamed_mcap(tmp_path):
+    fake = tmp_path / 'notes.mcap'
+    fake.write_text('just some text, definitely not MCAP\n' * 10)
+    with pytest.raises(BagError, match='notes.mcap.*not an MCAP file'):
+        within(5, BagReader, fake)
+    folder = tmp_path / 'folder_bag'
+    folder.mkdir()
+    shutil.copy(fake, folder / 'folder_bag_0.mcap')
+    with pytest.raises(BagError, match='folder_bag_0.mcap.*bad magic'):
+        within(5, BagReader, folder)
+
+
+def test_mcap_without_summary_is_read_linearly(tmp_path):
+    from mcap.writer import CompressionType, IndexType, Writer
+
+    path = tmp_path / 'nosummary.mcap'
+    with open(path, 'wb') as f:
+        w = Writer(f, compression=CompressionType.NONE, index_types=IndexType.NONE,
+                   use_chunking=False, use_statistics=False, use_summary_offsets=False,
+                   repeat_channels=False, repeat_schemas=False)
+        w.start(profile='ros2')
+        sid = w.register_schema('rosgraph_msgs/msg/Clock', 'ros2msg',
+                                message_definition('rosgraph_msgs/msg/Clock').encode())
+        cid = w.register_channel('/clock', 'cdr', sid, {'offered_qos_profiles': ''})
+        for t in (3, 1, 2):
+            w.add_message(cid, t * 10**9, clock_cdr(t, 0), t * 10**9)
+        w.finish()
+    reader = within(5, BagReader, path)
+    assert not reader.indexed
+    assert reader.message_counts() == {'/clock': 3}
+    assert [m.clock.sec for _t, _lt, m in reader.decoded()] == [1, 2, 3]
+
+
+def test_truncated_bag(recorded_bag, tmp_path):
+    bag_dir = recorded_bag[0]
+    data = (bag_dir / 'recorded_0.mcap').read_bytes()
+    cut = tmp_path / 'cut_0.mcap'
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(BagError, match='cut_0.mcap.*truncated or corrupt'):
+        within(5, BagReader, cut)
+    # the same inside a bag folder whose metadata.yaml still looks fine
+    folder = tmp_path / 'cutbag'
+    folder.mkdir()
+    shutil.copy(bag_dir / 'metadata.yaml', folder / 'metadata.yaml')
+    (folder / 'recorded_0.mcap').write_bytes(data[: len(data) // 2])
+    with pytest.raises(BagError, match='recorded_0.mcap.*truncated or corrupt'):
+        within(5, BagReader, folder)
+
+
+def test_corrupt_chunk_fails_while_reading(recorded_bag, tmp_path):
+    """Summary intact but chunk bytes damaged: the indexed read fails mid-way, the
+    non-indexed fallback fails too, and iteration raises BagError (no hang)."""
+    bag_dir = recorded_bag[0]
+    data = bytearray((bag_dir / 'recorded_0.mcap').read_bytes())
+    with open(bag_dir / 'recorded_0.mcap', 'rb') as f:
+        from mcap.reader import make_reader
+        chunk = make_reader(f).get_summary().chunk_indexes[0]
+    middle = chunk.chunk_start_offset + chunk.chunk_length // 2
+    data[middle:middle + 16] = b'\xff' * 16
+    bad = tmp_path / 'bad_0.mcap'
+    bad.write_bytes(bytes(data))
+    reader = within(5, BagReader, bad)
+    with pytest.raises(BagError, match='bad_0.mcap.*truncated or corrupt'):
+        within(5, lambda: list(reader.messages()))
+
+
+# ---------------------------------------------------------------------------------------
+# The recorder executable finalizes the bag on SIGTERM
+# ---------------------------------------------------------------------------------------
+
+def test_main_finalizes_bag_on_sigterm(tmp_path):
+    bag_dir = tmp_path / 'sigterm_bag'
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(SRC), env.get('PYTHONPATH')]))
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'aeropend_msgs_util.recorder_node',
+         '--ros-args', '-p', f'bag_dir:={bag_dir}', '-p', 'topics:=[/chatter]'],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 10
+        while not (bag_dir / 'sigterm_bag_0.mcap').exists():
+            assert proc.poll() is None, proc.stdout.read().decode()
+            assert time.monotonic() < deadline, 'recorder did not start'
+            time.sleep(0.05)
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, out.decode()
+    assert (bag_dir / 'metadata.yaml').is_file(), out.decode()
+    reader = BagReader(bag_dir)
+    assert reader.indexed and reader.message_counts() == {}
