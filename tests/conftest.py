@@ -1,0 +1,20 @@
+"""Every test that touches DDS gets a domain of its own and stays on this host."""
+
+import itertools
+import os
+
+import pytest
+
+_domains = itertools.count()
+
+
+@pytest.fixture
+def ros_domain(monkeypatch):
+    """A fresh ROS_DOMAIN_ID (10..99) and LOCALHOST discovery, for in- and multi-process
+    tests alike; AMENT_PREFIX_PATH set as sourcing a workspace would."""
+    domain = 10 + (os.getpid() + next(_domains)) % 90
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    import sys
+    monkeypatch.setenv('AMENT_PREFIX_PATH', os.environ.get('AMENT_PREFIX_PATH', sys.prefix))
+    return domain

@@ -1,0 +1,78 @@
+"""The Breganon 2021 loop closed through ROS 2 (nodes in one process, lockstep, recorded).
+
+Launch-free: the scenario runner builds the real node classes in one rclpy Context with an
+EventsExecutor (the recorder on its own SingleThreadedExecutor), and the numbers are read
+back from the bag it wrote.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from aeropend_control import hinf
+from aeropend_control.analysis import bag_metrics, load_series
+from aeropend_control.scenario import load_scenario, run
+from aeropend_plant.rig import load_rig
+
+
+def _run(tmp_path, name, duration, **node_overrides):
+    sc = load_scenario(name)
+    nodes = {k: dict(v) for k, v in sc.nodes.items()}
+    for node, params in node_overrides.items():
+        nodes.setdefault(node, {}).update(params)
+    sc = dataclasses.replace(sc, duration=duration, nodes=nodes)
+    return run(sc, tmp_path, in_process=True, log=lambda *_: None)
+
+
+def test_pi_step_published_k_matches_paper_through_ros(tmp_path, ros_domain):
+    bag = _run(tmp_path / 'pi', 'breganon-pi-step', 3.5)
+    series = load_series(bag)
+    # Every step of the lockstep run is in the bag, once: 0 .. 3.5 s at 1 kHz.
+    for topic in ('encoder', 'reference', 'torque_command', 'applied_torque',
+                  'motor_voltages'):
+        assert len(series[topic].t) == 3501, topic
+        assert np.all(np.diff(series[topic].t) > 0), topic
+    step = bag_metrics(bag, {'kind': 'step', 't_step': 1.0})['step']
+    # The issue's reproduction of Fig. 9 on the nonlinear model with the published K.
+    assert step['peak'] == pytest.approx(3.391, abs=0.01)
+    assert step['overshoot_percent'] == pytest.approx(7.9, abs=0.2)
+
+    # Feedback linearization cancels gravity exactly, so the nonlinear loop through ROS
+    # must equal the sampled linear loop of the H-infinity module (same K, same 1 kHz
+    # Tustin). The right motor's 0.0037 N m dead band at v_min = 0 is the only difference.
+    rig = load_rig('breganon2021')
+    linear = hinf.linear_step(hinf.published_design(), rig.J, rig.b, amplitude=math.pi,
+                              t_final=2.5, dt=1e-3)
+    assert step['peak'] == pytest.approx(linear['peak'], abs=2e-3)
+
+    # The torque the motor applied is the controller's command wherever no clamp acts.
+    cmd, applied = series['torque_command'].v, series['applied_torque'].v
+    active = np.abs(cmd) > 0.01
+    assert np.max(np.abs(cmd[active] - applied[active])) < 1e-9
+    # The left motor needs about 16.2 V for the pi step (Sec. 4, Fig. 9d).
+    assert series['motor_voltages'].v[:, 0].max() == pytest.approx(16.2, abs=0.1)
+
+
+def test_two_lockstep_runs_are_bit_identical(tmp_path, ros_domain):
+    a = load_series(_run(tmp_path / 'a', 'breganon-pi-step', 1.3))['encoder']
+    b = load_series(_run(tmp_path / 'b', 'breganon-pi-step', 1.3))['encoder']
+    assert len(a.t) == len(b.t) == 1301
+    assert np.array_equal(a.t, b.t)
+    assert np.array_equal(a.v, b.v)          # bit for bit, not approximately
+    assert a.v[-1] > 0.2                      # and the rod did move after the step
+
+
+def test_12v_supply_saturates_the_left_motor(tmp_path, ros_domain):
+    series = load_series(_run(tmp_path / 's', 'saturation-12v', 2.5))
+    volts = series['motor_voltages'].v
+    assert volts[:, 0].max() == pytest.approx(12.0, abs=1e-12)  # clamped, not exceeded
+    cmd, applied = series['torque_command'].v, series['applied_torque'].v
+    # While clamped, the rod feels the 12 V torque of the inverse fit, less than asked.
+    from aeropend_plant.motor import CubicFit
+    tau_12 = CubicFit(load_rig('breganon2021').left_fit).torque(12.0)
+    clamped = volts[:, 0] >= 12.0
+    assert clamped.sum() > 50
+    assert np.allclose(applied[clamped], tau_12, atol=1e-9)
+    assert np.all(cmd[clamped] > tau_12)

@@ -1,0 +1,109 @@
+"""Node behaviour: parameter validation, watchdog, fail-safe (in-process, own Context)."""
+
+import math
+import time
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.exceptions import ParameterException
+from rclpy.experimental import EventsExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from aeropend_control.hinf_node import HinfNode
+from aeropend_control.reference_node import ReferenceNode
+from aeropend_msgs_util.messages import joint_state
+from aeropend_msgs_util.params import ParameterError
+from aeropend_msgs_util.qos import CONTROL_QOS
+from aeropend_plant.motor_node import MotorNode
+from aeropend_plant.plant_node import PlantNode
+
+
+@pytest.fixture
+def context(ros_domain):
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def _params(**kw):
+    return [Parameter(k, value=v) for k, v in kw.items()]
+
+
+def test_reference_refuses_nan_and_out_of_range_and_keeps_its_profile(context):
+    node = ReferenceNode(context=context)
+    try:
+        before = node.profile
+        for bad in (_params(values=[math.nan]), _params(values=[4.0]),
+                    _params(times=[1.0, 2.0])):
+            (result,) = node.set_parameters(bad)
+            assert not result.successful
+            assert result.reason           # a reason, not a silent refusal
+            assert node.profile == before
+        result = node.set_parameters_atomically(_params(times=[1.0, 2.0], values=[0.5, 1.0]))
+        assert result.successful, result.reason
+        assert node.profile.value(1.5) == 0.5 and node.profile.value(2.0) == 1.0
+    finally:
+        node.destroy_node()
+
+
+def test_motor_refuses_inverted_limits(context):
+    node = MotorNode(context=context)
+    try:
+        (result,) = node.set_parameters(_params(v_min=30.0))
+        assert not result.successful and 'v_min' in result.reason
+        assert node.allocator.v_min == 0.0
+        (result,) = node.set_parameters(_params(v_max=12.0))
+        assert result.successful
+        assert node.allocator.v_max == 12.0
+    finally:
+        node.destroy_node()
+
+
+def test_bad_start_parameters_are_clear_errors(context):
+    with pytest.raises(ParameterError, match="'m1' must be > 0"):
+        PlantNode(context=context, parameter_overrides=_params(**{'rig.m1': -0.1}))
+    with pytest.raises(ParameterError, match='unknown rig'):
+        PlantNode(context=context, parameter_overrides=_params(**{'rig.name': 'nope'}))
+    with pytest.raises(ParameterException):  # wrong type: a string where a double goes
+        HinfNode(context=context, parameter_overrides=_params(rate_hz='fast'))
+    with pytest.raises(ParameterException, match='must be one of'):
+        HinfNode(context=context, parameter_overrides=_params(design='best'))
+
+
+def test_controller_death_leaves_motors_off_and_plant_stepping(context):
+    """Plant (lockstep) and motor with no controller: after the plant's lockstep timeout
+    it steps on zero torque, the motor's watchdog trips, and zero torque keeps the loop
+    going: the rod is left unpowered, nothing hangs."""
+    plant = PlantNode(context=context, parameter_overrides=_params(
+        use_sim_time=True, lockstep_timeout=0.05, initial_angle=0.5))
+    motor = MotorNode(context=context, parameter_overrides=_params(
+        use_sim_time=True, watchdog_timeout=0.02))
+    probe = rclpy.create_node('probe', context=context)
+    applied = []
+    probe.create_subscription(JointState, 'applied_torque',
+                              lambda m: applied.append(m.effort[0]), CONTROL_QOS)
+    command = probe.create_publisher(JointState, 'torque_command', CONTROL_QOS)
+    executor = EventsExecutor(context=context)
+    for n in (plant, motor, probe):
+        executor.add_node(n)
+    try:
+        # One command at t = 0, then the "controller" dies.
+        deadline = time.monotonic() + 10.0
+        while not plant.started and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        command.publish(joint_state(0, effort=[0.3]))
+        deadline = time.monotonic() + 10.0
+        while plant.k < 300 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        assert plant.k >= 300, 'lockstep hung after the controller died'
+        assert motor.tripped
+        assert applied[0] == pytest.approx(0.3)
+        assert all(a == 0.0 for a in applied[1:]), 'motors must be off once tripped'
+        # Unpowered, the rod swings back below its initial angle under gravity.
+        assert plant.pendulum.theta < 0.5
+    finally:
+        for n in (plant, motor, probe):
+            n.destroy_node()
