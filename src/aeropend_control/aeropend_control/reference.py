@@ -52,8 +52,8 @@ def make_profile(times: Sequence[float], values: Sequence[float], initial: float
                 raise ReferenceError(f'{name}[{i}] must be a finite number, got {v!r}')
     for name, v in (('initial', initial), ('ramp_time', ramp_time),
                     ('min_value', min_value), ('max_value', max_value)):
-        if not math.isfinite(v):
-            raise ReferenceError(f'{name} must be finite, got {v!r}')
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ReferenceError(f'{name} must be a finite number, got {v!r}')
     if not min_value < max_value:
         raise ReferenceError(f'min_value {min_value} must be < max_value {max_value}')
     if ramp_time < 0.0:

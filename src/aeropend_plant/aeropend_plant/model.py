@@ -48,13 +48,16 @@ class Pendulum:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.theta) and math.isfinite(self.omega)):
             raise ValueError(f'initial state must be finite, got ({self.theta}, {self.omega})')
-        if int(self.substeps) != self.substeps or self.substeps < 1:
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) \
+                or self.substeps < 1:
             raise ValueError(f'substeps must be a positive integer, got {self.substeps!r}')
 
     def advance(self, tau: float, dt: float) -> tuple[float, float]:
         """Integrate over one sample of length dt under constant torque τ."""
         if not math.isfinite(tau):
             raise ValueError(f'torque must be finite, got {tau!r}')
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f'dt must be finite and > 0, got {dt!r}')
         h = dt / self.substeps
         theta, omega = self.theta, self.omega
         for _ in range(self.substeps):
@@ -67,7 +70,8 @@ class Encoder:
     """Quantized, optionally noisy angle measurement (seeded, so runs repeat)."""
 
     def __init__(self, counts_per_rev: int = 0, noise_std: float = 0.0, seed: int = 0):
-        if counts_per_rev < 0:
+        if isinstance(counts_per_rev, bool) or not isinstance(counts_per_rev, int) \
+                or counts_per_rev < 0:
             raise ValueError(f'counts_per_rev must be >= 0, got {counts_per_rev}')
         if not (math.isfinite(noise_std) and noise_std >= 0.0):
             raise ValueError(f'noise_std must be finite and >= 0, got {noise_std}')

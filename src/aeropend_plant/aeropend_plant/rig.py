@@ -219,5 +219,9 @@ def load_rig(name_or_path: str | Path) -> Rig:
             text = path.read_text()
         except OSError as exc:
             raise RigError(f'{path}: cannot read rig file: {exc.strerror}') from None
-        return rig_from_params(_rig_mapping_from_yaml(text, str(path)))
+        mapping = _rig_mapping_from_yaml(text, str(path))
+        try:
+            return rig_from_params(mapping)
+        except RigError as exc:
+            raise RigError(f'{path}: {exc}') from None
     return rig_from_params(rig_defaults(str(name_or_path)))
