@@ -4,6 +4,8 @@
     aeropend scenario NAME --out DIR [--mode lockstep|realtime] [--in-process]
     aeropend metrics BAG
     aeropend plot BAG --out PNG
+    aeropend identify
+    aeropend design hinf [--rig RIG] [--json [--design published|central|optimal]]
 """
 
 from __future__ import annotations
@@ -86,6 +88,47 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_identify(args) -> int:
+    from aeropend_plant.identification import METHODS, TABLE_1, from_peaks
+    from aeropend_plant.rig import load_rig
+    J = load_rig('breganon2021').J
+    (t0, y0), (t1, y1), (t2, y2) = TABLE_1
+    print(f'Breganon 2021 Table 1 free swing, J = {J:.6g} kg m^2 (eq. 2.5)')
+    print(f"  {'reading':12s} {'a1':>8s} {'a2':>8s} {'b [N m s/rad]':>14s}")
+    for method in METHODS:
+        ident = from_peaks(t0, y0, t1, y1, t2, y2, J, method=method)
+        print(f'  {method:12s} {ident.a1:8.4f} {ident.a2:8.3f} {ident.b:14.5f}')
+    print(f"  {'paper':12s} {0.3045:8.4f} {33.257:8.3f} {0.0086:14.5f}")
+    return 0
+
+
+def cmd_design(args) -> int:
+    from aeropend_plant.rig import load_rig
+
+    from . import hinf
+    rig = load_rig(args.rig)
+    rows = []
+    for name in ('published', 'central', 'optimal'):
+        d = hinf.design(name, rig.J, rig.b)
+        step = hinf.linear_step(d, rig.J, rig.b, amplitude=args.amplitude)
+        rows.append(dict(design=name, gamma=d.gamma,
+                         norm=hinf.mixed_sensitivity_norm(d, rig.J, rig.b),
+                         A=d.A.tolist(), B=d.B.tolist(), C=d.C.tolist(), D=d.D.tolist(),
+                         step_peak=step['peak'], step_overshoot_percent=step['overshoot_percent'],
+                         step_u_peak=step['u_peak']))
+    if args.json:
+        (row,) = [r for r in rows if r['design'] == args.design]
+        print(json.dumps(dict(rig=rig.name, **row)))
+        return 0
+    print(f'H-infinity designs for {rig.name} (W1, W2 of eq. 3.16; norm = '
+          f'||[W1 S; W2 K S]||inf on the true Gn; linear step of {args.amplitude:g} rad)')
+    print(f"  {'design':10s} {'gamma':>9s} {'norm':>9s} {'peak':>8s} {'OS %':>7s} {'|u| peak':>9s}")
+    for r in rows:
+        print(f"  {r['design']:10s} {_fmt(r['gamma']):>9s} {r['norm']:9.5f} {r['step_peak']:8.4f} "
+              f"{r['step_overshoot_percent']:7.3f} {r['step_u_peak']:9.4f}")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog='aeropend', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
@@ -105,6 +148,16 @@ def main(argv=None) -> int:
     p.add_argument('bag')
     p.add_argument('--out', required=True)
     p.set_defaults(func=cmd_plot)
+    sub.add_parser('identify', help='Breganon 2021 Sec. 2.2 identification from Table 1'
+                   ).set_defaults(func=cmd_identify)
+    p = sub.add_parser('design', help='print a controller design')
+    p.add_argument('controller', choices=('hinf',))
+    p.add_argument('--rig', default='breganon2021')
+    p.add_argument('--design', choices=('published', 'central', 'optimal'), default='central',
+                   help='the design --json prints (the table shows all three)')
+    p.add_argument('--amplitude', type=float, default=3.141592653589793)
+    p.add_argument('--json', action='store_true', help='the design as one JSON line')
+    p.set_defaults(func=cmd_design)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -59,9 +59,13 @@ __all__ = [
     'free_response',
     'simulate_free_swing',
     'METHODS',
+    'TABLE_1',
 ]
 
 METHODS = ('two_period', 'as_printed')
+
+#: Breganon 2021 Table 1: the first three peaks of the free swing, (time [s], angle [rad]).
+TABLE_1 = ((0.0, 0.4267), (1.1, 0.3691), (2.18, 0.3063))
 
 
 @dataclass(frozen=True)
