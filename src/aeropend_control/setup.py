@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'hinf = aeropend_control.hinf_node:main',
+            'switched = aeropend_control.switched_node:main',
             'reference = aeropend_control.reference_node:main',
             'aeropend = aeropend_control.cli:main',
         ],

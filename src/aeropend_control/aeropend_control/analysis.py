@@ -23,6 +23,7 @@ SERIES = {
     'torque_command': ('effort', 1),
     'applied_torque': ('effort', 1),
     'motor_voltages': ('effort', 2),
+    'switching_index': ('data', 0),   # std_msgs/Int32: no header, timed by log time
 }
 
 
@@ -47,9 +48,13 @@ def load_series(bag_path: str | Path) -> dict[str, Series]:
             raise BagError(f'{bag_path}: no encoder topic; topics are {sorted(reader.topics())}')
         raw: dict[str, tuple[list, list]] = {s: ([], []) for s in by_short}
         short_of = {v: k for k, v in by_short.items()}
-        for topic, _, msg in reader.decoded(list(by_short.values())):
+        for topic, log_ns, msg in reader.decoded(list(by_short.values())):
             short = short_of[topic]
             fld, width = SERIES[short]
+            if width == 0:
+                raw[short][0].append(log_ns * 1e-9)
+                raw[short][1].append(getattr(msg, fld))
+                continue
             values = list(getattr(msg, fld))
             if len(values) < width:
                 continue
@@ -105,7 +110,25 @@ def bag_metrics(bag_path: str | Path, spec: dict | None = None) -> dict:
                                         u=u, volts=volts)
     else:
         result['steps'] = m.profile_metrics(t, y, r, band=band, u=u, volts=volts)
+        first = changes[0] if len(changes) else len(t)
+        if first > 1 and r[0] != y[0]:
+            # The run starts away from its first reference (e.g. the switched controller
+            # from theta(0) = 0): that initial transient is a step too.
+            result['initial_step'] = m.step_metrics(t[:first], y[:first], float(r[0]),
+                                                    t_step=float(t[0]), band=band)
+    if 'switching_index' in series:
+        result['switching'] = switching_summary(series['switching_index'])
     return _jsonable(result)
+
+
+def switching_summary(s: Series) -> dict:
+    """Fraction of samples on each gain index, and switches per second."""
+    sigma = s.v.astype(int)
+    values, counts = np.unique(sigma, return_counts=True)
+    span = float(s.t[-1] - s.t[0]) if len(s.t) > 1 else 0.0
+    switches = int(np.count_nonzero(np.diff(sigma)))
+    return {'fractions': {str(int(v)): float(c) / len(sigma) for v, c in zip(values, counts)},
+            'switches': switches, 'switches_per_s': switches / span if span else None}
 
 
 def _jsonable(x):
@@ -129,7 +152,8 @@ def plot_bag(bag_path: str | Path, png: str | Path, title: str = '') -> Path:
     series = load_series(bag_path)
     t, y = series['encoder'].t, series['encoder'].v
     r = on_encoder_grid(series, 'reference')
-    panels = 4 if 'motor_voltages' in series else 3
+    extra = [k for k in ('motor_voltages', 'switching_index') if k in series]
+    panels = 3 + len(extra)
     fig, ax = plt.subplots(panels, 1, figsize=(8, 2.2 * panels), sharex=True)
     ax[0].plot(t, y, label='θ (encoder)')
     if r is not None:
@@ -143,12 +167,16 @@ def plot_bag(bag_path: str | Path, png: str | Path, title: str = '') -> Path:
             ax[2].plot(series[name].t, series[name].v, style, label=name.replace('_', ' '))
     ax[2].set_ylabel('torque [N·m]')
     ax[2].legend(loc='upper right')
-    if panels == 4:
-        v = series['motor_voltages']
-        ax[3].plot(v.t, v.v[:, 0], label='left motor')
-        ax[3].plot(v.t, v.v[:, 1], label='right motor')
-        ax[3].set_ylabel('voltage [V]')
-        ax[3].legend(loc='upper right')
+    for a, name in zip(ax[3:], extra):
+        v = series[name]
+        if name == 'motor_voltages':
+            a.plot(v.t, v.v[:, 0], label='left motor')
+            a.plot(v.t, v.v[:, 1], label='right motor')
+            a.set_ylabel('voltage [V]')
+            a.legend(loc='upper right')
+        else:
+            a.step(v.t, v.v, where='post', lw=0.6)
+            a.set_ylabel('σ (gain index)')
     ax[-1].set_xlabel('time [s]')
     for a in ax:
         a.grid(True, alpha=0.3)

@@ -6,6 +6,8 @@
     aeropend plot BAG --out PNG
     aeropend identify
     aeropend design hinf [--rig RIG] [--json [--design published|central|optimal]]
+    aeropend design switched [--rig RIG] [--beta B --eta E --eta-x X] [--published] [--json]
+    aeropend sweep [--rig yamanaka2024] [--random N] [--duration S] [--json]
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from pathlib import Path
 from aeropend_msgs_util.bag import BagError
 
 from . import analysis
+from .analysis import _jsonable
 from .scenario import MODES, ScenarioError, load_scenario, run, scenario_names
 
 PAPER_KEYS = (('peak', 'peak', 'rad'), ('overshoot_percent', 'overshoot', '%'),
@@ -39,12 +42,21 @@ def _print_comparison(metrics: dict, paper: dict) -> None:
                           ('steady_state_error', 'rad')):
             print(f'  {key + " [" + unit + "]":34s} {_fmt(step.get(key)):>10s}')
     else:
+        if 'initial_step' in metrics:
+            first = metrics['initial_step']
+            print(f"  initial transient to r = {first['r_final']:.4f} rad: peak "
+                  f"{_fmt(first['peak'])} rad, overshoot {_fmt(first['overshoot_percent'])} %")
         print(f"  {'step':>4s} {'r [rad]':>8s} {'peak':>8s} {'OS %':>7s} {'settle s':>9s} "
               f"{'sse rad':>10s}")
         for s in metrics['steps']:
             print(f"  {s['index']:>4d} {s['r_final']:>8.4f} {_fmt(s['peak']):>8s} "
                   f"{_fmt(s['overshoot_percent']):>7s} {_fmt(s['settling_time']):>9s} "
                   f"{_fmt(s['steady_state_error']):>10s}")
+    if 'switching' in metrics:
+        sw = metrics['switching']
+        fractions = ', '.join(f'{k}: {v:.3f}' for k, v in sw['fractions'].items())
+        print(f"  sigma fractions {{{fractions}}}; {sw['switches']} switches "
+              f"({_fmt(sw['switches_per_s'])}/s)")
     if 'peak_torque' in metrics:
         print(f"  peak |torque| {metrics['peak_torque']:.4g} N m", end='')
     if 'peak_volts' in metrics:
@@ -107,6 +119,8 @@ def cmd_design(args) -> int:
 
     from . import hinf
     rig = load_rig(args.rig)
+    if args.controller == 'switched':
+        return _design_switched(args, load_rig('yamanaka2024') if args.published else rig)
     rows = []
     for name in ('published', 'central', 'optimal'):
         d = hinf.design(name, rig.J, rig.b)
@@ -126,6 +140,60 @@ def cmd_design(args) -> int:
     for r in rows:
         print(f"  {r['design']:10s} {_fmt(r['gamma']):>9s} {r['norm']:9.5f} {r['step_peak']:8.4f} "
               f"{r['step_overshoot_percent']:7.3f} {r['step_u_peak']:9.4f}")
+    return 0
+
+
+def _design_switched(args, rig) -> int:
+    import numpy as np
+
+    from . import switched
+    if args.published:
+        d = switched.published_design(beta=args.beta, theta0=args.theta0 or 0.5236)
+    else:
+        d = switched.design_for_rig(rig, theta0=args.theta0, beta=args.beta, eta=args.eta,
+                                    eta_x=args.eta_x)
+    cert = switched.certified_decay_rate(d.vertices, d.gains)
+    eig = switched.closed_loop_eigenvalues(d.vertices, d.gains)
+    out = dict(rig=rig.name, gains_source='published' if args.published else 'designed',
+               vertices=[{'A': A.tolist(), 'B': B.tolist()} for A, B in d.vertices],
+               gains=d.gains.tolist(), P=d.P.tolist(), beta=d.beta, eta=d.eta, eta_x=d.eta_x,
+               theta0=d.theta0, u0=d.u0, solver=d.solver, status=d.status,
+               solve_time_s=d.solve_time_s, setup_time_s=d.setup_time_s,
+               certified_beta=cert, slowest_eigenvalue_real=float(np.max(eig.real)))
+    if args.json:
+        print(json.dumps(_jsonable(out)))
+        return 0
+    print(f"switched design for {rig.name} ({out['gains_source']}): beta = {d.beta:g}, "
+          f"eta = {d.eta}, eta_x = {d.eta_x}, theta0 = {d.theta0:.4f} rad, u0 = {d.u0:.4f} N m")
+    print(f'  solver {d.solver} ({d.status}): {_fmt(d.solve_time_s)} s solving, '
+          f'{_fmt(d.setup_time_s)} s set-up; certified decay rate {cert:.4f}; slowest '
+          f"closed-loop eigenvalue (every vertex x gain) {out['slowest_eigenvalue_real']:.4f}")
+    for i, k in enumerate(d.gains, 1):
+        print(f'  K{i} = [{", ".join(f"{v:9.4f}" for v in k)}]')
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from aeropend_plant.rig import load_rig
+
+    from . import sweep
+    rig = load_rig(args.rig)
+    cases = sweep.sweep(rig, n_random=args.random, duration=args.duration, seed=args.seed,
+                        workers=args.workers, corners=not args.no_corners)
+    rows = sweep.worst_cases(cases)
+    if args.json:
+        print(json.dumps(_jsonable(rows)))
+        return 0
+    print(f'robustness sweep on {rig.name}: {len(cases)} runs of {args.duration:g} s '
+          f'(64 corners{"" if not args.no_corners else " skipped"}, {args.random} draws), '
+          f'2 % band')
+    print(f"  {'controller':20s} {'u0':8s} {'runs':>5s} {'worst OS %':>11s} {'at':>10s} "
+          f"{'worst settle s':>15s} {'unsettled':>9s} {'worst end err':>14s}")
+    for r in rows:
+        print(f"  {r['controller']:20s} {r['u0']:8s} {r['runs']:5d} "
+              f"{_fmt(r['worst_overshoot_percent']):>11s} {r['worst_overshoot_at']:>10s} "
+              f"{_fmt(r['worst_settling_s']):>15s} {r['unsettled']:9d} "
+              f"{r['worst_final_error']:14.3g}")
     return 0
 
 
@@ -151,17 +219,32 @@ def main(argv=None) -> int:
     sub.add_parser('identify', help='Breganon 2021 Sec. 2.2 identification from Table 1'
                    ).set_defaults(func=cmd_identify)
     p = sub.add_parser('design', help='print a controller design')
-    p.add_argument('controller', choices=('hinf',))
+    p.add_argument('controller', choices=('hinf', 'switched'))
     p.add_argument('--rig', default='breganon2021')
     p.add_argument('--design', choices=('published', 'central', 'optimal'), default='central',
                    help='the design --json prints (the table shows all three)')
     p.add_argument('--amplitude', type=float, default=3.141592653589793)
     p.add_argument('--json', action='store_true', help='the design as one JSON line')
+    p.add_argument('--beta', type=float, default=2.0, help='switched: decay rate (Theorem 1)')
+    p.add_argument('--eta', type=float, default=None, help='switched: eta (Theorem 2)')
+    p.add_argument('--eta-x', type=float, default=None, help='switched: eta_x (Theorem 2)')
+    p.add_argument('--theta0', type=float, default=None, help='switched: operating point')
+    p.add_argument('--published', action='store_true',
+                   help='switched: the eq. 15 gains (with a P that certifies them)')
     p.set_defaults(func=cmd_design)
+    p = sub.add_parser('sweep', help='robustness sweep over the parameter box (ROS-free)')
+    p.add_argument('--rig', default='yamanaka2024')
+    p.add_argument('--random', type=int, default=16, help='random draws inside the box')
+    p.add_argument('--no-corners', action='store_true', help='skip the 64 corners')
+    p.add_argument('--duration', type=float, default=20.0, help='seconds of eq. 17 per run')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--workers', type=int, default=2)
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_sweep)
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ScenarioError, BagError, ValueError) as exc:
+    except (ScenarioError, BagError, ValueError, RuntimeError) as exc:
         print(f'aeropend: error: {exc}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:

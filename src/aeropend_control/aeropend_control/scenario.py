@@ -33,10 +33,12 @@ NODES = {
     'reference': ('aeropend_control', 'reference', 'aeropend_control.reference_node',
                   'ReferenceNode'),
     'hinf': ('aeropend_control', 'hinf', 'aeropend_control.hinf_node', 'HinfNode'),
+    'switched': ('aeropend_control', 'switched', 'aeropend_control.switched_node',
+                 'SwitchedNode'),
     'recorder': ('aeropend_msgs_util', 'recorder', 'aeropend_msgs_util.recorder_node',
                  'Recorder'),
 }
-CONTROLLERS = ('hinf',)
+CONTROLLERS = ('hinf', 'switched')
 MODES = ('lockstep', 'realtime')
 
 
@@ -81,6 +83,8 @@ class Scenario:
         if self.nodes.get('motor', {}).get('mode', 'differential') != 'passthrough' \
                 and self.rig_has_voltages():
             names.append('motor_voltages')
+        if self.controller == 'switched':
+            names.append('switching_index')
         return [f'{self.namespace}/{n}' for n in names] + ['/clock']
 
     def rig_has_voltages(self) -> bool:
