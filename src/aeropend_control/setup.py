@@ -24,6 +24,7 @@ setup(
         'console_scripts': [
             'hinf = aeropend_control.hinf_node:main',
             'switched = aeropend_control.switched_node:main',
+            'selector = aeropend_control.selector_node:main',
             'reference = aeropend_control.reference_node:main',
             'aeropend = aeropend_control.cli:main',
         ],

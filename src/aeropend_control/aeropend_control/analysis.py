@@ -24,6 +24,7 @@ SERIES = {
     'applied_torque': ('effort', 1),
     'motor_voltages': ('effort', 2),
     'switching_index': ('data', 0),   # std_msgs/Int32: no header, timed by log time
+    'active_controller': ('data', 0),  # std_msgs/String, latched, on each change
 }
 
 
@@ -36,21 +37,22 @@ class Series:
 def load_series(bag_path: str | Path) -> dict[str, Series]:
     """Every known topic of a bag as stamped arrays, keyed by the topic's last segment."""
     with BagReader(bag_path) as reader:
+        encoders = [t for t in reader.topics() if t.rsplit('/', 1)[-1] == 'encoder']
+        if len(encoders) != 1:
+            raise BagError(f'{bag_path}: expected one encoder topic, found {encoders}; '
+                           f'topics are {sorted(reader.topics())}')
+        ns = encoders[0].rsplit('/', 1)[0]
         by_short = {}
         for topic in reader.topics():
-            short = topic.rsplit('/', 1)[-1]
-            if short in SERIES:
-                if short in by_short:
-                    raise BagError(f'{bag_path}: two topics end in {short!r}: '
-                                   f'{by_short[short]} and {topic}')
-                by_short[short] = topic
-        if 'encoder' not in by_short:
-            raise BagError(f'{bag_path}: no encoder topic; topics are {sorted(reader.topics())}')
+            if topic.rsplit('/', 1)[-1] in SERIES:
+                # keys are relative to the graph's namespace: 'encoder', 'hinf/torque_command'
+                by_short[topic[len(ns) + 1:] if topic.startswith(ns + '/')
+                         else topic.lstrip('/')] = topic
         raw: dict[str, tuple[list, list]] = {s: ([], []) for s in by_short}
         short_of = {v: k for k, v in by_short.items()}
         for topic, log_ns, msg in reader.decoded(list(by_short.values())):
             short = short_of[topic]
-            fld, width = SERIES[short]
+            fld, width = SERIES[short.rsplit('/', 1)[-1]]
             if width == 0:
                 raw[short][0].append(log_ns * 1e-9)
                 raw[short][1].append(getattr(msg, fld))
@@ -63,7 +65,8 @@ def load_series(bag_path: str | Path) -> dict[str, Series]:
             raw[short][1].append(values[:width] if width > 1 else values[0])
     out = {}
     for short, (t, v) in raw.items():
-        t_arr, v_arr = np.asarray(t, dtype=float), np.asarray(v, dtype=float)
+        t_arr = np.asarray(t, dtype=float)
+        v_arr = np.asarray(v, dtype=object if v and isinstance(v[0], str) else float)
         order = np.argsort(t_arr, kind='stable')
         out[short] = Series(t_arr[order], v_arr[order])
     return out
@@ -93,7 +96,11 @@ def bag_metrics(bag_path: str | Path, spec: dict | None = None) -> dict:
     volts = on_encoder_grid(series, 'motor_voltages')
     spec = dict(spec or {})
     changes = np.flatnonzero(np.diff(r) != 0.0) + 1
-    kind = spec.get('kind') or ('step' if len(changes) == 1 else 'profile')
+    kind = spec.get('kind')
+    if kind is None:
+        ac = series.get('active_controller')
+        kind = ('swap' if ac is not None and len(ac.t) > 1
+                else 'step' if len(changes) == 1 else 'profile')
     band = spec.get('band', 0.02)
     counts = {k: int(len(v.t)) for k, v in series.items()}
     result = {'kind': kind, 'samples': counts, 't_end': float(t[-1]),
@@ -102,7 +109,17 @@ def bag_metrics(bag_path: str | Path, spec: dict | None = None) -> dict:
         result['peak_torque'] = float(np.max(np.abs(u)))
     if volts is not None:
         result['peak_volts'] = [float(x) for x in np.max(volts, axis=0)]
-    if kind == 'step':
+    if kind == 'swap':
+        times = spec.get('switch_times')
+        if times is None:
+            ac = series.get('active_controller')
+            times = [] if ac is None else list(ac.t[1:])
+        result['switches'] = [swap_metrics(t, y, r, u, float(ts)) for ts in times]
+        peak = result.get('peak_torque')
+        for sw in result['switches']:
+            sw['jump_percent_of_peak'] = (100.0 * abs(sw['torque_jump']) / peak
+                                          if peak else None)
+    elif kind == 'step':
         if len(changes) == 0:
             raise BagError(f'{bag_path}: the reference never changes: no step to measure')
         t_step = float(spec.get('t_step', t[changes[0]]))
@@ -119,6 +136,20 @@ def bag_metrics(bag_path: str | Path, spec: dict | None = None) -> dict:
     if 'switching_index' in series:
         result['switching'] = switching_summary(series['switching_index'])
     return _jsonable(result)
+
+
+def swap_metrics(t, y, r, u, t_switch: float, window: float = 2.0) -> dict:
+    """The bump of a controller switch at ``t_switch``: the applied torque at the first
+    sample of the new controller minus the one before, and the tracking error it causes
+    over the next ``window`` seconds against the error just before."""
+    k = int(np.searchsorted(t, t_switch - 1e-9))
+    if u is None or not 0 < k < len(t):
+        raise BagError(f'no applied torque around the switch at t = {t_switch:g} s')
+    after = (t >= t[k]) & (t < t[k] + window)
+    err = np.abs(r - y)
+    return {'t': float(t[k]), 'torque_before': float(u[k - 1]), 'torque_after': float(u[k]),
+            'torque_jump': float(u[k] - u[k - 1]), 'error_before': float(err[k - 1]),
+            'max_error_after': float(err[after].max())}
 
 
 def switching_summary(s: Series) -> dict:

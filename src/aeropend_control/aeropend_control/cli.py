@@ -32,7 +32,14 @@ def _fmt(x) -> str:
 
 
 def _print_comparison(metrics: dict, paper: dict) -> None:
-    if metrics['kind'] == 'step':
+    if metrics['kind'] == 'swap':
+        print(f"  {'switch at s':>11s} {'torque before':>14s} {'after':>9s} {'jump':>10s} "
+              f"{'% of peak':>9s} {'|e| before':>11s} {'max |e| 2 s after':>18s}")
+        for sw in metrics['switches']:
+            print(f"  {sw['t']:11.3f} {sw['torque_before']:14.5f} {sw['torque_after']:9.5f} "
+                  f"{sw['torque_jump']:10.3g} {_fmt(sw['jump_percent_of_peak']):>9s} "
+                  f"{sw['error_before']:11.3g} {sw['max_error_after']:18.3g}")
+    elif metrics['kind'] == 'step':
         step = metrics['step']
         print(f"  {'':34s} {'ours':>10s} {'paper':>10s}")
         for key, label, unit in PAPER_KEYS:

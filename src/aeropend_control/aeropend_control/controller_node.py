@@ -7,6 +7,14 @@ lockstep plant running faster than the controller still gets an answer each step
 At a sample instant it pairs the encoder sample with the reference sample of the same
 stamp (the reference node publishes one per /clock tick), whichever arrives last: the
 result never depends on message races, which keeps lockstep runs bit-identical.
+
+Runtime swap: with ``output_topic`` set to ``<name>/torque_command``, a selector node
+forwards one controller's command to ``torque_command``. Each controller then listens to
+that forwarded command and, with ``bumpless`` on, steers its own state so that its last
+output equals what really drove the plant (``track``): a no-op while it is the active one,
+output tracking while it is not, so at a switch the torque continues without a jump. The
+command for the previous sample is awaited by stamp like the reference, so swaps stay
+deterministic too.
 """
 
 from __future__ import annotations
@@ -32,7 +40,13 @@ class ControllerNode(ValidatedParameters, Node):
         p = self.declare_validated([
             Spec('rate_hz', 1000.0, 'controller sample rate [Hz]', min=1.0, max=10000.0,
                  read_only=True),
+            Spec('output_topic', 'torque_command', 'where the command goes; '
+                 '<name>/torque_command when a selector forwards it', read_only=True),
+            Spec('bumpless', True, 'while another controller drives the plant, track the '
+                 'forwarded torque_command so that a switch causes no jump'),
         ])
+        self.swappable = (self.resolve_topic_name(p['output_topic'])
+                          != self.resolve_topic_name('torque_command'))
         self.dt_ns = int(round(NS_PER_S / p['rate_hz']))
         self.dt = self.dt_ns / NS_PER_S
         self.next_sample_ns = 0
@@ -41,15 +55,31 @@ class ControllerNode(ValidatedParameters, Node):
         self.reference: tuple[int, float] | None = None  # newest reference sample
         self.tau = 0.0
         self.torque_pub = None
+        self.last_compute_ns: int | None = None
+        self.last_theta = 0.0
+        self.forwarded: dict[int, float] = {}   # stamp -> torque the selector forwarded
 
     def start(self) -> None:
-        self.torque_pub = self.create_publisher(JointState, 'torque_command', CONTROL_QOS)
+        self.torque_pub = self.create_publisher(
+            JointState, self.get_parameter('output_topic').value, CONTROL_QOS)
         self.create_subscription(JointState, 'encoder', self._on_encoder, CONTROL_QOS)
         self.create_subscription(JointState, 'reference', self._on_reference, CONTROL_QOS)
+        if self.swappable:
+            self.create_subscription(JointState, 'torque_command', self._on_forwarded,
+                                     CONTROL_QOS)
 
     def compute(self, t_ns: int, theta: float, r: float) -> float:
         """Torque command at a sample instant."""
         raise NotImplementedError
+
+    def track(self, tau_applied: float) -> None:
+        """Make the last output equal ``tau_applied`` (bumpless transfer)."""
+        raise NotImplementedError
+
+    def _on_forwarded(self, msg: JointState) -> None:
+        if msg.effort and math.isfinite(msg.effort[0]):
+            self.forwarded[stamp_ns(msg)] = float(msg.effort[0])
+            self._try_compute()
 
     def _on_encoder(self, msg: JointState) -> None:
         ns = stamp_ns(msg)
@@ -83,8 +113,18 @@ class ControllerNode(ValidatedParameters, Node):
         ns, theta = self.pending
         if self.reference[0] < ns:
             return  # the reference for this instant has not arrived yet
+        bumpless = self.swappable and self.get_parameter('bumpless').value
+        if bumpless and self.last_compute_ns is not None:
+            if self.last_compute_ns not in self.forwarded:
+                return  # what drove the plant at our last sample has not arrived yet
+            applied = self.forwarded[self.last_compute_ns]
+            if applied != self.tau:   # the selector forwards floats exactly: ours, or not
+                self.track(applied)
+        for stamp in [s for s in self.forwarded if s <= (self.last_compute_ns or -1)]:
+            del self.forwarded[stamp]
         self.pending = None
         tau = self.compute(ns, theta, self.reference[1])
+        self.last_compute_ns, self.last_theta = ns, theta
         if not math.isfinite(tau):
             self.get_logger().error(f'controller produced {tau} at t = {ns / NS_PER_S:g} s: '
                                     f'no command sent (the motor watchdog takes over)')

@@ -326,6 +326,29 @@ class DiscreteController:
         self._a, self._b = a, b[:, 0].copy()
         self._c, self._d = c[0, :].copy(), float(d[0, 0])
         self._x = np.zeros(n, dtype=np.float64)
+        self._last: tuple[float, float] | None = None   # (e, u) of the last step
+
+    def track(self, u_applied: float) -> None:
+        """Bumpless transfer: the minimum change of the state x_k after which the last
+        output would have been the ``u_applied`` that really drove the plant,
+        Cd x_k + Dd e_last = u_applied. Called while another controller drives the plant,
+        it keeps the next output continuous with the applied one.
+
+        Measured on breganon-swap: a Kalman-observer correction before the projection
+        doubled the angle deviation after switching back (28 vs 14 mrad), a decaying
+        output offset was worse still (90-880 mrad), and so was a projection weighted by
+        the observability Gramian: the slow mode (|z| = 0.999997 at 1 kHz) carries the
+        controller's memory, and any change of it shows up later.
+        """
+        if self._last is None:
+            return
+        u_applied = float(u_applied)
+        if not math.isfinite(u_applied):
+            raise ValueError(f'applied command must be finite, got {u_applied!r}')
+        e_last, _ = self._last
+        residual = u_applied - (float(self._c @ self._x) + self._d * e_last)
+        self._x = self._x + self._c * (residual / float(self._c @ self._c))
+        self._last = (e_last, u_applied)
 
     @property
     def state(self) -> np.ndarray:
@@ -335,6 +358,7 @@ class DiscreteController:
     def reset(self) -> None:
         """Set the state to zero."""
         self._x[:] = 0.0
+        self._last = None
 
     def step(self, e: float) -> float:
         """One sample: return u_k = Cd x_k + Dd e_k, then x_{k+1} = Ad x_k + Bd e_k."""
@@ -343,6 +367,7 @@ class DiscreteController:
             raise ValueError(f"controller input must be finite, got {e!r}")
         u = float(self._c @ self._x) + self._d * ek
         self._x = self._a @ self._x + self._b * ek
+        self._last = (ek, u)
         return u
 
 

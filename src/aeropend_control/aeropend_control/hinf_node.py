@@ -38,11 +38,17 @@ class HinfNode(ControllerNode):
             f'{self.rig.name}, {p["discretization"]} at {1.0 / self.dt:g} Hz')
         self.start()
 
-    def compute(self, t_ns: int, theta: float, r: float) -> float:
-        u = self.controller.step(r - theta)
+    def _gravity(self, theta: float) -> float:
         if self.get_parameter('feedback_linearization').value:
-            return self.rig.k_g * math.sin(theta) + u
-        return u
+            return self.rig.k_g * math.sin(theta)
+        return 0.0
+
+    def track(self, tau_applied: float) -> None:
+        # The applied torque less the feedback-linearizing part is what K should have said.
+        self.controller.track(tau_applied - self._gravity(self.last_theta))
+
+    def compute(self, t_ns: int, theta: float, r: float) -> float:
+        return self._gravity(theta) + self.controller.step(r - theta)
 
 
 def main(args=None):

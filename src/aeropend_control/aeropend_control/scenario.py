@@ -35,6 +35,8 @@ NODES = {
     'hinf': ('aeropend_control', 'hinf', 'aeropend_control.hinf_node', 'HinfNode'),
     'switched': ('aeropend_control', 'switched', 'aeropend_control.switched_node',
                  'SwitchedNode'),
+    'selector': ('aeropend_control', 'selector', 'aeropend_control.selector_node',
+                 'SelectorNode'),
     'recorder': ('aeropend_msgs_util', 'recorder', 'aeropend_msgs_util.recorder_node',
                  'Recorder'),
 }
@@ -52,7 +54,7 @@ class Scenario:
     description: str
     rig: str
     duration: float
-    controller: str
+    controller: str | tuple[str, ...]   # one controller, or several behind a selector
     nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
     metrics: dict[str, Any] = field(default_factory=dict)
     paper: dict[str, Any] = field(default_factory=dict)
@@ -62,17 +64,31 @@ class Scenario:
         return '/' + self.name.replace('-', '_')
 
     @property
+    def controllers(self) -> list[str]:
+        return [self.controller] if isinstance(self.controller, str) else list(self.controller)
+
+    @property
+    def swap(self) -> bool:
+        return len(self.controllers) > 1
+
+    @property
     def graph(self) -> list[str]:
-        return ['plant', 'motor', 'reference', self.controller]
+        return ['plant', 'motor', 'reference'] + self.controllers + (
+            ['selector'] if self.swap else [])
 
     def parameters(self, node: str, mode: str, bag_dir: Path | None = None) -> dict[str, Any]:
         """Parameters of one node of this scenario's graph (flat ``a.b`` names)."""
         params: dict[str, Any] = {'use_sim_time': True}
-        if node != 'recorder':
+        if node not in ('recorder', 'selector'):
             params['rig.name'] = self.rig
         params.update(self.nodes.get(node, {}))
         if node == 'plant':
             params.update(mode=mode, duration=self.duration, paused=True)
+        if self.swap and node in self.controllers:
+            params['output_topic'] = f'{node}/torque_command'
+        if node == 'selector':
+            params['controllers'] = self.controllers
+            params.setdefault('active_controller', self.controllers[0])
         if node == 'recorder':
             params['bag_dir'] = str(bag_dir)
         return params
@@ -83,8 +99,10 @@ class Scenario:
         if self.nodes.get('motor', {}).get('mode', 'differential') != 'passthrough' \
                 and self.rig_has_voltages():
             names.append('motor_voltages')
-        if self.controller == 'switched':
+        if 'switched' in self.controllers:
             names.append('switching_index')
+        if self.swap:
+            names += [f'{c}/torque_command' for c in self.controllers] + ['active_controller']
         return [f'{self.namespace}/{n}' for n in names] + ['/clock']
 
     def rig_has_voltages(self) -> bool:
@@ -123,16 +141,20 @@ def load_scenario(name_or_path: str) -> Scenario:
     if isinstance(duration, bool) or not isinstance(duration, (int, float)) \
             or not math.isfinite(duration) or duration <= 0:
         raise ScenarioError(f'{source}: duration must be a positive number, got {duration!r}')
-    if doc['controller'] not in CONTROLLERS:
-        raise ScenarioError(f"{source}: controller must be one of {CONTROLLERS}, "
-                            f"got {doc['controller']!r}")
+    controller = doc['controller']
+    if isinstance(controller, list):
+        controller = tuple(controller)
+    names = [controller] if isinstance(controller, str) else list(controller)
+    if not names or any(c not in CONTROLLERS for c in names) or len(set(names)) != len(names):
+        raise ScenarioError(f"{source}: controller must be one of {CONTROLLERS} or a list "
+                            f"of distinct ones, got {doc['controller']!r}")
     nodes = doc.get('nodes') or {}
     unknown = set(nodes) - set(NODES)
     if unknown:
         raise ScenarioError(f'{source}: unknown nodes {sorted(unknown)}')
     return Scenario(name=str(doc['name']), description=str(doc.get('description', '')),
                     rig=str(doc['rig']), duration=float(duration),
-                    controller=doc['controller'],
+                    controller=controller,
                     nodes={k: dict(v or {}) for k, v in nodes.items()},
                     metrics=dict(doc.get('metrics') or {}), paper=dict(doc.get('paper') or {}))
 

@@ -939,6 +939,53 @@ class SwitchedController:
         self._e_prev: float | None = None
         self.last_state = (0.0, 0.0, 0.0)
         self.last_f: tuple[float, ...] = ()
+        self._last_u = 0.0
+
+    def track(self, u_applied: float) -> None:
+        """Bumpless transfer: set ξ so that the last output u0 − K_σ x̂ would have been the
+        ``u_applied`` that really drove the plant. A no-op when it was our own output.
+
+        σ depends on ξ through the switching law, so a ξ solved for the old σ may make the
+        law pick another gain, whose output is far from u_applied when x̂ is large. For
+        each gain i the ξ_i giving u_applied is solved, and the one the law itself would
+        pick at (x1, x2, ξ_i) is taken (the nearest such ξ_i if several); if none is
+        self-consistent, the ξ_i whose law-chosen output lands closest to u_applied.
+        Near the switching surface the paper's law (no hysteresis) may have no consistent
+        gain at all: it reaches the equilibrium torque only by chattering between gains,
+        and no single-sample transfer is bumpless; a hysteresis band restores one.
+        """
+        if self.sigma is None:
+            return
+        u_applied = _finite('u_applied', u_applied)
+        if u_applied == self._last_u:
+            return
+        x1, x2, xi_last = self.last_state
+        increment = self.xi - xi_last      # the integration done after the last output
+        best = None
+        for i, (k1, k2, k3) in enumerate(self._K):
+            if k3 == 0.0:
+                continue
+            xi = (self.u0 - k1 * x1 - k2 * x2 - u_applied) / k3
+            x = (x1, x2, xi)
+            s = self._c[0] * x1 + self._c[1] * x2 + self._c[2] * xi
+            f = [-s * (k[0] * x1 + k[1] * x2 + k[2] * xi) for k in self._K]
+            j = min(range(len(f)), key=lambda n: (f[n], n))
+            if self.hysteresis > 0.0:
+                # with a band the law keeps i while no gain beats it by more than band·V
+                V = sum(x[a] * self._P[a][b] * x[b] for a in range(3) for b in range(3))
+                if f[i] - f[j] <= self.hysteresis * V:
+                    j = i
+            u_j = self.u0 - sum(a * b for a, b in zip(self._K[j], x))
+            key = (j != i, abs(u_j - u_applied) if j != i else abs(xi - xi_last))
+            if best is None or key < best[0]:
+                best = (key, xi, j)
+        if best is None:
+            return
+        _, xi, sigma = best
+        self.xi = xi + increment
+        self.sigma = sigma
+        self.last_state = (x1, x2, xi)
+        self._last_u = u_applied
 
     def _velocity(self, theta: float) -> float:
         if self._theta_prev is None:
@@ -984,6 +1031,7 @@ class SwitchedController:
         if self.integrator == 'forward':
             self.xi += self.dt * e
         self.last_state, self.last_f = x, tuple(f)
+        self._last_u = u
         return u, sigma + 1
 
 

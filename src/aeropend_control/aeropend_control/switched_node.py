@@ -88,6 +88,9 @@ class SwitchedNode(ControllerNode):
         if 'hysteresis' in changed and self.controller is not None:
             self.controller.hysteresis = float(changed['hysteresis'])
 
+    def track(self, tau_applied: float) -> None:
+        self.controller.track(tau_applied)
+
     def compute(self, t_ns: int, theta: float, r: float) -> float:
         u, sigma = self.controller.step(theta, None, r)
         self.index_pub.publish(Int32(data=sigma))

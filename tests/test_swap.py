@@ -1,0 +1,169 @@
+"""Runtime swap of controllers behind the selector, with and without bumpless transfer."""
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.experimental import EventsExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from std_msgs.msg import String
+
+from aeropend_control import hinf, switched
+from aeropend_control.analysis import bag_metrics, load_series
+from aeropend_control.scenario import Supervisor, _spawn, _stop, load_scenario, run
+from aeropend_control.selector_node import SelectorNode
+from aeropend_msgs_util.messages import joint_state
+from aeropend_msgs_util.qos import CONTROL_QOS, LATCHED_QOS
+from aeropend_plant.rig import load_rig
+
+
+def test_hinf_tracking_makes_the_next_output_the_applied_one():
+    rig = load_rig('breganon2021')
+    k = hinf.DiscreteController(*hinf.discretize(hinf.published_design(), 1e-3))
+    for e in np.linspace(0.5, 0.1, 50):
+        k.step(e)
+    k.track(0.123)
+    # The state now reproduces the applied command with the last error: D = 0 here, so
+    # the very next output (same error) is the applied one.
+    assert k.step(0.1) == pytest.approx(0.123, abs=1e-12)
+    assert rig.J > 0
+
+
+def test_switched_tracking_sets_the_integrator():
+    c = switched.SwitchedController(switched.published_design(), dt=1e-3)
+    for k in range(200):
+        u, sigma = c.step(0.40 - 0.0002 * k, None, 0.349)
+    x1, x2, xi_used = c.last_state
+    c.track(u + 0.01)
+    # The integrator the last output used now gives the applied torque with the gain the
+    # switching law picks at that state.
+    x1n, x2n, xi_new = c.last_state
+    assert (x1n, x2n) == (x1, x2) and xi_new != xi_used
+    K = switched.published_gains()[c.sigma]
+    assert c.u0 - K @ np.array([x1, x2, xi_new]) == pytest.approx(u + 0.01, abs=1e-12)
+    f = switched.switching_functions(np.array([x1, x2, xi_new]), c.P, switched.published_gains())
+    assert c.sigma == int(np.argmin(f))
+    before = c.xi
+    c.track(u + 0.01)            # already consistent: nothing moves
+    assert c.xi == before
+
+
+@pytest.fixture
+def context(ros_domain):
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def test_selector_refuses_unknown_and_not_ready_controllers(context):
+    sel = SelectorNode(context=context)
+    probe = rclpy.create_node('probe', context=context)
+    hinf_pub = probe.create_publisher(type(joint_state(0)), 'hinf/torque_command', CONTROL_QOS)
+    forwarded, announced = [], []
+    probe.create_subscription(type(joint_state(0)), 'torque_command',
+                              lambda m: forwarded.append(m.effort[0]), CONTROL_QOS)
+    probe.create_subscription(String, 'active_controller',
+                              lambda m: announced.append(m.data), LATCHED_QOS)
+    ex = EventsExecutor(context=context)
+    for n in (sel, probe):
+        ex.add_node(n)
+    try:
+        deadline = time.monotonic() + 5
+        while (not announced or sel.count_subscribers('torque_command') < 1) \
+                and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.01)
+        assert announced == ['hinf']           # latched: a late joiner hears it
+        for k in range(100):                   # hinf commands, switched never does
+            hinf_pub.publish(joint_state(k * 1_000_000, effort=[0.1 * k]))
+        deadline = time.monotonic() + 5
+        while len(forwarded) < 100 and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.01)
+        assert forwarded == pytest.approx([0.1 * k for k in range(100)])
+        (r,) = sel.set_parameters([Parameter('active_controller', value='pid')])
+        assert not r.successful and 'unknown controller' in r.reason
+        (r,) = sel.set_parameters([Parameter('active_controller', value='switched')])
+        assert not r.successful and 'not ready' in r.reason
+        assert sel.active == 'hinf'
+    finally:
+        sel.destroy_node()
+        probe.destroy_node()
+
+
+def _short_swap(name: str, duration: float, switch_times):
+    sc = load_scenario(name)
+    nodes = {k: dict(v) for k, v in sc.nodes.items()}
+    nodes['selector']['switch_times'] = list(switch_times)
+    return dataclasses.replace(sc, duration=duration, nodes=nodes,
+                               metrics={'kind': 'swap', 'switch_times': list(switch_times)})
+
+
+@pytest.mark.parametrize('rig_name', ['breganon', 'yamanaka'])
+def test_bumpless_switches_do_not_jump_and_naive_ones_do(tmp_path, ros_domain, rig_name):
+    """hinf -> switched -> hinf, measured from the bags: the torque jump at each switch is
+    under 2 % of the run's peak torque with bumpless transfer, and larger without."""
+    times = (2.5, 4.5) if rig_name == 'breganon' else (1.0, 2.5)
+    duration = times[1] + 1.0
+    jumps = {}
+    for suffix in ('', '-naive'):
+        sc = _short_swap(f'{rig_name}-swap{suffix}', duration, times)
+        bag = run(sc, tmp_path / (suffix or 'bumpless'), in_process=True, log=lambda *_: None)
+        m = bag_metrics(bag, sc.metrics)
+        jumps[suffix] = [abs(s['torque_jump']) / m['peak_torque'] for s in m['switches']]
+        # the latched choice was recorded, once per change
+        active = load_series(bag)['active_controller'].v
+        assert list(active) == ['hinf', 'switched', 'hinf']
+    assert all(j < 0.02 for j in jumps['']), jumps
+    assert max(jumps['-naive']) > 3 * max(jumps['']), jumps
+
+
+def test_param_set_swaps_a_running_graph_of_separate_processes(tmp_path, ros_domain):
+    """`ros2 param set /ns/selector active_controller switched`, as a parameter-service
+    call from a client, on the installed executables running as separate processes."""
+    sc = _short_swap('yamanaka-swap', 600.0, ())
+    sc = dataclasses.replace(sc, nodes={**sc.nodes, 'selector': {'active_controller': 'hinf'}})
+    procs = _spawn(sc, 'lockstep', tmp_path / 'bag', tmp_path)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    node = rclpy.create_node('client', namespace=sc.namespace, context=ctx)
+    announced = []
+    node.create_subscription(String, 'active_controller', lambda m: announced.append(m.data),
+                             LATCHED_QOS)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(node)
+    try:
+        sup = Supervisor(node, sc, 'lockstep')
+        deadline = time.monotonic() + 60
+        while sup.state != 'running' and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.01)
+            assert not sup.step() or sup.error is None, sup.error
+        deadline = time.monotonic() + 30
+        while sup.clock_ns < 500_000_000 and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.01)
+        assert sup.clock_ns >= 500_000_000, 'the graph did not run'
+        client = AsyncParameterClient(node, f'{sc.namespace}/selector')
+        assert client.wait_for_services(timeout_sec=10.0)
+
+        def set_active(value):
+            future = client.set_parameters([Parameter('active_controller', value=value)])
+            ex.spin_until_future_complete(future, timeout_sec=10.0)
+            return future.result().results[0]
+
+        refused = set_active('pid')
+        assert not refused.successful and 'unknown controller' in refused.reason
+        accepted = set_active('switched')
+        assert accepted.successful, accepted.reason
+        deadline = time.monotonic() + 10
+        while announced[-1:] != ['switched'] and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.01)
+        assert announced[0] == 'hinf' and announced[-1] == 'switched'
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        _stop(procs, tmp_path)
+        assert math.isfinite(sup.clock_ns)
