@@ -21,6 +21,7 @@ setup(
     entry_points={
         'console_scripts': [
             'recorder = aeropend_msgs_util.recorder_node:main',
+            'replay = aeropend_msgs_util.replay_node:main',
         ],
     },
 )

@@ -34,14 +34,17 @@ class Series:
     v: np.ndarray   # (n,) or (n, k)
 
 
-def load_series(bag_path: str | Path) -> dict[str, Series]:
-    """Every known topic of a bag as stamped arrays, keyed by the topic's last segment."""
+def load_series(bag_path: str | Path, namespace: str | None = None) -> dict[str, Series]:
+    """Every known topic of a bag as stamped arrays, keyed by the topic's name relative to
+    the graph's namespace (that of the encoder topic, unless ``namespace`` is given)."""
     with BagReader(bag_path) as reader:
-        encoders = [t for t in reader.topics() if t.rsplit('/', 1)[-1] == 'encoder']
-        if len(encoders) != 1:
-            raise BagError(f'{bag_path}: expected one encoder topic, found {encoders}; '
-                           f'topics are {sorted(reader.topics())}')
-        ns = encoders[0].rsplit('/', 1)[0]
+        if namespace is None:
+            encoders = [t for t in reader.topics() if t.rsplit('/', 1)[-1] == 'encoder']
+            if len(encoders) != 1:
+                raise BagError(f'{bag_path}: expected one encoder topic, found {encoders}; '
+                               f'topics are {sorted(reader.topics())}')
+            namespace = encoders[0].rsplit('/', 1)[0]
+        ns = namespace.rstrip('/')
         by_short = {}
         for topic in reader.topics():
             if topic.rsplit('/', 1)[-1] in SERIES:

@@ -8,6 +8,10 @@
     aeropend design hinf [--rig RIG] [--json [--design published|central|optimal]]
     aeropend design switched [--rig RIG] [--beta B --eta E --eta-x X] [--published] [--json]
     aeropend sweep [--rig yamanaka2024] [--random N] [--duration S] [--json]
+    aeropend replay BAG [--rate R] [--loop --timeout S] [--topics T ...] [--start-offset S]
+                        [--record OUTDIR]
+    aeropend reevaluate BAG --controller hinf|switched --out DIR [--set NAME=VALUE ...]
+    aeropend export BAG --csv DIR
 """
 
 from __future__ import annotations
@@ -15,6 +19,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+
+import yaml
 from pathlib import Path
 
 from aeropend_msgs_util.bag import BagError
@@ -204,6 +210,34 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_replay(args) -> int:
+    from aeropend_msgs_util.replay import replay
+    counts = replay(args.bag, rate=args.rate, loop=args.loop, topics=args.topics or (),
+                    start_offset=args.start_offset, record=args.record, timeout=args.timeout)
+    if args.record:
+        print(f"  recorded {counts['recorded']} messages into {args.record}")
+    return 0
+
+
+def cmd_reevaluate(args) -> int:
+    from .reevaluate import reevaluate
+    params = {}
+    for item in args.set or ():
+        key, _, value = item.partition('=')
+        params[key] = yaml.safe_load(value)
+    out = reevaluate(args.bag, args.controller, args.out, rig=args.rig, parameters=params)
+    print(f'  open-loop re-evaluation by {args.controller} (the plant never felt these '
+          f'torques): {out}')
+    return 0
+
+
+def cmd_export(args) -> int:
+    from .export import export_csv
+    for path in export_csv(args.bag, args.csv):
+        print(path)
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog='aeropend', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
@@ -248,6 +282,28 @@ def main(argv=None) -> int:
     p.add_argument('--workers', type=int, default=2)
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_sweep)
+    p = sub.add_parser('replay', help='publish a bag with its recorded timing')
+    p.add_argument('bag')
+    p.add_argument('--rate', type=float, default=1.0)
+    p.add_argument('--loop', action='store_true')
+    p.add_argument('--timeout', type=float, default=None, help='stop after this long [s]')
+    p.add_argument('--topics', nargs='+', help='replay only these topics')
+    p.add_argument('--start-offset', type=float, default=0.0, help='seconds into the bag')
+    p.add_argument('--record', help='record what the replay publishes into this bag folder')
+    p.set_defaults(func=cmd_replay)
+    p = sub.add_parser('reevaluate', help="feed a bag's encoder and reference to a "
+                       'controller, open loop, and record what it would command')
+    p.add_argument('bag')
+    p.add_argument('--controller', choices=('hinf', 'switched'), required=True)
+    p.add_argument('--out', required=True)
+    p.add_argument('--rig', help="the bag's rig (default: from its metadata)")
+    p.add_argument('--set', nargs='+', metavar='NAME=VALUE',
+                   help='controller parameters, e.g. design=optimal')
+    p.set_defaults(func=cmd_reevaluate)
+    p = sub.add_parser('export', help='one CSV per topic')
+    p.add_argument('bag')
+    p.add_argument('--csv', required=True, help='output folder')
+    p.set_defaults(func=cmd_export)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

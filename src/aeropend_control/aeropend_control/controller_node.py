@@ -5,8 +5,9 @@ for *every* encoder sample, holding its last output in between (a zero-order hol
 lockstep plant running faster than the controller still gets an answer each step.
 
 At a sample instant it pairs the encoder sample with the reference sample of the same
-stamp (the reference node publishes one per /clock tick), whichever arrives last: the
-result never depends on message races, which keeps lockstep runs bit-identical.
+stamp (the reference node publishes one per /clock tick), whichever arrives last, and
+handles encoder samples strictly in stamp order: the result never depends on message
+races, which keeps lockstep runs bit-identical and replays exact.
 
 Runtime swap: with ``output_topic`` set to ``<name>/torque_command``, a selector node
 forwards one controller's command to ``torque_command``. Each controller then listens to
@@ -19,7 +20,9 @@ deterministic too.
 
 from __future__ import annotations
 
+import bisect
 import math
+from collections import deque
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -51,8 +54,9 @@ class ControllerNode(ValidatedParameters, Node):
         self.dt = self.dt_ns / NS_PER_S
         self.next_sample_ns = 0
         self.last_encoder_ns = -1
-        self.pending: tuple[int, float] | None = None   # encoder sample awaiting its reference
-        self.reference: tuple[int, float] | None = None  # newest reference sample
+        self.pending: deque[tuple[int, float]] = deque()  # encoder samples awaiting inputs
+        self.references: dict[int, float] = {}            # reference samples by stamp
+        self.reference_stamps: list[int] = []
         self.tau = 0.0
         self.torque_pub = None
         self.last_compute_ns: int | None = None
@@ -91,11 +95,8 @@ class ControllerNode(ValidatedParameters, Node):
                                     throttle_duration_sec=1.0)
             return
         self.last_encoder_ns = ns
-        if ns < self.next_sample_ns:
-            self._publish(ns)  # between samples: hold
-            return
-        self.pending = (ns, float(msg.position[0]))
-        self._try_compute()
+        self.pending.append((ns, float(msg.position[0])))
+        self._drain()
 
     def _on_reference(self, msg: JointState) -> None:
         if not msg.position or not math.isfinite(msg.position[0]):
@@ -103,27 +104,55 @@ class ControllerNode(ValidatedParameters, Node):
                                     throttle_duration_sec=1.0)
             return
         ns = stamp_ns(msg)
-        if self.reference is None or ns >= self.reference[0]:
-            self.reference = (ns, float(msg.position[0]))
-            self._try_compute()
+        if ns not in self.references:
+            bisect.insort(self.reference_stamps, ns)
+        self.references[ns] = float(msg.position[0])
+        self._drain()
 
-    def _try_compute(self) -> None:
-        if self.pending is None or self.reference is None:
-            return
-        ns, theta = self.pending
-        if self.reference[0] < ns:
-            return  # the reference for this instant has not arrived yet
-        bumpless = self.swappable and self.get_parameter('bumpless').value
-        if bumpless and self.last_compute_ns is not None:
-            if self.last_compute_ns not in self.forwarded:
-                return  # what drove the plant at our last sample has not arrived yet
-            applied = self.forwarded[self.last_compute_ns]
-            if applied != self.tau:   # the selector forwards floats exactly: ours, or not
-                self.track(applied)
-        for stamp in [s for s in self.forwarded if s <= (self.last_compute_ns or -1)]:
+    def _reference_at(self, ns: int) -> float | None:
+        """The reference sample of stamp ``ns``; if that one is missing but a later one
+        has come (it was lost, or a replay reordered them), the newest before ``ns``."""
+        if ns in self.references:
+            return self.references[ns]
+        stamps = self.reference_stamps
+        if not stamps or stamps[-1] < ns:
+            return None  # not arrived yet
+        i = bisect.bisect_right(stamps, ns)
+        return self.references[stamps[i - 1]] if i else None
+
+    def _drain(self) -> None:
+        """Handle the pending encoder samples in stamp order, as far as their inputs are in."""
+        while self.pending:
+            ns, theta = self.pending[0]
+            if ns < self.next_sample_ns:
+                self.pending.popleft()
+                self._publish(ns)  # between samples: hold
+                continue
+            r = self._reference_at(ns)
+            if r is None:
+                return  # the reference for this instant has not arrived yet
+            bumpless = self.swappable and self.get_parameter('bumpless').value
+            if bumpless and self.last_compute_ns is not None:
+                if self.last_compute_ns not in self.forwarded:
+                    return  # what drove the plant at our last sample has not arrived yet
+                applied = self.forwarded[self.last_compute_ns]
+                if applied != self.tau:  # the selector forwards floats exactly: ours, or not
+                    self.track(applied)
+            self.pending.popleft()
+            self._compute(ns, theta, r)
+            self._prune(ns)
+
+    def _prune(self, ns: int) -> None:
+        for stamp in [s for s in self.forwarded if s < ns]:
             del self.forwarded[stamp]
-        self.pending = None
-        tau = self.compute(ns, theta, self.reference[1])
+        # keep the newest reference at or before ns: it may stand in for a lost one
+        i = bisect.bisect_right(self.reference_stamps, ns) - 1
+        for stamp in self.reference_stamps[:max(i, 0)]:
+            del self.references[stamp]
+        del self.reference_stamps[:max(i, 0)]
+
+    def _compute(self, ns: int, theta: float, r: float) -> None:
+        tau = self.compute(ns, theta, r)
         self.last_compute_ns, self.last_theta = ns, theta
         if not math.isfinite(tau):
             self.get_logger().error(f'controller produced {tau} at t = {ns / NS_PER_S:g} s: '

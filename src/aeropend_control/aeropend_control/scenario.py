@@ -26,6 +26,8 @@ from typing import Any
 
 import yaml
 
+from aeropend_msgs_util.isolation import isolate_environment
+
 NODES = {
     # name: (package, executable, module, class)
     'plant': ('aeropend_plant', 'plant', 'aeropend_plant.plant_node', 'PlantNode'),
@@ -91,6 +93,9 @@ class Scenario:
             params.setdefault('active_controller', self.controllers[0])
         if node == 'recorder':
             params['bag_dir'] = str(bag_dir)
+            params['custom_data'] = [f'scenario={self.name}', f'rig={self.rig}',
+                                     f"controller={','.join(self.controllers)}",
+                                     f'mode={mode}', 'open_loop=false']
         return params
 
     def topics(self) -> list[str]:
@@ -157,15 +162,6 @@ def load_scenario(name_or_path: str) -> Scenario:
                     controller=controller,
                     nodes={k: dict(v or {}) for k, v in nodes.items()},
                     metrics=dict(doc.get('metrics') or {}), paper=dict(doc.get('paper') or {}))
-
-
-def isolate_environment() -> int:
-    """Keep DDS traffic on this host and on a domain of this run's own; return the id."""
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    if 'ROS_DOMAIN_ID' not in os.environ:
-        os.environ['ROS_DOMAIN_ID'] = str(10 + os.getpid() % 90)
-    os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
-    return int(os.environ['ROS_DOMAIN_ID'])
 
 
 def _nested(flat: dict[str, Any]) -> dict[str, Any]:

@@ -231,8 +231,10 @@ class BagWriter:
     """
 
     def __init__(self, bag_dir: PathLike, *, storage_filename: Optional[str] = None,
-                 chunk_compression: str = 'none', chunk_size: int = 1024 * 1024) -> None:
+                 chunk_compression: str = 'none', chunk_size: int = 1024 * 1024,
+                 custom_data: Optional[dict[str, str]] = None) -> None:
         self.path = Path(bag_dir)
+        self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()} or None
         if self.path.exists():
             if not self.path.is_dir():
                 raise BagError(f'{self.path}: cannot create bag: path exists and is not a folder')
@@ -381,7 +383,7 @@ class BagWriter:
                     'message_count': self._count,
                 },
             ],
-            'custom_data': None,
+            'custom_data': self.custom_data,
             'ros_distro': ROS_DISTRO,
         }
 

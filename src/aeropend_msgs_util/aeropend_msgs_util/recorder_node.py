@@ -140,12 +140,19 @@ class Recorder(Node):
                 topics = self.declare_parameter(
                     'topics', Parameter.Type.STRING_ARRAY, topics_descriptor,
                     ignore_override=True).value
+            custom = self.declare_parameter(
+                'custom_data', [''],
+                ParameterDescriptor(
+                    type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+                    description='key=value labels written to metadata.yaml custom_data '
+                                '(e.g. open_loop=true)')).value
+            custom_data = dict(item.split('=', 1) for item in custom if '=' in item)
             if not bag_dir or not str(bag_dir).strip():
                 raise ValueError("parameter 'bag_dir' is required and must be a non-empty path")
             self._requested: Optional[set[str]] = None
             if topics:
                 self._requested = {self.resolve_topic_name(t) for t in topics}
-            self._bag = BagWriter(bag_dir)
+            self._bag = BagWriter(bag_dir, custom_data=custom_data)
         except BaseException:
             super().destroy_node()
             raise

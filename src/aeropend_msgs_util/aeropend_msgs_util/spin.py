@@ -34,7 +34,7 @@ def node_main(make_node: Callable[[], Node], args=None) -> int:
     try:
         try:
             node = make_node()
-        except (ParameterError, ParameterException) as exc:
+        except (ParameterError, ParameterException, ValueError) as exc:
             print(f'[ERROR] {exc}', file=sys.stderr)
             return 2
         executor = EventsExecutor(context=node.context)

@@ -1,0 +1,63 @@
+"""Re-evaluation: a controller fed the encoder and reference of a recorded bag, open loop.
+
+The recorded samples are replayed into the controller node (the real node, in the bag's
+namespace), and what it *would have* commanded is recorded on
+``<ns>/open_loop/torque_command`` into a bag labelled ``open_loop=true`` in its
+metadata: the plant never felt these torques, so they say how two controllers differ on
+the same measured data, not how either would have closed the loop.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from aeropend_msgs_util.bag import BagError, BagReader
+from aeropend_msgs_util.replay import replay
+
+from .scenario import NODES
+
+OUTPUT = 'open_loop/torque_command'
+
+
+def bag_graph(bag: str | Path) -> tuple[str, dict[str, str]]:
+    """The bag's graph namespace and its metadata labels (custom_data)."""
+    with BagReader(bag) as reader:
+        encoders = [t for t in reader.topics() if t.rsplit('/', 1)[-1] == 'encoder']
+        refs = [t for t in reader.topics() if t.rsplit('/', 1)[-1] == 'reference']
+        if len(encoders) != 1 or len(refs) != 1:
+            raise BagError(f'{bag}: re-evaluation needs one encoder and one reference topic; '
+                           f'topics are {sorted(reader.topics())}')
+        labels = (reader.metadata or {}).get('custom_data') or {}
+    return encoders[0].rsplit('/', 1)[0], dict(labels)
+
+
+def reevaluate(bag: str | Path, controller: str, out_dir: str | Path, *,
+               rig: str | None = None, parameters: dict | None = None, rate: float = 1.0,
+               log=print) -> Path:
+    """Replay encoder + reference of ``bag`` into ``controller``; return the new bag."""
+    import importlib
+
+    from rclpy.parameter import Parameter
+    if controller not in ('hinf', 'switched'):
+        raise ValueError(f"controller must be 'hinf' or 'switched', got {controller!r}")
+    ns, labels = bag_graph(bag)
+    rig = rig or labels.get('rig')
+    if not rig:
+        raise BagError(f'{bag}: the bag does not say which rig it is (no custom_data rig=); '
+                       f'give one')
+    out = Path(out_dir) / 'bag'
+    _, _, module, cls = NODES[controller]
+    node_cls = getattr(importlib.import_module(module), cls)
+    overrides = {'rig.name': rig, 'use_sim_time': True, 'output_topic': OUTPUT,
+                 'bumpless': False, **(parameters or {})}
+
+    def make(context):
+        return [node_cls(context=context, namespace=ns, parameter_overrides=[
+            Parameter(k, value=v) for k, v in overrides.items()])]
+    with BagReader(bag) as reader:
+        has_clock = '/clock' in reader.topics()
+    topics = [f'{ns}/encoder', f'{ns}/reference'] + (['/clock'] if has_clock else [])
+    replay(bag, rate=rate, topics=topics, record=out, record_topics=[f'{ns}/{OUTPUT}'],
+           custom_data={'open_loop': 'true', 'source_bag': str(bag), 'controller': controller,
+                        'rig': rig}, extra_nodes=make, log=log)
+    return out

@@ -1,0 +1,101 @@
+"""Replay a bag through ROS in one process, optionally recording what is published.
+
+The replayer and the recorder (and any extra nodes, e.g. a controller re-evaluating
+recorded data) share one Context; the replay starts only once the recorder listens on
+every replayed topic, so nothing published is missed.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Callable, Iterable
+
+from .bag import BagError
+from .isolation import isolate_environment
+
+
+def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
+           topics: Iterable[str] = (), start_offset: float = 0.0,
+           record: str | Path | None = None, record_topics: Iterable[str] | None = None,
+           custom_data: dict[str, str] | None = None,
+           extra_nodes: Callable | None = None, timeout: float | None = None,
+           log=print) -> dict:
+    """Replay ``bag``; with ``record``, record into that folder: the replayed topics, or
+    ``record_topics``. ``extra_nodes(context)`` returns more nodes to spin alongside.
+    Returns counts. ``loop`` needs a ``timeout`` (wall seconds) to end."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from .recorder_node import Recorder
+    from .replay_node import Replayer
+
+    if loop and timeout is None:
+        raise ValueError('a looping replay needs a timeout to end')
+    domain = isolate_environment()
+    context = Context()
+    rclpy.init(context=context, domain_id=domain, signal_handler_options=None)
+    nodes = []
+    try:
+        selection = list(topics) or ['']
+        replayer = Replayer(context=context, parameter_overrides=[
+            Parameter('bag', value=str(bag)), Parameter('rate', value=float(rate)),
+            Parameter('loop', value=bool(loop)), Parameter('topics', value=selection),
+            Parameter('start_offset', value=float(start_offset))])
+        replayer.hold = True
+        nodes.append(replayer)
+        recorder = None
+        if record is not None:
+            wanted = list(record_topics) if record_topics is not None else \
+                sorted(replayer.types) + (['/clock'] if replayer.generate_clock else [])
+            labels = [f'{k}={v}' for k, v in (custom_data or {}).items()] or ['']
+            recorder = Recorder(context=context, parameter_overrides=[
+                Parameter('bag_dir', value=str(record)), Parameter('topics', value=wanted),
+                Parameter('use_sim_time', value=True), Parameter('custom_data', value=labels)])
+            nodes.append(recorder)
+        if extra_nodes is not None:
+            nodes.extend(extra_nodes(context))
+        # Raw subscriptions (the recorder) need the SingleThreadedExecutor (rclpy 7.1's
+        # EventsExecutor crashes on them).
+        executor = SingleThreadedExecutor(context=context)
+        for n in nodes:
+            executor.add_node(n)
+        deadline = time.monotonic() + 30.0
+        while (recorder is not None and not recorder.matched(wanted)) or \
+                (extra_nodes is not None and not replayer.wait_for_subscribers()):
+            executor.spin_once(timeout_sec=0.01)
+            if time.monotonic() > deadline:
+                raise BagError(f'{bag}: replay: nothing connected to {sorted(replayer.types)}'
+                               f'{" / recorder to " + str(wanted) if recorder else ""}')
+        if extra_nodes is not None:   # let the extra nodes' subscriptions match too
+            t_settle = time.monotonic() + 0.5
+            while time.monotonic() < t_settle:
+                executor.spin_once(timeout_sec=0.01)
+        replayer.hold = False
+        if recorder is not None:
+            replayer.max_batch = 50
+        t0 = time.monotonic()
+        end = None if timeout is None else t0 + timeout
+        while context.ok() and not replayer.finished:
+            executor.spin_once(timeout_sec=0.01)
+            if recorder is not None and record_topics is None:
+                # Pace the replay to what the recorder takes: slower when it must be,
+                # never lossy (a full reader queue would drop samples).
+                backlog = (replayer.published + replayer.clock_published
+                           - recorder.message_count)
+                replayer.hold = backlog > 200
+            if end is not None and time.monotonic() > end:
+                break
+        # Drain what is still in flight to the recorder.
+        t_drain = time.monotonic() + 0.5
+        while context.ok() and time.monotonic() < t_drain:
+            executor.spin_once(timeout_sec=0.01)
+        log(f'  replayed {replayer.published} messages in {time.monotonic() - t0:.1f} s')
+        return {'published': replayer.published,
+                'recorded': recorder.message_count if recorder is not None else None}
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=context)

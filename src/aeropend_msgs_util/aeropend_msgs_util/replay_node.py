@@ -1,0 +1,175 @@
+"""replay: publishes a recorded bag's messages with their recorded timing.
+
+Like ``ros2 bag play`` for the options that matter here: ``rate`` (time factor),
+``loop``, ``topics`` (a selection; empty = all), ``start_offset`` (seconds into the bag).
+The exact recorded wire bytes are published (no decode/re-encode), on the recorded
+topic names, with each topic's recorded type and reliability/durability. /clock is
+replayed if the bag has it; if it has not and ``publish_clock`` is true, /clock is
+generated from the log times, so sim-time nodes follow the bag either way.
+
+A missing, truncated, non-MCAP bag, or a selection naming a topic the bag lacks, is a
+clear error naming the file, before anything is published. At the end (without loop)
+the node reports ``finished`` and its executable exits.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from .bag import BagError, BagReader
+from .messages import clock
+from .params import ParameterError, Spec, ValidatedParameters
+from .spin import node_main
+
+CLOCK_TOPIC = '/clock'
+
+
+def message_class(type_name: str):
+    pkg, kind, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+
+
+def _qos(offers: list) -> QoSProfile:
+    """Reliable unless the recording says best-effort; latched if it was latched."""
+    reliable = all(o.get('reliability', 'reliable') != 'best_effort' for o in offers)
+    latched = bool(offers) and all(o.get('durability') == 'transient_local' for o in offers)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=(ReliabilityPolicy.RELIABLE if reliable
+                                   else ReliabilityPolicy.BEST_EFFORT),
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                  else DurabilityPolicy.VOLATILE))
+
+
+def load_messages(bag: str, topics: list[str], start_offset: float):
+    """(topics with types, messages as (t_rel_ns, topic, raw)) of a bag, validated."""
+    with BagReader(bag) as reader:
+        available = reader.topics()
+        if topics:
+            reader.require_topics(topics)
+            available = {t: available[t] for t in topics}
+        qos = {}
+        for entry in (reader.metadata or {}).get('topics_with_message_count', []):
+            meta = entry.get('topic_metadata', {})
+            profiles = meta.get('offered_qos_profiles')
+            qos[meta.get('name')] = profiles if isinstance(profiles, list) else []
+        messages = [(m.log_time_ns, m.topic, m.data) for m in reader.messages(list(available))]
+    if not messages:
+        raise BagError(f'{bag}: no messages to replay on {sorted(available)}')
+    t0 = messages[0][0] + int(round(start_offset * 1e9))
+    messages = [(t - t0, topic, data) for t, topic, data in messages if t >= t0]
+    if not messages:
+        raise BagError(f'{bag}: start_offset {start_offset} s is past the end of the bag')
+    return available, qos, messages, t0
+
+
+class Replayer(ValidatedParameters, Node):
+
+    exit_when_finished = True
+
+    def __init__(self, **kwargs):
+        super().__init__('replay', **kwargs)
+        p = self.declare_validated([
+            Spec('bag', '', 'bag folder or .mcap file to replay', read_only=True,
+                 check=lambda v: None if v else "'bag' is required"),
+            Spec('rate', 1.0, 'time factor (2 = twice as fast)', min=1e-3, max=1e4,
+                 read_only=True),
+            Spec('loop', False, 'start over at the end', read_only=True),
+            Spec('topics', [''], 'topics to replay; [""] = all', read_only=True),
+            Spec('start_offset', 0.0, 'seconds into the bag to start at', min=0.0, max=1e7,
+                 read_only=True),
+            Spec('publish_clock', True, 'generate /clock from log times when the bag has '
+                 'none (and /clock is not excluded by topics)', read_only=True),
+            Spec('wait_for_subscribers', 0.0, 'wait up to this many wall seconds for a '
+                 'subscriber on every topic before starting; 0 = start at once',
+                 min=0.0, max=3600.0, read_only=True),
+        ])
+        selection = [t for t in p['topics'] if t]
+        try:
+            self.types, qos, self.messages, self.bag_t0 = load_messages(
+                p['bag'], selection, p['start_offset'])
+        except BagError as exc:
+            raise ParameterError(str(exc)) from None
+        self.rate, self.loop = p['rate'], p['loop']
+        self.publishers_ = {t: self.create_publisher(message_class(ty), t, _qos(qos.get(t, [])))
+                            for t, ty in self.types.items()}
+        self.generate_clock = (p['publish_clock'] and CLOCK_TOPIC not in self.types
+                               and (not selection or CLOCK_TOPIC in selection))
+        if self.generate_clock:
+            self.clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, 10)
+        self.index = 0
+        self.published = 0
+        self.max_batch = 1 << 30   # messages per tick; an embedding recorder may lower it
+        self.finished = False
+        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.t_start = None
+        self.t_created = time.monotonic()
+        self.t_end = None
+        self.wait = p['wait_for_subscribers']
+        self.hold = False   # an embedding program may hold the replay (for its recorder)
+        self._held_since = None
+        self.clock_published = 0
+        self.create_timer(0.001, self._tick, clock=self.wall)
+        self.get_logger().info(
+            f"replaying {len(self.messages)} messages on {sorted(self.types)} from "
+            f"{p['bag']} at rate {self.rate:g}{' (loop)' if self.loop else ''}")
+
+    def wait_for_subscribers(self, count: int = 1) -> bool:
+        """Whether every replayed topic has ``count`` matched subscriptions."""
+        return all(p.get_subscription_count() >= count for p in self.publishers_.values())
+
+    def _tick(self) -> None:
+        if self.finished:
+            return
+        now = time.monotonic_ns()
+        if self.t_end is not None:
+            # Linger half a second so that reliable samples reach their readers before
+            # the publishers are destroyed.
+            if now - self.t_end > 500_000_000:
+                self.finished = True
+                self.get_logger().info(f'replay finished: {self.published} messages')
+            return
+        if self.hold:
+            if self.t_start is not None and self._held_since is None:
+                self._held_since = now
+            return
+        if self._held_since is not None:
+            # resume where we paused: the recorded spacing of messages is kept
+            self.t_start += now - self._held_since
+            self._held_since = None
+        if self.t_start is None:
+            if self.wait and not self.wait_for_subscribers() \
+                    and time.monotonic() - self.t_created < self.wait:
+                return
+            self.t_start = now
+        due = (now - self.t_start) * self.rate
+        batch = 0
+        while self.index < len(self.messages) and self.messages[self.index][0] <= due \
+                and batch < self.max_batch:
+            batch += 1
+            t_rel, topic, data = self.messages[self.index]
+            if self.generate_clock:
+                self.clock_pub.publish(clock(self.bag_t0 + t_rel))
+                self.clock_published += 1
+            self.publishers_[topic].publish(data)
+            self.published += 1
+            self.index += 1
+        if self.index >= len(self.messages):
+            if self.loop:
+                self.index, self.t_start = 0, now
+            else:
+                self.t_end = now
+
+
+def main(args=None):
+    return node_main(Replayer, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,147 @@
+"""Replay, open-loop re-evaluation, CSV export, and bad bags."""
+
+import csv
+import dataclasses
+import math
+import shutil
+
+import numpy as np
+import pytest
+
+from aeropend_control import hinf, switched
+from aeropend_control.analysis import load_series
+from aeropend_control.cli import main
+from aeropend_control.export import export_csv
+from aeropend_control.reevaluate import OUTPUT, reevaluate
+from aeropend_control.scenario import load_scenario, run
+from aeropend_msgs_util.bag import BagError, BagReader
+from aeropend_msgs_util.replay import replay
+from aeropend_plant.rig import load_rig
+
+
+@pytest.fixture(scope='module')
+def source_bag(tmp_path_factory):
+    """A short closed-loop pi-step bag (in-process lockstep run) on its own domain."""
+    import os
+    old = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    os.environ['ROS_DOMAIN_ID'] = str(10 + (os.getpid() + 57) % 90)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    try:
+        sc = dataclasses.replace(load_scenario('breganon-pi-step'), duration=1.5)
+        yield run(sc, tmp_path_factory.mktemp('src'), in_process=True, log=lambda *_: None)
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _by_topic(bag):
+    out = {}
+    with BagReader(bag) as r:
+        for m in r.messages():
+            out.setdefault(m.topic, []).append(m.data)
+    return out
+
+
+@pytest.mark.parametrize('rate', [1.0, 10.0])
+def test_replay_publishes_the_recorded_messages(tmp_path, ros_domain, source_bag, rate):
+    counts = replay(source_bag, rate=rate, record=tmp_path / 'bag', log=lambda *_: None)
+    original, replayed = _by_topic(source_bag), _by_topic(tmp_path / 'bag')
+    assert counts['published'] == sum(len(v) for v in original.values())
+    assert set(replayed) == set(original)
+    for topic, data in original.items():
+        # same count, same order, same bytes (so the same stamps) on every topic
+        assert replayed[topic] == data, topic
+    a, b = load_series(source_bag)['encoder'], load_series(tmp_path / 'bag')['encoder']
+    assert np.array_equal(a.t, b.t) and np.array_equal(a.v, b.v)
+
+
+def test_replay_options_select_topics_and_offset(tmp_path, ros_domain, source_bag):
+    ns = '/breganon_pi_step'
+    replay(source_bag, topics=[f'{ns}/encoder'], start_offset=1.0, record=tmp_path / 'bag',
+           log=lambda *_: None)
+    rec = load_series(tmp_path / 'bag')
+    assert list(rec) == ['encoder']
+    # The offset is on log (receive) time, as ros2 bag play's: exactly the encoder
+    # messages logged from 1 s after the bag's first message on are replayed.
+    with BagReader(source_bag) as reader:
+        msgs = list(reader.messages())
+    t0 = msgs[0].log_time_ns + 1_000_000_000
+    expected = [m.data for m in msgs if m.topic == f'{ns}/encoder' and m.log_time_ns >= t0]
+    assert _by_topic(tmp_path / 'bag')[f'{ns}/encoder'] == expected
+    assert 400 < len(expected) < 600
+
+
+def test_reevaluation_matches_the_controllers_run_offline(tmp_path, ros_domain, source_bag):
+    rig = load_rig('breganon2021')
+    src = load_series(source_bag)
+    theta, r = src['encoder'].v, src['reference'].v
+
+    # The same controller that ran the loop reproduces its recorded commands exactly.
+    out = reevaluate(source_bag, 'hinf', tmp_path / 'hinf', log=lambda *_: None)
+    with BagReader(out) as reader:
+        assert reader.metadata['custom_data']['open_loop'] == 'true'
+        assert list(reader.topics()) == [f'/breganon_pi_step/{OUTPUT}']
+    again = load_series(out, namespace='/breganon_pi_step')[OUTPUT]
+    assert np.array_equal(again.t, src['encoder'].t)
+    assert np.max(np.abs(again.v - src['torque_command'].v)) < 1e-12
+
+    # The other controller on the same samples equals it run offline on them.
+    out = reevaluate(source_bag, 'switched', tmp_path / 'switched', log=lambda *_: None)
+    got = load_series(out, namespace='/breganon_pi_step')[OUTPUT].v
+    c = switched.SwitchedController(switched.design_for_rig(rig, theta0=math.pi / 4),
+                                    dt=1e-3)
+    offline = np.array([c.step(th, None, rr)[0] for th, rr in zip(theta, r)])
+    assert len(got) == len(offline)
+    assert np.max(np.abs(got - offline)) < 1e-12
+    assert np.max(np.abs(got - src['torque_command'].v)) > 0.01   # it is another law
+    assert hinf.published_design() is not None
+
+
+def test_export_writes_one_csv_per_topic(tmp_path, source_bag):
+    paths = export_csv(source_bag, tmp_path / 'csv')
+    assert len(paths) == 6
+    enc = next(p for p in paths if p.name.endswith('encoder.csv'))
+    with open(enc) as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 1501
+    assert set(rows[0]) >= {'log_time_ns', 'header.stamp.sec', 'header.stamp.nanosec',
+                            'name.0', 'position.0'}
+    series = load_series(source_bag)['encoder']
+    assert float(rows[-1]['position.0']) == series.v[-1]
+
+
+def _bad_bag(folder, source_bag, case):
+    folder.mkdir(parents=True)
+    if case == 'missing':
+        return folder / 'nope'
+    if case == 'not mcap':
+        text = folder / 'text.mcap'
+        text.write_text('not a bag\n')
+        return text
+    if case == 'empty dir':
+        return folder
+    cut = folder / 'cut'
+    shutil.copytree(source_bag, cut)
+    mcap = next(cut.glob('*.mcap'))
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
+    return cut
+
+
+@pytest.mark.parametrize('case', ['missing', 'not mcap', 'truncated', 'empty dir'])
+@pytest.mark.parametrize('command', ['replay', 'metrics', 'export'])
+def test_bad_bags_are_clear_errors(tmp_path, ros_domain, source_bag, capsys, case, command):
+    bag = _bad_bag(tmp_path / 'bad', source_bag, case)
+    argv = {'replay': ['replay', str(bag)], 'metrics': ['metrics', str(bag)],
+            'export': ['export', str(bag), '--csv', str(tmp_path / 'csv')]}[command]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert err.startswith('aeropend: error:') and 'Traceback' not in err
+    assert str(bag) in err or bag.name in err     # names the file
+
+
+def test_replay_of_a_bag_without_the_topic_names_it(tmp_path, ros_domain, source_bag):
+    with pytest.raises(ValueError, match='/no/such/topic'):
+        replay(source_bag, topics=['/no/such/topic'], log=lambda *_: None)
