@@ -83,7 +83,7 @@ class ControllerNode(ValidatedParameters, Node):
     def _on_forwarded(self, msg: JointState) -> None:
         if msg.effort and math.isfinite(msg.effort[0]):
             self.forwarded[stamp_ns(msg)] = float(msg.effort[0])
-            self._try_compute()
+            self._drain()
 
     def _on_encoder(self, msg: JointState) -> None:
         ns = stamp_ns(msg)
