@@ -14,7 +14,7 @@ from aeropend_control.cli import main
 from aeropend_control.export import export_csv
 from aeropend_control.reevaluate import OUTPUT, reevaluate
 from aeropend_control.scenario import load_scenario, run
-from aeropend_msgs_util.bag import BagError, BagReader
+from aeropend_msgs_util.bag import BagReader
 from aeropend_msgs_util.replay import replay
 from aeropend_plant.rig import load_rig
 

@@ -3,7 +3,6 @@
 import dataclasses
 
 import numpy as np
-import pytest
 
 from aeropend_control import switched
 from aeropend_control.analysis import bag_metrics, load_series
