@@ -4,7 +4,8 @@
 
 - lockstep loop rate through ROS (steps per wall second), in one process and as
   separate processes, recorded;
-- H-infinity synthesis time (central and gamma-optimal);
+- H-infinity synthesis time (central and gamma-optimal), LMI design time (Clarabel);
+- replay throughput with a recorder attached;
 - the per-sample cost of the ROS-free pieces (model step, motor allocation, controller).
 """
 
@@ -44,6 +45,38 @@ def bench_design() -> None:
         print(f'H-infinity {name:8s} synthesis: {t * 1e3:7.1f} ms')
 
 
+def bench_lmi() -> None:
+    from aeropend_control import switched
+    from aeropend_plant.rig import load_rig
+    for rig_name in ('yamanaka2024', 'breganon2021'):
+        rig = load_rig(rig_name)
+        runs = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            d = switched.design_for_rig(rig)
+            runs.append((d.solve_time_s, time.perf_counter() - t0))
+        solve = sorted(r[0] for r in runs)[2]
+        total = sorted(r[1] for r in runs)[2]
+        print(f'LMI design {rig_name:13s}: {solve * 1e3:6.1f} ms in {d.solver}, '
+              f'{total * 1e3:6.1f} ms with cvxpy set-up (median of 5)')
+
+
+def bench_replay(duration: float) -> None:
+    from aeropend_control.scenario import load_scenario, run
+    from aeropend_msgs_util.replay import replay
+    sc = dataclasses.replace(load_scenario('breganon-pi-step'), duration=duration)
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = run(sc, Path(tmp) / 'src', in_process=True, log=lambda *_: None)
+        for rate in (1.0, 10.0):
+            t0 = time.monotonic()
+            counts = replay(bag, rate=rate, record=Path(tmp) / f'rec{rate:g}',
+                            log=lambda *_: None)
+            wall = time.monotonic() - t0
+            print(f'replay at rate {rate:4g} with --record: {counts["published"] / wall:7.0f} '
+                  f'messages/s ({wall:.1f} s for {duration:g} s of bag, {counts["published"]} '
+                  f'messages, all recorded: {counts["recorded"] == counts["published"]})')
+
+
 def bench_kernels() -> None:
     from aeropend_control import hinf
     from aeropend_plant.model import Pendulum
@@ -66,4 +99,6 @@ if __name__ == '__main__':
     args = ap.parse_args()
     bench_kernels()
     bench_design()
+    bench_lmi()
     bench_loop(args.duration)
+    bench_replay(args.duration)
