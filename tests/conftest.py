@@ -18,3 +18,14 @@ def ros_domain(monkeypatch):
     import sys
     monkeypatch.setenv('AMENT_PREFIX_PATH', os.environ.get('AMENT_PREFIX_PATH', sys.prefix))
     return domain
+
+
+@pytest.fixture
+def context(ros_domain):
+    """An rclpy Context of the test's own, initialized on its domain."""
+    import rclpy
+    from rclpy.context import Context
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)

@@ -5,7 +5,6 @@ import time
 
 import pytest
 import rclpy
-from rclpy.context import Context
 from rclpy.exceptions import ParameterException
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
@@ -18,14 +17,6 @@ from aeropend_msgs_util.params import ParameterError
 from aeropend_msgs_util.qos import CONTROL_QOS
 from aeropend_plant.motor_node import MotorNode
 from aeropend_plant.plant_node import PlantNode
-
-
-@pytest.fixture
-def context(ros_domain):
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=ros_domain)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
 
 
 def _params(**kw):

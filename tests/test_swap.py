@@ -53,14 +53,6 @@ def test_switched_tracking_sets_the_integrator():
     assert c.xi == before
 
 
-@pytest.fixture
-def context(ros_domain):
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=ros_domain)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
 def test_selector_refuses_unknown_and_not_ready_controllers(context):
     sel = SelectorNode(context=context)
     probe = rclpy.create_node('probe', context=context)

@@ -548,26 +548,11 @@ def design_switched(vertices, beta: float = 2.0, eta: float | None = 11.0,
         raise ValueError(f'margin must be >= 0, got {margin}')
     N, n = A.shape[0], A.shape[1]
     m = B.shape[2]
-    In, Im = np.eye(n), np.eye(m)
 
     X = cp.Variable((n, n), symmetric=True)
     M = [cp.Variable((m, n)) for _ in range(N)]
-    cons = []
-    for i in range(N):
-        L = A[i] @ X - B[i] @ M[i]
-        cons.append(_sym(L + L.T) + 2 * beta * X << -margin * In)
-    for i in range(N):
-        for j in range(i + 1, N):
-            L = (A[i] + A[j]) @ X - B[i] @ M[j] - B[j] @ M[i]
-            cons.append(_sym(L + L.T) + 4 * beta * X << 0)
-    if eta is None:
-        cons.append(X >> In)
-    else:
-        cons.append(_sym(cp.bmat([[eta_x * In, In], [In, X]])) >> margin * np.eye(2 * n))
-        for i in range(N):
-            cons.append(_sym(cp.bmat([[eta * In, M[i].T], [M[i], Im]]))
-                        >> margin * np.eye(n + m))
-    problem = cp.Problem(cp.Minimize(0), cons)
+    problem = cp.Problem(cp.Minimize(0),
+                         _theorem_constraints(A, B, X, M, beta, eta, eta_x, margin))
     status, used, t_solve, detail = _solve(problem, solver, fallback)
     total = time.perf_counter() - t_start
     if status not in _OK:
@@ -646,28 +631,36 @@ def design_for_rig(rig, theta0: float | None = None, beta: float = 2.0,
 
 
 # ----------------------------------------------------------------- certification
-def _fixed_gain_problem(A, B, K, eta, eta_x, margin):
-    N, n = A.shape[0], A.shape[1]
-    beta = cp.Parameter(nonneg=False)
-    X = cp.Variable((n, n), symmetric=True)
+def _theorem_constraints(A, B, X, M, beta, eta, eta_x, margin) -> list:
+    """Eq. 10 (every i, and i < j) and, with η, eq. 11, for M_i given as cvxpy expressions
+    (variables in a design; K_i X when the gains are fixed)."""
+    N, n, m = A.shape[0], A.shape[1], B.shape[2]
     In = np.eye(n)
-    diag, cross = _closed_loops(A, B, K)
     cons = []
-    for G in diag:
-        L = G @ X
+    for i in range(N):
+        L = A[i] @ X - B[i] @ M[i]
         cons.append(_sym(L + L.T) + 2 * beta * X << -margin * In)
-    for H in cross.values():
-        L = H @ X
-        cons.append(_sym(L + L.T) + 4 * beta * X << 0)
+    for i in range(N):
+        for j in range(i + 1, N):
+            L = (A[i] + A[j]) @ X - B[i] @ M[j] - B[j] @ M[i]
+            cons.append(_sym(L + L.T) + 4 * beta * X << 0)
     if eta is None:
         cons.append(X >> In)
     else:
         cons.append(_sym(cp.bmat([[eta_x * In, In], [In, X]])) >> margin * np.eye(2 * n))
         for i in range(N):
-            Mi = K[i:i + 1] @ X
-            cons.append(_sym(cp.bmat([[eta * In, Mi.T], [Mi, np.eye(1)]]))
-                        >> margin * np.eye(n + 1))
-    return cp.Problem(cp.Minimize(0), cons), beta, X
+            cons.append(_sym(cp.bmat([[eta * In, M[i].T], [M[i], np.eye(m)]]))
+                        >> margin * np.eye(n + m))
+    return cons
+
+
+def _fixed_gain_problem(A, B, K, eta, eta_x, margin):
+    n = A.shape[1]
+    beta = cp.Parameter(nonneg=False)
+    X = cp.Variable((n, n), symmetric=True)
+    M = [K[i:i + 1] @ X for i in range(A.shape[0])]
+    return (cp.Problem(cp.Minimize(0), _theorem_constraints(A, B, X, M, beta, eta, eta_x,
+                                                              margin)), beta, X)
 
 
 def fixed_gain_feasible(vertices, gains, beta: float, eta: float | None = None,
