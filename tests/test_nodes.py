@@ -98,3 +98,14 @@ def test_controller_death_leaves_motors_off_and_plant_stepping(context):
     finally:
         for n in (plant, motor, probe):
             n.destroy_node()
+
+
+def test_integer_values_are_accepted_for_double_parameters(context):
+    """`-p rate_hz:=500` or `rate_hz: 500` in a params file mean 500.0."""
+    plant = PlantNode(context=context, parameter_overrides=_params(
+        rate_hz=500, **{'rig.g': 10}))
+    try:
+        assert plant.dt_ns == 2_000_000
+        assert plant.rig.params['g'] == 10.0
+    finally:
+        plant.destroy_node()

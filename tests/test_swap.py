@@ -119,7 +119,7 @@ def test_param_set_swaps_a_running_graph_of_separate_processes(tmp_path, ros_dom
     call from a client, on the installed executables running as separate processes."""
     sc = _short_swap('yamanaka-swap', 600.0, ())
     sc = dataclasses.replace(sc, nodes={**sc.nodes, 'selector': {'active_controller': 'hinf'}})
-    procs = _spawn(sc, 'lockstep', tmp_path / 'bag', tmp_path)
+    procs = _spawn(sc, 'lockstep', tmp_path / 'bag', tmp_path, {})
     ctx = Context()
     rclpy.init(context=ctx, domain_id=ros_domain)
     node = rclpy.create_node('client', namespace=sc.namespace, context=ctx)
@@ -159,3 +159,46 @@ def test_param_set_swaps_a_running_graph_of_separate_processes(tmp_path, ros_dom
         rclpy.try_shutdown(context=ctx)
         _stop(procs, tmp_path)
         assert math.isfinite(sup.clock_ns)
+
+
+def test_switching_away_from_a_dead_controller_resumes_the_loop(context):
+    """hinf stops mid-run (after stamp 49) while switched keeps answering; a switch to
+    switched is accepted and its pending answer is forwarded at once: the loop goes on."""
+    sel = SelectorNode(context=context)
+    probe = rclpy.create_node('probe', context=context)
+    JointState = type(joint_state(0))
+    pubs = {c: probe.create_publisher(JointState, f'{c}/torque_command', CONTROL_QOS)
+            for c in ('hinf', 'switched')}
+    forwarded = []
+    probe.create_subscription(JointState, 'torque_command',
+                              lambda m: forwarded.append((m.header.stamp.nanosec, m.effort[0])),
+                              CONTROL_QOS)
+    ex = EventsExecutor(context=context)
+    for n in (sel, probe):
+        ex.add_node(n)
+    try:
+        deadline = time.monotonic() + 5
+        while sel.count_subscribers('torque_command') < 1 or \
+                pubs['hinf'].get_subscription_count() < 1 or \
+                pubs['switched'].get_subscription_count() < 1:
+            ex.spin_once(timeout_sec=0.01)
+            assert time.monotonic() < deadline
+        for k in range(50):
+            pubs['hinf'].publish(joint_state(k * 1_000_000, effort=[1.0]))
+            pubs['switched'].publish(joint_state(k * 1_000_000, effort=[2.0]))
+        pubs['switched'].publish(joint_state(50 * 1_000_000, effort=[2.5]))  # hinf is dead
+        deadline = time.monotonic() + 5
+        while len(forwarded) < 50 and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.01)
+        for _ in range(20):
+            ex.spin_once(timeout_sec=0.01)
+        assert len(forwarded) == 50 and all(v == 1.0 for _, v in forwarded)
+        (r,) = sel.set_parameters([Parameter('active_controller', value='switched')])
+        assert r.successful, r.reason
+        deadline = time.monotonic() + 5
+        while len(forwarded) < 51 and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.01)
+        assert forwarded[-1] == (50_000_000, 2.5)
+    finally:
+        sel.destroy_node()
+        probe.destroy_node()

@@ -115,8 +115,7 @@ def bag_metrics(bag_path: str | Path, spec: dict | None = None) -> dict:
     if kind == 'swap':
         times = spec.get('switch_times')
         if times is None:
-            ac = series.get('active_controller')
-            times = [] if ac is None else list(ac.t[1:])
+            times = switch_stamps(series)
         result['switches'] = [swap_metrics(t, y, r, u, float(ts)) for ts in times]
         peak = result.get('peak_torque')
         for sw in result['switches']:
@@ -139,6 +138,25 @@ def bag_metrics(bag_path: str | Path, spec: dict | None = None) -> dict:
     if 'switching_index' in series:
         result['switching'] = switching_summary(series['switching_index'])
     return _jsonable(result)
+
+
+def switch_stamps(series: dict[str, Series]) -> list[float]:
+    """Stamps of the samples where the forwarded command changes hands, read from the
+    bag itself: the selector forwards a controller's float exactly, so the driver of each
+    sample is the controller whose own command equals it (exact, unlike log times)."""
+    forwarded = series.get('torque_command')
+    own = {k.split('/')[0]: dict(zip(v.t, v.v)) for k, v in series.items()
+           if k.endswith('/torque_command')}
+    if forwarded is None or len(own) < 2:
+        return []
+    stamps, driver = [], None
+    for t, v in zip(forwarded.t, forwarded.v):
+        who = [c for c, values in own.items() if values.get(t) == v]
+        if len(who) == 1 and who[0] != driver:
+            if driver is not None:
+                stamps.append(float(t))
+            driver = who[0]
+    return stamps
 
 
 def swap_metrics(t, y, r, u, t_switch: float, window: float = 2.0) -> dict:

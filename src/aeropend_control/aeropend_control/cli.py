@@ -21,6 +21,7 @@ import json
 import sys
 
 import yaml
+from rclpy.exceptions import ParameterException
 from pathlib import Path
 
 from aeropend_msgs_util.bag import BagError
@@ -307,7 +308,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ScenarioError, BagError, ValueError, RuntimeError) as exc:
+    except (ScenarioError, BagError, ValueError, RuntimeError, ParameterException) as exc:
         print(f'aeropend: error: {exc}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:

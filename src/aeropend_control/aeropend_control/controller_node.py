@@ -133,10 +133,14 @@ class ControllerNode(ValidatedParameters, Node):
                 return  # the reference for this instant has not arrived yet
             bumpless = self.swappable and self.get_parameter('bumpless').value
             if bumpless and self.last_compute_ns is not None:
-                if self.last_compute_ns not in self.forwarded:
-                    return  # what drove the plant at our last sample has not arrived yet
-                applied = self.forwarded[self.last_compute_ns]
-                if applied != self.tau:  # the selector forwards floats exactly: ours, or not
+                applied = self.forwarded.get(self.last_compute_ns)
+                if applied is None:
+                    if len(self.pending) == 1 and not any(
+                            s > self.last_compute_ns for s in self.forwarded):
+                        return  # what drove the plant at our last sample is on its way
+                    # The plant moved on without it (nothing was forwarded for that sample:
+                    # a dead or failed active controller): do not wait for it forever.
+                elif applied != self.tau:  # the selector forwards floats exactly
                     self.track(applied)
             self.pending.popleft()
             self._compute(ns, theta, r)
@@ -153,11 +157,11 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _compute(self, ns: int, theta: float, r: float) -> None:
         tau = self.compute(ns, theta, r)
-        self.last_compute_ns, self.last_theta = ns, theta
         if not math.isfinite(tau):
             self.get_logger().error(f'controller produced {tau} at t = {ns / NS_PER_S:g} s: '
                                     f'no command sent (the motor watchdog takes over)')
             return
+        self.last_compute_ns, self.last_theta = ns, theta
         self.tau = tau
         while self.next_sample_ns <= ns:
             self.next_sample_ns += self.dt_ns

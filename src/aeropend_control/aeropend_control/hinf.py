@@ -329,10 +329,11 @@ class DiscreteController:
         self._last: tuple[float, float] | None = None   # (e, u) of the last step
 
     def track(self, u_applied: float) -> None:
-        """Bumpless transfer: the minimum change of the state x_k after which the last
-        output would have been the ``u_applied`` that really drove the plant,
-        Cd x_k + Dd e_last = u_applied. Called while another controller drives the plant,
-        it keeps the next output continuous with the applied one.
+        """Bumpless transfer: the minimum change of the state, already advanced to the next
+        sample, after which the next output equals the ``u_applied`` that really drove the
+        plant as long as the error stays the last one (Cd x + Dd e_last = u_applied).
+        Called while another controller drives the plant, it keeps this controller's
+        output continuous with the applied command, so taking over causes no jump.
 
         Measured on breganon-swap: a Kalman-observer correction before the projection
         doubled the angle deviation after switching back (28 vs 14 mrad), a decaying

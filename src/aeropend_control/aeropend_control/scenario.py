@@ -328,7 +328,7 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
             # argument to internal routine"): the recorder spins on its own thread.
             recorder_thread = _spin_in_thread(nodes[-1], context)
         else:
-            procs = _spawn(scenario, mode, bag_dir, out_dir)
+            _spawn(scenario, mode, bag_dir, out_dir, procs)
         supervisor = Supervisor(supervisor_node, scenario, mode)
         while context.ok():
             executor.spin_once(timeout_sec=0.01)
@@ -377,18 +377,21 @@ class _spin_in_thread:
         self.executor.shutdown()
 
 
-def _spawn(scenario: Scenario, mode: str, bag_dir: Path, out_dir: Path):
+def _spawn(scenario: Scenario, mode: str, bag_dir: Path, out_dir: Path, procs: dict) -> dict:
+    """Start the graph's executables into ``procs`` (the caller's, so that a failure
+    part-way still leaves every started process to ``_stop``)."""
     params_file = out_dir / 'params.yaml'
     write_params_file(scenario, mode, bag_dir, params_file)
     logs = out_dir / 'logs'
     logs.mkdir(exist_ok=True)
-    procs = {}
-    for name in ['recorder'] + scenario.graph:
-        package, exe, _, _ = NODES[name]
-        cmd = [str(executable(package, exe)), '--ros-args', '-r', f'__ns:={scenario.namespace}',
-               '--params-file', str(params_file)]
-        procs[name] = subprocess.Popen(cmd, stdout=open(logs / f'{name}.log', 'w'),
-                                       stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    names = ['recorder'] + scenario.graph
+    commands = {name: [str(executable(*NODES[name][:2])), '--ros-args', '-r',
+                       f'__ns:={scenario.namespace}', '--params-file', str(params_file)]
+                for name in names}   # all resolved before anything starts
+    for name in names:
+        with open(logs / f'{name}.log', 'w') as log:
+            procs[name] = subprocess.Popen(commands[name], stdout=log,
+                                           stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
     return procs
 
 

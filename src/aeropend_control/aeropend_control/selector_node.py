@@ -95,6 +95,15 @@ class SelectorNode(ValidatedParameters, Node):
                                f't = {max(self.last_forwarded, 0) / 1e9:g} s)')
         self.active = name
         self._announce()
+        # If the new one already answered a sample not yet forwarded (the old one died
+        # there), forward it now: nothing else would arrive to trigger it.
+        stamp, tau = self.latest.get(name, (None, 0.0))
+        if stamp is not None and stamp > self.last_forwarded:
+            self._forward(stamp, tau)
+
+    def _forward(self, ns: int, tau: float) -> None:
+        self.last_forwarded = ns
+        self.out.publish(joint_state(ns, effort=[tau]))
 
     def _announce(self) -> None:
         self.active_pub.publish(String(data=self.active))
@@ -120,9 +129,8 @@ class SelectorNode(ValidatedParameters, Node):
             # Keep the parameter in step with the schedule (ros2 param get tells the truth).
             self.set_parameters([Parameter('active_controller', value=target)])
         stamp, tau = self.latest.get(self.active, (None, 0.0))
-        if stamp == ns:
-            self.last_forwarded = ns
-            self.out.publish(joint_state(ns, effort=[tau]))
+        if stamp == ns and ns > self.last_forwarded:
+            self._forward(ns, tau)
 
 
 def main(args=None):

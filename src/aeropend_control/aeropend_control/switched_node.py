@@ -54,6 +54,9 @@ class SwitchedNode(ControllerNode):
         if p['gains'] == 'published' and self.rig.model != 'counterweight':
             raise ParameterError("gains:=published holds eq. 15, designed for yamanaka2024; "
                                  f"rig '{self.rig.name}' needs gains:=designed")
+        if p['gains'] == 'published' and abs(p['theta0'] - rig_theta0) > 1e-9:
+            raise ParameterError(f"gains:=published were designed at theta0 = {rig_theta0}; "
+                                 f"theta0 = {p['theta0']} needs gains:=designed")
         self.index_pub = None
         self.controller = None
         try:
@@ -62,7 +65,9 @@ class SwitchedNode(ControllerNode):
             self.get_logger().error(f'switched design failed, not publishing: {exc} '
                                     f'(status {exc.status!r})')
             return
-        u0 = p['u0'] if p['u0_source'] == 'given' else design.u0
+        # eq. 16 with this node's rig parameters (a params file may override them)
+        u0 = p['u0'] if p['u0_source'] == 'given' else switched.u0_nominal(self.rig.k_g,
+                                                                            p['theta0'])
         self.controller = switched.SwitchedController(
             design, u0=u0, theta0=p['theta0'], hysteresis=p['hysteresis'], dt=self.dt,
             velocity_tau=p['velocity_tau'])

@@ -66,6 +66,20 @@ class Spec:
         return self.check(value) if self.check else None
 
 
+def accept_integers(node: Node, name: str, default: Any) -> None:
+    """Let a double (or double-array) parameter take an integer override: ``-p rate_hz:=500``
+    and ``rate_hz: 500`` in a params file mean 500.0, not a type error."""
+    overrides = getattr(node, '_parameter_overrides', {})
+    given = overrides.get(name)
+    if given is None:
+        return
+    if isinstance(default, float) and given.type_ == Parameter.Type.INTEGER:
+        overrides[name] = Parameter(name, value=float(given.value))
+    elif (isinstance(default, list) and default and isinstance(default[0], float)
+          and given.type_ == Parameter.Type.INTEGER_ARRAY):
+        overrides[name] = Parameter(name, value=[float(v) for v in given.value])
+
+
 class ValidatedParameters:
     """Mixin for rclpy nodes: declare specs, validate at start and on every set request."""
 
@@ -79,6 +93,7 @@ class ValidatedParameters:
         try:
             for spec in specs:
                 self._specs[spec.name] = spec
+                accept_integers(self, spec.name, spec.default)
                 self.declare_parameter(spec.name, spec.default, spec.descriptor())
         finally:
             self._declaring = False

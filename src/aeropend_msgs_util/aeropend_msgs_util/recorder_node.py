@@ -36,7 +36,7 @@ from typing import Iterable, Optional
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterTypeException
+from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -312,9 +312,9 @@ def main(args: Optional[list[str]] = None) -> int:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (BagError, ValueError) as exc:
-        rclpy.logging.get_logger('recorder').error(str(exc))
-        status = 1
+    except (BagError, ValueError, ParameterException) as exc:
+        print(f'[ERROR] {exc}', file=sys.stderr)
+        status = 2
     finally:
         if node is not None:
             node.destroy_node()

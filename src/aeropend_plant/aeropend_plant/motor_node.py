@@ -4,7 +4,7 @@ Subscribes ``torque_command``; publishes ``applied_torque`` (what the rod feels,
 the voltage clamp, stamped like the command it answers) and ``motor_voltages``.
 
 Watchdog: on every /clock tick, if the newest command is older than ``watchdog_timeout``
-of sim time (or none has come yet once ``watchdog_timeout`` has passed), both motors are
+of sim time plus one clock period (or none has come yet by then), both motors are
 switched off and zero torque is published for that tick, so a dead controller leaves the
 rod unpowered and a lockstep plant keeps stepping.
 """
@@ -43,6 +43,7 @@ class MotorNode(ValidatedParameters, Node):
         ])
         self.allocator = self._make_allocator(p)
         self.last_command_ns: int | None = None
+        self.previous_tick: int | None = None
         self.tripped = False
         self.applied_pub = self.create_publisher(JointState, 'applied_torque', CONTROL_QOS)
         self.voltage_pub = None
@@ -93,7 +94,11 @@ class MotorNode(ValidatedParameters, Node):
 
     def _on_clock(self, msg: ClockMsg) -> None:
         now = time_to_ns(msg.clock)
-        timeout = seconds_to_ns(self.get_parameter('watchdog_timeout').value)
+        # At tick k the newest command is normally the one for tick k-1: allow one clock
+        # period on top of the timeout, or a slow plant would trip the watchdog every tick.
+        period = now - self.previous_tick if self.previous_tick is not None else 0
+        self.previous_tick = now
+        timeout = seconds_to_ns(self.get_parameter('watchdog_timeout').value) + max(period, 0)
         last = self.last_command_ns if self.last_command_ns is not None else 0
         if now - last <= timeout:
             return

@@ -8,7 +8,7 @@ from __future__ import annotations
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
-from aeropend_msgs_util.params import ParameterError
+from aeropend_msgs_util.params import ParameterError, accept_integers
 
 from .rig import Rig, RigError, builtin_rig_names, rig_defaults, rig_from_params
 
@@ -30,6 +30,7 @@ def declare_rig(node: Node, default: str = DEFAULT_RIG) -> Rig:
     for key, default_value in defaults.items():
         if key == 'name':
             continue
+        accept_integers(node, f'rig.{key}', default_value)
         values[key] = node.declare_parameter(
             f'rig.{key}', default_value,
             ParameterDescriptor(description=f'{name} rig parameter {key} (SI units)',
