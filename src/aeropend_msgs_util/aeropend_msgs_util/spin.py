@@ -2,7 +2,7 @@
 
 The executor is rclpy's EventsExecutor driven by ``spin_once(timeout_sec=...)``: it is the
 fastest here (about 50 µs a hop between processes), while its plain ``spin()`` busy-loops
-without running callbacks in this rclpy, and the MultiThreadedExecutor stalls at 1 kHz.
+without running callbacks in this rclpy, and the multi-threaded executor stalls at 1 kHz.
 """
 
 from __future__ import annotations
