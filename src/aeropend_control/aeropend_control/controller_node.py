@@ -34,6 +34,10 @@ from aeropend_msgs_util.qos import CONTROL_QOS
 from aeropend_plant.rig_params import declare_rig
 
 
+#: encoder samples ahead of the awaited forwarded command after which it is given up
+STALE_SAMPLES = 100
+
+
 class ControllerNode(ValidatedParameters, Node):
     """Subclasses declare their own specs, then call ``start()``, and define ``compute``."""
 
@@ -135,11 +139,13 @@ class ControllerNode(ValidatedParameters, Node):
             if bumpless and self.last_compute_ns is not None:
                 applied = self.forwarded.get(self.last_compute_ns)
                 if applied is None:
-                    if len(self.pending) == 1 and not any(
+                    # Give up waiting only when it cannot come: a later forwarded stamp
+                    # (one writer, delivered in order) or the plant far ahead of us (it
+                    # steps on zero torque once the active controller is dead). A couple of
+                    # encoder samples ahead is only message reordering: keep waiting.
+                    if len(self.pending) <= STALE_SAMPLES and not any(
                             s > self.last_compute_ns for s in self.forwarded):
                         return  # what drove the plant at our last sample is on its way
-                    # The plant moved on without it (nothing was forwarded for that sample:
-                    # a dead or failed active controller): do not wait for it forever.
                 elif applied != self.tau:  # the selector forwards floats exactly
                     self.track(applied)
             self.pending.popleft()
