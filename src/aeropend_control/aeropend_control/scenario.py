@@ -206,8 +206,10 @@ class Supervisor:
         from rclpy.parameter_client import AsyncParameterClient
         from rosgraph_msgs.msg import Clock
 
-        from aeropend_msgs_util.messages import time_to_ns
-        from aeropend_msgs_util.qos import CLOCK_QOS
+        from sensor_msgs.msg import JointState
+
+        from aeropend_msgs_util.messages import stamp_ns, time_to_ns
+        from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
         self.node, self.scenario, self.mode = node, scenario, mode
         self.Parameter = Parameter
         self.params = AsyncParameterClient(node, f'{scenario.namespace}/plant')
@@ -225,6 +227,14 @@ class Supervisor:
             self.clock_ns = time_to_ns(msg.clock)
             self.t_progress = time.monotonic()
         node.create_subscription(Clock, '/clock', on_clock, CLOCK_QOS)
+
+        # The last message of a step is the motor's answer: the run is over only once the
+        # one for the final step has gone out (then the recorder gets a moment more).
+        self.applied_ns = -1
+
+        def on_applied(msg):
+            self.applied_ns = max(self.applied_ns, stamp_ns(msg))
+        node.create_subscription(JointState, 'applied_torque', on_applied, CONTROL_QOS)
 
     def _graph_ready(self) -> str | None:
         """What is still missing from the graph, or None."""
@@ -267,7 +277,9 @@ class Supervisor:
                 self.error = (f'simulation stalled at t = {max(self.clock_ns, 0) / 1e9:g} s '
                               f'(no /clock for {now - self.t_progress:.0f} s)')
                 return True
-        elif self.state == 'draining' and waited > self.drain_time:
+        elif self.state == 'draining' and (
+                (self.applied_ns >= self.end_ns and waited > self.drain_time)
+                or waited > self.drain_time + 10.0):
             self._enter('done')
             return True
         return False
