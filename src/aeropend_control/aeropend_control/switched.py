@@ -934,6 +934,24 @@ class SwitchedController:
         self.last_f: tuple[float, ...] = ()
         self._last_u = 0.0
 
+    def _law(self, x, current: int | None):
+        """Eq. 12/14 at x̂ = x: (σ, f, K x̂), σ 0-based. The smallest index among the
+        minimizers of f_i = −x̂ᵀ P B0 K_i x̂; with a hysteresis band the ``current`` σ is
+        kept unless another gain lowers f by more than band·x̂ᵀPx̂."""
+        x1, x2, xi = x
+        s = self._c[0] * x1 + self._c[1] * x2 + self._c[2] * xi
+        kx = [k[0] * x1 + k[1] * x2 + k[2] * xi for k in self._K]
+        f = [-s * v for v in kx]
+        i_min = 0
+        for i in range(1, len(f)):   # strict < keeps the first of equal minimizers
+            if f[i] < f[i_min]:
+                i_min = i
+        if self.hysteresis > 0.0 and current is not None:
+            V = sum(x[a] * self._P[a][b] * x[b] for a in range(3) for b in range(3))
+            if f[current] - f[i_min] <= self.hysteresis * V:
+                return current, f, kx
+        return i_min, f, kx
+
     def track(self, u_applied: float) -> None:
         """Bumpless transfer: set ξ so that the last output u0 − K_σ x̂ would have been the
         ``u_applied`` that really drove the plant. A no-op when it was our own output.
@@ -959,16 +977,8 @@ class SwitchedController:
             if k3 == 0.0:
                 continue
             xi = (self.u0 - k1 * x1 - k2 * x2 - u_applied) / k3
-            x = (x1, x2, xi)
-            s = self._c[0] * x1 + self._c[1] * x2 + self._c[2] * xi
-            f = [-s * (k[0] * x1 + k[1] * x2 + k[2] * xi) for k in self._K]
-            j = min(range(len(f)), key=lambda n: (f[n], n))
-            if self.hysteresis > 0.0:
-                # with a band the law keeps i while no gain beats it by more than band·V
-                V = sum(x[a] * self._P[a][b] * x[b] for a in range(3) for b in range(3))
-                if f[i] - f[j] <= self.hysteresis * V:
-                    j = i
-            u_j = self.u0 - sum(a * b for a, b in zip(self._K[j], x))
+            j, _, kx = self._law((x1, x2, xi), i)
+            u_j = self.u0 - kx[j]
             key = (j != i, abs(u_j - u_applied) if j != i else abs(xi - xi_last))
             if best is None or key < best[0]:
                 best = (key, xi, j)
@@ -1004,21 +1014,8 @@ class SwitchedController:
             if self._e_prev is not None:
                 self.xi += 0.5 * self.dt * (e + self._e_prev)
             self._e_prev = e
-        xi = self.xi
-        x = (x1, w, xi)
-        s = self._c[0] * x1 + self._c[1] * w + self._c[2] * xi
-        kx = [k[0] * x1 + k[1] * w + k[2] * xi for k in self._K]
-        f = [-s * v for v in kx]
-        # eq. 12/14: smallest index among the minimizers (strict < keeps the first)
-        i_min = 0
-        for i in range(1, len(f)):
-            if f[i] < f[i_min]:
-                i_min = i
-        if self.hysteresis > 0.0 and self.sigma is not None:
-            V = sum(x[a] * self._P[a][b] * x[b] for a in range(3) for b in range(3))
-            sigma = i_min if f[self.sigma] - f[i_min] > self.hysteresis * V else self.sigma
-        else:
-            sigma = i_min
+        x = (x1, w, self.xi)
+        sigma, f, kx = self._law(x, self.sigma)
         self.sigma = sigma
         u = self.u0 - kx[sigma]
         if self.integrator == 'forward':

@@ -30,7 +30,6 @@ def node_main(make_node: Callable[[], Node], args=None) -> int:
     ``exit_when_finished`` reports ``finished``)."""
     rclpy.init(args=args)
     node = None
-    code = 0
     try:
         try:
             node = make_node()
@@ -48,4 +47,4 @@ def node_main(make_node: Callable[[], Node], args=None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return code
+    return 0

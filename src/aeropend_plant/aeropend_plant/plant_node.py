@@ -72,7 +72,6 @@ class PlantNode(ValidatedParameters, Node):
         self.started = False
         self.finished = False
         self.tau = 0.0          # torque held over the current sample (realtime)
-        self.tau_stamp = -1     # stamp of the last applied torque received
         self._last_progress = None
         self.stalled = False    # lockstep: torques stopped coming; stepping on zero torque
 
@@ -126,11 +125,11 @@ class PlantNode(ValidatedParameters, Node):
             return
         stamp = stamp_ns(msg)
         if self.mode == 'realtime':
-            self.tau, self.tau_stamp = float(msg.effort[0]), stamp
+            self.tau = float(msg.effort[0])
             return
         if not self.started or self.finished or stamp != self.t_ns:
             return  # a duplicate, or a torque for a step we are not at
-        self.tau, self.tau_stamp = float(msg.effort[0]), stamp
+        self.tau = float(msg.effort[0])
         if self.stalled:
             self.stalled = False
             self.get_logger().info('applied torque is back: lockstep resumed')
