@@ -74,6 +74,64 @@ def test_replay_options_select_topics_and_offset(tmp_path, ros_domain, source_ba
     assert 400 < len(expected) < 600
 
 
+def test_replay_into_a_slow_node_is_paced_not_lossy(tmp_path, ros_domain, source_bag):
+    # A node that takes 3 ms per encoder sample answers a 1 kHz replay: unpaced, its
+    # depth-100 queue would overflow within a second and drop samples (as a loaded CI
+    # machine once made a re-evaluated controller do). Paced on the unanswered samples,
+    # every sample is answered, in order.
+    import time
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from aeropend_msgs_util.qos import CONTROL_QOS
+    ns = '/breganon_pi_step'
+
+    class SlowEcho(Node):
+        def __init__(self, context):
+            super().__init__('slow_echo', context=context)
+            self.pub = self.create_publisher(JointState, '/echo', CONTROL_QOS)
+            self.create_subscription(JointState, f'{ns}/encoder', self.on_encoder,
+                                     CONTROL_QOS)
+
+        def on_encoder(self, msg):
+            time.sleep(0.003)
+            self.pub.publish(msg)
+
+    replay(source_bag, topics=[f'{ns}/encoder'], record=tmp_path / 'bag',
+           record_topics=['/echo'], extra_nodes=lambda ctx: [SlowEcho(ctx)],
+           backlog=lambda rep, rec: rep.published_on[f'{ns}/encoder'] - rec.message_count,
+           log=lambda *_: None)
+    assert _by_topic(tmp_path / 'bag')['/echo'] == _by_topic(source_bag)[f'{ns}/encoder']
+
+
+def test_start_offset_counts_from_the_bags_start_not_the_selections(tmp_path):
+    # The selected topic's first message comes 0.4 s after the bag's first message (on
+    # another topic); the offset and the replay timing still count from the bag's start,
+    # as ros2 bag play's do. A loaded machine logs the first encoder sample a few ms late,
+    # which is how counting from the selection once dropped samples in CI.
+    import struct
+    from aeropend_msgs_util.bag import BagWriter
+    from aeropend_msgs_util.replay_node import load_messages
+
+    def text(s):
+        raw = s.encode() + b'\x00'
+        return b'\x00\x01\x00\x00' + struct.pack('<I', len(raw)) + raw
+
+    with BagWriter(tmp_path / 'bag') as w:
+        w.add_topic('/a', 'std_msgs/msg/String')
+        w.add_topic('/b', 'std_msgs/msg/String')
+        w.write('/a', text('a0'), 10_000_000_000)
+        for k in range(10):
+            w.write('/b', text(f'b{k}'), 10_400_000_000 + k * 100_000_000)
+    with BagReader(tmp_path / 'bag') as r:
+        assert r.start_time_ns() == 10_000_000_000
+    types, _, messages, t0 = load_messages(str(tmp_path / 'bag'), ['/b'], 0.5)
+    assert list(types) == ['/b'] and t0 == 10_500_000_000
+    assert [m[2] for m in messages] == [text(f'b{k}') for k in range(1, 10)]
+    assert [m[0] for m in messages] == [k * 100_000_000 for k in range(9)]
+    _, _, messages, t0 = load_messages(str(tmp_path / 'bag'), ['/b'], 0.0)
+    assert t0 == 10_000_000_000 and messages[0][0] == 400_000_000
+
+
 def test_reevaluation_matches_the_controllers_run_offline(tmp_path, ros_domain, source_bag):
     rig = load_rig('breganon2021')
     src = load_series(source_bag)

@@ -59,5 +59,8 @@ def reevaluate(bag: str | Path, controller: str, out_dir: str | Path, *,
     topics = [f'{ns}/encoder', f'{ns}/reference'] + (['/clock'] if has_clock else [])
     replay(bag, rate=rate, topics=topics, record=out, record_topics=[f'{ns}/{OUTPUT}'],
            custom_data={'open_loop': 'true', 'source_bag': str(bag), 'controller': controller,
-                        'rig': rig}, extra_nodes=make, log=log)
+                        'rig': rig}, extra_nodes=make,
+           # one answer per encoder sample: pace on the encoder samples not yet answered
+           backlog=lambda rep, rec: rep.published_on[f'{ns}/encoder'] - rec.message_count,
+           log=log)
     return out

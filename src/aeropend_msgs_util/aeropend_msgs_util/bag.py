@@ -626,6 +626,12 @@ class BagReader:
                 f'{self.path}: bag lacks required topic(s) {", ".join(missing)} '
                 f'(it has: {", ".join(sorted(have)) or "none"})')
 
+    def start_time_ns(self) -> Optional[int]:
+        """Log time of the bag's first message on any topic (rosbag2's ``starting_time``),
+        or None for a bag without messages."""
+        first = next(self.messages(), None)
+        return None if first is None else first.log_time_ns
+
     # -- iteration ----------------------------------------------------------------------
     def _records(self, topics) -> Iterator[tuple[Optional[Schema], Channel, Message]]:
         if isinstance(topics, str):

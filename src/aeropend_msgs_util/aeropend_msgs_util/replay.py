@@ -14,16 +14,25 @@ from typing import Callable, Iterable
 from .bag import BagError
 from .isolation import isolate_environment
 
+# Messages in flight before the replay holds: well under the depth-100 control queues.
+MAX_BACKLOG = 50
+
 
 def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
            topics: Iterable[str] = (), start_offset: float = 0.0,
            record: str | Path | None = None, record_topics: Iterable[str] | None = None,
            custom_data: dict[str, str] | None = None,
            extra_nodes: Callable | None = None, timeout: float | None = None,
-           log=print) -> dict:
+           backlog: Callable | None = None, log=print) -> dict:
     """Replay ``bag``; with ``record``, record into that folder: the replayed topics, or
     ``record_topics``. ``extra_nodes(context)`` returns more nodes to spin alongside.
-    Returns counts. ``loop`` needs a ``timeout`` (wall seconds) to end."""
+    Returns counts. ``loop`` needs a ``timeout`` (wall seconds) to end.
+
+    With a recorder the replay is paced so that nothing is lost: it holds while more than
+    ``MAX_BACKLOG`` messages are in flight. In flight is ``backlog(replayer, recorder)``,
+    by default what was published minus what was recorded (right when the replayed
+    topics are the recorded ones; a caller recording other topics says how they count).
+    """
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -76,19 +85,27 @@ def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
         replayer.hold = False
         if recorder is not None:
             replayer.max_batch = 50
+            if backlog is None and record_topics is None:
+                def backlog(rep, rec):
+                    return rep.published + rep.clock_published - rec.message_count
         t0 = time.monotonic()
         end = None if timeout is None else t0 + timeout
+        progress = _Progress(recorder)
         while context.ok() and not replayer.finished:
             executor.spin_once(timeout_sec=0.01)
-            if recorder is not None and record_topics is None:
-                # Pace the replay to what the recorder takes: slower when it must be,
-                # never lossy (a full reader queue would drop samples).
-                backlog = (replayer.published + replayer.clock_published
-                           - recorder.message_count)
-                replayer.hold = backlog > 200
+            if recorder is not None and backlog is not None:
+                # Slower when it must be, never lossy: a full keep-last reader queue (the
+                # recorder's, or a re-evaluated controller's) would drop samples. A
+                # recorder that stops taking anything does not hang the replay.
+                behind = backlog(replayer, recorder) > MAX_BACKLOG
+                replayer.hold = behind and not progress.stalled(behind, log)
             if end is not None and time.monotonic() > end:
                 break
-        # Drain what is still in flight to the recorder.
+        # Drain what is still in flight: until nothing is owed to the recorder (or it has
+        # taken nothing for a while), then a little longer for stragglers.
+        while context.ok() and recorder is not None and backlog is not None \
+                and backlog(replayer, recorder) > 0 and not progress.stalled(True, log):
+            executor.spin_once(timeout_sec=0.01)
         t_drain = time.monotonic() + 0.5
         while context.ok() and time.monotonic() < t_drain:
             executor.spin_once(timeout_sec=0.01)
@@ -99,3 +116,31 @@ def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+class _Progress:
+    """Whether the recorder, while behind, has taken nothing new for ``STALL_S`` wall
+    seconds (a gap in the bag is not a stall)."""
+
+    STALL_S = 5.0
+
+    def __init__(self, recorder) -> None:
+        self.recorder = recorder
+        self.count = -1
+        self.since = time.monotonic()
+        self.warned = False
+
+    def stalled(self, behind: bool, log) -> bool:
+        if self.recorder is None:
+            return False
+        now = time.monotonic()
+        if not behind or self.recorder.message_count != self.count:
+            self.count, self.since = self.recorder.message_count, now
+            return False
+        if now - self.since < self.STALL_S:
+            return False
+        if not self.warned:
+            log(f'  warning: the recorder took nothing for {self.STALL_S:g} s; '
+                f'replaying on without waiting for it ({self.count} messages recorded)')
+            self.warned = True
+        return True

@@ -59,9 +59,12 @@ def load_messages(bag: str, topics: list[str], start_offset: float):
             profiles = meta.get('offered_qos_profiles')
             qos[meta.get('name')] = profiles if isinstance(profiles, list) else []
         messages = [(m.log_time_ns, m.topic, m.data) for m in reader.messages(list(available))]
+        start = reader.start_time_ns()
     if not messages:
         raise BagError(f'{bag}: no messages to replay on {sorted(available)}')
-    t0 = messages[0][0] + int(round(start_offset * 1e9))
+    # As ros2 bag play: the offset and the replayed timing count from the bag's start over
+    # all its topics, not from the first message of the selection.
+    t0 = start + int(round(start_offset * 1e9))
     messages = [(t - t0, topic, data) for t, topic, data in messages if t >= t0]
     if not messages:
         raise BagError(f'{bag}: start_offset {start_offset} s is past the end of the bag')
@@ -104,6 +107,7 @@ class Replayer(ValidatedParameters, Node):
             self.clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, 10)
         self.index = 0
         self.published = 0
+        self.published_on = {t: 0 for t in self.types}
         self.max_batch = 1 << 30   # messages per tick; an embedding recorder may lower it
         self.finished = False
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -158,6 +162,7 @@ class Replayer(ValidatedParameters, Node):
                 self.clock_published += 1
             self.publishers_[topic].publish(data)
             self.published += 1
+            self.published_on[topic] += 1
             self.index += 1
         if self.index >= len(self.messages):
             if self.loop:
