@@ -218,7 +218,11 @@ def plot_bag(bag_path: str | Path, png: str | Path, title: str = '') -> Path:
         if name in series:
             ax[2].plot(series[name].t, series[name].v, style, label=name.replace('_', ' '))
     ax[2].set_ylabel('torque [N·m]')
-    ax[2].legend(loc='upper right')
+    if ax[2].lines:
+        ax[2].legend(loc='upper right')
+    else:   # e.g. a bag of only encoder and reference
+        ax[2].text(0.5, 0.5, 'no torque topic in this bag', ha='center', va='center',
+                   transform=ax[2].transAxes)
     for a, name in zip(ax[3:], extra):
         v = series[name]
         if name == 'motor_voltages':
