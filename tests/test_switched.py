@@ -273,6 +273,23 @@ def test_switching_functions_eq14():
     assert int(np.argmin(f_b)) == sw.switching_index(f)
 
 
+def test_fast_law_equals_the_numpy_reference(published):
+    # The controller's plain-float law (run at 1 kHz) and the vectorized eq. 14 functions
+    # (for notebooks and tests) are one law: same σ at random states, with and without
+    # hysteresis, from every current index.
+    rng = np.random.default_rng(7)
+    for band in (0.0, 0.01, 0.5):
+        c = sw.SwitchedController(published, hysteresis=band)
+        for _ in range(300):
+            x = rng.normal(scale=[0.3, 2.0, 0.2])
+            current = int(rng.integers(len(K_EQ15)))
+            sigma, f, _ = c._law(tuple(x), current)
+            ref_f = sw.switching_functions(x, published.P, published.gains)
+            np.testing.assert_allclose(f, ref_f, rtol=1e-12, atol=1e-15)
+            V = float(x @ published.P @ x)
+            assert sigma == sw.switching_index(ref_f, current, band, V)
+
+
 def test_tie_rule_smallest_index(published):
     assert sw.switching_index(np.array([1.0, -2.0, 0.0, -2.0, -2.0])) == 1   # 0-based
     # x̂ = 0 (θ = θ0, r = θ0): every f_i = 0, σ = 1

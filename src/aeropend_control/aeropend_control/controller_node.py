@@ -16,6 +16,11 @@ output equals what really drove the plant (``track``): a no-op while it is the a
 output tracking while it is not, so at a switch the torque continues without a jump. The
 command for the previous sample is awaited by stamp like the reference, so swaps stay
 deterministic too.
+
+Time going backwards (a restarted plant, a looping replay): an encoder stamp older than
+the newest one starts the controller over from its initial state, as tf2 clears its
+buffer on a jump back in time; a reference stamp older than the newest one drops the
+references of the old timeline. Both are logged.
 """
 
 from __future__ import annotations
@@ -84,6 +89,10 @@ class ControllerNode(ValidatedParameters, Node):
         """Make the last output equal ``tau_applied`` (bumpless transfer)."""
         raise NotImplementedError
 
+    def reset(self) -> None:
+        """Back to the initial state (time went backwards)."""
+        self.controller.reset()
+
     def _on_forwarded(self, msg: JointState) -> None:
         if msg.effort and math.isfinite(msg.effort[0]):
             self.forwarded[stamp_ns(msg)] = float(msg.effort[0])
@@ -91,8 +100,10 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _on_encoder(self, msg: JointState) -> None:
         ns = stamp_ns(msg)
-        if ns <= self.last_encoder_ns:
-            return  # duplicate or out of order
+        if ns == self.last_encoder_ns:
+            return  # duplicate
+        if ns < self.last_encoder_ns:
+            self._start_over(ns)
         if not msg.position or not math.isfinite(msg.position[0]):
             self.get_logger().error('encoder sample without a finite position: ignored '
                                     '(the motor watchdog takes over)',
@@ -108,10 +119,25 @@ class ControllerNode(ValidatedParameters, Node):
                                     throttle_duration_sec=1.0)
             return
         ns = stamp_ns(msg)
+        if self.reference_stamps and ns < self.reference_stamps[-1]:
+            self.references.clear()   # the old timeline's
+            self.reference_stamps.clear()
         if ns not in self.references:
             bisect.insort(self.reference_stamps, ns)
         self.references[ns] = float(msg.position[0])
         self._drain()
+
+    def _start_over(self, ns: int) -> None:
+        self.get_logger().warning(
+            f'encoder time jumped back from {self.last_encoder_ns / NS_PER_S:g} s to '
+            f'{ns / NS_PER_S:g} s (a restarted plant or a looping replay): controller reset')
+        self.pending.clear()
+        self.forwarded.clear()
+        self.next_sample_ns = 0
+        self.last_compute_ns = None
+        self.tau = 0.0
+        self.last_theta = 0.0
+        self.reset()
 
     def _reference_at(self, ns: int) -> float | None:
         """The reference sample of stamp ``ns``; if that one is missing but a later one

@@ -11,6 +11,10 @@ choice is published on the latched ``active_controller`` topic (std_msgs/String)
 A request for an unknown controller, or for one that is not ready (no command within
 ``ready_timeout`` of sim time before the newest sample, e.g. a switched node whose LMI
 design failed), is refused with a reason and nothing changes.
+
+A command from the active controller stamped before the last one forwarded means time
+went backwards (a restarted graph, a looping replay): the selector forgets the old
+timeline and forwards from there on. Scheduled switches already made are not repeated.
 """
 
 from __future__ import annotations
@@ -114,6 +118,12 @@ class SelectorNode(ValidatedParameters, Node):
                                     throttle_duration_sec=1.0)
             return
         ns = stamp_ns(msg)
+        if name == self.active and ns < self.last_forwarded:
+            self.get_logger().warning(
+                f'{name} commands t = {ns / 1e9:g} s after t = {self.last_forwarded / 1e9:g} s '
+                f'was forwarded: time went backwards, forwarding from there on')
+            self.latest.clear()
+            self.last_forwarded = -1
         self.latest[name] = (ns, float(msg.effort[0]))
         if ns <= self.last_forwarded:
             return

@@ -94,6 +94,14 @@ class MotorNode(ValidatedParameters, Node):
 
     def _on_clock(self, msg: ClockMsg) -> None:
         now = time_to_ns(msg.clock)
+        if self.previous_tick is not None and now < self.previous_tick:
+            # Sim time went backwards (a restarted plant, a looping replay): commands of
+            # the old timeline must neither block new ones nor keep the watchdog quiet.
+            self.get_logger().warning(
+                f'sim time jumped back from {self.previous_tick / 1e9:g} s to {now / 1e9:g} s:'
+                f' command history cleared')
+            self.last_command_ns = None
+            self.previous_tick = None
         # At tick k the newest command is normally the one for tick k-1: allow one clock
         # period on top of the timeout, or a slow plant would trip the watchdog every tick.
         period = now - self.previous_tick if self.previous_tick is not None else 0

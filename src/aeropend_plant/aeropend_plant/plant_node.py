@@ -9,7 +9,10 @@ Modes:
   ``lockstep_timeout`` seconds of wall time (a dead motor or controller), the plant warns
   and steps on zero torque, the motors' fail-safe state, every 10 ms of wall time until
   a torque for its current step arrives again.
-- ``realtime``: a steady wall-clock timer paces the steps; the last applied torque is held.
+- ``realtime``: a steady wall-clock timer paces the steps; the last applied torque is
+  held, for at most ``torque_timeout`` of sim time: then the rod is taken as unpowered
+  (zero torque), as a motor driver's signal-loss fail-safe would, so a dead motor node
+  never leaves the rod driven by a stale torque.
 
 Step 0 is published once ``paused`` is false and an ``applied_torque`` publisher is
 matched (a scenario runner unpauses only after its recorder is listening).
@@ -61,6 +64,8 @@ class PlantNode(ValidatedParameters, Node):
                  'unpause once everything listens)'),
             Spec('lockstep_timeout', 1.0, 'lockstep: wall seconds to wait for an applied '
                  'torque before advancing with zero torque', min=0.001, max=3600.0),
+            Spec('torque_timeout', 0.1, 'realtime: sim seconds an applied torque is held '
+                 'before the rod is taken as unpowered', min=0.001, max=3600.0),
         ])
         self.mode = p['mode']
         self.dt_ns = int(round(NS_PER_S / p['rate_hz']))
@@ -72,6 +77,7 @@ class PlantNode(ValidatedParameters, Node):
         self.started = False
         self.finished = False
         self.tau = 0.0          # torque held over the current sample (realtime)
+        self.tau_stamp = 0      # realtime: stamp of the torque held
         self._last_progress = None
         self.stalled = False    # lockstep: torques stopped coming; stepping on zero torque
 
@@ -125,7 +131,7 @@ class PlantNode(ValidatedParameters, Node):
             return
         stamp = stamp_ns(msg)
         if self.mode == 'realtime':
-            self.tau = float(msg.effort[0])
+            self.tau, self.tau_stamp = float(msg.effort[0]), stamp
             return
         if not self.started or self.finished or stamp != self.t_ns:
             return  # a duplicate, or a torque for a step we are not at
@@ -138,6 +144,11 @@ class PlantNode(ValidatedParameters, Node):
     def _realtime_tick(self) -> None:
         if not self.started or self.finished:
             return
+        timeout_ns = int(round(self.get_parameter('torque_timeout').value * NS_PER_S))
+        if self.tau != 0.0 and self.t_ns - self.tau_stamp > timeout_ns:
+            self.get_logger().warning(
+                f'no applied torque since t = {self.tau_stamp / NS_PER_S:g} s: rod unpowered')
+            self.tau = 0.0
         self._advance(self.tau)
 
     def _supervise(self) -> None:

@@ -1,0 +1,159 @@
+"""Time going backwards (a restarted plant, a looping replay) and a torque that stops
+coming in realtime: every consumer starts over or fails safe, none goes silent."""
+
+import math
+import time
+
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+
+from aeropend_control.hinf_node import HinfNode
+from aeropend_control.selector_node import SelectorNode
+from aeropend_msgs_util.messages import NS_PER_S, clock, joint_state, stamp_ns
+from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
+from aeropend_plant.motor_node import MotorNode
+from aeropend_plant.plant_node import PlantNode
+
+MS = 1_000_000
+
+
+def _params(**kw):
+    return [Parameter(k, value=v) for k, v in kw.items()]
+
+
+def _spin_until(executor, condition, what, timeout=20.0):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, f'timed out waiting for {what}'
+        executor.spin_once(timeout_sec=0.01)
+
+
+def _graph(context, *nodes):
+    executor = SingleThreadedExecutor(context=context)
+    for n in nodes:
+        executor.add_node(n)
+    return executor
+
+
+def test_controller_starts_over_when_the_encoder_time_jumps_back(context):
+    hinf = HinfNode(context=context, parameter_overrides=_params(use_sim_time=True))
+    probe = rclpy.create_node('probe', context=context)
+    out = []
+    probe.create_subscription(JointState, 'torque_command',
+                              lambda m: out.append((stamp_ns(m), m.effort[0])), CONTROL_QOS)
+    encoder = probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
+    reference = probe.create_publisher(JointState, 'reference', CONTROL_QOS)
+    executor = _graph(context, hinf, probe)
+    try:
+        _spin_until(executor, lambda: encoder.get_subscription_count() and
+                    reference.get_subscription_count() and
+                    probe.count_publishers('torque_command'), 'discovery')
+        thetas = [0.02 * k * k for k in range(40)]   # a rod rising towards the reference
+
+        def one_pass():
+            start = len(out)
+            for k, th in enumerate(thetas):
+                reference.publish(joint_state(k * MS, position=[math.pi]))
+                encoder.publish(joint_state(k * MS, position=[th]))
+            _spin_until(executor, lambda: len(out) == start + len(thetas), 'commands')
+            return out[start:]
+        first = one_pass()
+        again = one_pass()   # the same samples from t = 0 again, as a looping replay
+        # From its initial state again, the controller answers exactly as the first time
+        # (without the restart it would ignore every older stamp and go silent).
+        assert again == first
+        assert len({tau for _, tau in first}) > 30   # a live controller, not a constant
+    finally:
+        for n in (hinf, probe):
+            n.destroy_node()
+
+
+def test_selector_forwards_again_after_time_goes_backwards(context):
+    selector = SelectorNode(context=context, parameter_overrides=_params(use_sim_time=True))
+    probe = rclpy.create_node('probe', context=context)
+    forwarded = []
+    probe.create_subscription(JointState, 'torque_command',
+                              lambda m: forwarded.append(stamp_ns(m)), CONTROL_QOS)
+    hinf_cmd = probe.create_publisher(JointState, 'hinf/torque_command', CONTROL_QOS)
+    executor = _graph(context, selector, probe)
+    try:
+        _spin_until(executor, lambda: hinf_cmd.get_subscription_count() and
+                    probe.count_publishers('torque_command'), 'discovery')
+        stamps = [k * MS for k in range(10)]
+        for ns in stamps + stamps:
+            hinf_cmd.publish(joint_state(ns, effort=[0.1]))
+        _spin_until(executor, lambda: len(forwarded) == 20, 'both passes forwarded')
+        assert forwarded == stamps + stamps
+    finally:
+        for n in (selector, probe):
+            n.destroy_node()
+
+
+def test_motor_obeys_and_guards_the_new_timeline_after_a_jump_back(context):
+    motor = MotorNode(context=context, parameter_overrides=_params(
+        use_sim_time=True, watchdog_timeout=0.05))
+    probe = rclpy.create_node('probe', context=context)
+    applied = []
+    probe.create_subscription(JointState, 'applied_torque',
+                              lambda m: applied.append((stamp_ns(m), m.effort[0])),
+                              CONTROL_QOS)
+    clock_pub = probe.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
+    command = probe.create_publisher(JointState, 'torque_command', CONTROL_QOS)
+    executor = _graph(context, motor, probe)
+
+    def tick(ns, trips):
+        n = len(applied)
+        clock_pub.publish(clock(ns))
+        # a tripping tick publishes zero torque; any other publishes nothing
+        _spin_until(executor, lambda: len(applied) > n if trips else
+                    motor.previous_tick == ns, 'the tick')
+
+    def send(ns, tau):
+        n = len(applied)
+        command.publish(joint_state(ns, effort=[tau]))
+        _spin_until(executor, lambda: len(applied) > n, 'the applied torque')
+        return applied[-1]
+    try:
+        _spin_until(executor, lambda: clock_pub.get_subscription_count() and
+                    command.get_subscription_count() and
+                    probe.count_publishers('applied_torque'), 'discovery')
+        tick(2000 * MS, trips=True)   # no command yet
+        # (through the cubic fit and its inverse: equal to rounding)
+        assert send(2000 * MS, 0.2) == (2000 * MS, pytest.approx(0.2, abs=1e-12))
+        tick(0, trips=False)          # time starts over
+        assert send(0, 0.1) == (0, pytest.approx(0.1, abs=1e-12)), 'a command of the new timeline must be obeyed'
+        # And the watchdog guards the new timeline: no command for 0.16 s trips it (the
+        # timeout is 0.05 s plus one 0.06 s clock period; it would stay quiet if it still
+        # compared against the old t = 2 s command).
+        tick(100 * MS, trips=False)
+        tick(160 * MS, trips=True)
+        assert motor.tripped and applied[-1] == (160 * MS, 0.0)
+    finally:
+        for n in (motor, probe):
+            n.destroy_node()
+
+
+def test_realtime_plant_does_not_hold_a_stale_torque(context):
+    plant = PlantNode(context=context, parameter_overrides=_params(
+        mode='realtime', rate_hz=200.0, torque_timeout=0.1, initial_angle=0.5))
+    probe = rclpy.create_node('probe', context=context)
+    torque = probe.create_publisher(JointState, 'applied_torque', CONTROL_QOS)
+    executor = _graph(context, plant, probe)
+    try:
+        _spin_until(executor, lambda: plant.started and torque.get_subscription_count(),
+                    'the plant to start')
+        stamp = plant.t_ns
+        torque.publish(joint_state(stamp, effort=[0.3]))   # then the motor node dies
+        _spin_until(executor, lambda: plant.tau_stamp == stamp and plant.tau == 0.3 or
+                    plant.t_ns > stamp + 100 * MS, 'the torque to arrive')
+        assert plant.tau == 0.3, 'the torque arrived late; the timeout would have dropped it'
+        _spin_until(executor, lambda: plant.t_ns > stamp + 150 * MS, '150 ms of sim time')
+        assert plant.tau == 0.0   # dropped after torque_timeout: the rod is unpowered
+        assert plant.t_ns / NS_PER_S > 0.15
+    finally:
+        for n in (plant, probe):
+            n.destroy_node()
