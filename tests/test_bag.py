@@ -182,7 +182,8 @@ def _spin_until(executor, predicate, timeout: float) -> bool:
 
 @pytest.fixture(scope='module')
 def recorded_bag(tmp_path_factory):
-    """Publish JointState and Clock from a node, record them with Recorder in-process."""
+    """Publish JointState and Clock from a node, record them with Recorder in-process
+    (discovery off: one Context, nothing else on the host can join the recording)."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -194,8 +195,16 @@ def recorded_bag(tmp_path_factory):
     from aeropend_msgs_util.recorder_node import Recorder
 
     bag_dir = tmp_path_factory.mktemp('rec') / 'recorded'
+    old = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
     ctx = Context()
-    rclpy.init(context=ctx)
+    try:
+        rclpy.init(context=ctx)
+    finally:
+        if old is None:
+            os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE')
+        else:
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = old
     executor = SingleThreadedExecutor(context=ctx)
     recorder = talker = None
     try:

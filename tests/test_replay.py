@@ -71,6 +71,8 @@ def test_replay_options_select_topics_and_offset(tmp_path, ros_domain, source_ba
     t0 = msgs[0].log_time_ns + 1_000_000_000
     expected = [m.data for m in msgs if m.topic == f'{ns}/encoder' and m.log_time_ns >= t0]
     assert _by_topic(tmp_path / 'bag')[f'{ns}/encoder'] == expected
+    # Log times trail the stamps by the recorder's lag, so bound the count loosely: about
+    # the 501 samples stamped 1.0 s to 1.5 s.
     assert 400 < len(expected) < 600
 
 

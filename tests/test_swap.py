@@ -73,6 +73,7 @@ def test_selector_refuses_unknown_and_not_ready_controllers(context):
         assert announced == ['hinf']           # latched: a late joiner hears it
         for k in range(100):                   # hinf commands, switched never does
             hinf_pub.publish(joint_state(k * 1_000_000, effort=[0.1 * k]))
+            ex.spin_once(timeout_sec=0.0)      # never a full depth-100 queue
         deadline = time.monotonic() + 5
         while len(forwarded) < 100 and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.01)
@@ -139,12 +140,19 @@ def test_param_set_swaps_a_running_graph_of_separate_processes(tmp_path, ros_dom
             ex.spin_once(timeout_sec=0.01)
         assert sup.clock_ns >= 500_000_000, 'the graph did not run'
         client = AsyncParameterClient(node, f'{sc.namespace}/selector')
-        assert client.wait_for_services(timeout_sec=10.0)
+        assert client.wait_for_services(timeout_sec=60.0)
 
         def set_active(value):
-            future = client.set_parameters([Parameter('active_controller', value=value)])
-            ex.spin_until_future_complete(future, timeout_sec=10.0)
-            return future.result().results[0]
+            # As ros2 param set would be re-run by hand: a response lost while the loaded
+            # graph's service endpoints were still matching is asked for again (setting
+            # the same value twice is idempotent).
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                future = client.set_parameters([Parameter('active_controller', value=value)])
+                ex.spin_until_future_complete(future, timeout_sec=5.0)
+                if future.done():
+                    return future.result().results[0]
+            pytest.fail(f'no answer to setting active_controller:={value} within 60 s')
 
         refused = set_active('pid')
         assert not refused.successful and 'unknown controller' in refused.reason

@@ -1,5 +1,6 @@
-"""Time going backwards (a restarted plant, a looping replay) and a torque that stops
-coming in realtime: every consumer starts over or fails safe, none goes silent."""
+"""Time going backwards (a restarted plant, a looping replay), a lost first sample, and a
+torque that stops coming in realtime: every consumer starts over or fails safe, none
+goes silent."""
 
 import math
 import time
@@ -68,6 +69,33 @@ def test_controller_starts_over_when_the_encoder_time_jumps_back(context):
         assert again == first
         assert len({tau for _, tau in first}) > 30   # a live controller, not a constant
     finally:
+        executor.shutdown()
+        for n in (hinf, probe):
+            n.destroy_node()
+
+
+def test_a_lost_first_reference_does_not_silence_the_controller(context):
+    # The reference for t = 0 never arrives (published before a reader matched); the one
+    # for t = 1 ms does. The controller answers t = 0 with it instead of waiting forever.
+    hinf = HinfNode(context=context, parameter_overrides=_params(use_sim_time=True))
+    probe = rclpy.create_node('probe', context=context)
+    out = []
+    probe.create_subscription(JointState, 'torque_command',
+                              lambda m: out.append(stamp_ns(m)), CONTROL_QOS)
+    encoder = probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
+    reference = probe.create_publisher(JointState, 'reference', CONTROL_QOS)
+    executor = _graph(context, hinf, probe)
+    try:
+        _spin_until(executor, lambda: encoder.get_subscription_count() and
+                    reference.get_subscription_count() and
+                    probe.count_publishers('torque_command'), 'discovery')
+        encoder.publish(joint_state(0, position=[0.0]))
+        reference.publish(joint_state(1 * MS, position=[math.pi]))
+        encoder.publish(joint_state(1 * MS, position=[0.0]))
+        _spin_until(executor, lambda: len(out) == 2, 'both samples answered')
+        assert out == [0, 1 * MS]
+    finally:
+        executor.shutdown()
         for n in (hinf, probe):
             n.destroy_node()
 
@@ -89,6 +117,7 @@ def test_selector_forwards_again_after_time_goes_backwards(context):
         _spin_until(executor, lambda: len(forwarded) == 20, 'both passes forwarded')
         assert forwarded == stamps + stamps
     finally:
+        executor.shutdown()
         for n in (selector, probe):
             n.destroy_node()
 
@@ -133,6 +162,7 @@ def test_motor_obeys_and_guards_the_new_timeline_after_a_jump_back(context):
         tick(160 * MS, trips=True)
         assert motor.tripped and applied[-1] == (160 * MS, 0.0)
     finally:
+        executor.shutdown()
         for n in (motor, probe):
             n.destroy_node()
 
@@ -155,5 +185,6 @@ def test_realtime_plant_does_not_hold_a_stale_torque(context):
         assert plant.tau == 0.0   # dropped after torque_timeout: the rod is unpowered
         assert plant.t_ns / NS_PER_S > 0.15
     finally:
+        executor.shutdown()
         for n in (plant, probe):
             n.destroy_node()

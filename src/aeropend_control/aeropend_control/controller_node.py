@@ -141,14 +141,16 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _reference_at(self, ns: int) -> float | None:
         """The reference sample of stamp ``ns``; if that one is missing but a later one
-        has come (it was lost, or a replay reordered them), the newest before ``ns``."""
+        has come (it was lost, or a replay reordered them), the newest before ``ns``, or
+        with none before (the very first was lost) the earliest after: one lost sample
+        must not silence the controller."""
         if ns in self.references:
             return self.references[ns]
         stamps = self.reference_stamps
         if not stamps or stamps[-1] < ns:
             return None  # not arrived yet
         i = bisect.bisect_right(stamps, ns)
-        return self.references[stamps[i - 1]] if i else None
+        return self.references[stamps[i - 1] if i else stamps[0]]
 
     def _drain(self) -> None:
         """Handle the pending encoder samples in stamp order, as far as their inputs are in."""

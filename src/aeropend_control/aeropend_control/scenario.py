@@ -85,6 +85,10 @@ class Scenario:
         params.update(self.nodes.get(node, {}))
         if node == 'plant':
             params.update(mode=mode, duration=self.duration, paused=True)
+            # A loaded machine may hold a process for over a second; stepping on zero
+            # torque then would silently change the run. Fail-safe stepping is for dead
+            # nodes, which the supervisor reports after its stall timeout anyway.
+            params.setdefault('lockstep_timeout', LOCKSTEP_TIMEOUT)
         if self.swap and node in self.controllers:
             params['output_topic'] = f'{node}/torque_command'
         if node == 'selector':
@@ -197,6 +201,10 @@ def executable(package: str, name: str) -> Path:
                         f'{[str(c) for c in candidates]}); build the workspace: make setup')
 
 
+#: wall seconds a scenario's lockstep plant waits for a torque (under the stall timeout)
+LOCKSTEP_TIMEOUT = 20.0
+
+
 class Supervisor:
     """Drives a scenario's graph from a node of its own; used by both run modes."""
 
@@ -204,6 +212,7 @@ class Supervisor:
                  stall_timeout=30.0, drain_time=1.0):
         from rclpy.parameter import Parameter
         from rclpy.parameter_client import AsyncParameterClient
+        from rclpy.qos import ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
 
         from sensor_msgs.msg import JointState
@@ -212,6 +221,7 @@ class Supervisor:
         from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
         self.node, self.scenario, self.mode = node, scenario, mode
         self.Parameter = Parameter
+        self.RELIABLE = ReliabilityPolicy.RELIABLE
         self.params = AsyncParameterClient(node, f'{scenario.namespace}/plant')
         self.clock_ns = -1
         self.end_ns = int(round(scenario.duration * 1e9))
@@ -247,7 +257,11 @@ class Supervisor:
             if not self.node.get_publishers_info_by_topic(topic):
                 return f'a publisher on {topic}'
             subs = self.node.get_subscriptions_info_by_topic(topic)
-            if not any(s.node_name == 'recorder' and s.node_namespace == ns for s in subs):
+            # (not rclpy's own best-effort /clock subscription of the sim-time recorder:
+            # the recording one is reliable, as the plant publishes /clock)
+            if not any(s.node_name == 'recorder' and s.node_namespace == ns and
+                       s.qos_profile.reliability == self.RELIABLE
+                       for s in subs):
                 return f'the recorder on {topic}'
         return None
 
@@ -367,12 +381,13 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
 
 
 class _spin_in_thread:
-    """A SingleThreadedExecutor spinning one node on a thread of its own."""
+    """A SingleThreadedExecutor spinning the recorder on a thread of its own."""
 
     def __init__(self, node, context):
         import threading
 
         from rclpy.executors import SingleThreadedExecutor
+        self.node = node
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(node)
         self.running = True
@@ -384,8 +399,10 @@ class _spin_in_thread:
             self.executor.spin_once(timeout_sec=0.05)
 
     def stop(self):
+        from aeropend_msgs_util.recorder_node import drain
         self.running = False
         self.thread.join()
+        drain(self.executor, self.node)   # what is still queued, as the executable does
         self.executor.shutdown()
 
 

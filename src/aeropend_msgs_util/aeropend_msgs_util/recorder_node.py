@@ -288,6 +288,19 @@ class Recorder(Node):
             self._message_count += 1
 
 
+def drain(executor, node: Recorder, quiet: float = 0.3, limit: float = 5.0) -> None:
+    """Take what is still queued after a stop signal: until nothing new came for
+    ``quiet`` seconds (at most ``limit``), so a stop right after the last sample was
+    published does not lose it."""
+    t_end = time.monotonic() + limit
+    count, t_count = node.message_count, time.monotonic()
+    while executor.context.ok() and time.monotonic() < t_end \
+            and time.monotonic() - t_count < quiet:
+        executor.spin_once(timeout_sec=0.05)
+        if node.message_count != count:
+            count, t_count = node.message_count, time.monotonic()
+
+
 def main(args: Optional[list[str]] = None) -> int:
     """Run the recorder until SIGINT/SIGTERM or context shutdown, then finalize the bag."""
     # Our own SIGINT/SIGTERM handlers only set a flag, so a signal never interrupts a write
@@ -310,6 +323,7 @@ def main(args: Optional[list[str]] = None) -> int:
         executor.add_node(node)
         while rclpy.ok() and not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
+        drain(executor, node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (BagError, ValueError, ParameterException) as exc:

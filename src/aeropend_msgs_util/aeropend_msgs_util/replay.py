@@ -84,7 +84,8 @@ def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
                 executor.spin_once(timeout_sec=0.01)
         replayer.hold = False
         if recorder is not None:
-            replayer.max_batch = 50
+            # a batch plus the backlog allowed stays under the depth-100 control queues
+            replayer.max_batch = 25
             if backlog is None and record_topics is None:
                 def backlog(rep, rec):
                     return rep.published + rep.clock_published - rec.message_count

@@ -14,8 +14,9 @@ Modes:
   (zero torque), as a motor driver's signal-loss fail-safe would, so a dead motor node
   never leaves the rod driven by a stale torque.
 
-Step 0 is published once ``paused`` is false and an ``applied_torque`` publisher is
-matched (a scenario runner unpauses only after its recorder is listening).
+Step 0 is published once ``paused`` is false, an ``applied_torque`` publisher is in the
+graph (lockstep), and every subscriber the graph shows on ``encoder`` and ``/clock`` has
+matched the plant's writers (a scenario runner unpauses only after its recorder listens).
 """
 
 from __future__ import annotations
@@ -151,6 +152,13 @@ class PlantNode(ValidatedParameters, Node):
             self.tau = 0.0
         self._advance(self.tau)
 
+    def _matched(self) -> bool:
+        """Whether every subscriber the graph shows on encoder and /clock has matched our
+        writers: a sample published before a reader matched is lost for it (volatile),
+        and in lockstep a lost step-0 sample would stall the loop."""
+        return all(pub.get_subscription_count() >= self.count_subscribers(pub.topic_name)
+                   for pub in (self.encoder_pub, self.clock_pub))
+
     def _supervise(self) -> None:
         if self.finished:
             return
@@ -158,6 +166,8 @@ class PlantNode(ValidatedParameters, Node):
             if self.get_parameter('paused').value:
                 return
             if self.mode == 'lockstep' and self.count_publishers('applied_torque') == 0:
+                return
+            if not self._matched():
                 return
             self.started = True
             self.get_logger().info('starting the simulation')
