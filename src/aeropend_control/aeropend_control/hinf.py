@@ -43,6 +43,9 @@ import numpy as np
 import slycot
 from slycot.exceptions import SlycotError
 
+from aeropend_msgs_util.checks import non_negative as _non_negative
+from aeropend_msgs_util.checks import positive as _positive
+
 __all__ = [
     "HinfDesign",
     "DiscreteController",
@@ -77,28 +80,6 @@ _DC_318 = [[0.0]]
 
 
 # --------------------------------------------------------------------------- checks
-def _positive(name: str, value: float) -> float:
-    """Return ``value`` as float, or raise ValueError unless finite and > 0."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
-    if not math.isfinite(v) or v <= 0.0:
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-    return v
-
-
-def _non_negative(name: str, value: float) -> float:
-    """Return ``value`` as float, or raise ValueError unless finite and >= 0."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0.0:
-        raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
-    return v
-
-
 def _slycot_message(exc: Exception) -> str:
     """One-line text of a slycot exception (its docstring-derived message is multi-line)."""
     text = " ".join(str(exc).split())

@@ -95,6 +95,9 @@ from typing import Callable, Iterator, Sequence
 import cvxpy as cp
 import numpy as np
 
+from aeropend_msgs_util.checks import finite as _finite
+from aeropend_msgs_util.checks import positive as _positive
+
 __all__ = [
     'DesignError', 'Polytope', 'SwitchedDesign', 'SwitchedController', 'SimulationResult',
     'PRINTED_A21', 'PRINTED_A22', 'PRINTED_B2', 'U0_MIN', 'U0_MAX', 'B0',
@@ -140,22 +143,6 @@ class DesignError(RuntimeError):
 
 
 # ----------------------------------------------------------------- input checks
-def _finite(name: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ValueError(f'{name} must be a number, got {value!r}')
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f'{name} must be finite, got {value!r}')
-    return value
-
-
-def _positive(name: str, value: float) -> float:
-    value = _finite(name, value)
-    if not value > 0.0:
-        raise ValueError(f'{name} must be > 0, got {value!r}')
-    return value
-
-
 def _interval(name: str, lo: float, hi: float) -> tuple[float, float]:
     lo, hi = _finite(f'{name} lower', lo), _finite(f'{name} upper', hi)
     if lo > hi:

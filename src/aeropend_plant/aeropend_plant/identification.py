@@ -51,6 +51,8 @@ from typing import Optional
 import numpy as np
 from scipy.optimize import least_squares
 
+from aeropend_msgs_util.checks import finite as _finite_scalar
+
 __all__ = [
     'Identification',
     'FreeSwingFit',
@@ -130,16 +132,6 @@ class FreeSwingFit:
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
-
-
-def _finite_scalar(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a real number, got {value!r}') from None
-    if not math.isfinite(v):
-        raise ValueError(f'{name} must be finite, got {value!r}')
-    return v
 
 
 def from_peaks(t0, y0, t1, y1, t2, y2, J, *, method: str = 'two_period') -> Identification:

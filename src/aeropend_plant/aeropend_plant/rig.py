@@ -23,6 +23,8 @@ from typing import Any, Mapping
 
 import yaml
 
+from aeropend_msgs_util.checks import finite
+
 MODELS = ('two_propeller', 'counterweight')
 
 # key -> (kind, constraint). kind 'float' or 'fit' (4 coefficients) or 'range' ([min, max]).
@@ -98,12 +100,10 @@ class Rig:
 
 
 def _number(key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise RigError(f"rig parameter '{key}' must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise RigError(f"rig parameter '{key}' must be finite, got {value!r}")
-    return value
+    try:
+        return finite(f"rig parameter '{key}'", value)
+    except ValueError as exc:
+        raise RigError(str(exc)) from None
 
 
 def _check(key: str, value: float, constraint: str) -> None:

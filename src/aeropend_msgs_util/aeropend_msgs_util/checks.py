@@ -1,0 +1,39 @@
+"""Checks of plain numeric inputs, shared by the ROS-free modules (rig, identification,
+hinf, switched) so that a bad argument reads the same everywhere: a ValueError naming
+the argument and the value it got."""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+
+
+def finite(name: str, value) -> float:
+    """``value`` as a float, unless it is not a finite real number (a bool or a string
+    is not one; a 0-d numpy array is)."""
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value.item()
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValueError(f'{name} must be a real number, got {value!r}')
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f'{name} must be finite, got {value!r}')
+    return v
+
+
+def positive(name: str, value) -> float:
+    """``value`` as a float, unless it is not finite and > 0."""
+    v = finite(name, value)
+    if not v > 0.0:
+        raise ValueError(f'{name} must be > 0, got {value!r}')
+    return v
+
+
+def non_negative(name: str, value) -> float:
+    """``value`` as a float, unless it is not finite and >= 0."""
+    v = finite(name, value)
+    if not v >= 0.0:
+        raise ValueError(f'{name} must be >= 0, got {value!r}')
+    return v
