@@ -100,6 +100,32 @@ def test_controller_death_leaves_motors_off_and_plant_stepping(context):
             n.destroy_node()
 
 
+def test_lockstep_start_does_not_wait_for_a_reader_that_can_never_match(context):
+    # A transient-local reader on encoder (e.g. a mistyped `ros2 topic echo`) is in the
+    # graph but cannot match the plant's volatile writer: the start-up wait for matched
+    # readers must not count it.
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    plant = PlantNode(context=context, parameter_overrides=_params(use_sim_time=True))
+    probe = rclpy.create_node('probe', context=context)
+    probe.create_publisher(JointState, 'applied_torque', CONTROL_QOS)
+    probe.create_subscription(JointState, 'encoder', lambda m: None, QoSProfile(
+        depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    executor = EventsExecutor(context=context)
+    for n in (plant, probe):
+        executor.add_node(n)
+    try:
+        deadline = time.monotonic() + 20.0
+        while not plant.started and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        assert plant.started
+        assert plant.count_subscribers('encoder') == 1 and \
+            plant.encoder_pub.get_subscription_count() == 0
+        assert plant._match_wait_since is None   # never waited on it
+    finally:
+        for n in (plant, probe):
+            n.destroy_node()
+
+
 def test_integer_values_are_accepted_for_double_parameters(context):
     """`-p rate_hz:=500` or `rate_hz: 500` in a params file mean 500.0."""
     plant = PlantNode(context=context, parameter_overrides=_params(

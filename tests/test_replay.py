@@ -105,6 +105,41 @@ def test_replay_into_a_slow_node_is_paced_not_lossy(tmp_path, ros_domain, source
     assert _by_topic(tmp_path / 'bag')['/echo'] == _by_topic(source_bag)[f'{ns}/encoder']
 
 
+def test_samples_a_node_never_answers_are_written_off_not_waited_for(
+        tmp_path, ros_domain, source_bag, monkeypatch):
+    # A node that never answers every 10th encoder sample (as a controller ignores a NaN
+    # position): the owed count only grows, so after a stall the replay writes those off
+    # (with a warning) and goes on, instead of holding for good or crawling.
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from aeropend_msgs_util import replay as replay_module
+    from aeropend_msgs_util.qos import CONTROL_QOS
+    monkeypatch.setattr(replay_module._Pacer, 'STALL_S', 0.5)
+    ns = '/breganon_pi_step'
+
+    class Picky(Node):
+        def __init__(self, context):
+            super().__init__('picky', context=context)
+            self.seen = 0
+            self.pub = self.create_publisher(JointState, '/echo', CONTROL_QOS)
+            self.create_subscription(JointState, f'{ns}/encoder', self.on_encoder,
+                                     CONTROL_QOS)
+
+        def on_encoder(self, msg):
+            self.seen += 1
+            if self.seen % 10:
+                self.pub.publish(msg)
+
+    said = []
+    replay(source_bag, topics=[f'{ns}/encoder'], record=tmp_path / 'bag',
+           record_topics=['/echo'], extra_nodes=lambda ctx: [Picky(ctx)],
+           backlog=lambda rep, rec: rep.published_on[f'{ns}/encoder'] - rec.message_count,
+           log=said.append)
+    encoder = _by_topic(source_bag)[f'{ns}/encoder']
+    assert _by_topic(tmp_path / 'bag')['/echo'] == [m for k, m in enumerate(encoder, 1) if k % 10]
+    assert any('taking them as lost' in line for line in said)
+
+
 def test_start_offset_counts_from_the_bags_start_not_the_selections(tmp_path):
     # The selected topic's first message comes 0.4 s after the bag's first message (on
     # another topic); the offset and the replay timing still count from the bag's start,

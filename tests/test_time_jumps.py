@@ -54,16 +54,28 @@ def test_controller_starts_over_when_the_encoder_time_jumps_back(context):
                     reference.get_subscription_count() and
                     probe.count_publishers('torque_command'), 'discovery')
         thetas = [0.02 * k * k for k in range(40)]   # a rod rising towards the reference
+        refs = [0.5 + 0.01 * k for k in range(40)]   # a ramp: a stale one would show
 
-        def one_pass():
+        def one_pass(encoder_first):
+            # One order per pass, enforced: each sample reaches the controller before the
+            # other one is published.
             start = len(out)
-            for k, th in enumerate(thetas):
-                reference.publish(joint_state(k * MS, position=[math.pi]))
-                encoder.publish(joint_state(k * MS, position=[th]))
-            _spin_until(executor, lambda: len(out) == start + len(thetas), 'commands')
+            for k, (th, r) in enumerate(zip(thetas, refs)):
+                ref, enc = joint_state(k * MS, position=[r]), joint_state(k * MS, position=[th])
+                if encoder_first:
+                    encoder.publish(enc)
+                    _spin_until(executor, lambda: hinf.last_encoder_ns == k * MS, 'encoder')
+                    reference.publish(ref)
+                else:
+                    reference.publish(ref)
+                    _spin_until(executor, lambda: k * MS in hinf.references, 'reference')
+                    encoder.publish(enc)
+                _spin_until(executor, lambda: len(out) == start + k + 1, 'the command')
             return out[start:]
-        first = one_pass()
-        again = one_pass()   # the same samples from t = 0 again, as a looping replay
+        first = one_pass(encoder_first=False)
+        # The same samples from t = 0 again, as a looping replay, each encoder sample now
+        # ahead of its reference: the old timeline's references must not stand in.
+        again = one_pass(encoder_first=True)
         # From its initial state again, the controller answers exactly as the first time
         # (without the restart it would ignore every older stamp and go silent).
         assert again == first
@@ -122,6 +134,40 @@ def test_selector_forwards_again_after_time_goes_backwards(context):
             n.destroy_node()
 
 
+def test_a_lagging_controller_is_not_a_time_jump(context):
+    # Switched is two samples behind hinf when the selector switches to it: its commands
+    # up to the last forwarded stamp are dropped, not taken for a new timeline, so the
+    # forwarded stamps never repeat or go back.
+    selector = SelectorNode(context=context, parameter_overrides=_params(
+        use_sim_time=True, ready_timeout=0.05))
+    probe = rclpy.create_node('probe', context=context)
+    forwarded = []
+    probe.create_subscription(JointState, 'torque_command',
+                              lambda m: forwarded.append(stamp_ns(m)), CONTROL_QOS)
+    pubs = {c: probe.create_publisher(JointState, f'{c}/torque_command', CONTROL_QOS)
+            for c in ('hinf', 'switched')}
+    executor = _graph(context, selector, probe)
+    try:
+        _spin_until(executor, lambda: all(p.get_subscription_count() for p in pubs.values())
+                    and probe.count_publishers('torque_command'), 'discovery')
+        for k in range(10):
+            pubs['hinf'].publish(joint_state(k * MS, effort=[0.1]))
+            if k >= 2:
+                pubs['switched'].publish(joint_state((k - 2) * MS, effort=[0.2]))
+        _spin_until(executor, lambda: len(forwarded) == 10 and
+                    selector.latest.get('switched', (0,))[0] == 7 * MS, 'hinf forwarded')
+        (r,) = selector.set_parameters([Parameter('active_controller', value='switched')])
+        assert r.successful, r.reason
+        for k in range(8, 14):
+            pubs['switched'].publish(joint_state(k * MS, effort=[0.2]))
+        _spin_until(executor, lambda: forwarded[-1:] == [13 * MS], 'switched forwarded')
+        assert forwarded == [k * MS for k in range(14)]
+    finally:
+        executor.shutdown()
+        for n in (selector, probe):
+            n.destroy_node()
+
+
 def test_motor_obeys_and_guards_the_new_timeline_after_a_jump_back(context):
     motor = MotorNode(context=context, parameter_overrides=_params(
         use_sim_time=True, watchdog_timeout=0.05))
@@ -161,6 +207,47 @@ def test_motor_obeys_and_guards_the_new_timeline_after_a_jump_back(context):
         tick(100 * MS, trips=False)
         tick(160 * MS, trips=True)
         assert motor.tripped and applied[-1] == (160 * MS, 0.0)
+    finally:
+        executor.shutdown()
+        for n in (motor, probe):
+            n.destroy_node()
+
+
+def test_motor_follows_commands_that_go_back_before_the_clock_and_stragglers(context):
+    motor = MotorNode(context=context, parameter_overrides=_params(
+        use_sim_time=True, watchdog_timeout=0.05))
+    probe = rclpy.create_node('probe', context=context)
+    applied = []
+    probe.create_subscription(JointState, 'applied_torque',
+                              lambda m: applied.append((stamp_ns(m), m.effort[0])),
+                              CONTROL_QOS)
+    clock_pub = probe.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
+    command = probe.create_publisher(JointState, 'torque_command', CONTROL_QOS)
+    executor = _graph(context, motor, probe)
+
+    def publish_and_wait(pub, msg, what):
+        n = len(applied)
+        pub.publish(msg)
+        _spin_until(executor, lambda: len(applied) > n, what)
+        return applied[-1]
+    try:
+        _spin_until(executor, lambda: clock_pub.get_subscription_count() and
+                    command.get_subscription_count() and
+                    probe.count_publishers('applied_torque'), 'discovery')
+        publish_and_wait(clock_pub, clock(1000 * MS), 'the first (tripping) tick')
+        assert publish_and_wait(command, joint_state(1000 * MS, effort=[0.2]),
+                                'a command')[0] == 1000 * MS
+        # The new timeline's first command comes before the /clock that says so.
+        got = publish_and_wait(command, joint_state(0, effort=[0.1]), 'the new command')
+        assert got == (0, pytest.approx(0.1, abs=1e-12))
+        # An old-timeline command still in flight after the clock went back is obeyed
+        # (nothing tells it apart on arrival) but is not fresh: the next tick trips the
+        # watchdog instead of keeping that torque on for good.
+        clock_pub.publish(clock(0))
+        _spin_until(executor, lambda: motor.previous_tick == 0, 'the jump back')
+        publish_and_wait(command, joint_state(1001 * MS, effort=[0.3]), 'the straggler')
+        assert publish_and_wait(clock_pub, clock(20 * MS), 'the next tick') == (20 * MS, 0.0)
+        assert motor.tripped
     finally:
         executor.shutdown()
         for n in (motor, probe):

@@ -17,10 +17,11 @@ output tracking while it is not, so at a switch the torque continues without a j
 command for the previous sample is awaited by stamp like the reference, so swaps stay
 deterministic too.
 
-Time going backwards (a restarted plant, a looping replay): an encoder stamp older than
-the newest one starts the controller over from its initial state, as tf2 clears its
-buffer on a jump back in time; a reference stamp older than the newest one drops the
-references of the old timeline. Both are logged.
+Time going backwards (a restarted plant, a looping replay): each input stream has one
+writer and arrives in order, so a stamp older than that stream's newest means a new
+timeline. On the encoder it starts the controller over from its initial state (as tf2
+clears its buffer on a jump back in time), and is logged; on the reference or the
+forwarded command it drops what is stored from the old timeline.
 """
 
 from __future__ import annotations
@@ -71,6 +72,7 @@ class ControllerNode(ValidatedParameters, Node):
         self.last_compute_ns: int | None = None
         self.last_theta = 0.0
         self.forwarded: dict[int, float] = {}   # stamp -> torque the selector forwarded
+        self.newest_forwarded_ns = -1
 
     def start(self) -> None:
         self.torque_pub = self.create_publisher(
@@ -95,20 +97,24 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _on_forwarded(self, msg: JointState) -> None:
         if msg.effort and math.isfinite(msg.effort[0]):
-            self.forwarded[stamp_ns(msg)] = float(msg.effort[0])
+            ns = stamp_ns(msg)
+            if ns < self.newest_forwarded_ns:
+                self.forwarded.clear()   # the old timeline's
+            self.newest_forwarded_ns = ns
+            self.forwarded[ns] = float(msg.effort[0])
             self._drain()
 
     def _on_encoder(self, msg: JointState) -> None:
         ns = stamp_ns(msg)
         if ns == self.last_encoder_ns:
             return  # duplicate
-        if ns < self.last_encoder_ns:
-            self._start_over(ns)
         if not msg.position or not math.isfinite(msg.position[0]):
             self.get_logger().error('encoder sample without a finite position: ignored '
                                     '(the motor watchdog takes over)',
                                     throttle_duration_sec=1.0)
             return
+        if ns < self.last_encoder_ns:
+            self._start_over(ns)
         self.last_encoder_ns = ns
         self.pending.append((ns, float(msg.position[0])))
         self._drain()
@@ -133,6 +139,12 @@ class ControllerNode(ValidatedParameters, Node):
             f'{ns / NS_PER_S:g} s (a restarted plant or a looping replay): controller reset')
         self.pending.clear()
         self.forwarded.clear()
+        # References stamped after the jump are the old timeline's (the new one's come
+        # with or after its encoder samples); kept ones at or before it are overwritten.
+        i = bisect.bisect_right(self.reference_stamps, ns)
+        for stamp in self.reference_stamps[i:]:
+            del self.references[stamp]
+        del self.reference_stamps[i:]
         self.next_sample_ns = 0
         self.last_compute_ns = None
         self.tau = 0.0
@@ -141,8 +153,8 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _reference_at(self, ns: int) -> float | None:
         """The reference sample of stamp ``ns``; if that one is missing but a later one
-        has come (it was lost, or a replay reordered them), the newest before ``ns``, or
-        with none before (the very first was lost) the earliest after: one lost sample
+        has come (so it was lost), the newest before ``ns``, or with none before (the very
+        first was lost) the next one if it is within a controller period: one lost sample
         must not silence the controller."""
         if ns in self.references:
             return self.references[ns]
@@ -150,7 +162,9 @@ class ControllerNode(ValidatedParameters, Node):
         if not stamps or stamps[-1] < ns:
             return None  # not arrived yet
         i = bisect.bisect_right(stamps, ns)
-        return self.references[stamps[i - 1] if i else stamps[0]]
+        if i:
+            return self.references[stamps[i - 1]]
+        return self.references[stamps[0]] if stamps[0] - ns <= self.dt_ns else None
 
     def _drain(self) -> None:
         """Handle the pending encoder samples in stamp order, as far as their inputs are in."""
@@ -171,8 +185,11 @@ class ControllerNode(ValidatedParameters, Node):
                     # (one writer, delivered in order) or the plant far ahead of us (it
                     # steps on zero torque once the active controller is dead). A couple of
                     # encoder samples ahead is only message reordering: keep waiting.
+                    # (Stamps beyond our newest encoder sample may be the old timeline's,
+                    # in flight across a jump back: they prove nothing.)
                     if len(self.pending) <= STALE_SAMPLES and not any(
-                            s > self.last_compute_ns for s in self.forwarded):
+                            self.last_compute_ns < s <= self.last_encoder_ns
+                            for s in self.forwarded):
                         return  # what drove the plant at our last sample is on its way
                 elif applied != self.tau:  # the selector forwards floats exactly
                     self.track(applied)

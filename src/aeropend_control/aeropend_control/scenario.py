@@ -86,8 +86,8 @@ class Scenario:
         if node == 'plant':
             params.update(mode=mode, duration=self.duration, paused=True)
             # A loaded machine may hold a process for over a second; stepping on zero
-            # torque then would silently change the run. Fail-safe stepping is for dead
-            # nodes, which the supervisor reports after its stall timeout anyway.
+            # torque then would silently change the run. Above the supervisor's stall
+            # timeout, a dead node is reported as an error before that can happen.
             params.setdefault('lockstep_timeout', LOCKSTEP_TIMEOUT)
         if self.swap and node in self.controllers:
             params['output_topic'] = f'{node}/torque_command'
@@ -201,8 +201,8 @@ def executable(package: str, name: str) -> Path:
                         f'{[str(c) for c in candidates]}); build the workspace: make setup')
 
 
-#: wall seconds a scenario's lockstep plant waits for a torque (under the stall timeout)
-LOCKSTEP_TIMEOUT = 20.0
+#: wall seconds a scenario's lockstep plant waits for a torque (above the stall timeout)
+LOCKSTEP_TIMEOUT = 60.0
 
 
 class Supervisor:

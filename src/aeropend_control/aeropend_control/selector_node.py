@@ -12,9 +12,11 @@ A request for an unknown controller, or for one that is not ready (no command wi
 ``ready_timeout`` of sim time before the newest sample, e.g. a switched node whose LMI
 design failed), is refused with a reason and nothing changes.
 
-A command from the active controller stamped before the last one forwarded means time
-went backwards (a restarted graph, a looping replay): the selector forgets the old
-timeline and forwards from there on. Scheduled switches already made are not repeated.
+A command from the active controller stamped before that controller's previous one
+means time went backwards (a restarted graph, a looping replay): the selector forgets
+the old timeline and forwards from there on. (A controller that merely lags the one it
+replaced is not a jump: its commands up to the last forwarded stamp are dropped.)
+Scheduled switches already made are not repeated.
 """
 
 from __future__ import annotations
@@ -118,7 +120,8 @@ class SelectorNode(ValidatedParameters, Node):
                                     throttle_duration_sec=1.0)
             return
         ns = stamp_ns(msg)
-        if name == self.active and ns < self.last_forwarded:
+        previous = self.latest.get(name)
+        if name == self.active and previous is not None and ns < previous[0]:
             self.get_logger().warning(
                 f'{name} commands t = {ns / 1e9:g} s after t = {self.last_forwarded / 1e9:g} s '
                 f'was forwarded: time went backwards, forwarding from there on')

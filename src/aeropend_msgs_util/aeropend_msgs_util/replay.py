@@ -91,21 +91,20 @@ def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
                     return rep.published + rep.clock_published - rec.message_count
         t0 = time.monotonic()
         end = None if timeout is None else t0 + timeout
-        progress = _Progress(recorder)
+        pacer = _Pacer(recorder, backlog) if recorder is not None and backlog else None
         while context.ok() and not replayer.finished:
             executor.spin_once(timeout_sec=0.01)
-            if recorder is not None and backlog is not None:
+            if pacer is not None:
                 # Slower when it must be, never lossy: a full keep-last reader queue (the
-                # recorder's, or a re-evaluated controller's) would drop samples. A
-                # recorder that stops taking anything does not hang the replay.
-                behind = backlog(replayer, recorder) > MAX_BACKLOG
-                replayer.hold = behind and not progress.stalled(behind, log)
+                # recorder's, or a re-evaluated controller's) would drop samples.
+                replayer.hold = pacer.hold(replayer, MAX_BACKLOG, log)
             if end is not None and time.monotonic() > end:
                 break
-        # Drain what is still in flight: until nothing is owed to the recorder (or it has
-        # taken nothing for a while), then a little longer for stragglers.
-        while context.ok() and recorder is not None and backlog is not None \
-                and backlog(replayer, recorder) > 0 and not progress.stalled(True, log):
+        # Drain what is still in flight: until nothing is owed to the recorder, then a
+        # little longer for stragglers. Publishing stops first (after a timeout the replay
+        # may not have finished).
+        replayer.hold = True
+        while context.ok() and pacer is not None and pacer.hold(replayer, 0, log):
             executor.spin_once(timeout_sec=0.01)
         t_drain = time.monotonic() + 0.5
         while context.ok() and time.monotonic() < t_drain:
@@ -119,29 +118,33 @@ def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
         rclpy.try_shutdown(context=context)
 
 
-class _Progress:
-    """Whether the recorder, while behind, has taken nothing new for ``STALL_S`` wall
-    seconds (a gap in the bag is not a stall)."""
+class _Pacer:
+    """Holds a replay while more than ``limit`` messages are owed to the recorder.
+
+    Owed is ``backlog(replayer, recorder)`` minus what was written off: when the recorder
+    takes nothing new for ``STALL_S`` wall seconds while messages are owed, those are
+    taken as never coming (a stopped recorder, or samples a re-evaluated controller does
+    not answer, such as NaN positions) and written off with a warning, so the replay
+    goes on at full pace instead of hanging or crawling."""
 
     STALL_S = 5.0
 
-    def __init__(self, recorder) -> None:
-        self.recorder = recorder
-        self.count = -1
+    def __init__(self, recorder, backlog) -> None:
+        self.recorder, self.backlog = recorder, backlog
+        self.written_off = 0
+        self.count = recorder.message_count
         self.since = time.monotonic()
-        self.warned = False
 
-    def stalled(self, behind: bool, log) -> bool:
-        if self.recorder is None:
-            return False
+    def hold(self, replayer, limit: int, log) -> bool:
         now = time.monotonic()
-        if not behind or self.recorder.message_count != self.count:
+        owed = self.backlog(replayer, self.recorder) - self.written_off
+        if owed <= limit or self.recorder.message_count != self.count:
             self.count, self.since = self.recorder.message_count, now
-            return False
+            return owed > limit
         if now - self.since < self.STALL_S:
-            return False
-        if not self.warned:
-            log(f'  warning: the recorder took nothing for {self.STALL_S:g} s; '
-                f'replaying on without waiting for it ({self.count} messages recorded)')
-            self.warned = True
-        return True
+            return True
+        log(f'  warning: nothing recorded for {self.STALL_S:g} s with {owed} messages owed; '
+            f'taking them as lost and replaying on')
+        self.written_off += owed
+        self.since = now
+        return False

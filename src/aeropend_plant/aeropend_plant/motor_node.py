@@ -85,7 +85,11 @@ class MotorNode(ValidatedParameters, Node):
             return
         ns = stamp_ns(msg)
         if self.last_command_ns is not None and ns < self.last_command_ns:
-            return  # out of order: an older command never overrides a newer one
+            # One writer, delivered in order: an older stamp is a new timeline (it may
+            # come before the /clock that says so).
+            self.get_logger().warning(
+                f'command time went back from {self.last_command_ns / 1e9:g} s to '
+                f'{ns / 1e9:g} s: following the new timeline')
         self.last_command_ns = ns
         if self.tripped:
             self.tripped = False
@@ -108,7 +112,9 @@ class MotorNode(ValidatedParameters, Node):
         self.previous_tick = now
         timeout = seconds_to_ns(self.get_parameter('watchdog_timeout').value) + max(period, 0)
         last = self.last_command_ns if self.last_command_ns is not None else 0
-        if now - last <= timeout:
+        # |now - last|: a command far *ahead* of the clock is an old timeline's in flight
+        # across a jump back, not a fresh one (one tick ahead is normal in lockstep).
+        if abs(now - last) <= timeout:
             return
         if not self.tripped:
             self.tripped = True

@@ -14,9 +14,10 @@ Modes:
   (zero torque), as a motor driver's signal-loss fail-safe would, so a dead motor node
   never leaves the rod driven by a stale torque.
 
-Step 0 is published once ``paused`` is false, an ``applied_torque`` publisher is in the
-graph (lockstep), and every subscriber the graph shows on ``encoder`` and ``/clock`` has
-matched the plant's writers (a scenario runner unpauses only after its recorder listens).
+Step 0 is published once ``paused`` is false and, in lockstep, an ``applied_torque``
+publisher is in the graph and every compatible subscriber the graph shows on ``encoder``
+and ``/clock`` has matched the plant's writers, or 10 s have passed (a scenario runner
+unpauses only after its recorder listens).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import math
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import QoSCompatibility, qos_check_compatible
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
@@ -34,6 +36,9 @@ from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_msgs_util.spin import node_main
 
 from .model import Encoder, Pendulum
+
+#: lockstep start: wall seconds to wait for the graph's readers to match before step 0
+MATCH_WAIT_S = 10.0
 from .rig_params import declare_rig
 
 
@@ -81,6 +86,7 @@ class PlantNode(ValidatedParameters, Node):
         self.tau_stamp = 0      # realtime: stamp of the torque held
         self._last_progress = None
         self.stalled = False    # lockstep: torques stopped coming; stepping on zero torque
+        self._match_wait_since = None
 
         self.encoder_pub = self.create_publisher(JointState, 'encoder', CONTROL_QOS)
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
@@ -152,12 +158,32 @@ class PlantNode(ValidatedParameters, Node):
             self.tau = 0.0
         self._advance(self.tau)
 
-    def _matched(self) -> bool:
-        """Whether every subscriber the graph shows on encoder and /clock has matched our
-        writers: a sample published before a reader matched is lost for it (volatile),
-        and in lockstep a lost step-0 sample would stall the loop."""
-        return all(pub.get_subscription_count() >= self.count_subscribers(pub.topic_name)
-                   for pub in (self.encoder_pub, self.clock_pub))
+    def _readers_matched(self) -> bool:
+        """Whether every compatible subscriber the graph shows on encoder and /clock has
+        matched our writers: a sample published before a reader matched is lost for it
+        (volatile), and in lockstep a lost step-0 sample would stall the loop. Waits at
+        most ``MATCH_WAIT_S`` (a reader the graph shows may never match), then starts
+        anyway with a warning naming what did not match."""
+        unmatched = []
+        for pub, type_name in ((self.encoder_pub, 'sensor_msgs/msg/JointState'),
+                               (self.clock_pub, 'rosgraph_msgs/msg/Clock')):
+            readers = [i for i in self.get_subscriptions_info_by_topic(pub.topic_name)
+                       if i.topic_type == type_name and qos_check_compatible(
+                           pub.qos_profile, i.qos_profile)[0] != QoSCompatibility.ERROR]
+            if pub.get_subscription_count() < len(readers):
+                unmatched.append(f'{pub.topic_name} ({pub.get_subscription_count()} of '
+                                 f'{len(readers)} readers)')
+        if not unmatched:
+            return True
+        if self._match_wait_since is None:
+            self._match_wait_since = self.wall.now()
+        waited = (self.wall.now() - self._match_wait_since).nanoseconds / NS_PER_S
+        if waited < MATCH_WAIT_S:
+            return False
+        self.get_logger().warning(
+            f'starting although not every reader matched within {MATCH_WAIT_S:g} s: '
+            f'{", ".join(unmatched)}; their first samples may be lost')
+        return True
 
     def _supervise(self) -> None:
         if self.finished:
@@ -167,7 +193,7 @@ class PlantNode(ValidatedParameters, Node):
                 return
             if self.mode == 'lockstep' and self.count_publishers('applied_torque') == 0:
                 return
-            if not self._matched():
+            if self.mode == 'lockstep' and not self._readers_matched():
                 return
             self.started = True
             self.get_logger().info('starting the simulation')
