@@ -125,7 +125,8 @@ class _Pacer:
     takes nothing new for ``STALL_S`` wall seconds while messages are owed, those are
     taken as never coming (a stopped recorder, or samples a re-evaluated controller does
     not answer, such as NaN positions) and written off with a warning, so the replay
-    goes on at full pace instead of hanging or crawling."""
+    goes on instead of hanging (samples that are never answered cost one stall per
+    ``MAX_BACKLOG`` of them)."""
 
     STALL_S = 5.0
 

@@ -36,10 +36,10 @@ from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_msgs_util.spin import node_main
 
 from .model import Encoder, Pendulum
+from .rig_params import declare_rig
 
 #: lockstep start: wall seconds to wait for the graph's readers to match before step 0
 MATCH_WAIT_S = 10.0
-from .rig_params import declare_rig
 
 
 class PlantNode(ValidatedParameters, Node):
