@@ -229,6 +229,8 @@ class Supervisor:
         self.drain_time = drain_time
         self.state = 'discovering'
         self.t_state = time.monotonic()
+        self.missing: str | None = ''
+        self.t_discovered = self.t_state   # when the missing piece last changed
         self.t_progress = time.monotonic()
         self.unpause_future = None
         self.error: str | None = None
@@ -271,9 +273,14 @@ class Supervisor:
         waited = now - self.t_state
         if self.state == 'discovering':
             missing = self._graph_ready()
+            if missing != self.missing:
+                self.missing, self.t_discovered = missing, now
             if missing is None:
                 self._enter('settling')
-            elif waited > self.discovery_timeout:
+            elif now - self.t_discovered > self.discovery_timeout or \
+                    waited > 5 * self.discovery_timeout:
+                # Slow start-ups on a loaded machine keep making progress (another node,
+                # another topic): only a graph stuck on the same missing piece fails.
                 self.error = f'graph not ready after {waited:.0f} s: no {missing}'
                 return True
         elif self.state == 'settling' and waited > 0.5:
