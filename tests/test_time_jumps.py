@@ -168,90 +168,82 @@ def test_a_lagging_controller_is_not_a_time_jump(context):
             n.destroy_node()
 
 
+class _MotorBench:
+    """A motor node with a probe that plays /clock and torque_command to it and hears
+    its applied_torque; each call waits for the motor's reaction."""
+
+    def __init__(self, context):
+        self.motor = MotorNode(context=context, parameter_overrides=_params(
+            use_sim_time=True, watchdog_timeout=0.05))
+        self.probe = rclpy.create_node('probe', context=context)
+        self.applied = []
+        self.probe.create_subscription(
+            JointState, 'applied_torque',
+            lambda m: self.applied.append((stamp_ns(m), m.effort[0])), CONTROL_QOS)
+        self.clock_pub = self.probe.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
+        self.command_pub = self.probe.create_publisher(JointState, 'torque_command',
+                                                       CONTROL_QOS)
+        self.executor = _graph(context, self.motor, self.probe)
+        _spin_until(self.executor, lambda: self.clock_pub.get_subscription_count() and
+                    self.command_pub.get_subscription_count() and
+                    self.probe.count_publishers('applied_torque'), 'discovery')
+
+    def tick(self, ns, trips):
+        """Publish /clock; a tripping tick answers zero torque, any other nothing."""
+        n = len(self.applied)
+        self.clock_pub.publish(clock(ns))
+        _spin_until(self.executor, lambda: len(self.applied) > n if trips else
+                    self.motor.previous_tick == ns, 'the tick')
+        return self.applied[-1] if trips else None
+
+    def send(self, ns, tau):
+        """Publish a command; return the applied torque it produced."""
+        n = len(self.applied)
+        self.command_pub.publish(joint_state(ns, effort=[tau]))
+        _spin_until(self.executor, lambda: len(self.applied) > n, 'the applied torque')
+        return self.applied[-1]
+
+    def close(self):
+        self.executor.shutdown()
+        for n in (self.motor, self.probe):
+            n.destroy_node()
+
+
 def test_motor_obeys_and_guards_the_new_timeline_after_a_jump_back(context):
-    motor = MotorNode(context=context, parameter_overrides=_params(
-        use_sim_time=True, watchdog_timeout=0.05))
-    probe = rclpy.create_node('probe', context=context)
-    applied = []
-    probe.create_subscription(JointState, 'applied_torque',
-                              lambda m: applied.append((stamp_ns(m), m.effort[0])),
-                              CONTROL_QOS)
-    clock_pub = probe.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
-    command = probe.create_publisher(JointState, 'torque_command', CONTROL_QOS)
-    executor = _graph(context, motor, probe)
-
-    def tick(ns, trips):
-        n = len(applied)
-        clock_pub.publish(clock(ns))
-        # a tripping tick publishes zero torque; any other publishes nothing
-        _spin_until(executor, lambda: len(applied) > n if trips else
-                    motor.previous_tick == ns, 'the tick')
-
-    def send(ns, tau):
-        n = len(applied)
-        command.publish(joint_state(ns, effort=[tau]))
-        _spin_until(executor, lambda: len(applied) > n, 'the applied torque')
-        return applied[-1]
+    bench = _MotorBench(context)
     try:
-        _spin_until(executor, lambda: clock_pub.get_subscription_count() and
-                    command.get_subscription_count() and
-                    probe.count_publishers('applied_torque'), 'discovery')
-        tick(2000 * MS, trips=True)   # no command yet
+        bench.tick(2000 * MS, trips=True)   # no command yet
         # (through the cubic fit and its inverse: equal to rounding)
-        assert send(2000 * MS, 0.2) == (2000 * MS, pytest.approx(0.2, abs=1e-12))
-        tick(0, trips=False)          # time starts over
-        assert send(0, 0.1) == (0, pytest.approx(0.1, abs=1e-12)), 'a command of the new timeline must be obeyed'
+        assert bench.send(2000 * MS, 0.2) == (2000 * MS, pytest.approx(0.2, abs=1e-12))
+        bench.tick(0, trips=False)          # time starts over
+        assert bench.send(0, 0.1) == (0, pytest.approx(0.1, abs=1e-12)), \
+            'a command of the new timeline must be obeyed'
         # And the watchdog guards the new timeline: no command for 0.16 s trips it (the
         # timeout is 0.05 s plus one 0.06 s clock period; it would stay quiet if it still
         # compared against the old t = 2 s command).
-        tick(100 * MS, trips=False)
-        tick(160 * MS, trips=True)
-        assert motor.tripped and applied[-1] == (160 * MS, 0.0)
+        bench.tick(100 * MS, trips=False)
+        assert bench.tick(160 * MS, trips=True) == (160 * MS, 0.0)
+        assert bench.motor.tripped
     finally:
-        executor.shutdown()
-        for n in (motor, probe):
-            n.destroy_node()
+        bench.close()
 
 
 def test_motor_follows_commands_that_go_back_before_the_clock_and_stragglers(context):
-    motor = MotorNode(context=context, parameter_overrides=_params(
-        use_sim_time=True, watchdog_timeout=0.05))
-    probe = rclpy.create_node('probe', context=context)
-    applied = []
-    probe.create_subscription(JointState, 'applied_torque',
-                              lambda m: applied.append((stamp_ns(m), m.effort[0])),
-                              CONTROL_QOS)
-    clock_pub = probe.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
-    command = probe.create_publisher(JointState, 'torque_command', CONTROL_QOS)
-    executor = _graph(context, motor, probe)
-
-    def publish_and_wait(pub, msg, what):
-        n = len(applied)
-        pub.publish(msg)
-        _spin_until(executor, lambda: len(applied) > n, what)
-        return applied[-1]
+    bench = _MotorBench(context)
     try:
-        _spin_until(executor, lambda: clock_pub.get_subscription_count() and
-                    command.get_subscription_count() and
-                    probe.count_publishers('applied_torque'), 'discovery')
-        publish_and_wait(clock_pub, clock(1000 * MS), 'the first (tripping) tick')
-        assert publish_and_wait(command, joint_state(1000 * MS, effort=[0.2]),
-                                'a command')[0] == 1000 * MS
+        bench.tick(1000 * MS, trips=True)
+        assert bench.send(1000 * MS, 0.2)[0] == 1000 * MS
         # The new timeline's first command comes before the /clock that says so.
-        got = publish_and_wait(command, joint_state(0, effort=[0.1]), 'the new command')
-        assert got == (0, pytest.approx(0.1, abs=1e-12))
+        assert bench.send(0, 0.1) == (0, pytest.approx(0.1, abs=1e-12))
         # An old-timeline command still in flight after the clock went back is obeyed
         # (nothing tells it apart on arrival) but is not fresh: the next tick trips the
         # watchdog instead of keeping that torque on for good.
-        clock_pub.publish(clock(0))
-        _spin_until(executor, lambda: motor.previous_tick == 0, 'the jump back')
-        publish_and_wait(command, joint_state(1001 * MS, effort=[0.3]), 'the straggler')
-        assert publish_and_wait(clock_pub, clock(20 * MS), 'the next tick') == (20 * MS, 0.0)
-        assert motor.tripped
+        bench.tick(0, trips=False)
+        bench.send(1001 * MS, 0.3)
+        assert bench.tick(20 * MS, trips=True) == (20 * MS, 0.0)
+        assert bench.motor.tripped
     finally:
-        executor.shutdown()
-        for n in (motor, probe):
-            n.destroy_node()
+        bench.close()
 
 
 def test_realtime_plant_does_not_hold_a_stale_torque(context):
