@@ -45,3 +45,36 @@ def test_discovery_waits_while_the_graph_grows_and_fails_when_it_stops(context, 
         for n in (plant, node):
             if n is not None:
                 n.destroy_node()
+
+
+def test_the_loop_waits_for_every_endpoint_to_report_its_matches(context, tmp_path):
+    # The graph in one process, each node reporting its matches as the executables do;
+    # the supervisor reads the reports and names an endpoint that has not matched.
+    from aeropend_control.scenario import _make_nodes_in_process
+    from aeropend_msgs_util.matching import MatchReporter
+    sc = load_scenario('breganon-pi-step')
+    nodes = _make_nodes_in_process(sc, 'lockstep', tmp_path / 'bag', context)
+    node = rclpy.create_node('supervisor', namespace=sc.namespace, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    for n in nodes + [node]:
+        executor.add_node(n)
+    try:
+        for n in nodes:
+            MatchReporter(n)
+        sup = Supervisor(node, sc, 'lockstep')
+        members = set(sc.graph + ['recorder'])
+        for _ in range(2000):
+            executor.spin_once(timeout_sec=0.01)
+            if sup._graph_ready() is None and set(sup.reports) == members \
+                    and sup._unmatched() is None:
+                break
+        assert sup._unmatched() is None, sup._unmatched()
+        # One process matches synchronously, so tamper with the reports to see the check.
+        sup.reports['hinf']['sub'][f'{sc.namespace}/reference'] = 0
+        assert sup._unmatched() == f'hinf on {sc.namespace}/reference: 0 of 1 writers matched'
+        del sup.reports['hinf']
+        assert sup._unmatched().startswith('hinf on ')
+    finally:
+        executor.shutdown()
+        for n in nodes + [node]:
+            n.destroy_node()

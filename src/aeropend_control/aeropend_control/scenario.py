@@ -13,6 +13,7 @@ recorder drain, and stops the graph (SIGINT, so the recorder finalizes its bag).
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -209,19 +210,36 @@ class Supervisor:
     """Drives a scenario's graph from a node of its own; used by both run modes."""
 
     def __init__(self, node, scenario: Scenario, mode: str, *, discovery_timeout=60.0,
-                 stall_timeout=30.0, drain_time=1.0):
+                 stall_timeout=30.0, drain_time=1.0, match_reports=True):
+        """``match_reports``: the graph runs as executables, each reporting what its
+        endpoints matched (``aeropend_msgs_util.matching``); the loop starts only once
+        every endpoint the graph shows is matched. In one process matching is
+        synchronous: without reports a short settle suffices."""
         from rclpy.parameter import Parameter
         from rclpy.parameter_client import AsyncParameterClient
-        from rclpy.qos import ReliabilityPolicy
+        from rclpy.qos import QoSCompatibility, ReliabilityPolicy, qos_check_compatible
         from rosgraph_msgs.msg import Clock
-
         from sensor_msgs.msg import JointState
+        from std_msgs.msg import String
+
+        from aeropend_msgs_util.matching import MATCHED_TOPIC
+        from aeropend_msgs_util.qos import LATCHED_QOS
 
         from aeropend_msgs_util.messages import stamp_ns, time_to_ns
         from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
         self.node, self.scenario, self.mode = node, scenario, mode
         self.Parameter = Parameter
         self.RELIABLE = ReliabilityPolicy.RELIABLE
+        self.compatible = lambda pub, sub: (
+            qos_check_compatible(pub, sub)[0] != QoSCompatibility.ERROR)
+        self.members = scenario.graph + ['recorder']
+        self.reports: dict[str, dict] | None = {} if match_reports else None
+        if match_reports:
+            for name in self.members:
+                node.create_subscription(
+                    String, f'{scenario.namespace}/{name}/{MATCHED_TOPIC}',
+                    lambda msg, n=name: self.reports.__setitem__(n, json.loads(msg.data)),
+                    LATCHED_QOS)
         self.params = AsyncParameterClient(node, f'{scenario.namespace}/plant')
         self.clock_ns = -1
         self.end_ns = int(round(scenario.duration * 1e9))
@@ -267,6 +285,28 @@ class Supervisor:
                 return f'the recorder on {topic}'
         return None
 
+    def _unmatched(self) -> str | None:
+        """An endpoint of the graph that has not matched every compatible peer the graph
+        shows, from the reports of the nodes themselves; or None."""
+        ns = self.scenario.namespace
+
+        def ours(infos):
+            return [i for i in infos if i.node_namespace == ns and i.node_name in self.members]
+        for topic in self.scenario.topics():
+            pubs = ours(self.node.get_publishers_info_by_topic(topic))
+            subs = ours(self.node.get_subscriptions_info_by_topic(topic))
+            for mine, peers, kind, what in ((pubs, subs, 'pub', 'readers'),
+                                            (subs, pubs, 'sub', 'writers')):
+                for e in mine:
+                    want = sum(1 for p in peers if (
+                        self.compatible(e.qos_profile, p.qos_profile) if kind == 'pub'
+                        else self.compatible(p.qos_profile, e.qos_profile)))
+                    have = self.reports.get(e.node_name, {}).get(kind, {}).get(topic)
+                    if have is None or have < want:
+                        return (f'{e.node_name} on {topic}: {have or 0} of {want} {what} '
+                                f'matched')
+        return None
+
     def step(self) -> bool:
         """Advance the state machine; True once the run is over (see ``error``)."""
         now = time.monotonic()
@@ -283,8 +323,19 @@ class Supervisor:
                 # another topic): only a graph stuck on the same missing piece fails.
                 self.error = f'graph not ready after {waited:.0f} s: no {missing}'
                 return True
-        elif self.state == 'settling' and waited > 0.5:
-            # Discovery is symmetric but not simultaneous: give the matches a moment.
+        elif self.state == 'settling':
+            if self.reports is None:
+                if waited <= 0.5:   # one process: matching is synchronous; a moment
+                    return False
+            else:
+                # Discovery is not simultaneous across processes: start only once every
+                # endpoint has matched its peers, or a lost step-0 sample stalls the loop.
+                unmatched = self._unmatched()
+                if unmatched is not None:
+                    if waited > self.discovery_timeout:
+                        self.error = f'graph not matched after {waited:.0f} s: {unmatched}'
+                        return True
+                    return False
             if not self.params.wait_for_services(timeout_sec=0.0):
                 return False
             self.unpause_future = self.params.set_parameters(
@@ -362,7 +413,7 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
             recorder_thread = _spin_in_thread(nodes[-1], context)
         else:
             _spawn(scenario, mode, bag_dir, out_dir, procs)
-        supervisor = Supervisor(supervisor_node, scenario, mode)
+        supervisor = Supervisor(supervisor_node, scenario, mode, match_reports=not in_process)
         while context.ok():
             executor.spin_once(timeout_sec=0.01)
             if supervisor.step():

@@ -44,6 +44,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from aeropend_msgs_util.bag import BagError, BagWriter
+from aeropend_msgs_util.matching import MatchReporter
 
 CLOCK_TOPIC = '/clock'
 DISCOVERY_PERIOD_S = 0.2
@@ -319,6 +320,7 @@ def main(args: Optional[list[str]] = None) -> int:
     status = 0
     try:
         node = Recorder()
+        MatchReporter(node)   # lets a supervisor start the loop once everything matched
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and not stop.is_set():

@@ -16,6 +16,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
+from .matching import MatchReporter
 from .params import ParameterError
 
 
@@ -36,6 +37,7 @@ def node_main(make_node: Callable[[], Node], args=None) -> int:
         except (ParameterError, ParameterException, ValueError) as exc:
             print(f'[ERROR] {exc}', file=sys.stderr)
             return 2
+        MatchReporter(node)   # lets a supervisor start the loop once everything matched
         executor = EventsExecutor(context=node.context)
         executor.add_node(node)
         spin_until_shutdown(executor, node.context,

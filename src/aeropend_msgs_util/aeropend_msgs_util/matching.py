@@ -1,0 +1,54 @@
+"""Match reports: what each node's endpoints have matched, for a supervisor to wait on.
+
+A reliable, volatile DDS writer never sends a sample to a reader it has not matched yet,
+and discovery is not simultaneous across processes: that a supervisor's graph view is
+complete does not mean every other process has matched every endpoint. In lockstep one
+lost step-0 sample stalls the whole loop. So every aeropend executable reports, latched
+on its hidden ``~/_matched`` topic (hidden topics are not recorded), a JSON object
+``{"pub": {topic: matched readers}, "sub": {topic: matched writers}}`` (the fewest over
+a node's endpoints on a topic) whenever it changes, and a supervisor compares it with
+the endpoints its graph shows before starting the loop.
+"""
+
+from __future__ import annotations
+
+import json
+
+from rclpy.clock import Clock, ClockType
+from std_msgs.msg import String
+
+from .qos import LATCHED_QOS
+
+MATCHED_TOPIC = '_matched'   # under the node's name: <ns>/<node>/_matched
+
+
+def matched_counts(node, skip=()) -> dict[str, dict[str, int]]:
+    """The fewest matched peers per topic over the node's publishers and subscriptions."""
+    out: dict[str, dict[str, int]] = {'pub': {}, 'sub': {}}
+    for kind, endpoints, count in (
+            ('pub', node.publishers, lambda e: e.get_subscription_count()),
+            ('sub', node.subscriptions, lambda e: e.get_publisher_count())):
+        for e in endpoints:
+            if e in skip:
+                continue
+            n = count(e)
+            out[kind][e.topic_name] = min(n, out[kind].get(e.topic_name, n))
+    return out
+
+
+class MatchReporter:
+    """Publishes ``matched_counts(node)`` on ``~/_matched`` when it changes, checked every
+    ``period`` wall seconds (wall time: sim time does not move before the loop starts)."""
+
+    def __init__(self, node, period: float = 0.05) -> None:
+        self.node = node
+        self.pub = node.create_publisher(String, f'~/{MATCHED_TOPIC}', LATCHED_QOS)
+        self.last = None
+        self.timer = node.create_timer(period, self.report,
+                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def report(self) -> None:
+        text = json.dumps(matched_counts(self.node, skip=(self.pub,)), sort_keys=True)
+        if text != self.last:
+            self.last = text
+            self.pub.publish(String(data=text))
