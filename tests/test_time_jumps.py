@@ -40,19 +40,34 @@ def _graph(context, *nodes):
     return executor
 
 
+class _ControllerBench:
+    """An H-infinity controller node with a probe that publishes its encoder and
+    reference and hears its commands as (stamp, torque)."""
+
+    def __init__(self, context):
+        self.hinf = HinfNode(context=context, parameter_overrides=_params(use_sim_time=True))
+        self.probe = rclpy.create_node('probe', context=context)
+        self.out = []
+        self.probe.create_subscription(
+            JointState, 'torque_command',
+            lambda m: self.out.append((stamp_ns(m), m.effort[0])), CONTROL_QOS)
+        self.encoder = self.probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
+        self.reference = self.probe.create_publisher(JointState, 'reference', CONTROL_QOS)
+        self.executor = _graph(context, self.hinf, self.probe)
+        _spin_until(self.executor, lambda: self.encoder.get_subscription_count() and
+                    self.reference.get_subscription_count() and
+                    self.probe.count_publishers('torque_command'), 'discovery')
+
+    def close(self):
+        self.executor.shutdown()
+        for n in (self.hinf, self.probe):
+            n.destroy_node()
+
+
 def test_controller_starts_over_when_the_encoder_time_jumps_back(context):
-    hinf = HinfNode(context=context, parameter_overrides=_params(use_sim_time=True))
-    probe = rclpy.create_node('probe', context=context)
-    out = []
-    probe.create_subscription(JointState, 'torque_command',
-                              lambda m: out.append((stamp_ns(m), m.effort[0])), CONTROL_QOS)
-    encoder = probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
-    reference = probe.create_publisher(JointState, 'reference', CONTROL_QOS)
-    executor = _graph(context, hinf, probe)
+    bench = _ControllerBench(context)
+    hinf, out, executor = bench.hinf, bench.out, bench.executor
     try:
-        _spin_until(executor, lambda: encoder.get_subscription_count() and
-                    reference.get_subscription_count() and
-                    probe.count_publishers('torque_command'), 'discovery')
         thetas = [0.02 * k * k for k in range(40)]   # a rod rising towards the reference
         refs = [0.5 + 0.01 * k for k in range(40)]   # a ramp: a stale one would show
 
@@ -63,13 +78,13 @@ def test_controller_starts_over_when_the_encoder_time_jumps_back(context):
             for k, (th, r) in enumerate(zip(thetas, refs)):
                 ref, enc = joint_state(k * MS, position=[r]), joint_state(k * MS, position=[th])
                 if encoder_first:
-                    encoder.publish(enc)
+                    bench.encoder.publish(enc)
                     _spin_until(executor, lambda: hinf.last_encoder_ns == k * MS, 'encoder')
-                    reference.publish(ref)
+                    bench.reference.publish(ref)
                 else:
-                    reference.publish(ref)
+                    bench.reference.publish(ref)
                     _spin_until(executor, lambda: k * MS in hinf.references, 'reference')
-                    encoder.publish(enc)
+                    bench.encoder.publish(enc)
                 _spin_until(executor, lambda: len(out) == start + k + 1, 'the command')
             return out[start:]
         first = one_pass(encoder_first=False)
@@ -81,35 +96,21 @@ def test_controller_starts_over_when_the_encoder_time_jumps_back(context):
         assert again == first
         assert len({tau for _, tau in first}) > 30   # a live controller, not a constant
     finally:
-        executor.shutdown()
-        for n in (hinf, probe):
-            n.destroy_node()
+        bench.close()
 
 
 def test_a_lost_first_reference_does_not_silence_the_controller(context):
     # The reference for t = 0 never arrives (published before a reader matched); the one
     # for t = 1 ms does. The controller answers t = 0 with it instead of waiting forever.
-    hinf = HinfNode(context=context, parameter_overrides=_params(use_sim_time=True))
-    probe = rclpy.create_node('probe', context=context)
-    out = []
-    probe.create_subscription(JointState, 'torque_command',
-                              lambda m: out.append(stamp_ns(m)), CONTROL_QOS)
-    encoder = probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
-    reference = probe.create_publisher(JointState, 'reference', CONTROL_QOS)
-    executor = _graph(context, hinf, probe)
+    bench = _ControllerBench(context)
     try:
-        _spin_until(executor, lambda: encoder.get_subscription_count() and
-                    reference.get_subscription_count() and
-                    probe.count_publishers('torque_command'), 'discovery')
-        encoder.publish(joint_state(0, position=[0.0]))
-        reference.publish(joint_state(1 * MS, position=[math.pi]))
-        encoder.publish(joint_state(1 * MS, position=[0.0]))
-        _spin_until(executor, lambda: len(out) == 2, 'both samples answered')
-        assert out == [0, 1 * MS]
+        bench.encoder.publish(joint_state(0, position=[0.0]))
+        bench.reference.publish(joint_state(1 * MS, position=[math.pi]))
+        bench.encoder.publish(joint_state(1 * MS, position=[0.0]))
+        _spin_until(bench.executor, lambda: len(bench.out) == 2, 'both samples answered')
+        assert [stamp for stamp, _ in bench.out] == [0, 1 * MS]
     finally:
-        executor.shutdown()
-        for n in (hinf, probe):
-            n.destroy_node()
+        bench.close()
 
 
 def test_selector_forwards_again_after_time_goes_backwards(context):
