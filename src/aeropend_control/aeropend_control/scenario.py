@@ -217,12 +217,12 @@ class Supervisor:
         synchronous: without reports a short settle suffices."""
         from rclpy.parameter import Parameter
         from rclpy.parameter_client import AsyncParameterClient
-        from rclpy.qos import QoSCompatibility, ReliabilityPolicy, qos_check_compatible
+        from rclpy.qos import ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
         from std_msgs.msg import String
 
-        from aeropend_msgs_util.matching import MATCHED_TOPIC
+        from aeropend_msgs_util.matching import MATCHED_TOPIC, compatible
         from aeropend_msgs_util.qos import LATCHED_QOS
 
         from aeropend_msgs_util.messages import stamp_ns, time_to_ns
@@ -230,8 +230,7 @@ class Supervisor:
         self.node, self.scenario, self.mode = node, scenario, mode
         self.Parameter = Parameter
         self.RELIABLE = ReliabilityPolicy.RELIABLE
-        self.compatible = lambda pub, sub: (
-            qos_check_compatible(pub, sub)[0] != QoSCompatibility.ERROR)
+        self.compatible = compatible
         self.members = scenario.graph + ['recorder']
         self.reports: dict[str, dict] | None = {} if match_reports else None
         if match_reports:

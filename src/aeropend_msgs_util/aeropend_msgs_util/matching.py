@@ -15,11 +15,17 @@ from __future__ import annotations
 import json
 
 from rclpy.clock import Clock, ClockType
+from rclpy.qos import QoSCompatibility, qos_check_compatible
 from std_msgs.msg import String
 
 from .qos import LATCHED_QOS
 
 MATCHED_TOPIC = '_matched'   # under the node's name: <ns>/<node>/_matched
+
+
+def compatible(writer_qos, reader_qos) -> bool:
+    """Whether a writer and a reader with these QoS profiles can ever match."""
+    return qos_check_compatible(writer_qos, reader_qos)[0] != QoSCompatibility.ERROR
 
 
 def matched_counts(node, skip=()) -> dict[str, dict[str, int]]:

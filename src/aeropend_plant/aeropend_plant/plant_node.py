@@ -26,10 +26,10 @@ import math
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSCompatibility, qos_check_compatible
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
+from aeropend_msgs_util.matching import compatible
 from aeropend_msgs_util.messages import NS_PER_S, clock, joint_state, stamp_ns
 from aeropend_msgs_util.params import Spec, ValidatedParameters
 from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
@@ -168,8 +168,8 @@ class PlantNode(ValidatedParameters, Node):
         for pub, type_name in ((self.encoder_pub, 'sensor_msgs/msg/JointState'),
                                (self.clock_pub, 'rosgraph_msgs/msg/Clock')):
             readers = [i for i in self.get_subscriptions_info_by_topic(pub.topic_name)
-                       if i.topic_type == type_name and qos_check_compatible(
-                           pub.qos_profile, i.qos_profile)[0] != QoSCompatibility.ERROR]
+                       if i.topic_type == type_name and compatible(pub.qos_profile,
+                                                                   i.qos_profile)]
             if pub.get_subscription_count() < len(readers):
                 unmatched.append(f'{pub.topic_name} ({pub.get_subscription_count()} of '
                                  f'{len(readers)} readers)')
