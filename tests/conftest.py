@@ -10,14 +10,17 @@ _domains = itertools.count()
 
 @pytest.fixture
 def ros_domain(monkeypatch):
-    """A fresh ROS_DOMAIN_ID (10..99) and LOCALHOST discovery, for in- and multi-process
-    tests alike; AMENT_PREFIX_PATH set as sourcing a workspace would."""
-    domain = 10 + (os.getpid() + next(_domains)) % 90
+    """A ROS_DOMAIN_ID (10..99) no other aeropend run on this host holds, and LOCALHOST
+    discovery, for in- and multi-process tests alike; AMENT_PREFIX_PATH set as sourcing
+    a workspace would."""
+    from aeropend_msgs_util.isolation import claim_domain, release_domain
+    domain = claim_domain(os.getpid() + next(_domains))
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     import sys
     monkeypatch.setenv('AMENT_PREFIX_PATH', os.environ.get('AMENT_PREFIX_PATH', sys.prefix))
-    return domain
+    yield domain
+    release_domain(domain)
 
 
 @pytest.fixture

@@ -69,7 +69,7 @@ def test_controller_death_leaves_motors_off_and_plant_stepping(context):
     it steps on zero torque, the motor's watchdog trips, and zero torque keeps the loop
     going: the rod is left unpowered, nothing hangs."""
     plant = PlantNode(context=context, parameter_overrides=_params(
-        use_sim_time=True, lockstep_timeout=0.05, initial_angle=0.5))
+        use_sim_time=True, mode='lockstep', lockstep_timeout=0.05, initial_angle=0.5))
     motor = MotorNode(context=context, parameter_overrides=_params(
         use_sim_time=True, watchdog_timeout=0.02))
     probe = rclpy.create_node('probe', context=context)
@@ -105,7 +105,8 @@ def test_lockstep_start_does_not_wait_for_a_reader_that_can_never_match(context)
     # graph but cannot match the plant's volatile writer: the start-up wait for matched
     # readers must not count it.
     from rclpy.qos import DurabilityPolicy, QoSProfile
-    plant = PlantNode(context=context, parameter_overrides=_params(use_sim_time=True))
+    plant = PlantNode(context=context, parameter_overrides=_params(use_sim_time=True,
+                                                                   mode='lockstep'))
     probe = rclpy.create_node('probe', context=context)
     probe.create_publisher(JointState, 'applied_torque', CONTROL_QOS)
     probe.create_subscription(JointState, 'encoder', lambda m: None, QoSProfile(

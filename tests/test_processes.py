@@ -27,11 +27,14 @@ def test_separate_processes_leave_a_complete_bag_equal_to_the_in_process_run(
         types = {c.topic: c.msgtype for c in reader.connections}
     ns = sc.namespace
     expected = {f'{ns}/{t}': 1301 for t in ('encoder', 'reference', 'torque_command',
-                                            'applied_torque', 'motor_voltages')}
-    expected['/clock'] = 1301
+                                            'applied_torque', 'motor_voltages', 'clock')}
+    # the run's /clock lives in its namespace; every node reports on diagnostics (1 Hz)
+    assert counts.pop(f'{ns}/diagnostics') > 0
     assert counts == expected
-    assert types['/clock'] == 'rosgraph_msgs/msg/Clock'
-    assert all(types[t] == 'sensor_msgs/msg/JointState' for t in expected if t != '/clock')
+    assert types[f'{ns}/clock'] == 'rosgraph_msgs/msg/Clock'
+    assert types[f'{ns}/diagnostics'] == 'diagnostic_msgs/msg/DiagnosticArray'
+    assert all(types[t] == 'sensor_msgs/msg/JointState' for t in expected
+               if not t.endswith('clock'))
 
     # Lockstep makes the process layout irrelevant: same encoder series, bit for bit.
     ref = run(sc, tmp_path / 'inproc', in_process=True, log=lambda *_: None)

@@ -197,7 +197,8 @@ def test_reevaluation_matches_the_controllers_run_offline(tmp_path, ros_domain, 
 
 def test_export_writes_one_csv_per_topic(tmp_path, source_bag):
     paths = export_csv(source_bag, tmp_path / 'csv')
-    assert len(paths) == 6
+    # encoder, reference, torque_command, applied_torque, motor_voltages, clock, diagnostics
+    assert len(paths) == 7
     enc = next(p for p in paths if p.name.endswith('encoder.csv'))
     with open(enc) as f:
         rows = list(csv.DictReader(f))

@@ -1,6 +1,6 @@
 """Time going backwards (a restarted plant, a looping replay), a lost first sample, and a
 torque that stops coming in realtime: every consumer starts over or fails safe, none
-goes silent."""
+goes silent. A new timeline is followed once the clock (or a few samples) confirm it."""
 
 import math
 import time
@@ -41,11 +41,12 @@ def _graph(context, *nodes):
 
 
 class _ControllerBench:
-    """An H-infinity controller node with a probe that publishes its encoder and
-    reference and hears its commands as (stamp, torque)."""
+    """An H-infinity controller node (lockstep) with a probe that publishes its /clock,
+    encoder and reference and hears its commands as (stamp, torque)."""
 
-    def __init__(self, context):
-        self.hinf = HinfNode(context=context, parameter_overrides=_params(use_sim_time=True))
+    def __init__(self, context, **params):
+        self.hinf = HinfNode(context=context, parameter_overrides=_params(
+            use_sim_time=True, mode='lockstep', **params))
         self.probe = rclpy.create_node('probe', context=context)
         self.out = []
         self.probe.create_subscription(
@@ -53,10 +54,27 @@ class _ControllerBench:
             lambda m: self.out.append((stamp_ns(m), m.effort[0])), CONTROL_QOS)
         self.encoder = self.probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
         self.reference = self.probe.create_publisher(JointState, 'reference', CONTROL_QOS)
+        self.clock = self.probe.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
         self.executor = _graph(context, self.hinf, self.probe)
         _spin_until(self.executor, lambda: self.encoder.get_subscription_count() and
                     self.reference.get_subscription_count() and
+                    self.clock.get_subscription_count() and
                     self.probe.count_publishers('torque_command'), 'discovery')
+
+    def tick(self, ns):
+        """/clock at ``ns``, as the plant publishes it before each sample; returns once
+        the controller's clock has it."""
+        self.clock.publish(clock(ns))
+        _spin_until(self.executor, lambda: self.hinf.get_clock().now().nanoseconds == ns,
+                    'the tick')
+
+    def sample(self, ns, theta, r=0.5):
+        """Reference and encoder of one instant; returns once it is answered."""
+        n = len(self.out)
+        self.reference.publish(joint_state(ns, position=[r]))
+        self.encoder.publish(joint_state(ns, position=[theta]))
+        _spin_until(self.executor, lambda: len(self.out) > n, 'the command')
+        return self.out[-1]
 
     def close(self):
         self.executor.shutdown()
@@ -68,15 +86,17 @@ def test_controller_starts_over_when_the_encoder_time_jumps_back(context):
     bench = _ControllerBench(context)
     hinf, out, executor = bench.hinf, bench.out, bench.executor
     try:
-        thetas = [0.02 * k * k for k in range(40)]   # a rod rising towards the reference
-        refs = [0.5 + 0.01 * k for k in range(40)]   # a ramp: a stale one would show
+        thetas = [0.0002 * k * k for k in range(40)]   # a rod rising towards the reference
+        refs = [0.5 + 0.01 * k for k in range(40)]     # a ramp: a stale one would show
 
         def one_pass(encoder_first):
             # One order per pass, enforced: each sample reaches the controller before the
-            # other one is published.
+            # other one is published. /clock comes first, as the plant (or a replay)
+            # publishes it: the jump back to 0 confirms the new timeline at once.
             start = len(out)
             for k, (th, r) in enumerate(zip(thetas, refs)):
                 ref, enc = joint_state(k * MS, position=[r]), joint_state(k * MS, position=[th])
+                bench.tick(k * MS)
                 if encoder_first:
                     bench.encoder.publish(enc)
                     _spin_until(executor, lambda: hinf.last_encoder_ns == k * MS, 'encoder')
@@ -190,11 +210,13 @@ class _MotorBench:
                     self.probe.count_publishers('applied_torque'), 'discovery')
 
     def tick(self, ns, trips):
-        """Publish /clock; a tripping tick answers zero torque, any other nothing."""
+        """Publish /clock; a tripping tick answers zero torque, any other nothing
+        (``trips=None``: a tick held for a new timeline, waited for as held)."""
         n = len(self.applied)
         self.clock_pub.publish(clock(ns))
         _spin_until(self.executor, lambda: len(self.applied) > n if trips else
-                    self.motor.previous_tick == ns, 'the tick')
+                    self.motor.previous_tick == ns if trips is False else
+                    any(s == ns for s, _ in self.motor.clock_in.timeline.held), 'the tick')
         return self.applied[-1] if trips else None
 
     def send(self, ns, tau):
@@ -214,35 +236,54 @@ def test_motor_obeys_and_guards_the_new_timeline_after_a_jump_back(context):
     bench = _MotorBench(context)
     try:
         bench.tick(2000 * MS, trips=True)   # no command yet
-        # (through the cubic fit and its inverse: equal to rounding)
-        assert bench.send(2000 * MS, 0.2) == (2000 * MS, pytest.approx(0.2, abs=1e-12))
-        bench.tick(0, trips=False)          # time starts over
-        assert bench.send(0, 0.1) == (0, pytest.approx(0.1, abs=1e-12)), \
+        # (unclamped, the applied torque is the command itself)
+        assert bench.send(2000 * MS, 0.2) == (2000 * MS, 0.2)
+        # Time starts over (a restarted plant, ticking every 60 ms): /clock goes back, and
+        # three ticks in line confirm the new timeline (one tick stamped back could be a
+        # stray publisher's).
+        bench.tick(0, trips=None)
+        bench.tick(60 * MS, trips=None)
+        # confirmed at the third tick, which trips: no command since the restart
+        assert bench.tick(120 * MS, trips=True) == (120 * MS, 0.0)
+        assert bench.send(120 * MS, 0.1) == (120 * MS, pytest.approx(0.1, abs=1e-12)), \
             'a command of the new timeline must be obeyed'
-        # And the watchdog guards the new timeline: no command for 0.16 s trips it (the
+        # And the watchdog guards the new timeline: no command for 0.12 s trips it (the
         # timeout is 0.05 s plus one 0.06 s clock period; it would stay quiet if it still
         # compared against the old t = 2 s command).
-        bench.tick(100 * MS, trips=False)
-        assert bench.tick(160 * MS, trips=True) == (160 * MS, 0.0)
+        bench.tick(180 * MS, trips=False)
+        assert bench.tick(240 * MS, trips=True) == (240 * MS, 0.0)
         assert bench.motor.tripped
     finally:
         bench.close()
 
 
-def test_motor_follows_commands_that_go_back_before_the_clock_and_stragglers(context):
+def test_motor_holds_a_command_that_goes_back_until_the_clock_does_and_refuses_stragglers(
+        context):
     bench = _MotorBench(context)
     try:
         bench.tick(1000 * MS, trips=True)
-        assert bench.send(1000 * MS, 0.2)[0] == 1000 * MS
-        # The new timeline's first command comes before the /clock that says so.
-        assert bench.send(0, 0.1) == (0, pytest.approx(0.1, abs=1e-12))
-        # An old-timeline command still in flight after the clock went back is obeyed
-        # (nothing tells it apart on arrival) but is not fresh: the next tick trips the
-        # watchdog instead of keeping that torque on for good.
-        bench.tick(0, trips=False)
-        bench.send(1001 * MS, 0.3)
-        assert bench.tick(20 * MS, trips=True) == (20 * MS, 0.0)
-        assert bench.motor.tripped
+        for k in range(1000, 1003):                  # a running loop at 1 kHz
+            assert bench.send(k * MS, 0.2)[0] == k * MS
+            bench.tick((k + 1) * MS, trips=False)
+        # The new timeline's first command comes before the /clock that says so: held,
+        # not obeyed on its own word ...
+        n = len(bench.applied)
+        bench.command_pub.publish(joint_state(0, effort=[0.1]))
+        _spin_until(bench.executor, lambda: bench.motor.command_in.timeline.held, 'held')
+        assert len(bench.applied) == n
+        # ... and obeyed once the clock confirms it (three ticks in line)
+        for k in range(3):
+            bench.clock_pub.publish(clock(k * MS))
+        _spin_until(bench.executor, lambda: (0, pytest.approx(0.1, abs=1e-12)) in
+                    bench.applied[n:], 'the held command obeyed')
+        # An old-timeline command still in flight after the clock went back is refused
+        # (far from the new timeline and from the clock), and the watchdog trips.
+        bench.command_pub.publish(joint_state(1003 * MS, effort=[0.3]))
+        _spin_until(bench.executor, lambda: bench.motor.command_in.timeline.held, 'held')
+        for k in range(3, 70):
+            bench.clock_pub.publish(clock(k * MS))
+        _spin_until(bench.executor, lambda: bench.motor.tripped, 'the watchdog')
+        assert all(tau != 0.3 for _, tau in bench.applied)
     finally:
         bench.close()
 

@@ -1,67 +1,111 @@
-"""What every aeropend controller node shares: rig, encoder/reference pairing, rate, output.
+"""What every aeropend controller node shares: rig, inputs, timing mode, output.
 
 A controller computes at its own sample rate (``rate_hz``) and publishes a torque command
-for *every* encoder sample, holding its last output in between (a zero-order hold), so a
-lockstep plant running faster than the controller still gets an answer each step.
+for every encoder sample it answers, holding its last output in between (a zero-order
+hold), so a plant running faster than the controller still gets an answer each step.
 
-At a sample instant it pairs the encoder sample with the reference sample of the same
-stamp (the reference node publishes one per /clock tick), whichever arrives last, and
-handles encoder samples strictly in stamp order: the result never depends on message
-races, which keeps lockstep runs bit-identical and replays exact.
+Timing (``mode``, as the plant's):
+
+- ``realtime`` (default; by hand): an encoder sample is answered at once, with the newest
+  reference at or before it (sample and hold, as a real controller reads its setpoint;
+  the oldest one kept if all came later). If newer encoder samples are already waiting
+  when one is taken, only the newest is answered; the others are counted as dropped
+  (answering them would only delay the one that matters). Nothing waits on anything.
+- ``lockstep`` (scenarios, tests): the encoder sample is paired with the reference sample
+  of the same stamp, whichever arrives last, and samples are handled strictly in stamp
+  order: the result never depends on message races, so runs are bit-identical and
+  replays exact. A lost reference sample is stood in for by the newest one before it (or,
+  for the very first, by the next one within a controller period).
 
 Runtime swap: with ``output_topic`` set to ``<name>/torque_command``, a selector node
 forwards one controller's command to ``torque_command``. Each controller then listens to
 that forwarded command and, with ``bumpless`` on, steers its own state so that its last
 output equals what really drove the plant (``track``): a no-op while it is the active one,
-output tracking while it is not, so at a switch the torque continues without a jump. The
-command for the previous sample is awaited by stamp like the reference, so swaps stay
-deterministic too.
+output tracking while it is not, so at a switch the torque continues without a jump.
 
-Time going backwards (a restarted plant, a looping replay): each input stream has one
-writer and arrives in order, so a stamp older than that stream's newest means a new
-timeline. On the encoder it starts the controller over from its initial state (as tf2
-clears its buffer on a jump back in time), and is logged; on the reference or the
-forwarded command it drops what is stored from the old timeline.
+Anti-windup (``anti_windup``, H∞ by default): while this controller drives the plant, it
+also listens to ``applied_torque`` and, when the torque the rod really got for its last
+sample fell short of its command by more than ``windup_tolerance`` (the motor saturated,
+or the loop stalled and the plant stepped unpowered), conditions its state on what was
+applied (the same ``track``): the controller never integrates an error its actuator
+cannot act on. In lockstep the applied torque (and the forwarded command) of the last
+sample is awaited by stamp, so this stays deterministic; in realtime the newest one at
+or before it is used.
+
+Inputs are guarded (``aeropend_msgs_util.inputs``): one writer each; the encoder's
+``pivot`` position finite, within ``ANGLE_LIMIT`` and moving at most ``max_speed``; a
+reference within ``ANGLE_LIMIT``; torques within ten times what the motors give; stamps in
+line (a new timeline, a restarted plant or a looping replay, is followed once the clock or
+a few samples confirm it, and then the controller starts over from its initial state, as
+tf2 clears its buffer on a jump back in time). Every queue is bounded; what overflows is
+counted and said.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
+import time
 from collections import deque
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.messages import NS_PER_S, joint_state, stamp_ns
+from aeropend_msgs_util.inputs import GuardedInput, recheck_on_clock_jumps, sim_clock_ns
+from aeropend_msgs_util.messages import NS_PER_S, PIVOT, JointSample, seconds_to_ns, stamp_ns
 from aeropend_msgs_util.params import Spec, ValidatedParameters
+from aeropend_msgs_util.plausible import SpeedCheck, joint_value
 from aeropend_msgs_util.qos import CONTROL_QOS
+from aeropend_msgs_util.status import OK, WARN, Diagnostics, StateLog, Throttle
 
+from aeropend_plant.motor import plausible_torque_limit
 from aeropend_plant.rig_params import declare_rig
 
-
-#: encoder samples ahead of the awaited forwarded command after which it is given up
+#: encoder samples ahead of an awaited forwarded or applied torque after which it is given up
 STALE_SAMPLES = 100
+#: encoder samples waiting for their inputs at most (lockstep), and stored stamps per input
+MAX_QUEUE = 1000
+#: |angle| beyond two turns either way is not this rod (a glitch, a unit error, 1e300)
+ANGLE_LIMIT = 4.0 * math.pi
+#: realtime: sim seconds without an applied torque after which the rod is taken as
+#: unpowered (the plant's default torque_timeout)
+STALL_S = 0.1
 
 
 class ControllerNode(ValidatedParameters, Node):
     """Subclasses declare their own specs, then call ``start()``, and define ``compute``."""
 
+    anti_windup_default = False
+
     def __init__(self, node_name: str, **kwargs):
         super().__init__(node_name, **kwargs)
         self.rig = declare_rig(self)
         p = self.declare_validated([
+            Spec('mode', 'realtime', 'realtime: answer each encoder sample at once with '
+                 'the newest reference; lockstep: pair encoder and reference by stamp',
+                 choices=('realtime', 'lockstep'), read_only=True),
             Spec('rate_hz', 1000.0, 'controller sample rate [Hz]', min=1.0, max=10000.0,
                  read_only=True),
             Spec('output_topic', 'torque_command', 'where the command goes; '
                  '<name>/torque_command when a selector forwards it', read_only=True),
             Spec('bumpless', True, 'while another controller drives the plant, track the '
                  'forwarded torque_command so that a switch causes no jump'),
+            Spec('anti_windup', self.anti_windup_default, 'condition the state on the '
+                 'applied torque when the motor falls short of the command'),
+            Spec('windup_tolerance', 0.01, 'shortfall of the applied torque [N m] above '
+                 'which anti-windup acts (above the motors\' dead band near 0 V)',
+                 min=0.0, max=100.0),
+            Spec('max_speed', 100.0, 'fastest plausible rod [rad/s]: an encoder sample '
+                 'implying more is refused', min=0.1, max=1e5),
         ])
+        self.realtime = p['mode'] == 'realtime'
         self.swappable = (self.resolve_topic_name(p['output_topic'])
                           != self.resolve_topic_name('torque_command'))
         self.dt_ns = int(round(NS_PER_S / p['rate_hz']))
         self.dt = self.dt_ns / NS_PER_S
+        self._read_parameters(p)
+        self.torque_limit = plausible_torque_limit(self.rig)
+        self.speed = SpeedCheck(p['max_speed'])
         self.next_sample_ns = 0
         self.last_encoder_ns = -1
         self.pending: deque[tuple[int, float]] = deque()  # encoder samples awaiting inputs
@@ -72,73 +116,131 @@ class ControllerNode(ValidatedParameters, Node):
         self.last_compute_ns: int | None = None
         self.last_theta = 0.0
         self.forwarded: dict[int, float] = {}   # stamp -> torque the selector forwarded
-        self.newest_forwarded_ns = -1
+        self.applied: dict[int, float] = {}     # stamp -> torque the rod got (anti-windup)
+        self.commanded: dict[int, float] = {}   # stamp -> our command
+        self.answered = 0
+        self.conditioned = 0                    # samples anti-windup acted on
+        self.overflow = 0
+        self._waiting_since: float | None = None
+        self.state = StateLog(self.get_logger(), 'waiting for the first encoder sample',
+                              warn_states=('waiting for the first reference',))
+        self._log = Throttle(self.get_logger())
+
+    def _read_parameters(self, p) -> None:
+        self.bumpless = self.swappable and p['bumpless']
+        self.anti_windup = p['anti_windup']
+        self.windup_tolerance = p['windup_tolerance']
+
+    def on_change(self, changed):
+        self._read_parameters(self.parameter_values())
+        if 'max_speed' in changed:
+            self.speed.max_speed = float(changed['max_speed'])
 
     def start(self) -> None:
+        """Create the publisher and the inputs (after the subclass has its controller)."""
         self.torque_pub = self.create_publisher(
             JointState, self.get_parameter('output_topic').value, CONTROL_QOS)
-        self.create_subscription(JointState, 'encoder', self._on_encoder, CONTROL_QOS)
-        self.create_subscription(JointState, 'reference', self._on_reference, CONTROL_QOS)
+        self._command = JointSample(field='effort')
+        common = dict(clock_ns=lambda: sim_clock_ns(self))
+        self.encoder_in = GuardedInput(
+            self, JointState, 'encoder', CONTROL_QOS, read=self._read_angle,
+            on_sample=self._on_encoder, on_new_timeline=self._start_over,
+            latest_only=self.realtime, **common)
+        self.reference_in = GuardedInput(
+            self, JointState, 'reference', CONTROL_QOS, read=self._read_angle,
+            on_sample=self._on_reference, on_new_timeline=self._new_reference_timeline,
+            **common)
+        self.inputs = [self.encoder_in, self.reference_in]
+        self.forwarded_in = self.applied_in = None
         if self.swappable:
-            self.create_subscription(JointState, 'torque_command', self._on_forwarded,
-                                     CONTROL_QOS)
+            self.forwarded_in = GuardedInput(
+                self, JointState, 'torque_command', CONTROL_QOS, read=self._read_torque,
+                on_sample=lambda ns, tau: self._on_torque(self.forwarded, ns, tau),
+                on_new_timeline=lambda ns: self.forwarded.clear(), name='forwarded command',
+                **common)
+            self.inputs.append(self.forwarded_in)
+        if self.get_parameter('anti_windup').value:
+            self.applied_in = GuardedInput(
+                self, JointState, 'applied_torque', CONTROL_QOS, read=self._read_torque,
+                on_sample=lambda ns, tau: self._on_torque(self.applied, ns, tau),
+                on_new_timeline=lambda ns: self.applied.clear(), ordered=False, **common)
+            self.inputs.append(self.applied_in)
+        self._jump = recheck_on_clock_jumps(self, self.inputs)
+        self.diagnostics = Diagnostics(self, self._diagnostic_values,
+                                       level=lambda: OK if self.answered else WARN,
+                                       message=lambda: self.state.state)
+
+    def _diagnostic_values(self) -> dict:
+        out = {'mode': 'realtime' if self.realtime else 'lockstep',
+               'answered': self.answered, 'anti-windup acted': self.conditioned,
+               'queue overflow': self.overflow, 'pending': len(self.pending)}
+        for i in self.inputs:
+            out.update(i.counters())
+        return out
 
     def compute(self, t_ns: int, theta: float, r: float) -> float:
         """Torque command at a sample instant."""
         raise NotImplementedError
 
     def track(self, tau_applied: float) -> None:
-        """Make the last output equal ``tau_applied`` (bumpless transfer)."""
+        """Make the last output equal ``tau_applied`` (bumpless transfer, anti-windup)."""
         raise NotImplementedError
 
     def reset(self) -> None:
         """Back to the initial state (time went backwards)."""
         self.controller.reset()
 
-    def _on_forwarded(self, msg: JointState) -> None:
-        if msg.effort and math.isfinite(msg.effort[0]):
-            ns = stamp_ns(msg)
-            if ns < self.newest_forwarded_ns:
-                self.forwarded.clear()   # the old timeline's
-            self.newest_forwarded_ns = ns
-            self.forwarded[ns] = float(msg.effort[0])
+    # -- inputs ---------------------------------------------------------------------------
+    def _read_angle(self, msg: JointState):
+        theta, why = joint_value(msg.name, msg.position, PIVOT, 'position', ANGLE_LIMIT)
+        return stamp_ns(msg), theta, why
+
+    def _read_torque(self, msg: JointState):
+        tau, why = joint_value(msg.name, msg.effort, PIVOT, 'effort', self.torque_limit)
+        return stamp_ns(msg), tau, why
+
+    def _on_torque(self, store: dict, ns: int, tau: float) -> None:
+        store[ns] = tau
+        if len(store) > MAX_QUEUE:
+            del store[min(store)]
+        if not self.realtime:
             self._drain()
 
-    def _on_encoder(self, msg: JointState) -> None:
-        ns = stamp_ns(msg)
-        if ns == self.last_encoder_ns:
-            return  # duplicate
-        if not msg.position or not math.isfinite(msg.position[0]):
-            self.get_logger().error('encoder sample without a finite position: ignored '
-                                    '(the motor watchdog takes over)',
-                                    throttle_duration_sec=1.0)
+    def _on_encoder(self, ns: int, theta: float) -> None:
+        why = self.speed.reason(ns, theta)
+        if why is not None:
+            self.encoder_in.refuse('implausible', why)
             return
-        if ns < self.last_encoder_ns:
-            self._start_over(ns)
         self.last_encoder_ns = ns
-        self.pending.append((ns, float(msg.position[0])))
+        if self.realtime:
+            self._answer(ns, theta)
+            return
+        if len(self.pending) >= MAX_QUEUE:
+            self.pending.popleft()
+            self.overflow += 1
+            self._log.warn('overflow', f'{MAX_QUEUE} encoder samples waiting for their '
+                           f'inputs: dropping the oldest ({self.overflow} so far)')
+        self.pending.append((ns, theta))
         self._drain()
 
-    def _on_reference(self, msg: JointState) -> None:
-        if not msg.position or not math.isfinite(msg.position[0]):
-            self.get_logger().error('reference without a finite position: ignored',
-                                    throttle_duration_sec=1.0)
-            return
-        ns = stamp_ns(msg)
-        if self.reference_stamps and ns < self.reference_stamps[-1]:
-            self.references.clear()   # the old timeline's
-            self.reference_stamps.clear()
+    def _on_reference(self, ns: int, r: float) -> None:
         if ns not in self.references:
             bisect.insort(self.reference_stamps, ns)
-        self.references[ns] = float(msg.position[0])
-        self._drain()
+        self.references[ns] = r
+        if len(self.reference_stamps) > MAX_QUEUE:
+            del self.references[self.reference_stamps.pop(0)]
+        if not self.realtime:
+            self._drain()
+
+    def _new_reference_timeline(self, ns: int) -> None:
+        self.references.clear()   # the old timeline's
+        self.reference_stamps.clear()
 
     def _start_over(self, ns: int) -> None:
-        self.get_logger().warning(
-            f'encoder time jumped back from {self.last_encoder_ns / NS_PER_S:g} s to '
-            f'{ns / NS_PER_S:g} s (a restarted plant or a looping replay): controller reset')
         self.pending.clear()
         self.forwarded.clear()
+        self.applied.clear()
+        self.commanded.clear()
         # References stamped after the jump are the old timeline's (the new one's come
         # with or after its encoder samples); kept ones at or before it are overwritten.
         i = bisect.bisect_right(self.reference_stamps, ns)
@@ -147,15 +249,18 @@ class ControllerNode(ValidatedParameters, Node):
         del self.reference_stamps[i:]
         self.next_sample_ns = 0
         self.last_compute_ns = None
+        self.last_encoder_ns = -1
         self.tau = 0.0
         self.last_theta = 0.0
+        self.speed.reset()
         self.reset()
 
+    # -- pairing --------------------------------------------------------------------------
     def _reference_at(self, ns: int) -> float | None:
-        """The reference sample of stamp ``ns``; if that one is missing but a later one
-        has come (so it was lost), the newest before ``ns``, or with none before (the very
-        first was lost) the next one if it is within a controller period: one lost sample
-        must not silence the controller."""
+        """Lockstep: the reference sample of stamp ``ns``; if that one is missing but a
+        later one has come (so it was lost), the newest before ``ns``, or with none before
+        (the very first was lost) the next one if it is within a controller period: one
+        lost sample must not silence the controller."""
         if ns in self.references:
             return self.references[ns]
         stamps = self.reference_stamps
@@ -166,8 +271,81 @@ class ControllerNode(ValidatedParameters, Node):
             return self.references[stamps[i - 1]]
         return self.references[stamps[0]] if stamps[0] - ns <= self.dt_ns else None
 
+    def _reference_now(self, ns: int) -> float | None:
+        """Realtime: the newest reference at or before ``ns`` (sample and hold), or the
+        oldest one kept if all came later; None before the first one."""
+        stamps = self.reference_stamps
+        if not stamps:
+            return None
+        i = bisect.bisect_right(stamps, ns)
+        return self.references[stamps[i - 1] if i else stamps[0]]
+
+    @staticmethod
+    def _newest_at_or_before(store: dict, ns: int) -> tuple[int, float] | None:
+        if ns in store:
+            return ns, store[ns]
+        older = [s for s in store if s <= ns]
+        return (max(older), store[max(older)]) if older else None
+
+    def _forwarded_lockstep(self):
+        """Lockstep: the forwarded command of our last sample; None if it cannot come any
+        more (a later one came: one writer, in order; or the plant is far ahead: it
+        steps on zero torque once the active controller is dead); False while it is on
+        its way (a couple of encoder samples ahead is only message reordering)."""
+        value = self.forwarded.get(self.last_compute_ns)
+        if value is not None:
+            return value
+        # (Stamps beyond our newest encoder sample may be an old timeline's: no proof.)
+        if len(self.pending) > STALE_SAMPLES or any(
+                self.last_compute_ns < s <= self.last_encoder_ns for s in self.forwarded):
+            return None
+        return False
+
+    def _applied_lockstep(self):
+        """Lockstep: the torque the rod got for our last sample; 0.0 if it got none (a
+        later sample of the plant came without our command: it stepped unpowered), None
+        if nobody publishes applied torques, False while it is on its way."""
+        value = self.applied.get(self.last_compute_ns)
+        if value is not None:
+            return value
+        if self.applied_in.sub.get_publisher_count() == 0:
+            return None
+        if len(self.pending) > 1 or any(
+                self.last_compute_ns < s <= self.last_encoder_ns for s in self.applied):
+            return 0.0
+        return False
+
+    def _applied_realtime(self):
+        """Realtime: (stamp, torque) the rod got at or before our last sample, or (our last
+        sample, 0.0) once none came for ``STALL_S`` (the plant takes the rod as unpowered)."""
+        newest = self._newest_at_or_before(self.applied, self.last_compute_ns)
+        if (newest is None or self.last_compute_ns - newest[0] > seconds_to_ns(STALL_S)) \
+                and self.answered and self.applied_in.sub.get_publisher_count() > 0:
+            return self.last_compute_ns, 0.0
+        return newest
+
+    def _condition(self, forwarded: tuple[int, float] | None,
+                   applied: tuple[int, float] | None) -> None:
+        """Bumpless transfer, then anti-windup, before a new sample (see the module).
+        Each argument is (stamp, torque) for one of our samples: what the selector
+        forwarded, what the rod got."""
+        if forwarded is not None:
+            if forwarded[1] != self.commanded.get(forwarded[0]):
+                if self.bumpless:   # another controller drove the plant
+                    self.track(forwarded[1])   # (the selector forwards floats exactly)
+                return              # and its windup is not ours
+        elif self.swappable:
+            return                  # who drove the plant is not known
+        if not self.anti_windup or applied is None or applied[0] not in self.commanded:
+            return
+        shortfall = self.commanded[applied[0]] - applied[1]
+        if abs(shortfall) > self.windup_tolerance:
+            self.conditioned += 1
+            self.track(self.tau - shortfall)
+
     def _drain(self) -> None:
-        """Handle the pending encoder samples in stamp order, as far as their inputs are in."""
+        """Lockstep: handle the pending encoder samples in stamp order, as far as their
+        inputs are in."""
         while self.pending:
             ns, theta = self.pending[0]
             if ns < self.next_sample_ns:
@@ -176,30 +354,60 @@ class ControllerNode(ValidatedParameters, Node):
                 continue
             r = self._reference_at(ns)
             if r is None:
+                self._waiting_for_reference()
                 return  # the reference for this instant has not arrived yet
-            bumpless = self.swappable and self.get_parameter('bumpless').value
-            if bumpless and self.last_compute_ns is not None:
-                applied = self.forwarded.get(self.last_compute_ns)
-                if applied is None:
-                    # Give up waiting only when it cannot come: a later forwarded stamp
-                    # (one writer, delivered in order) or the plant far ahead of us (it
-                    # steps on zero torque once the active controller is dead). A couple of
-                    # encoder samples ahead is only message reordering: keep waiting.
-                    # (Stamps beyond our newest encoder sample may be the old timeline's,
-                    # in flight across a jump back: they prove nothing.)
-                    if len(self.pending) <= STALE_SAMPLES and not any(
-                            self.last_compute_ns < s <= self.last_encoder_ns
-                            for s in self.forwarded):
+            forwarded = applied = None
+            last = self.last_compute_ns
+            if last is not None:
+                if self.swappable and (self.bumpless or self.anti_windup):
+                    forwarded = self._forwarded_lockstep()
+                    if forwarded is False:
                         return  # what drove the plant at our last sample is on its way
-                elif applied != self.tau:  # the selector forwards floats exactly
-                    self.track(applied)
+                    forwarded = None if forwarded is None else (last, forwarded)
+                if self.anti_windup:
+                    applied = self._applied_lockstep()
+                    if applied is False:
+                        return
+                    applied = None if applied is None else (last, applied)
             self.pending.popleft()
+            self._condition(forwarded, applied)
             self._compute(ns, theta, r)
             self._prune(ns)
 
+    def _answer(self, ns: int, theta: float) -> None:
+        """Realtime: answer this sample now, with whatever inputs are in."""
+        if ns < self.next_sample_ns:
+            self._publish(ns)  # between samples: hold
+            return
+        r = self._reference_now(ns)
+        if r is None:
+            self.encoder_in.tally.add('unanswered (no reference yet)')
+            self._waiting_for_reference()
+            return
+        if self.last_compute_ns is not None:
+            self._condition(self._newest_at_or_before(self.forwarded, self.last_compute_ns),
+                            self._applied_realtime() if self.anti_windup else None)
+        self._compute(ns, theta, r)
+        self._prune(ns)
+
+    def _waiting_for_reference(self) -> None:
+        # (said once it lasts: the first encoder sample may simply come before its pair)
+        if self.answered:
+            return
+        now = time.monotonic()
+        if self._waiting_since is None:
+            self._waiting_since = now
+        elif now - self._waiting_since > 0.5:
+            self.state.set('waiting for the first reference',
+                           f'encoder samples are coming but no reference on '
+                           f'{self.reference_in.name}: no command until one does')
+
     def _prune(self, ns: int) -> None:
-        for stamp in [s for s in self.forwarded if s < ns]:
-            del self.forwarded[stamp]
+        # keep what the newest sample may still be compared with (realtime: a few back)
+        keep = ns - (seconds_to_ns(STALL_S) if self.realtime else 0)
+        for store in (self.forwarded, self.applied, self.commanded):
+            for stamp in [s for s in store if s < keep]:
+                del store[stamp]
         # keep the newest reference at or before ns: it may stand in for a lost one
         i = bisect.bisect_right(self.reference_stamps, ns) - 1
         for stamp in self.reference_stamps[:max(i, 0)]:
@@ -209,14 +417,18 @@ class ControllerNode(ValidatedParameters, Node):
     def _compute(self, ns: int, theta: float, r: float) -> None:
         tau = self.compute(ns, theta, r)
         if not math.isfinite(tau):
-            self.get_logger().error(f'controller produced {tau} at t = {ns / NS_PER_S:g} s: '
-                                    f'no command sent (the motor watchdog takes over)')
+            self._log.warn('nonfinite', f'controller produced {tau} at t = '
+                           f'{ns / NS_PER_S:g} s: no command sent (the motor watchdog takes '
+                           f'over)')
             return
         self.last_compute_ns, self.last_theta = ns, theta
-        self.tau = tau
+        self.tau = self.commanded[ns] = tau
         while self.next_sample_ns <= ns:
             self.next_sample_ns += self.dt_ns
         self._publish(ns)
+        if not self.answered:
+            self.state.set('commanding', f'first command at t = {ns / NS_PER_S:g} s')
+        self.answered += 1
 
     def _publish(self, ns: int) -> None:
-        self.torque_pub.publish(joint_state(ns, effort=[self.tau]))
+        self.torque_pub.publish(self._command.fill(ns, self.tau))

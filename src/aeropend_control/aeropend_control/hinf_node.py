@@ -4,6 +4,11 @@
 controller (eq. 3.18) or one synthesized at start-up from the rig's J and b ('central':
 the γ = 1 central controller that Matlab's ``hinf`` returned; 'optimal': γ-iteration),
 discretized at ``rate_hz`` (Tustin by default) and run in double precision.
+
+Anti-windup is on by default (``anti_windup``, see ``controller_node``): when the motor
+saturates or the loop stalls, the state is conditioned on the torque the rod really got,
+so the slow pole near z = 1 (the published K's near-integrator) does not wind up; a
+command the motors deliver is never touched, so the published π step is unchanged.
 """
 
 from __future__ import annotations
@@ -19,6 +24,8 @@ from .controller_node import ControllerNode
 
 class HinfNode(ControllerNode):
 
+    anti_windup_default = True
+
     def __init__(self, **kwargs):
         super().__init__('hinf', **kwargs)
         p = self.declare_validated([
@@ -30,6 +37,7 @@ class HinfNode(ControllerNode):
             Spec('feedback_linearization', True, 'add k_g sin(theta) to the output '
                  '(eq. 2.2)'),
         ])
+        self.k_g = self.rig.k_g if p['feedback_linearization'] else 0.0
         self.design = hinf.design(p['design'], self.rig.J, self.rig.b)
         self.controller = hinf.DiscreteController(
             *hinf.discretize(self.design, self.dt, method=p['discretization']))
@@ -38,10 +46,13 @@ class HinfNode(ControllerNode):
             f'{self.rig.name}, {p["discretization"]} at {1.0 / self.dt:g} Hz')
         self.start()
 
+    def on_change(self, changed):
+        super().on_change(changed)
+        if 'feedback_linearization' in changed:
+            self.k_g = self.rig.k_g if changed['feedback_linearization'] else 0.0
+
     def _gravity(self, theta: float) -> float:
-        if self.get_parameter('feedback_linearization').value:
-            return self.rig.k_g * math.sin(theta)
-        return 0.0
+        return self.k_g * math.sin(theta)
 
     def track(self, tau_applied: float) -> None:
         # The applied torque less the feedback-linearizing part is what K should have said.

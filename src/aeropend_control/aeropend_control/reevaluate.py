@@ -13,6 +13,7 @@ from pathlib import Path
 
 from aeropend_msgs_util.bag import BagError, BagReader
 from aeropend_msgs_util.replay import replay
+from aeropend_msgs_util.replay_node import clock_topics
 
 from .scenario import NODES
 
@@ -48,15 +49,19 @@ def reevaluate(bag: str | Path, controller: str, out_dir: str | Path, *,
     out = Path(out_dir) / 'bag'
     _, _, module, cls = NODES[controller]
     node_cls = getattr(importlib.import_module(module), cls)
+    # lockstep: pair each recorded sample with its reference by stamp, as recorded; open
+    # loop, nothing was applied: no bumpless tracking, no anti-windup
     overrides = {'rig.name': rig, 'use_sim_time': True, 'output_topic': OUTPUT,
-                 'bumpless': False, **(parameters or {})}
+                 'mode': 'lockstep', 'bumpless': False, 'anti_windup': False,
+                 **(parameters or {})}
+    with BagReader(bag) as reader:
+        clocks = clock_topics(reader.topics())[:1]
+    remap = ['--ros-args', '-r', f'/clock:={clocks[0]}'] if clocks else []
 
     def make(context):
-        return [node_cls(context=context, namespace=ns, parameter_overrides=[
+        return [node_cls(context=context, namespace=ns, cli_args=remap, parameter_overrides=[
             Parameter(k, value=v) for k, v in overrides.items()])]
-    with BagReader(bag) as reader:
-        has_clock = '/clock' in reader.topics()
-    topics = [f'{ns}/encoder', f'{ns}/reference'] + (['/clock'] if has_clock else [])
+    topics = [f'{ns}/encoder', f'{ns}/reference'] + clocks
     replay(bag, rate=rate, topics=topics, record=out, record_topics=[f'{ns}/{OUTPUT}'],
            custom_data={'open_loop': 'true', 'source_bag': str(bag), 'controller': controller,
                         'rig': rig}, extra_nodes=make,

@@ -4,6 +4,10 @@ One sample per tick, stamped like the encoder sample of that instant, lets a con
 pair encoder and reference by stamp: lockstep runs stay deterministic however the two
 messages race. Default profile: the π step at t = 1 s of Breganon 2021 Sec. 4.
 
+Ticks are admitted from one /clock writer and in line with its timeline (a second
+/clock publisher, or one tick stamped far off, is refused and said; a restarted plant's
+timeline is followed once a few ticks confirm it).
+
 The profile (``times``, ``values``, ``initial``, ``ramp_time``) can change at runtime;
 ``times`` and ``values`` must keep equal lengths, so change them together
 (set_parameters_atomically, or a params file). NaN or out-of-range values are refused.
@@ -17,10 +21,12 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.messages import NS_PER_S, joint_state, time_to_ns
+from aeropend_msgs_util.inputs import GuardedInput
+from aeropend_msgs_util.messages import NS_PER_S, JointSample, time_to_ns
 from aeropend_msgs_util.params import Spec, ValidatedParameters
 from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_msgs_util.spin import node_main
+from aeropend_msgs_util.status import Diagnostics
 
 from .reference import ReferenceError, make_profile
 
@@ -40,7 +46,11 @@ class ReferenceNode(ValidatedParameters, Node):
         ])
         self.profile = self._profile(self.parameter_values())
         self.pub = self.create_publisher(JointState, 'reference', CONTROL_QOS)
-        self.create_subscription(ClockMsg, '/clock', self._on_clock, CLOCK_QOS)
+        self._msg = JointSample()
+        self.clock_in = GuardedInput(self, ClockMsg, '/clock', CLOCK_QOS,
+                                     read=lambda m: (time_to_ns(m.clock), None, None),
+                                     on_sample=self._on_tick)
+        self.diagnostics = Diagnostics(self, self.clock_in.counters)
 
     @staticmethod
     def _profile(v):
@@ -58,9 +68,8 @@ class ReferenceNode(ValidatedParameters, Node):
         self.profile = self._profile(self.parameter_values())
         self.get_logger().info(f'new reference profile {self.profile}')
 
-    def _on_clock(self, msg: ClockMsg) -> None:
-        ns = time_to_ns(msg.clock)
-        self.pub.publish(joint_state(ns, position=[self.profile.value(ns / NS_PER_S)]))
+    def _on_tick(self, ns: int, _value) -> None:
+        self.pub.publish(self._msg.fill(ns, self.profile.value(ns / NS_PER_S)))
 
 
 def main(args=None):

@@ -78,14 +78,26 @@ class Scenario:
         return ['plant', 'motor', 'reference'] + self.controllers + (
             ['selector'] if self.swap else [])
 
+    @property
+    def clock_topic(self) -> str:
+        """The run's /clock, remapped into its namespace: two runs on one domain must not
+        share a clock."""
+        return f'{self.namespace}/clock'
+
+    def remaps(self) -> list[str]:
+        """The ``--ros-args`` remapping rules every node of the run gets."""
+        return ['-r', f'/clock:={self.clock_topic}']
+
     def parameters(self, node: str, mode: str, bag_dir: Path | None = None) -> dict[str, Any]:
         """Parameters of one node of this scenario's graph (flat ``a.b`` names)."""
         params: dict[str, Any] = {'use_sim_time': True}
-        if node not in ('recorder', 'selector'):
+        if node not in ('recorder', 'reference'):   # the nodes with a rig
             params['rig.name'] = self.rig
         params.update(self.nodes.get(node, {}))
+        if node in ('plant',) + CONTROLLERS:
+            params['mode'] = mode
         if node == 'plant':
-            params.update(mode=mode, duration=self.duration, paused=True)
+            params.update(duration=self.duration, paused=True)
             # A loaded machine may hold a process for over a second; stepping on zero
             # torque then would silently change the run. Above the supervisor's stall
             # timeout, a dead node is reported as an error before that can happen.
@@ -105,14 +117,14 @@ class Scenario:
     def topics(self) -> list[str]:
         """Absolute names of the topics this graph publishes (all of them are recorded)."""
         names = ['encoder', 'reference', 'torque_command', 'applied_torque']
-        if self.nodes.get('motor', {}).get('mode', 'differential') != 'passthrough' \
+        if self.nodes.get('motor', {}).get('allocation', 'differential') != 'passthrough' \
                 and self.rig_has_voltages():
             names.append('motor_voltages')
         if 'switched' in self.controllers:
             names.append('switching_index')
         if self.swap:
             names += [f'{c}/torque_command' for c in self.controllers] + ['active_controller']
-        return [f'{self.namespace}/{n}' for n in names] + ['/clock']
+        return [f'{self.namespace}/{n}' for n in names] + [self.clock_topic]
 
     def rig_has_voltages(self) -> bool:
         from aeropend_plant.rig import load_rig
@@ -251,11 +263,12 @@ class Supervisor:
         self.t_progress = time.monotonic()
         self.unpause_future = None
         self.error: str | None = None
+        self.t_checked = 0.0
 
         def on_clock(msg):
             self.clock_ns = time_to_ns(msg.clock)
             self.t_progress = time.monotonic()
-        node.create_subscription(Clock, '/clock', on_clock, CLOCK_QOS)
+        node.create_subscription(Clock, scenario.clock_topic, on_clock, CLOCK_QOS)
 
         # The last message of a step is the motor's answer: the run is over only once the
         # one for the final step has gone out (then the recorder gets a moment more).
@@ -264,6 +277,29 @@ class Supervisor:
         def on_applied(msg):
             self.applied_ns = max(self.applied_ns, stamp_ns(msg))
         node.create_subscription(JointState, 'applied_torque', on_applied, CONTROL_QOS)
+
+    def _intruder(self) -> str | None:
+        """A node or publisher on this run's names that is not this run's: another run of
+        the same scenario on this domain, a stray ``ros2 topic pub``. It would silently
+        mix its samples into this run; the run stops instead."""
+        ns = self.scenario.namespace
+        names = [(n, s) for n, s in self.node.get_node_names_and_namespaces() if s == ns]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            return (f'two nodes named {ns}/{twice[0][0]} on ROS_DOMAIN_ID '
+                    f'{os.environ.get("ROS_DOMAIN_ID", "0")}: another run of '
+                    f'{self.scenario.name} shares this domain (run one at a time, or give '
+                    f'each its own ROS_DOMAIN_ID)')
+        members = set(self.members) | {self.node.get_name()}
+        for topic in self.scenario.topics():
+            for info in self.node.get_publishers_info_by_topic(topic):
+                if info.node_name == '_NODE_NAME_UNKNOWN_':
+                    continue   # a participant whose node names are not discovered yet
+                if info.node_namespace != ns or info.node_name not in members:
+                    return (f'a foreign publisher on {topic}: node '
+                            f'{info.node_namespace.rstrip("/")}/{info.node_name} is not part of '
+                            f'this run')
+        return None
 
     def _graph_ready(self) -> str | None:
         """What is still missing from the graph, or None."""
@@ -310,6 +346,12 @@ class Supervisor:
         """Advance the state machine; True once the run is over (see ``error``)."""
         now = time.monotonic()
         waited = now - self.t_state
+        if now - self.t_checked > 0.5 and self.state != 'draining':
+            self.t_checked = now
+            intruder = self._intruder()
+            if intruder is not None:
+                self.error = intruder
+                return True
         if self.state == 'discovering':
             missing = self._graph_ready()
             if missing != self.missing:
@@ -370,7 +412,8 @@ def _make_nodes_in_process(scenario: Scenario, mode: str, bag_dir: Path, context
         overrides = [Parameter(k, value=v)
                      for k, v in scenario.parameters(name, mode, bag_dir).items()]
         nodes.append(node_cls(context=context, namespace=scenario.namespace,
-                              parameter_overrides=overrides))
+                              parameter_overrides=overrides,
+                              cli_args=['--ros-args'] + scenario.remaps()))
     return nodes
 
 
@@ -397,19 +440,19 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
     context = Context()
     rclpy.init(context=context, domain_id=domain, signal_handler_options=None)
     executor = EventsExecutor(context=context)
-    nodes, procs, recorder_thread = [], {}, None
+    nodes, procs = [], {}
     supervisor_node = rclpy.create_node('scenario_supervisor', namespace=scenario.namespace,
                                         context=context)
     executor.add_node(supervisor_node)
     t0 = time.monotonic()
     try:
         if in_process:
+            # One executor for the whole graph, the recorder included (its raw
+            # subscriptions run in the EventsExecutor once their callbacks take message
+            # info the way it passes it: aeropend_msgs_util.inputs.with_message_info).
             nodes = _make_nodes_in_process(scenario, mode, bag_dir, context)
-            for n in nodes[:-1]:
+            for n in nodes:
                 executor.add_node(n)
-            # Raw (wire-byte) subscriptions crash rclpy 7.1's EventsExecutor ("null
-            # argument to internal routine"): the recorder spins on its own thread.
-            recorder_thread = _spin_in_thread(nodes[-1], context)
         else:
             _spawn(scenario, mode, bag_dir, out_dir, procs)
         supervisor = Supervisor(supervisor_node, scenario, mode, match_reports=not in_process)
@@ -417,7 +460,9 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
             executor.spin_once(timeout_sec=0.01)
             if supervisor.step():
                 break
-            dead = [n for n, p in procs.items() if p.poll() is not None]
+            # The plant exits by itself once it reached the duration (exit code 0).
+            dead = [n for n, p in procs.items() if p.poll() is not None and not (
+                n == 'plant' and p.returncode == 0 and supervisor.clock_ns >= supervisor.end_ns)]
             if dead:
                 supervisor.error = f'node {dead[0]} exited with code ' \
                                    f'{procs[dead[0]].returncode}: {_log_tail(out_dir, dead[0])}'
@@ -426,41 +471,17 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
             raise ScenarioError(f'{scenario.name}: {supervisor.error}')
         log(f'  ran {scenario.duration:g} s of sim time in {time.monotonic() - t0:.1f} s')
     finally:
-        if recorder_thread is not None:
-            recorder_thread.stop()
         for n in nodes:
-            n.destroy_node()   # the recorder finalizes its bag here
+            finish = getattr(n, 'finish', None)
+            if finish is not None and context.ok():
+                finish(executor)   # the recorder drains its queue and closes its bag
+        for n in nodes:
+            n.destroy_node()
         _stop(procs, out_dir)
         supervisor_node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown(context=context)
     return bag_dir
-
-
-class _spin_in_thread:
-    """A SingleThreadedExecutor spinning the recorder on a thread of its own."""
-
-    def __init__(self, node, context):
-        import threading
-
-        from rclpy.executors import SingleThreadedExecutor
-        self.node = node
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(node)
-        self.running = True
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self):
-        while self.running and self.executor.context.ok():
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def stop(self):
-        from aeropend_msgs_util.recorder_node import drain
-        self.running = False
-        self.thread.join()
-        drain(self.executor, self.node)   # what is still queued, as the executable does
-        self.executor.shutdown()
 
 
 def _spawn(scenario: Scenario, mode: str, bag_dir: Path, out_dir: Path, procs: dict) -> dict:
@@ -472,7 +493,8 @@ def _spawn(scenario: Scenario, mode: str, bag_dir: Path, out_dir: Path, procs: d
     logs.mkdir(exist_ok=True)
     names = ['recorder'] + scenario.graph
     commands = {name: [str(executable(*NODES[name][:2])), '--ros-args', '-r',
-                       f'__ns:={scenario.namespace}', '--params-file', str(params_file)]
+                       f'__ns:={scenario.namespace}', *scenario.remaps(),
+                       '--params-file', str(params_file)]
                 for name in names}   # all resolved before anything starts
     for name in names:
         with open(logs / f'{name}.log', 'w') as log:

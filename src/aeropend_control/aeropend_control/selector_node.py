@@ -12,32 +12,40 @@ A request for an unknown controller, or for one that is not ready (no command wi
 ``ready_timeout`` of sim time before the newest sample, e.g. a switched node whose LMI
 design failed), is refused with a reason and nothing changes.
 
-A command from the active controller stamped before that controller's previous one
-means time went backwards (a restarted graph, a looping replay): the selector forgets
-the old timeline and forwards from there on. (A controller that merely lags the one it
-replaced is not a jump: its commands up to the last forwarded stamp are dropped.)
-Scheduled switches already made are not repeated.
+Each controller's commands are admitted from one writer, for joint ``pivot``, finite and
+within ten times what the motors give, and in line with that controller's timeline. A
+new timeline of the active controller (time went backwards: a restarted graph, a looping
+replay), once the clock or a few samples confirm it, makes the selector forget the old
+one and forward from there on. (A controller that merely lags the one it replaced is not
+a jump: its commands up to the last forwarded stamp are dropped.) Scheduled switches
+already made are not repeated.
 """
 
 from __future__ import annotations
 
-import math
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from aeropend_msgs_util.messages import joint_state, seconds_to_ns, stamp_ns
+from aeropend_msgs_util.inputs import GuardedInput, recheck_on_clock_jumps, sim_clock_ns
+from aeropend_msgs_util.messages import PIVOT, JointSample, seconds_to_ns, stamp_ns
 from aeropend_msgs_util.params import Spec, ValidatedParameters
+from aeropend_msgs_util.plausible import joint_value
 from aeropend_msgs_util.qos import CONTROL_QOS, LATCHED_QOS
 from aeropend_msgs_util.spin import node_main
+from aeropend_msgs_util.status import Diagnostics
+
+from aeropend_plant.motor import plausible_torque_limit
+from aeropend_plant.rig_params import declare_rig
 
 
 class SelectorNode(ValidatedParameters, Node):
 
     def __init__(self, **kwargs):
         super().__init__('selector', **kwargs)
+        self.torque_limit = plausible_torque_limit(declare_rig(self))
         p = self.declare_validated([
             Spec('controllers', ['hinf', 'switched'], 'controller node names; each '
                  'publishes <name>/torque_command', read_only=True),
@@ -56,10 +64,18 @@ class SelectorNode(ValidatedParameters, Node):
         self.latest: dict[str, tuple[int, float]] = {}
         self.last_forwarded = -1
         self.out = self.create_publisher(JointState, 'torque_command', CONTROL_QOS)
+        self._msg = JointSample(field='effort')
         self.active_pub = self.create_publisher(String, 'active_controller', LATCHED_QOS)
-        for name in self.names:
-            self.create_subscription(JointState, f'{name}/torque_command',
-                                     lambda msg, n=name: self._on_command(n, msg), CONTROL_QOS)
+        self.inputs = [GuardedInput(
+            self, JointState, f'{name}/torque_command', CONTROL_QOS, read=self._read,
+            on_sample=lambda ns, tau, n=name: self._on_command(n, ns, tau),
+            on_new_timeline=lambda ns, n=name: self._new_timeline(n, ns),
+            clock_ns=lambda: sim_clock_ns(self)) for name in self.names]
+        self._jump = recheck_on_clock_jumps(self, self.inputs)
+        self.diagnostics = Diagnostics(
+            self, lambda: {'active': self.active, **{k: v for i in self.inputs
+                                                     for k, v in i.counters().items()}},
+            message=lambda: f'forwarding {self.active}')
         self._announce()
 
     def validate(self, values):
@@ -109,25 +125,25 @@ class SelectorNode(ValidatedParameters, Node):
 
     def _forward(self, ns: int, tau: float) -> None:
         self.last_forwarded = ns
-        self.out.publish(joint_state(ns, effort=[tau]))
+        self.out.publish(self._msg.fill(ns, tau))
 
     def _announce(self) -> None:
         self.active_pub.publish(String(data=self.active))
 
-    def _on_command(self, name: str, msg: JointState) -> None:
-        if not msg.effort or not math.isfinite(msg.effort[0]):
-            self.get_logger().error(f'{name}/torque_command without a finite effort: ignored',
-                                    throttle_duration_sec=1.0)
-            return
-        ns = stamp_ns(msg)
-        previous = self.latest.get(name)
-        if name == self.active and previous is not None and ns < previous[0]:
-            self.get_logger().warning(
-                f'{name} commands t = {ns / 1e9:g} s after t = {self.last_forwarded / 1e9:g} s '
-                f'was forwarded: time went backwards, forwarding from there on')
+    def _read(self, msg: JointState):
+        tau, why = joint_value(msg.name, msg.effort, PIVOT, 'effort', self.torque_limit)
+        return stamp_ns(msg), tau, why
+
+    def _new_timeline(self, name: str, ns: int) -> None:
+        if name == self.active:
+            # time went backwards: forward the new timeline from its start
             self.latest.clear()
             self.last_forwarded = -1
-        self.latest[name] = (ns, float(msg.effort[0]))
+        else:
+            self.latest.pop(name, None)
+
+    def _on_command(self, name: str, ns: int, tau: float) -> None:
+        self.latest[name] = (ns, tau)
         if ns <= self.last_forwarded:
             return
         while self.schedule and self.schedule[0][0] <= ns:

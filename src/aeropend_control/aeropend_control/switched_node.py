@@ -76,6 +76,7 @@ class SwitchedNode(ControllerNode):
             f"vertices, beta = {design.beta:g}, theta0 = {p['theta0']:.4f} rad, "
             f"u0 = {u0:.4f} N m, solver {design.solver}")
         self.index_pub = self.create_publisher(Int32, 'switching_index', CONTROL_QOS)
+        self._index = Int32()
         self.start()
 
     def _design(self, p):
@@ -90,6 +91,7 @@ class SwitchedNode(ControllerNode):
                                        eta=eta, eta_x=eta_x)
 
     def on_change(self, changed):
+        super().on_change(changed)
         if 'hysteresis' in changed and self.controller is not None:
             self.controller.hysteresis = float(changed['hysteresis'])
 
@@ -98,7 +100,8 @@ class SwitchedNode(ControllerNode):
 
     def compute(self, t_ns: int, theta: float, r: float) -> float:
         u, sigma = self.controller.step(theta, None, r)
-        self.index_pub.publish(Int32(data=sigma))
+        self._index.data = sigma
+        self.index_pub.publish(self._index)
         return u
 
 

@@ -48,3 +48,33 @@ def joint_state(ns: int, names=(PIVOT,), *, position=(), velocity=(), effort=(),
 
 def stamp_ns(msg) -> int:
     return time_to_ns(msg.header.stamp)
+
+
+class JointSample:
+    """One JointState message, built once and refilled for every sample of a stream:
+    constructing a message costs about 15 times refilling one, at 1 kHz in every node.
+    A publisher serializes the message when ``publish`` is called, so refilling it
+    afterwards is safe."""
+
+    def __init__(self, names=(PIVOT,), field: str = 'position') -> None:
+        self.msg = joint_state(0, names, **{field: [0.0] * len(names)})
+        self.stamp = self.msg.header.stamp
+        self.values = getattr(self.msg, field)   # an array.array: item writes are cheap
+
+    def fill(self, ns: int, *values: float) -> JointState:
+        self.stamp.sec, self.stamp.nanosec = divmod(ns, NS_PER_S)
+        for i, v in enumerate(values):
+            self.values[i] = v
+        return self.msg
+
+
+class ClockSample:
+    """One rosgraph_msgs/Clock, refilled for every tick (see JointSample)."""
+
+    def __init__(self) -> None:
+        self.msg = clock(0)
+        self.stamp = self.msg.clock
+
+    def fill(self, ns: int) -> Clock:
+        self.stamp.sec, self.stamp.nanosec = divmod(ns, NS_PER_S)
+        return self.msg

@@ -66,18 +66,23 @@ class Spec:
         return self.check(value) if self.check else None
 
 
+def as_double(param: Parameter, default: Any) -> Parameter:
+    """An integer (array) given for a double (array) parameter, as that double: 500 means
+    500.0 for ``rate_hz``, not a type error."""
+    if isinstance(default, float) and param.type_ == Parameter.Type.INTEGER:
+        return Parameter(param.name, value=float(param.value))
+    if (isinstance(default, list) and default and isinstance(default[0], float)
+            and param.type_ == Parameter.Type.INTEGER_ARRAY):
+        return Parameter(param.name, value=[float(v) for v in param.value])
+    return param
+
+
 def accept_integers(node: Node, name: str, default: Any) -> None:
-    """Let a double (or double-array) parameter take an integer override: ``-p rate_hz:=500``
-    and ``rate_hz: 500`` in a params file mean 500.0, not a type error."""
+    """Let a double (or double-array) parameter take an integer override at start-up:
+    ``-p rate_hz:=500`` and ``rate_hz: 500`` in a params file."""
     overrides = getattr(node, '_parameter_overrides', {})
-    given = overrides.get(name)
-    if given is None:
-        return
-    if isinstance(default, float) and given.type_ == Parameter.Type.INTEGER:
-        overrides[name] = Parameter(name, value=float(given.value))
-    elif (isinstance(default, list) and default and isinstance(default[0], float)
-          and given.type_ == Parameter.Type.INTEGER_ARRAY):
-        overrides[name] = Parameter(name, value=[float(v) for v in given.value])
+    if name in overrides:
+        overrides[name] = as_double(overrides[name], default)
 
 
 class ValidatedParameters:
@@ -86,6 +91,7 @@ class ValidatedParameters:
     def declare_validated(self: Node, specs: list[Spec]) -> dict[str, Any]:
         self._specs = getattr(self, '_specs', {})
         if not getattr(self, '_validation_installed', False):
+            self.add_pre_set_parameters_callback(self._coerce_integers)
             self.add_on_set_parameters_callback(self._on_set_parameters)
             self.add_post_set_parameters_callback(self._after_set_parameters)
             self._validation_installed = True
@@ -118,6 +124,11 @@ class ValidatedParameters:
     def on_change(self, changed: dict[str, Any]) -> None:
         """Apply accepted changes; override in nodes."""
 
+    def _coerce_integers(self, params: list[Parameter]) -> list[Parameter]:
+        """``ros2 param set /plant torque_timeout 1`` means 1.0, as ``-p`` does at start."""
+        return [as_double(p, self._specs[p.name].default) if p.name in self._specs else p
+                for p in params]
+
     def _on_set_parameters(self: Node, params: list[Parameter]) -> SetParametersResult:
         proposed = self.parameter_values()
         for p in params:
@@ -144,3 +155,25 @@ class ValidatedParameters:
         changed = {p.name: p.value for p in params if p.name in self._specs}
         if changed:
             self.on_change(changed)
+
+
+def undeclared_overrides(nodes: list[Node]) -> str:
+    """Parameters given to these nodes (``-p``, ``--params-file``) that none of them
+    declares. A wrong rig key for a node that has a rig is an error, returned as its
+    text: ignored, it would silently simulate another rig (``rig.L1`` where the key is
+    ``l1``). Others are only warned about (in a process of several nodes each takes the
+    parameters it has, and a rig file given to a node without a rig is harmless)."""
+    declared = {p for n in nodes for p in n._parameters}
+    given = {p for n in nodes for p in getattr(n, '_parameter_overrides', {})}
+    unknown = sorted(given - declared)
+    has_rig = 'rig.name' in declared
+    bad_rig = [p for p in unknown if p.startswith('rig.')] if has_rig else []
+    if bad_rig:
+        rig_keys = sorted(p for p in declared if p.startswith('rig.'))
+        return (f'unknown rig parameter(s) {", ".join(bad_rig)}; this rig has: '
+                f'{", ".join(rig_keys)}')
+    unknown = [p for p in unknown if not p.startswith('rig.')]
+    if unknown and nodes:
+        nodes[0].get_logger().warning(
+            f'ignoring parameter(s) no node here has: {", ".join(unknown)}')
+    return ''

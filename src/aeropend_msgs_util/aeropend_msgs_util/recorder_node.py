@@ -8,8 +8,19 @@ Parameters (all with descriptors):
   resolved against the node namespace). Unset or empty: record every topic in
   the node's namespace plus ``/clock`` (hidden topics, ``/rosout`` and
   ``/parameter_events`` excluded), rediscovered every 0.2 s of wall time.
-* ``use_sim_time`` (the standard one): if true, a message's log time is the node
-  clock (sim time from ``/clock``); otherwise wall time (``time.time_ns()``).
+* ``use_sim_time`` (the standard one): if true, a message's log time is the sim time
+  at which it was received: the newest ``/clock`` received before it (the recorder
+  records /clock itself, and the EventsExecutor takes messages in the order they
+  arrived). Messages that arrive before the first /clock are held (up to
+  ``EARLY_LIMIT``) and logged at that first /clock, never at 0. Otherwise the log time
+  is the wall time of reception.
+
+Nothing is lost silently: each writer numbers its samples (the DDS publication sequence
+number), so a gap in one topic's numbers is messages the recorder never got (the
+middleware dropped them, or its queue overflowed). Per-topic counts go to the log
+(throttled) and to ``metadata.yaml`` (``custom_data: messages_lost``). The bag is
+flushed every ``FLUSH_PERIOD_S`` of wall time (complete chunks, current metadata.yaml),
+so a SIGKILL loses about a second at most; ``aeropend reindex BAG`` repairs it.
 
 QoS: a topic is subscribed once at least one publisher is seen, with
 KEEP_LAST(1000) history and reliability/durability adapted to the offers like
@@ -27,28 +38,30 @@ reliably, and a best-effort subscription lost samples of it at 1 kHz.
 from __future__ import annotations
 
 import importlib
-import signal
+import struct
 import sys
 import threading
 import time
 from typing import Iterable, Optional
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterTypeException, ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
-from aeropend_msgs_util.bag import BagError, BagWriter
-from aeropend_msgs_util.matching import MatchReporter
+from aeropend_msgs_util.bag import BagWriter
+from aeropend_msgs_util.inputs import with_message_info
+from aeropend_msgs_util.messages import NS_PER_S
+from aeropend_msgs_util.spin import node_main
+from aeropend_msgs_util.status import Diagnostics, Throttle
 
 CLOCK_TOPIC = '/clock'
 DISCOVERY_PERIOD_S = 0.2
+FLUSH_PERIOD_S = 0.5
 RECORD_DEPTH = 1000
+EARLY_LIMIT = 100_000   # messages held before the first /clock (then counted as lost)
 _EXCLUDED_AUTO = frozenset({'/rosout', '/parameter_events'})
 
 
@@ -119,6 +132,12 @@ class Recorder(Node):
         self._types: dict[str, str] = {}
         self._skipped: set[str] = set()
         self._message_count = 0
+        self._sequences: dict[str, int] = {}     # topic -> last publication sequence number
+        self._several_writers: set[str] = set()  # topics whose losses cannot be counted
+        self.lost: dict[str, int] = {}           # topic -> messages known lost
+        self._early: list[tuple[str, bytes, int]] = []   # (topic, data, received) before /clock
+        self._sim_now: Optional[int] = None      # sim time of the newest /clock received
+        self._log = Throttle(self.get_logger())
         try:
             bag_dir = self.declare_parameter(
                 'bag_dir', '',
@@ -158,9 +177,15 @@ class Recorder(Node):
             super().destroy_node()
             raise
         self.bag_path = self._bag.path
+        self.clock_topic = self.resolve_topic_name(CLOCK_TOPIC)   # remaps apply
+        self.sim_time = bool(self.get_parameter('use_sim_time').value)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._discover()
-        self._timer = self.create_timer(
-            DISCOVERY_PERIOD_S, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._timer = self.create_timer(DISCOVERY_PERIOD_S, self._discover, clock=wall)
+        self._flush_timer = self.create_timer(FLUSH_PERIOD_S, self.flush, clock=wall)
+        self.diagnostics = Diagnostics(self, lambda: {
+            'messages': self._message_count, 'topics': len(self._types),
+            **{f'{t} lost': n for t, n in sorted(self.lost.items())}})
         self.get_logger().info(
             f'recording {sorted(self._requested) if self._requested else "all topics"} '
             f'to {self._bag.mcap_path}')
@@ -184,14 +209,41 @@ class Recorder(Node):
                 return False
         return True
 
+    def flush(self) -> None:
+        """Complete the current chunk and bring metadata.yaml up to date (a SIGKILL then
+        loses only what came since)."""
+        with self._lock:
+            if self._bag is not None:
+                for topic, n in self.lost.items():
+                    self._bag.set_lost(topic, n)
+                self._bag.flush()
+
+    def finish(self, executor) -> None:
+        """After a stop signal: take what is still queued, then close the bag."""
+        drain(executor, self)
+        self.close_bag()
+
     def close_bag(self) -> None:
         """Finalize the bag (summary, metadata.yaml). Idempotent; later messages are dropped."""
         with self._lock:
+            if self._early:   # no /clock ever came: log them at their reception instead
+                self.get_logger().warning(
+                    f'no {self.clock_topic} came: {len(self._early)} messages logged at their '
+                    f'wall time of reception')
+                for topic, data, received in self._early:
+                    self._write(topic, data, received)
+                self._early.clear()
             bag, self._bag = self._bag, None
+            if bag is not None:
+                for topic, n in self.lost.items():
+                    bag.set_lost(topic, n)
         if bag is not None:
             bag.close()
+            lost = sum(self.lost.values())
             self.get_logger().info(
-                f'bag closed: {bag.path} ({bag.message_count} messages)')
+                f'bag closed: {bag.path} ({bag.message_count} messages; '
+                + (f'lost {lost}: ' + ', '.join(f'{t} {n}' for t, n in sorted(self.lost.items())
+                                                if n) if lost else 'none lost') + ')')
 
     def destroy_node(self) -> None:
         try:
@@ -203,7 +255,7 @@ class Recorder(Node):
     def _wanted(self, name: str) -> bool:
         if self._requested is not None:
             return name in self._requested
-        if name == CLOCK_TOPIC:
+        if name == self.clock_topic:
             return True
         if name in _EXCLUDED_AUTO or _is_hidden(name):
             return False
@@ -262,34 +314,72 @@ class Recorder(Node):
             self.get_logger().error(f'cannot record {name} ({type_name}): {exc}')
             return
         qos = self._qos_for(name, offers)
+        is_clock = name == self.clock_topic
 
-        def on_message(data: bytes, info, _topic: str = name) -> None:
-            self._on_message(_topic, data, info)
+        def on_message(data: bytes, info: dict, _topic: str = name) -> None:
+            self._on_message(_topic, data, info, is_clock)
 
-        self._subs[name] = self.create_subscription(msg_type, name, on_message, qos, raw=True)
+        self.lost.setdefault(name, 0)
+        self._subs[name] = self.create_subscription(msg_type, name,
+                                                    with_message_info(on_message), qos, raw=True)
         self._types[name] = type_name
         self.get_logger().info(
             f'recording {name} [{type_name}] ({qos.reliability.name.lower()}, '
             f'{qos.durability.name.lower()}, depth {qos.depth})')
 
-    def _now_ns(self) -> int:
-        if self.get_parameter('use_sim_time').value:
-            return self.get_clock().now().nanoseconds
-        return time.time_ns()
+    def _count_gap(self, topic: str, seq: Optional[int]) -> None:
+        """Messages of the topic's writer that never reached us: a gap in its numbers.
+        Numbers that go back are a new writer (a restarted node), not a loss; with
+        several writers on a topic their numbers interleave, so gaps are not counted."""
+        if seq is None:
+            return
+        last = self._sequences.get(topic)
+        self._sequences[topic] = seq
+        if last is None or seq <= last + 1 or topic in self._several_writers:
+            return
+        if self._subs[topic].get_publisher_count() > 1:
+            self._several_writers.add(topic)   # (e.g. diagnostics: every node writes it)
+            return
+        self.lost[topic] += seq - last - 1
+        self._log.warn(f'lost:{topic}', f'{topic}: {seq - last - 1} message(s) lost before '
+                       f'reaching the recorder; {self.lost[topic]} so far')
 
-    def _on_message(self, topic: str, data: bytes, info) -> None:
-        log_time = self._now_ns()
-        publish_time = None
-        if isinstance(info, dict):
-            publish_time = info.get('source_timestamp') or None
+    def _on_message(self, topic: str, data: bytes, info: dict, is_clock: bool) -> None:
+        self._count_gap(topic, info.get('publication_sequence_number'))
+        received = info.get('received_timestamp') or time.time_ns()
         with self._lock:
             if self._bag is None:
                 return
-            self._bag.write(topic, data, log_time, publish_time)
-            self._message_count += 1
+            if not self.sim_time:
+                self._write(topic, data, received)
+                return
+            if is_clock:
+                self._sim_now = _clock_ns(data)
+                if self._early:
+                    for early_topic, early_data, _ in self._early:
+                        self._write(early_topic, early_data, self._sim_now)
+                    self._early.clear()
+            if self._sim_now is None:
+                if len(self._early) < EARLY_LIMIT:
+                    self._early.append((topic, data, received))
+                else:
+                    self.lost[topic] += 1
+                return
+            self._write(topic, data, self._sim_now)
+
+    def _write(self, topic: str, data: bytes, log_time: int) -> None:
+        self._bag.write(topic, data, log_time)
+        self._message_count += 1
 
 
-def drain(executor, node: Recorder, quiet: float = 0.3, limit: float = 5.0) -> None:
+def _clock_ns(data: bytes) -> int:
+    """The time in a serialized rosgraph_msgs/Clock (CDR: 4-byte header, int32 sec,
+    uint32 nanosec)."""
+    sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+    return sec * NS_PER_S + nanosec
+
+
+def drain(executor, node: Recorder, quiet: float = 0.2, limit: float = 1.5) -> None:
     """Take what is still queued after a stop signal: until nothing new came for
     ``quiet`` seconds (at most ``limit``), so a stop right after the last sample was
     published does not lose it."""
@@ -297,47 +387,15 @@ def drain(executor, node: Recorder, quiet: float = 0.3, limit: float = 5.0) -> N
     count, t_count = node.message_count, time.monotonic()
     while executor.context.ok() and time.monotonic() < t_end \
             and time.monotonic() - t_count < quiet:
-        executor.spin_once(timeout_sec=0.05)
+        executor.spin_once(timeout_sec=0.02)
         if node.message_count != count:
             count, t_count = node.message_count, time.monotonic()
 
 
 def main(args: Optional[list[str]] = None) -> int:
-    """Run the recorder until SIGINT/SIGTERM or context shutdown, then finalize the bag."""
-    # Our own SIGINT/SIGTERM handlers only set a flag, so a signal never interrupts a write
-    # half-way; the loop below then exits and the bag is closed. A second signal falls back
-    # to KeyboardInterrupt.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-
-    def on_signal(signum, _frame):
-        if stop.is_set():
-            raise KeyboardInterrupt
-        stop.set()
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node: Optional[Recorder] = None
-    status = 0
-    try:
-        node = Recorder()
-        MatchReporter(node)   # lets a supervisor start the loop once everything matched
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-        drain(executor, node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (BagError, ValueError, ParameterException) as exc:
-        print(f'[ERROR] {exc}', file=sys.stderr)
-        status = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    return status
+    """Record until SIGINT/SIGTERM, then drain and finalize the bag (exit 0), or exit 2
+    with a one-line error for a bad ``bag_dir`` or parameter."""
+    return node_main(Recorder, args)
 
 
 if __name__ == '__main__':

@@ -35,7 +35,7 @@ def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
     """
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
 
     from .recorder_node import Recorder
@@ -66,9 +66,7 @@ def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
             nodes.append(recorder)
         if extra_nodes is not None:
             nodes.extend(extra_nodes(context))
-        # Raw subscriptions (the recorder) need the SingleThreadedExecutor (rclpy 7.1's
-        # EventsExecutor crashes on them).
-        executor = SingleThreadedExecutor(context=context)
+        executor = EventsExecutor(context=context)
         for n in nodes:
             executor.add_node(n)
         deadline = time.monotonic() + 30.0

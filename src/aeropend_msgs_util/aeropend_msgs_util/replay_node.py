@@ -3,9 +3,11 @@
 Like ``ros2 bag play`` for the options that matter here: ``rate`` (time factor),
 ``loop``, ``topics`` (a selection; empty = all), ``start_offset`` (seconds into the bag).
 The exact recorded wire bytes are published (no decode/re-encode), on the recorded
-topic names, with each topic's recorded type and reliability/durability. /clock is
-replayed if the bag has it; if it has not and ``publish_clock`` is true, /clock is
-generated from the log times, so sim-time nodes follow the bag either way.
+topic names, with each topic's recorded type and reliability/durability. The bag's clock
+(its ``rosgraph_msgs/Clock`` topic: ``/clock``, or ``/<ns>/clock`` for a scenario's run,
+which keeps its clock in its namespace) is replayed as recorded; a bag without one gets
+/clock generated from the log times (``publish_clock``), so sim-time nodes follow the bag
+either way (remapped ``-r /clock:=/<ns>/clock`` for a scenario's bag).
 
 A missing, truncated, non-MCAP bag, or a selection naming a topic the bag lacks, is a
 clear error naming the file, before anything is published. At the end (without loop)
@@ -28,6 +30,12 @@ from .params import ParameterError, Spec, ValidatedParameters
 from .spin import node_main
 
 CLOCK_TOPIC = '/clock'
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+
+
+def clock_topics(types: dict[str, str]) -> list[str]:
+    """The topics of a bag (``{topic: type}``) that carry its clock."""
+    return sorted(t for t, ty in types.items() if ty == CLOCK_TYPE)
 
 
 def message_class(type_name: str):
@@ -101,7 +109,7 @@ class Replayer(ValidatedParameters, Node):
         self.rate, self.loop = p['rate'], p['loop']
         self.publishers_ = {t: self.create_publisher(message_class(ty), t, _qos(qos.get(t, [])))
                             for t, ty in self.types.items()}
-        self.generate_clock = (p['publish_clock'] and CLOCK_TOPIC not in self.types
+        self.generate_clock = (p['publish_clock'] and not clock_topics(self.types)
                                and (not selection or CLOCK_TOPIC in selection))
         if self.generate_clock:
             self.clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, 10)

@@ -1,52 +1,152 @@
-"""The one ``main()`` every aeropend executable shares, in the ros2/demos pattern.
+"""The one ``main()`` every aeropend executable shares, in the ros2/demos pattern, and the
+container that hosts several nodes in one process.
 
 The executor is rclpy's EventsExecutor driven by ``spin_once(timeout_sec=...)``: it is the
-fastest here (about 50 µs a hop between processes), while its plain ``spin()`` busy-loops
-without running callbacks in this rclpy, and the multi-threaded executor stalls at 1 kHz.
+fastest here, while its plain ``spin()`` busy-loops without running callbacks in this
+rclpy, and the multi-threaded executor stalls at 1 kHz.
+
+Shutdown: SIGINT and SIGTERM only set a flag (rclpy's own handler would shut the context
+down under running callbacks: "publisher's context is invalid" tracebacks from timers);
+the loop then lets each node finish (``finish(executor)``: the recorder drains its
+queue and closes its bag), destroys the nodes and shuts down. Exit code 0, within
+about a second. A second signal stops at once.
 """
 
 from __future__ import annotations
 
+import os
+import re
+import signal
 import sys
-from typing import Callable
+import threading
+from typing import Callable, Iterable, Optional
 
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from .matching import MatchReporter
-from .params import ParameterError
+from .params import ParameterError, undeclared_overrides
+
+#: wall seconds between checks of the stop flag while nothing else happens
+SPIN_PERIOD_S = 0.1
 
 
-def spin_until_shutdown(executor, context, should_stop: Callable[[], bool] = lambda: False,
-                        period: float = 0.1) -> None:
+class StartError(ValueError):
+    """An executable that cannot start with what it was given (reported in one line)."""
+
+
+class StopOnSignal:
+    """SIGINT/SIGTERM set ``stopped``; a second one raises KeyboardInterrupt. Restores the
+    previous handlers on exit (a context manager)."""
+
+    def __init__(self) -> None:
+        self.stopped = threading.Event()
+        self._previous: dict = {}
+
+    def _on_signal(self, signum, frame) -> None:
+        if self.stopped.is_set():
+            raise KeyboardInterrupt
+        self.stopped.set()
+
+    def __enter__(self) -> 'StopOnSignal':
+        if threading.current_thread() is threading.main_thread():
+            self._previous = {s: signal.signal(s, self._on_signal)
+                              for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+
+
+def check_arguments(args: Optional[list[str]]) -> None:
+    """Refuse, in one line, ``--params-file`` paths that do not exist or are not YAML
+    (rcl would print a parser trace for them)."""
+    import yaml
+    argv = list(sys.argv if args is None else args)
+    for i, a in enumerate(argv):
+        path = argv[i + 1] if a == '--params-file' and i + 1 < len(argv) else None
+        if path is None:
+            continue
+        try:
+            with open(path, encoding='utf-8') as f:
+                yaml.safe_load(f)
+        except OSError as exc:
+            raise StartError(f'--params-file {path}: {exc.strerror or exc}') from None
+        except yaml.YAMLError as exc:
+            where = getattr(exc, 'problem_mark', None)
+            at = f' (line {where.line + 1})' if where is not None else ''
+            raise StartError(f'--params-file {path}: not valid YAML{at}: '
+                             f'{getattr(exc, "problem", exc)}') from None
+
+
+def _rcl_reason(exc: Exception) -> str:
+    """The first sentence of an rcl error, without its source locations."""
+    return re.split(r', at /', str(exc), maxsplit=1)[0].removeprefix(
+        'failed to initialize rcl: ')
+
+
+def spin_until_stopped(executor, context, should_stop: Callable[[], bool] = lambda: False,
+                       period: float = SPIN_PERIOD_S) -> None:
     while context.ok() and not should_stop():
         executor.spin_once(timeout_sec=period)
 
 
-def node_main(make_node: Callable[[], Node], args=None) -> int:
-    """Init, build the node, spin until Ctrl-C/SIGTERM (or until a node that sets
-    ``exit_when_finished`` reports ``finished``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
+def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '') -> int:
+    """Init, build the nodes, spin them in one EventsExecutor until SIGINT/SIGTERM (or
+    until every node that sets ``exit_when_finished`` reports ``finished``), finish them
+    and shut down. A start-up problem is one line on stderr and exit code 2."""
+    name = name or os.path.basename(sys.argv[0]) or 'aeropend'
+    with StopOnSignal() as signals:
         try:
-            node = make_node()
-        except (ParameterError, ParameterException, ValueError) as exc:
-            print(f'[ERROR] {exc}', file=sys.stderr)
+            check_arguments(args)
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        except StartError as exc:
+            print(f'[ERROR] {name}: {exc}', file=sys.stderr)
             return 2
-        MatchReporter(node)   # lets a supervisor start the loop once everything matched
-        executor = EventsExecutor(context=node.context)
-        executor.add_node(node)
-        spin_until_shutdown(executor, node.context,
-                            should_stop=lambda: (getattr(node, 'exit_when_finished', False)
-                                                 and getattr(node, 'finished', False)))
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        except RuntimeError as exc:   # rcl's argument parser
+            print(f'[ERROR] {name}: {_rcl_reason(exc)}', file=sys.stderr)
+            return 2
+        nodes: list[Node] = []
+        executor = None
+        try:
+            try:
+                for node in make_nodes():
+                    nodes.append(node)
+                unknown = undeclared_overrides(nodes)
+                if unknown:
+                    raise StartError(unknown)
+            except (ParameterError, ParameterException, ValueError) as exc:
+                print(f'[ERROR] {name}: {exc}', file=sys.stderr)
+                return 2
+            executor = EventsExecutor()
+            for node in nodes:
+                MatchReporter(node)   # lets a supervisor start the loop once all matched
+                executor.add_node(node)
+            finishing = [n for n in nodes if getattr(n, 'exit_when_finished', False)]
+            spin_until_stopped(
+                executor, nodes[0].context if nodes else rclpy.get_default_context(),
+                should_stop=lambda: signals.stopped.is_set() or (
+                    bool(finishing) and all(getattr(n, 'finished', False) for n in finishing)))
+            for node in nodes:
+                finish = getattr(node, 'finish', None)
+                if finish is not None:
+                    finish(executor)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            for node in reversed(nodes):
+                node.destroy_node()
+            if executor is not None:
+                executor.shutdown(1.0)
+            rclpy.try_shutdown()
     return 0
+
+
+def node_main(make_node: Callable[[], Node], args=None) -> int:
+    """``main()`` of a one-node executable."""
+    return run_nodes(lambda: [make_node()], args)

@@ -6,27 +6,34 @@ the voltage clamp, stamped like the command it answers) and ``motor_voltages``.
 Watchdog: on every /clock tick, if the newest command is older than ``watchdog_timeout``
 of sim time plus one clock period (or none has come yet by then), both motors are
 switched off and zero torque is published for that tick, so a dead controller leaves the
-rod unpowered and a lockstep plant keeps stepping.
+rod unpowered and a lockstep plant keeps stepping. Tripping and clearing are logged once.
+
+Commands are admitted from one writer (a second publisher on ``torque_command`` is
+refused and said, until the first has been silent for ``WRITER_HANDOVER_S``: a restarted
+controller takes over), for joint ``pivot``, finite and within ten times what the motors
+can give at ``v_max``, and in line with the command timeline: a command stamped back
+(a restarted plant) is obeyed once /clock confirms the new timeline, never on its own.
 """
 
 from __future__ import annotations
-
-import math
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.messages import joint_state, seconds_to_ns, stamp_ns, time_to_ns
+from aeropend_msgs_util.inputs import GuardedInput
+from aeropend_msgs_util.messages import NS_PER_S, PIVOT, JointSample, seconds_to_ns, stamp_ns, \
+    time_to_ns
 from aeropend_msgs_util.params import Spec, ValidatedParameters
+from aeropend_msgs_util.plausible import joint_value
 from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_msgs_util.spin import node_main
+from aeropend_msgs_util.status import OK, WARN, Diagnostics, StateLog
 
-from .motor import MODES, MotorAllocator, MotorOutput
+from .motor import MODES, MotorAllocator, MotorOutput, plausible_torque_limit
 from .rig_params import declare_rig
 
 MOTOR_JOINTS = ('left_motor', 'right_motor')
-
 
 class MotorNode(ValidatedParameters, Node):
 
@@ -35,17 +42,21 @@ class MotorNode(ValidatedParameters, Node):
         self.rig = declare_rig(self)
         default_mode = 'differential' if self.rig.has_voltage_model else 'passthrough'
         p = self.declare_validated([
-            Spec('mode', default_mode, 'torque allocation to the motors', choices=MODES),
+            Spec('allocation', default_mode, 'torque allocation to the motors',
+                 choices=MODES),
             Spec('v_min', 0.0, 'lowest motor voltage [V]', min=-100.0, max=100.0),
             Spec('v_max', 24.0, 'highest motor voltage [V]', min=-100.0, max=100.0),
             Spec('watchdog_timeout', 0.05, 'sim seconds without a command before the '
                  'motors are switched off', min=1e-4, max=60.0),
         ])
-        self.allocator = self._make_allocator(p)
+        self._configure(p)
         self.last_command_ns: int | None = None
         self.previous_tick: int | None = None
         self.tripped = False
+        self.commands = 0
+        self.trips = 0
         self.applied_pub = self.create_publisher(JointState, 'applied_torque', CONTROL_QOS)
+        self._applied_msg = JointSample(field='effort')
         self.voltage_pub = None
         if self.allocator.mode == 'passthrough':
             self.get_logger().info(
@@ -54,11 +65,28 @@ class MotorNode(ValidatedParameters, Node):
         else:
             self.voltage_pub = self.create_publisher(JointState, 'motor_voltages',
                                                      CONTROL_QOS)
-        self.create_subscription(JointState, 'torque_command', self._on_command, CONTROL_QOS)
-        self.create_subscription(ClockMsg, '/clock', self._on_clock, CLOCK_QOS)
+            self._voltage_msg = JointSample(MOTOR_JOINTS, field='effort')
+        self.command_in = GuardedInput(
+            self, JointState, 'torque_command', CONTROL_QOS, read=self._read_command,
+            on_sample=self._on_command, on_new_timeline=self._new_command_timeline,
+            clock_ns=lambda: self.previous_tick)
+        self.clock_in = GuardedInput(
+            self, ClockMsg, '/clock', CLOCK_QOS, read=lambda m: (time_to_ns(m.clock), None, None),
+            on_sample=self._on_tick, on_new_timeline=self._new_clock_timeline)
+        self.state = StateLog(self.get_logger(), 'waiting for commands',
+                              warn_states=('watchdog tripped: motors off',))
+        self.diagnostics = Diagnostics(
+            self, lambda: {'commands': self.commands, 'watchdog trips': self.trips,
+                           **self.command_in.counters(), **self.clock_in.counters()},
+            level=lambda: WARN if self.tripped else OK, message=lambda: self.state.state)
+
+    def _configure(self, p) -> None:
+        self.allocator = self._make_allocator(p)
+        self.watchdog_ns = seconds_to_ns(p['watchdog_timeout'])
+        self.torque_limit = plausible_torque_limit(self.rig, p['v_max'])
 
     def _make_allocator(self, p) -> MotorAllocator:
-        return MotorAllocator(p['mode'], left_fit=self.rig.left_fit,
+        return MotorAllocator(p['allocation'], left_fit=self.rig.left_fit,
                               right_fit=self.rig.right_fit, v_min=p['v_min'],
                               v_max=p['v_max'], tau_max=self.rig.tau_max)
 
@@ -70,56 +98,52 @@ class MotorNode(ValidatedParameters, Node):
         return None
 
     def on_change(self, changed):
-        self.allocator = self._make_allocator(self.parameter_values())
+        self._configure(self.parameter_values())
 
     def _publish(self, ns: int, out: MotorOutput) -> None:
-        self.applied_pub.publish(joint_state(ns, effort=[out.tau_applied]))
+        self.applied_pub.publish(self._applied_msg.fill(ns, out.tau_applied))
         if self.voltage_pub is not None:
-            self.voltage_pub.publish(joint_state(ns, MOTOR_JOINTS,
-                                                 effort=[out.v_left, out.v_right]))
+            self.voltage_pub.publish(self._voltage_msg.fill(ns, out.v_left, out.v_right))
 
-    def _on_command(self, msg: JointState) -> None:
-        if not msg.effort or not math.isfinite(msg.effort[0]):
-            self.get_logger().error('torque_command without a finite effort: motors off',
-                                    throttle_duration_sec=1.0)
-            return
-        ns = stamp_ns(msg)
-        if self.last_command_ns is not None and ns < self.last_command_ns:
-            # One writer, delivered in order: an older stamp is a new timeline (it may
-            # come before the /clock that says so).
-            self.get_logger().warning(
-                f'command time went back from {self.last_command_ns / 1e9:g} s to '
-                f'{ns / 1e9:g} s: following the new timeline')
+    def _read_command(self, msg: JointState):
+        tau, why = joint_value(msg.name, msg.effort, PIVOT, 'effort', self.torque_limit)
+        return stamp_ns(msg), tau, why
+
+    def _new_command_timeline(self, stamp: int) -> None:
+        self.last_command_ns = None
+
+    def _on_command(self, ns: int, tau: float) -> None:
         self.last_command_ns = ns
+        self.commands += 1
         if self.tripped:
             self.tripped = False
-            self.get_logger().info('commands are back: watchdog cleared')
-        self._publish(ns, self.allocator.allocate(float(msg.effort[0])))
+            self.state.set('commanding', 'commands are back: watchdog cleared')
+        elif self.commands == 1:
+            self.state.set('commanding')
+        self._publish(ns, self.allocator.allocate(tau))
 
-    def _on_clock(self, msg: ClockMsg) -> None:
-        now = time_to_ns(msg.clock)
-        if self.previous_tick is not None and now < self.previous_tick:
-            # Sim time went backwards (a restarted plant, a looping replay): commands of
-            # the old timeline must neither block new ones nor keep the watchdog quiet.
-            self.get_logger().warning(
-                f'sim time jumped back from {self.previous_tick / 1e9:g} s to {now / 1e9:g} s:'
-                f' command history cleared')
-            self.last_command_ns = None
-            self.previous_tick = None
+    def _new_clock_timeline(self, stamp: int) -> None:
+        # Sim time went back or jumped (a restarted plant, a looping replay): commands of
+        # the old timeline must neither block new ones nor keep the watchdog quiet.
+        self.last_command_ns = None
+        self.previous_tick = None
+
+    def _on_tick(self, now: int, _value) -> None:
         # At tick k the newest command is normally the one for tick k-1: allow one clock
         # period on top of the timeout, or a slow plant would trip the watchdog every tick.
         period = now - self.previous_tick if self.previous_tick is not None else 0
         self.previous_tick = now
-        timeout = seconds_to_ns(self.get_parameter('watchdog_timeout').value) + max(period, 0)
+        self.command_in.recheck(now)   # commands held for a new timeline this tick confirms
         last = self.last_command_ns if self.last_command_ns is not None else 0
-        # |now - last|: a command far *ahead* of the clock is an old timeline's in flight
-        # across a jump back, not a fresh one (one tick ahead is normal in lockstep).
-        if abs(now - last) <= timeout:
+        # |now - last|: a command far *ahead* of the clock is not a fresh one either (one
+        # tick ahead is normal: the command of a tick may come before the tick itself).
+        if abs(now - last) <= self.watchdog_ns + max(period, 0):
             return
         if not self.tripped:
             self.tripped = True
-            self.get_logger().warning(
-                f'no torque command for {(now - last) / 1e9:.3f} s of sim time: motors off')
+            self.trips += 1
+            self.state.set('watchdog tripped: motors off',
+                           f'no torque command for {(now - last) / NS_PER_S:.3f} s of sim time')
         self._publish(now, self.allocator.off())
 
 

@@ -4,20 +4,28 @@ In simulation the plant is the time source: it publishes /clock, and every other
 runs on sim time (``use_sim_time:=true``).
 
 Modes:
-- ``lockstep``: step k+1 is integrated only once the applied torque stamped t_k has
-  arrived, so a run is deterministic and as fast as the graph goes. If none arrives within
-  ``lockstep_timeout`` seconds of wall time (a dead motor or controller), the plant warns
-  and steps on zero torque, the motors' fail-safe state, every 10 ms of wall time until
-  a torque for its current step arrives again.
-- ``realtime``: a steady wall-clock timer paces the steps; the last applied torque is
-  held, for at most ``torque_timeout`` of sim time: then the rod is taken as unpowered
-  (zero torque), as a motor driver's signal-loss fail-safe would, so a dead motor node
-  never leaves the rod driven by a stale torque.
+- ``realtime`` (default; runs by hand): sim time follows the wall clock. A steady 1/rate
+  timer publishes every sample that is due, so a tick that comes late (a loaded machine)
+  catches up with a burst of samples rather than letting sim time fall behind; only a
+  stall of more than ``MAX_BEHIND_S`` (a suspended process) skips sim time, with a
+  warning. The newest applied torque is held, for at most ``torque_timeout`` of sim time:
+  then the rod is taken as unpowered (zero torque), as a motor driver's signal-loss
+  fail-safe would, so a dead motor node never leaves the rod driven by a stale torque.
+- ``lockstep`` (scenarios, tests): step k+1 is integrated only once the applied torque
+  stamped t_k has arrived, so a run is deterministic and as fast as the graph goes. If
+  none arrives within ``lockstep_timeout`` seconds of wall time (a dead motor or
+  controller), the plant warns and steps on zero torque, the motors' fail-safe state,
+  every 10 ms of wall time until a torque for its current step arrives again.
 
 Step 0 is published once ``paused`` is false and, in lockstep, an ``applied_torque``
 publisher is in the graph and every compatible subscriber the graph shows on ``encoder``
 and ``/clock`` has matched the plant's writers, or 10 s have passed (a scenario runner
-unpauses only after its recorder listens).
+unpauses only after its recorder listens). With ``duration`` set, the plant stops there,
+waits for its readers to have the last sample, and its executable exits.
+
+Applied torques are admitted from one writer only (the motor), with a finite ``effort``
+for joint ``pivot`` within ten times what the rig's motors can give, stamped at or
+before the plant's current sample; anything else is refused, counted, and said.
 """
 
 from __future__ import annotations
@@ -25,31 +33,42 @@ from __future__ import annotations
 import math
 
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
+from aeropend_msgs_util.inputs import GuardedInput
 from aeropend_msgs_util.matching import compatible
-from aeropend_msgs_util.messages import NS_PER_S, clock, joint_state, stamp_ns
+from aeropend_msgs_util.messages import NS_PER_S, PIVOT, ClockSample, JointSample, stamp_ns
 from aeropend_msgs_util.params import Spec, ValidatedParameters
+from aeropend_msgs_util.plausible import joint_value
 from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_msgs_util.spin import node_main
+from aeropend_msgs_util.status import WARN, OK, Diagnostics, StateLog, Throttle
 
 from .model import Encoder, Pendulum
+from .motor import plausible_torque_limit
 from .rig_params import declare_rig
 
 #: lockstep start: wall seconds to wait for the graph's readers to match before step 0
 MATCH_WAIT_S = 10.0
+#: realtime: samples published per tick at most when catching up with the wall clock
+MAX_BURST = 50
+#: realtime: wall seconds behind after which sim time skips ahead instead of catching up
+MAX_BEHIND_S = 0.5
 
 
 class PlantNode(ValidatedParameters, Node):
+
+    exit_when_finished = True
 
     def __init__(self, **kwargs):
         super().__init__('plant', **kwargs)
         self.rig = declare_rig(self)
         p = self.declare_validated([
-            Spec('mode', 'lockstep', 'lockstep: wait for each applied torque; '
-                 'realtime: paced by the wall clock', choices=('lockstep', 'realtime'),
+            Spec('mode', 'realtime', 'realtime: paced by the wall clock; lockstep: wait '
+                 'for each applied torque', choices=('realtime', 'lockstep'),
                  read_only=True),
             Spec('rate_hz', 1000.0, 'encoder and /clock rate [Hz]', min=1.0, max=10000.0,
                  read_only=True),
@@ -79,6 +98,7 @@ class PlantNode(ValidatedParameters, Node):
         self.pendulum = Pendulum(self.rig, p['initial_angle'], p['initial_velocity'],
                                  p['substeps'])
         self.encoder = Encoder(p['encoder_counts'], p['noise_std'], p['noise_seed'])
+        self._read_parameters(p)
         self.k = 0
         self.started = False
         self.finished = False
@@ -87,34 +107,58 @@ class PlantNode(ValidatedParameters, Node):
         self._last_progress = None
         self.stalled = False    # lockstep: torques stopped coming; stepping on zero torque
         self._match_wait_since = None
+        self._t0_wall_ns = 0    # realtime: wall time of sample 0 (moved on a skip)
+        self.skipped_ns = 0     # realtime: sim time skipped after stalls
+        self.late_ticks = 0     # realtime: ticks that found more than one sample due
+        self.torque_limit = plausible_torque_limit(self.rig)
 
         self.encoder_pub = self.create_publisher(JointState, 'encoder', CONTROL_QOS)
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
-        self.create_subscription(JointState, 'applied_torque', self._on_torque, CONTROL_QOS)
+        self._encoder_msg, self._clock_msg = JointSample(), ClockSample()
+        self.torque_in = GuardedInput(
+            self, JointState, 'applied_torque', CONTROL_QOS, read=self._read_torque,
+            on_sample=self._on_torque, ordered=False)
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.state = StateLog(self.get_logger(), 'waiting to start',
+                              warn_states=('unpowered: no applied torque',
+                                           'stalled: stepping on zero torque'))
+        self._log = Throttle(self.get_logger(), period=5.0)
         if self.mode == 'realtime':
             self.create_timer(self.dt, self._realtime_tick, clock=self.wall)
         self.create_timer(0.01, self._supervise, clock=self.wall)
+        self.diagnostics = Diagnostics(self, self._diagnostic_values,
+                                       level=lambda: WARN if self.state.state.startswith(
+                                           ('unpowered', 'stalled')) else OK,
+                                       message=lambda: self.state.state)
         self.get_logger().info(
             f'{self.rig.name}: J={self.rig.J:.6g} kg m^2, k_g={self.rig.k_g:.6g} N m, '
             f'b={self.rig.b:.6g} N m s/rad; {self.mode} at {p["rate_hz"]:g} Hz')
 
+    def _read_parameters(self, p) -> None:
+        self.end_ns = int(round(p['duration'] * NS_PER_S)) if p['duration'] > 0 else None
+        self.paused = p['paused']
+        self.lockstep_timeout = p['lockstep_timeout']
+        self.torque_timeout_ns = int(round(p['torque_timeout'] * NS_PER_S))
+
     def on_change(self, changed):
         if 'substeps' in changed:
             self.pendulum.substeps = changed['substeps']
+        self._read_parameters(self.parameter_values())
+
+    def _diagnostic_values(self) -> dict:
+        return {'t': self.t_ns / NS_PER_S, 'theta': self.pendulum.theta, 'mode': self.mode,
+                'late ticks': self.late_ticks, 'sim time skipped': self.skipped_ns / NS_PER_S,
+                **self.torque_in.counters()}
 
     @property
     def t_ns(self) -> int:
         return self.k * self.dt_ns
 
-    def _done(self) -> bool:
-        duration = self.get_parameter('duration').value
-        return duration > 0.0 and self.t_ns >= int(round(duration * NS_PER_S))
-
     def _publish(self) -> None:
-        self.clock_pub.publish(clock(self.t_ns))
-        theta = self.encoder.measure(self.pendulum.theta)
-        self.encoder_pub.publish(joint_state(self.t_ns, position=[theta]))
+        ns = self.t_ns
+        self.clock_pub.publish(self._clock_msg.fill(ns))
+        self.encoder_pub.publish(
+            self._encoder_msg.fill(ns, self.encoder.measure(self.pendulum.theta)))
         self._last_progress = self.wall.now()
 
     def _advance(self, tau: float) -> None:
@@ -124,39 +168,64 @@ class PlantNode(ValidatedParameters, Node):
             self.finished = True
             return
         self.k += 1
-        if self._done():
-            self._publish()
-            self.get_logger().info(f'reached duration at t = {self.t_ns / NS_PER_S:g} s')
-            self.finished = True
-            return
         self._publish()
+        if self.end_ns is not None and self.t_ns >= self.end_ns:
+            self.get_logger().info(f'reached duration at t = {self.t_ns / NS_PER_S:g} s: '
+                                   f'stopping')
+            self.finished = True
 
-    def _on_torque(self, msg: JointState) -> None:
-        if not msg.effort or not math.isfinite(msg.effort[0]):
-            self.get_logger().warning('applied_torque without a finite effort: ignored',
-                                      throttle_duration_sec=1.0)
-            return
+    def _read_torque(self, msg: JointState):
+        tau, why = joint_value(msg.name, msg.effort, PIVOT, 'effort', self.torque_limit)
         stamp = stamp_ns(msg)
-        if self.mode == 'realtime':
-            self.tau, self.tau_stamp = float(msg.effort[0]), stamp
+        if why is None and stamp > self.t_ns:
+            why = (f'stamped t = {stamp / NS_PER_S:.9g} s, ahead of the plant at '
+                   f't = {self.t_ns / NS_PER_S:.9g} s')
+        return stamp, tau, why
+
+    def _on_torque(self, stamp: int, tau: float) -> None:
+        if not self.started or self.finished:
             return
-        if not self.started or self.finished or stamp != self.t_ns:
-            return  # a duplicate, or a torque for a step we are not at
-        self.tau = float(msg.effort[0])
+        if self.mode == 'realtime':
+            if self.t_ns - stamp > self.torque_timeout_ns:
+                self.torque_in.tally.add('stale')
+            elif stamp >= self.tau_stamp:   # the motor's answers and trips may interleave
+                self.tau, self.tau_stamp = tau, stamp
+            return
+        if stamp != self.t_ns:
+            return  # a torque for a step we are not at (an older one, after a stall)
+        self.tau = tau
         if self.stalled:
             self.stalled = False
-            self.get_logger().info('applied torque is back: lockstep resumed')
+            self.state.set('running', 'applied torque is back: lockstep resumed')
         self._advance(self.tau)
 
     def _realtime_tick(self) -> None:
         if not self.started or self.finished:
             return
-        timeout_ns = int(round(self.get_parameter('torque_timeout').value * NS_PER_S))
-        if self.tau != 0.0 and self.t_ns - self.tau_stamp > timeout_ns:
-            self.get_logger().warning(
-                f'no applied torque since t = {self.tau_stamp / NS_PER_S:g} s: rod unpowered')
-            self.tau = 0.0
-        self._advance(self.tau)
+        due = (self.wall.now().nanoseconds - self._t0_wall_ns) // self.dt_ns
+        behind = due - self.k
+        if behind <= 0:
+            return
+        if behind > 1:
+            self.late_ticks += 1
+        if behind * self.dt > MAX_BEHIND_S:
+            # A suspended process: catching up would flood the graph with old samples.
+            skip = behind - 1
+            self._t0_wall_ns += skip * self.dt_ns
+            self.skipped_ns += skip * self.dt_ns
+            self._log.warn('skip', f'{skip * self.dt:.3f} s behind the wall clock: sim time '
+                           f'skips ahead ({self.skipped_ns / NS_PER_S:.3f} s in all)')
+            behind = 1
+        for _ in range(min(behind, MAX_BURST)):
+            if self.t_ns - self.tau_stamp > self.torque_timeout_ns and self.tau != 0.0:
+                self.tau = 0.0
+                self.state.set('unpowered: no applied torque',
+                               f'none since t = {self.tau_stamp / NS_PER_S:g} s')
+            elif self.tau != 0.0:
+                self.state.set('running')
+            self._advance(self.tau)
+            if self.finished:
+                return
 
     def _readers_matched(self) -> bool:
         """Whether every compatible subscriber the graph shows on encoder and /clock has
@@ -185,32 +254,41 @@ class PlantNode(ValidatedParameters, Node):
             f'{", ".join(unmatched)}; their first samples may be lost')
         return True
 
+    def _start(self) -> None:
+        self.started = True
+        self._t0_wall_ns = self.wall.now().nanoseconds
+        self.state.set('running', f'starting the simulation ({self.mode})')
+        self._publish()
+
     def _supervise(self) -> None:
         if self.finished:
             return
         if not self.started:
-            if self.get_parameter('paused').value:
+            if self.paused:
                 return
-            if self.mode == 'lockstep' and self.count_publishers('applied_torque') == 0:
+            if self.mode == 'lockstep' and (self.count_publishers('applied_torque') == 0
+                                            or not self._readers_matched()):
                 return
-            if self.mode == 'lockstep' and not self._readers_matched():
-                return
-            self.started = True
-            self.get_logger().info('starting the simulation')
-            self._publish()
+            self._start()
             return
         if self.mode != 'lockstep':
             return
         waited = (self.wall.now() - self._last_progress).nanoseconds / NS_PER_S
-        if not self.stalled and waited > self.get_parameter('lockstep_timeout').value:
+        if not self.stalled and waited > self.lockstep_timeout:
             self.stalled = True
-            self.get_logger().warning(
-                f'no applied torque for t = {self.t_ns / NS_PER_S:g} s within '
-                f'{waited:.2f} s: stepping on zero torque (fail-safe) until one comes')
+            self.state.set('stalled: stepping on zero torque',
+                           f'no applied torque for t = {self.t_ns / NS_PER_S:g} s within '
+                           f'{waited:.2f} s (fail-safe) until one comes')
         if self.stalled:
             # One step per supervision tick: sim time keeps moving, so the motor's
             # watchdog trips and the loop can run on its zero-torque answers.
             self._advance(0.0)
+
+    def finish(self, executor) -> None:
+        """Before exiting: let the readers acknowledge the last samples (a reliable
+        writer destroyed at once may take them with it)."""
+        for pub in (self.encoder_pub, self.clock_pub):
+            pub.wait_for_all_acked(Duration(seconds=1.0))
 
 
 def main(args=None):

@@ -7,7 +7,7 @@ duration: 20.0
 controller: [hinf, switched]
 nodes:
   plant: {rate_hz: 1000.0, substeps: 10}
-  motor: {mode: differential, v_min: 0.0, v_max: 24.0}
+  motor: {allocation: differential, v_min: 0.0, v_max: 24.0}
   reference: {times: [1.0, 10.0], values: [0.7853981633974483, 1.0471975511965976], initial: 0.0}
   hinf: {design: published, bumpless: false}
   switched: {gains: designed, theta0: 0.7853981633974483, bumpless: false}

@@ -6,7 +6,7 @@ duration: 10.0
 controller: hinf
 nodes:
   plant: {rate_hz: 1000.0, substeps: 10}
-  motor: {mode: differential, v_min: 0.0, v_max: 12.0}
+  motor: {allocation: differential, v_min: 0.0, v_max: 12.0}
   reference: {times: [1.0], values: [3.141592653589793], initial: 0.0}
   hinf: {design: published, rate_hz: 1000.0, discretization: tustin}
 metrics: {kind: step, t_step: 1.0, band: 0.02}

@@ -7,7 +7,7 @@ duration: 50.0
 controller: switched
 nodes:
   plant: {rate_hz: 1000.0, substeps: 10, initial_angle: 0.0}
-  motor: {mode: passthrough}
+  motor: {allocation: passthrough}
   reference: {times: [10.0, 20.0, 30.0, 40.0], values: [0.5235, 0.349, 0.5235, 0.349], initial: 0.349}
   switched: {gains: published, u0_source: given, u0: 0.0397, rate_hz: 1000.0, hysteresis: 0.0}
 metrics: {kind: profile, band: 0.02}

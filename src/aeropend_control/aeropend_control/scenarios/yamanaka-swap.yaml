@@ -9,7 +9,7 @@ duration: 20.0
 controller: [hinf, switched]
 nodes:
   plant: {rate_hz: 1000.0, substeps: 10, initial_angle: 0.349}
-  motor: {mode: passthrough}
+  motor: {allocation: passthrough}
   reference: {times: [10.0], values: [0.5235], initial: 0.349}
   hinf: {design: central, bumpless: true}
   switched: {gains: published, hysteresis: 0.01, bumpless: true}

@@ -1,0 +1,193 @@
+"""What an input stream admits: one writer, stamps in order, a new timeline only when it is
+confirmed (ROS-free).
+
+Every input of an aeropend node (encoder, reference, torque command, applied torque,
+/clock) is a stream of stamped samples with one writer, delivered in order. Two things can
+break that, and neither may change a node's state on its own:
+
+- **A second writer** (a stray ``ros2 topic pub``, a second controller started by
+  mistake). DDS numbers each writer's samples (the publication sequence number of the
+  message info): the writer a stream follows numbers its samples 1, 2, 3..., so a sample
+  whose number does not continue that count comes from another writer and is refused
+  (:class:`WriterTracker`), unless the followed writer has gone silent (it died, and a
+  restarted one takes over: a SIGKILLed writer stays in the graph for seconds).
+- **A stamp out of line**: one sample stamped 0, or far ahead. A stamp older than the
+  stream's newest is a new timeline (a restarted plant, a looping replay), and one far
+  ahead a gap (a realtime plant that skipped time), only if the clock says so too, or if
+  ``confirm`` consecutive samples continue it; until then it is held, and an in-line
+  sample refuses what was held (:class:`StampTimeline`). "In line" scales with the
+  stream's own rate: at most ``steps`` sample periods ahead.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any, Callable, Optional
+
+#: verdicts of :meth:`StampTimeline.admit`
+ACCEPT = 'accept'            # the next sample of the current timeline
+DUPLICATE = 'duplicate'      # the same stamp again
+HELD = 'held'                # out of line: held until it is confirmed or refused
+GAP = 'gap'                  # a jump ahead, confirmed: the same timeline goes on
+NEW_TIMELINE = 'new'         # a jump back, confirmed: start over, then take ``released``
+
+
+@dataclass
+class Admission:
+    verdict: str
+    released: list = field(default_factory=list)   # (stamp, payload) to take now, in order
+    refused: int = 0          # held samples of a false jump, refused by this sample
+
+
+_ACCEPTED = Admission(ACCEPT)      # the common case, shared (never modified)
+_DUPLICATE = Admission(DUPLICATE)
+
+
+class StampTimeline:
+    """The stamp policy of one stream (see the module docstring).
+
+    A stamp is in line when it is ahead of the newest by at most ``tolerance``: ``steps``
+    times the stream's own sample period (the smallest step seen on this timeline: lost
+    samples only make larger ones), at least ``min_tolerance_ns``. Anything else is held
+    until the clock corroborates it (is as near), or ``confirm``
+    consecutive samples continue it, or an in-line sample refuses it. Confirmed, a jump
+    ahead is a gap in the same timeline (a skip of a realtime plant); a jump back is a
+    new timeline (a restarted plant, a looping replay): the node starts over.
+
+    Parameters
+    ----------
+    min_tolerance_ns : int
+        Smallest tolerance (also the only one before a period is known: then any step
+        ahead up to ``first_step_ns`` is in line).
+    steps : int
+        Tolerance in sample periods.
+    confirm : int
+        Consecutive, mutually consistent out-of-line samples that confirm a jump when no
+        clock corroborates it.
+    """
+
+    def __init__(self, min_tolerance_ns: int = 10_000_000, steps: int = 20, confirm: int = 3,
+                 first_step_ns: int = 10_000_000_000) -> None:
+        if min_tolerance_ns <= 0 or confirm < 1 or steps < 1:
+            raise ValueError(f'need min_tolerance_ns > 0, steps >= 1 and confirm >= 1, got '
+                             f'{min_tolerance_ns}, {steps}, {confirm}')
+        self.min_tolerance_ns, self.steps = int(min_tolerance_ns), int(steps)
+        self.confirm, self.first_step_ns = int(confirm), int(first_step_ns)
+        self.last: Optional[int] = None
+        self.period: Optional[int] = None
+        self.held: list[tuple[int, Any]] = []
+
+    def reset(self) -> None:
+        self.last = self.period = None
+        self.held.clear()
+
+    @property
+    def tolerance(self) -> int:
+        if self.period is None:
+            return self.first_step_ns
+        return max(self.min_tolerance_ns, self.steps * self.period)
+
+    def _corroborated(self, stamp: int, clock_ns: Optional[int]) -> bool:
+        """The clock is at the held stamp (within the tolerance, or the minimum one when
+        the stream's period is not known yet)."""
+        near = self.min_tolerance_ns if self.period is None else self.tolerance
+        return clock_ns is not None and abs(stamp - clock_ns) <= near
+
+    def admit(self, stamp: int, payload: Any = None,
+              clock_ns: Optional[int] = None) -> Admission:
+        """Judge a sample. ``clock_ns``: the node's clock (sim time) if it has one."""
+        last = self.last
+        if last is None:
+            self.last = stamp
+            return _ACCEPTED
+        step = stamp - last
+        if 0 < step <= self.tolerance:
+            self.last = stamp
+            if self.period is None or step < self.period:
+                self.period = step
+            if not self.held:
+                return _ACCEPTED
+            refused, self.held = len(self.held), []
+            return Admission(ACCEPT, refused=refused)
+        if step == 0:
+            return _DUPLICATE
+        refused = 0
+        if self.held and not 0 < stamp - self.held[-1][0] <= self.tolerance:
+            refused, self.held = len(self.held), []   # not one jump with this one
+        self.held.append((stamp, payload))
+        if len(self.held) >= self.confirm or self._corroborated(stamp, clock_ns):
+            return self._release(refused)
+        return Admission(HELD, refused=refused)
+
+    def recheck(self, clock_ns: int) -> Optional[Admission]:
+        """On a jump of the clock: the held jump, if the clock now corroborates it."""
+        if self.held and self._corroborated(self.held[-1][0], clock_ns):
+            return self._release(0)
+        return None
+
+    def _release(self, refused: int) -> Admission:
+        released, self.held = self.held, []
+        back = released[0][0] < self.last
+        steps = [b[0] - a[0] for a, b in zip(released, released[1:])]
+        self.last = released[-1][0]
+        if steps:   # (else the old period: a restarted plant keeps its rate)
+            self.period = min(steps) if back else min([self.period or steps[0]] + steps)
+        return Admission(NEW_TIMELINE if back else GAP, released=released, refused=refused)
+
+
+class WriterTracker:
+    """Which writer a stream follows, from the publication sequence numbers of its samples.
+
+    Parameters
+    ----------
+    window : int
+        A sample numbered at most this far past the followed writer's last is its (the
+        numbers in between were lost: counted in ``lost``).
+    handover_s : float
+        After this much silence (wall seconds) of the followed writer, a sample of another
+        writer is taken as its successor (a restarted node).
+    """
+
+    def __init__(self, window: int = 1000, handover_s: float = 0.1) -> None:
+        self.window, self.handover_s = int(window), float(handover_s)
+        self.seq: Optional[int] = None
+        self.last_s = 0.0
+        self.lost = 0
+        self.changes = 0   # times the stream took a new writer
+
+    def admit(self, seq: Optional[int], now_s: float,
+              writer_count: Callable[[], int] = lambda: 1) -> bool:
+        """Whether a sample numbered ``seq`` (None: the middleware does not number them)
+        comes from the followed writer; ``writer_count()`` is only asked when it may not."""
+        if seq is None:
+            return True
+        if self.seq is not None:
+            if self.seq < seq <= self.seq + self.window:
+                self.lost += seq - self.seq - 1
+            elif now_s - self.last_s <= self.handover_s and writer_count() > 1:
+                return False
+            else:
+                self.changes += 1
+        self.seq, self.last_s = seq, now_s
+        return True
+
+
+class Tally:
+    """Counts per reason (samples refused, dropped, lost), for logs and diagnostics."""
+
+    def __init__(self) -> None:
+        self.counts: Counter = Counter()
+
+    def add(self, reason: str, n: int = 1) -> None:
+        if n:
+            self.counts[reason] += n
+
+    def __getitem__(self, reason: str) -> int:
+        return self.counts[reason]
+
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+    def as_dict(self) -> dict[str, int]:
+        return dict(sorted(self.counts.items()))

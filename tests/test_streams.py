@@ -1,0 +1,116 @@
+"""Stream admission (ROS-free): one writer, stamps in line, jumps only when confirmed."""
+
+import pytest
+
+from aeropend_msgs_util.plausible import SpeedCheck, joint_value
+from aeropend_msgs_util.streams import (ACCEPT, DUPLICATE, GAP, HELD, NEW_TIMELINE,
+                                        StampTimeline, WriterTracker)
+
+MS = 1_000_000
+
+
+def _running(start_ms=5000, n=10, **kw):
+    """A timeline that has seen ``n`` samples at 1 kHz (tolerance 20 ms)."""
+    tl = StampTimeline(**kw)
+    for k in range(start_ms, start_ms + n):
+        tl.admit(k * MS)
+    return tl
+
+
+def test_in_line_stamps_lost_samples_and_duplicates():
+    tl = StampTimeline()
+    verdicts = [tl.admit(s).verdict for s in (0, MS, 2 * MS, 2 * MS, 12 * MS, 13 * MS)]
+    assert verdicts == [ACCEPT, ACCEPT, ACCEPT, DUPLICATE, ACCEPT, ACCEPT]   # 9 lost: in line
+    assert tl.period == MS and tl.tolerance == 20 * MS
+
+
+def test_tolerance_follows_the_stream_rate():
+    slow = StampTimeline()
+    for k in range(5):                    # a 1 Hz plant: every step is 1 s
+        assert slow.admit(k * 1000 * MS).verdict == ACCEPT
+    assert slow.tolerance == 20_000 * MS
+
+
+@pytest.mark.parametrize('bad_ms', [0, 4000, 5000 + 200, 9_000_000])
+def test_one_stamp_back_or_far_ahead_is_held_then_refused(bad_ms):
+    # (0 and 1 s in the past; 0.2 s and hours ahead)
+    tl = _running()
+    assert tl.admit(bad_ms * MS, 'bad', clock_ns=5009 * MS).verdict == HELD
+    a = tl.admit(5010 * MS)
+    assert a.verdict == ACCEPT and a.refused == 1 and not a.released
+    assert tl.last == 5010 * MS
+
+
+def test_a_jump_back_corroborated_by_the_clock_is_a_new_timeline_at_once():
+    tl = _running()
+    a = tl.admit(0, 'first', clock_ns=0)
+    assert a.verdict == NEW_TIMELINE and a.released == [(0, 'first')]
+    assert tl.admit(MS).verdict == ACCEPT
+
+
+def test_a_jump_is_confirmed_later_by_the_clock_or_by_samples():
+    tl = _running()
+    assert tl.admit(0, 'a', clock_ns=5009 * MS).verdict == HELD
+    assert tl.recheck(4990 * MS) is None        # the clock has not gone back
+    a = tl.recheck(0)                          # now it has (a restarted plant)
+    assert a.verdict == NEW_TIMELINE and a.released == [(0, 'a')]
+
+    tl = _running()
+    assert [tl.admit(k * MS, k).verdict for k in range(3)] == [HELD, HELD, NEW_TIMELINE]
+    assert tl.last == 2 * MS and tl.period == MS
+
+
+def test_a_confirmed_jump_ahead_is_a_gap_not_a_new_timeline():
+    # a realtime plant that skipped 0.5 s after a stall: its clock skipped too
+    tl = _running()
+    a = tl.admit(5509 * MS, 'x', clock_ns=5509 * MS)
+    assert a.verdict == GAP and a.released == [(5509 * MS, 'x')]
+    assert tl.period == MS
+
+
+def test_inconsistent_candidates_do_not_add_up_to_a_jump():
+    tl = _running()
+    assert tl.admit(0).verdict == HELD
+    a = tl.admit(90_000 * MS)              # neither the timeline nor the held one
+    assert a.verdict == HELD and a.refused == 1
+    assert tl.admit(0).verdict == HELD     # behind the held one: refuses it again
+    assert len(tl.held) == 1
+
+
+def test_writer_tracker_follows_one_writer_counts_gaps_and_hands_over_after_silence():
+    w = WriterTracker(window=1000, handover_s=0.1)
+    assert all(w.admit(s, 0.001 * s) for s in range(1, 50))
+    assert w.admit(53, 0.05)                       # 50..52 lost
+    assert w.lost == 3
+    # a second writer, numbered from 1, while the first is alive: refused
+    assert not w.admit(1, 0.051, writer_count=lambda: 2)
+    assert not w.admit(2, 0.052, writer_count=lambda: 2)
+    assert w.admit(54, 0.053)
+    # the followed writer dies (SIGKILL: still in the graph for a while); a restarted one
+    # takes over after the hand-over time, with no loss counted for the new numbering
+    assert not w.admit(1, 0.1, writer_count=lambda: 2)
+    assert w.admit(2, 0.2, writer_count=lambda: 2)
+    assert w.changes == 1 and w.lost == 3
+    assert w.admit(3, 0.201) and w.admit(None, 0.202)   # no numbers: no judgement
+
+
+def test_joint_value_names_the_reason():
+    assert joint_value(['pivot'], [0.5], 'pivot', 'position', 10.0) == (0.5, None)
+    assert joint_value(['left', 'pivot'], [9.0, 0.5], 'pivot', 'position', 10.0)[0] == 0.5
+    for names, values, why in ((['wrist'], [0.5], "no joint 'pivot'"),
+                               (['pivot'], [], 'no position'),
+                               (['pivot'], [float('nan')], 'is nan'),
+                               (['pivot'], [1e300], 'beyond')):
+        value, reason = joint_value(names, values, 'pivot', 'position', 10.0)
+        assert value is None and why in reason
+
+
+def test_speed_check_refuses_a_jump_and_heals_with_time():
+    check = SpeedCheck(max_speed=100.0)
+    assert check.reason(0, 0.10) is None
+    assert check.reason(1 * MS, 0.15) is None            # 50 rad/s
+    assert 'rad/s' in check.reason(2 * MS, 3.0)           # 2850 rad/s: a glitch
+    assert check.reason(3 * MS, 0.16) is None             # the real rod, next sample
+    assert check.reason(40 * MS, 3.0) is None             # 76 rad/s over 37 ms: possible
+    with pytest.raises(ValueError):
+        StampTimeline(min_tolerance_ns=0)
