@@ -6,6 +6,7 @@ Run: cd /work/main && PYTHONPATH=src/aeropend_msgs_util ROS_AUTOMATIC_DISCOVERY_
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -20,7 +21,7 @@ import pytest
 import yaml
 
 from aeropend_msgs_util.bag import (BagError, BagReader, BagWriter, DEFINITION_SEPARATOR,
-                                    message_definition)
+                                    message_definition, reindex)
 
 SRC = Path(__file__).resolve().parents[1] / 'src' / 'aeropend_msgs_util'
 
@@ -46,6 +47,14 @@ def within(seconds: float, fn, *args):
 
 def clock_cdr(sec: int, nanosec: int) -> bytes:
     return b'\x00\x01\x00\x00' + struct.pack('<iI', sec, nanosec)
+
+
+#: offered QoS as rosbag2 v9 serializes it (rosbags wants every key)
+QOS_YAML = ('- history: keep_last\n  depth: 10\n  reliability: reliable\n  durability: volatile\n'
+            '  deadline: {sec: 9223372036, nsec: 854775807}\n'
+            '  lifespan: {sec: 9223372036, nsec: 854775807}\n  liveliness: automatic\n'
+            '  liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}\n'
+            '  avoid_ros_namespace_conventions: false\n')
 
 
 def string_cdr(text: str) -> bytes:
@@ -99,13 +108,8 @@ def test_message_definition_rules(tmp_path, monkeypatch):
 
 def test_writer_reader_round_trip(tmp_path):
     bag_dir = tmp_path / 'run1'
-    qos = ('- history: keep_last\n  depth: 10\n  reliability: reliable\n  durability: volatile\n'
-           '  deadline: {sec: 9223372036, nsec: 854775807}\n'
-           '  lifespan: {sec: 9223372036, nsec: 854775807}\n  liveliness: automatic\n'
-           '  liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}\n'
-           '  avoid_ros_namespace_conventions: false\n')
     with BagWriter(bag_dir) as bag:
-        bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock', qos)
+        bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock', QOS_YAML)
         bag.add_topic('/chatter', 'std_msgs/msg/String')
         bag.add_topic('/unused', 'std_msgs/msg/String')
         bag.write('/clock', clock_cdr(5, 0), 5_000_000_000)
@@ -357,20 +361,32 @@ def test_mcap_without_summary_is_read_linearly(tmp_path):
     assert [m.clock.sec for _t, _lt, m in reader.decoded()] == [1, 2, 3]
 
 
-def test_truncated_bag(recorded_bag, tmp_path):
+def test_bag_cut_in_half_is_read_as_unfinished(recorded_bag, tmp_path):
+    """The recorded bag has one chunk: cut in half, nothing complete is left, and the
+    reader says so instead of refusing the file (alone or in its folder)."""
+    from mcap.reader import make_reader
     bag_dir = recorded_bag[0]
     data = (bag_dir / 'recorded_0.mcap').read_bytes()
+    with open(bag_dir / 'recorded_0.mcap', 'rb') as f:
+        (chunk,) = make_reader(f).get_summary().chunk_indexes
     cut = tmp_path / 'cut_0.mcap'
     cut.write_bytes(data[: len(data) // 2])
-    with pytest.raises(BagError, match='cut_0.mcap.*truncated or corrupt'):
-        within(5, BagReader, cut)
-    # the same inside a bag folder whose metadata.yaml still looks fine
+    assert chunk.chunk_start_offset < len(data) // 2 < chunk.chunk_start_offset + \
+        chunk.chunk_length
+    reader = within(5, BagReader, cut)
+    assert reader.unfinished and not reader.indexed
+    assert reader.message_count == 0 and list(reader.messages()) == []
+    assert reader.warning == (
+        f'{cut}: unfinished bag (no summary: recorder killed?): read 0 messages from its '
+        f'complete chunks, skipped a truncated chunk at the end '
+        f'({len(data) // 2 - chunk.chunk_start_offset} bytes); `aeropend reindex {cut}` '
+        'repairs it')
     folder = tmp_path / 'cutbag'
     folder.mkdir()
     shutil.copy(bag_dir / 'metadata.yaml', folder / 'metadata.yaml')
     (folder / 'recorded_0.mcap').write_bytes(data[: len(data) // 2])
-    with pytest.raises(BagError, match='recorded_0.mcap.*truncated or corrupt'):
-        within(5, BagReader, folder)
+    reader = within(5, BagReader, folder)
+    assert reader.unfinished and f'`aeropend reindex {folder}` repairs it' in reader.warning
 
 
 def test_corrupt_chunk_fails_while_reading(recorded_bag, tmp_path):
@@ -420,3 +436,322 @@ def test_main_finalizes_bag_on_sigterm(tmp_path):
     assert (bag_dir / 'metadata.yaml').is_file(), out.decode()
     reader = BagReader(bag_dir)
     assert reader.indexed and reader.message_counts() == {}
+
+
+# ---------------------------------------------------------------------------------------
+# Crash safety: metadata.yaml from the start, flush(), SIGKILL, unfinished bags, reindex
+# ---------------------------------------------------------------------------------------
+
+# sensor_msgs/msg/JointState's real type hash (rosbags checks it against the schema)
+TYPE_HASH = 'RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e'
+
+
+def read_metadata(bag_dir):
+    return yaml.safe_load((bag_dir / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+
+
+def test_metadata_yaml_is_written_at_creation_and_by_flush(tmp_path):
+    """metadata.yaml exists before the first message; flush() ends a chunk that a plain
+    front-to-back read finds on disk while the writer is still open (this also catches
+    an mcap upgrade that changes what Writer.flush() does), and updates metadata.yaml."""
+    from mcap.exceptions import EndOfFile
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import StreamReader
+
+    bag_dir = tmp_path / 'live'
+    bag = BagWriter(bag_dir, custom_data={'rig': 'breganon2021'})
+    meta = read_metadata(bag_dir)
+    assert meta['message_count'] == 0
+    assert meta['relative_file_paths'] == ['live_0.mcap']
+    assert meta['files'][0]['path'] == 'live_0.mcap'
+    assert meta['custom_data'] == {'rig': 'breganon2021', 'messages_lost': '{}'}
+    reader = BagReader(bag_dir)      # an empty, unfinished bag is readable at once
+    assert reader.unfinished and reader.message_count == 0
+    bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+    for k in range(10):
+        bag.write('/clock', clock_cdr(k, 0), k * 10**9)
+    bag.flush()
+
+    def records_on_disk(**options):
+        found = []
+        with open(bag.mcap_path, 'rb') as f:
+            with pytest.raises(EndOfFile):   # no footer yet: the file ends after the chunk
+                for record in StreamReader(f, validate_crcs=True, **options).records:
+                    found.append(record)
+        return found
+    assert sum(isinstance(r, Chunk) for r in records_on_disk(emit_chunks=True)) == 1
+    messages = [r for r in records_on_disk() if isinstance(r, Message)]
+    assert [m.log_time for m in messages] == [k * 10**9 for k in range(10)]
+    meta = read_metadata(bag_dir)
+    assert meta['message_count'] == 10
+    assert meta['topics_with_message_count'][0]['message_count'] == 10
+    assert meta['custom_data']['messages_lost'] == '{"/clock": 0}'
+    assert not (bag_dir / 'metadata.yaml.tmp').exists()
+    bag.write('/clock', clock_cdr(10, 0), 10 * 10**9)
+    bag.close()
+    assert read_metadata(bag_dir)['message_count'] == 11
+    with pytest.raises(BagError, match='closed'):
+        bag.flush()
+
+
+def test_set_lost_counts_every_topic_and_reads_back(tmp_path):
+    bag_dir = tmp_path / 'lossy'
+    with BagWriter(bag_dir) as bag:
+        for topic in ('/a', '/b', '/c'):
+            bag.add_topic(topic, 'std_msgs/msg/String')
+        bag.write('/a', string_cdr('x'), 1)
+        bag.set_lost('/a', 2)
+        bag.set_lost('/b', 5)
+        bag.set_lost('/b', 7)     # absolute: replaces
+        with pytest.raises(BagError, match='/nope.*not added'):
+            bag.set_lost('/nope', 1)
+        for bad in (-1, 1.5, True, '3'):
+            with pytest.raises(ValueError, match='integer >= 0'):
+                bag.set_lost('/a', bad)
+    meta = read_metadata(bag_dir)
+    assert json.loads(meta['custom_data']['messages_lost']) == {'/a': 2, '/b': 7, '/c': 0}
+    assert BagReader(bag_dir).lost_counts() == {'/a': 2, '/b': 7, '/c': 0}
+    # the MCAP alone says it too (its rosbag2 metadata record)
+    assert BagReader(bag_dir / 'lossy_0.mcap').lost_counts() == {'/a': 2, '/b': 7, '/c': 0}
+    # a bag that does not say
+    (bag_dir / 'metadata.yaml').write_text(
+        (bag_dir / 'metadata.yaml').read_text().replace('messages_lost', 'other_label'))
+    assert BagReader(bag_dir).lost_counts() == {}
+    (bag_dir / 'metadata.yaml').write_text(
+        (bag_dir / 'metadata.yaml').read_text().replace('other_label', 'messages_lost')
+        .replace('"/b": 7', '"/b": -7'))
+    with pytest.raises(BagError, match='metadata.yaml: custom_data messages_lost must map'):
+        BagReader(bag_dir).lost_counts()
+    with pytest.raises(ValueError, match='reserved'):
+        BagWriter(tmp_path / 'other', custom_data={'messages_lost': '{}'})
+
+
+@pytest.mark.parametrize('where, reason', [
+    ('under_file', 'is a file, not a folder'),
+    ('proc', 'cannot create bag'),
+    ('sys', 'cannot create bag: Operation not permitted'),
+    ('is_file', 'path exists and is not a folder'),
+])
+def test_unwritable_bag_dir_is_one_line_bag_error(tmp_path, where, reason):
+    (tmp_path / 'plain_file').write_text('x')
+    bag_dir = {'under_file': tmp_path / 'plain_file' / 'bag',
+               'proc': Path('/proc/aeropend_bag'),
+               'sys': Path('/sys/aeropend_bag'),   # read-only even for root
+               'is_file': tmp_path / 'plain_file'}[where]
+    with pytest.raises(BagError) as info:
+        BagWriter(bag_dir)
+    text = str(info.value)
+    assert text.startswith(f'{bag_dir}: ') and reason in text and '\n' not in text
+
+
+def test_metadata_that_is_not_yaml_is_one_line(tmp_path):
+    bag_dir = tmp_path / 'bag'
+    with BagWriter(bag_dir) as bag:
+        bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+    (bag_dir / 'metadata.yaml').write_text('rosbag2_bagfile_information:\n  a: [1,\n  b: c: d\n')
+    with pytest.raises(BagError) as info:
+        BagReader(bag_dir)
+    assert str(info.value) == (f'{bag_dir / "metadata.yaml"}: bag metadata is not valid YAML '
+                               "(line 3, column 7: expected ',' or ']', but got ':')")
+
+
+KILLED_WRITER = '''
+import sys
+from aeropend_msgs_util import cdr
+from aeropend_msgs_util.bag import BagWriter
+
+n_flushed, n_after, qos, type_hash = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], sys.argv[5]
+bag = BagWriter(sys.argv[1], custom_data={'scenario': 'killed'})
+bag.add_topic('/k/encoder', 'sensor_msgs/msg/JointState', qos, type_hash)
+bag.add_topic('/k/sigma', 'std_msgs/msg/Int32')
+def encoder(k):
+    return cdr.encode_joint_state(0, k * 1_000_000, name=['pivot'], position=[k * 0.001])
+for k in range(n_flushed):
+    bag.write('/k/encoder', encoder(k), k * 1_000_000, k * 1_000_000 + 500)
+    bag.write('/k/sigma', cdr.encode_int32(k % 5), k * 1_000_000)
+bag.set_lost('/k/sigma', 3)
+bag.flush()
+bag.add_topic('/k/quiet', 'std_msgs/msg/String')
+bag.flush()    # no chunk (nothing new), but metadata.yaml now lists /k/quiet
+for k in range(n_flushed, n_flushed + n_after):   # never flushed: lost with the process
+    bag.write('/k/encoder', encoder(k), k * 1_000_000)
+print('flushed', flush=True)
+sys.stdin.read()
+'''
+
+
+def killed_bag(bag_dir: Path, n_flushed: int, n_after: int) -> None:
+    """A bag whose writer was SIGKILLed after flush() (and a few unflushed writes)."""
+    import select
+    proc = subprocess.Popen([sys.executable, '-c', KILLED_WRITER, str(bag_dir),
+                             str(n_flushed), str(n_after), QOS_YAML, TYPE_HASH],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    try:
+        ready, _, _ = select.select([proc.stdout], [], [], 60)
+        assert ready, 'the writer did not flush within 60 s'
+        line = proc.stdout.readline()
+        assert line == b'flushed\n', line + proc.stderr.read()
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+
+
+def test_sigkill_after_flush_loses_only_unflushed_and_reindex_repairs(tmp_path):
+    from rosbags.highlevel import AnyReader
+
+    n = 1500
+    bag_dir = tmp_path / 'killed'
+    killed_bag(bag_dir, n, 200)
+    assert not (bag_dir / 'killed_0.mcap').read_bytes().endswith(b'\x89MCAP0\r\n')
+    meta = read_metadata(bag_dir)
+    assert meta['message_count'] == 2 * n      # as of the last flush
+    assert [t['topic_metadata']['name'] for t in meta['topics_with_message_count']] == \
+        ['/k/encoder', '/k/sigma', '/k/quiet']
+
+    reader = BagReader(bag_dir)
+    assert reader.unfinished and not reader.indexed
+    mcap_path = bag_dir / 'killed_0.mcap'
+    assert reader.warning == (
+        f'{mcap_path}: unfinished bag (no summary: recorder killed?): read {2 * n} '
+        f'messages from its complete chunks; `aeropend reindex {bag_dir}` repairs it')
+    assert reader.message_counts() == {'/k/encoder': n, '/k/sigma': n}
+    assert reader.lost_counts() == {'/k/encoder': 0, '/k/sigma': 3, '/k/quiet': 0}
+    before = list(reader.messages())
+    encoder = [m for m in before if m.topic == '/k/encoder']
+    assert [m.log_time_ns for m in encoder] == [k * 1_000_000 for k in range(n)]
+    assert [m.publish_time_ns for m in encoder] == [k * 1_000_000 + 500 for k in range(n)]
+
+    # the same without metadata.yaml: the .mcap of the folder is read
+    bare = tmp_path / 'bare'
+    bare.mkdir()
+    shutil.copy(mcap_path, bare / 'killed_0.mcap')
+    assert BagReader(bare).message_counts() == {'/k/encoder': n, '/k/sigma': n}
+
+    report = reindex(bag_dir)
+    assert not report.already_indexed and report.dropped == ''
+    assert report.kept == {'/k/encoder': n, '/k/sigma': n, '/k/quiet': 0}
+    assert str(report) == (f'{bag_dir}: reindexed: kept {2 * n} messages (/k/encoder {n}, '
+                           f'/k/sigma {n}, /k/quiet 0); dropped nothing')
+    assert sorted(p.name for p in bag_dir.iterdir()) == ['killed_0.mcap', 'metadata.yaml']
+
+    reader = BagReader(bag_dir)
+    assert reader.indexed and not reader.unfinished and reader.warning is None
+    assert reader.message_counts() == {'/k/encoder': n, '/k/sigma': n, '/k/quiet': 0}
+    assert list(reader.messages()) == before
+    assert reader.lost_counts() == {'/k/encoder': 0, '/k/sigma': 3, '/k/quiet': 0}
+    meta = read_metadata(bag_dir)
+    assert meta['custom_data']['scenario'] == 'killed'
+    assert meta['message_count'] == 2 * n
+    assert meta['duration'] == {'nanoseconds': (n - 1) * 1_000_000}
+    topics = {t['topic_metadata']['name']: t for t in meta['topics_with_message_count']}
+    assert topics['/k/encoder']['topic_metadata']['type_description_hash'] == TYPE_HASH
+    assert topics['/k/encoder']['topic_metadata']['offered_qos_profiles'][0]['depth'] == 10
+    from mcap.reader import make_reader
+    with open(mcap_path, 'rb') as f:
+        mcap = make_reader(f)
+        summary = mcap.get_summary()
+        channels = {c.topic: c for c in summary.channels.values()}
+        assert channels['/k/encoder'].metadata == {'offered_qos_profiles': QOS_YAML,
+                                                   'topic_type_hash': TYPE_HASH}
+        schemas = {s.name: s.data for s in summary.schemas.values()}
+        assert schemas['sensor_msgs/msg/JointState'] == \
+            message_definition('sensor_msgs/msg/JointState').encode()
+        sequences = [m.sequence for _s, c, m in mcap.iter_messages(topics=['/k/sigma'])]
+        assert sequences == list(range(1, n + 1))
+
+    with AnyReader([bag_dir]) as any_reader:
+        counts = {c.topic: c.msgcount for c in any_reader.connections}
+        assert counts == {'/k/encoder': n, '/k/sigma': n, '/k/quiet': 0}
+        positions = [any_reader.deserialize(raw, c.msgtype).position[0]
+                     for c, _t, raw in any_reader.messages(connections=any_reader.connections)
+                     if c.topic == '/k/encoder']
+    assert positions == [k * 0.001 for k in range(n)]
+
+    again = reindex(bag_dir)
+    assert again.already_indexed and str(again) == f'{bag_dir}: already indexed, left as it is'
+
+
+def test_truncated_last_chunk_is_skipped_and_reindex_drops_it(tmp_path):
+    """A file cut inside its 6th chunk: the first five chunks are read (every message of
+    them, nothing after), the warning counts the truncated chunk's bytes, and reindex
+    rebuilds a bag of those messages that rosbags reads."""
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    from aeropend_msgs_util import cdr
+    bag_dir = tmp_path / 'cut'
+    with BagWriter(bag_dir, chunk_size=8000) as bag:
+        bag.add_topic('/c/encoder', 'sensor_msgs/msg/JointState')
+        for k in range(2000):
+            bag.write('/c/encoder', cdr.encode_joint_state(0, k * 1000, position=[k]), k * 1000)
+    mcap_path = bag_dir / 'cut_0.mcap'
+    with open(mcap_path, 'rb') as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    assert len(chunks) > 10
+    sixth = chunks[5]
+    cut_at = sixth.chunk_start_offset + sixth.chunk_length // 2
+    mcap_path.write_bytes(mcap_path.read_bytes()[:cut_at])
+    kept = sixth.message_start_time // 1000    # messages are one per 1000 ns from 0
+
+    reader = BagReader(bag_dir)
+    assert reader.unfinished and reader.message_counts() == {'/c/encoder': kept}
+    assert [m.log_time_ns for m in reader.messages()] == [k * 1000 for k in range(kept)]
+    skipped = cut_at - sixth.chunk_start_offset
+    assert reader.warning == (
+        f'{mcap_path}: unfinished bag (no summary: recorder killed?): read {kept} messages '
+        f'from its complete chunks, skipped a truncated chunk at the end ({skipped} bytes); '
+        f'`aeropend reindex {bag_dir}` repairs it')
+
+    report = reindex(bag_dir)
+    assert report.kept == {'/c/encoder': kept}
+    assert report.dropped == f'a truncated chunk at the end ({skipped} bytes)'
+    assert BagReader(bag_dir).warning is None
+    with AnyReader([bag_dir]) as any_reader:
+        (connection,) = any_reader.connections
+        assert connection.msgcount == kept
+        stamps = [any_reader.deserialize(raw, connection.msgtype).header.stamp.nanosec
+                  for _c, _t, raw in any_reader.messages()]
+    assert stamps == [k * 1000 for k in range(kept)]
+
+
+def test_corrupt_chunk_of_an_unfinished_bag_stops_the_read_there(tmp_path):
+    from mcap.reader import make_reader
+
+    from aeropend_msgs_util import cdr
+    bag_dir = tmp_path / 'bad'
+    with BagWriter(bag_dir, chunk_size=8000) as bag:
+        bag.add_topic('/c/encoder', 'sensor_msgs/msg/JointState')
+        for k in range(2000):
+            bag.write('/c/encoder', cdr.encode_joint_state(0, k, position=[k]), k)
+    mcap_path = bag_dir / 'bad_0.mcap'
+    with open(mcap_path, 'rb') as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    data = bytearray(mcap_path.read_bytes()[:chunks[8].chunk_start_offset])  # no summary
+    third = chunks[2]
+    middle = third.chunk_start_offset + third.chunk_length // 2
+    data[middle:middle + 8] = b'\xff' * 8
+    mcap_path.write_bytes(bytes(data))
+    reader = BagReader(bag_dir)
+    assert reader.message_counts() == {'/c/encoder': third.message_start_time}
+    assert f'skipped a corrupt chunk at byte {third.chunk_start_offset} and the ' \
+           f'{len(data) - third.chunk_start_offset} bytes from there (CRCValidationError' \
+        in reader.warning
+
+
+def test_payloads_are_every_message_per_topic_in_log_time_order(tmp_path):
+    bag_dir = tmp_path / 'p'
+    with BagWriter(bag_dir) as bag:
+        bag.add_topic('/a', 'std_msgs/msg/String')
+        bag.add_topic('/b', 'rosgraph_msgs/msg/Clock')
+        for t, text in ((30, 'c'), (10, 'a'), (20, 'b'), (10, 'a2')):
+            bag.write('/a', string_cdr(text), t)
+        bag.write('/b', clock_cdr(1, 0), 5)
+    payloads = BagReader(bag_dir).payloads(['/a'])
+    assert list(payloads) == ['/a']
+    a = payloads['/a']
+    assert a.type_name == 'std_msgs/msg/String'
+    assert a.log_time_ns.tolist() == [10, 10, 20, 30]
+    assert a.data == [string_cdr(x) for x in ('a', 'a2', 'b', 'c')]   # ties: written order
+    assert BagReader(bag_dir).payloads()['/b'].data == [clock_cdr(1, 0)]
