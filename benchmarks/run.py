@@ -6,12 +6,15 @@
   separate processes, recorded;
 - H-infinity synthesis time (central and gamma-optimal), LMI design time (Clarabel);
 - replay throughput with a recorder attached;
+- reading a 60 s, 1 kHz bag for analysis (``analysis.load_series``);
 - the per-sample cost of the ROS-free pieces (model step, motor allocation, controller).
 """
 
 import argparse
 import dataclasses
+import math
 import os
+import struct
 import tempfile
 import time
 import timeit
@@ -77,6 +80,53 @@ def bench_replay(duration: float) -> None:
                   f'messages, all recorded: {counts["recorded"] == counts["published"]})')
 
 
+def write_synthetic_bag(bag_dir: Path, seconds: float = 60.0, rate_hz: int = 1000) -> int:
+    """A bag shaped like a recorded H-infinity/switched run: /clock and six graph topics
+    (five JointState, one Int32) at ``rate_hz``, CDR from aeropend_msgs_util.cdr's
+    encoders (mcap_ros2's bytes, which rosbags reads too). Returns the message count."""
+    from aeropend_msgs_util import cdr
+    from aeropend_msgs_util.bag import BagWriter
+    js, ns = 'sensor_msgs/msg/JointState', '/bench'
+    with BagWriter(bag_dir) as bag:
+        bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+        for topic in ('encoder', 'reference', 'torque_command', 'applied_torque',
+                      'motor_voltages'):
+            bag.add_topic(f'{ns}/{topic}', js)
+        bag.add_topic(f'{ns}/switching_index', 'std_msgs/msg/Int32')
+        for k in range(int(seconds * rate_hz)):
+            t_ns = k * (1_000_000_000 // rate_hz)
+            sec, nanosec = divmod(t_ns, 1_000_000_000)
+            y, u = math.sin(k * 1e-3), 0.1 * math.cos(k * 1e-3)
+            bag.write('/clock', b'\x00\x01\x00\x00' + struct.pack('<iI', sec, nanosec), t_ns)
+            for topic, kw in (('encoder', {'position': [y]}), ('reference', {'position': [1.0]}),
+                              ('torque_command', {'effort': [u]}),
+                              ('applied_torque', {'effort': [u]}),
+                              ('motor_voltages', {'effort': [max(u, 0) * 20, 0.0]})):
+                names = ['left_motor', 'right_motor'] if topic == 'motor_voltages' else ['pivot']
+                bag.write(f'{ns}/{topic}', cdr.encode_joint_state(sec, nanosec, name=names, **kw),
+                          t_ns)
+            bag.write(f'{ns}/switching_index', cdr.encode_int32(1 + k % 8), t_ns)
+        return bag.message_count
+
+
+def bench_bag_read(seconds: float = 60.0) -> None:
+    """Messages per second that ``analysis.load_series`` reads from a 60 s, 1 kHz bag."""
+    from aeropend_control.analysis import load_series
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = Path(tmp) / 'bag'
+        count = write_synthetic_bag(bag, seconds)
+        size = (bag / 'bag_0.mcap').stat().st_size
+        runs = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            series = load_series(bag)
+            runs.append(time.perf_counter() - t0)
+        wall = sorted(runs)[1]
+    print(f'bag_read_msgs_per_s: {count / wall:9.0f} ({count} messages, {size / 1e6:.0f} MB, '
+          f'{seconds:g} s at 1 kHz, read by load_series in {wall:.2f} s, median of 3; '
+          f'{len(series["encoder"].t)} encoder samples)')
+
+
 def bench_kernels() -> None:
     from aeropend_control import hinf
     from aeropend_plant.model import Pendulum
@@ -98,6 +148,7 @@ if __name__ == '__main__':
     ap.add_argument('--duration', type=float, default=3.0)
     args = ap.parse_args()
     bench_kernels()
+    bench_bag_read()
     bench_design()
     bench_lmi()
     bench_loop(args.duration)

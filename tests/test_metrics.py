@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from aeropend_control.metrics import SSE_FRACTION, profile_metrics, step_metrics
+from aeropend_control.metrics import SSE_FRACTION, profile_metrics, sample_gaps, step_metrics
 
 
 # --- analytic responses ----------------------------------------------------------
@@ -333,3 +333,23 @@ def test_step_metrics_bad_inputs(kwargs, match):
 def test_t_step_is_keyword_only():
     with pytest.raises(TypeError):
         step_metrics(T_OK, Y_OK, 1.0, 0.5)
+
+
+# --- gaps in sampled streams --------------------------------------------------------
+
+def test_sample_gaps_counts_missing_samples_and_the_largest_gap():
+    t = np.arange(1000) * 1e-3
+    keep = np.ones(1000, bool)
+    keep[[100, 101, 102]] = False      # a gap of 4 periods: 3 missing
+    keep[500] = False                  # 2 periods: 1 missing
+    gaps = sample_gaps(t[keep])
+    assert gaps.period == pytest.approx(1e-3)
+    assert (gaps.gaps, gaps.missing) == (2, 4)
+    assert gaps.largest == pytest.approx(4e-3) and gaps.largest_at == pytest.approx(0.103)
+    # 1.5 periods is not a gap; 1.6 is one, missing one sample
+    assert sample_gaps([0.0, 1.0, 2.0, 3.5]).missing == 0
+    assert sample_gaps([0.0, 1.0, 2.0, 3.6]).missing == 1
+    # jitter around the period is not a gap, and too few samples say nothing
+    jittered = np.arange(100) * 1e-3 + np.random.default_rng(0).uniform(-2e-4, 2e-4, 100)
+    assert sample_gaps(jittered).missing == 0
+    assert sample_gaps([1.0]).missing == 0 and math.isnan(sample_gaps([]).period)

@@ -2,6 +2,10 @@
 
 Series are read from header stamps (sim time), not from log times: a lockstep run's
 samples then line up exactly, whatever the recorder's receive times were.
+
+The bag's JointState, Int32 and String topics are decoded a whole topic at a time by
+:mod:`aeropend_msgs_util.cdr` (numpy, straight from the CDR bytes); any other type, or
+CDR that is not little-endian, goes through mcap_ros2's generic decoder.
 """
 
 from __future__ import annotations
@@ -9,10 +13,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Union
 
 import numpy as np
 
-from aeropend_msgs_util.bag import BagError, BagReader
+from aeropend_msgs_util import cdr
+from aeropend_msgs_util.bag import BagError, BagReader, TopicPayloads
 
 from . import metrics as m
 
@@ -27,6 +33,8 @@ SERIES = {
     'active_controller': ('data', 0),  # std_msgs/String, latched, on each change
 }
 
+Bag = Union[str, Path, BagReader]
+
 
 @dataclass
 class Series:
@@ -34,45 +42,105 @@ class Series:
     v: np.ndarray   # (n,) or (n, k)
 
 
-def load_series(bag_path: str | Path, namespace: str | None = None) -> dict[str, Series]:
+def open_bag(bag: Bag) -> BagReader:
+    """``bag`` itself if it is an open BagReader, else a BagReader of that path."""
+    return bag if isinstance(bag, BagReader) else BagReader(bag)
+
+
+def load_series(bag: Bag, namespace: str | None = None) -> dict[str, Series]:
     """Every known topic of a bag as stamped arrays, keyed by the topic's name relative to
-    the graph's namespace (that of the encoder topic, unless ``namespace`` is given)."""
-    with BagReader(bag_path) as reader:
-        if namespace is None:
-            encoders = [t for t in reader.topics() if t.rsplit('/', 1)[-1] == 'encoder']
-            if len(encoders) != 1:
-                raise BagError(f'{bag_path}: expected one encoder topic, found {encoders}; '
-                               f'topics are {sorted(reader.topics())}')
-            namespace = encoders[0].rsplit('/', 1)[0]
-        ns = namespace.rstrip('/')
-        by_short = {}
-        for topic in reader.topics():
-            if topic.rsplit('/', 1)[-1] in SERIES:
-                # keys are relative to the graph's namespace: 'encoder', 'hinf/torque_command'
-                by_short[topic[len(ns) + 1:] if topic.startswith(ns + '/')
-                         else topic.lstrip('/')] = topic
-        raw: dict[str, tuple[list, list]] = {s: ([], []) for s in by_short}
-        short_of = {v: k for k, v in by_short.items()}
-        for topic, log_ns, msg in reader.decoded(list(by_short.values())):
-            short = short_of[topic]
-            fld, width = SERIES[short.rsplit('/', 1)[-1]]
-            if width == 0:
-                raw[short][0].append(log_ns * 1e-9)
-                raw[short][1].append(getattr(msg, fld))
-                continue
-            values = list(getattr(msg, fld))
-            if len(values) < width:
-                continue
-            stamp = msg.header.stamp
-            raw[short][0].append(stamp.sec + stamp.nanosec * 1e-9)
-            raw[short][1].append(values[:width] if width > 1 else values[0])
+    the graph's namespace (that of the encoder topic, unless ``namespace`` is given).
+
+    Parameters
+    ----------
+    bag : path or BagReader
+        The bag (folder or .mcap file), or a reader already open on it.
+    namespace : str, optional
+        The graph's namespace, e.g. ``'/breganon_pi_step'``.
+
+    Returns
+    -------
+    dict of str to Series
+        JointState topics timed by their header stamps, with the first value (two for
+        ``motor_voltages``) of their field; messages with fewer values are left out.
+        ``switching_index`` and ``active_controller`` are timed by log time. Each series
+        is sorted by time (stable).
+    """
+    reader = open_bag(bag)
+    topics = reader.topics()
+    if namespace is None:
+        encoders = [t for t in topics if t.rsplit('/', 1)[-1] == 'encoder']
+        if len(encoders) != 1:
+            raise BagError(f'{reader.path}: expected one encoder topic, found {encoders}; '
+                           f'topics are {sorted(topics)}')
+        namespace = encoders[0].rsplit('/', 1)[0]
+    ns = namespace.rstrip('/')
+    by_short = {}
+    for topic in topics:
+        if topic.rsplit('/', 1)[-1] in SERIES:
+            # keys are relative to the graph's namespace: 'encoder', 'hinf/torque_command'
+            by_short[topic[len(ns) + 1:] if topic.startswith(ns + '/')
+                     else topic.lstrip('/')] = topic
+    payloads = reader.payloads(list(by_short.values()))
     out = {}
-    for short, (t, v) in raw.items():
-        t_arr = np.asarray(t, dtype=float)
-        v_arr = np.asarray(v, dtype=object if v and isinstance(v[0], str) else float)
-        order = np.argsort(t_arr, kind='stable')
-        out[short] = Series(t_arr[order], v_arr[order])
+    for short, topic in by_short.items():
+        field, width = SERIES[short.rsplit('/', 1)[-1]]
+        try:
+            t, v = _fast_series(payloads[topic], field, width)
+        except cdr.CdrError:
+            t = v = None   # e.g. big-endian CDR from another middleware
+        if t is None:
+            t, v = _generic_series(reader, topic, payloads[topic], field, width)
+        order = np.argsort(t, kind='stable')
+        out[short] = Series(t[order], v[order])
     return out
+
+
+def _fast_series(p: TopicPayloads, field: str, width: int):
+    """(t, v) of a topic whose type the cdr module decodes, else (None, None)."""
+    if width == 0:
+        if p.type_name == cdr.INT32:
+            return p.log_time_ns * 1e-9, cdr.int32_column(p.data).astype(float)
+        if p.type_name == cdr.STRING:
+            return p.log_time_ns * 1e-9, np.array(cdr.string_column(p.data), dtype=object)
+        return None, None
+    if p.type_name != cdr.JOINT_STATE:
+        return None, None
+    column = cdr.joint_state_column(p.data, field, width)
+    keep = column.complete
+    # the same float operations as stamp.sec + stamp.nanosec * 1e-9 per message
+    t = column.sec[keep] + column.nanosec[keep] * 1e-9
+    v = column.values[keep]
+    return t, (v[:, 0] if width == 1 else v)
+
+
+def _generic_series(reader: BagReader, topic: str, p: TopicPayloads, field: str, width: int):
+    """(t, v) of a topic decoded message by message by mcap_ros2 (any ROS 2 type)."""
+    decode = reader.decoder_for(topic)
+    t, v = [], []
+    for log_ns, data in zip(p.log_time_ns.tolist(), p.data):
+        try:
+            msg = decode(data)
+            if width == 0:
+                t.append(log_ns * 1e-9)
+                v.append(getattr(msg, field))
+                continue
+            values = list(getattr(msg, field))
+            stamp = msg.header.stamp
+        except AttributeError as exc:
+            raise BagError(f'{reader.path}: topic {topic} ({p.type_name}) cannot be read '
+                           f'as a series of {field}: {exc}') from None
+        except Exception as exc:
+            raise BagError(f'{reader.path}: cannot decode a message on {topic} at '
+                           f'{log_ns} ns: {type(exc).__name__}: {exc}') from None
+        if len(values) < width:
+            continue
+        t.append(stamp.sec + stamp.nanosec * 1e-9)
+        v.append(values[:width] if width > 1 else values[0])
+    v_arr = np.asarray(v, dtype=object if v and isinstance(v[0], str) else float)
+    if width > 1:
+        v_arr = v_arr.reshape(-1, width)
+    return np.asarray(t, dtype=float), v_arr
 
 
 def on_encoder_grid(series: dict[str, Series], name: str) -> np.ndarray | None:
@@ -85,12 +153,24 @@ def on_encoder_grid(series: dict[str, Series], name: str) -> np.ndarray | None:
     return s.v[idx]
 
 
-def bag_metrics(bag_path: str | Path, spec: dict | None = None) -> dict:
-    """Step metrics (kind 'step') or per-step metrics of a profile (kind 'profile').
+def bag_metrics(bag: Bag, spec: dict | None = None) -> dict:
+    """Step metrics (kind 'step'), per-step metrics of a profile (kind 'profile') or the
+    bumps of controller switches (kind 'swap'), plus what makes the run suspect.
 
     With no spec, a single change of the reference is read as a step, several as a profile.
+
+    Returns
+    -------
+    dict
+        The metrics (JSON-ready); ``'warnings'`` lists, one line each, whatever means the
+        run is not what its numbers look like (see :func:`bag_warnings`).
     """
-    series = load_series(bag_path)
+    reader = open_bag(bag)
+    bag_path = reader.path
+    series = load_series(reader)
+    warnings = bag_warnings(reader, series)
+    if len(series['encoder'].t) == 0:
+        raise BagError(f'{bag_path}: the encoder topic has no messages: nothing to measure')
     t, y = series['encoder'].t, series['encoder'].v
     r = on_encoder_grid(series, 'reference')
     if r is None:
@@ -137,7 +217,49 @@ def bag_metrics(bag_path: str | Path, spec: dict | None = None) -> dict:
                                                     t_step=float(t[0]), band=band)
     if 'switching_index' in series:
         result['switching'] = switching_summary(series['switching_index'])
+    result['warnings'] = warnings
     return _jsonable(result)
+
+
+def bag_warnings(reader: BagReader, series: dict[str, Series]) -> list[str]:
+    """One line for each thing that makes a run not what its metrics look like.
+
+    - the bag is unfinished (its recorder was killed; :attr:`BagReader.warning`);
+    - a recorded topic holds no messages;
+    - the loop never moved: no ``torque_command``/``applied_torque`` topic, or every
+      applied torque (the command without an applied topic) exactly 0 while the
+      reference changes (an unpowered rod "tracks" a step with 0 % overshoot);
+    - encoder samples are missing: spacings of the stamps longer than 1.5 median
+      periods (how many samples, the largest gap);
+    - the recorder declared lost messages (``messages_lost`` in metadata.yaml).
+    """
+    warnings = []
+    if reader.warning:
+        warnings.append(reader.warning)
+    for topic, count in reader.message_counts().items():
+        if count == 0:
+            warnings.append(f'{topic}: no messages (the topic was recorded but is empty)')
+    torque_name = next((k for k in ('applied_torque', 'torque_command')
+                        if k in series and len(series[k].t)), None)
+    reference = series.get('reference')
+    moves = reference is not None and bool(np.any(np.diff(reference.v) != 0))
+    if torque_name is None:
+        warnings.append('no torque_command or applied_torque messages: the loop never '
+                        'drove the rod (these metrics are of an unpowered run)')
+    elif moves and not np.any(series[torque_name].v != 0):
+        warnings.append(f'{torque_name}: all {len(series[torque_name].t)} torques are '
+                        'exactly 0 while the reference changes: the loop never moved')
+    gaps = m.sample_gaps(series['encoder'].t) if 'encoder' in series else None
+    if gaps is not None and gaps.missing:
+        warnings.append(
+            f'encoder: {gaps.missing} samples missing in {gaps.gaps} gaps (spacings over '
+            f'{m.GAP_FACTOR:g} x the median period of {gaps.period * 1e3:.4g} ms); largest '
+            f'gap {gaps.largest * 1e3:.4g} ms, ending at t = {gaps.largest_at:.4f} s')
+    lost = {t: n for t, n in reader.lost_counts().items() if n}
+    if lost:
+        warnings.append(f'the recorder lost {sum(lost.values())} messages: '
+                        + ', '.join(f'{t} {n}' for t, n in lost.items()))
+    return warnings
 
 
 def switch_stamps(series: dict[str, Series]) -> list[float]:
@@ -195,13 +317,19 @@ def _jsonable(x):
     return x
 
 
-def plot_bag(bag_path: str | Path, png: str | Path, title: str = '') -> Path:
-    """Angle with reference, error, torque, voltages: the panels of Breganon 2021 Fig. 9."""
+def plot_bag(bag: Bag, png: str | Path, title: str = '') -> Path:
+    """Angle with reference, error, torque, voltages: the panels of Breganon 2021 Fig. 9.
+
+    The folder of ``png`` is created first, so a place that cannot hold it fails (as an
+    OSError naming it) before the bag is read.
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    series = load_series(bag_path)
+    png = Path(png)
+    png.parent.mkdir(parents=True, exist_ok=True)
+    series = load_series(bag)
     t, y = series['encoder'].t, series['encoder'].v
     r = on_encoder_grid(series, 'reference')
     extra = [k for k in ('motor_voltages', 'switching_index') if k in series]
@@ -239,8 +367,8 @@ def plot_bag(bag_path: str | Path, png: str | Path, title: str = '') -> Path:
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    png = Path(png)
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
+    try:
+        fig.savefig(png, dpi=110)
+    finally:
+        plt.close(fig)
     return png

@@ -10,7 +10,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from aeropend_msgs_util.bag import BagReader
+from .analysis import Bag, open_bag
 
 
 def flatten(value, prefix: str = '') -> dict:
@@ -30,16 +30,20 @@ def flatten(value, prefix: str = '') -> dict:
     return {prefix[:-1]: value}
 
 
-def export_csv(bag: str | Path, out_dir: str | Path) -> list[Path]:
-    """Write ``<out_dir>/<topic with / as __>.csv`` for every topic; return the paths."""
+def export_csv(bag: Bag, out_dir: str | Path) -> list[Path]:
+    """Write ``<out_dir>/<topic with / as __>.csv`` for every topic; return the paths.
+
+    ``bag`` is a bag path or an open BagReader. The folder is created before the bag is
+    read, so a place that cannot hold it fails first (an OSError naming it).
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows: dict[str, list[dict]] = {}
-    with BagReader(bag) as reader:
-        for topic in reader.topics():
-            rows[topic] = []
-        for topic, log_ns, msg in reader.decoded():
-            rows[topic].append({'log_time_ns': log_ns, **flatten(msg)})
+    reader = open_bag(bag)
+    for topic in reader.topics():
+        rows[topic] = []
+    for topic, log_ns, msg in reader.decoded():
+        rows[topic].append({'log_time_ns': log_ns, **flatten(msg)})
     paths = []
     for topic, items in rows.items():
         columns: dict[str, None] = {'log_time_ns': None}

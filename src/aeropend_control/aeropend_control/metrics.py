@@ -29,19 +29,67 @@ Conventions (for a step of size ``step = r_final - y_initial``):
   averaging length used, in seconds.
 * ``peak_u`` is max |u| over the window. ``peak_volts`` is max |volts[:, j]| per
   column (a list, one entry per motor).
+
+``sample_gaps`` finds missing samples in a stream that should be evenly spaced.
 """
 
 from __future__ import annotations
 
 import math
-from typing import List
+from typing import List, NamedTuple
 
 import numpy as np
 
-__all__ = ['step_metrics', 'profile_metrics', 'SSE_FRACTION']
+__all__ = ['step_metrics', 'profile_metrics', 'sample_gaps', 'SampleGaps', 'SSE_FRACTION',
+           'GAP_FACTOR']
 
 #: fraction of the window duration averaged for the steady-state error
 SSE_FRACTION = 0.05
+#: a spacing longer than this many median periods is a gap (samples missing)
+GAP_FACTOR = 1.5
+
+
+class SampleGaps(NamedTuple):
+    """Gaps of a sampled stream; see :func:`sample_gaps`."""
+
+    period: float        # median spacing [s]
+    gaps: int            # how many spacings exceed GAP_FACTOR periods
+    missing: int         # samples missing in them (a gap of k periods misses k - 1)
+    largest: float       # the largest spacing [s]
+    largest_at: float    # the time of the sample that ends it [s]
+
+
+def sample_gaps(t, factor: float = GAP_FACTOR) -> SampleGaps:
+    """Gaps in the times of a stream that should be evenly spaced (e.g. encoder stamps).
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times [s], sorted.
+    factor : float
+        A spacing longer than ``factor`` times the median spacing is a gap.
+
+    Returns
+    -------
+    SampleGaps
+        The median period, the number of gaps and of missing samples (each gap of
+        ``k`` periods, rounded, misses ``k - 1``), and the largest spacing with where
+        it ends. With fewer than two samples, or a zero median spacing, nothing is
+        counted.
+    """
+    t = np.asarray(t, dtype=float)
+    dt = np.diff(t)
+    if len(dt) == 0:
+        return SampleGaps(math.nan, 0, 0, math.nan, math.nan)
+    period = float(np.median(dt))
+    k = int(np.argmax(dt))
+    largest, largest_at = float(dt[k]), float(t[k + 1])
+    if period <= 0:
+        return SampleGaps(period, 0, 0, largest, largest_at)
+    long = dt[dt > factor * period]
+    # a spacing just over factor periods still rounds to 2 periods: one sample missing
+    missing = int(np.sum(np.maximum(np.round(long / period), 2) - 1))
+    return SampleGaps(period, int(len(long)), missing, largest, largest_at)
 
 
 def _as_1d(name, a):

@@ -1,0 +1,81 @@
+"""Bags written as the recorder would, without running the graph (for analysis and CLI tests)."""
+
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+
+from aeropend_msgs_util import cdr
+from aeropend_msgs_util.bag import BagWriter
+
+NS = '/x'
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+
+
+def rclpy_joint_state(sec, nanosec, **fields) -> bytes:
+    """What a raw subscription delivers: rclpy's CDR, with its garbage padding."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    msg = JointState(name=list(fields.get('name', ())),
+                     position=list(fields.get('position', ())),
+                     velocity=list(fields.get('velocity', ())),
+                     effort=list(fields.get('effort', ())))
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    msg.header.frame_id = fields.get('frame_id', '')
+    return serialize_message(msg)
+
+
+def step_bag(path: Path, *, n: int = 3001, torque: str | None = 'model', missing=(),
+             empty_topics=(), lost: dict | None = None, encode=cdr.encode_joint_state,
+             unfinished: bool = False) -> Path:
+    """A first-order step (tau = 0.2 s) to 1 rad at t = 1 s, sampled at 1 kHz.
+
+    Parameters
+    ----------
+    torque : {'model', 'zero', None}
+        ``applied_torque``/``torque_command`` proportional to the error, all exactly 0,
+        or no torque topics at all.
+    missing : iterable of int
+        Encoder samples (indexes) that are not in the bag.
+    empty_topics : iterable of str
+        Topics (relative to the namespace) added but never written.
+    lost : dict, optional
+        ``{relative topic: count}`` declared with ``set_lost``.
+    encode : callable
+        The JointState encoder (``cdr.encode_joint_state`` or :func:`rclpy_joint_state`).
+    unfinished : bool
+        Leave the bag as a writer killed after its last flush() leaves it (no summary).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    missing = set(missing)
+    live = path.with_name(path.name + '.live') if unfinished else path
+    bag = BagWriter(live, custom_data={'scenario': 'synthetic'},
+                    storage_filename=f'{path.name}_0.mcap')
+    topics = ['encoder', 'reference'] + (['torque_command', 'applied_torque'] if torque else [])
+    for topic in topics + list(empty_topics):
+        bag.add_topic(f'{NS}/{topic}', JOINT_STATE)
+    for k in range(n):
+        t = k * 1e-3
+        stamp = divmod(k * 1_000_000, 1_000_000_000)
+        r = 1.0 if t >= 1.0 else 0.0
+        y = 0.0 if t < 1.0 else 1.0 - math.exp(-(t - 1.0) / 0.2)
+        log = k * 1_000_000
+        if k not in missing:
+            bag.write(f'{NS}/encoder', encode(*stamp, name=['pivot'], position=[y]), log)
+        bag.write(f'{NS}/reference', encode(*stamp, name=['pivot'], position=[r]), log)
+        if torque:
+            u = 0.0 if torque == 'zero' else 0.5 * (r - y)
+            for topic in ('torque_command', 'applied_torque'):
+                bag.write(f'{NS}/{topic}', encode(*stamp, name=['pivot'], effort=[u]), log)
+    for topic, count in (lost or {}).items():
+        bag.set_lost(f'{NS}/{topic}', count)
+    if unfinished:
+        bag.flush()
+        shutil.copytree(live, path)   # what is on disk now, before close() finishes it
+    bag.close()
+    return path

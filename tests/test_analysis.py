@@ -1,0 +1,162 @@
+"""Reading bags for analysis (fast CDR path against the generic decoder) and the warnings
+of bag_metrics."""
+
+import math
+import struct
+
+import numpy as np
+import pytest
+
+from aeropend_control.analysis import SERIES, bag_metrics, load_series
+from aeropend_msgs_util import cdr
+from aeropend_msgs_util.bag import BagReader, BagWriter
+from synthetic import JOINT_STATE, NS, rclpy_joint_state, step_bag
+
+
+def generic_series(bag):
+    """The series as mcap_ros2's dynamic decoder reads them, message by message (what
+    load_series did before the fast path): the oracle."""
+    reader = BagReader(bag)
+    raw = {}
+    for topic, log_ns, msg in reader.decoded([t for t in reader.topics() if t != '/clock']):
+        short = topic[len(NS) + 1:]
+        field, width = SERIES[short.rsplit('/', 1)[-1]]
+        t, v = raw.setdefault(short, ([], []))
+        if width == 0:
+            t.append(log_ns * 1e-9)
+            v.append(getattr(msg, field))
+            continue
+        values = list(getattr(msg, field))
+        if len(values) >= width:
+            t.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+            v.append(values[:width] if width > 1 else values[0])
+    out = {}
+    for short, (t, v) in raw.items():
+        t = np.asarray(t, dtype=float)
+        v = np.asarray(v, dtype=object if v and isinstance(v[0], str) else float)
+        order = np.argsort(t, kind='stable')
+        out[short] = (t[order], v[order])
+    return out
+
+
+def graph_bag(path, n=600):
+    """Every kind of topic the graph records, with rclpy's padded bytes on some topics,
+    messages without values, several joints, an odd frame id, out-of-order log times."""
+    rng = np.random.default_rng(11)
+    with BagWriter(path) as bag:
+        for topic in ('encoder', 'reference', 'torque_command', 'applied_torque',
+                      'motor_voltages', 'hinf/torque_command'):
+            bag.add_topic(f'{NS}/{topic}', JOINT_STATE)
+        bag.add_topic(f'{NS}/switching_index', 'std_msgs/msg/Int32')
+        bag.add_topic(f'{NS}/active_controller', 'std_msgs/msg/String')
+        bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+        for k in range(n):
+            stamp = divmod(k * 1_000_000 + 7, 1_000_000_000)
+            log = k * 1_000_000 + (500_000 if k % 50 == 3 else 0)   # a late receive now and then
+            encode = rclpy_joint_state if k % 4 == 0 else cdr.encode_joint_state
+            bag.write(f'{NS}/encoder', encode(*stamp, name=['pivot'],
+                                              position=[rng.normal()]), log)
+            bag.write(f'{NS}/reference', encode(*stamp, name=['pivot'], frame_id='odd',
+                                                position=[float(k > 100)]), log)
+            effort = [] if k % 97 == 5 else [rng.normal()]   # commands with no value
+            bag.write(f'{NS}/torque_command', encode(*stamp, name=['pivot'], effort=effort), log)
+            bag.write(f'{NS}/hinf/torque_command', encode(*stamp, effort=effort), log)
+            bag.write(f'{NS}/applied_torque', encode(*stamp, name=['pivot'],
+                                                     effort=[rng.normal()]), log)
+            bag.write(f'{NS}/motor_voltages', encode(
+                *stamp, name=['left_motor', 'right_motor'], effort=list(rng.normal(size=2))),
+                log)
+            bag.write(f'{NS}/switching_index', cdr.encode_int32(int(rng.integers(1, 9))), log)
+            bag.write('/clock', b'\x00\x01\x00\x00' + struct.pack('<iI', *stamp), log)
+            if k in (0, 250, 251):
+                bag.write(f'{NS}/active_controller',
+                          cdr.encode_string('hinf' if k != 250 else 'switched'), log)
+    return path
+
+
+def assert_same_series(got, want):
+    assert sorted(got) == sorted(want)
+    for short, (t, v) in want.items():
+        assert got[short].t.tobytes() == t.tobytes(), short
+        if v.dtype == object:
+            assert list(got[short].v) == list(v), short
+        else:
+            assert got[short].v.shape == v.shape and got[short].v.tobytes() == v.tobytes(), \
+                short
+
+
+def test_fast_series_equal_the_generic_decoder_bit_for_bit(tmp_path):
+    bag = graph_bag(tmp_path / 'bag')
+    series = load_series(bag)
+    assert_same_series(series, generic_series(bag))
+    assert len(series['torque_command'].t) == 600 - sum(k % 97 == 5 for k in range(600))
+    assert series['motor_voltages'].v.shape == (600, 2)
+    assert list(series['active_controller'].v) == ['hinf', 'switched', 'hinf']
+
+
+def test_other_types_and_big_endian_cdr_go_to_the_generic_decoder(tmp_path):
+    """switching_index as std_msgs/Int64 (no fast decoder) and an encoder published in
+    big-endian CDR (the fast decoder refuses it) still give the right series."""
+    def big_endian_joint_state(sec, nanosec, position):
+        body = struct.pack('>iI', sec, nanosec) + struct.pack('>I', 1) + b'\x00'  # frame_id ''
+        body += b'\x00' * 3 + struct.pack('>I', 1) + struct.pack('>I', 6) + b'pivot\x00'
+        body += b'\x00' * 2 + struct.pack('>I', 1) + b'\x00' * 4 + struct.pack('>d', position)
+        body += struct.pack('>II', 0, 0)
+        return b'\x00\x00\x00\x00' + body
+
+    path = tmp_path / 'bag'
+    with BagWriter(path) as bag:
+        bag.add_topic(f'{NS}/encoder', JOINT_STATE)
+        bag.add_topic(f'{NS}/switching_index', 'std_msgs/msg/Int64')
+        for k in range(20):
+            bag.write(f'{NS}/encoder', big_endian_joint_state(0, k * 1000, k / 8), k * 1000)
+            bag.write(f'{NS}/switching_index',
+                      b'\x00\x01\x00\x00' + struct.pack('<q', 2**40 + k), k * 1000)
+    with pytest.raises(cdr.CdrError):
+        cdr.decode_joint_state(big_endian_joint_state(0, 0, 1.0))
+    series = load_series(path)
+    assert series['encoder'].v.tolist() == [k / 8 for k in range(20)]
+    assert series['encoder'].t.tolist() == [k * 1000 * 1e-9 for k in range(20)]
+    assert series['switching_index'].v.tolist() == [float(2**40 + k) for k in range(20)]
+
+
+# ---------------------------------------------------------------------------------------
+# bag_metrics warnings
+# ---------------------------------------------------------------------------------------
+
+def test_a_clean_run_has_no_warnings(tmp_path):
+    m = bag_metrics(step_bag(tmp_path / 'bag'))
+    assert m['warnings'] == []
+    assert m['step']['rise_time'] == pytest.approx(0.2 * math.log(9), abs=2e-3)
+
+
+def test_a_loop_that_never_moved_is_warned_about(tmp_path):
+    m = bag_metrics(step_bag(tmp_path / 'zero', torque='zero'))
+    assert m['step']['overshoot_percent'] == 0.0      # what the numbers alone say
+    assert m['warnings'] == ['applied_torque: all 3001 torques are exactly 0 while the '
+                             'reference changes: the loop never moved']
+    m = bag_metrics(step_bag(tmp_path / 'none', torque=None))
+    assert m['warnings'] == ['no torque_command or applied_torque messages: the loop never '
+                             'drove the rod (these metrics are of an unpowered run)']
+
+
+def test_empty_topics_missing_samples_and_lost_messages_are_warned_about(tmp_path):
+    missing = list(range(1500, 1510)) + [2000]
+    m = bag_metrics(step_bag(tmp_path / 'bag', missing=missing, empty_topics=['motor_voltages'],
+                             lost={'encoder': 11, 'reference': 2}))
+    assert m['samples']['encoder'] == 3001 - 11
+    assert m['warnings'] == [
+        f'{NS}/motor_voltages: no messages (the topic was recorded but is empty)',
+        'encoder: 11 samples missing in 2 gaps (spacings over 1.5 x the median period of '
+        '1 ms); largest gap 11 ms, ending at t = 1.5100 s',
+        f'the recorder lost 13 messages: {NS}/encoder 11, {NS}/reference 2',
+    ]
+
+
+def test_an_unfinished_bag_is_measured_with_its_warning(tmp_path):
+    bag = step_bag(tmp_path / 'bag', unfinished=True)
+    reader = BagReader(bag)
+    assert reader.unfinished
+    m = bag_metrics(bag)
+    assert m['warnings'] == [reader.warning]
+    assert m['samples']['encoder'] == 3001
