@@ -2,13 +2,14 @@
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from aeropend_control.cli import main
-from aeropend_msgs_util.bag import BagWriter
-from aeropend_msgs_util.messages import joint_state, seconds_to_ns
+from aeropend_msgs_util.bag import BagReader
+from synthetic import rclpy_joint_state, step_bag
 
 
 def test_identify_prints_the_two_readings(capsys):
@@ -32,29 +33,12 @@ def test_design_hinf_json_is_one_line_with_the_controller(capsys):
     assert d['norm'] < 1.0      # the central controller meets its gamma = 1 bound
 
 
-def _synthetic_bag(path, n=3001, dt=1e-3):
-    """A bag of a first-order step (tau = 0.2 s) written as the recorder would."""
-    from rclpy.serialization import serialize_message
-    w = BagWriter(path)
-    for topic in ('/x/encoder', '/x/reference'):
-        w.add_topic(topic, 'sensor_msgs/msg/JointState')
-    for k in range(n):
-        t = k * dt
-        r = 1.0 if t >= 1.0 else 0.0
-        y = 0.0 if t < 1.0 else 1.0 - math.exp(-(t - 1.0) / 0.2)
-        ns = seconds_to_ns(t)
-        # serialize_message pads, which rosbags rejects; our own reader takes it.
-        w.write('/x/encoder', serialize_message(joint_state(ns, position=[y])), ns)
-        w.write('/x/reference', serialize_message(joint_state(ns, position=[r])), ns)
-    w.close()
-
-
 def test_metrics_and_plot_of_a_bag(tmp_path, capsys):
-    bag = tmp_path / 'bag'
-    _synthetic_bag(bag)
+    # rclpy's padded bytes (what a raw subscription records; rosbags rejects them)
+    bag = step_bag(tmp_path / 'bag', encode=rclpy_joint_state)
     assert main(['metrics', str(bag), '--json']) == 0
     m = json.loads(capsys.readouterr().out)
-    assert m['kind'] == 'step'
+    assert m['kind'] == 'step' and m['warnings'] == []
     assert m['step']['overshoot_percent'] == pytest.approx(0.0, abs=1e-9)
     assert m['step']['rise_time'] == pytest.approx(0.2 * math.log(9), abs=2e-3)
     png = tmp_path / 'f.png'
@@ -62,9 +46,168 @@ def test_metrics_and_plot_of_a_bag(tmp_path, capsys):
     assert png.stat().st_size > 10_000
 
 
+def one_error_line(capsys_or_fd) -> str:
+    """stderr of a command that failed on bad input: exactly one 'aeropend: error:' line."""
+    err = capsys_or_fd.readouterr().err
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith('aeropend: error: '), err
+    return lines[0]
+
+
 @pytest.mark.parametrize('argv', [['metrics', '/no/such/bag'], ['scenario', 'nope', '--out',
                                                                   '/tmp/x']])
 def test_bad_input_is_an_error_message_not_a_traceback(argv, capsys):
-    assert main(argv) == 1
-    err = capsys.readouterr().err
-    assert err.startswith('aeropend: error:') and 'Traceback' not in err
+    assert main(argv) == 2
+    one_error_line(capsys)
+
+
+# ---------------------------------------------------------------------------------------
+# metrics warnings, --strict, unfinished bags, reindex
+# ---------------------------------------------------------------------------------------
+
+def test_metrics_warns_and_strict_fails_when_the_loop_never_moved(tmp_path, capsys):
+    bag = step_bag(tmp_path / 'bag', torque='zero')
+    warning = ('applied_torque: all 3001 torques are exactly 0 while the reference changes: '
+               'the loop never moved')
+    assert main(['metrics', str(bag), '--json']) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)['warnings'] == [warning]
+    assert err == f'aeropend: warning: {warning}\n'
+    assert main(['metrics', str(bag), '--strict']) == 1
+    assert 'overshoot' in capsys.readouterr().out
+    assert main(['metrics', str(step_bag(tmp_path / 'good')), '--strict']) == 0
+    assert capsys.readouterr().err == ''
+
+
+def test_unfinished_bag_is_read_with_one_warning_line(tmp_path, capsys):
+    bag = step_bag(tmp_path / 'bag', unfinished=True)
+    warning = f'aeropend: warning: {BagReader(bag).warning}\n'
+    assert 'unfinished bag (no summary: recorder killed?)' in warning
+    assert main(['metrics', str(bag), '--json']) == 0
+    out, err = capsys.readouterr()
+    assert err == warning and json.loads(out)['samples']['encoder'] == 3001
+    assert main(['export', str(bag), '--csv', str(tmp_path / 'csv')]) == 0
+    out, err = capsys.readouterr()
+    assert err == warning and len(out.splitlines()) == 4
+    assert len((tmp_path / 'csv' / 'x__encoder.csv').read_text().splitlines()) == 3002
+    assert main(['plot', str(bag), '--out', str(tmp_path / 'f.png')]) == 0
+    assert capsys.readouterr().err == warning
+    assert (tmp_path / 'f.png').stat().st_size > 10_000
+
+
+def test_reindex_command_repairs_an_unfinished_bag(tmp_path, capsys):
+    bag = step_bag(tmp_path / 'bag', unfinished=True)
+    assert main(['reindex', str(bag)]) == 0
+    assert capsys.readouterr().out == (
+        f'{bag}: reindexed: kept 12004 messages (/x/encoder 3001, /x/reference 3001, '
+        '/x/torque_command 3001, /x/applied_torque 3001); dropped nothing\n')
+    assert main(['metrics', str(bag), '--strict']) == 0
+    capsys.readouterr()
+    assert main(['reindex', str(bag)]) == 0
+    assert capsys.readouterr().out == f'{bag}: already indexed, left as it is\n'
+    assert main(['reindex', str(tmp_path / 'nope')]) == 2
+    assert 'reindex takes a bag folder' in one_error_line(capsys)
+
+
+def test_replay_of_an_unfinished_bag_warns_and_replays(tmp_path, capfd, ros_domain):
+    bag = step_bag(tmp_path / 'bag', n=200, unfinished=True)
+    assert main(['replay', str(bag)]) == 0
+    err = capfd.readouterr().err
+    warnings = [line for line in err.splitlines() if 'unfinished bag' in line]
+    assert len(warnings) == 1 and BagReader(bag).warning in warnings[0]
+
+
+# ---------------------------------------------------------------------------------------
+# Bad input: one line, exit code 2, never a traceback
+# ---------------------------------------------------------------------------------------
+
+def test_scenario_out_that_cannot_be_written_fails_before_ros_starts(tmp_path, capsys,
+                                                                      monkeypatch):
+    import rclpy
+
+    def no_ros(*args, **kwargs):
+        raise AssertionError('a ROS context was initialized for an unwritable --out')
+    monkeypatch.setattr(rclpy, 'init', no_ros)
+    (tmp_path / 'plain_file').write_text('x')
+    cases = {'/proc/x': 'cannot write the output folder: No such file or directory',
+             str(tmp_path / 'plain_file' / 'out'):
+                 f'cannot write the output folder: {tmp_path / "plain_file"} is a file, '
+                 'not a folder',
+             str(tmp_path / 'plain_file'): 'cannot write the output folder: exists and is '
+                                           'not a folder'}
+    for out, reason in cases.items():
+        assert main(['scenario', 'breganon-pi-step', '--out', out]) == 2
+        assert one_error_line(capsys) == f'aeropend: error: {out}: {reason}'
+
+
+@pytest.fixture
+def bag_and_file(tmp_path):
+    (tmp_path / 'plain_file').write_text('x')
+    return step_bag(tmp_path / 'bag', n=1500), tmp_path / 'plain_file'
+
+
+@pytest.mark.parametrize('command, where, expected', [
+    ('export', 'proc', '/proc/x: No such file or directory'),
+    ('export', 'under_file', '{file}/csv: {file} is a file, not a folder'),
+    ('export', 'file', '{file}: exists and is not a folder'),
+    ('plot', 'proc', '/proc/x.png: No such file or directory'),   # matplotlib adds .png
+    ('plot', 'under_file', '{file}: exists and is not a folder'),
+    ('plot', 'dir', '{file}.png: Is a directory'),
+])
+def test_output_that_cannot_be_written_is_one_line(bag_and_file, capsys, command, where,
+                                                   expected):
+    bag, plain_file = bag_and_file
+    Path(f'{plain_file}.png').mkdir()
+    out = {'proc': '/proc/x', 'under_file': f'{plain_file}/csv' if command == 'export'
+           else f'{plain_file}/f.png', 'file': str(plain_file), 'dir': f'{plain_file}.png'}[where]
+    option = '--csv' if command == 'export' else '--out'
+    assert main([command, str(bag), option, out]) == 2
+    assert one_error_line(capsys) == \
+        'aeropend: error: ' + expected.format(file=plain_file, bag=bag)
+
+
+def test_replay_of_a_non_ros2_mcap_is_one_line(tmp_path, capsys):
+    from mcap.writer import Writer
+    path = tmp_path / 'json.mcap'
+    with open(path, 'wb') as f:
+        writer = Writer(f)
+        writer.start(profile='')
+        schema = writer.register_schema('Foo', 'jsonschema', b'{}')
+        channel = writer.register_channel('/foo', 'json', schema)
+        writer.add_message(channel, 1, b'{}', 1)
+        writer.finish()
+    assert main(['replay', str(path)]) == 2
+    assert one_error_line(capsys) == (
+        f"aeropend: error: {path}: topic /foo is not ROS 2 data (message encoding 'json', "
+        "schema encoding 'jsonschema'; expected cdr messages with a ros2msg schema)")
+
+
+def test_metadata_that_is_not_yaml_is_one_line(tmp_path, capsys):
+    bag = step_bag(tmp_path / 'bag', n=100)
+    (bag / 'metadata.yaml').write_text('rosbag2_bagfile_information:\n  version: [9\n')
+    for command in (['metrics', str(bag)], ['export', str(bag), '--csv', str(tmp_path / 'c')],
+                    ['replay', str(bag)]):
+        assert main(command) == 2
+        line = one_error_line(capsys)
+        assert line.startswith(f'aeropend: error: {bag / "metadata.yaml"}: bag metadata is '
+                               'not valid YAML (line 3, column 1: '), line
+
+
+@pytest.mark.parametrize('argv, expected', [
+    (['sweep', '--random', '-3'], 'argument --random: -3: must be an integer >= 0'),
+    (['sweep', '--duration', '0'], 'argument --duration: 0: must be a number > 0'),
+    (['sweep', '--duration', '-2.5'], 'argument --duration: -2.5: must be a number > 0'),
+    (['sweep', '--duration', 'nan'], 'argument --duration: nan: must be a number > 0'),
+    (['sweep', '--workers', '0'], 'argument --workers: 0: must be an integer >= 1'),
+    (['sweep', '--random', 'many'], 'argument --random: many: not an integer >= 0'),
+    (['replay', 'bag', '--rate', '0'], 'argument --rate: 0: must be a number > 0'),
+    (['replay', 'bag', '--timeout', '-1'], 'argument --timeout: -1: must be a number > 0'),
+    (['replay', 'bag', '--start-offset', '-1'],
+     'argument --start-offset: -1: must be a number >= 0'),
+])
+def test_bad_numbers_are_refused_before_running(argv, expected, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    assert one_error_line(capsys) == \
+        f'aeropend: error: {expected} (see `aeropend {argv[0]} --help`)'

@@ -321,13 +321,16 @@ def plot_bag(bag: Bag, png: str | Path, title: str = '') -> Path:
     """Angle with reference, error, torque, voltages: the panels of Breganon 2021 Fig. 9.
 
     The folder of ``png`` is created first, so a place that cannot hold it fails (as an
-    OSError naming it) before the bag is read.
+    OSError naming it) before the bag is read. Returns the file written (``.png`` is
+    added to a name without a suffix).
     """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
     png = Path(png)
+    if not png.suffix:   # matplotlib would add it: return the file that is really written
+        png = png.with_name(png.name + '.png')
     png.parent.mkdir(parents=True, exist_ok=True)
     series = load_series(bag)
     t, y = series['encoder'].t, series['encoder'].v

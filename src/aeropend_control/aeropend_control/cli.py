@@ -2,8 +2,9 @@
 
     aeropend scenarios
     aeropend scenario NAME --out DIR [--mode lockstep|realtime] [--in-process]
-    aeropend metrics BAG
+    aeropend metrics BAG [--json] [--strict]
     aeropend plot BAG --out PNG
+    aeropend reindex BAG
     aeropend identify
     aeropend design hinf [--rig RIG] [--json [--design published|central|optimal]]
     aeropend design switched [--rig RIG] [--beta B --eta E --eta-x X] [--published] [--json]
@@ -12,19 +13,25 @@
                         [--record OUTDIR]
     aeropend reevaluate BAG --controller hinf|switched --out DIR [--set NAME=VALUE ...]
     aeropend export BAG --csv DIR
+
+Bad input (a missing or corrupt bag, a bad path, an unwritable folder, a bad value) is
+one line on stderr, ``aeropend: error: <path or value>: <reason>``, and exit code 2; a
+run that fails (a scenario that stalls, a node that dies) exits 1. ``metrics --strict``
+exits 1 when the bag raises warnings.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from pathlib import Path
 
 import yaml
 from rclpy.exceptions import ParameterException
-from pathlib import Path
 
-from aeropend_msgs_util.bag import BagError
+from aeropend_msgs_util.bag import BagError, BagReader, os_error_text, reindex
 
 from . import analysis
 from .analysis import _jsonable
@@ -79,6 +86,23 @@ def _print_comparison(metrics: dict, paper: dict) -> None:
     print()
 
 
+def _one_line(text) -> str:
+    """A message on one line (some carry a log tail or a parser's multi-line report)."""
+    return '; '.join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
+def _warn(text: str) -> None:
+    print(f'aeropend: warning: {_one_line(text)}', file=sys.stderr)
+
+
+def _open_bag(path: str) -> BagReader:
+    """A reader of the bag, after printing what is wrong with an unfinished one."""
+    reader = BagReader(path)
+    if reader.warning:
+        _warn(reader.warning)
+    return reader
+
+
 def cmd_scenarios(args) -> int:
     for name in scenario_names():
         sc = load_scenario(name)
@@ -91,6 +115,8 @@ def cmd_scenario(args) -> int:
     out = Path(args.out)
     bag = run(sc, out, mode=args.mode, in_process=args.in_process)
     metrics = analysis.bag_metrics(bag, sc.metrics)
+    for warning in metrics['warnings']:
+        _warn(warning)
     metrics.update(scenario=sc.name, mode=args.mode, in_process=args.in_process,
                    paper=sc.paper)
     (out / 'metrics.json').write_text(json.dumps(metrics, indent=2))
@@ -102,15 +128,22 @@ def cmd_scenario(args) -> int:
 
 def cmd_metrics(args) -> int:
     metrics = analysis.bag_metrics(args.bag)
+    for warning in metrics['warnings']:
+        _warn(warning)
     if args.json:
         print(json.dumps(metrics))
     else:
         _print_comparison(metrics, {})
-    return 0
+    return 1 if args.strict and metrics['warnings'] else 0
 
 
 def cmd_plot(args) -> int:
-    print(analysis.plot_bag(args.bag, args.out))
+    print(analysis.plot_bag(_open_bag(args.bag), args.out))
+    return 0
+
+
+def cmd_reindex(args) -> int:
+    print(reindex(args.bag))
     return 0
 
 
@@ -234,13 +267,40 @@ def cmd_reevaluate(args) -> int:
 
 def cmd_export(args) -> int:
     from .export import export_csv
-    for path in export_csv(args.bag, args.csv):
+    for path in export_csv(_open_bag(args.bag), args.csv):
         print(path)
     return 0
 
 
+def _checked(convert, valid, what: str):
+    """An argparse ``type`` that also refuses values outside a range (e.g. ``-3``)."""
+    def parse(text: str):
+        try:
+            value = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{text}: not {what}') from None
+        if not valid(value):
+            raise argparse.ArgumentTypeError(f'{text}: must be {what}')
+        return value
+    parse.__name__ = what
+    return parse
+
+
+count = _checked(int, lambda v: v >= 0, 'an integer >= 0')
+positive_count = _checked(int, lambda v: v >= 1, 'an integer >= 1')
+positive_seconds = _checked(float, lambda v: math.isfinite(v) and v > 0, 'a number > 0')
+non_negative_seconds = _checked(float, lambda v: math.isfinite(v) and v >= 0, 'a number >= 0')
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors on one line, like every other error of the command."""
+
+    def error(self, message: str):
+        self.exit(2, f'aeropend: error: {message} (see `{self.prog} --help`)\n')
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog='aeropend', description=__doc__.splitlines()[0])
+    parser = _Parser(prog='aeropend', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
     sub.add_parser('scenarios', help='list the scenarios').set_defaults(func=cmd_scenarios)
     p = sub.add_parser('scenario', help='run a scenario through the ROS graph')
@@ -253,7 +313,14 @@ def main(argv=None) -> int:
     p = sub.add_parser('metrics', help='step metrics of a recorded bag')
     p.add_argument('bag')
     p.add_argument('--json', action='store_true')
+    p.add_argument('--strict', action='store_true',
+                   help='exit 1 if the bag raises warnings (a loop that never moved, an '
+                        'empty topic, missing encoder samples, lost messages, unfinished)')
     p.set_defaults(func=cmd_metrics)
+    p = sub.add_parser('reindex', help='rebuild the summary, indexes and metadata.yaml of '
+                       'an unfinished bag (a killed recorder), as ros2 bag reindex')
+    p.add_argument('bag', help='the bag folder')
+    p.set_defaults(func=cmd_reindex)
     p = sub.add_parser('plot', help='figure of a recorded bag')
     p.add_argument('bag')
     p.add_argument('--out', required=True)
@@ -276,20 +343,23 @@ def main(argv=None) -> int:
     p.set_defaults(func=cmd_design)
     p = sub.add_parser('sweep', help='robustness sweep over the parameter box (ROS-free)')
     p.add_argument('--rig', default='yamanaka2024')
-    p.add_argument('--random', type=int, default=16, help='random draws inside the box')
+    p.add_argument('--random', type=count, default=16, help='random draws inside the box')
     p.add_argument('--no-corners', action='store_true', help='skip the 64 corners')
-    p.add_argument('--duration', type=float, default=20.0, help='seconds of eq. 17 per run')
+    p.add_argument('--duration', type=positive_seconds, default=20.0,
+                   help='seconds of eq. 17 per run')
     p.add_argument('--seed', type=int, default=0)
-    p.add_argument('--workers', type=int, default=2)
+    p.add_argument('--workers', type=positive_count, default=2)
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_sweep)
     p = sub.add_parser('replay', help='publish a bag with its recorded timing')
     p.add_argument('bag')
-    p.add_argument('--rate', type=float, default=1.0)
+    p.add_argument('--rate', type=positive_seconds, default=1.0)
     p.add_argument('--loop', action='store_true')
-    p.add_argument('--timeout', type=float, default=None, help='stop after this long [s]')
+    p.add_argument('--timeout', type=positive_seconds, default=None,
+                   help='stop after this long [s]')
     p.add_argument('--topics', nargs='+', help='replay only these topics')
-    p.add_argument('--start-offset', type=float, default=0.0, help='seconds into the bag')
+    p.add_argument('--start-offset', type=non_negative_seconds, default=0.0,
+                   help='seconds into the bag')
     p.add_argument('--record', help='record what the replay publishes into this bag folder')
     p.set_defaults(func=cmd_replay)
     p = sub.add_parser('reevaluate', help="feed a bag's encoder and reference to a "
@@ -308,8 +378,15 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ScenarioError, BagError, ValueError, RuntimeError, ParameterException) as exc:
-        print(f'aeropend: error: {exc}', file=sys.stderr)
+    except (ScenarioError, BagError, ValueError, ParameterException) as exc:
+        # bad input: a bag, a path, a value (BagError and CdrError are ValueErrors)
+        print(f'aeropend: error: {_one_line(exc)}', file=sys.stderr)
+        return 2
+    except OSError as exc:   # a path that cannot be read or written, named
+        print(f'aeropend: error: {_one_line(os_error_text(exc))}', file=sys.stderr)
+        return 2
+    except RuntimeError as exc:   # a run that failed
+        print(f'aeropend: error: {_one_line(exc)}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130

@@ -384,11 +384,19 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
     if mode not in MODES:
         raise ScenarioError(f'mode must be one of {MODES}, got {mode!r}')
     out_dir = Path(out_dir)
+    import tempfile
+
+    from aeropend_msgs_util.bag import os_error_reason
+    try:   # an output folder that cannot be written fails here, before any ROS graph
+        out_dir.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=out_dir).close()
+    except OSError as exc:
+        raise ScenarioError(f'{out_dir}: cannot write the output folder: '
+                            f'{os_error_reason(exc)}') from None
     bag_dir = out_dir / 'bag'
     if bag_dir.exists():
         import shutil
         shutil.rmtree(bag_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     domain = isolate_environment()
     log(f'{scenario.name}: {scenario.description}')
     log(f'  {mode}, {"one process" if in_process else "separate processes"}, '

@@ -46,13 +46,27 @@ def _qos(offers: list) -> QoSProfile:
                                   else DurabilityPolicy.VOLATILE))
 
 
-def load_messages(bag: str, topics: list[str], start_offset: float):
-    """(topics with types, messages as (t_rel_ns, topic, raw)) of a bag, validated."""
+def load_messages(bag: str, topics: list[str], start_offset: float, warn=None):
+    """(topics with types, messages as (t_rel_ns, topic, raw)) of a bag, validated.
+
+    Every replayed topic must be ROS 2 data of an installed type (else BagError naming
+    the file and topic, before anything is published). An unfinished bag (a killed
+    recorder) is replayed from its complete chunks, and ``warn`` gets its one-line warning.
+    """
     with BagReader(bag) as reader:
+        if reader.warning and warn is not None:
+            warn(reader.warning)
         available = reader.topics()
         if topics:
             reader.require_topics(topics)
             available = {t: available[t] for t in topics}
+        reader.require_ros2(available)
+        for topic, type_name in available.items():
+            try:
+                message_class(type_name)
+            except (ImportError, AttributeError) as exc:
+                raise BagError(f'{bag}: cannot replay {topic}: type {type_name} is not '
+                               f'installed ({exc})') from None
         qos = {}
         for entry in (reader.metadata or {}).get('topics_with_message_count', []):
             meta = entry.get('topic_metadata', {})
@@ -95,7 +109,7 @@ class Replayer(ValidatedParameters, Node):
         selection = [t for t in p['topics'] if t]
         try:
             self.types, qos, self.messages, self.bag_t0 = load_messages(
-                p['bag'], selection, p['start_offset'])
+                p['bag'], selection, p['start_offset'], warn=self.get_logger().warning)
         except BagError as exc:
             raise ParameterError(str(exc)) from None
         self.rate, self.loop = p['rate'], p['loop']
