@@ -387,6 +387,11 @@ def test_bag_cut_in_half_is_read_as_unfinished(recorded_bag, tmp_path):
     (folder / 'recorded_0.mcap').write_bytes(data[: len(data) // 2])
     reader = within(5, BagReader, folder)
     assert reader.unfinished and f'`aeropend reindex {folder}` repairs it' in reader.warning
+    # the file alone, as the warning says: rebuilt in place, empty, and finished
+    report = reindex(cut)
+    assert report.kept == {} and report.dropped.startswith('a truncated chunk at the end')
+    assert BagReader(cut).indexed and sorted(p.name for p in tmp_path.iterdir()) == \
+        ['cut_0.mcap', 'cutbag']
 
 
 def test_corrupt_chunk_fails_while_reading(recorded_bag, tmp_path):

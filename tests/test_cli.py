@@ -106,7 +106,8 @@ def test_reindex_command_repairs_an_unfinished_bag(tmp_path, capsys):
     assert main(['reindex', str(bag)]) == 0
     assert capsys.readouterr().out == f'{bag}: already indexed, left as it is\n'
     assert main(['reindex', str(tmp_path / 'nope')]) == 2
-    assert 'reindex takes a bag folder' in one_error_line(capsys)
+    assert one_error_line(capsys) == \
+        f'aeropend: error: {tmp_path / "nope"}: no such bag folder or .mcap file'
 
 
 def test_replay_of_an_unfinished_bag_warns_and_replays(tmp_path, capfd, ros_domain):

@@ -530,8 +530,9 @@ class BagWriter:
         """
         self._check_open()
         try:
-            # mcap >= 1.2's public Writer.flush: finalize the open chunk, write it and its
-            # message indexes, flush the stream (it skips a chunk without messages).
+            # mcap's public Writer.flush (1.6.0): finalizes the open chunk, writes it and
+            # its message indexes, flushes the stream; a chunk without messages is not
+            # written. tests/test_bag.py checks the chunk is on disk after it.
             self._writer.flush()
         except OSError as exc:
             raise BagError(f'{self.mcap_path}: cannot write: {os_error_reason(exc)}') from None
@@ -1048,9 +1049,6 @@ class BagReader:
 # Reindex
 # --------------------------------------------------------------------------------------
 
-REINDEX_TMP_DIR = '.reindex.tmp'
-
-
 @dataclass(frozen=True)
 class ReindexReport:
     """What :func:`reindex` did to a bag."""
@@ -1084,7 +1082,8 @@ def reindex(bag: PathLike) -> ReindexReport:
     Parameters
     ----------
     bag : path
-        A bag folder holding one MCAP file (what :class:`BagWriter` writes).
+        A bag folder holding one MCAP file (what :class:`BagWriter` writes), or one
+        ``.mcap`` file (rebuilt alone: no metadata.yaml is written).
 
     Returns
     -------
@@ -1094,34 +1093,38 @@ def reindex(bag: PathLike) -> ReindexReport:
     Raises
     ------
     BagError
-        Not a bag folder, several MCAP files, not cdr/ros2msg data, or not writable.
+        Not a bag, several MCAP files, not cdr/ros2msg data, or not writable.
     """
-    folder = Path(bag)
-    if not folder.is_dir():
-        raise BagError(f'{folder}: reindex takes a bag folder (holding metadata.yaml and '
-                       'an .mcap file)')
-    meta_path = folder / 'metadata.yaml'
-    meta, dropped = None, []
-    if meta_path.is_file():
-        try:
-            meta = _load_metadata(meta_path)
-        except BagError as exc:
-            dropped.append(f'the unreadable metadata.yaml ({exc})')
-    listed = [folder / Path(str(p)).name for p in (meta or {}).get('relative_file_paths') or []]
-    files = [p for p in listed if p.is_file()] or sorted(
-        p for p in folder.glob('*.mcap') if p.is_file())
-    if len(files) != 1:
-        raise BagError(f'{folder}: reindex needs exactly one .mcap file in the bag, found '
-                       f'{len(files)}')
+    path = Path(bag)
+    meta, meta_path, dropped = None, None, []
+    if path.is_file():
+        folder, files = path.parent, [path]
+    elif path.is_dir():
+        folder, meta_path = path, path / 'metadata.yaml'
+        if meta_path.is_file():
+            try:
+                meta = _load_metadata(meta_path)
+            except BagError as exc:
+                dropped.append(f'the unreadable metadata.yaml ({exc})')
+        listed = [folder / Path(str(p)).name
+                  for p in (meta or {}).get('relative_file_paths') or []]
+        files = [p for p in listed if p.is_file()] or sorted(
+            p for p in folder.glob('*.mcap') if p.is_file())
+        if len(files) != 1:
+            raise BagError(f'{folder}: reindex needs exactly one .mcap file in the bag, '
+                           f'found {len(files)}')
+    else:
+        raise BagError(f'{path}: no such bag folder or .mcap file')
     source = _McapFile(files[0])
     if not source.unfinished:
-        return ReindexReport(folder, True, {}, '')
+        return ReindexReport(path, True, {}, '')
     messages = list(source.walk(None))   # fills source.channels/schemas on the way
     if source.tail:
         dropped.append(source.tail)
     custom = dict((meta or {}).get('custom_data') or {})
     lost = _parse_lost(str(meta_path), custom.pop(MESSAGES_LOST_KEY, None))
-    tmp_dir = folder / REINDEX_TMP_DIR
+    # in the bag's folder, so the replacement below is a rename on one file system
+    tmp_dir = folder / f'.{files[0].name}.reindex.tmp'
     shutil.rmtree(tmp_dir, ignore_errors=True)   # left over from a reindex that was killed
     try:
         writer = BagWriter(tmp_dir, storage_filename=files[0].name, custom_data=custom)
@@ -1149,12 +1152,15 @@ def reindex(bag: PathLike) -> ReindexReport:
         finally:
             writer.close()
         os.replace(tmp_dir / files[0].name, files[0])
-        os.replace(tmp_dir / 'metadata.yaml', meta_path)
+        if meta_path is not None:
+            os.replace(tmp_dir / 'metadata.yaml', meta_path)
+            # a writer killed while replacing metadata.yaml leaves its temporary file
+            (folder / 'metadata.yaml.tmp').unlink(missing_ok=True)
     except OSError as exc:
         raise BagError(f'{folder}: cannot reindex: {os_error_text(exc)}') from None
     finally:
         shutil.rmtree(tmp_dir, ignore_errors=True)
-    return ReindexReport(folder, False, kept, '; '.join(dropped))
+    return ReindexReport(path, False, kept, '; '.join(dropped))
 
 
 def _add_listed_empty_topics(writer: BagWriter, meta: Optional[dict], dropped: list) -> None:
