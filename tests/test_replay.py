@@ -3,7 +3,6 @@
 import csv
 import dataclasses
 import math
-import shutil
 
 import numpy as np
 import pytest
@@ -208,7 +207,7 @@ def test_export_writes_one_csv_per_topic(tmp_path, source_bag):
     assert float(rows[-1]['position.0']) == series.v[-1]
 
 
-def _bad_bag(folder, source_bag, case):
+def _bad_bag(folder, case):
     folder.mkdir(parents=True)
     if case == 'missing':
         return folder / 'nope'
@@ -216,25 +215,50 @@ def _bad_bag(folder, source_bag, case):
         text = folder / 'text.mcap'
         text.write_text('not a bag\n')
         return text
-    if case == 'empty dir':
-        return folder
-    cut = folder / 'cut'
-    shutil.copytree(source_bag, cut)
-    mcap = next(cut.glob('*.mcap'))
-    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
-    return cut
+    assert case == 'empty dir', case
+    return folder
 
 
-@pytest.mark.parametrize('case', ['missing', 'not mcap', 'truncated', 'empty dir'])
-@pytest.mark.parametrize('command', ['replay', 'metrics', 'export'])
-def test_bad_bags_are_clear_errors(tmp_path, ros_domain, source_bag, capsys, case, command):
-    bag = _bad_bag(tmp_path / 'bad', source_bag, case)
-    argv = {'replay': ['replay', str(bag)], 'metrics': ['metrics', str(bag)],
+def _argv(command, bag, tmp_path):
+    return {'replay': ['replay', str(bag)], 'metrics': ['metrics', str(bag)],
             'export': ['export', str(bag), '--csv', str(tmp_path / 'csv')]}[command]
-    assert main(argv) == 1
+
+
+@pytest.mark.parametrize('case', ['missing', 'not mcap', 'empty dir'])
+@pytest.mark.parametrize('command', ['replay', 'metrics', 'export'])
+def test_bad_bags_are_clear_errors(tmp_path, ros_domain, capsys, case, command):
+    bag = _bad_bag(tmp_path / 'bad', case)
+    assert main(_argv(command, bag, tmp_path)) == 2
     err = capsys.readouterr().err
     assert err.startswith('aeropend: error:') and 'Traceback' not in err
+    assert len(err.splitlines()) == 1
     assert str(bag) in err or bag.name in err     # names the file
+
+
+@pytest.mark.parametrize('command', ['replay', 'metrics', 'export'])
+def test_a_truncated_bag_is_read_with_one_warning(tmp_path, ros_domain, source_bag, capfd,
+                                                  command):
+    """Cut inside a chunk as a killed recorder leaves it: read from its complete chunks
+    (the run rewritten in 64 KiB chunks, cut at 80 %: past the step at 1 s), and said so
+    once on stderr (replay's warning comes through the ROS logger)."""
+    from aeropend_msgs_util.bag import BagWriter
+    bag = tmp_path / 'chunked'
+    with BagReader(source_bag) as reader, BagWriter(bag, chunk_size=65536) as writer:
+        for topic, type_name in reader.topics().items():
+            writer.add_topic(topic, type_name)
+        for m in reader.messages():
+            writer.write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
+    mcap = bag / 'chunked_0.mcap'
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size * 4 // 5])
+    reader = BagReader(bag)
+    warning = reader.warning
+    assert 'unfinished bag' in warning and 'skipped a truncated chunk' in warning
+    assert 0.7 * 1501 < reader.message_counts()['/breganon_pi_step/encoder'] < 0.8 * 1501
+    assert main(_argv(command, bag, tmp_path)) == 0
+    err = capfd.readouterr().err
+    assert [line for line in err.splitlines() if 'unfinished bag' in line] == \
+        [line for line in err.splitlines() if warning in line]
+    assert sum(warning in line for line in err.splitlines()) == 1
 
 
 def test_replay_of_a_bag_without_the_topic_names_it(tmp_path, ros_domain, source_bag):
