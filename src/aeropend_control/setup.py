@@ -26,6 +26,7 @@ setup(
             'switched = aeropend_control.switched_node:main',
             'selector = aeropend_control.selector_node:main',
             'reference = aeropend_control.reference_node:main',
+            'graph = aeropend_control.graph_node:main',
             'aeropend = aeropend_control.cli:main',
         ],
     },

@@ -50,10 +50,12 @@ from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
 
 from aeropend_msgs_util.bag import BagWriter
 from aeropend_msgs_util.inputs import with_message_info
 from aeropend_msgs_util.messages import NS_PER_S
+from aeropend_msgs_util.qos import CLOCK_QOS
 from aeropend_msgs_util.spin import node_main
 from aeropend_msgs_util.status import Diagnostics, Throttle
 
@@ -180,6 +182,11 @@ class Recorder(Node):
         self.clock_topic = self.resolve_topic_name(CLOCK_TOPIC)   # remaps apply
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.sim_time and not self._wanted(self.clock_topic):
+            # log times need the clock even when it is not recorded
+            self._timing = self.create_subscription(
+                ClockMsg, self.clock_topic, with_message_info(
+                    lambda data, info: self._on_tick(_clock_ns(data))), CLOCK_QOS, raw=True)
         self._discover()
         self._timer = self.create_timer(DISCOVERY_PERIOD_S, self._discover, clock=wall)
         self._flush_timer = self.create_timer(FLUSH_PERIOD_S, self.flush, clock=wall)
@@ -354,11 +361,7 @@ class Recorder(Node):
                 self._write(topic, data, received)
                 return
             if is_clock:
-                self._sim_now = _clock_ns(data)
-                if self._early:
-                    for early_topic, early_data, _ in self._early:
-                        self._write(early_topic, early_data, self._sim_now)
-                    self._early.clear()
+                self._tick_locked(_clock_ns(data))
             if self._sim_now is None:
                 if len(self._early) < EARLY_LIMIT:
                     self._early.append((topic, data, received))
@@ -366,6 +369,19 @@ class Recorder(Node):
                     self.lost[topic] += 1
                 return
             self._write(topic, data, self._sim_now)
+
+    def _on_tick(self, ns: int) -> None:
+        with self._lock:
+            if self._bag is not None:
+                self._tick_locked(ns)
+
+    def _tick_locked(self, ns: int) -> None:
+        """The sim time is now ``ns``: what waited for the first /clock is logged at it."""
+        self._sim_now = ns
+        if self._early:
+            for topic, data, _ in self._early:
+                self._write(topic, data, ns)
+            self._early.clear()
 
     def _write(self, topic: str, data: bytes, log_time: int) -> None:
         self._bag.write(topic, data, log_time)

@@ -39,7 +39,7 @@ def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
     from rclpy.parameter import Parameter
 
     from .recorder_node import Recorder
-    from .replay_node import Replayer
+    from .replay_node import Replayer, clock_topics
 
     if loop and timeout is None:
         raise ValueError('a looping replay needs a timeout to end')
@@ -60,7 +60,11 @@ def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
             wanted = list(record_topics) if record_topics is not None else \
                 sorted(replayer.types) + (['/clock'] if replayer.generate_clock else [])
             labels = [f'{k}={v}' for k, v in (custom_data or {}).items()] or ['']
-            recorder = Recorder(context=context, parameter_overrides=[
+            # log times from the bag's own clock (a scenario's lives in its namespace)
+            clocks = clock_topics(replayer.types)[:1]
+            recorder = Recorder(context=context, cli_args=(
+                ['--ros-args', '-r', f'/clock:={clocks[0]}'] if clocks else None),
+                parameter_overrides=[
                 Parameter('bag_dir', value=str(record)), Parameter('topics', value=wanted),
                 Parameter('use_sim_time', value=True), Parameter('custom_data', value=labels)])
             nodes.append(recorder)

@@ -1,0 +1,62 @@
+"""graph: several aeropend nodes in one process and one executor, as a ROS 2 component
+container hosts components.
+
+    ros2 run aeropend_control graph --ros-args -p use_sim_time:=true \\
+        -p nodes:="[plant, motor, reference, hinf, recorder]" -p bag_dir:=my_bag
+
+Each hosted node is the same class as its own executable, with the same name, topics and
+parameters: a ``-p`` applies to every node that has that parameter (``rate_hz`` to the
+plant and the controllers, ``design`` to hinf), and a ``--params-file`` section named
+after a node (``/plant:``) to that node alone. On this 2-core machine five Python
+processes cannot all hold 1 kHz in realtime (each hop between processes costs a wakeup
+of another process); in one process the loop is a chain of calls in one executor, which
+is how a small machine keeps 1 kHz. The separate executables stay.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+
+from aeropend_msgs_util.params import ParameterError
+from aeropend_msgs_util.spin import run_nodes
+
+from .scenario import NODES
+
+DEFAULT_NODES = ['plant', 'motor', 'reference', 'hinf', 'recorder']
+
+
+class GraphNode(Node):
+    """The container itself: says which nodes it hosts (``nodes``, read-only)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('graph', **kwargs)
+        names = self.declare_parameter(
+            'nodes', DEFAULT_NODES, ParameterDescriptor(
+                description=f'nodes to host, of: {", ".join(NODES)}', read_only=True)).value
+        unknown = [n for n in names if n not in NODES]
+        if unknown or not names or len(set(names)) != len(names):
+            raise ParameterError(f"'nodes' must be distinct names of {list(NODES)}, got "
+                                 f'{list(names)}')
+        self.hosted = list(names)
+
+
+def make_nodes():
+    """The container, then each hosted node (yielded one by one, so that a node that
+    cannot start leaves the ones before it to be destroyed)."""
+    container = GraphNode()
+    yield container
+    for name in container.hosted:
+        module, cls = NODES[name][2:]
+        yield getattr(importlib.import_module(module), cls)()
+    container.get_logger().info(f'hosting {", ".join(container.hosted)} in one executor')
+
+
+def main(args=None):
+    return run_nodes(make_nodes, args, name='graph')
+
+
+if __name__ == '__main__':
+    main()
