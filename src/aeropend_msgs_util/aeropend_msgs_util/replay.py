@@ -66,7 +66,9 @@ def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
                 ['--ros-args', '-r', f'/clock:={clocks[0]}'] if clocks else None),
                 parameter_overrides=[
                 Parameter('bag_dir', value=str(record)), Parameter('topics', value=wanted),
-                Parameter('use_sim_time', value=True), Parameter('custom_data', value=labels)])
+                # (without a clock in the replay, log times are the wall times of reception)
+                Parameter('use_sim_time', value=bool(clocks) or replayer.generate_clock),
+                Parameter('custom_data', value=labels)])
             nodes.append(recorder)
         if extra_nodes is not None:
             nodes.extend(extra_nodes(context))
