@@ -2,7 +2,8 @@
 
 import pytest
 
-from aeropend_msgs_util.plausible import SpeedCheck, joint_value
+from aeropend_msgs_util.cdr import encode_joint_state
+from aeropend_msgs_util.plausible import SpeedCheck, clock_sample, pivot_sample
 from aeropend_msgs_util.streams import (ACCEPT, DUPLICATE, GAP, HELD, NEW_TIMELINE,
                                         StampTimeline, WriterTracker)
 
@@ -94,15 +95,20 @@ def test_writer_tracker_follows_one_writer_counts_gaps_and_hands_over_after_sile
     assert w.admit(3, 0.201) and w.admit(None, 0.202)   # no numbers: no judgement
 
 
-def test_joint_value_names_the_reason():
-    assert joint_value(['pivot'], [0.5], 'pivot', 'position', 10.0) == (0.5, None)
-    assert joint_value(['left', 'pivot'], [9.0, 0.5], 'pivot', 'position', 10.0)[0] == 0.5
-    for names, values, why in ((['wrist'], [0.5], "no joint 'pivot'"),
-                               (['pivot'], [], 'no position'),
-                               (['pivot'], [float('nan')], 'is nan'),
-                               (['pivot'], [1e300], 'beyond')):
-        value, reason = joint_value(names, values, 'pivot', 'position', 10.0)
+def test_pivot_sample_reads_the_pivot_and_names_the_reason():
+    def sample(names, field='position', **arrays):
+        return pivot_sample(encode_joint_state(1, 500, name=names, **arrays), field, 10.0)
+    assert sample(['pivot'], position=[0.5]) == (1_000_000_500, 0.5, None)
+    assert sample(['left', 'pivot'], position=[9.0, 0.5])[1] == 0.5
+    assert sample(['pivot'], 'effort', effort=[-2.0])[1] == -2.0
+    for names, arrays, why in ((['wrist'], {'position': [0.5]}, "no joint 'pivot'"),
+                               (['pivot'], {}, 'no position'),
+                               (['pivot'], {'position': [float('nan')]}, 'is nan'),
+                               (['pivot'], {'position': [1e300]}, 'beyond')):
+        stamp, value, reason = sample(names, **arrays)
         assert value is None and why in reason
+    assert 'not a JointState' in pivot_sample(b'\x00\x01\x00\x00xx', 'position', 1.0)[2]
+    assert 'not a Clock' in clock_sample(b'\x00\x01')[2]
 
 
 def test_speed_check_refuses_a_jump_and_heals_with_time():

@@ -41,8 +41,8 @@ def _graph(context, *nodes):
 
 
 class _ControllerBench:
-    """An H-infinity controller node (lockstep) with a probe that publishes its /clock,
-    encoder and reference and hears its commands as (stamp, torque)."""
+    """An H-infinity controller node (lockstep) with a probe that publishes its encoder
+    and reference and hears its commands as (stamp, torque)."""
 
     def __init__(self, context, **params):
         self.hinf = HinfNode(context=context, parameter_overrides=_params(
@@ -54,19 +54,10 @@ class _ControllerBench:
             lambda m: self.out.append((stamp_ns(m), m.effort[0])), CONTROL_QOS)
         self.encoder = self.probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
         self.reference = self.probe.create_publisher(JointState, 'reference', CONTROL_QOS)
-        self.clock = self.probe.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
         self.executor = _graph(context, self.hinf, self.probe)
         _spin_until(self.executor, lambda: self.encoder.get_subscription_count() and
                     self.reference.get_subscription_count() and
-                    self.clock.get_subscription_count() and
                     self.probe.count_publishers('torque_command'), 'discovery')
-
-    def tick(self, ns):
-        """/clock at ``ns``, as the plant publishes it before each sample; returns once
-        the controller's clock has it."""
-        self.clock.publish(clock(ns))
-        _spin_until(self.executor, lambda: self.hinf.get_clock().now().nanoseconds == ns,
-                    'the tick')
 
     def sample(self, ns, theta, r=0.5):
         """Reference and encoder of one instant; returns once it is answered."""
@@ -91,15 +82,15 @@ def test_controller_starts_over_when_the_encoder_time_jumps_back(context):
 
         def one_pass(encoder_first):
             # One order per pass, enforced: each sample reaches the controller before the
-            # other one is published. /clock comes first, as the plant (or a replay)
-            # publishes it: the jump back to 0 confirms the new timeline at once.
+            # other one is published. The jump back to 0 of one stream is held until the
+            # other, which follows the same clock, jumps too: that confirms it.
             start = len(out)
             for k, (th, r) in enumerate(zip(thetas, refs)):
                 ref, enc = joint_state(k * MS, position=[r]), joint_state(k * MS, position=[th])
-                bench.tick(k * MS)
                 if encoder_first:
                     bench.encoder.publish(enc)
-                    _spin_until(executor, lambda: hinf.last_encoder_ns == k * MS, 'encoder')
+                    _spin_until(executor, lambda: hinf.encoder_in.newest_seen == k * MS,
+                                'encoder')
                     bench.reference.publish(ref)
                 else:
                     bench.reference.publish(ref)
@@ -210,13 +201,11 @@ class _MotorBench:
                     self.probe.count_publishers('applied_torque'), 'discovery')
 
     def tick(self, ns, trips):
-        """Publish /clock; a tripping tick answers zero torque, any other nothing
-        (``trips=None``: a tick held for a new timeline, waited for as held)."""
+        """Publish /clock; a tripping tick answers zero torque, any other nothing."""
         n = len(self.applied)
         self.clock_pub.publish(clock(ns))
         _spin_until(self.executor, lambda: len(self.applied) > n if trips else
-                    self.motor.previous_tick == ns if trips is False else
-                    any(s == ns for s, _ in self.motor.clock_in.timeline.held), 'the tick')
+                    self.motor.previous_tick == ns, 'the tick')
         return self.applied[-1] if trips else None
 
     def send(self, ns, tau):
@@ -238,20 +227,14 @@ def test_motor_obeys_and_guards_the_new_timeline_after_a_jump_back(context):
         bench.tick(2000 * MS, trips=True)   # no command yet
         # (unclamped, the applied torque is the command itself)
         assert bench.send(2000 * MS, 0.2) == (2000 * MS, 0.2)
-        # Time starts over (a restarted plant, ticking every 60 ms): /clock goes back, and
-        # three ticks in line confirm the new timeline (one tick stamped back could be a
-        # stray publisher's).
-        bench.tick(0, trips=None)
-        bench.tick(60 * MS, trips=None)
-        # confirmed at the third tick, which trips: no command since the restart
-        assert bench.tick(120 * MS, trips=True) == (120 * MS, 0.0)
-        assert bench.send(120 * MS, 0.1) == (120 * MS, pytest.approx(0.1, abs=1e-12)), \
+        bench.tick(0, trips=False)          # time starts over (a restarted plant)
+        assert bench.send(0, 0.1) == (0, pytest.approx(0.1, abs=1e-12)), \
             'a command of the new timeline must be obeyed'
-        # And the watchdog guards the new timeline: no command for 0.12 s trips it (the
+        # And the watchdog guards the new timeline: no command for 0.16 s trips it (the
         # timeout is 0.05 s plus one 0.06 s clock period; it would stay quiet if it still
         # compared against the old t = 2 s command).
-        bench.tick(180 * MS, trips=False)
-        assert bench.tick(240 * MS, trips=True) == (240 * MS, 0.0)
+        bench.tick(100 * MS, trips=False)
+        assert bench.tick(160 * MS, trips=True) == (160 * MS, 0.0)
         assert bench.motor.tripped
     finally:
         bench.close()
@@ -271,16 +254,15 @@ def test_motor_holds_a_command_that_goes_back_until_the_clock_does_and_refuses_s
         bench.command_pub.publish(joint_state(0, effort=[0.1]))
         _spin_until(bench.executor, lambda: bench.motor.command_in.timeline.held, 'held')
         assert len(bench.applied) == n
-        # ... and obeyed once the clock confirms it (three ticks in line)
-        for k in range(3):
-            bench.clock_pub.publish(clock(k * MS))
+        # ... and obeyed once the clock says time went back too
+        bench.clock_pub.publish(clock(0))
         _spin_until(bench.executor, lambda: (0, pytest.approx(0.1, abs=1e-12)) in
                     bench.applied[n:], 'the held command obeyed')
         # An old-timeline command still in flight after the clock went back is refused
         # (far from the new timeline and from the clock), and the watchdog trips.
         bench.command_pub.publish(joint_state(1003 * MS, effort=[0.3]))
         _spin_until(bench.executor, lambda: bench.motor.command_in.timeline.held, 'held')
-        for k in range(3, 70):
+        for k in range(1, 70):
             bench.clock_pub.publish(clock(k * MS))
         _spin_until(bench.executor, lambda: bench.motor.tripped, 'the watchdog')
         assert all(tau != 0.3 for _, tau in bench.applied)

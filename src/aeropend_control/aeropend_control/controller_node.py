@@ -51,10 +51,10 @@ from collections import deque
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.inputs import GuardedInput, recheck_on_clock_jumps, sim_clock_ns
-from aeropend_msgs_util.messages import NS_PER_S, PIVOT, JointSample, seconds_to_ns, stamp_ns
+from aeropend_msgs_util.inputs import GuardedInput, corroborate, follow_sim_time
+from aeropend_msgs_util.messages import NS_PER_S, JointSample, seconds_to_ns
 from aeropend_msgs_util.params import Spec, ValidatedParameters
-from aeropend_msgs_util.plausible import SpeedCheck, joint_value
+from aeropend_msgs_util.plausible import SpeedCheck, pivot_sample
 from aeropend_msgs_util.qos import CONTROL_QOS
 from aeropend_msgs_util.status import OK, WARN, Diagnostics, StateLog, Throttle
 
@@ -97,6 +97,9 @@ class ControllerNode(ValidatedParameters, Node):
                  min=0.0, max=100.0),
             Spec('max_speed', 100.0, 'fastest plausible rod [rad/s]: an encoder sample '
                  'implying more is refused', min=0.1, max=1e5),
+            Spec('deadline', 0.01, 'realtime: an encoder sample older than this [s] on '
+                 'arrival is dropped if a newer one is already waiting', min=1e-4,
+                 max=10.0, read_only=True),
         ])
         self.realtime = p['mode'] == 'realtime'
         self.swappable = (self.resolve_topic_name(p['output_topic'])
@@ -141,31 +144,38 @@ class ControllerNode(ValidatedParameters, Node):
         self.torque_pub = self.create_publisher(
             JointState, self.get_parameter('output_topic').value, CONTROL_QOS)
         self._command = JointSample(field='effort')
-        common = dict(clock_ns=lambda: sim_clock_ns(self))
+        # The controller's sim time is its newest encoder sample: it needs no /clock.
+        self.set_sim_time = follow_sim_time(self)
         self.encoder_in = GuardedInput(
-            self, JointState, 'encoder', CONTROL_QOS, read=self._read_angle,
+            self, JointState, 'encoder', CONTROL_QOS,
+            read=lambda d: pivot_sample(d, 'position', ANGLE_LIMIT),
             on_sample=self._on_encoder, on_new_timeline=self._start_over,
-            latest_only=self.realtime, **common)
+            deadline_s=self.get_parameter('deadline').value if self.realtime else None)
         self.reference_in = GuardedInput(
-            self, JointState, 'reference', CONTROL_QOS, read=self._read_angle,
-            on_sample=self._on_reference, on_new_timeline=self._new_reference_timeline,
-            **common)
+            self, JointState, 'reference', CONTROL_QOS,
+            read=lambda d: pivot_sample(d, 'position', ANGLE_LIMIT),
+            on_sample=self._on_reference, on_new_timeline=self._new_reference_timeline)
+        # Encoder and reference follow the plant's clock: each corroborates the other's
+        # jumps; the torques are judged against the encoder.
+        corroborate(self.encoder_in, self.reference_in)
         self.inputs = [self.encoder_in, self.reference_in]
         self.forwarded_in = self.applied_in = None
+        torque = dict(read=lambda d: pivot_sample(d, 'effort', self.torque_limit),
+                      clock_ns=lambda: self.encoder_in.newest_seen)
         if self.swappable:
             self.forwarded_in = GuardedInput(
-                self, JointState, 'torque_command', CONTROL_QOS, read=self._read_torque,
+                self, JointState, 'torque_command', CONTROL_QOS,
                 on_sample=lambda ns, tau: self._on_torque(self.forwarded, ns, tau),
                 on_new_timeline=lambda ns: self.forwarded.clear(), name='forwarded command',
-                **common)
+                **torque)
             self.inputs.append(self.forwarded_in)
         if self.get_parameter('anti_windup').value:
             self.applied_in = GuardedInput(
-                self, JointState, 'applied_torque', CONTROL_QOS, read=self._read_torque,
+                self, JointState, 'applied_torque', CONTROL_QOS,
                 on_sample=lambda ns, tau: self._on_torque(self.applied, ns, tau),
-                on_new_timeline=lambda ns: self.applied.clear(), ordered=False, **common)
+                ordered=False, **torque)
             self.inputs.append(self.applied_in)
-        self._jump = recheck_on_clock_jumps(self, self.inputs)
+        self.encoder_in.peers += self.inputs[2:]
         self.diagnostics = Diagnostics(self, self._diagnostic_values,
                                        level=lambda: OK if self.answered else WARN,
                                        message=lambda: self.state.state)
@@ -191,14 +201,6 @@ class ControllerNode(ValidatedParameters, Node):
         self.controller.reset()
 
     # -- inputs ---------------------------------------------------------------------------
-    def _read_angle(self, msg: JointState):
-        theta, why = joint_value(msg.name, msg.position, PIVOT, 'position', ANGLE_LIMIT)
-        return stamp_ns(msg), theta, why
-
-    def _read_torque(self, msg: JointState):
-        tau, why = joint_value(msg.name, msg.effort, PIVOT, 'effort', self.torque_limit)
-        return stamp_ns(msg), tau, why
-
     def _on_torque(self, store: dict, ns: int, tau: float) -> None:
         store[ns] = tau
         if len(store) > MAX_QUEUE:
@@ -212,6 +214,7 @@ class ControllerNode(ValidatedParameters, Node):
             self.encoder_in.refuse('implausible', why)
             return
         self.last_encoder_ns = ns
+        self.set_sim_time(ns)
         if self.realtime:
             self._answer(ns, theta)
             return

@@ -4,9 +4,8 @@ One sample per tick, stamped like the encoder sample of that instant, lets a con
 pair encoder and reference by stamp: lockstep runs stay deterministic however the two
 messages race. Default profile: the π step at t = 1 s of Breganon 2021 Sec. 4.
 
-Ticks are admitted from one /clock writer and in line with its timeline (a second
-/clock publisher, or one tick stamped far off, is refused and said; a restarted plant's
-timeline is followed once a few ticks confirm it).
+Ticks are admitted from one /clock writer (a second /clock publisher is refused and
+said); the node's sim time follows them.
 
 The profile (``times``, ``values``, ``initial``, ``ramp_time``) can change at runtime;
 ``times`` and ``values`` must keep equal lengths, so change them together
@@ -21,8 +20,9 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.inputs import GuardedInput
-from aeropend_msgs_util.messages import NS_PER_S, JointSample, time_to_ns
+from aeropend_msgs_util.inputs import GuardedInput, follow_sim_time
+from aeropend_msgs_util.messages import NS_PER_S, JointSample
+from aeropend_msgs_util.plausible import clock_sample
 from aeropend_msgs_util.params import Spec, ValidatedParameters
 from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_msgs_util.spin import node_main
@@ -47,9 +47,11 @@ class ReferenceNode(ValidatedParameters, Node):
         self.profile = self._profile(self.parameter_values())
         self.pub = self.create_publisher(JointState, 'reference', CONTROL_QOS)
         self._msg = JointSample()
-        self.clock_in = GuardedInput(self, ClockMsg, '/clock', CLOCK_QOS,
-                                     read=lambda m: (time_to_ns(m.clock), None, None),
-                                     on_sample=self._on_tick)
+        self.set_sim_time = follow_sim_time(self)
+        # Every tick of the one /clock writer is answered, wherever time goes: the
+        # controller judges the reference stream itself.
+        self.clock_in = GuardedInput(self, ClockMsg, '/clock', CLOCK_QOS, read=clock_sample,
+                                     on_sample=self._on_tick, ordered=False)
         self.diagnostics = Diagnostics(self, self.clock_in.counters)
 
     @staticmethod
@@ -69,6 +71,7 @@ class ReferenceNode(ValidatedParameters, Node):
         self.get_logger().info(f'new reference profile {self.profile}')
 
     def _on_tick(self, ns: int, _value) -> None:
+        self.set_sim_time(ns)
         self.pub.publish(self._msg.fill(ns, self.profile.value(ns / NS_PER_S)))
 
 

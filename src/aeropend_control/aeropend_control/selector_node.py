@@ -29,10 +29,10 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from aeropend_msgs_util.inputs import GuardedInput, recheck_on_clock_jumps, sim_clock_ns
-from aeropend_msgs_util.messages import PIVOT, JointSample, seconds_to_ns, stamp_ns
+from aeropend_msgs_util.inputs import GuardedInput, corroborate, follow_sim_time
+from aeropend_msgs_util.messages import JointSample, seconds_to_ns
 from aeropend_msgs_util.params import Spec, ValidatedParameters
-from aeropend_msgs_util.plausible import joint_value
+from aeropend_msgs_util.plausible import pivot_sample
 from aeropend_msgs_util.qos import CONTROL_QOS, LATCHED_QOS
 from aeropend_msgs_util.spin import node_main
 from aeropend_msgs_util.status import Diagnostics
@@ -66,12 +66,14 @@ class SelectorNode(ValidatedParameters, Node):
         self.out = self.create_publisher(JointState, 'torque_command', CONTROL_QOS)
         self._msg = JointSample(field='effort')
         self.active_pub = self.create_publisher(String, 'active_controller', LATCHED_QOS)
+        self.set_sim_time = follow_sim_time(self)   # from the commands it forwards
         self.inputs = [GuardedInput(
-            self, JointState, f'{name}/torque_command', CONTROL_QOS, read=self._read,
+            self, JointState, f'{name}/torque_command', CONTROL_QOS,
+            read=lambda d: pivot_sample(d, 'effort', self.torque_limit),
             on_sample=lambda ns, tau, n=name: self._on_command(n, ns, tau),
-            on_new_timeline=lambda ns, n=name: self._new_timeline(n, ns),
-            clock_ns=lambda: sim_clock_ns(self)) for name in self.names]
-        self._jump = recheck_on_clock_jumps(self, self.inputs)
+            on_new_timeline=lambda ns, n=name: self._new_timeline(n, ns))
+            for name in self.names]
+        corroborate(*self.inputs)   # the controllers answer the same encoder samples
         self.diagnostics = Diagnostics(
             self, lambda: {'active': self.active, **{k: v for i in self.inputs
                                                      for k, v in i.counters().items()}},
@@ -125,14 +127,11 @@ class SelectorNode(ValidatedParameters, Node):
 
     def _forward(self, ns: int, tau: float) -> None:
         self.last_forwarded = ns
+        self.set_sim_time(ns)
         self.out.publish(self._msg.fill(ns, tau))
 
     def _announce(self) -> None:
         self.active_pub.publish(String(data=self.active))
-
-    def _read(self, msg: JointState):
-        tau, why = joint_value(msg.name, msg.effort, PIVOT, 'effort', self.torque_limit)
-        return stamp_ns(msg), tau, why
 
     def _new_timeline(self, name: str, ns: int) -> None:
         if name == self.active:

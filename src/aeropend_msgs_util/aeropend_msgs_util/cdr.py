@@ -31,6 +31,7 @@ __all__ = [
     'CdrError',
     'JointStateColumn',
     'JointStateFields',
+    'decode_clock',
     'decode_int32',
     'decode_joint_state',
     'decode_string',
@@ -39,9 +40,12 @@ __all__ = [
     'encode_string',
     'int32_column',
     'joint_state_column',
+    'joint_value',
     'string_column',
 ]
 
+#: the one joint of the aeropendulum: its angle, torques and reference are this joint's
+PIVOT = 'pivot'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 INT32 = 'std_msgs/msg/Int32'
 STRING = 'std_msgs/msg/String'
@@ -188,6 +192,63 @@ def decode_joint_state(data: bytes) -> JointStateFields:
         The bytes are not little-endian CDR of a JointState (truncated, big-endian, ...).
     """
     return _parse_joint_state(bytes(data))[0]
+
+
+#: the bytes of an empty frame_id (bytes 12-16) and of the one joint ``pivot`` (20-34),
+#: what every aeropend node sends; bytes 17-19 are padding, of any value
+_EMPTY_FRAME = b'\x01\x00\x00\x00\x00'
+_PIVOT_ONLY = b'\x01\x00\x00\x00\x06\x00\x00\x00pivot\x00'
+_F64 = struct.Struct('<d')
+_FIELD_INDEX = {f: i for i, f in enumerate(JOINT_STATE_ARRAYS)}
+
+
+def joint_value(data: bytes, joint: str, field: str) -> tuple[int, float | None, str | None]:
+    """The stamp (ns) of a serialized JointState and the ``field`` value of ``joint``, or
+    a reason why it has none: ``(stamp_ns, value, None)`` or ``(stamp_ns, None, reason)``.
+
+    An input of a 1 kHz loop reads one number per message: the common layout (empty
+    frame_id, the one joint ``pivot``) is read straight at its offsets (about 1 µs where
+    rclpy's deserialization into a message object takes 14), anything else through
+    :func:`decode_joint_state`. Bytes that are not a JointState give a reason, never an
+    exception.
+    """
+    try:
+        if data[:2] == CDR_LE and data[12:17] == _EMPTY_FRAME and \
+                data[20:34] == _PIVOT_ONLY and joint == PIVOT:
+            sec, nanosec = _STAMP.unpack_from(data, _HEADER)
+            pos, index = 36, _FIELD_INDEX[field]
+            for i in range(3):          # position, velocity, effort, each from a 4-aligned pos
+                count = _U32.unpack_from(data, pos)[0]
+                pos += 4
+                if count:
+                    pos += (-(pos - _HEADER)) % 8
+                if i == index:
+                    if count < 1:
+                        return sec * 1_000_000_000 + nanosec, None, f'no {field} for ' \
+                            f'joint {joint!r}'
+                    return sec * 1_000_000_000 + nanosec, _F64.unpack_from(data, pos)[0], None
+                pos += 8 * count
+                pos += (-(pos - _HEADER)) % 4
+        fields = decode_joint_state(data)
+    except (CdrError, struct.error, KeyError) as exc:
+        return 0, None, f'not a JointState: {exc}'
+    stamp = fields.sec * 1_000_000_000 + fields.nanosec
+    if joint not in fields.name:
+        return stamp, None, f'no joint {joint!r} (joints: {fields.name})'
+    i = fields.name.index(joint)
+    values = getattr(fields, field)
+    if i >= len(values):
+        return stamp, None, f'no {field} for joint {joint!r}'
+    return stamp, float(values[i]), None
+
+
+def decode_clock(data: bytes) -> int:
+    """The time (ns) of a serialized ``rosgraph_msgs/msg/Clock``."""
+    _check_header(data, 'rosgraph_msgs/msg/Clock')
+    if len(data) < _HEADER + 8:
+        raise CdrError(f'rosgraph_msgs/msg/Clock: truncated at byte {len(data)}')
+    sec, nanosec = _STAMP.unpack_from(data, _HEADER)
+    return sec * 1_000_000_000 + nanosec
 
 
 def decode_int32(data: bytes) -> int:

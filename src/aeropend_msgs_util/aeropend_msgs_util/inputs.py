@@ -2,12 +2,21 @@
 stream's checks (one writer, plausible value, stamp in line: see ``streams``), each refusal
 counted and said, the node's state untouched by it.
 
-Message info (the DDS publication sequence number that tells writers apart, and the
-source timestamp) comes through :func:`with_message_info`: rclpy 7.1.6's EventsExecutor
-calls a callback that takes message info with one argument, the ``(message, info)``
-tuple, where the other executors pass two; a plain two-argument callback then fails
-with "SystemError: null argument to internal routine" (what looked like raw
-subscriptions crashing it).
+Inputs are raw subscriptions read straight from the CDR bytes (``cdr.joint_value``: about
+1 µs a sample where rclpy's deserialization into a message object takes 14, on every input
+of a 1 kHz loop). Message info (the DDS publication sequence number that tells writers
+apart, and the source timestamp that says how old a sample is) comes through
+:func:`with_message_info`: rclpy 7.1.6's EventsExecutor calls a callback that takes
+message info with one argument, the ``(message, info)`` tuple, where the other executors
+pass two; a plain two-argument callback then fails with "SystemError: null argument to
+internal routine" (what looked like raw subscriptions crashing it).
+
+A jump in an input's stamps is corroborated by another stream of the node that follows
+the same clock (``clock_ns``): the controller's encoder by its reference and back, a
+command by the motor's /clock. Inputs that corroborate each other are ``peers``: a held
+jump on one is judged again when the other moves. Nodes follow sim time from their own
+inputs (:func:`follow_sim_time`), not from rclpy's TimeSource, whose /clock subscription
+would deliver every tick to every node a second time.
 """
 
 from __future__ import annotations
@@ -46,45 +55,50 @@ class GuardedInput:
     ----------
     node : rclpy.node.Node
     msg_type, topic, qos
-        What to subscribe to.
+        What to subscribe to (raw: the callbacks see the CDR bytes).
     read : callable
-        ``read(msg) -> (stamp_ns, value, reason)``: the sample's stamp and value, or a
+        ``read(data) -> (stamp_ns, value, reason)``: the sample's stamp and value, or a
         reason (a string) why it is implausible.
     on_sample : callable
         ``on_sample(stamp_ns, value)`` for every admitted sample, in order.
     on_new_timeline : callable, optional
-        Called before the first sample of a confirmed new timeline (time went back or
-        jumped): the node starts over.
+        Called before the first sample of a confirmed new timeline (time went back): the
+        node starts over.
     clock_ns : callable, optional
-        The node's clock (sim time) to corroborate a new timeline, or None.
+        A time to corroborate a jump with (another stream's newest stamp), or None.
     ordered : bool
         Apply the stamp policy (False: the node judges stamps itself, e.g. the plant,
         which knows the time).
-    latest_only : bool
-        Take everything already queued at each callback and hand only the newest admitted
-        sample to the node (realtime: answering a sample when a newer one is waiting is
-        wasted); the others are counted as ``dropped (newer sample waiting)``.
+    deadline_s : float, optional
+        Realtime: take everything already queued at each callback, and drop (counted as
+        ``dropped (late)``) the samples older than this on arrival that have a newer one
+        behind them: answering those would only delay the one that matters. None hands
+        every sample to the node (lockstep).
     name : str
         How the stream is named in logs and counters (default: the topic).
     """
 
     def __init__(self, node, msg_type, topic: str, qos, *,
-                 read: Callable[[Any], tuple[int, Any, Optional[str]]],
+                 read: Callable[[bytes], tuple[int, Any, Optional[str]]],
                  on_sample: Callable[[int, Any], None],
                  on_new_timeline: Callable[[int], None] = lambda stamp: None,
-                 clock_ns: Optional[Callable[[], int]] = None,
-                 ordered: bool = True, latest_only: bool = False, name: Optional[str] = None,
-                 writer_handover_s: float = 0.1, confirm: int = 3) -> None:
+                 clock_ns: Optional[Callable[[], Optional[int]]] = None,
+                 ordered: bool = True, deadline_s: Optional[float] = None,
+                 name: Optional[str] = None, writer_handover_s: float = 0.1,
+                 confirm: int = 3) -> None:
         self.node, self.msg_type = node, msg_type
         self.read, self.on_sample, self.on_new_timeline = read, on_sample, on_new_timeline
-        self.clock_ns, self.ordered, self.latest_only = clock_ns, ordered, latest_only
+        self.clock_ns, self.ordered = clock_ns, ordered
+        self.deadline_ns = None if deadline_s is None else int(deadline_s * 1e9)
         self.timeline = StampTimeline(confirm=confirm)
         self.writer = WriterTracker(handover_s=writer_handover_s)
         self.tally = Tally()
         self.admitted = 0
+        self.newest_seen: Optional[int] = None   # newest plausible stamp, held or admitted
+        self.peers: list[GuardedInput] = []
         self.log = Throttle(node.get_logger())
         self.sub = node.create_subscription(msg_type, topic, with_message_info(self._on_message),
-                                            qos)
+                                            qos, raw=True)
         self.name = name or self.sub.topic_name
 
     # -- counters -------------------------------------------------------------------------
@@ -108,26 +122,36 @@ class GuardedInput:
                       f'{self.tally[reason]} so far')
 
     # -- the stream -----------------------------------------------------------------------
-    def _on_message(self, msg, info: dict) -> None:
-        if not self.latest_only:
-            self._admit(msg, info, deliver=True)
-            return
-        # Everything already waiting goes through the checks (counts and timeline stay
-        # right), but only the newest admitted sample is answered.
-        batch = [(msg, info)]
+    def _on_message(self, data: bytes, info: dict) -> None:
+        if self.deadline_ns is None:
+            self._admit(data, info, deliver=True)
+        else:
+            self._take_queue(data, info)
+        for peer in self.peers:
+            if peer.timeline.held:
+                peer.recheck()
+
+    def _take_queue(self, data: bytes, info: dict) -> None:
+        """Realtime: everything already waiting goes through the checks (counts and
+        timeline stay right); late samples with a newer one behind them are dropped."""
+        batch = [(data, info)]
         while True:
-            taken = self.sub.handle.take_message(self.msg_type, self.sub.raw)
+            taken = self.sub.handle.take_message(self.msg_type, True)
             if taken is None:
                 break
             batch.append(taken)
+        now = time.time_ns()
         admitted = []
-        for m, i in batch:
-            admitted += self._admit(m, i, deliver=False)
-        if admitted:
-            self.tally.add('dropped (newer sample waiting)', len(admitted) - 1)
-            self.on_sample(*admitted[-1])
+        for d, i in batch:
+            for sample in self._admit(d, i, deliver=False):
+                admitted.append((sample, now - (i.get('source_timestamp') or now)))
+        for n, (sample, age) in enumerate(admitted):
+            if age > self.deadline_ns and n + 1 < len(admitted):
+                self.tally.add('dropped (late)')
+            else:
+                self.on_sample(*sample)
 
-    def _admit(self, msg, info: dict, deliver: bool) -> list[tuple[int, Any]]:
+    def _admit(self, data: bytes, info: dict, deliver: bool) -> list[tuple[int, Any]]:
         """Checks one message; returns the samples it admits (delivered at once unless
         ``deliver`` is False)."""
         seq = info.get('publication_sequence_number') if info else None
@@ -135,10 +159,11 @@ class GuardedInput:
             self.refuse('second writer', f'{self.sub.get_publisher_count()} writers on '
                         f'{self.sub.topic_name}; following the first one')
             return []
-        stamp, value, reason = self.read(msg)
+        stamp, value, reason = self.read(data)
         if reason is not None:
             self.refuse('implausible', reason)
             return []
+        self.newest_seen = stamp
         if not self.ordered:
             self.admitted += 1
             if deliver:
@@ -151,16 +176,19 @@ class GuardedInput:
     def _clock(self) -> Optional[int]:
         return self.clock_ns() if self.clock_ns is not None else None
 
-    def recheck(self, clock_ns: int, deliver: bool = True) -> list[tuple[int, Any]]:
-        """After a jump of the node's clock: a held timeline it now corroborates."""
+    def recheck(self) -> list[tuple[int, Any]]:
+        """A held jump, judged again against the (moved) corroborating time."""
+        clock = self._clock()
+        if clock is None:
+            return []
         before = self.timeline.last
-        admission = self.timeline.recheck(clock_ns)
-        return self._judge(admission, [], before, deliver) if admission is not None else []
+        admission = self.timeline.recheck(clock)
+        return self._judge(admission, [], before, True) if admission is not None else []
 
     def _judge(self, admission, this: list, before: Optional[int], deliver: bool) -> list:
         if admission.refused:
             self.refuse('stamp out of line', f'{admission.refused} held sample(s) of a '
-                        f'false new timeline refused: the old one goes on', admission.refused)
+                        f'false jump refused: the timeline goes on', admission.refused)
         if admission.verdict == DUPLICATE:
             self.tally.add('duplicate')
             return []
@@ -184,26 +212,27 @@ class GuardedInput:
         return samples
 
 
-def sim_clock_ns(node) -> Optional[int]:
-    """The node's sim time (to corroborate a new timeline), or None without sim time."""
+def corroborate(*inputs: GuardedInput) -> None:
+    """Make each input's jumps corroborated by the newest stamp seen on the others (they
+    follow the same clock: the plant's), and judged again when those move."""
+    for i in inputs:
+        others = [o for o in inputs if o is not i]
+        i.peers = others
+        i.clock_ns = lambda others=others: max(
+            (o.newest_seen for o in others if o.newest_seen is not None), default=None)
+
+
+def follow_sim_time(node) -> Callable[[int], None]:
+    """A setter of the node's ROS clock from sim time the node reads from its own inputs,
+    in place of rclpy's TimeSource (whose best-effort /clock subscription, one per node,
+    would take every tick a second time and believe any /clock publisher). Without
+    ``use_sim_time`` the clock stays wall time and the setter does nothing."""
+    from rclpy.clock_type import ClockType
+    from rclpy.time import Time
+
     if not node.get_parameter('use_sim_time').value:
-        return None
-    return node.get_clock().now().nanoseconds
-
-
-def recheck_on_clock_jumps(node, inputs: list[GuardedInput], min_forward_ns: int = 10_000_000):
-    """Re-judge what the inputs hold whenever the node's clock jumps back (or forward by
-    more than ``min_forward_ns``: a skip, not the ticks of a running plant): a restarted
-    plant's /clock may confirm a jump that an input is holding. Returns the jump handle
-    (keep it alive)."""
-    from rclpy.clock import JumpThreshold
-    from rclpy.duration import Duration
-
-    def on_jump(_jump) -> None:
-        now = node.get_clock().now().nanoseconds
-        for i in inputs:
-            i.recheck(now)
-    return node.get_clock().create_jump_callback(
-        JumpThreshold(min_forward=Duration(nanoseconds=min_forward_ns),
-                      min_backward=Duration(nanoseconds=-1), on_clock_change=False),
-        post_callback=on_jump)
+        return lambda ns: None
+    node._time_source.detach_node()   # (rclpy has no public switch for its subscription)
+    clock = node.get_clock()
+    return lambda ns: clock.set_ros_time_override(
+        Time(nanoseconds=ns, clock_type=ClockType.ROS_TIME))

@@ -1,31 +1,35 @@
-"""Plausibility of joint-space samples (ROS-free): a value must be the named joint's, finite,
+"""Plausibility of joint-space samples (ROS-free): a value must be the pivot's, finite,
 and within what the rig can physically do. A refused sample comes back as the reason, so
 the node can count and say it, and its state is never touched by it."""
 
 from __future__ import annotations
 
 import math
-from typing import Optional, Sequence
+from typing import Optional
+
+from .cdr import PIVOT, CdrError, decode_clock, joint_value
 
 
-def joint_value(names: Sequence[str], values: Sequence[float], joint: str, field: str,
-                limit: float) -> tuple[Optional[float], Optional[str]]:
-    """The value of ``joint`` in a JointState-like sample, or ``(None, reason)``.
+def pivot_sample(data: bytes, field: str, limit: float
+                 ) -> tuple[int, Optional[float], Optional[str]]:
+    """``(stamp_ns, value, None)`` of a serialized JointState: the ``field`` value of joint
+    ``pivot``, finite and within +/-``limit`` (beyond it, e.g. 1e300, it is not a
+    measurement or a command of this rig); or ``(stamp_ns, None, reason)``."""
+    stamp, v, why = joint_value(data, PIVOT, field)
+    if why is None:
+        if not math.isfinite(v):
+            why = f'{field} of {PIVOT!r} is {v}'
+        elif abs(v) > limit:
+            why = f'{field} of {PIVOT!r} is {v:.6g}, beyond the +/-{limit:.6g} limit'
+    return stamp, (v if why is None else None), why
 
-    ``values`` is the sample's ``field`` array, indexed like ``names``; ``limit`` bounds
-    the magnitude (a value beyond it is not a measurement of this rig, e.g. 1e300)."""
+
+def clock_sample(data: bytes) -> tuple[int, None, Optional[str]]:
+    """``(time_ns, None, None)`` of a serialized Clock, or a reason it is not one."""
     try:
-        i = list(names).index(joint)
-    except ValueError:
-        return None, f'no joint {joint!r} (joints: {list(names)})'
-    if i >= len(values):
-        return None, f'no {field} for joint {joint!r}'
-    v = float(values[i])
-    if not math.isfinite(v):
-        return None, f'{field} of {joint!r} is {v}'
-    if abs(v) > limit:
-        return None, f'{field} of {joint!r} is {v:.6g}, beyond the +/-{limit:.6g} limit'
-    return v, None
+        return decode_clock(data), None, None
+    except CdrError as exc:
+        return 0, None, f'not a Clock: {exc}'
 
 
 class SpeedCheck:

@@ -53,7 +53,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from aeropend_msgs_util.bag import BagWriter
-from aeropend_msgs_util.inputs import with_message_info
+from aeropend_msgs_util.inputs import follow_sim_time, with_message_info
 from aeropend_msgs_util.messages import NS_PER_S
 from aeropend_msgs_util.qos import CLOCK_QOS
 from aeropend_msgs_util.spin import node_main
@@ -181,6 +181,7 @@ class Recorder(Node):
         self.bag_path = self._bag.path
         self.clock_topic = self.resolve_topic_name(CLOCK_TOPIC)   # remaps apply
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
+        self.set_sim_time = follow_sim_time(self)   # from the clock it records or times by
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         if self.sim_time and not self._wanted(self.clock_topic):
             # log times need the clock even when it is not recorded
@@ -378,6 +379,7 @@ class Recorder(Node):
     def _tick_locked(self, ns: int) -> None:
         """The sim time is now ``ns``: what waited for the first /clock is logged at it."""
         self._sim_now = ns
+        self.set_sim_time(ns)
         if self._early:
             for topic, data, _ in self._early:
                 self._write(topic, data, ns)

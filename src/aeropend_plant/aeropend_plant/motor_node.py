@@ -21,11 +21,10 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.inputs import GuardedInput
-from aeropend_msgs_util.messages import NS_PER_S, PIVOT, JointSample, seconds_to_ns, stamp_ns, \
-    time_to_ns
+from aeropend_msgs_util.inputs import GuardedInput, follow_sim_time
+from aeropend_msgs_util.messages import NS_PER_S, JointSample, seconds_to_ns
 from aeropend_msgs_util.params import Spec, ValidatedParameters
-from aeropend_msgs_util.plausible import joint_value
+from aeropend_msgs_util.plausible import clock_sample, pivot_sample
 from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_msgs_util.spin import node_main
 from aeropend_msgs_util.status import OK, WARN, Diagnostics, StateLog
@@ -66,13 +65,18 @@ class MotorNode(ValidatedParameters, Node):
             self.voltage_pub = self.create_publisher(JointState, 'motor_voltages',
                                                      CONTROL_QOS)
             self._voltage_msg = JointSample(MOTOR_JOINTS, field='effort')
+        self.set_sim_time = follow_sim_time(self)
         self.command_in = GuardedInput(
-            self, JointState, 'torque_command', CONTROL_QOS, read=self._read_command,
+            self, JointState, 'torque_command', CONTROL_QOS,
+            read=lambda d: pivot_sample(d, 'effort', self.torque_limit),
             on_sample=self._on_command, on_new_timeline=self._new_command_timeline,
             clock_ns=lambda: self.previous_tick)
-        self.clock_in = GuardedInput(
-            self, ClockMsg, '/clock', CLOCK_QOS, read=lambda m: (time_to_ns(m.clock), None, None),
-            on_sample=self._on_tick, on_new_timeline=self._new_clock_timeline)
+        # Every tick is taken (the plant is /clock's one writer; a second one is refused):
+        # the watchdog follows time wherever it goes, and a command held for a jump is
+        # judged again on each tick.
+        self.clock_in = GuardedInput(self, ClockMsg, '/clock', CLOCK_QOS, read=clock_sample,
+                                     on_sample=self._on_tick, ordered=False)
+        self.clock_in.peers = [self.command_in]
         self.state = StateLog(self.get_logger(), 'waiting for commands',
                               warn_states=('watchdog tripped: motors off',))
         self.diagnostics = Diagnostics(
@@ -105,10 +109,6 @@ class MotorNode(ValidatedParameters, Node):
         if self.voltage_pub is not None:
             self.voltage_pub.publish(self._voltage_msg.fill(ns, out.v_left, out.v_right))
 
-    def _read_command(self, msg: JointState):
-        tau, why = joint_value(msg.name, msg.effort, PIVOT, 'effort', self.torque_limit)
-        return stamp_ns(msg), tau, why
-
     def _new_command_timeline(self, stamp: int) -> None:
         self.last_command_ns = None
 
@@ -122,18 +122,20 @@ class MotorNode(ValidatedParameters, Node):
             self.state.set('commanding')
         self._publish(ns, self.allocator.allocate(tau))
 
-    def _new_clock_timeline(self, stamp: int) -> None:
-        # Sim time went back or jumped (a restarted plant, a looping replay): commands of
-        # the old timeline must neither block new ones nor keep the watchdog quiet.
-        self.last_command_ns = None
-        self.previous_tick = None
-
     def _on_tick(self, now: int, _value) -> None:
+        self.set_sim_time(now)
+        if self.previous_tick is not None and now < self.previous_tick:
+            # Sim time went back (a restarted plant, a looping replay): commands of the
+            # old timeline must neither block new ones nor keep the watchdog quiet.
+            self.get_logger().warning(
+                f'sim time jumped back from {self.previous_tick / NS_PER_S:g} s to '
+                f'{now / NS_PER_S:g} s: command history cleared')
+            self.last_command_ns = None
+            self.previous_tick = None
         # At tick k the newest command is normally the one for tick k-1: allow one clock
         # period on top of the timeout, or a slow plant would trip the watchdog every tick.
         period = now - self.previous_tick if self.previous_tick is not None else 0
         self.previous_tick = now
-        self.command_in.recheck(now)   # commands held for a new timeline this tick confirms
         last = self.last_command_ns if self.last_command_ns is not None else 0
         # |now - last|: a command far *ahead* of the clock is not a fresh one either (one
         # tick ahead is normal: the command of a tick may come before the tick itself).

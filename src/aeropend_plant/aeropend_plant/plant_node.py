@@ -38,11 +38,11 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.inputs import GuardedInput
+from aeropend_msgs_util.inputs import GuardedInput, follow_sim_time
 from aeropend_msgs_util.matching import compatible
-from aeropend_msgs_util.messages import NS_PER_S, PIVOT, ClockSample, JointSample, stamp_ns
+from aeropend_msgs_util.messages import NS_PER_S, ClockSample, JointSample
 from aeropend_msgs_util.params import Spec, ValidatedParameters
-from aeropend_msgs_util.plausible import joint_value
+from aeropend_msgs_util.plausible import pivot_sample
 from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_msgs_util.spin import node_main
 from aeropend_msgs_util.status import WARN, OK, Diagnostics, StateLog, Throttle
@@ -111,6 +111,7 @@ class PlantNode(ValidatedParameters, Node):
         self.skipped_ns = 0     # realtime: sim time skipped after stalls
         self.late_ticks = 0     # realtime: ticks that found more than one sample due
         self.torque_limit = plausible_torque_limit(self.rig)
+        self.set_sim_time = follow_sim_time(self)   # the plant is the clock
 
         self.encoder_pub = self.create_publisher(JointState, 'encoder', CONTROL_QOS)
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
@@ -156,6 +157,7 @@ class PlantNode(ValidatedParameters, Node):
 
     def _publish(self) -> None:
         ns = self.t_ns
+        self.set_sim_time(ns)
         self.clock_pub.publish(self._clock_msg.fill(ns))
         self.encoder_pub.publish(
             self._encoder_msg.fill(ns, self.encoder.measure(self.pendulum.theta)))
@@ -174,9 +176,8 @@ class PlantNode(ValidatedParameters, Node):
                                    f'stopping')
             self.finished = True
 
-    def _read_torque(self, msg: JointState):
-        tau, why = joint_value(msg.name, msg.effort, PIVOT, 'effort', self.torque_limit)
-        stamp = stamp_ns(msg)
+    def _read_torque(self, data: bytes):
+        stamp, tau, why = pivot_sample(data, 'effort', self.torque_limit)
         if why is None and stamp > self.t_ns:
             why = (f'stamped t = {stamp / NS_PER_S:.9g} s, ahead of the plant at '
                    f't = {self.t_ns / NS_PER_S:.9g} s')
