@@ -28,8 +28,8 @@ ros2_ws/install/.built: $(VENV)/.installed $(SOURCES)
 	  summary+ > /dev/null
 	for p in $(PACKAGES); do echo "$(CURDIR)/ros2_ws/install/$$p/lib/python3.11/site-packages"; \
 	  done > $(SITE)/aeropend_workspace.pth
-	printf '#!%s\nimport sys\nfrom aeropend_control.cli import main\nsys.exit(main())\n' \
-	  "$(CURDIR)/$(PY)" > $(VENV)/bin/aeropend
+	printf '#!%s\nimport os, sys\nos.environ.setdefault("AEROPEND_ROOT", "%s")\nfrom aeropend_control.cli import main\nsys.exit(main())\n' \
+	  "$(CURDIR)/$(PY)" "$(CURDIR)" > $(VENV)/bin/aeropend
 	chmod +x $(VENV)/bin/aeropend
 	touch $@
 
@@ -40,7 +40,7 @@ test: setup
 	$(PY) -m pytest tests -q
 
 bench: setup
-	$(PY) benchmarks/run.py
+	$(VENV)/bin/aeropend bench
 
 clean:
 	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log out

@@ -299,6 +299,28 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f'aeropend: error: {message} (see `{self.prog} --help`)\n')
 
 
+def _benchmarks() -> Path:
+    """benchmarks/ of the repository: where `make setup` built from (AEROPEND_ROOT), or
+    above the current folder."""
+    import os
+    for base in filter(None, (os.environ.get('AEROPEND_ROOT'), os.getcwd())):
+        for folder in (Path(base), *Path(base).parents):
+            if (folder / 'benchmarks' / 'run.py').is_file():
+                return folder / 'benchmarks'
+    raise ScenarioError('benchmarks/run.py not found: aeropend bench runs from the aeropend '
+                        'repository (make bench)')
+
+
+def cmd_bench(args) -> int:
+    import importlib.util
+    path = _benchmarks() / 'run.py'
+    spec = importlib.util.spec_from_file_location('aeropend_benchmarks', path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.main((['--quick'] if args.quick else []) + (['--json'] if args.json else [])
+                       + ([f'--duration={args.duration}'] if args.duration else []))
+
+
 def main(argv=None) -> int:
     parser = _Parser(prog='aeropend', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
@@ -375,6 +397,12 @@ def main(argv=None) -> int:
     p.add_argument('bag')
     p.add_argument('--csv', required=True, help='output folder')
     p.set_defaults(func=cmd_export)
+    p = sub.add_parser('bench', help="the loop's speed against a bare rclpy chain, and the "
+                       "other benchmark figures (benchmarks/run.py)")
+    p.add_argument('--quick', action='store_true', help='10 s realtime runs, fewer steps')
+    p.add_argument('--json', action='store_true', help='only the final JSON line')
+    p.add_argument('--duration', type=float, help='seconds of each realtime run (60)')
+    p.set_defaults(func=cmd_bench)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -52,7 +52,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from aeropend_msgs_util.inputs import GuardedInput, corroborate, follow_sim_time
-from aeropend_msgs_util.messages import NS_PER_S, JointSample, seconds_to_ns
+from aeropend_msgs_util.messages import NS_PER_S, JointSample
 from aeropend_msgs_util.params import Spec, ValidatedParameters
 from aeropend_msgs_util.plausible import SpeedCheck, pivot_sample
 from aeropend_msgs_util.qos import CONTROL_QOS
@@ -70,6 +70,7 @@ ANGLE_LIMIT = 4.0 * math.pi
 #: realtime: sim seconds without an applied torque after which the rod is taken as
 #: unpowered (the plant's default torque_timeout)
 STALL_S = 0.1
+STALL_NS = int(STALL_S * NS_PER_S)
 
 
 class ControllerNode(ValidatedParameters, Node):
@@ -285,10 +286,11 @@ class ControllerNode(ValidatedParameters, Node):
 
     @staticmethod
     def _newest_at_or_before(store: dict, ns: int) -> tuple[int, float] | None:
-        if ns in store:
-            return ns, store[ns]
-        older = [s for s in store if s <= ns]
-        return (max(older), store[max(older)]) if older else None
+        # stores fill in stamp order (one writer each): the newest are at the end
+        for stamp in reversed(store):
+            if stamp <= ns:
+                return stamp, store[stamp]
+        return None
 
     def _forwarded_lockstep(self):
         """Lockstep: the forwarded command of our last sample; None if it cannot come any
@@ -322,7 +324,7 @@ class ControllerNode(ValidatedParameters, Node):
         """Realtime: (stamp, torque) the rod got at or before our last sample, or (our last
         sample, 0.0) once none came for ``STALL_S`` (the plant takes the rod as unpowered)."""
         newest = self._newest_at_or_before(self.applied, self.last_compute_ns)
-        if (newest is None or self.last_compute_ns - newest[0] > seconds_to_ns(STALL_S)) \
+        if (newest is None or self.last_compute_ns - newest[0] > STALL_NS) \
                 and self.answered and self.applied_in.sub.get_publisher_count() > 0:
             return self.last_compute_ns, 0.0
         return newest
@@ -407,10 +409,13 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _prune(self, ns: int) -> None:
         # keep what the newest sample may still be compared with (realtime: a few back)
-        keep = ns - (seconds_to_ns(STALL_S) if self.realtime else 0)
+        keep = ns - (STALL_NS if self.realtime else 0)
         for store in (self.forwarded, self.applied, self.commanded):
-            for stamp in [s for s in store if s < keep]:
-                del store[stamp]
+            while store:   # oldest first: dicts keep the (stamp) order they were filled in
+                oldest = next(iter(store))
+                if oldest >= keep:
+                    break
+                del store[oldest]
         # keep the newest reference at or before ns: it may stand in for a lost one
         i = bisect.bisect_right(self.reference_stamps, ns) - 1
         for stamp in self.reference_stamps[:max(i, 0)]:

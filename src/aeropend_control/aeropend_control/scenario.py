@@ -79,6 +79,12 @@ class Scenario:
             ['selector'] if self.swap else [])
 
     @property
+    def steps(self) -> int:
+        """Plant steps of a run (at the plant's rate)."""
+        rate = float(self.nodes.get('plant', {}).get('rate_hz', 1000.0))
+        return int(round(self.duration * rate))
+
+    @property
     def clock_topic(self) -> str:
         """The run's /clock, remapped into its namespace: two runs on one domain must not
         share a clock."""
@@ -237,7 +243,7 @@ class Supervisor:
         from aeropend_msgs_util.matching import MATCHED_TOPIC, compatible
         from aeropend_msgs_util.qos import LATCHED_QOS
 
-        from aeropend_msgs_util.messages import stamp_ns, time_to_ns
+        from aeropend_msgs_util.cdr import PIVOT, decode_clock, joint_value
         from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
         self.node, self.scenario, self.mode = node, scenario, mode
         self.Parameter = Parameter
@@ -265,18 +271,28 @@ class Supervisor:
         self.error: str | None = None
         self.t_checked = 0.0
 
-        def on_clock(msg):
-            self.clock_ns = time_to_ns(msg.clock)
+        # wall times of the first and the last step of the loop (its speed, start-up and
+        # analysis excluded: aeropend bench)
+        self.loop_wall: list[float | None] = [None, None]
+
+        def on_clock(data):
+            self.clock_ns = decode_clock(data)
             self.t_progress = time.monotonic()
-        node.create_subscription(Clock, scenario.clock_topic, on_clock, CLOCK_QOS)
+            if self.loop_wall[0] is None:
+                self.loop_wall[0] = self.t_progress
+            if self.clock_ns >= self.end_ns and self.loop_wall[1] is None:
+                self.loop_wall[1] = self.t_progress
+        node.create_subscription(Clock, scenario.clock_topic, on_clock, CLOCK_QOS, raw=True)
 
         # The last message of a step is the motor's answer: the run is over only once the
         # one for the final step has gone out (then the recorder gets a moment more).
         self.applied_ns = -1
 
-        def on_applied(msg):
-            self.applied_ns = max(self.applied_ns, stamp_ns(msg))
-        node.create_subscription(JointState, 'applied_torque', on_applied, CONTROL_QOS)
+        # (raw: the supervisor must not slow the loop it watches)
+        def on_applied(data):
+            self.applied_ns = max(self.applied_ns, joint_value(data, PIVOT, 'effort')[0])
+        node.create_subscription(JointState, 'applied_torque', on_applied, CONTROL_QOS,
+                                 raw=True)
 
     def _intruder(self) -> str | None:
         """A node or publisher on this run's names that is not this run's: another run of
@@ -418,11 +434,13 @@ def _make_nodes_in_process(scenario: Scenario, mode: str, bag_dir: Path, context
 
 
 def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
-        in_process: bool = False, log=print) -> Path:
-    """Run a scenario through ROS; return the bag folder."""
+        in_process: bool = False, log=print, timing: dict | None = None) -> Path:
+    """Run a scenario through ROS; return the bag folder. ``timing``, if given, gets the
+    loop's ``wall_s`` from its first step to its last, and its ``steps``."""
     import rclpy
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
+    from rclpy.task import Future
 
     if mode not in MODES:
         raise ScenarioError(f'mode must be one of {MODES}, got {mode!r}')
@@ -464,8 +482,11 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
         else:
             _spawn(scenario, mode, bag_dir, out_dir, procs)
         supervisor = Supervisor(supervisor_node, scenario, mode, match_reports=not in_process)
+        never = Future()
         while context.ok():
-            executor.spin_once(timeout_sec=0.01)
+            # 10 ms of events in C++ per turn (spin_once would come back after each one:
+            # in one process that cost the loop a tenth of its speed)
+            executor.spin_until_future_complete(never, timeout_sec=0.01)
             if supervisor.step():
                 break
             # The plant exits by itself once it reached the duration (exit code 0).
@@ -477,7 +498,13 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
                 break
         if supervisor.error:
             raise ScenarioError(f'{scenario.name}: {supervisor.error}')
-        log(f'  ran {scenario.duration:g} s of sim time in {time.monotonic() - t0:.1f} s')
+        first, last = supervisor.loop_wall
+        steps = scenario.steps
+        log(f'  ran {scenario.duration:g} s of sim time in {time.monotonic() - t0:.1f} s '
+            f'(the loop: {steps} steps in {last - first:.1f} s, '
+            f'{steps / max(last - first, 1e-9):.0f} steps/s)')
+        if timing is not None:
+            timing.update(wall_s=last - first, steps=steps)
     finally:
         for n in nodes:
             finish = getattr(n, 'finish', None)

@@ -47,6 +47,8 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
 from mcap_ros2.decoder import DecoderFactory
 
+_SAFE_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
+
 __all__ = [
     'BAG_VERSION',
     'MESSAGES_LOST_KEY',
@@ -518,15 +520,16 @@ class BagWriter:
             'ros_distro': ROS_DISTRO,
         }
 
-    def flush(self) -> None:
+    def flush(self, metadata: bool = True) -> None:
         """Make everything written so far survive a crash of this process.
 
         Ends the current MCAP chunk (so it lies complete on disk, indexes after it),
         flushes the stream to the operating system (no fsync: a killed process loses
-        nothing the kernel has) and rewrites metadata.yaml atomically with the current
-        counts. The recorder calls it about every 0.5 s of wall time, so a SIGKILL loses
-        at most about a second of messages. A chunk per flush costs a little space (each
-        has its own index records).
+        nothing the kernel has) and, with ``metadata``, rewrites metadata.yaml atomically
+        with the current counts. A chunk per flush costs a little space (each has its own
+        index records); ending a chunk costs about 1 µs per message in it, and rendering
+        metadata.yaml about 3 ms, so a recorder sharing its process with a 1 kHz loop ends
+        small chunks often and rewrites metadata.yaml seldom (see the recorder node).
         """
         self._check_open()
         try:
@@ -536,7 +539,8 @@ class BagWriter:
             self._writer.flush()
         except OSError as exc:
             raise BagError(f'{self.mcap_path}: cannot write: {os_error_reason(exc)}') from None
-        self._write_metadata_yaml(self.metadata())
+        if metadata:
+            self._write_metadata_yaml(self.metadata(), interim=True)
 
     def close(self) -> None:
         """Finish the MCAP (summary, indexes, statistics) and write metadata.yaml. Idempotent."""
@@ -555,10 +559,19 @@ class BagWriter:
             raise BagError(f'{self.mcap_path}: cannot write: {os_error_reason(exc)}') from None
         self._write_metadata_yaml(info)
 
-    def _write_metadata_yaml(self, info: dict) -> None:
-        """metadata.yaml, replaced atomically: a reader never sees half of it."""
-        text = yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False,
-                              default_flow_style=False)
+    def _write_metadata_yaml(self, info: dict, interim: bool = False) -> None:
+        """metadata.yaml, replaced atomically: a reader never sees half of it.
+
+        ``interim`` (the rewrites while recording): JSON, which is YAML too (flow style)
+        and which the json module writes in C, 0.1 ms where PyYAML's representer takes 3 to
+        7, in a recorder that may share its process with a 1 kHz loop. The final one, at
+        close, is block-style YAML as rosbag2 writes it."""
+        document = {'rosbag2_bagfile_information': info}
+        if interim:
+            text = json.dumps(document, indent=1) + '\n'
+        else:
+            text = yaml.dump(document, Dumper=_SAFE_DUMPER, sort_keys=False,
+                             default_flow_style=False)
         tmp = self.path / 'metadata.yaml.tmp'
         try:
             tmp.write_text(text, encoding='utf-8')

@@ -170,7 +170,7 @@ class GuardedInput:
                 self.on_sample(stamp, value)
             return [(stamp, value)]
         before = self.timeline.last
-        admission = self.timeline.admit(stamp, value, self._clock())
+        admission = self.timeline.admit(stamp, value, self.clock_ns)
         return self._judge(admission, [(stamp, value)], before, deliver)
 
     def _clock(self) -> Optional[int]:
@@ -222,17 +222,32 @@ def corroborate(*inputs: GuardedInput) -> None:
             (o.newest_seen for o in others if o.newest_seen is not None), default=None)
 
 
-def follow_sim_time(node) -> Callable[[int], None]:
-    """A setter of the node's ROS clock from sim time the node reads from its own inputs,
-    in place of rclpy's TimeSource (whose best-effort /clock subscription, one per node,
-    would take every tick a second time and believe any /clock publisher). Without
-    ``use_sim_time`` the clock stays wall time and the setter does nothing."""
-    from rclpy.clock_type import ClockType
-    from rclpy.time import Time
+class SimTime:
+    """Sets the node's ROS clock from sim time the node reads from its own inputs, in place
+    of rclpy's TimeSource (whose best-effort /clock subscription, one per node, would take
+    every tick a second time and believe any /clock publisher). The clock moves in steps
+    of ``resolution_ns`` (setting it costs about 3 µs, and only diagnostics and logs read
+    it), and at once when time goes back. Without ``use_sim_time`` the clock stays wall
+    time and ``set`` does nothing."""
 
-    if not node.get_parameter('use_sim_time').value:
-        return lambda ns: None
-    node._time_source.detach_node()   # (rclpy has no public switch for its subscription)
-    clock = node.get_clock()
-    return lambda ns: clock.set_ros_time_override(
-        Time(nanoseconds=ns, clock_type=ClockType.ROS_TIME))
+    def __init__(self, node, resolution_ns: int = 10_000_000) -> None:
+        self.active = bool(node.get_parameter('use_sim_time').value)
+        self.resolution_ns = resolution_ns
+        self.applied: Optional[int] = None
+        if self.active:
+            node._time_source.detach_node()   # (rclpy has no public switch for it)
+            self.clock = node.get_clock()
+
+    def __call__(self, ns: int) -> None:
+        applied = self.applied
+        if not self.active or (applied is not None and 0 <= ns - applied < self.resolution_ns):
+            return
+        from rclpy.clock_type import ClockType
+        from rclpy.time import Time
+        self.applied = ns
+        self.clock.set_ros_time_override(Time(nanoseconds=ns, clock_type=ClockType.ROS_TIME))
+
+
+def follow_sim_time(node) -> SimTime:
+    """The node's ROS clock follows the sim time given to the returned setter."""
+    return SimTime(node)

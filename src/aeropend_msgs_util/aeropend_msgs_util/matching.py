@@ -44,12 +44,17 @@ def matched_counts(node, skip=()) -> dict[str, dict[str, int]]:
 
 class MatchReporter:
     """Publishes ``matched_counts(node)`` on ``~/_matched`` when it changes, checked every
-    ``period`` wall seconds (wall time: sim time does not move before the loop starts)."""
+    ``period`` wall seconds (wall time: sim time does not move before the loop starts)
+    for the first ``fast_for`` seconds, when a supervisor waits on it, then every
+    ``slow_period`` (a restarted peer; and the check costs the loop a few hundred µs)."""
 
-    def __init__(self, node, period: float = 0.05) -> None:
+    def __init__(self, node, period: float = 0.05, fast_for: float = 10.0,
+                 slow_period: float = 0.5) -> None:
         self.node = node
         self.pub = node.create_publisher(String, f'~/{MATCHED_TOPIC}', LATCHED_QOS)
         self.last = None
+        self.slow_period = slow_period
+        self.fast_left = int(fast_for / period)
         self.timer = node.create_timer(period, self.report,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -58,3 +63,9 @@ class MatchReporter:
         if text != self.last:
             self.last = text
             self.pub.publish(String(data=text))
+        if self.fast_left > 0:
+            self.fast_left -= 1
+            if self.fast_left == 0:
+                self.node.destroy_timer(self.timer)
+                self.timer = self.node.create_timer(
+                    self.slow_period, self.report, clock=Clock(clock_type=ClockType.STEADY_TIME))

@@ -19,8 +19,9 @@ Nothing is lost silently: each writer numbers its samples (the DDS publication s
 number), so a gap in one topic's numbers is messages the recorder never got (the
 middleware dropped them, or its queue overflowed). Per-topic counts go to the log
 (throttled) and to ``metadata.yaml`` (``custom_data: messages_lost``). The bag is
-flushed every ``FLUSH_PERIOD_S`` of wall time (complete chunks, current metadata.yaml),
-so a SIGKILL loses about a second at most; ``aeropend reindex BAG`` repairs it.
+flushed every ``FLUSH_PERIOD_S`` of wall time (complete chunks) and metadata.yaml
+rewritten every ``METADATA_PERIOD_S``, so a SIGKILL loses well under a second of
+messages; ``aeropend reindex BAG`` repairs the bag.
 
 QoS: a topic is subscribed once at least one publisher is seen, with
 KEEP_LAST(1000) history and reliability/durability adapted to the offers like
@@ -61,7 +62,11 @@ from aeropend_msgs_util.status import Diagnostics, Throttle
 
 CLOCK_TOPIC = '/clock'
 DISCOVERY_PERIOD_S = 0.2
-FLUSH_PERIOD_S = 0.5
+#: wall seconds between completed chunks (ending one costs about 1 µs per message in it:
+#: 0.3 ms at 7000 messages/s) and between rewrites of metadata.yaml: small, frequent
+#: stalls rather than large ones, for a recorder in the loop's own process
+FLUSH_PERIOD_S = 0.05
+METADATA_PERIOD_S = 1.0
 RECORD_DEPTH = 1000
 EARLY_LIMIT = 100_000   # messages held before the first /clock (then counted as lost)
 _EXCLUDED_AUTO = frozenset({'/rosout', '/parameter_events'})
@@ -140,6 +145,7 @@ class Recorder(Node):
         self._early: list[tuple[str, bytes, int]] = []   # (topic, data, received) before /clock
         self._sim_now: Optional[int] = None      # sim time of the newest /clock received
         self._log = Throttle(self.get_logger())
+        self._metadata_written = 0.0
         try:
             bag_dir = self.declare_parameter(
                 'bag_dir', '',
@@ -218,13 +224,17 @@ class Recorder(Node):
         return True
 
     def flush(self) -> None:
-        """Complete the current chunk and bring metadata.yaml up to date (a SIGKILL then
-        loses only what came since)."""
+        """Complete the current chunk (a SIGKILL then loses only what came since) and, every
+        ``METADATA_PERIOD_S``, bring metadata.yaml up to date."""
+        now = time.monotonic()
+        metadata = now - self._metadata_written >= METADATA_PERIOD_S
         with self._lock:
             if self._bag is not None:
-                for topic, n in self.lost.items():
-                    self._bag.set_lost(topic, n)
-                self._bag.flush()
+                if metadata:
+                    self._metadata_written = now
+                    for topic, n in self.lost.items():
+                        self._bag.set_lost(topic, n)
+                self._bag.flush(metadata=metadata)
 
     def finish(self, executor) -> None:
         """After a stop signal: take what is still queued, then close the bag."""

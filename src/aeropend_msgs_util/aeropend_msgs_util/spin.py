@@ -14,6 +14,7 @@ about a second. A second signal stops at once.
 
 from __future__ import annotations
 
+import gc
 import os
 import re
 import signal
@@ -27,6 +28,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+from threadpoolctl import threadpool_limits
 
 from .matching import MatchReporter
 from .params import ParameterError, undeclared_overrides
@@ -92,8 +95,15 @@ def _rcl_reason(exc: Exception) -> str:
 
 def spin_until_stopped(executor, context, should_stop: Callable[[], bool] = lambda: False,
                        period: float = SPIN_PERIOD_S) -> None:
+    """Spin until ``should_stop()`` (checked every ``period`` wall seconds) or shutdown.
+
+    ``spin_until_future_complete`` on a future that never completes runs the
+    EventsExecutor's event loop in C++ for the whole period; ``spin_once`` would come
+    back to Python after every callback (at 1 kHz, a fifth of the loop's time went to
+    checking whether to stop)."""
+    never = Future()
     while context.ok() and not should_stop():
-        executor.spin_once(timeout_sec=period)
+        executor.spin_until_future_complete(never, timeout_sec=period)
 
 
 def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '') -> int:
@@ -127,6 +137,15 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '
             for node in nodes:
                 MatchReporter(node)   # lets a supervisor start the loop once all matched
                 executor.add_node(node)
+            # What start-up made (numpy, scipy, control, cvxpy: 100+ MB of objects) is never
+            # garbage: out of the collector's sight, a full collection no longer walks it
+            # and stalls the loop for milliseconds.
+            gc.collect()
+            gc.freeze()
+            # numpy's OpenBLAS keeps a pool of threads that spin after each call: on two
+            # cores shared by five nodes, a 4x4 product then costs twice its CPU. A node
+            # computes one sample at a time: one thread.
+            threadpool_limits(limits=1)
             finishing = [n for n in nodes if getattr(n, 'exit_when_finished', False)]
             spin_until_stopped(
                 executor, nodes[0].context if nodes else rclpy.get_default_context(),

@@ -76,27 +76,30 @@ class StampTimeline:
         self.confirm, self.first_step_ns = int(confirm), int(first_step_ns)
         self.last: Optional[int] = None
         self.period: Optional[int] = None
+        self.tolerance = self.first_step_ns
         self.held: list[tuple[int, Any]] = []
 
     def reset(self) -> None:
-        self.last = self.period = None
+        self.last = None
+        self._set_period(None)
         self.held.clear()
 
-    @property
-    def tolerance(self) -> int:
-        if self.period is None:
-            return self.first_step_ns
-        return max(self.min_tolerance_ns, self.steps * self.period)
+    def _set_period(self, period: Optional[int]) -> None:
+        self.period = period
+        self.tolerance = (self.first_step_ns if period is None
+                          else max(self.min_tolerance_ns, self.steps * period))
 
-    def _corroborated(self, stamp: int, clock_ns: Optional[int]) -> bool:
-        """The clock is at the held stamp (within the tolerance, or the minimum one when
-        the stream's period is not known yet)."""
+    def _corroborated(self, stamp: int, clock_ns) -> bool:
+        """The clock (a value, or a callable giving one, or None) is at the held stamp
+        (within the tolerance, or the minimum one when the stream's period is not known)."""
+        if callable(clock_ns):
+            clock_ns = clock_ns()
         near = self.min_tolerance_ns if self.period is None else self.tolerance
         return clock_ns is not None and abs(stamp - clock_ns) <= near
 
-    def admit(self, stamp: int, payload: Any = None,
-              clock_ns: Optional[int] = None) -> Admission:
-        """Judge a sample. ``clock_ns``: the node's clock (sim time) if it has one."""
+    def admit(self, stamp: int, payload: Any = None, clock_ns=None) -> Admission:
+        """Judge a sample. ``clock_ns``: the time to corroborate a jump with (a value or a
+        callable, asked only for a sample out of line), or None."""
         last = self.last
         if last is None:
             self.last = stamp
@@ -105,7 +108,7 @@ class StampTimeline:
         if 0 < step <= self.tolerance:
             self.last = stamp
             if self.period is None or step < self.period:
-                self.period = step
+                self._set_period(step)
             if not self.held:
                 return _ACCEPTED
             refused, self.held = len(self.held), []
@@ -132,7 +135,7 @@ class StampTimeline:
         steps = [b[0] - a[0] for a, b in zip(released, released[1:])]
         self.last = released[-1][0]
         if steps:   # (else the old period: a restarted plant keeps its rate)
-            self.period = min(steps) if back else min([self.period or steps[0]] + steps)
+            self._set_period(min(steps) if back else min([self.period or steps[0]] + steps))
         return Admission(NEW_TIMELINE if back else GAP, released=released, refused=refused)
 
 

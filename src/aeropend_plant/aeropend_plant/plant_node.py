@@ -31,6 +31,7 @@ before the plant's current sample; anything else is refused, counted, and said.
 from __future__ import annotations
 
 import math
+import time
 
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -39,6 +40,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from aeropend_msgs_util.inputs import GuardedInput, follow_sim_time
+from aeropend_msgs_util.loopstats import LoopStats
 from aeropend_msgs_util.matching import compatible
 from aeropend_msgs_util.messages import NS_PER_S, ClockSample, JointSample
 from aeropend_msgs_util.params import Spec, ValidatedParameters
@@ -112,6 +114,7 @@ class PlantNode(ValidatedParameters, Node):
         self.late_ticks = 0     # realtime: ticks that found more than one sample due
         self.torque_limit = plausible_torque_limit(self.rig)
         self.set_sim_time = follow_sim_time(self)   # the plant is the clock
+        self.loop = LoopStats() if self.mode == 'realtime' else None
 
         self.encoder_pub = self.create_publisher(JointState, 'encoder', CONTROL_QOS)
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
@@ -147,9 +150,11 @@ class PlantNode(ValidatedParameters, Node):
         self._read_parameters(self.parameter_values())
 
     def _diagnostic_values(self) -> dict:
+        loop = {} if self.loop is None else {
+            f'loop {k}': v for k, v in self.loop.snapshot().items()}
         return {'t': self.t_ns / NS_PER_S, 'theta': self.pendulum.theta, 'mode': self.mode,
                 'late ticks': self.late_ticks, 'sim time skipped': self.skipped_ns / NS_PER_S,
-                **self.torque_in.counters()}
+                **loop, **self.torque_in.counters()}
 
     @property
     def t_ns(self) -> int:
@@ -161,7 +166,10 @@ class PlantNode(ValidatedParameters, Node):
         self.clock_pub.publish(self._clock_msg.fill(ns))
         self.encoder_pub.publish(
             self._encoder_msg.fill(ns, self.encoder.measure(self.pendulum.theta)))
-        self._last_progress = self.wall.now()
+        if self.loop is not None:
+            self.loop.published_sample(self.k, time.monotonic_ns())
+        else:
+            self._last_progress = time.monotonic()
 
     def _advance(self, tau: float) -> None:
         self.pendulum.advance(tau, self.dt)
@@ -187,6 +195,7 @@ class PlantNode(ValidatedParameters, Node):
         if not self.started or self.finished:
             return
         if self.mode == 'realtime':
+            self.loop.answered(stamp // self.dt_ns, self.k, time.monotonic_ns())
             if self.t_ns - stamp > self.torque_timeout_ns:
                 self.torque_in.tally.add('stale')
             elif stamp >= self.tau_stamp:   # the motor's answers and trips may interleave
@@ -274,7 +283,7 @@ class PlantNode(ValidatedParameters, Node):
             return
         if self.mode != 'lockstep':
             return
-        waited = (self.wall.now() - self._last_progress).nanoseconds / NS_PER_S
+        waited = time.monotonic() - self._last_progress
         if not self.stalled and waited > self.lockstep_timeout:
             self.stalled = True
             self.state.set('stalled: stepping on zero torque',
@@ -286,8 +295,16 @@ class PlantNode(ValidatedParameters, Node):
             self._advance(0.0)
 
     def finish(self, executor) -> None:
-        """Before exiting: let the readers acknowledge the last samples (a reliable
-        writer destroyed at once may take them with it)."""
+        """Before exiting: say how the realtime loop went, and let the readers acknowledge
+        the last samples (a reliable writer destroyed at once may take them with it)."""
+        self.finished = True   # no more steps while the others drain
+        if self.loop is not None and self.loop.published:
+            f = LoopStats.figures(self.loop.snapshot())
+            self.diagnostics.publish()   # the final figures, for whoever measures
+            self.get_logger().info(
+                f"realtime loop: {f['samples']} samples, {100 * f['late_fraction']:.1f} % "
+                f"late; sensor to actuator p50 {f.get('p50_us', math.nan):.0f} us, p99 "
+                f"{f.get('p99_us', math.nan):.0f} us, max {f.get('max_us', math.nan):.0f} us")
         for pub in (self.encoder_pub, self.clock_pub):
             pub.wait_for_all_acked(Duration(seconds=1.0))
 
