@@ -9,6 +9,7 @@ caller's environment plus a domain of its own and localhost discovery; its outpu
 
 from __future__ import annotations
 
+import fcntl
 import os
 import signal
 import subprocess
@@ -115,6 +116,42 @@ class ByHandGraph:
                 p.popen.kill()
                 p.popen.wait()
         self.procs.clear()
+        remove_orphaned_shm()
+
+
+def remove_orphaned_shm(folder: str = '/dev/shm') -> int:
+    """Remove the shared-memory segments of Fast DDS participants that died without
+    cleaning up (a SIGKILLed node leaves them), as ``fastdds shm clean`` does: a segment
+    ``fastrtps_<id>`` is orphaned when no process holds the lock on its ``_el`` file.
+    Returns how many were removed. (Its ports, ``fastrtps_port<N>``, Fast DDS itself
+    takes over when it finds them dead.)"""
+    removed = 0
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return 0
+    for name in names:
+        if not (name.startswith('fastrtps_') and name.endswith('_el')):
+            continue
+        lock = os.path.join(folder, name)
+        try:
+            fd = os.open(lock, os.O_RDWR)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            continue   # a live participant holds it
+        else:
+            for path in (lock[:-3], lock):
+                try:
+                    os.remove(path)
+                    removed += 1
+                except OSError:
+                    pass
+        finally:
+            os.close(fd)
+    return removed
 
 
 def _ros_value(value) -> str:

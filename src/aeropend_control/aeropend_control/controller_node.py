@@ -23,14 +23,16 @@ that forwarded command and, with ``bumpless`` on, steers its own state so that i
 output equals what really drove the plant (``track``): a no-op while it is the active one,
 output tracking while it is not, so at a switch the torque continues without a jump.
 
-Anti-windup (``anti_windup``, H∞ by default): while this controller drives the plant, it
-also listens to ``applied_torque`` and, when the torque the rod really got for its last
-sample fell short of its command by more than ``windup_tolerance`` (the motor saturated,
-or the loop stalled and the plant stepped unpowered), conditions its state on what was
-applied (the same ``track``): the controller never integrates an error its actuator
-cannot act on. In lockstep the applied torque (and the forwarded command) of the last
-sample is awaited by stamp, so this stays deterministic; in realtime the newest one at
-or before it is used.
+Anti-windup (``anti_windup``, off by default): while this controller drives the plant, it
+also listens to ``applied_torque``; when the torque the rod really got for one of its
+samples fell short of the command by more than ``windup_tolerance`` for
+``WINDUP_SAMPLES`` samples in a row (the motor saturated, or the loop stalled and the
+plant stepped unpowered), the next sample is
+computed ``limited`` in that direction: the controller does not integrate an error its
+actuator cannot act on (conditional integration, see ``hinf.DiscreteController.step``).
+In lockstep the applied torque (and the forwarded command) of the last sample is awaited
+by stamp, so this stays deterministic; in realtime the newest one at or before it is
+used.
 
 Inputs are guarded (``aeropend_msgs_util.inputs``): one writer each; the encoder's
 ``pivot`` position finite, within ``ANGLE_LIMIT`` and moving at most ``max_speed``; a
@@ -71,12 +73,12 @@ ANGLE_LIMIT = 4.0 * math.pi
 #: unpowered (the plant's default torque_timeout)
 STALL_S = 0.1
 STALL_NS = int(STALL_S * NS_PER_S)
+#: anti-windup acts once the applied torque has fallen short this many samples in a row
+WINDUP_SAMPLES = 3
 
 
 class ControllerNode(ValidatedParameters, Node):
     """Subclasses declare their own specs, then call ``start()``, and define ``compute``."""
-
-    anti_windup_default = False
 
     def __init__(self, node_name: str, **kwargs):
         super().__init__(node_name, **kwargs)
@@ -91,8 +93,9 @@ class ControllerNode(ValidatedParameters, Node):
                  '<name>/torque_command when a selector forwards it', read_only=True),
             Spec('bumpless', True, 'while another controller drives the plant, track the '
                  'forwarded torque_command so that a switch causes no jump'),
-            Spec('anti_windup', self.anti_windup_default, 'condition the state on the '
-                 'applied torque when the motor falls short of the command'),
+            Spec('anti_windup', False, 'do not integrate further into the limit while the '
+                 'applied torque falls short of the command (saturation, a stall)',
+                 read_only=True),
             Spec('windup_tolerance', 0.01, 'shortfall of the applied torque [N m] above '
                  'which anti-windup acts (above the motors\' dead band near 0 V)',
                  min=0.0, max=100.0),
@@ -124,6 +127,8 @@ class ControllerNode(ValidatedParameters, Node):
         self.commanded: dict[int, float] = {}   # stamp -> our command
         self.answered = 0
         self.conditioned = 0                    # samples anti-windup acted on
+        self.limited = 0   # +1/-1: the rod got less/more than our last command (anti-windup)
+        self._short_dir, self._short_run = 0, 0   # its direction, and for how many samples
         self.overflow = 0
         self._waiting_since: float | None = None
         self.state = StateLog(self.get_logger(), 'waiting for the first encoder sample',
@@ -255,6 +260,7 @@ class ControllerNode(ValidatedParameters, Node):
         self.last_compute_ns = None
         self.last_encoder_ns = -1
         self.tau = 0.0
+        self.limited = self._short_dir = self._short_run = 0
         self.last_theta = 0.0
         self.speed.reset()
         self.reset()
@@ -308,13 +314,13 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _applied_lockstep(self):
         """Lockstep: the torque the rod got for our last sample; 0.0 if it got none (a
-        later sample of the plant came without our command: it stepped unpowered), None
-        if nobody publishes applied torques, False while it is on its way."""
+        later sample of the plant came without our command: it stepped unpowered; or the
+        motor is gone), None if no motor ever answered, False while it is on its way."""
         value = self.applied.get(self.last_compute_ns)
         if value is not None:
             return value
         if self.applied_in.sub.get_publisher_count() == 0:
-            return None
+            return 0.0 if self.applied_in.admitted else None
         if len(self.pending) > 1 or any(
                 self.last_compute_ns < s <= self.last_encoder_ns for s in self.applied):
             return 0.0
@@ -324,8 +330,8 @@ class ControllerNode(ValidatedParameters, Node):
         """Realtime: (stamp, torque) the rod got at or before our last sample, or (our last
         sample, 0.0) once none came for ``STALL_S`` (the plant takes the rod as unpowered)."""
         newest = self._newest_at_or_before(self.applied, self.last_compute_ns)
-        if (newest is None or self.last_compute_ns - newest[0] > STALL_NS) \
-                and self.answered and self.applied_in.sub.get_publisher_count() > 0:
+        if (newest is None or self.last_compute_ns - newest[0] > STALL_NS) and self.answered \
+                and (self.applied_in.admitted or self.applied_in.sub.get_publisher_count()):
             return self.last_compute_ns, 0.0
         return newest
 
@@ -334,6 +340,7 @@ class ControllerNode(ValidatedParameters, Node):
         """Bumpless transfer, then anti-windup, before a new sample (see the module).
         Each argument is (stamp, torque) for one of our samples: what the selector
         forwarded, what the rod got."""
+        self.limited = 0
         if forwarded is not None:
             if forwarded[1] != self.commanded.get(forwarded[0]):
                 if self.bumpless:   # another controller drove the plant
@@ -344,9 +351,16 @@ class ControllerNode(ValidatedParameters, Node):
         if not self.anti_windup or applied is None or applied[0] not in self.commanded:
             return
         shortfall = self.commanded[applied[0]] - applied[1]
-        if abs(shortfall) > self.windup_tolerance:
+        # a shortfall that persists (saturation, a stall), not one answer: the motor's
+        # fail-safe zeros share their stamps with the commands around a restart
+        direction = 0 if abs(shortfall) <= self.windup_tolerance else (1 if shortfall > 0
+                                                                      else -1)
+        self._short_run = self._short_run + 1 if direction and direction == self._short_dir \
+            else (1 if direction else 0)
+        self._short_dir = direction
+        if self._short_run >= WINDUP_SAMPLES:
             self.conditioned += 1
-            self.track(self.tau - shortfall)
+            self.limited = direction
 
     def _drain(self) -> None:
         """Lockstep: handle the pending encoder samples in stamp order, as far as their

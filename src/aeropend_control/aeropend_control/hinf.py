@@ -342,13 +342,23 @@ class DiscreteController:
         self._x[:] = 0.0
         self._last = None
 
-    def step(self, e: float) -> float:
-        """One sample: return u_k = Cd x_k + Dd e_k, then x_{k+1} = Ad x_k + Bd e_k."""
+    def step(self, e: float, limited: int = 0) -> float:
+        """One sample: return u_k = Cd x_k + Dd e_k, then x_{k+1} = Ad x_k + Bd e_k.
+
+        ``limited`` (+1 or -1): the actuator did not deliver the last command, falling
+        short upwards (+1) or downwards (-1): anti-windup by conditional integration. The
+        state is not advanced when advancing it would move the output further that way
+        (Cd x_{k+1} - Cd x_k of that sign); a step back out of the limit is taken as
+        usual. So a stalled loop or a saturated motor does not wind up the controller's
+        slow, near-integrating mode, and nothing changes while the motors deliver."""
         ek = float(e)
         if not math.isfinite(ek):
             raise ValueError(f"controller input must be finite, got {e!r}")
-        u = float(self._c @ self._x) + self._d * ek
-        self._x = self._a @ self._x + self._b * ek
+        cx = float(self._c @ self._x)
+        u = cx + self._d * ek
+        x_next = self._a @ self._x + self._b * ek
+        if not limited or (float(self._c @ x_next) - cx) * limited <= 0.0:
+            self._x = x_next
         self._last = (ek, u)
         return u
 

@@ -5,10 +5,18 @@ controller (eq. 3.18) or one synthesized at start-up from the rig's J and b ('ce
 the γ = 1 central controller that Matlab's ``hinf`` returned; 'optimal': γ-iteration),
 discretized at ``rate_hz`` (Tustin by default) and run in double precision.
 
-Anti-windup is on by default (``anti_windup``, see ``controller_node``): when the motor
-saturates or the loop stalls, the state is conditioned on the torque the rod really got,
-so the slow pole near z = 1 (the published K's near-integrator) does not wind up; a
-command the motors deliver is never touched, so the published π step is unchanged.
+Anti-windup (``anti_windup:=true``, see ``controller_node``): while the motor saturates
+or the loop stalls, the state is not advanced further into the limit (conditional
+integration), so the slow pole near z = 1 (the published K's near-integrator) cannot
+wind up; while the motors deliver, nothing changes. Off by default: measured on the
+published K it changes nothing that matters (its slow mode's gain is tiny: 0.0016 N m/rad
+at zero frequency), a stall's slow recovery is the rod's fall and the K's slow tail, not
+windup (README), and it costs a 1 kHz subscription to ``applied_torque``.
+
+(A one-shot projection of the state onto the applied torque, the bumpless ``track``, was
+tried as anti-windup first and is wrong for it: held at zero output against a large
+error for a stall, it loads the slow mode, and the rod then took over ten seconds to come
+back.)
 """
 
 from __future__ import annotations
@@ -23,8 +31,6 @@ from .controller_node import ControllerNode
 
 
 class HinfNode(ControllerNode):
-
-    anti_windup_default = True
 
     def __init__(self, **kwargs):
         super().__init__('hinf', **kwargs)
@@ -59,7 +65,7 @@ class HinfNode(ControllerNode):
         self.controller.track(tau_applied - self._gravity(self.last_theta))
 
     def compute(self, t_ns: int, theta: float, r: float) -> float:
-        return self._gravity(theta) + self.controller.step(r - theta)
+        return self._gravity(theta) + self.controller.step(r - theta, self.limited)
 
 
 def main(args=None):
