@@ -760,3 +760,69 @@ def test_payloads_are_every_message_per_topic_in_log_time_order(tmp_path):
     assert a.log_time_ns.tolist() == [10, 10, 20, 30]
     assert a.data == [string_cdr(x) for x in ('a', 'a2', 'b', 'c')]   # ties: written order
     assert BagReader(bag_dir).payloads()['/b'].data == [clock_cdr(1, 0)]
+
+
+# --------------------------------------------------------------------------------------
+# The recorder executable SIGKILLed, then `aeropend reindex`
+# --------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('run_s', [0.5, 3.0])
+def test_a_sigkilled_recorder_loses_under_a_second_and_reindex_repairs_it(
+        tmp_path, ros_domain, run_s):
+    """The recorder completes a chunk every FLUSH_PERIOD_S (0.05 s) and rewrites
+    metadata.yaml every second: killed, it loses what came since the last chunk, and
+    `aeropend reindex` makes the rest a finished bag that rosbags reads."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
+    from rosbags.highlevel import AnyReader
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from aeropend_control.cli import main as cli
+    from aeropend_control.scenario import executable
+    from aeropend_msgs_util.messages import clock, joint_state
+
+    bag_dir = tmp_path / 'bag'
+    recorder = subprocess.Popen(
+        [str(executable('aeropend_msgs_util', 'recorder')), '--ros-args', '-p',
+         'use_sim_time:=true', '-p', f'bag_dir:={bag_dir}'],
+        stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    node = rclpy.create_node('source', context=ctx)
+    clock_pub = node.create_publisher(Clock, '/clock', QoSProfile(depth=100))
+    encoder = node.create_publisher(JointState, '/encoder', QoSProfile(depth=100))
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 30
+        while not (clock_pub.get_subscription_count() and encoder.get_subscription_count()):
+            assert time.monotonic() < deadline, 'the recorder never subscribed'
+            executor.spin_once(timeout_sec=0.05)
+        # 200 Hz of sim time, paced by the wall clock, until the kill
+        k, t0 = 0, time.monotonic()
+        while time.monotonic() - t0 < run_s:
+            clock_pub.publish(clock(k * 5_000_000))
+            encoder.publish(joint_state(k * 5_000_000, position=[0.001 * k]))
+            k += 1
+            time.sleep(max(0.0, t0 + k * 0.005 - time.monotonic()))
+        t_kill = (k - 1) * 5_000_000
+        recorder.send_signal(signal.SIGKILL)
+        recorder.wait(timeout=10)
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    assert not BagReader(bag_dir).indexed     # killed: no summary
+    assert cli(['reindex', str(bag_dir)]) == 0
+    with AnyReader([bag_dir]) as reader:
+        stamps = [reader.deserialize(raw, c.msgtype).header.stamp
+                  for c, _, raw in reader.messages() if c.topic == '/encoder']
+    assert stamps, 'nothing of the run survived'
+    last = stamps[-1].sec * 1_000_000_000 + stamps[-1].nanosec
+    assert t_kill - last < 1_000_000_000, f'lost {(t_kill - last) / 1e9:.3f} s of the run'
+    assert BagReader(bag_dir).warning is None

@@ -59,6 +59,11 @@ END_S = 12.0
 #: meanwhile (the motors are off), and the loop needs a few seconds to bring it back
 RECOVER_S = 10.0
 RESUME_S = 1.0
+#: After a kill the rod falls, unpowered, and swings; from where it is when the loop is
+#: back, the published K needs from 6 s to over 30 s to be within 0.05 rad for good (its
+#: closed loop has a pole near s = -3e-4: the ROS-free loop from such states, in the
+#: README), so a kill test asks for the rod back up near pi, not settled.
+KILL_BAND = 0.5
 CONTROLLERS_FIRST = ('hinf', 'recorder', 'motor', 'reference', 'plant')
 
 
@@ -147,10 +152,11 @@ def _stop_and_check(graph: ByHandGraph) -> None:
         assert 'Traceback' not in text, f'{name} printed a traceback:\n{text[-2000:]}'
 
 
-def _check_run(bag, observer: Observer, answered_since: float = 0.0) -> dict:
+def _check_run(bag, observer: Observer, answered_since: float = 0.0,
+               band: float = 0.05) -> dict:
     series = load_series(bag)
     enc, cmd = series['encoder'], series['torque_command']
-    assert abs(enc.v[-1] - math.pi) < 0.05, f'the rod ends at {enc.v[-1]:.4f} rad'
+    assert abs(enc.v[-1] - math.pi) < band, f'the rod ends at {enc.v[-1]:.4f} rad'
     # answered: encoder samples with a command of the same stamp, from the controller's
     # first command (or the given time) on: before the controller is up nothing can be
     ticks = np.round(enc.t * RATE_HZ).astype(np.int64)
@@ -209,4 +215,7 @@ def test_a_node_killed_and_restarted_mid_run_resumes_the_loop(byhand, victim, in
     after = series[topic].t[series[topic].t > t_up]
     assert len(after) and after[0] - t_up <= RESUME_S, \
         f'{topic} resumed {after[0] - t_up if len(after) else None} s after {victim} was up'
-    _check_run(bag, observer, answered_since=after[0] + 0.1)
+    _check_run(bag, observer, answered_since=after[0] + 0.1, band=KILL_BAND)
+    enc = series['encoder']
+    back = abs(enc.v[np.searchsorted(enc.t, after[0])] - math.pi)
+    assert abs(enc.v[-1] - math.pi) < max(back, 0.05), 'the rod did not come back towards pi'

@@ -113,10 +113,16 @@ def test_pivot_sample_reads_the_pivot_and_names_the_reason():
 
 def test_speed_check_refuses_a_jump_and_heals_with_time():
     check = SpeedCheck(max_speed=100.0)
-    assert check.reason(0, 0.10) is None
-    assert check.reason(1 * MS, 0.15) is None            # 50 rad/s
-    assert 'rad/s' in check.reason(2 * MS, 3.0)           # 2850 rad/s: a glitch
-    assert check.reason(3 * MS, 0.16) is None             # the real rod, next sample
-    assert check.reason(40 * MS, 3.0) is None             # 76 rad/s over 37 ms: possible
+
+    def take(stamp, angle):
+        why = check.reason(stamp, angle)
+        if why is None:
+            check.accept(stamp, angle)
+        return why
+    assert take(0, 0.10) is None
+    assert take(1 * MS, 0.15) is None            # 50 rad/s
+    assert 'rad/s' in take(2 * MS, 3.0)           # 2850 rad/s: a glitch, not taken
+    assert take(3 * MS, 0.16) is None             # the real rod, next sample
+    assert take(40 * MS, 3.0) is None             # 76 rad/s over 37 ms: possible
     with pytest.raises(ValueError):
         StampTimeline(min_tolerance_ns=0)

@@ -153,8 +153,7 @@ class ControllerNode(ValidatedParameters, Node):
         # The controller's sim time is its newest encoder sample: it needs no /clock.
         self.set_sim_time = follow_sim_time(self)
         self.encoder_in = GuardedInput(
-            self, JointState, 'encoder', CONTROL_QOS,
-            read=lambda d: pivot_sample(d, 'position', ANGLE_LIMIT),
+            self, JointState, 'encoder', CONTROL_QOS, read=self._read_encoder,
             on_sample=self._on_encoder, on_new_timeline=self._start_over,
             deadline_s=self.get_parameter('deadline').value if self.realtime else None)
         self.reference_in = GuardedInput(
@@ -214,11 +213,14 @@ class ControllerNode(ValidatedParameters, Node):
         if not self.realtime:
             self._drain()
 
+    def _read_encoder(self, data: bytes):
+        stamp, theta, why = pivot_sample(data, 'position', ANGLE_LIMIT)
+        if why is None:
+            why = self.speed.reason(stamp, theta)
+        return stamp, theta, why
+
     def _on_encoder(self, ns: int, theta: float) -> None:
-        why = self.speed.reason(ns, theta)
-        if why is not None:
-            self.encoder_in.refuse('implausible', why)
-            return
+        self.speed.accept(ns, theta)
         self.last_encoder_ns = ns
         self.set_sim_time(ns)
         if self.realtime:

@@ -46,12 +46,15 @@ class SpeedCheck:
         self.last = None
 
     def reason(self, stamp_ns: int, angle: float) -> Optional[str]:
-        """Why ``angle`` at ``stamp_ns`` is refused, or None (then it is the new last)."""
+        """Why ``angle`` at ``stamp_ns`` is refused, or None. (Judging changes nothing:
+        the sample becomes the new reference only once the node takes it, ``accept``.)"""
         if self.last is not None and stamp_ns > self.last[0]:
             dt = (stamp_ns - self.last[0]) * 1e-9
             speed = abs(angle - self.last[1]) / dt
             if speed > self.max_speed:
                 return (f'angle jumped from {self.last[1]:.6g} to {angle:.6g} rad in '
                         f'{dt:.3g} s ({speed:.3g} rad/s, beyond {self.max_speed:g} rad/s)')
-        self.last = (stamp_ns, angle)
         return None
+
+    def accept(self, stamp_ns: int, angle: float) -> None:
+        self.last = (stamp_ns, angle)

@@ -1,0 +1,85 @@
+"""The installed executables given bad start-up input, or stopped: one line and exit code 2
+for what they cannot run with, exit code 0 when they are done; never a traceback."""
+
+import signal
+import subprocess
+import time
+
+import pytest
+from rclpy.parameter import Parameter
+
+from aeropend_control.scenario import executable
+from aeropend_plant.plant_node import PlantNode
+
+
+def _run(package, name, *args, timeout=60):
+    p = subprocess.run([str(executable(package, name)), '--ros-args', *args],
+                       capture_output=True, text=True, timeout=timeout)
+    return p.returncode, p.stdout + p.stderr
+
+
+@pytest.mark.parametrize('package, name, args, says', [
+    ('aeropend_plant', 'plant', ['-p', 'rig.L1:=0.2'], 'unknown rig parameter(s) rig.L1'),
+    ('aeropend_plant', 'plant', ['--params-file', '/no/such/file.yaml'],
+     '--params-file /no/such/file.yaml: No such file or directory'),
+    ('aeropend_control', 'hinf', ['-p', 'design:=best'], "'design' must be one of"),
+    ('aeropend_msgs_util', 'recorder', ['-p', 'bag_dir:=/proc/aeropend_bag'],
+     '/proc/aeropend_bag'),
+    ('aeropend_control', 'graph', ['-p', 'nodes:=[plant, nope]'], "'nodes' must be"),
+])
+def test_bad_start_up_input_is_one_line_and_exit_code_2(ros_domain, package, name, args, says):
+    code, output = _run(package, name, *args)
+    assert code == 2, output
+    errors = [line for line in output.splitlines() if line.startswith('[ERROR]')]
+    assert len(errors) == 1 and says in errors[0], output
+    assert 'Traceback' not in output
+
+
+def test_a_bad_params_file_is_one_line(ros_domain, tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('plant: [ros__parameters\n')
+    code, output = _run('aeropend_plant', 'plant', '--params-file', str(bad))
+    assert code == 2 and 'not valid YAML' in output and 'Traceback' not in output, output
+    assert len(output.strip().splitlines()) == 1, output
+
+
+def test_the_realtime_plant_stops_at_its_duration_and_exits(ros_domain):
+    code, output = _run('aeropend_plant', 'plant', '-p', 'duration:=0.3', '-p',
+                        'rate_hz:=200.0')
+    assert code == 0, output
+    assert 'reached duration at t = 0.3 s' in output and 'Traceback' not in output
+
+
+def test_sigint_and_sigterm_stop_a_node_at_once_with_code_0(context):
+    import rclpy
+    watcher = rclpy.create_node('watcher', context=context)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        p = subprocess.Popen([str(executable('aeropend_control', 'reference')), '--ros-args',
+                              '-p', 'use_sim_time:=true'], stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True)
+        deadline = time.monotonic() + 30
+        while 'reference' not in watcher.get_node_names():   # up and spinning
+            assert time.monotonic() < deadline and p.poll() is None
+            time.sleep(0.05)
+        t0 = time.monotonic()
+        p.send_signal(sig)
+        output = p.communicate(timeout=10)[0]
+        assert p.returncode == 0 and time.monotonic() - t0 < 2.0, (sig, output)
+        assert 'Traceback' not in output
+        deadline = time.monotonic() + 30
+        while 'reference' in watcher.get_node_names():   # gone before the next one
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+    watcher.destroy_node()
+
+
+def test_an_integer_for_a_double_parameter_is_taken_at_runtime_too(context):
+    # `ros2 param set /plant torque_timeout 1` sends an integer
+    plant = PlantNode(context=context)
+    try:
+        (result,) = plant.set_parameters([Parameter('torque_timeout', value=1)])
+        assert result.successful, result.reason
+        assert plant.get_parameter('torque_timeout').value == 1.0
+        assert plant.torque_timeout_ns == 1_000_000_000
+    finally:
+        plant.destroy_node()

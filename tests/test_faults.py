@@ -1,0 +1,230 @@
+"""Faults on the inputs of the nodes (in-process, lockstep, so every answer is known):
+implausible values, wrong joint names, one bad stamp, a second writer. Each is refused and
+counted, and the node's state is untouched by it: the answers to the real samples are
+the same, bit for bit, as without the fault."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+
+from aeropend_control import hinf
+from aeropend_control.hinf_node import HinfNode
+from aeropend_msgs_util.messages import clock, joint_state, stamp_ns
+from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
+from aeropend_plant.motor_node import MotorNode
+
+MS = 1_000_000
+
+
+def _params(**kw):
+    return [Parameter(k, value=v) for k, v in kw.items()]
+
+
+def _spin_until(executor, condition, what, timeout=20.0):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, f'timed out waiting for {what}'
+        executor.spin_once(timeout_sec=0.01)
+
+
+class _Controller:
+    """A lockstep H-infinity node fed by a probe; ``run`` plays samples (stamp, theta)
+    or injected faults and returns the commands as (stamp, torque)."""
+
+    def __init__(self, context):
+        self.node = HinfNode(context=context, parameter_overrides=_params(
+            use_sim_time=True, mode='lockstep'))
+        self.probe = rclpy.create_node('probe', context=context)
+        self.out = []
+        self.probe.create_subscription(
+            JointState, 'torque_command', lambda m: self.out.append((stamp_ns(m), m.effort[0])),
+            CONTROL_QOS)
+        self.encoder = self.probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
+        self.reference = self.probe.create_publisher(JointState, 'reference', CONTROL_QOS)
+        self.executor = SingleThreadedExecutor(context=context)
+        for n in (self.node, self.probe):
+            self.executor.add_node(n)
+        _spin_until(self.executor, lambda: self.encoder.get_subscription_count() and
+                    self.reference.get_subscription_count() and
+                    self.probe.count_publishers('torque_command'), 'discovery')
+
+    def run(self, script):
+        for item in script:
+            n_refused = self.node.encoder_in.tally.total()
+            if item[0] == 'sample':
+                _, k = item
+                n = len(self.out)
+                self.reference.publish(joint_state(k * MS, position=[math.pi]))
+                self.encoder.publish(joint_state(k * MS, position=[0.3 + 0.001 * (k - K0)]))
+                _spin_until(self.executor, lambda: len(self.out) > n, f'the answer to {k}')
+            else:   # a fault on the encoder: wait until it has been judged
+                _, msg = item
+                seen = self.node.encoder_in.newest_seen
+                self.encoder.publish(msg)
+                _spin_until(self.executor, lambda: self.node.encoder_in.tally.total() > n_refused
+                            or self.node.encoder_in.newest_seen != seen
+                            or self.node.encoder_in.timeline.held, 'the fault judged')
+        return list(self.out)
+
+    def close(self):
+        self.executor.shutdown()
+        for n in (self.node, self.probe):
+            n.destroy_node()
+
+
+K0 = 2000   # the samples run from t = 2 s, 1 kHz, a rod rising at 1 rad/s
+AT = (K0 + 12) * MS   # where the fault comes: with the stamp of the next sample
+FAULTS = {
+    '1e300': joint_state(AT, position=[1e300]),
+    'nan': joint_state(AT, position=[math.nan]),
+    'wrong joint': joint_state(AT, ('wrist',), position=[0.31]),
+    'glitch': joint_state(AT, position=[2.5]),          # 2000 rad/s from its neighbours
+    'stamp 0': joint_state(0, position=[0.31]),
+    'stamp 1 s back': joint_state(AT - 1_000_000_000, position=[0.31]),
+    'stamp far ahead': joint_state(AT + 3_600_000 * MS, position=[0.31]),
+}
+
+
+@pytest.mark.parametrize('fault', sorted(FAULTS))
+def test_an_encoder_fault_is_refused_and_changes_no_answer(context, fault):
+    clean_script = [('sample', k) for k in range(K0, K0 + 25)]
+    faulty_script = clean_script[:12] + [('fault', FAULTS[fault])] + clean_script[12:]
+    bench = _Controller(context)
+    try:
+        faulty = bench.run(faulty_script)
+        refused = bench.node.encoder_in.tally.as_dict()
+        held_at_end = list(bench.node.encoder_in.timeline.held)
+    finally:
+        bench.close()
+    bench = _Controller(context)
+    try:
+        clean = bench.run(clean_script)
+    finally:
+        bench.close()
+    assert faulty == clean   # every real sample answered, each exactly as without the fault
+    assert len(clean) == 25
+    assert sum(refused.values()) == 1 and not held_at_end, refused
+
+
+def test_a_second_writer_on_the_encoder_is_refused(context):
+    bench = _Controller(context)
+    rogue_node = rclpy.create_node('rogue', context=context)
+    rogue = rogue_node.create_publisher(JointState, 'encoder', CONTROL_QOS)
+    bench.executor.add_node(rogue_node)
+    try:
+        bench.run([('sample', k) for k in range(K0, K0 + 5)])
+        _spin_until(bench.executor, lambda: rogue.get_subscription_count(), 'the rogue matched')
+        # the next stamp and a plausible angle, from another writer
+        rogue.publish(joint_state((K0 + 5) * MS, position=[0.3051]))
+        _spin_until(bench.executor, lambda: bench.node.encoder_in.tally['second writer'] == 1,
+                    'the rogue refused')
+        out = bench.run([('sample', k) for k in range(K0 + 5, K0 + 10)])
+        assert [s for s, _ in out] == [k * MS for k in range(K0, K0 + 10)]
+    finally:
+        bench.close()
+        rogue_node.destroy_node()
+
+
+class _Motor:
+    """A motor node with /clock and a command writer of a probe's, and a second node that
+    can write commands too."""
+
+    def __init__(self, context):
+        self.motor = MotorNode(context=context, parameter_overrides=_params(use_sim_time=True))
+        self.probe = rclpy.create_node('probe', context=context)
+        self.rogue_node = rclpy.create_node('rogue', context=context)
+        self.applied, self.volts = [], []
+        self.probe.create_subscription(
+            JointState, 'applied_torque', lambda m: self.applied.append((stamp_ns(m),
+                                                                          m.effort[0])),
+            CONTROL_QOS)
+        self.probe.create_subscription(
+            JointState, 'motor_voltages', lambda m: self.volts.append(list(m.effort)),
+            CONTROL_QOS)
+        self.clock = self.probe.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
+        self.command = self.probe.create_publisher(JointState, 'torque_command', CONTROL_QOS)
+        self.rogue = self.rogue_node.create_publisher(JointState, 'torque_command', CONTROL_QOS)
+        self.executor = SingleThreadedExecutor(context=context)
+        for n in (self.motor, self.probe, self.rogue_node):
+            self.executor.add_node(n)
+        _spin_until(self.executor, lambda: self.clock.get_subscription_count() and
+                    self.command.get_subscription_count() and
+                    self.rogue.get_subscription_count() and
+                    self.probe.count_publishers('applied_torque'), 'discovery')
+
+    def step(self, k, fault=None):
+        """Tick k and the command for it (or a ``fault`` instead); returns the applied
+        torques published for it."""
+        n, refused = len(self.applied), self.motor.command_in.tally.total()
+        self.clock.publish(clock(k * MS))
+        _spin_until(self.executor, lambda: self.motor.previous_tick == k * MS, 'the tick')
+        if fault is None:
+            self.command.publish(joint_state(k * MS, effort=[0.2]))
+            _spin_until(self.executor, lambda: any(s == k * MS for s, _ in self.applied[n:]),
+                        'the answer')
+        else:
+            self.command.publish(fault)
+            _spin_until(self.executor, lambda: self.motor.command_in.tally.total() > refused,
+                        'the fault refused')
+        return [a for a in self.applied[n:] if a[0] == k * MS]
+
+    def close(self):
+        self.executor.shutdown()
+        for n in (self.motor, self.probe, self.rogue_node):
+            n.destroy_node()
+
+
+@pytest.mark.parametrize('fault, reason', [
+    (joint_state(3 * MS, effort=[1e300]), 'implausible'),
+    (joint_state(3 * MS, effort=[-1e300]), 'implausible'),
+    (joint_state(3 * MS, ('wrist',), effort=[0.5]), 'implausible'),
+])
+def test_a_command_fault_never_drives_the_motor(context, fault, reason):
+    bench = _Motor(context)
+    try:
+        for k in range(3):
+            assert bench.step(k) == [(k * MS, 0.2)]
+        assert bench.step(3, fault) == []           # no answer: the watchdog covers it
+        assert bench.motor.command_in.tally[reason] == 1
+        assert max(v for vs in bench.volts for v in vs) < 5.0   # never near 24 V
+        assert bench.step(4) == [(4 * MS, 0.2)]      # the stream goes on
+    finally:
+        bench.close()
+
+
+def test_a_second_writer_on_torque_command_is_ignored(context):
+    bench = _Motor(context)
+    try:
+        for k in range(3):
+            bench.step(k)
+        # a stray writer with plausible, current commands: refused, said, counted
+        n = len(bench.applied)
+        bench.rogue.publish(joint_state(3 * MS, effort=[0.9]))
+        _spin_until(bench.executor, lambda: bench.motor.command_in.tally['second writer'] == 1,
+                    'the second writer refused')
+        assert bench.step(3) == [(3 * MS, 0.2)]
+        assert all(tau == 0.2 for _, tau in bench.applied[n:])
+    finally:
+        bench.close()
+
+
+def test_conditional_integration_stops_the_state_going_further_into_the_limit():
+    c = hinf.DiscreteController(*hinf.discretize(hinf.published_design(), 1e-3))
+    free = hinf.DiscreteController(*hinf.discretize(hinf.published_design(), 1e-3))
+    for _ in range(200):              # a constant error the actuator cannot follow
+        c.step(1.0, limited=+1)
+        free.step(1.0)
+    u_limited, u_free = c.step(1.0, limited=+1), free.step(1.0)
+    assert u_free > u_limited         # unconditioned, the output keeps growing
+    # held: the output moves only by the direct term's share, not the state's
+    assert abs(u_limited - c.step(1.0, limited=+1)) < 1e-12
+    # a step back out of the limit is taken as usual
+    assert c.step(-1.0, limited=+1) < u_limited
+    assert np.all(np.isfinite(c.state))
