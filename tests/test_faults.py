@@ -38,7 +38,8 @@ class _Controller:
     """A lockstep H-infinity node fed by a probe; ``run`` plays samples (stamp, theta)
     or injected faults and returns the commands as (stamp, torque)."""
 
-    def __init__(self, context):
+    def __init__(self, context, k0=None):
+        self.k0 = K0 if k0 is None else k0   # the first sample's index: angles from 0.3 rad
         self.node = HinfNode(context=context, parameter_overrides=_params(
             use_sim_time=True, mode='lockstep'))
         self.probe = rclpy.create_node('probe', context=context)
@@ -62,7 +63,8 @@ class _Controller:
                 _, k = item
                 n = len(self.out)
                 self.reference.publish(joint_state(k * MS, position=[math.pi]))
-                self.encoder.publish(joint_state(k * MS, position=[0.3 + 0.001 * (k - K0)]))
+                self.encoder.publish(joint_state(k * MS,
+                                                 position=[0.3 + 0.001 * (k - self.k0)]))
                 _spin_until(self.executor, lambda: len(self.out) > n, f'the answer to {k}')
             else:   # a fault on the encoder: wait until it has been judged
                 _, msg = item
@@ -228,3 +230,18 @@ def test_conditional_integration_stops_the_state_going_further_into_the_limit():
     # a step back out of the limit is taken as usual
     assert c.step(-1.0, limited=+1) < u_limited
     assert np.all(np.isfinite(c.state))
+
+
+def test_a_controller_started_into_a_long_running_graph_answers_at_once(context):
+    # its first sample is stamped an hour into the run: the controller's own sample grid
+    # is found in one step (counting up to it from 0 took a second per hour of sim time)
+    hour = 3_600_000
+    bench = _Controller(context, k0=hour)
+    try:
+        t0 = time.monotonic()
+        out = bench.run([('sample', hour + k) for k in range(3)])
+        assert [s for s, _ in out] == [(hour + k) * MS for k in range(3)]
+        assert bench.node.next_sample_ns == (hour + 3) * MS
+        assert time.monotonic() - t0 < 5.0
+    finally:
+        bench.close()

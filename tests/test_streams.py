@@ -66,7 +66,25 @@ def test_a_confirmed_jump_ahead_is_a_gap_not_a_new_timeline():
     tl = _running()
     a = tl.admit(5509 * MS, 'x', clock_ns=5509 * MS)
     assert a.verdict == GAP and a.released == [(5509 * MS, 'x')]
-    assert tl.period == MS
+    assert tl.admit(5510 * MS).verdict == ACCEPT and tl.period == MS   # the rate is back
+
+
+def test_a_restart_at_a_lower_rate_is_followed():
+    # a 1 kHz plant restarted at 10 Hz: confirmed by three samples at the new spacing ...
+    tl = _running()
+    assert [tl.admit(k * 100 * MS).verdict for k in range(3)] == [HELD, HELD, NEW_TIMELINE]
+    assert tl.admit(300 * MS).verdict == ACCEPT
+    # ... or by the clock, one sample at a time until the new spacing is in line again
+    tl = _running()
+    assert tl.admit(0, clock_ns=[0]).verdict == NEW_TIMELINE
+    assert tl.admit(100 * MS, clock_ns=[100 * MS]).verdict == GAP
+    assert tl.admit(200 * MS).verdict == ACCEPT
+
+
+def test_a_silent_peer_does_not_veto_a_jump_another_corroborates():
+    tl = _running()
+    # two peers: one stuck on the old timeline (a dead controller), one that jumped too
+    assert tl.admit(0, clock_ns=[5009 * MS, 0]).verdict == NEW_TIMELINE
 
 
 def test_inconsistent_candidates_do_not_add_up_to_a_jump():
@@ -93,6 +111,15 @@ def test_writer_tracker_follows_one_writer_counts_gaps_and_hands_over_after_sile
     assert w.admit(2, 0.2, writer_count=lambda: 2)
     assert w.changes == 1 and w.lost == 3
     assert w.admit(3, 0.201) and w.admit(None, 0.202)   # no numbers: no judgement
+
+
+def test_with_two_writers_only_the_very_next_number_is_the_followed_writers():
+    w = WriterTracker(window=1000, handover_s=0.1)
+    assert all(w.admit(s, 0.001 * s) for s in range(1, 20))
+    # another writer numbering 50 ahead, both alive: its samples are refused
+    two = lambda: 2  # noqa: E731
+    assert not w.admit(70, 0.020, two) and not w.admit(71, 0.021, two)
+    assert w.admit(20, 0.022, two) and w.lost == 0
 
 
 def test_pivot_sample_reads_the_pivot_and_names_the_reason():

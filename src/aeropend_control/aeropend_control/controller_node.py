@@ -161,12 +161,12 @@ class ControllerNode(ValidatedParameters, Node):
             read=lambda d: pivot_sample(d, 'position', ANGLE_LIMIT),
             on_sample=self._on_reference, on_new_timeline=self._new_reference_timeline)
         # Encoder and reference follow the plant's clock: each corroborates the other's
-        # jumps; the torques are judged against the encoder.
+        # jumps; the torques (answers to the encoder) are judged against the encoder.
         corroborate(self.encoder_in, self.reference_in)
         self.inputs = [self.encoder_in, self.reference_in]
         self.forwarded_in = self.applied_in = None
         torque = dict(read=lambda d: pivot_sample(d, 'effort', self.torque_limit),
-                      clock_ns=lambda: self.encoder_in.newest_seen)
+                      clock_ns=lambda: [self.encoder_in.newest_seen])
         if self.swappable:
             self.forwarded_in = GuardedInput(
                 self, JointState, 'torque_command', CONTROL_QOS,
@@ -180,7 +180,7 @@ class ControllerNode(ValidatedParameters, Node):
                 on_sample=lambda ns, tau: self._on_torque(self.applied, ns, tau),
                 ordered=False, **torque)
             self.inputs.append(self.applied_in)
-        self.encoder_in.peers += self.inputs[2:]
+        self.encoder_in.peers = self.encoder_in.peers + self.inputs[2:]   # (rechecked only)
         self.diagnostics = Diagnostics(self, self._diagnostic_values,
                                        level=lambda: OK if self.answered else WARN,
                                        message=lambda: self.state.state)
@@ -328,6 +328,14 @@ class ControllerNode(ValidatedParameters, Node):
             return 0.0
         return False
 
+    def _forwarded_realtime(self):
+        """Realtime: (stamp, torque) forwarded for the newest of our computed samples that
+        has one (not a held sample's: that would compare our own stale output)."""
+        for stamp in reversed(self.commanded):
+            if stamp in self.forwarded:
+                return stamp, self.forwarded[stamp]
+        return None
+
     def _applied_realtime(self):
         """Realtime: (stamp, torque) the rod got at or before our last sample, or (our last
         sample, 0.0) once none came for ``STALL_S`` (the plant takes the rod as unpowered)."""
@@ -406,7 +414,7 @@ class ControllerNode(ValidatedParameters, Node):
             self._waiting_for_reference()
             return
         if self.last_compute_ns is not None:
-            self._condition(self._newest_at_or_before(self.forwarded, self.last_compute_ns),
+            self._condition(self._forwarded_realtime(),
                             self._applied_realtime() if self.anti_windup else None)
         self._compute(ns, theta, r)
         self._prune(ns)
@@ -447,8 +455,8 @@ class ControllerNode(ValidatedParameters, Node):
             return
         self.last_compute_ns, self.last_theta = ns, theta
         self.tau = self.commanded[ns] = tau
-        while self.next_sample_ns <= ns:
-            self.next_sample_ns += self.dt_ns
+        if self.next_sample_ns <= ns:   # the next instant of the controller's own grid
+            self.next_sample_ns = (ns // self.dt_ns + 1) * self.dt_ns
         self._publish(ns)
         if not self.answered:
             self.state.set('commanding', f'first command at t = {ns / NS_PER_S:g} s')

@@ -65,7 +65,8 @@ class GuardedInput:
         Called before the first sample of a confirmed new timeline (time went back): the
         node starts over.
     clock_ns : callable, optional
-        A time to corroborate a jump with (another stream's newest stamp), or None.
+        Times to corroborate a jump with (a list: the newest stamps of streams that follow
+        the same clock, or the node's clock), or None.
     ordered : bool
         Apply the stamp policy (False: the node judges stamps itself, e.g. the plant,
         which knows the time).
@@ -96,6 +97,7 @@ class GuardedInput:
         self.admitted = 0
         self.newest_seen: Optional[int] = None   # newest plausible stamp, held or admitted
         self.peers: list[GuardedInput] = []
+        self._started_over = False
         self.log = Throttle(node.get_logger())
         self.sub = node.create_subscription(msg_type, topic, with_message_info(self._on_message),
                                             qos, raw=True)
@@ -143,7 +145,12 @@ class GuardedInput:
         now = time.time_ns()
         admitted = []
         for d, i in batch:
-            for sample in self._admit(d, i, deliver=False):
+            self._started_over = False
+            samples = self._admit(d, i, deliver=False)
+            if self._started_over:   # the node started over: what came before is the past
+                self.tally.add('dropped (late)', len(admitted))
+                admitted.clear()
+            for sample in samples:
                 admitted.append((sample, now - (i.get('source_timestamp') or now)))
         for n, (sample, age) in enumerate(admitted):
             if age > self.deadline_ns and n + 1 < len(admitted):
@@ -204,6 +211,7 @@ class GuardedInput:
             self.node.get_logger().warning(
                 f'{self.name}: new timeline from t = {samples[0][0] / 1e9:.9g} s (the '
                 f'stream was at {before / 1e9:.9g} s): starting over')
+            self._started_over = True
             self.on_new_timeline(samples[0][0])
         self.admitted += len(samples)
         if deliver:
@@ -213,13 +221,14 @@ class GuardedInput:
 
 
 def corroborate(*inputs: GuardedInput) -> None:
-    """Make each input's jumps corroborated by the newest stamp seen on the others (they
-    follow the same clock: the plant's), and judged again when those move."""
+    """Make each input's jumps corroborated by the newest stamp seen on any of the others
+    (they follow the same clock: the plant's; one of them near the jump is enough, a
+    silent one must not veto it), and judged again when those move."""
     for i in inputs:
         others = [o for o in inputs if o is not i]
-        i.peers = others
-        i.clock_ns = lambda others=others: max(
-            (o.newest_seen for o in others if o.newest_seen is not None), default=None)
+        i.peers = i.peers + others
+        i.clock_ns = lambda others=others: [o.newest_seen for o in others
+                                            if o.newest_seen is not None]
 
 
 class SimTime:

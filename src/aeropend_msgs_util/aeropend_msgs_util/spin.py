@@ -14,6 +14,7 @@ about a second. A second signal stops at once.
 
 from __future__ import annotations
 
+import faulthandler
 import gc
 import os
 import re
@@ -36,10 +37,37 @@ from .params import ParameterError, undeclared_overrides
 
 #: wall seconds between checks of the stop flag while nothing else happens
 SPIN_PERIOD_S = 0.1
+#: wall seconds a stopping process may take before it is ended regardless
+STOP_DEADLINE_S = 5.0
 
 
 class StartError(ValueError):
     """An executable that cannot start with what it was given (reported in one line)."""
+
+
+def _end_if_stuck(name: str, deadline: float) -> threading.Timer:
+    """A last resort for a teardown that hangs in the middleware, after the nodes have
+    finished their work (the bag is closed): after ``deadline`` seconds, say where the
+    main thread is (one line) and exit with code 1. Should the main thread hold the
+    interpreter while it hangs, faulthandler dumps every thread's stack 2 s later and
+    exits (what it says is where to look)."""
+    def end() -> None:
+        frame = sys._current_frames().get(threading.main_thread().ident)
+        where = 'unknown'
+        while frame is not None:
+            where = f'{os.path.basename(frame.f_code.co_filename)}:{frame.f_lineno} ' \
+                    f'{frame.f_code.co_name}'
+            if 'aeropend' in frame.f_code.co_filename:
+                break
+            frame = frame.f_back
+        print(f'[ERROR] {name}: tearing down took over {deadline:g} s (stuck in {where}): '
+              f'exiting', file=sys.stderr, flush=True)
+        os._exit(1)
+    timer = threading.Timer(deadline, end)
+    timer.daemon = True
+    timer.start()
+    faulthandler.dump_traceback_later(deadline + 2.0, exit=True)
+    return timer
 
 
 class StopOnSignal:
@@ -123,6 +151,7 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '
             return 2
         nodes: list[Node] = []
         executor = None
+        failed = False
         try:
             try:
                 for node in make_nodes():
@@ -155,15 +184,18 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '
                 finish = getattr(node, 'finish', None)
                 if finish is not None:
                     finish(executor)
+            failed = any(getattr(n, 'failed', False) for n in nodes)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:
+            if executor is not None:   # it ran: its teardown must end
+                _end_if_stuck(name, STOP_DEADLINE_S)
             for node in reversed(nodes):
                 node.destroy_node()
             if executor is not None:
                 executor.shutdown(1.0)
             rclpy.try_shutdown()
-    return 0
+    return 1 if failed else 0
 
 
 def node_main(make_node: Callable[[], Node], args=None) -> int:

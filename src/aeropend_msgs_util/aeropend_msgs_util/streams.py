@@ -90,12 +90,16 @@ class StampTimeline:
                           else max(self.min_tolerance_ns, self.steps * period))
 
     def _corroborated(self, stamp: int, clock_ns) -> bool:
-        """The clock (a value, or a callable giving one, or None) is at the held stamp
-        (within the tolerance, or the minimum one when the stream's period is not known)."""
+        """A clock is at the held stamp (within the tolerance, or the minimum one when the
+        stream's period is not known). ``clock_ns``: a time, a list of times (any one
+        near is enough), a callable giving either, or None."""
         if callable(clock_ns):
             clock_ns = clock_ns()
+        if clock_ns is None:
+            return False
         near = self.min_tolerance_ns if self.period is None else self.tolerance
-        return clock_ns is not None and abs(stamp - clock_ns) <= near
+        times = clock_ns if isinstance(clock_ns, (list, tuple)) else (clock_ns,)
+        return any(abs(stamp - t) <= near for t in times)
 
     def admit(self, stamp: int, payload: Any = None, clock_ns=None) -> Admission:
         """Judge a sample. ``clock_ns``: the time to corroborate a jump with (a value or a
@@ -116,7 +120,9 @@ class StampTimeline:
         if step == 0:
             return _DUPLICATE
         refused = 0
-        if self.held and not 0 < stamp - self.held[-1][0] <= self.tolerance:
+        # (held samples continue each other by any step ahead up to first_step_ns: the
+        # stream's rate may have changed with its timeline, a plant restarted at another)
+        if self.held and not 0 < stamp - self.held[-1][0] <= self.first_step_ns:
             refused, self.held = len(self.held), []   # not one jump with this one
         self.held.append((stamp, payload))
         if len(self.held) >= self.confirm or self._corroborated(stamp, clock_ns):
@@ -133,9 +139,14 @@ class StampTimeline:
         released, self.held = self.held, []
         back = released[0][0] < self.last
         steps = [b[0] - a[0] for a, b in zip(released, released[1:])]
+        if not back:
+            # A jump ahead: taken as the period until the next step says otherwise (if the
+            # stream's rate dropped, its steps are in line again; if it was a gap, the next
+            # step shrinks the period back)
+            steps.append(released[0][0] - self.last)
         self.last = released[-1][0]
         if steps:   # (else the old period: a restarted plant keeps its rate)
-            self._set_period(min(steps) if back else min([self.period or steps[0]] + steps))
+            self._set_period(min(steps))
         return Admission(NEW_TIMELINE if back else GAP, released=released, refused=refused)
 
 
@@ -153,6 +164,8 @@ class WriterTracker:
     """
 
     def __init__(self, window: int = 1000, handover_s: float = 0.1) -> None:
+        # (with several writers in the graph, only the very next number is the followed
+        # writer's: another one may number near it)
         self.window, self.handover_s = int(window), float(handover_s)
         self.seq: Optional[int] = None
         self.last_s = 0.0
@@ -166,8 +179,9 @@ class WriterTracker:
         if seq is None:
             return True
         if self.seq is not None:
-            if self.seq < seq <= self.seq + self.window:
-                self.lost += seq - self.seq - 1
+            ahead = seq - self.seq
+            if ahead == 1 or (0 < ahead <= self.window and writer_count() <= 1):
+                self.lost += ahead - 1
             elif now_s - self.last_s <= self.handover_s and writer_count() > 1:
                 return False
             else:

@@ -104,6 +104,7 @@ class PlantNode(ValidatedParameters, Node):
         self.k = 0
         self.started = False
         self.finished = False
+        self.failed = False     # the executable exits non-zero
         self.tau = 0.0          # torque held over the current sample (realtime)
         self.tau_stamp = 0      # realtime: stamp of the torque held
         self._last_progress = None
@@ -175,7 +176,7 @@ class PlantNode(ValidatedParameters, Node):
         self.pendulum.advance(tau, self.dt)
         if not math.isfinite(self.pendulum.theta):
             self.get_logger().error('state became non-finite; stopping the simulation')
-            self.finished = True
+            self.finished = self.failed = True
             return
         self.k += 1
         self._publish()

@@ -1,0 +1,69 @@
+"""Stop the by-hand graph with Ctrl-C (SIGINT to every process at once) many times over,
+and count what went wrong: exit codes other than 0, stops slower than 2 s, tracebacks.
+
+    .venv/bin/python benchmarks/sigint_stops.py [N]      (200 by default)
+
+Each round starts the README's five executables (realtime, 1 kHz), waits until the
+controller commands, lets the loop run a moment, and interrupts them all. Prints one line
+per problem and a JSON summary at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from aeropend_control.byhand import README_ORDER, ByHandGraph
+from aeropend_msgs_util.isolation import claim_domain
+
+
+def one_round(folder: Path, domain: int) -> list[str]:
+    graph = ByHandGraph(folder / 'logs', {'hinf': {'design': 'published'},
+                                          'recorder': {'bag_dir': str(folder / 'bag')}},
+                        {'ROS_DOMAIN_ID': str(domain),
+                         'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+    problems = []
+    try:
+        graph.start(*README_ORDER)
+        deadline = time.monotonic() + 60
+        while 'commanding' not in graph.logs().get('hinf', ''):
+            if time.monotonic() > deadline or graph.dead():
+                problems.append(f'no command within 60 s (dead: {graph.dead()})')
+                break
+            time.sleep(0.1)
+        time.sleep(0.3)   # the loop runs a moment (what is interrupted is the point)
+        for name, code, seconds in graph.interrupt(timeout=10.0):
+            if code != 0:
+                problems.append(f'{name} exited with {code}')
+            elif seconds > 2.0:
+                problems.append(f'{name} took {seconds:.1f} s to stop')
+        for name, text in graph.logs().items():
+            if 'Traceback' in text:
+                problems.append(f'{name} printed a traceback: {text[text.index("Traceback"):][:300]}')
+    finally:
+        graph.close()
+    return problems
+
+
+def main(argv=None) -> int:
+    rounds = int((argv or sys.argv[1:] or ['200'])[0])
+    domain = claim_domain()
+    failed = []
+    t0 = time.monotonic()
+    for i in range(rounds):
+        with tempfile.TemporaryDirectory() as tmp:
+            problems = one_round(Path(tmp), domain)
+        for p in problems:
+            print(f'round {i}: {p}', flush=True)
+        if problems:
+            failed.append(i)
+    print(json.dumps({'rounds': rounds, 'rounds_with_problems': len(failed),
+                      'failed_rounds': failed, 'wall_s': round(time.monotonic() - t0, 1)}))
+    return 1 if failed else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
