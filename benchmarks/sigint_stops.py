@@ -43,6 +43,11 @@ def one_round(folder: Path, domain: int) -> list[str]:
         for name, text in graph.logs().items():
             if 'Traceback' in text:
                 problems.append(f'{name} printed a traceback: {text[text.index("Traceback"):][:300]}')
+            for line in text.splitlines():
+                if 'tearing down took' in line:   # the last resort of spin.run_nodes
+                    problems.append(f'{name}: {line}')
+            if 'most recent call first' in text:   # faulthandler's dump of a hung teardown
+                problems.append(f'{name} hung in teardown:\n{text[text.index("Thread 0x"):][:3000]}')
     finally:
         graph.close()
     return problems
