@@ -245,3 +245,20 @@ def test_a_controller_started_into_a_long_running_graph_answers_at_once(context)
         assert time.monotonic() - t0 < 5.0
     finally:
         bench.close()
+
+
+def test_hinf_conditions_its_integration_by_default_while_the_motors_are_off(context):
+    # anti-windup is on by default: a motor that delivers nothing (its watchdog holds it
+    # off) stops the H-infinity state from winding up (tests/test_hinf.py: why)
+    bench = _Controller(context)
+    try:
+        assert bench.node.get_parameter('anti_windup').value is True
+        applied = bench.probe.create_publisher(JointState, 'applied_torque', CONTROL_QOS)
+        _spin_until(bench.executor, lambda: applied.get_subscription_count(), 'discovery')
+        for k in range(K0, K0 + 6):
+            bench.run([('sample', k)])
+            applied.publish(joint_state(k * MS, effort=[0.0]))
+        # three shortfalls in a row, then every sample is computed limited
+        assert bench.node.conditioned == 6 - 3 and bench.node.limited == 1
+    finally:
+        bench.close()

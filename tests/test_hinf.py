@@ -248,3 +248,42 @@ def test_other_bad_inputs(designs):
             ctrl.step(bad)
     with pytest.raises(ValueError):
         hinf.DiscreteController(np.eye(2), np.ones((3, 1)), np.ones((1, 2)), np.zeros((1, 1)))
+
+
+def _settling_with_motors_off(off_s: float, anti_windup: bool, dt: float = 1 / 250,
+                              t_final: float = 12.0) -> float:
+    """The sampled linear loop (exact feedback linearization, as ``linear_step``) with
+    the π step at t = 0 and the motors off for ``off_s``: the controller runs on, its
+    commands are not applied (a watchdog holds the motor off). Conditional integration
+    as the node does it: limited once three samples in a row fell short by > 0.01 N m.
+    Returns the last time the rod is outside 0.05 rad of π (t_final if it never gets in).
+    """
+    g = control.sample_system(control.ss(hinf.nominal_plant(J, B, 0.0)), dt, "zoh")
+    ap, bp, cp = (np.array(m, dtype=np.float64) for m in (g.A, g.B, g.C))
+    ctrl = hinf.DiscreteController(*hinf.discretize(hinf.published_design(), dt))
+    x = np.zeros(ap.shape[0])
+    run = limited = 0
+    outside = 0.0
+    for k in range(int(round(t_final / dt))):
+        theta = float(cp[0] @ x)
+        if abs(theta - math.pi) > 0.05:
+            outside = (k + 1) * dt
+        u = ctrl.step(math.pi - theta, limited if anti_windup else 0)
+        applied = 0.0 if k * dt < off_s else u
+        run = run + 1 if u - applied > 0.01 else 0
+        limited = 1 if run >= 3 else 0
+        x = ap @ x + bp[:, 0] * applied
+    return outside
+
+
+def test_motors_off_at_the_step_wind_up_the_published_k_unless_conditioned():
+    # Half a second with the motors off at the step (a by-hand motor that matched its
+    # controller late): the published K's slow mode winds up and the rod is still not
+    # within 0.05 rad of π 12 s later; conditioned, the response is the nominal one
+    # delayed by the half second (2.74 s nominal settling + 0.5 s, within a sample or two).
+    nominal = _settling_with_motors_off(0.0, anti_windup=False)
+    assert nominal == pytest.approx(2.74, abs=0.02)
+    assert _settling_with_motors_off(0.0, anti_windup=True) == nominal
+    assert _settling_with_motors_off(0.5, anti_windup=False) >= 12.0
+    assert _settling_with_motors_off(0.5, anti_windup=True) == pytest.approx(
+        nominal + 0.5, abs=0.05)

@@ -23,13 +23,14 @@ that forwarded command and, with ``bumpless`` on, steers its own state so that i
 output equals what really drove the plant (``track``): a no-op while it is the active one,
 output tracking while it is not, so at a switch the torque continues without a jump.
 
-Anti-windup (``anti_windup``, off by default): while this controller drives the plant, it
-also listens to ``applied_torque``; when the torque the rod really got for one of its
-samples fell short of the command by more than ``windup_tolerance`` for
-``WINDUP_SAMPLES`` samples in a row (the motor saturated, or the loop stalled and the
-plant stepped unpowered), the next sample is
-computed ``limited`` in that direction: the controller does not integrate an error its
-actuator cannot act on (conditional integration, see ``hinf.DiscreteController.step``).
+Anti-windup (``anti_windup``, on by default where ``compute`` uses it: hinf): while this
+controller drives the plant, it also listens to ``applied_torque``; when the torque the
+rod really got for one of its samples fell short of the command by more than
+``windup_tolerance`` for ``WINDUP_SAMPLES`` samples in a row (the motor saturated, its
+watchdog held it off, or the loop stalled and the plant stepped unpowered), the next
+sample is computed ``limited`` in that direction: the controller does not integrate an
+error its actuator cannot act on (conditional integration, see
+``hinf.DiscreteController.step``).
 In lockstep the applied torque (and the forwarded command) of the last sample is awaited
 by stamp, so this stays deterministic; in realtime the newest one at or before it is
 used.
@@ -80,6 +81,9 @@ WINDUP_SAMPLES = 3
 class ControllerNode(ValidatedParameters, Node):
     """Subclasses declare their own specs, then call ``start()``, and define ``compute``."""
 
+    #: the default of ``anti_windup``: on where ``compute`` acts on ``self.limited``
+    ANTI_WINDUP = False
+
     def __init__(self, node_name: str, **kwargs):
         super().__init__(node_name, **kwargs)
         self.rig = declare_rig(self)
@@ -93,8 +97,9 @@ class ControllerNode(ValidatedParameters, Node):
                  '<name>/torque_command when a selector forwards it', read_only=True),
             Spec('bumpless', True, 'while another controller drives the plant, track the '
                  'forwarded torque_command so that a switch causes no jump'),
-            Spec('anti_windup', False, 'do not integrate further into the limit while the '
-                 'applied torque falls short of the command (saturation, a stall)',
+            Spec('anti_windup', self.ANTI_WINDUP, 'do not integrate further into the limit '
+                 'while the applied torque falls short of the command (saturation, motors '
+                 'off, a stall)',
                  read_only=True),
             Spec('windup_tolerance', 0.01, 'shortfall of the applied torque [N m] above '
                  'which anti-windup acts (above the motors\' dead band near 0 V)',

@@ -5,13 +5,16 @@ controller (eq. 3.18) or one synthesized at start-up from the rig's J and b ('ce
 the γ = 1 central controller that Matlab's ``hinf`` returned; 'optimal': γ-iteration),
 discretized at ``rate_hz`` (Tustin by default) and run in double precision.
 
-Anti-windup (``anti_windup:=true``, see ``controller_node``): while the motor saturates
-or the loop stalls, the state is not advanced further into the limit (conditional
-integration), so the slow pole near z = 1 (the published K's near-integrator) cannot
-wind up; while the motors deliver, nothing changes. Off by default: measured on the
-published K it changes nothing that matters (its slow mode's gain is tiny: 0.0016 N m/rad
-at zero frequency), a stall's slow recovery is the rod's fall and the K's slow tail, not
-windup (README), and it costs a 1 kHz subscription to ``applied_torque``.
+Anti-windup (``anti_windup``, on by default; see ``controller_node``): while the motor
+saturates, its watchdog holds it off or the loop stalls, the state is not advanced
+further into the limit (conditional integration), so the slow pole near z = 1 (the
+published K's near-integrator) cannot wind up; while the motors deliver, nothing changes
+(the README's scenario numbers are the same with it off). Why on: a by-hand graph
+whose motor matched the controller half a second late, with the π step in that half
+second, had the rod at 2.91 rad 9 s after the step, where it settles in 2 s otherwise;
+in the ROS-free loop half a second of motors off at the step takes the 0.05 rad settling
+from 2.7 s to over 12 s without it, 3.2 s with it (tests/test_hinf.py). It costs a
+subscription to ``applied_torque``.
 
 (A one-shot projection of the state onto the applied torque, the bumpless ``track``, was
 tried as anti-windup first and is wrong for it: held at zero output against a large
@@ -31,6 +34,8 @@ from .controller_node import ControllerNode
 
 
 class HinfNode(ControllerNode):
+
+    ANTI_WINDUP = True   # (compute passes self.limited on)
 
     def __init__(self, **kwargs):
         super().__init__('hinf', **kwargs)
