@@ -15,6 +15,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from aeropend_control import hinf
+from aeropend_control.controller_node import STALL_NS
 from aeropend_control.hinf_node import HinfNode
 from aeropend_msgs_util.messages import clock, joint_state, stamp_ns
 from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
@@ -38,10 +39,10 @@ class _Controller:
     """A lockstep H-infinity node fed by a probe; ``run`` plays samples (stamp, theta)
     or injected faults and returns the commands as (stamp, torque)."""
 
-    def __init__(self, context, k0=None):
+    def __init__(self, context, k0=None, mode='lockstep'):
         self.k0 = K0 if k0 is None else k0   # the first sample's index: angles from 0.3 rad
         self.node = HinfNode(context=context, parameter_overrides=_params(
-            use_sim_time=True, mode='lockstep'))
+            use_sim_time=True, mode=mode))
         self.probe = rclpy.create_node('probe', context=context)
         self.out = []
         self.probe.create_subscription(
@@ -260,5 +261,24 @@ def test_hinf_conditions_its_integration_by_default_while_the_motors_are_off(con
             applied.publish(joint_state(k * MS, effort=[0.0]))
         # three shortfalls in a row, then every sample is computed limited
         assert bench.node.conditioned == 6 - 3 and bench.node.limited == 1
+    finally:
+        bench.close()
+
+
+def test_realtime_hinf_does_not_integrate_commands_no_motor_has_acknowledged(context):
+    # By hand, Fast DDS now and then matches hinf and the motor seconds after each is up:
+    # the commands go nowhere meanwhile, and integrating them wound the published K up
+    # (the rod 0.23 rad short of pi 9 s after the step). No applied_torque for STALL_S of
+    # answering counts as none delivered, as it does once a motor has gone.
+    bench = _Controller(context, mode='realtime')
+    try:
+        bench.reference.publish(joint_state(K0 * MS, position=[math.pi]))
+        _spin_until(bench.executor, lambda: bench.node.references, 'the reference')
+        stall = STALL_NS // MS
+        # (none for STALL_S may be a motor not matched yet; then three shortfalls in a row)
+        bench.run([('sample', K0 + k) for k in range(stall + 4)])
+        assert bench.node.conditioned == 0
+        bench.run([('sample', K0 + stall + 4 + k) for k in range(5)])
+        assert bench.node.conditioned == 5 and bench.node.limited == 1
     finally:
         bench.close()

@@ -126,6 +126,7 @@ class ControllerNode(ValidatedParameters, Node):
         self.tau = 0.0
         self.torque_pub = None
         self.last_compute_ns: int | None = None
+        self.first_compute_ns: int | None = None   # of this timeline
         self.last_theta = 0.0
         self.forwarded: dict[int, float] = {}   # stamp -> torque the selector forwarded
         self.applied: dict[int, float] = {}     # stamp -> torque the rod got (anti-windup)
@@ -264,7 +265,7 @@ class ControllerNode(ValidatedParameters, Node):
             del self.references[stamp]
         del self.reference_stamps[i:]
         self.next_sample_ns = 0
-        self.last_compute_ns = None
+        self.last_compute_ns = self.first_compute_ns = None
         self.last_encoder_ns = -1
         self.tau = 0.0
         self.limited = self._short_dir = self._short_run = 0
@@ -343,10 +344,17 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _applied_realtime(self):
         """Realtime: (stamp, torque) the rod got at or before our last sample, or (our last
-        sample, 0.0) once none came for ``STALL_S`` (the plant takes the rod as unpowered)."""
+        sample, 0.0) once none came for ``STALL_S``: the plant then takes the rod as
+        unpowered, and a motor not yet discovered delivers nothing either (Fast DDS now
+        and then matches two by-hand nodes seconds late: commands integrated meanwhile
+        wound the published K up for over ten seconds)."""
         newest = self._newest_at_or_before(self.applied, self.last_compute_ns)
-        if (newest is None or self.last_compute_ns - newest[0] > STALL_NS) and self.answered \
-                and (self.applied_in.admitted or self.applied_in.sub.get_publisher_count()):
+        since = self.first_compute_ns if newest is None else newest[0]
+        if since is not None and self.last_compute_ns - since > STALL_NS:
+            if newest is None and not self.applied_in.admitted:
+                self._log.warn('no applied', 'no applied_torque has come yet: not '
+                               'integrating further into the limit (anti_windup:=false '
+                               'where the actuator publishes none)')
             return self.last_compute_ns, 0.0
         return newest
 
@@ -459,6 +467,8 @@ class ControllerNode(ValidatedParameters, Node):
                            f'over)')
             return
         self.last_compute_ns, self.last_theta = ns, theta
+        if self.first_compute_ns is None:
+            self.first_compute_ns = ns
         self.tau = self.commanded[ns] = tau
         if self.next_sample_ns <= ns:   # the next instant of the controller's own grid
             self.next_sample_ns = (ns // self.dt_ns + 1) * self.dt_ns

@@ -145,7 +145,9 @@ class MotorNode(ValidatedParameters, Node):
             self.tripped = True
             self.trips += 1
             self.state.set('watchdog tripped: motors off',
-                           f'no torque command for {(now - last) / NS_PER_S:.3f} s of sim time')
+                           f'no torque command for {(now - last) / NS_PER_S:.3f} s of sim time'
+                           if now > last else f'the newest torque command is '
+                           f'{(last - now) / NS_PER_S:.3f} s ahead of the clock')
         self._publish(now, self.allocator.off())
 
 
