@@ -769,7 +769,7 @@ def test_payloads_are_every_message_per_topic_in_log_time_order(tmp_path):
 @pytest.mark.parametrize('run_s', [0.5, 3.0])
 def test_a_sigkilled_recorder_loses_under_a_second_and_reindex_repairs_it(
         tmp_path, ros_domain, run_s):
-    """The recorder completes a chunk every FLUSH_PERIOD_S (0.05 s) and rewrites
+    """The recorder completes a chunk every FLUSH_PERIOD_S (0.1 s) and rewrites
     metadata.yaml every second: killed, it loses what came since the last chunk, and
     `aeropend reindex` makes the rest a finished bag that rosbags reads."""
     import rclpy
