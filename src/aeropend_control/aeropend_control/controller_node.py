@@ -337,6 +337,8 @@ class ControllerNode(ValidatedParameters, Node):
     def _forwarded_realtime(self):
         """Realtime: (stamp, torque) forwarded for the newest of our computed samples that
         has one (not a held sample's: that would compare our own stale output)."""
+        if not self.forwarded:   # (not swappable: no walk through 0.1 s of commands)
+            return None
         for stamp in reversed(self.commanded):
             if stamp in self.forwarded:
                 return stamp, self.forwarded[stamp]
