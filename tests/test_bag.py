@@ -826,3 +826,50 @@ def test_a_sigkilled_recorder_loses_under_a_second_and_reindex_repairs_it(
     last = stamps[-1].sec * 1_000_000_000 + stamps[-1].nanosec
     assert t_kill - last < 1_000_000_000, f'lost {(t_kill - last) / 1e9:.3f} s of the run'
     assert BagReader(bag_dir).warning is None
+
+
+def test_the_recorder_says_what_a_writer_published_before_it_reached_it(tmp_path):
+    # A volatile reader gets what is published once it is matched: what came before is
+    # not a loss, but a bag that starts late (or a restarted node matched late) is said.
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+
+    from aeropend_msgs_util.recorder_node import Recorder
+
+    old = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
+    ctx = Context()
+    try:
+        rclpy.init(context=ctx)
+    finally:
+        if old is None:
+            os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE')
+        else:
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = old
+    executor = SingleThreadedExecutor(context=ctx)
+    recorder = None
+    talker = rclpy.create_node('talker', context=ctx)
+    try:
+        pub = talker.create_publisher(JointState, 'joint_states', 10)
+        for _ in range(4):            # nobody listens yet: sequence numbers 1-4
+            pub.publish(JointState(name=['pivot'], position=[0.0]))
+        recorder = Recorder(context=ctx, parameter_overrides=[
+            Parameter('bag_dir', value=str(tmp_path / 'bag')),
+            Parameter('topics', value=['/joint_states'])])
+        executor.add_node(talker)
+        executor.add_node(recorder)
+        assert _spin_until(executor, lambda: recorder.matched(['/joint_states']), 5.0)
+        for _ in range(3):
+            pub.publish(JointState(name=['pivot'], position=[1.0]))
+        assert _spin_until(executor, lambda: recorder.message_count >= 3, 5.0)
+        assert recorder.before_match == {'/joint_states': 4}
+        assert recorder.lost == {'/joint_states': 0}
+    finally:
+        if recorder is not None:
+            recorder.destroy_node()
+        talker.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=ctx)

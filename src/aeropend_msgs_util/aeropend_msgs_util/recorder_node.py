@@ -144,6 +144,9 @@ class Recorder(Node):
         self._sequences: dict[str, int] = {}     # topic -> last publication sequence number
         self._several_writers: set[str] = set()  # topics whose losses cannot be counted
         self.lost: dict[str, int] = {}           # topic -> messages known lost
+        #: topic -> messages its writers published before reaching us (not losses: a
+        #: volatile reader gets what is published once it is matched; said, not counted)
+        self.before_match: dict[str, int] = {}
         self._early: list[tuple[str, bytes, int]] = []   # (topic, data, received) before /clock
         self._sim_now: Optional[int] = None      # sim time of the newest /clock received
         self._log = Throttle(self.get_logger())
@@ -201,7 +204,9 @@ class Recorder(Node):
         self._flush_timer = self.create_timer(FLUSH_PERIOD_S, self.flush, clock=wall)
         self.diagnostics = Diagnostics(self, lambda: {
             'messages': self._message_count, 'topics': len(self._types),
-            **{f'{t} lost': n for t, n in sorted(self.lost.items())}})
+            **{f'{t} lost': n for t, n in sorted(self.lost.items())},
+            **{f'{t} published before it reached us': n
+               for t, n in sorted(self.before_match.items())}})
         self.get_logger().info(
             f'recording {sorted(self._requested) if self._requested else "all topics"} '
             f'to {self._bag.mcap_path}')
@@ -355,6 +360,8 @@ class Recorder(Node):
             return
         last = self._sequences.get(topic)
         self._sequences[topic] = seq
+        if (last is None or seq <= last) and seq > 1 and topic not in self._several_writers:
+            self._first_from_writer(topic, seq, new=last is not None)
         if last is None or seq <= last + 1 or topic in self._several_writers:
             return
         if self._subs[topic].get_publisher_count() > 1:
@@ -363,6 +370,23 @@ class Recorder(Node):
         self.lost[topic] += seq - last - 1
         self._log.warn(f'lost:{topic}', f'{topic}: {seq - last - 1} message(s) lost before '
                        f'reaching the recorder; {self.lost[topic]} so far')
+
+    def _first_from_writer(self, topic: str, seq: int, new: bool) -> None:
+        """The first sample from a writer (the topic's first, or a new one: numbers went
+        back, a restarted node) was its number ``seq``: it published ``seq - 1`` before
+        DDS delivered to us, which the bag cannot have. By hand, Fast DDS now and then
+        matches a restarted node's writer with this reader a second or two after the
+        writer itself reports the match: said, so a gap in the bag is never silent."""
+        if self._subs[topic].get_publisher_count() > 1:
+            return   # (several writers: numbers interleave, nothing to tell)
+        self.before_match[topic] = self.before_match.get(topic, 0) + seq - 1
+        text = (f'{topic}: the first sample from {"a new" if new else "its"} publisher was '
+                f'its number {seq}: the {seq - 1} it published before they reached this '
+                f'recorder are not in the bag')
+        if new:
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
 
     def _on_message(self, topic: str, data: bytes, info: dict, is_clock: bool) -> None:
         self._count_gap(topic, info.get('publication_sequence_number'))
