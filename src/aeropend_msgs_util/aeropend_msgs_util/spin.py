@@ -190,10 +190,13 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '
         finally:
             if executor is not None:   # it ran: its teardown must end
                 _end_if_stuck(name, STOP_DEADLINE_S)
+                # The executor lets go of the nodes' entities first, then they are
+                # destroyed (as ros2/examples' executors do): destroyed while the
+                # EventsExecutor still held them, the recorder hung once in 200 stops
+                # (in executor.shutdown, releasing an event handler, holding the GIL).
+                executor.shutdown(1.0)
             for node in reversed(nodes):
                 node.destroy_node()
-            if executor is not None:
-                executor.shutdown(1.0)
             rclpy.try_shutdown()
     return 1 if failed else 0
 
