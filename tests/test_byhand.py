@@ -19,7 +19,8 @@ They run at ``RATE_HZ`` = 250 Hz (``AEROPEND_BYHAND_RATE`` to change it): five P
 processes at 1 kHz on a two-core CI machine shared with other work can fall far behind
 (even the bare-rclpy chain's p99 latency reaches 10 ms there), which is a test of the
 machine, not of the graph. ``AEROPEND_BYHAND_RATE=1000 pytest tests/test_byhand.py`` is
-the README's by-hand graph at its default rate (its figures are in the README).
+the README's by-hand graph at its default rate (its figures are in the README);
+``AEROPEND_BYHAND_RECOVER`` sets how long a kill test runs after the restart (10 s).
 
 Marked ``realtime``: they take about a minute and a half in all.
 """
@@ -57,7 +58,7 @@ STEP_S = 3.0
 END_S = 12.0
 #: after a kill, the restarted node takes a second or two to start, the rod falls
 #: meanwhile (the motors are off), and the loop needs a few seconds to bring it back
-RECOVER_S = 10.0
+RECOVER_S = float(os.environ.get('AEROPEND_BYHAND_RECOVER', '10'))
 RESUME_S = 1.0
 #: After a kill the rod falls, unpowered, and swings; from where it is when the loop is
 #: back, the published K needs from 6 s to over 30 s to be within 0.05 rad for good (its

@@ -92,16 +92,22 @@ class ByHandGraph:
         for name in names:
             if self.procs[name].popen.poll() is None:
                 self.procs[name].popen.send_signal(signal.SIGINT)
+        # each one's own stop time: watched together (waiting for one after the other
+        # gave every later one the time of a slow one before it)
+        ended: dict[str, tuple[int | None, float]] = {}
+        while len(ended) < len(names) and time.monotonic() < t0 + timeout:
+            for name in names:
+                if name not in ended and self.procs[name].popen.poll() is not None:
+                    ended[name] = (self.procs[name].popen.returncode, time.monotonic() - t0)
+            time.sleep(0.01)
         out = []
         for name in names:
             p = self.procs.pop(name)
-            try:
-                code = p.popen.wait(timeout=max(0.1, t0 + timeout - time.monotonic()))
-            except subprocess.TimeoutExpired:
+            if name not in ended:
                 p.popen.kill()
                 p.popen.wait()
-                code = None
-            out.append((name, code, time.monotonic() - t0))
+                ended[name] = (None, time.monotonic() - t0)
+            out.append((name, *ended[name]))
         self.exits += out
         return out
 

@@ -191,9 +191,10 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '
             if executor is not None:   # it ran: its teardown must end
                 _end_if_stuck(name, STOP_DEADLINE_S)
                 # The executor lets go of the nodes' entities first, then they are
-                # destroyed (as ros2/examples' executors do): destroyed while the
-                # EventsExecutor still held them, the recorder hung once in 200 stops
-                # (in executor.shutdown, releasing an event handler, holding the GIL).
+                # destroyed, as ros2/examples' executors do. Either way round, one stop
+                # in about 200 hangs inside rclpy/Fast DDS holding the GIL (measured:
+                # in executor.shutdown releasing an event handler, and in the rcl node's
+                # destruction): the timer above cannot run then, faulthandler ends it.
                 executor.shutdown(1.0)
             for node in reversed(nodes):
                 node.destroy_node()
