@@ -2,16 +2,18 @@
 processes, in realtime, in the README's order and controllers first, with a node
 SIGKILLed and restarted mid-run, and Ctrl-C (SIGINT) to every process at the end.
 
-Each test runs ``END_S`` of sim time with the π step at ``STEP_S`` (a kill test: 10 s
+Each test runs ``END_S`` of sim time with the π step at ``STEP_S`` (a kill test: 15 s
 more after the restarted node is up) and checks, from the bag and the processes: the rod ends within
 0.05 rad of π; at least 95 % of the encoder samples are answered by a command (from the
 controller's first command, or since the restarted node is up); the recorder lost under
 1 % of the encoder samples and says exactly how many in metadata.yaml; sim time keeps at
 least 0.9 of wall time; every process exits with code 0 within 10 s of SIGINT and printed
 no traceback. A restarted node's output is taken up again once it is up (its own match
-report: its inputs and outputs matched), within ``RESUME_S`` of sim time: the other side
-of each match may learn of it a little later (discovery is not simultaneous), typically
-a few milliseconds, up to a few hundred on a loaded machine. Realtime cannot be
+report: its inputs and outputs matched), within ``RESUME_S`` of sim time, as the node
+that takes it logs (the motor for hinf's commands, the plant for the motor's torques,
+hinf for the references): the other side of each match may learn of it later
+(discovery is not simultaneous), typically a few milliseconds, but up to 1.5 s has been
+seen here, for the consumer and for the recorder alike. Realtime cannot be
 deterministic: the thresholds are what a working graph meets with a wide margin, not the
 values measured (those are in the README).
 
@@ -20,7 +22,7 @@ processes at 1 kHz on a two-core CI machine shared with other work can fall far 
 (even the bare-rclpy chain's p99 latency reaches 10 ms there), which is a test of the
 machine, not of the graph. ``AEROPEND_BYHAND_RATE=1000 pytest tests/test_byhand.py`` is
 the README's by-hand graph at its default rate (its figures are in the README);
-``AEROPEND_BYHAND_RECOVER`` sets how long a kill test runs after the restart (10 s).
+``AEROPEND_BYHAND_RECOVER`` sets how long a kill test runs after the restart (15 s).
 
 Marked ``realtime``: they take about a minute and a half in all.
 """
@@ -30,6 +32,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import time
 
 import numpy as np
@@ -58,14 +61,23 @@ STEP_S = 3.0
 END_S = 12.0
 #: after a kill, the restarted node takes a second or two to start, the rod falls
 #: meanwhile (the motors are off), and the loop needs a few seconds to bring it back
-RECOVER_S = float(os.environ.get('AEROPEND_BYHAND_RECOVER', '10'))
-RESUME_S = 1.0
+#: (from over the bottom at -pi, all the way round: 10 s left it 0.44 rad short once)
+RECOVER_S = float(os.environ.get('AEROPEND_BYHAND_RECOVER', '15'))
+#: from the restarted node's own report that its endpoints matched to the moment the
+#: node taking its output has matched it too: Fast DDS discovery, not our nodes (they
+#: take the first sample that comes); seen from 0 to 1.5 s on this two-core machine
+RESUME_S = 3.0
 #: After a kill the rod falls, unpowered, and swings; from where it is when the loop is
 #: back, the published K needs from 6 s to over 30 s to be within 0.05 rad for good (its
 #: closed loop has a pole near s = -3e-4: the ROS-free loop from such states, in the
 #: README), so a kill test asks for the rod back up near pi, not settled.
 KILL_BAND = 0.5
 CONTROLLERS_FIRST = ('hinf', 'recorder', 'motor', 'reference', 'plant')
+#: who takes a victim's output, and the line it logs when that output is back
+_T = r'at t = ([0-9.e+-]+) s'
+RESUMED = {'hinf': ('motor', 'commanding: commands are back ' + _T),
+           'motor': ('plant', 'running: applied torque again ' + _T),
+           'reference': ('hinf', 'commanding: references are back ' + _T)}
 
 
 class Observer:
@@ -209,14 +221,20 @@ def test_a_node_killed_and_restarted_mid_run_resumes_the_loop(byhand, victim, in
     t_up = observer.sim_ns * 1e-9
     observer.wait_sim(t_up + RECOVER_S, graph)
     _stop_and_check(graph)
+    # the loop resumed, as the node that takes the victim's output says (its log line
+    # gives the sim time): the bag may get the new writer's first samples later, when
+    # Fast DDS matches it with the recorder (seen up to 1.2 s; the recorder says so)
+    consumer, pattern = RESUMED[victim]
+    times = [float(t) for t in re.findall(pattern, graph.logs()[consumer])]
+    back = [t for t in times if t > t_kill]
+    assert back and back[0] - t_up <= RESUME_S, \
+        f'{consumer} saw {victim} back at {back[:1]} s, {victim} was up at {t_up:.3f} s'
     series = load_series(bag)
-    # the loop resumed: commands, applied torques and references come again
+    # and the bag has the victim's output again
     topic = {'hinf': 'torque_command', 'motor': 'applied_torque',
              'reference': 'reference'}[victim]
     after = series[topic].t[series[topic].t > t_up]
-    assert len(after) and after[0] - t_up <= RESUME_S, \
-        f'{topic} resumed {after[0] - t_up if len(after) else None} s after {victim} was up'
+    assert len(after), f'no {topic} in the bag after {victim} was up'
+    # the rod back up near pi: from where the fall took it (down, or over the bottom to
+    # -pi, from where the loop brings it all the way round) only a working loop does that
     _check_run(bag, observer, answered_since=after[0] + 0.1, band=KILL_BAND)
-    enc = series['encoder']
-    back = abs(enc.v[np.searchsorted(enc.t, after[0])] - math.pi)
-    assert abs(enc.v[-1] - math.pi) < max(back, 0.05), 'the rod did not come back towards pi'

@@ -76,6 +76,9 @@ STALL_S = 0.1
 STALL_NS = int(STALL_S * NS_PER_S)
 #: anti-windup acts once the applied torque has fallen short this many samples in a row
 WINDUP_SAMPLES = 3
+#: realtime: no new reference for this long [sim s] is said (the newest one is held)
+REFERENCE_SILENT_NS = int(0.5 * NS_PER_S)
+HOLDING = 'holding the last reference'
 
 
 class ControllerNode(ValidatedParameters, Node):
@@ -138,7 +141,7 @@ class ControllerNode(ValidatedParameters, Node):
         self.overflow = 0
         self._waiting_since: float | None = None
         self.state = StateLog(self.get_logger(), 'waiting for the first encoder sample',
-                              warn_states=('waiting for the first reference',))
+                              warn_states=('waiting for the first reference', HOLDING))
         self._log = Throttle(self.get_logger())
 
     def _read_parameters(self, p) -> None:
@@ -248,6 +251,8 @@ class ControllerNode(ValidatedParameters, Node):
             del self.references[self.reference_stamps.pop(0)]
         if not self.realtime:
             self._drain()
+        elif self.state.state == HOLDING:
+            self.state.set('commanding', f'references are back at t = {ns / NS_PER_S:g} s')
 
     def _new_reference_timeline(self, ns: int) -> None:
         self.references.clear()   # the old timeline's
@@ -428,6 +433,9 @@ class ControllerNode(ValidatedParameters, Node):
             self.encoder_in.tally.add('unanswered (no reference yet)')
             self._waiting_for_reference()
             return
+        if ns - self.reference_stamps[-1] > REFERENCE_SILENT_NS and self.answered:
+            self.state.set(HOLDING, f'r = {r:g} rad: none since t = '
+                           f'{self.reference_stamps[-1] / NS_PER_S:g} s')
         if self.last_compute_ns is not None:
             self._condition(self._forwarded_realtime(),
                             self._applied_realtime() if self.anti_windup else None)

@@ -117,7 +117,8 @@ class MotorNode(ValidatedParameters, Node):
         self.commands += 1
         if self.tripped:
             self.tripped = False
-            self.state.set('commanding', 'commands are back: watchdog cleared')
+            self.state.set('commanding', f'commands are back at t = {ns / NS_PER_S:g} s: '
+                           f'watchdog cleared')
         elif self.commands == 1:
             self.state.set('commanding')
         self._publish(ns, self.allocator.allocate(tau))

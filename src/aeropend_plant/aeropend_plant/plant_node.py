@@ -232,8 +232,9 @@ class PlantNode(ValidatedParameters, Node):
                 self.tau = 0.0
                 self.state.set('unpowered: no applied torque',
                                f'none since t = {self.tau_stamp / NS_PER_S:g} s')
-            elif self.tau != 0.0:
-                self.state.set('running')
+            elif self.tau != 0.0 and self.state.state != 'running':
+                self.state.set('running', f'applied torque again at t = '
+                               f'{self.tau_stamp / NS_PER_S:g} s')
             self._advance(self.tau)
             if self.finished:
                 return
