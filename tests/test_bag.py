@@ -189,7 +189,7 @@ def recorded_bag(tmp_path_factory):
     """Publish JointState and Clock from a node, record them with Recorder in-process
     (discovery off: one Context, nothing else on the host can join the recording)."""
     import rclpy
-    from rclpy.context import Context
+    from inprocess import local_context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -199,16 +199,7 @@ def recorded_bag(tmp_path_factory):
     from aeropend_msgs_util.recorder_node import Recorder
 
     bag_dir = tmp_path_factory.mktemp('rec') / 'recorded'
-    old = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
-    ctx = Context()
-    try:
-        rclpy.init(context=ctx)
-    finally:
-        if old is None:
-            os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE')
-        else:
-            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = old
+    ctx = local_context()
     executor = SingleThreadedExecutor(context=ctx)
     recorder = talker = None
     try:
@@ -832,23 +823,14 @@ def test_the_recorder_says_what_a_writer_published_before_it_reached_it(tmp_path
     # A volatile reader gets what is published once it is matched: what came before is
     # not a loss, but a bag that starts late (or a restarted node matched late) is said.
     import rclpy
-    from rclpy.context import Context
+    from inprocess import local_context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
 
     from aeropend_msgs_util.recorder_node import Recorder
 
-    old = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
-    ctx = Context()
-    try:
-        rclpy.init(context=ctx)
-    finally:
-        if old is None:
-            os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE')
-        else:
-            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = old
+    ctx = local_context()
     executor = SingleThreadedExecutor(context=ctx)
     recorder = None
     talker = rclpy.create_node('talker', context=ctx)

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
@@ -21,18 +20,9 @@ from aeropend_msgs_util.messages import clock, joint_state, stamp_ns
 from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_plant.motor_node import MotorNode
 
+from inprocess import params, spin_until
+
 MS = 1_000_000
-
-
-def _params(**kw):
-    return [Parameter(k, value=v) for k, v in kw.items()]
-
-
-def _spin_until(executor, condition, what, timeout=20.0):
-    deadline = time.monotonic() + timeout
-    while not condition():
-        assert time.monotonic() < deadline, f'timed out waiting for {what}'
-        executor.spin_once(timeout_sec=0.01)
 
 
 class _Controller:
@@ -41,7 +31,7 @@ class _Controller:
 
     def __init__(self, context, k0=None, mode='lockstep'):
         self.k0 = K0 if k0 is None else k0   # the first sample's index: angles from 0.3 rad
-        self.node = HinfNode(context=context, parameter_overrides=_params(
+        self.node = HinfNode(context=context, parameter_overrides=params(
             use_sim_time=True, mode=mode))
         self.probe = rclpy.create_node('probe', context=context)
         self.out = []
@@ -53,7 +43,7 @@ class _Controller:
         self.executor = SingleThreadedExecutor(context=context)
         for n in (self.node, self.probe):
             self.executor.add_node(n)
-        _spin_until(self.executor, lambda: self.encoder.get_subscription_count() and
+        spin_until(self.executor, lambda: self.encoder.get_subscription_count() and
                     self.reference.get_subscription_count() and
                     self.probe.count_publishers('torque_command'), 'discovery')
 
@@ -66,12 +56,12 @@ class _Controller:
                 self.reference.publish(joint_state(k * MS, position=[math.pi]))
                 self.encoder.publish(joint_state(k * MS,
                                                  position=[0.3 + 0.001 * (k - self.k0)]))
-                _spin_until(self.executor, lambda: len(self.out) > n, f'the answer to {k}')
+                spin_until(self.executor, lambda: len(self.out) > n, f'the answer to {k}')
             else:   # a fault on the encoder: wait until it has been judged
                 _, msg = item
                 seen = self.node.encoder_in.newest_seen
                 self.encoder.publish(msg)
-                _spin_until(self.executor, lambda: self.node.encoder_in.tally.total() > n_refused
+                spin_until(self.executor, lambda: self.node.encoder_in.tally.total() > n_refused
                             or self.node.encoder_in.newest_seen != seen
                             or self.node.encoder_in.timeline.held, 'the fault judged')
         return list(self.out)
@@ -123,10 +113,10 @@ def test_a_second_writer_on_the_encoder_is_refused(context):
     bench.executor.add_node(rogue_node)
     try:
         bench.run([('sample', k) for k in range(K0, K0 + 5)])
-        _spin_until(bench.executor, lambda: rogue.get_subscription_count(), 'the rogue matched')
+        spin_until(bench.executor, lambda: rogue.get_subscription_count(), 'the rogue matched')
         # the next stamp and a plausible angle, from another writer
         rogue.publish(joint_state((K0 + 5) * MS, position=[0.3051]))
-        _spin_until(bench.executor, lambda: bench.node.encoder_in.tally['second writer'] == 1,
+        spin_until(bench.executor, lambda: bench.node.encoder_in.tally['second writer'] == 1,
                     'the rogue refused')
         out = bench.run([('sample', k) for k in range(K0 + 5, K0 + 10)])
         assert [s for s, _ in out] == [k * MS for k in range(K0, K0 + 10)]
@@ -140,7 +130,7 @@ class _Motor:
     can write commands too."""
 
     def __init__(self, context):
-        self.motor = MotorNode(context=context, parameter_overrides=_params(use_sim_time=True))
+        self.motor = MotorNode(context=context, parameter_overrides=params(use_sim_time=True))
         self.probe = rclpy.create_node('probe', context=context)
         self.rogue_node = rclpy.create_node('rogue', context=context)
         self.applied, self.volts = [], []
@@ -157,7 +147,7 @@ class _Motor:
         self.executor = SingleThreadedExecutor(context=context)
         for n in (self.motor, self.probe, self.rogue_node):
             self.executor.add_node(n)
-        _spin_until(self.executor, lambda: self.clock.get_subscription_count() and
+        spin_until(self.executor, lambda: self.clock.get_subscription_count() and
                     self.command.get_subscription_count() and
                     self.rogue.get_subscription_count() and
                     self.probe.count_publishers('applied_torque'), 'discovery')
@@ -167,14 +157,14 @@ class _Motor:
         torques published for it."""
         n, refused = len(self.applied), self.motor.command_in.tally.total()
         self.clock.publish(clock(k * MS))
-        _spin_until(self.executor, lambda: self.motor.previous_tick == k * MS, 'the tick')
+        spin_until(self.executor, lambda: self.motor.previous_tick == k * MS, 'the tick')
         if fault is None:
             self.command.publish(joint_state(k * MS, effort=[0.2]))
-            _spin_until(self.executor, lambda: any(s == k * MS for s, _ in self.applied[n:]),
+            spin_until(self.executor, lambda: any(s == k * MS for s, _ in self.applied[n:]),
                         'the answer')
         else:
             self.command.publish(fault)
-            _spin_until(self.executor, lambda: self.motor.command_in.tally.total() > refused,
+            spin_until(self.executor, lambda: self.motor.command_in.tally.total() > refused,
                         'the fault refused')
         return [a for a in self.applied[n:] if a[0] == k * MS]
 
@@ -210,7 +200,7 @@ def test_a_second_writer_on_torque_command_is_ignored(context):
         # a stray writer with plausible, current commands: refused, said, counted
         n = len(bench.applied)
         bench.rogue.publish(joint_state(3 * MS, effort=[0.9]))
-        _spin_until(bench.executor, lambda: bench.motor.command_in.tally['second writer'] == 1,
+        spin_until(bench.executor, lambda: bench.motor.command_in.tally['second writer'] == 1,
                     'the second writer refused')
         assert bench.step(3) == [(3 * MS, 0.2)]
         assert all(tau == 0.2 for _, tau in bench.applied[n:])
@@ -255,7 +245,7 @@ def test_hinf_conditions_its_integration_by_default_while_the_motors_are_off(con
     try:
         assert bench.node.get_parameter('anti_windup').value is True
         applied = bench.probe.create_publisher(JointState, 'applied_torque', CONTROL_QOS)
-        _spin_until(bench.executor, lambda: applied.get_subscription_count(), 'discovery')
+        spin_until(bench.executor, lambda: applied.get_subscription_count(), 'discovery')
         for k in range(K0, K0 + 6):
             bench.run([('sample', k)])
             applied.publish(joint_state(k * MS, effort=[0.0]))
@@ -273,7 +263,7 @@ def test_realtime_hinf_does_not_integrate_commands_no_motor_has_acknowledged(con
     bench = _Controller(context, mode='realtime')
     try:
         bench.reference.publish(joint_state(K0 * MS, position=[math.pi]))
-        _spin_until(bench.executor, lambda: bench.node.references, 'the reference')
+        spin_until(bench.executor, lambda: bench.node.references, 'the reference')
         stall = STALL_NS // MS
         # (none for STALL_S may be a motor not matched yet; then three shortfalls in a row)
         bench.run([('sample', K0 + k) for k in range(stall + 4)])

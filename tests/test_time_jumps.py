@@ -3,7 +3,6 @@ torque that stops coming in realtime: every consumer starts over or fails safe, 
 goes silent. A new timeline is followed once the clock (or a few samples) confirm it."""
 
 import math
-import time
 
 import pytest
 import rclpy
@@ -19,18 +18,9 @@ from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_plant.motor_node import MotorNode
 from aeropend_plant.plant_node import PlantNode
 
+from inprocess import params, spin_until
+
 MS = 1_000_000
-
-
-def _params(**kw):
-    return [Parameter(k, value=v) for k, v in kw.items()]
-
-
-def _spin_until(executor, condition, what, timeout=20.0):
-    deadline = time.monotonic() + timeout
-    while not condition():
-        assert time.monotonic() < deadline, f'timed out waiting for {what}'
-        executor.spin_once(timeout_sec=0.01)
 
 
 def _graph(context, *nodes):
@@ -44,9 +34,9 @@ class _ControllerBench:
     """An H-infinity controller node (lockstep) with a probe that publishes its encoder
     and reference and hears its commands as (stamp, torque)."""
 
-    def __init__(self, context, **params):
-        self.hinf = HinfNode(context=context, parameter_overrides=_params(
-            use_sim_time=True, mode='lockstep', **params))
+    def __init__(self, context, **overrides):
+        self.hinf = HinfNode(context=context, parameter_overrides=params(
+            use_sim_time=True, mode='lockstep', **overrides))
         self.probe = rclpy.create_node('probe', context=context)
         self.out = []
         self.probe.create_subscription(
@@ -55,7 +45,7 @@ class _ControllerBench:
         self.encoder = self.probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
         self.reference = self.probe.create_publisher(JointState, 'reference', CONTROL_QOS)
         self.executor = _graph(context, self.hinf, self.probe)
-        _spin_until(self.executor, lambda: self.encoder.get_subscription_count() and
+        spin_until(self.executor, lambda: self.encoder.get_subscription_count() and
                     self.reference.get_subscription_count() and
                     self.probe.count_publishers('torque_command'), 'discovery')
 
@@ -64,7 +54,7 @@ class _ControllerBench:
         n = len(self.out)
         self.reference.publish(joint_state(ns, position=[r]))
         self.encoder.publish(joint_state(ns, position=[theta]))
-        _spin_until(self.executor, lambda: len(self.out) > n, 'the command')
+        spin_until(self.executor, lambda: len(self.out) > n, 'the command')
         return self.out[-1]
 
     def close(self):
@@ -89,14 +79,14 @@ def test_controller_starts_over_when_the_encoder_time_jumps_back(context):
                 ref, enc = joint_state(k * MS, position=[r]), joint_state(k * MS, position=[th])
                 if encoder_first:
                     bench.encoder.publish(enc)
-                    _spin_until(executor, lambda: hinf.encoder_in.newest_seen == k * MS,
+                    spin_until(executor, lambda: hinf.encoder_in.newest_seen == k * MS,
                                 'encoder')
                     bench.reference.publish(ref)
                 else:
                     bench.reference.publish(ref)
-                    _spin_until(executor, lambda: k * MS in hinf.references, 'reference')
+                    spin_until(executor, lambda: k * MS in hinf.references, 'reference')
                     bench.encoder.publish(enc)
-                _spin_until(executor, lambda: len(out) == start + k + 1, 'the command')
+                spin_until(executor, lambda: len(out) == start + k + 1, 'the command')
             return out[start:]
         first = one_pass(encoder_first=False)
         # The same samples from t = 0 again, as a looping replay, each encoder sample now
@@ -118,14 +108,14 @@ def test_a_lost_first_reference_does_not_silence_the_controller(context):
         bench.encoder.publish(joint_state(0, position=[0.0]))
         bench.reference.publish(joint_state(1 * MS, position=[math.pi]))
         bench.encoder.publish(joint_state(1 * MS, position=[0.0]))
-        _spin_until(bench.executor, lambda: len(bench.out) == 2, 'both samples answered')
+        spin_until(bench.executor, lambda: len(bench.out) == 2, 'both samples answered')
         assert [stamp for stamp, _ in bench.out] == [0, 1 * MS]
     finally:
         bench.close()
 
 
 def test_selector_forwards_again_after_time_goes_backwards(context):
-    selector = SelectorNode(context=context, parameter_overrides=_params(use_sim_time=True))
+    selector = SelectorNode(context=context, parameter_overrides=params(use_sim_time=True))
     probe = rclpy.create_node('probe', context=context)
     forwarded = []
     probe.create_subscription(JointState, 'torque_command',
@@ -133,12 +123,12 @@ def test_selector_forwards_again_after_time_goes_backwards(context):
     hinf_cmd = probe.create_publisher(JointState, 'hinf/torque_command', CONTROL_QOS)
     executor = _graph(context, selector, probe)
     try:
-        _spin_until(executor, lambda: hinf_cmd.get_subscription_count() and
+        spin_until(executor, lambda: hinf_cmd.get_subscription_count() and
                     probe.count_publishers('torque_command'), 'discovery')
         stamps = [k * MS for k in range(10)]
         for ns in stamps + stamps:
             hinf_cmd.publish(joint_state(ns, effort=[0.1]))
-        _spin_until(executor, lambda: len(forwarded) == 20, 'both passes forwarded')
+        spin_until(executor, lambda: len(forwarded) == 20, 'both passes forwarded')
         assert forwarded == stamps + stamps
     finally:
         executor.shutdown()
@@ -150,7 +140,7 @@ def test_a_lagging_controller_is_not_a_time_jump(context):
     # Switched is two samples behind hinf when the selector switches to it: its commands
     # up to the last forwarded stamp are dropped, not taken for a new timeline, so the
     # forwarded stamps never repeat or go back.
-    selector = SelectorNode(context=context, parameter_overrides=_params(
+    selector = SelectorNode(context=context, parameter_overrides=params(
         use_sim_time=True, ready_timeout=0.05))
     probe = rclpy.create_node('probe', context=context)
     forwarded = []
@@ -160,19 +150,19 @@ def test_a_lagging_controller_is_not_a_time_jump(context):
             for c in ('hinf', 'switched')}
     executor = _graph(context, selector, probe)
     try:
-        _spin_until(executor, lambda: all(p.get_subscription_count() for p in pubs.values())
+        spin_until(executor, lambda: all(p.get_subscription_count() for p in pubs.values())
                     and probe.count_publishers('torque_command'), 'discovery')
         for k in range(10):
             pubs['hinf'].publish(joint_state(k * MS, effort=[0.1]))
             if k >= 2:
                 pubs['switched'].publish(joint_state((k - 2) * MS, effort=[0.2]))
-        _spin_until(executor, lambda: len(forwarded) == 10 and
+        spin_until(executor, lambda: len(forwarded) == 10 and
                     selector.latest.get('switched', (0,))[0] == 7 * MS, 'hinf forwarded')
         (r,) = selector.set_parameters([Parameter('active_controller', value='switched')])
         assert r.successful, r.reason
         for k in range(8, 14):
             pubs['switched'].publish(joint_state(k * MS, effort=[0.2]))
-        _spin_until(executor, lambda: forwarded[-1:] == [13 * MS], 'switched forwarded')
+        spin_until(executor, lambda: forwarded[-1:] == [13 * MS], 'switched forwarded')
         assert forwarded == [k * MS for k in range(14)]
     finally:
         executor.shutdown()
@@ -185,7 +175,7 @@ class _MotorBench:
     its applied_torque; each call waits for the motor's reaction."""
 
     def __init__(self, context):
-        self.motor = MotorNode(context=context, parameter_overrides=_params(
+        self.motor = MotorNode(context=context, parameter_overrides=params(
             use_sim_time=True, watchdog_timeout=0.05))
         self.probe = rclpy.create_node('probe', context=context)
         self.applied = []
@@ -196,7 +186,7 @@ class _MotorBench:
         self.command_pub = self.probe.create_publisher(JointState, 'torque_command',
                                                        CONTROL_QOS)
         self.executor = _graph(context, self.motor, self.probe)
-        _spin_until(self.executor, lambda: self.clock_pub.get_subscription_count() and
+        spin_until(self.executor, lambda: self.clock_pub.get_subscription_count() and
                     self.command_pub.get_subscription_count() and
                     self.probe.count_publishers('applied_torque'), 'discovery')
 
@@ -204,7 +194,7 @@ class _MotorBench:
         """Publish /clock; a tripping tick answers zero torque, any other nothing."""
         n = len(self.applied)
         self.clock_pub.publish(clock(ns))
-        _spin_until(self.executor, lambda: len(self.applied) > n if trips else
+        spin_until(self.executor, lambda: len(self.applied) > n if trips else
                     self.motor.previous_tick == ns, 'the tick')
         return self.applied[-1] if trips else None
 
@@ -212,7 +202,7 @@ class _MotorBench:
         """Publish a command; return the applied torque it produced."""
         n = len(self.applied)
         self.command_pub.publish(joint_state(ns, effort=[tau]))
-        _spin_until(self.executor, lambda: len(self.applied) > n, 'the applied torque')
+        spin_until(self.executor, lambda: len(self.applied) > n, 'the applied torque')
         return self.applied[-1]
 
     def close(self):
@@ -252,39 +242,39 @@ def test_motor_holds_a_command_that_goes_back_until_the_clock_does_and_refuses_s
         # not obeyed on its own word ...
         n = len(bench.applied)
         bench.command_pub.publish(joint_state(0, effort=[0.1]))
-        _spin_until(bench.executor, lambda: bench.motor.command_in.timeline.held, 'held')
+        spin_until(bench.executor, lambda: bench.motor.command_in.timeline.held, 'held')
         assert len(bench.applied) == n
         # ... and obeyed once the clock says time went back too
         bench.clock_pub.publish(clock(0))
-        _spin_until(bench.executor, lambda: (0, pytest.approx(0.1, abs=1e-12)) in
+        spin_until(bench.executor, lambda: (0, pytest.approx(0.1, abs=1e-12)) in
                     bench.applied[n:], 'the held command obeyed')
         # An old-timeline command still in flight after the clock went back is refused
         # (far from the new timeline and from the clock), and the watchdog trips.
         bench.command_pub.publish(joint_state(1003 * MS, effort=[0.3]))
-        _spin_until(bench.executor, lambda: bench.motor.command_in.timeline.held, 'held')
+        spin_until(bench.executor, lambda: bench.motor.command_in.timeline.held, 'held')
         for k in range(1, 70):
             bench.clock_pub.publish(clock(k * MS))
-        _spin_until(bench.executor, lambda: bench.motor.tripped, 'the watchdog')
+        spin_until(bench.executor, lambda: bench.motor.tripped, 'the watchdog')
         assert all(tau != 0.3 for _, tau in bench.applied)
     finally:
         bench.close()
 
 
 def test_realtime_plant_does_not_hold_a_stale_torque(context):
-    plant = PlantNode(context=context, parameter_overrides=_params(
+    plant = PlantNode(context=context, parameter_overrides=params(
         mode='realtime', rate_hz=200.0, torque_timeout=0.1, initial_angle=0.5))
     probe = rclpy.create_node('probe', context=context)
     torque = probe.create_publisher(JointState, 'applied_torque', CONTROL_QOS)
     executor = _graph(context, plant, probe)
     try:
-        _spin_until(executor, lambda: plant.started and torque.get_subscription_count(),
+        spin_until(executor, lambda: plant.started and torque.get_subscription_count(),
                     'the plant to start')
         stamp = plant.t_ns
         torque.publish(joint_state(stamp, effort=[0.3]))   # then the motor node dies
-        _spin_until(executor, lambda: plant.tau_stamp == stamp and plant.tau == 0.3 or
+        spin_until(executor, lambda: plant.tau_stamp == stamp and plant.tau == 0.3 or
                     plant.t_ns > stamp + 100 * MS, 'the torque to arrive')
         assert plant.tau == 0.3, 'the torque arrived late; the timeout would have dropped it'
-        _spin_until(executor, lambda: plant.t_ns > stamp + 150 * MS, '150 ms of sim time')
+        spin_until(executor, lambda: plant.t_ns > stamp + 150 * MS, '150 ms of sim time')
         assert plant.tau == 0.0   # dropped after torque_timeout: the rod is unpowered
         assert plant.t_ns / NS_PER_S > 0.15
     finally:
