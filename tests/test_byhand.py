@@ -56,9 +56,11 @@ pytestmark = pytest.mark.realtime
 RATE_HZ = float(os.environ.get('AEROPEND_BYHAND_RATE', '250'))
 #: the step comes once start-up is over: while the nodes discover each other, Fast DDS's
 #: matching holds a writer for tens of milliseconds now and then, which trips the motor's
-#: watchdog in the middle of a step on a loaded machine (start-up is by hand anyway)
-STEP_S = 3.0
-END_S = 12.0
+#: watchdog in the middle of a step on a loaded machine (start-up is by hand anyway).
+#: At 3 s a controllers-first graph once closed its loop only at 3.58 s, then tripped the
+#: watchdog twice in the step, and the rod was 0.23 rad short at 12 s
+STEP_S = 6.0
+END_S = STEP_S + 9.0
 #: after a kill, the restarted node takes a second or two to start, the rod falls
 #: meanwhile (the motors are off), and the loop needs a few seconds to bring it back
 #: (from over the bottom at -pi, all the way round: 10 s left it 0.44 rad short once)
