@@ -136,3 +136,23 @@ def test_integer_values_are_accepted_for_double_parameters(context):
         assert plant.rig.params['g'] == 10.0
     finally:
         plant.destroy_node()
+
+
+def test_hosted_nodes_take_clock_only_where_they_read_it(context):
+    """In the one-process graph every /clock subscription is a Python callback in the loop's
+    thread: the container and the plant (which publishes /clock) keep none; the motor and
+    the reference each read it once, through their own input, not rclpy's TimeSource."""
+    from aeropend_control.graph_node import GraphNode
+    sim = _params(use_sim_time=True)
+    nodes = {'graph': GraphNode(context=context, parameter_overrides=sim),
+             'plant': PlantNode(context=context, parameter_overrides=sim),
+             'motor': MotorNode(context=context, parameter_overrides=sim),
+             'reference': ReferenceNode(context=context, parameter_overrides=sim),
+             'hinf': HinfNode(context=context, parameter_overrides=sim)}
+    try:
+        clock = {name: sum(s.topic_name == '/clock' for s in node.subscriptions)
+                 for name, node in nodes.items()}
+        assert clock == {'graph': 0, 'plant': 0, 'motor': 1, 'reference': 1, 'hinf': 0}
+    finally:
+        for node in nodes.values():
+            node.destroy_node()

@@ -20,6 +20,7 @@ import importlib
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
+from aeropend_msgs_util.inputs import follow_sim_time
 from aeropend_msgs_util.params import ParameterError
 from aeropend_msgs_util.spin import run_nodes
 
@@ -29,10 +30,13 @@ DEFAULT_NODES = ['plant', 'motor', 'reference', 'hinf', 'recorder']
 
 
 class GraphNode(Node):
-    """The container itself: says which nodes it hosts (``nodes``, read-only)."""
+    """The container itself: says which nodes it hosts (``nodes``, read-only). It reads no
+    time, so with ``use_sim_time`` it keeps no /clock subscription of its own (rclpy's
+    TimeSource would take every tick once more, in the loop's only thread)."""
 
     def __init__(self, **kwargs):
         super().__init__('graph', **kwargs)
+        follow_sim_time(self)
         names = self.declare_parameter(
             'nodes', DEFAULT_NODES, ParameterDescriptor(
                 description=f'nodes to host, of: {", ".join(NODES)}', read_only=True)).value
