@@ -252,3 +252,30 @@ def test_unknown_mode_rejected():
 def test_non_monotone_fit_rejected_by_allocator():
     with pytest.raises(ValueError, match='increasing'):
         MotorAllocator('differential', left_fit=(1.0, 3.0, 1.0, 0.0), right_fit=RIGHT)
+
+
+@pytest.mark.parametrize('tau', [-0.5, -0.004, -0.002, -1e-6, 0.0, 1e-6, 0.002, 0.3])
+def test_idling_propellers_give_every_small_torque_exactly(tau):
+    # Both propellers at >= 0.01 N m: out of the right motor's 0.0037 N m dead band, so a
+    # command inside it (refused by the plain differential allocation above) is delivered.
+    out = differential(idle_torque=0.01).allocate(tau)
+    assert out.v_left > 0.0 and out.v_right > 0.0 and not out.saturated
+    assert out.tau_applied == pytest.approx(tau, abs=1e-15)
+    assert out.v_left == pytest.approx(poly(LEFT, 0.01 + max(tau, 0.0)), rel=1e-14)
+    assert out.v_right == pytest.approx(poly(RIGHT, 0.01 + max(-tau, 0.0)), rel=1e-14)
+
+
+def test_motor_gain_error_scales_what_the_rod_gets():
+    plain, worn = differential(), differential(gains=(0.9, 1.1))
+    for tau in (0.5, -0.5):
+        a, b = plain.allocate(tau), worn.allocate(tau)
+        assert (a.v_left, a.v_right) == (b.v_left, b.v_right)   # the motor does not know
+        assert b.tau_applied == pytest.approx((0.9 if tau > 0 else 1.1) * tau, rel=1e-15)
+    # gains of 1 change nothing, bit for bit (the README's scenarios stay as they were)
+    for tau in np.linspace(-0.6, 0.9, 31):
+        assert differential(gains=(1.0, 1.0)).allocate(tau) == plain.allocate(tau)
+    for bad in ((0.0, 1.0), (1.0, math.nan), (1.0,)):
+        with pytest.raises(ValueError, match='gains'):
+            differential(gains=bad)
+    with pytest.raises(ValueError, match='idle_torque'):
+        differential(idle_torque=-0.01)

@@ -58,6 +58,11 @@ def test_bad_start_parameters_are_clear_errors(context):
         PlantNode(context=context, parameter_overrides=_params(**{'rig.m1': -0.1}))
     with pytest.raises(ParameterError, match='unknown rig'):
         PlantNode(context=context, parameter_overrides=_params(**{'rig.name': 'nope'}))
+    with pytest.raises(ParameterError, match='as many times as values'):
+        PlantNode(context=context, parameter_overrides=_params(
+            disturbance_times=[0.0, 1.0], disturbance_values=[0.005]))
+    with pytest.raises(ParameterError, match="'k_g' must be >= 0"):
+        PlantNode(context=context, parameter_overrides=_params(**{'rig.k_g': -1.0}))
     with pytest.raises(ParameterException):  # wrong type: a string where a double goes
         HinfNode(context=context, parameter_overrides=_params(rate_hz='fast'))
     with pytest.raises(ParameterException, match='must be one of'):

@@ -9,6 +9,7 @@ what lockstep runs rely on. An adaptive solver would not.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -64,6 +65,39 @@ class Pendulum:
             theta, omega = rk4_step(self.rig, theta, omega, tau, h)
         self.theta, self.omega = theta, omega
         return theta, omega
+
+
+@dataclass(frozen=True)
+class TorqueDisturbance:
+    """A torque on the rod besides the motors' [N m], piecewise constant: ``values[i]`` from
+    ``times[i]`` on, none before ``times[0]``. A constant bias is ``times=(0,),
+    values=(d,)``: what an unmodelled friction offset, a cable or a miscalibrated motor
+    does to the rig (Breganon 2021 Sec. 5 asks for validation "with disturbances")."""
+
+    times: tuple[float, ...] = (0.0,)
+    values: tuple[float, ...] = (0.0,)
+
+    def __post_init__(self) -> None:
+        times = tuple(float(t) for t in self.times)
+        values = tuple(float(v) for v in self.values)
+        if len(times) != len(values) or not times:
+            raise ValueError(f'disturbance needs as many times as values (at least one), got '
+                             f'{len(times)} and {len(values)}')
+        if not all(math.isfinite(x) for x in times + values):
+            raise ValueError(f'disturbance times and values must be finite, got {times}, '
+                             f'{values}')
+        if any(t < 0.0 for t in times) or any(b <= a for a, b in zip(times, times[1:])):
+            raise ValueError(f'disturbance times must be >= 0 and increasing, got {times}')
+        object.__setattr__(self, 'times', times)
+        object.__setattr__(self, 'values', values)
+
+    def __bool__(self) -> bool:
+        return any(self.values)
+
+    def at(self, t: float) -> float:
+        """The disturbance torque at sim time ``t`` [s]."""
+        i = bisect.bisect_right(self.times, t)
+        return self.values[i - 1] if i else 0.0
 
 
 class Encoder:

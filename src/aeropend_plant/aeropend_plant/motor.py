@@ -20,6 +20,16 @@ A motor at exactly 0 V is off and gives no thrust, whatever the fit extrapolates
 (the right fit gives 0.0037 N·m at 0 V). Below its zero-torque voltage a motor in
 ``differential`` mode gives no thrust either: a propeller does not pull backwards.
 
+``idle_torque`` (``differential``, default 0): both motors give at least this torque and
+the net torque is the command (τ_L − τ_R = τ), so neither propeller idles in its dead band
+and the torque is continuous through zero. Integral action hunts across a dead band
+(about 10 mrad at θ = π with the integral H∞ design); idling both propellers is how a
+two-propeller rig avoids it, at the cost of some power.
+
+``gains`` (left, right) scale what each motor really gives against its fit: a gain error
+of the real motors (a worn propeller, a supply that sags), which the controllers do not
+know of; (1, 1) is the fit itself.
+
 ``passthrough`` is for rigs without a voltage model (Yamanaka 2024: one propeller, no fit
 in the paper): the torque is clamped to [0, τ_max] and no voltage is computed.
 """
@@ -77,7 +87,8 @@ class MotorAllocator:
     """Maps a torque command to clamped voltages and the torque they really produce."""
 
     def __init__(self, mode: str, *, left_fit=None, right_fit=None,
-                 v_min: float = 0.0, v_max: float = 24.0, tau_max: float | None = None):
+                 v_min: float = 0.0, v_max: float = 24.0, tau_max: float | None = None,
+                 gains: tuple[float, float] = (1.0, 1.0), idle_torque: float = 0.0):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         self.mode = mode
@@ -93,6 +104,12 @@ class MotorAllocator:
             raise ValueError(f'need finite v_min < v_max, got [{v_min}, {v_max}]')
         self.left, self.right = CubicFit(left_fit), CubicFit(right_fit)
         self.v_min, self.v_max = float(v_min), float(v_max)
+        if len(gains) != 2 or not all(math.isfinite(g) and g > 0.0 for g in gains):
+            raise ValueError(f'gains must be two finite numbers > 0, got {list(gains)}')
+        self.gain_left, self.gain_right = (float(g) for g in gains)
+        if not (math.isfinite(idle_torque) and idle_torque >= 0.0):
+            raise ValueError(f'idle_torque must be finite and >= 0, got {idle_torque!r}')
+        self.idle_torque = float(idle_torque)
 
     def _clamp(self, volts: float) -> tuple[float, bool]:
         clamped = min(max(volts, self.v_min), self.v_max)
@@ -119,14 +136,28 @@ class MotorAllocator:
             half = 0.5 * tau
             v_l, sat_l = self._clamp(self.left.voltage(half))
             v_r, sat_r = self._clamp(self.right.voltage(half))
-            applied = (self._thrust(self.left, v_l, sat_l, half, True)
-                       + self._thrust(self.right, v_r, sat_r, half, True))
+            applied = (self.gain_left * self._thrust(self.left, v_l, sat_l, half, True)
+                       + self.gain_right * self._thrust(self.right, v_r, sat_r, half, True))
             return MotorOutput(v_l, v_r, applied, sat_l or sat_r)
+        if self.idle_torque:
+            return self._idling(tau)
         if tau >= 0.0:
             v_l, sat = self._clamp(self.left.voltage(tau))
-            return MotorOutput(v_l, 0.0, self._thrust(self.left, v_l, sat, tau, False), sat)
+            return MotorOutput(v_l, 0.0, self.gain_left * self._thrust(
+                self.left, v_l, sat, tau, False), sat)
         v_r, sat = self._clamp(self.right.voltage(-tau))
-        return MotorOutput(0.0, v_r, -self._thrust(self.right, v_r, sat, -tau, False), sat)
+        return MotorOutput(0.0, v_r, -self.gain_right * self._thrust(
+            self.right, v_r, sat, -tau, False), sat)
+
+    def _idling(self, tau: float) -> MotorOutput:
+        """``differential`` with both propellers at ``idle_torque`` or more: τ_L − τ_R = τ."""
+        ask_l = self.idle_torque + max(tau, 0.0)
+        ask_r = self.idle_torque + max(-tau, 0.0)
+        v_l, sat_l = self._clamp(self.left.voltage(ask_l))
+        v_r, sat_r = self._clamp(self.right.voltage(ask_r))
+        applied = (self.gain_left * self._thrust(self.left, v_l, sat_l, ask_l, False)
+                   - self.gain_right * self._thrust(self.right, v_r, sat_r, ask_r, False))
+        return MotorOutput(v_l, v_r, applied, sat_l or sat_r)
 
     def off(self) -> MotorOutput:
         """Both motors off: the fail-safe state."""

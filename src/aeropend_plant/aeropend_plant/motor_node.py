@@ -45,6 +45,11 @@ class MotorNode(ValidatedParameters, Node):
                  choices=MODES),
             Spec('v_min', 0.0, 'lowest motor voltage [V]', min=-100.0, max=100.0),
             Spec('v_max', 24.0, 'highest motor voltage [V]', min=-100.0, max=100.0),
+            Spec('idle_torque', 0.0, 'differential: torque both motors give at least, the net '
+                 'being the command (keeps a propeller out of its dead band) [N m]',
+                 min=0.0, max=1.0),
+            Spec('gains', [1.0, 1.0], 'torque each motor really gives over its fit\'s '
+                 '[left, right] (a gain error the controllers do not know of)'),
             Spec('watchdog_timeout', 0.05, 'sim seconds without a command before the '
                  'motors are switched off', min=1e-4, max=60.0),
         ])
@@ -92,7 +97,8 @@ class MotorNode(ValidatedParameters, Node):
     def _make_allocator(self, p) -> MotorAllocator:
         return MotorAllocator(p['allocation'], left_fit=self.rig.left_fit,
                               right_fit=self.rig.right_fit, v_min=p['v_min'],
-                              v_max=p['v_max'], tau_max=self.rig.tau_max)
+                              v_max=p['v_max'], tau_max=self.rig.tau_max,
+                              gains=tuple(p['gains']), idle_torque=p['idle_torque'])
 
     def validate(self, values):
         try:

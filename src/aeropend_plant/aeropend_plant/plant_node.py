@@ -43,13 +43,13 @@ from aeropend_msgs_util.inputs import GuardedInput, follow_sim_time
 from aeropend_msgs_util.loopstats import LoopStats
 from aeropend_msgs_util.matching import compatible
 from aeropend_msgs_util.messages import NS_PER_S, ClockSample, JointSample
-from aeropend_msgs_util.params import Spec, ValidatedParameters
+from aeropend_msgs_util.params import ParameterError, Spec, ValidatedParameters
 from aeropend_msgs_util.plausible import pivot_sample
 from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_msgs_util.spin import node_main
 from aeropend_msgs_util.status import WARN, OK, Diagnostics, StateLog, Throttle
 
-from .model import Encoder, Pendulum
+from .model import Encoder, Pendulum, TorqueDisturbance
 from .motor import plausible_torque_limit
 from .rig_params import declare_rig
 
@@ -87,6 +87,11 @@ class PlantNode(ValidatedParameters, Node):
                  max=1.0, read_only=True),
             Spec('noise_seed', 0, 'seed of the encoder noise', min=0, max=2**31 - 1,
                  read_only=True),
+            Spec('disturbance_times', [0.0], 'instants a disturbance torque takes each of '
+                 'disturbance_values [s]', read_only=True),
+            Spec('disturbance_values', [0.0], 'torque on the rod besides the motors\' from '
+                 'each instant on [N m] (a constant bias: times [0], values [d])',
+                 read_only=True),
             Spec('paused', False, 'hold the simulation before step 0 (scenario runners '
                  'unpause once everything listens)'),
             Spec('lockstep_timeout', 1.0, 'lockstep: wall seconds to wait for an applied '
@@ -100,6 +105,11 @@ class PlantNode(ValidatedParameters, Node):
         self.pendulum = Pendulum(self.rig, p['initial_angle'], p['initial_velocity'],
                                  p['substeps'])
         self.encoder = Encoder(p['encoder_counts'], p['noise_std'], p['noise_seed'])
+        try:
+            self.disturbance = TorqueDisturbance(p['disturbance_times'],
+                                                 p['disturbance_values'])
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
         self._read_parameters(p)
         self.k = 0
         self.started = False
@@ -137,7 +147,9 @@ class PlantNode(ValidatedParameters, Node):
                                        message=lambda: self.state.state)
         self.get_logger().info(
             f'{self.rig.name}: J={self.rig.J:.6g} kg m^2, k_g={self.rig.k_g:.6g} N m, '
-            f'b={self.rig.b:.6g} N m s/rad; {self.mode} at {p["rate_hz"]:g} Hz')
+            f'b={self.rig.b:.6g} N m s/rad; {self.mode} at {p["rate_hz"]:g} Hz'
+            + (f'; disturbance torque {list(self.disturbance.values)} N m from t = '
+               f'{list(self.disturbance.times)} s' if self.disturbance else ''))
 
     def _read_parameters(self, p) -> None:
         self.end_ns = int(round(p['duration'] * NS_PER_S)) if p['duration'] > 0 else None
@@ -173,6 +185,8 @@ class PlantNode(ValidatedParameters, Node):
             self._last_progress = time.monotonic()
 
     def _advance(self, tau: float) -> None:
+        if self.disturbance:   # (tau + 0.0 would turn -0.0 into 0.0: only when there is one)
+            tau += self.disturbance.at(self.t_ns / NS_PER_S)
         self.pendulum.advance(tau, self.dt)
         if not math.isfinite(self.pendulum.theta):
             self.get_logger().error('state became non-finite; stopping the simulation')

@@ -6,6 +6,9 @@ Both papers reduce to one pendulum equation (Breganon 2021 eq. 2.1, Yamanaka 202
 
 - ``two_propeller`` (Breganon 2021, Sec. 2.1): J from eq. 2.5,
   k_g = (m1 l1 + m2 l2) g; two motors with cubic torque→voltage fits (eq. 2.16).
+  ``k_g`` may be given instead (> 0): the paper's own numbers disagree about it, the
+  identified a2 = 33.257 (eq. 2.15) giving a2 J = 0.9379 N·m against 0.9143 N·m from the
+  masses, and a mismatch scenario gives the plant one and the controller the other.
 - ``counterweight`` (Yamanaka 2024, Table 1): J = I, k_g = (m1 L1 − m2 L2) g; one
   propeller whose thrust cannot reverse, parameter intervals for the polytope (eq. 7).
 
@@ -34,7 +37,7 @@ _SCHEMA: dict[str, dict[str, tuple[str, str]]] = {
         'l1': ('float', 'positive'), 'l2': ('float', 'positive'),
         'mc': ('float', 'nonnegative'), 'r1': ('float', 'nonnegative'),
         'r2': ('float', 'nonnegative'), 'b': ('float', 'nonnegative'),
-        'g': ('float', 'positive'),
+        'g': ('float', 'positive'), 'k_g': ('float', 'nonnegative'),
         'left_fit': ('fit', 'increasing'), 'right_fit': ('fit', 'increasing'),
     },
     'counterweight': {
@@ -164,7 +167,8 @@ def rig_from_params(params: Mapping[str, Any]) -> Rig:
     if model == 'two_propeller':
         J = inertia_two_propeller(values['m1'], values['m2'], values['l1'], values['l2'],
                                   values['mc'], values['r1'], values['r2'])
-        k_g = (values['m1'] * values['l1'] + values['m2'] * values['l2']) * values['g']
+        k_g = values['k_g'] or (
+            (values['m1'] * values['l1'] + values['m2'] * values['l2']) * values['g'])
     else:
         J = values['I']
         k_g = (values['m1'] * values['L1'] - values['m2'] * values['L2']) * values['g']

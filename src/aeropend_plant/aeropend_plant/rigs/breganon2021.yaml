@@ -15,6 +15,9 @@
       r2: 0.004      # cylinder smaller radius
       b: 0.0086      # viscous friction, identified from the free swing (Sec. 2.2)
       g: 9.81
+      # gravity term of eq. 2.1 [N m]; 0: (m1 l1 + m2 l2) g = 0.9143 from the masses. The
+      # identification's a2 = 33.257 (eq. 2.15) gives a2 J = 0.9379 (breganon-mismatch-*)
+      k_g: 0.0
       # eq. 2.16: V(tau) = c3 tau^3 + c2 tau^2 + c1 tau + c0, highest power first.
       left_fit: [24.1725, -16.6195, 10.7176, 0.0839]
       right_fit: [33.1576, -28.5849, 13.5630, -0.05]
