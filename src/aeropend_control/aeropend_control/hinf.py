@@ -30,6 +30,22 @@ Numerical notes (all reproduced by ``tests/test_hinf.py``, nothing hard-coded):
   loop. :func:`synthesize` therefore checks closed-loop stability itself.
 * Discretized controllers have poles at |z| ~ 0.999997 at 1 kHz (the W1 pole at
   -0.0025 rad/s): keep float64 throughout.
+
+Integral design (ours, beyond the paper: :func:`integral_design`). The S/KS problem of
+eq. 3.13 lets K cancel the plant's (regularized) integrator with a zero near s = 0: eq.
+3.18's zero-frequency gain is only 0.0016 N m/rad, so a constant torque disturbance d
+leaves θ off by d G S(0) = d / K(0), 633 rad per N m, approached with the closed-loop
+pole at -3.07e-4 /s, and a 2.6 % error in k_g, a negative stiffness near θ = π, makes
+that loop unstable. Adding the input disturbance as a second exogenous input
+(``disturbance_augmented_plant``: θ = G (u + wd d), the four blocks [W1 S, -wd W1 G S;
+W2 K S, -wd W2 T]) prices G S, so K can no longer cancel the slow pole: it gets a large
+zero-frequency gain (its pole at -0.0025, W1's, acts as an integrator over the loop's
+band). The same W1 and W2 as the paper, wd = ``DISTURBANCE_WEIGHT``, and the central
+controller at ``INTEGRAL_BACKOFF`` times γ_opt (at γ_opt the realization has a pole near
+-3e7 rad/s, as 'optimal' has). Integral action puts the slow zeros of K into r -> θ:
+a one-degree-of-freedom loop overshoots by 50 % and more. A reference prefilter whose
+poles are those zeros (unit gain at s = 0) takes them out again; it acts on r alone, so
+disturbance rejection and robustness are the feedback's.
 """
 
 from __future__ import annotations
@@ -58,12 +74,22 @@ __all__ = [
     "mixed_sensitivity_norm",
     "discretize",
     "linear_step",
+    "disturbance_augmented_plant",
+    "integral_design",
+    "four_block_norm",
+    "loop_figures",
     "DESIGN_NAMES",
     "SYNTHESIS_METHODS",
     "DISCRETIZATION_METHODS",
 ]
 
-DESIGN_NAMES = ("published", "central", "optimal")
+DESIGN_NAMES = ("published", "central", "optimal", "integral")
+#: integral design: weight of the input disturbance against the reference [N m per rad]:
+#: a fifth of a newton metre (22 % of k_g) weighs as much as a radian of reference (0.1:
+#: 10 s to settle within 1 mrad under the gravity mismatch; 0.3: 3° less phase margin)
+DISTURBANCE_WEIGHT = 0.2
+#: integral design: the central controller at this many times gamma_opt
+INTEGRAL_BACKOFF = 1.1
 SYNTHESIS_METHODS = ("central", "optimal")
 DISCRETIZATION_METHODS = ("tustin", "bilinear", "zoh", "foh", "euler", "backward_diff")
 
@@ -130,9 +156,10 @@ class HinfDesign:
     """A SISO controller K(s) = Cc (sI - Ac)^-1 Bc + Dc acting on e = r - theta.
 
     ``gamma`` is the gamma used by the synthesis: the bound passed to sb10fd for
-    ``central``, slycot's gamma_opt estimate for ``optimal``; ``None`` for the
-    published eq. 3.18 controller (its achieved norm is what
-    :func:`mixed_sensitivity_norm` computes).
+    ``central`` and ``integral``, slycot's gamma_opt estimate for ``optimal``; ``None``
+    for the published eq. 3.18 controller (its achieved norm is what
+    :func:`mixed_sensitivity_norm` computes). ``prefilter``: a filter F(s) of the
+    reference, u = K (F r - θ), or None (u = K (r - θ)).
     """
 
     name: str
@@ -141,6 +168,7 @@ class HinfDesign:
     C: np.ndarray
     D: np.ndarray
     gamma: float | None
+    prefilter: "HinfDesign | None" = None
 
     def __post_init__(self) -> None:
         a = np.array(self.A, dtype=np.float64, ndmin=2)
@@ -239,9 +267,72 @@ def synthesize(
     return result
 
 
+def disturbance_augmented_plant(J: float, b: float, eps: float,
+                                wd: float = DISTURBANCE_WEIGHT) -> control.StateSpace:
+    """The plant of eq. 3.13 with a second exogenous input: inputs [r, d, u], outputs
+    [z1, z2, e], where θ = G (u + wd d), e = r - θ, z1 = W1 e, z2 = W2 u (W1, W2 of eq.
+    3.16, G = :func:`nominal_plant` (J, b, eps)). From d: z1 = -wd W1 G S d and
+    z2 = -wd W2 T d, the blocks that price an input disturbance."""
+    wd = _positive("wd", wd)
+    w1, w2 = weights()
+    g = control.ss(nominal_plant(J, b, eps), inputs="p", outputs="theta", name="G")
+    blocks = [
+        g,
+        control.ss(w1, inputs="e", outputs="z1", name="W1"),
+        control.ss(w2, inputs="u", outputs="z2", name="W2"),
+        control.summing_junction(["u", "dw"], "p"),
+        control.summing_junction(["r", "-theta"], "e"),
+        control.ss([], [], [], [[wd]], inputs="d", outputs="dw", name="Wd"),
+    ]
+    return control.interconnect(blocks, inplist=["r", "d", "u"], outlist=["z1", "z2", "e"])
+
+
+def _zero_prefilter(k: control.StateSpace, crossover: float) -> HinfDesign | None:
+    """F(s) with K's zeros below the crossover (in the left half-plane) as its poles and
+    unit gain at s = 0, or None if K has none there."""
+    slow = [z for z in k.zeros() if z.real < 0.0 and abs(z) < crossover]
+    if not slow:
+        return None
+    den = np.real(np.poly(slow))
+    f = control.ss(control.tf([den[-1]], den))
+    return HinfDesign("prefilter", f.A, f.B, f.C, f.D, None)
+
+
+def integral_design(J: float, b: float, wd: float = DISTURBANCE_WEIGHT,
+                    backoff: float = INTEGRAL_BACKOFF, eps: float = 1e-4) -> HinfDesign:
+    """H∞ with integral action for the feedback-linearized rig (see the module notes).
+
+    γ_opt of :func:`disturbance_augmented_plant` by ``control.hinfsyn``, then slycot
+    ``sb10fd``'s central controller at ``backoff`` γ_opt (``gamma`` of the result), with
+    the reference prefilter of its slow zeros. Raises RuntimeError as
+    :func:`synthesize` does."""
+    J = _positive("J", J)
+    b = _positive("b", b)
+    backoff = _positive("backoff", backoff)
+    if backoff <= 1.0:
+        raise ValueError(f"backoff must exceed 1 (the central controller above gamma_opt), "
+                         f"got {backoff}")
+    p = disturbance_augmented_plant(J, b, _positive("eps", eps), wd)
+    try:
+        _k, _cl, gamma_opt, _rcond = control.hinfsyn(p, 1, 1)
+        gamma = backoff * float(gamma_opt)
+        ak, bk, ck, dk, _rcond = slycot.sb10fd(p.nstates, p.ninputs, p.noutputs, 1, 1,
+                                               gamma, p.A, p.B, p.C, p.D)
+    except SlycotError as exc:
+        raise RuntimeError(f"integral H-infinity synthesis failed (wd={wd:g}, eps={eps:g}): "
+                           f"{_slycot_message(exc)}") from exc
+    k = control.ss(ak, bk, ck, dk)
+    if np.max(np.linalg.eigvals(p.lft(k).A).real) >= 0.0:
+        raise RuntimeError(f"integral synthesis returned a controller that does not "
+                           f"stabilize the loop (gamma={gamma:g})")
+    crossover = float(control.margin(control.ss(nominal_plant(J, b)) * k)[3])
+    return HinfDesign("integral", ak, bk, ck, dk, gamma, _zero_prefilter(k, crossover))
+
+
 def design(name: str, J: float, b: float) -> HinfDesign:
     """Named design: 'published' (eq. 3.18; J, b only validated), 'central'
-    (sb10fd at gamma = 1, eps = 1e-4) or 'optimal' (hinfsyn, eps = 1e-4)."""
+    (sb10fd at gamma = 1, eps = 1e-4), 'optimal' (hinfsyn, eps = 1e-4) or 'integral'
+    (:func:`integral_design`)."""
     if name not in DESIGN_NAMES:
         raise ValueError(f"unknown design {name!r}; expected one of {DESIGN_NAMES}")
     _positive("J", J)
@@ -250,6 +341,8 @@ def design(name: str, J: float, b: float) -> HinfDesign:
         return published_design()
     if name == "central":
         return synthesize(J, b, "central", gamma=1.0)
+    if name == "integral":
+        return integral_design(J, b)
     return synthesize(J, b, "optimal")
 
 
@@ -264,6 +357,44 @@ def mixed_sensitivity_norm(design: HinfDesign, J: float, b: float) -> float:
     if np.max(np.linalg.eigvals(t.A).real) >= 0.0:
         return math.inf
     return float(control.linfnorm(t, tol=1e-10)[0])
+
+
+def four_block_norm(design: HinfDesign, J: float, b: float,
+                    wd: float = DISTURBANCE_WEIGHT) -> float:
+    """||T_zw||_inf of :func:`disturbance_augmented_plant` closed by K, on the TRUE Gn
+    (the bound the integral design was synthesized for); ``inf`` if K does not stabilize."""
+    t = disturbance_augmented_plant(J, b, 0.0, wd).lft(design.ss())
+    if np.max(np.linalg.eigvals(t.A).real) >= 0.0:
+        return math.inf
+    return float(control.linfnorm(t, tol=1e-10)[0])
+
+
+def loop_figures(design: HinfDesign, J: float, b: float) -> dict:
+    """Margins and sensitivities of the loop L = Gn K on the true Gn (eq. 2.4).
+
+    ``gain_margin_db``: the smallest gain change (in dB, either way: a loop with two
+    integrators also goes unstable if its gain drops) that destabilizes; ``phase_margin_deg``
+    at the crossover ``crossover_rad_s``; ``S_inf`` = ||S||inf, ``KS_inf`` = ||K S||inf;
+    ``K0`` = K(0) [N m/rad] and ``GS0`` = |G S(j0)| = 1/|K(0)| [rad per N m], the steady
+    angle error per newton metre of constant input disturbance (0 for a K with a pole at 0).
+    """
+    g = control.ss(nominal_plant(J, b))
+    k = design.ss()
+    loop = g * k
+    s = control.feedback(control.ss([], [], [], [[1.0]]), loop)
+    if np.max(s.poles().real) >= 0.0:
+        raise ValueError(f"design {design.name!r} does not stabilize the loop")
+    gm, pm, _wg, wc = control.margin(loop)
+    k0 = complex(k(0.0)).real if np.all(np.abs(np.linalg.eigvals(k.A)) > 0) else math.inf
+    return {
+        "gain_margin_db": float(20.0 * np.log10(gm)) if np.isfinite(gm) else math.inf,
+        "phase_margin_deg": float(pm),
+        "crossover_rad_s": float(wc),
+        "S_inf": float(control.linfnorm(s, tol=1e-10)[0]),
+        "KS_inf": float(control.linfnorm(control.feedback(k, g), tol=1e-10)[0]),
+        "K0": abs(k0),
+        "GS0": 0.0 if math.isinf(k0) else 1.0 / abs(k0),
+    }
 
 
 # --------------------------------------------------------------------------- discrete
@@ -342,6 +473,13 @@ class DiscreteController:
         self._x[:] = 0.0
         self._last = None
 
+    def settle(self, e: float) -> None:
+        """Put the state at rest for a constant input ``e``: x = (I - Ad)^-1 Bd e (a
+        prefilter then starts at the reference it is given, without a transient)."""
+        n = self._x.size
+        self._x = np.linalg.solve(np.eye(n) - self._a, self._b * float(e))
+        self._last = None
+
     def step(self, e: float, limited: int = 0) -> float:
         """One sample: return u_k = Cd x_k + Dd e_k, then x_{k+1} = Ad x_k + Bd e_k.
 
@@ -376,7 +514,8 @@ def linear_step(
     """Step r = amplitude (at t = 0) into the LINEAR loop u = K (r - theta), theta = Gn u.
 
     This is the loop of Fig. 8 with exact feedback linearization (eq. 2.2), so the
-    sin term cancels; the paper reports 3.386 rad / 7.78 % for r = pi (Sec. 4).
+    sin term cancels; the paper reports 3.386 rad / 7.78 % for r = pi (Sec. 4). A
+    design's prefilter acts on r (u = K (F r - theta)).
 
     ``dt is None``: continuous loop on the true Gn (``control.forced_response`` on a
     20001-point grid). Otherwise a sampled loop: Gn ZOH-discretized at ``dt``, K
@@ -398,6 +537,8 @@ def linear_step(
     if dt is None:
         t = np.linspace(0.0, t_final, 20001)
         cl = _closed_loop(design.ss(), g)
+        if design.prefilter is not None:
+            cl = cl * design.prefilter.ss()
         out = np.asarray(control.forced_response(cl, t, amp * np.ones_like(t)).outputs)
         theta, u = out[0], out[1]
     else:
@@ -408,6 +549,8 @@ def linear_step(
         ap, bp, cp = (np.array(m, dtype=np.float64) for m in (gd.A, gd.B, gd.C))
         bp, cp = bp[:, 0], cp[0, :]
         ctrl = DiscreteController(*discretize(design, dt, method))
+        pre = (DiscreteController(*discretize(design.prefilter, dt, method))
+               if design.prefilter is not None else None)
         n = int(round(t_final / dt)) + 1
         t = dt * np.arange(n)
         theta = np.empty(n)
@@ -415,7 +558,7 @@ def linear_step(
         xp = np.zeros(ap.shape[0])
         for k in range(n):
             theta[k] = cp @ xp
-            u[k] = ctrl.step(amp - theta[k])
+            u[k] = ctrl.step((amp if pre is None else pre.step(amp)) - theta[k])
             xp = ap @ xp + bp * u[k]
     rel = theta / amp
     peak = amp * float(np.max(rel))

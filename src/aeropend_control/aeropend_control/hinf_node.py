@@ -2,7 +2,9 @@
 
 τ = k_g sin θ + u (eq. 2.2), u = K(z) e with e = r − θ, where K is the published
 controller (eq. 3.18) or one synthesized at start-up from the rig's J and b ('central':
-the γ = 1 central controller that Matlab's ``hinf`` returned; 'optimal': γ-iteration),
+the γ = 1 central controller that Matlab's ``hinf`` returned; 'optimal': γ-iteration;
+'integral': ours, with integral action against torque disturbances and model errors,
+e = F(z) r − θ with its reference prefilter F, see ``hinf.integral_design``),
 discretized at ``rate_hz`` (Tustin by default) and run in double precision.
 
 Anti-windup (``anti_windup``, on by default; see ``controller_node``): while the motor
@@ -41,8 +43,9 @@ class HinfNode(ControllerNode):
         super().__init__('hinf', **kwargs)
         p = self.declare_validated([
             Spec('design', 'published', 'H-infinity controller: published (eq. 3.18), '
-                 'central (synthesized, gamma = 1) or optimal (gamma-iteration)',
-                 choices=('published', 'central', 'optimal'), read_only=True),
+                 'central (synthesized, gamma = 1), optimal (gamma-iteration) or integral '
+                 '(integral action, reference prefilter)',
+                 choices=hinf.DESIGN_NAMES, read_only=True),
             Spec('discretization', 'tustin', 'continuous-to-discrete method',
                  choices=('tustin', 'zoh'), read_only=True),
             Spec('feedback_linearization', True, 'add k_g sin(theta) to the output '
@@ -52,6 +55,9 @@ class HinfNode(ControllerNode):
         self.design = hinf.design(p['design'], self.rig.J, self.rig.b)
         self.controller = hinf.DiscreteController(
             *hinf.discretize(self.design, self.dt, method=p['discretization']))
+        self.prefilter = None if self.design.prefilter is None else hinf.DiscreteController(
+            *hinf.discretize(self.design.prefilter, self.dt, method=p['discretization']))
+        self._prefilter_settled = False
         self.get_logger().info(
             f"H-infinity '{self.design.name}' (gamma = {self.design.gamma}) for "
             f'{self.rig.name}, {p["discretization"]} at {1.0 / self.dt:g} Hz')
@@ -69,8 +75,23 @@ class HinfNode(ControllerNode):
         # The applied torque less the feedback-linearizing part is what K should have said.
         self.controller.track(tau_applied - self._gravity(self.last_theta))
 
+    def reset(self) -> None:
+        super().reset()
+        self._prefilter_settled = False
+
+    def _filtered(self, r: float) -> float:
+        """The reference through the design's prefilter, which starts at rest at the first
+        reference it gets (so a run, a restart or a new timeline starts without a jump)."""
+        if self.prefilter is None:
+            return r
+        if not self._prefilter_settled:
+            self.prefilter.settle(r)
+            self._prefilter_settled = True
+        return self.prefilter.step(r)
+
     def compute(self, t_ns: int, theta: float, r: float) -> float:
-        return self._gravity(theta) + self.controller.step(r - theta, self.limited)
+        return self._gravity(theta) + self.controller.step(self._filtered(r) - theta,
+                                                           self.limited)
 
 
 def main(args=None):

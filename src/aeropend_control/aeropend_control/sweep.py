@@ -7,7 +7,9 @@ The nonlinear plant (eq. 1) at every corner of the parameter box L1, L2, m1, m2,
   u0min = 0.0397, u0max = 0.1047 N·m);
 - ``switched-designed``: gains from our LMI design on the same polytope, same three u0;
 - ``hinf``: feedback linearization with the *nominal* k_g plus the central H∞ controller
-  designed for the nominal J, b (Breganon's weights), for the single-propeller rig.
+  designed for the nominal J, b (Breganon's weights), for the single-propeller rig;
+- ``hinf-integral``: the same with the integral H∞ design (``hinf.integral_design``,
+  its reference prefilter included).
 
 The controllers are designed for the nominal rig and do not know the corner they run on.
 Each run starts at rest at the first reference (so the initial transient, reported by the
@@ -60,25 +62,35 @@ def random_rigs(rig: Rig, n: int, seed: int = 0) -> list[Rig]:
 
 
 class HinfLoop:
-    """τ = k_g sin θ + K(z)(r − θ) with the nominal k_g, shaped like SwitchedController."""
+    """τ = k_g sin θ + K(z)(F(z) r − θ) with the nominal k_g, shaped like
+    SwitchedController (F: the design's prefilter, at rest at the first reference)."""
 
-    def __init__(self, nominal: Rig, dt: float):
-        d = hinf.design('central', nominal.J, nominal.b)
+    def __init__(self, nominal: Rig, dt: float, design: str = 'central'):
+        d = hinf.design(design, nominal.J, nominal.b)
         self.k_g, self.dt = nominal.k_g, dt
         self.K = hinf.DiscreteController(*hinf.discretize(d, dt))
+        self.F = (hinf.DiscreteController(*hinf.discretize(d.prefilter, dt))
+                  if d.prefilter is not None else None)
+        self._settled = False
 
     def step(self, theta, omega, r):
+        if self.F is not None:
+            if not self._settled:
+                self.F.settle(r)
+                self._settled = True
+            r = self.F.step(r)
         return self.k_g * math.sin(theta) + self.K.step(r - theta), 0
 
 
 U0S = (('nominal', None), ('u0min', switched.U0_MIN), ('u0max', switched.U0_MAX))
-CONTROLLERS = ('switched-published', 'switched-designed', 'hinf')
+CONTROLLERS = ('switched-published', 'switched-designed', 'hinf', 'hinf-integral')
+_HINF = {'hinf': 'central', 'hinf-integral': 'integral'}
 _designs: dict = {}   # filled by sweep() before the pool forks; workers inherit it
 
 
 def make_controller(name: str, u0: float | None, nominal: Rig, dt: float):
-    if name == 'hinf':
-        return HinfLoop(nominal, dt)
+    if name in _HINF:
+        return HinfLoop(nominal, dt, _HINF[name])
     if name not in _designs:
         _designs[name] = (switched.published_design() if name == 'switched-published'
                           else switched.design_for_rig(nominal))
@@ -122,11 +134,11 @@ def sweep(rig: Rig, n_random: int = 0, duration: float = 20.0, dt: float = 1e-3,
     plants = [(f'corner {i}', r) for i, r in enumerate(corner_rigs(rig))] if corners else []
     plants += [(f'draw {i}', r) for i, r in enumerate(random_rigs(rig, n_random, seed))]
     for name in names:   # design once, here, so forked workers inherit the designs
-        if name != 'hinf':
+        if name not in _HINF:
             make_controller(name, None, rig, dt)
     jobs = [(name, lab, u0, rig, plant, duration, dt, label)
             for name in names
-            for lab, u0 in (U0S if name != 'hinf' else (('-', None),))
+            for lab, u0 in (U0S if name not in _HINF else (('-', None),))
             for label, plant in plants]
     if workers > 1 and len(jobs) > 1:
         import multiprocessing
