@@ -188,6 +188,9 @@ def bag_metrics(bag: Bag, spec: dict | None = None) -> dict:
     counts = {k: int(len(v.t)) for k, v in series.items()}
     result = {'kind': kind, 'samples': counts, 't_end': float(t[-1]),
               'final_error': float(r[-1] - y[-1])}
+    mismatch = reader.custom_data().get('mismatch')
+    if mismatch:
+        result['mismatch'] = mismatch   # what the plant had that the controllers did not
     if u is not None:
         result['peak_torque'] = float(np.max(np.abs(u)))
     if volts is not None:
@@ -219,6 +222,49 @@ def bag_metrics(bag: Bag, spec: dict | None = None) -> dict:
         result['switching'] = switching_summary(series['switching_index'])
     result['warnings'] = warnings
     return _jsonable(result)
+
+
+#: end error: the largest |r - θ| over this last stretch of a run [s] (one figure for a rod
+#: at rest, drifting or hunting alike; the comparison table's "error at the end")
+END_WINDOW_S = 1.0
+#: a torque the motors did not deliver: |applied - commanded| above this [N m]
+UNDELIVERED_TOLERANCE = 1e-3
+
+
+def comparison_row(bag: Bag, spec: dict | None = None) -> dict:
+    """One row of the README's controller comparison, from a bag.
+
+    ``peak`` [rad] and ``overshoot_percent`` of the step (worst over the steps of a
+    profile), ``settling_s`` (2 %, after the step; the worst step's; None if one never
+    settles), ``end_error`` (max |r - θ| over the last ``END_WINDOW_S``), ``peak_torque``
+    [N m], ``peak_volts`` (the larger motor's), and ``undelivered_s``: how long the motors
+    gave the rod something else than the command (saturation, a dead band), by more than
+    ``UNDELIVERED_TOLERANCE``."""
+    spec = dict(spec or {})
+    series = load_series(bag)
+    t, y = series['encoder'].t, series['encoder'].v
+    r = on_encoder_grid(series, 'reference')
+    u = on_encoder_grid(series, 'applied_torque')
+    cmd = on_encoder_grid(series, 'torque_command')
+    volts = on_encoder_grid(series, 'motor_voltages')
+    band = spec.get('band', 0.02)
+    if spec.get('kind') == 'step':
+        steps = [m.step_metrics(t, y, float(r[-1]), t_step=float(spec['t_step']), band=band)]
+    else:
+        steps = m.profile_metrics(t, y, r, band=band)
+    settle = [s['settling_time'] for s in steps]
+    dt = float(np.median(np.diff(t)))
+    end = t >= t[-1] - END_WINDOW_S
+    return _jsonable({
+        'peak': max(s['peak'] for s in steps),
+        'overshoot_percent': max(s['overshoot_percent'] for s in steps),
+        'settling_s': None if any(x is None for x in settle) else max(settle),
+        'end_error': float(np.max(np.abs(r[end] - y[end]))),
+        'peak_torque': float(np.max(np.abs(u))) if u is not None else None,
+        'peak_volts': float(np.max(volts)) if volts is not None else None,
+        'undelivered_s': (float(np.sum(np.abs(cmd - u) > UNDELIVERED_TOLERANCE)) * dt
+                          if u is not None and cmd is not None else None),
+    })
 
 
 def bag_warnings(reader: BagReader, series: dict[str, Series]) -> list[str]:

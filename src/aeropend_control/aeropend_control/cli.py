@@ -2,11 +2,13 @@
 
     aeropend scenarios
     aeropend scenario NAME --out DIR [--mode lockstep|realtime] [--in-process]
+                           [--controller hinf[:DESIGN]|switched[:GAINS]]
+    aeropend compare --out DIR [--scenarios S ...] [--controllers C ...] [--in-process]
     aeropend metrics BAG [--json] [--strict]
     aeropend plot BAG --out PNG
     aeropend reindex BAG
     aeropend identify
-    aeropend design hinf [--rig RIG] [--json [--design published|central|optimal]]
+    aeropend design hinf [--rig RIG] [--json [--design published|central|optimal|integral]]
     aeropend design switched [--rig RIG] [--beta B --eta E --eta-x X] [--published] [--json]
     aeropend sweep [--rig yamanaka2024] [--random N] [--duration S] [--json]
     aeropend replay BAG [--rate R] [--loop --timeout S] [--topics T ...] [--start-offset S]
@@ -35,7 +37,8 @@ from aeropend_msgs_util.bag import BagError, BagReader, os_error_text, reindex
 
 from . import analysis
 from .analysis import _jsonable
-from .scenario import MODES, ScenarioError, load_scenario, run, scenario_names
+from .scenario import (MODES, ScenarioError, load_scenario, run, scenario_names,
+                       with_controller)
 
 PAPER_KEYS = (('peak', 'peak', 'rad'), ('overshoot_percent', 'overshoot', '%'),
               ('settling_time', 'settling (2 %, after the step)', 's'))
@@ -46,6 +49,8 @@ def _fmt(x) -> str:
 
 
 def _print_comparison(metrics: dict, paper: dict) -> None:
+    if metrics.get('mismatch', 'none') != 'none':
+        print(f"  mismatch: {metrics['mismatch']}")
     if metrics['kind'] == 'swap':
         print(f"  {'switch at s':>11s} {'torque before':>14s} {'after':>9s} {'jump':>10s} "
               f"{'% of peak':>9s} {'|e| before':>11s} {'max |e| 2 s after':>18s}")
@@ -112,18 +117,58 @@ def cmd_scenarios(args) -> int:
 
 def cmd_scenario(args) -> int:
     sc = load_scenario(args.name)
+    if args.controller:
+        sc = with_controller(sc, args.controller)
     out = Path(args.out)
     bag = run(sc, out, mode=args.mode, in_process=args.in_process)
     metrics = analysis.bag_metrics(bag, sc.metrics)
     for warning in metrics['warnings']:
         _warn(warning)
     metrics.update(scenario=sc.name, mode=args.mode, in_process=args.in_process,
-                   paper=sc.paper)
+                   controller=args.controller or _controller_label(sc), paper=sc.paper)
     (out / 'metrics.json').write_text(json.dumps(metrics, indent=2))
     analysis.plot_bag(bag, out / 'figure.png', title=sc.description)
     print(f'  bag {bag}, metrics {out / "metrics.json"}, figure {out / "figure.png"}')
     _print_comparison(metrics, sc.paper)
     return 0
+
+
+COMPARE_SCENARIOS = ('breganon-pi-step', 'breganon-mismatch-gravity', 'breganon-torque-bias',
+                     'breganon-staircase-mismatch')
+COMPARE_CONTROLLERS = ('hinf:published', 'hinf:optimal', 'hinf:integral', 'switched')
+
+
+def cmd_compare(args) -> int:
+    """Every scenario under every controller, one bag each, and the table of them."""
+    out = Path(args.out)
+    rows = []
+    for name in args.scenarios:
+        base = load_scenario(name)
+        for choice in args.controllers:
+            sc = with_controller(base, choice)
+            bag = run(sc, out / f"{name}-{choice.replace(':', '-')}", mode='lockstep',
+                      in_process=args.in_process, log=lambda *_: None)
+            row = analysis.comparison_row(bag, sc.metrics)
+            rows.append(dict(scenario=name, controller=choice, **row))
+            print(json.dumps(rows[-1]), flush=True)
+    (out / 'comparison.json').write_text(json.dumps(rows, indent=2))
+    print(f"\n| scenario | controller | peak [rad] | overshoot | 2 % settling | error at the "
+          f"end (max, last {analysis.END_WINDOW_S:g} s) | peak torque | peak voltage | "
+          f"torque not delivered |\n|{' --- |' * 9}")
+    for row in rows:
+        settle = 'never' if row['settling_s'] is None else f"{row['settling_s']:.2f} s"
+        print(f"| {row['scenario']} | {row['controller']} | {row['peak']:.4f} | "
+              f"{row['overshoot_percent']:.2f} % | {settle} | {row['end_error']:.2e} rad | "
+              f"{_fmt(row['peak_torque'])} N m | {_fmt(row['peak_volts'])} V | "
+              f"{_fmt(row['undelivered_s'])} s |")
+    return 0
+
+
+def _controller_label(sc) -> str:
+    """``hinf:DESIGN`` / ``switched:GAINS`` of a scenario's (first) controller."""
+    name = sc.controllers[0]
+    key = 'design' if name == 'hinf' else 'gains'
+    return f"{name}:{sc.nodes.get(name, {}).get(key, 'published' if name == 'hinf' else 'designed')}"
 
 
 def cmd_metrics(args) -> int:
@@ -165,28 +210,44 @@ def cmd_design(args) -> int:
     from aeropend_plant.rig import load_rig
 
     from . import hinf
-    rig = load_rig(args.rig)
+    published_gains = args.controller == 'switched' and args.published
+    rig = load_rig(args.rig or ('yamanaka2024' if published_gains else 'breganon2021'))
     if args.controller == 'switched':
-        return _design_switched(args, load_rig('yamanaka2024') if args.published else rig)
+        if args.published and rig.name != 'yamanaka2024':
+            raise ValueError(f"--published holds eq. 15, designed for yamanaka2024; rig "
+                             f"'{rig.name}' needs our design (drop --published)")
+        return _design_switched(args, rig)
     rows = []
-    for name in ('published', 'central', 'optimal'):
+    for name in hinf.DESIGN_NAMES:
         d = hinf.design(name, rig.J, rig.b)
         step = hinf.linear_step(d, rig.J, rig.b, amplitude=args.amplitude)
+        pre = d.prefilter
         rows.append(dict(design=name, gamma=d.gamma,
                          norm=hinf.mixed_sensitivity_norm(d, rig.J, rig.b),
+                         four_block_norm=hinf.four_block_norm(d, rig.J, rig.b),
                          A=d.A.tolist(), B=d.B.tolist(), C=d.C.tolist(), D=d.D.tolist(),
+                         prefilter=None if pre is None else dict(
+                             A=pre.A.tolist(), B=pre.B.tolist(), C=pre.C.tolist(),
+                             D=pre.D.tolist()),
                          step_peak=step['peak'], step_overshoot_percent=step['overshoot_percent'],
-                         step_u_peak=step['u_peak']))
+                         step_u_peak=step['u_peak'], **hinf.loop_figures(d, rig.J, rig.b)))
     if args.json:
         (row,) = [r for r in rows if r['design'] == args.design]
         print(json.dumps(dict(rig=rig.name, **row)))
         return 0
     print(f'H-infinity designs for {rig.name} (W1, W2 of eq. 3.16; norm = '
-          f'||[W1 S; W2 K S]||inf on the true Gn; linear step of {args.amplitude:g} rad)')
-    print(f"  {'design':10s} {'gamma':>9s} {'norm':>9s} {'peak':>8s} {'OS %':>7s} {'|u| peak':>9s}")
+          f'||[W1 S; W2 K S]||inf, 4-block = with the input disturbance (wd = '
+          f'{hinf.DISTURBANCE_WEIGHT:g}), both on the true Gn; linear step of '
+          f'{args.amplitude:g} rad; margins of Gn K; |GS(0)| in rad per N m)')
+    print(f"  {'design':10s} {'gamma':>9s} {'norm':>9s} {'4-block':>9s} {'peak':>8s} "
+          f"{'OS %':>7s} {'|u| peak':>9s} {'GM dB':>7s} {'PM deg':>7s} {'|S|inf':>7s} "
+          f"{'|KS|inf':>7s} {'|GS(0)|':>9s}")
     for r in rows:
-        print(f"  {r['design']:10s} {_fmt(r['gamma']):>9s} {r['norm']:9.5f} {r['step_peak']:8.4f} "
-              f"{r['step_overshoot_percent']:7.3f} {r['step_u_peak']:9.4f}")
+        print(f"  {r['design']:10s} {_fmt(r['gamma']):>9s} {r['norm']:9.5f} "
+              f"{_fmt(r['four_block_norm']):>9s} {r['step_peak']:8.4f} "
+              f"{r['step_overshoot_percent']:7.3f} {r['step_u_peak']:9.4f} "
+              f"{r['gain_margin_db']:7.2f} {r['phase_margin_deg']:7.2f} {r['S_inf']:7.3f} "
+              f"{r['KS_inf']:7.3f} {r['GS0']:9.4g}")
     return 0
 
 
@@ -331,7 +392,17 @@ def main(argv=None) -> int:
     p.add_argument('--mode', choices=MODES, default='lockstep')
     p.add_argument('--in-process', action='store_true',
                    help='all nodes in one process and executor instead of separate processes')
+    p.add_argument('--controller', default=None, metavar='KIND[:DESIGN]',
+                   help='run it with another controller: hinf[:published|central|optimal|'
+                        'integral] or switched[:designed|published]')
     p.set_defaults(func=cmd_scenario)
+    p = sub.add_parser('compare', help='scenarios x controllers, and the table of their metrics')
+    p.add_argument('--out', required=True, help='output folder (a bag per run, comparison.json)')
+    p.add_argument('--scenarios', nargs='+', default=list(COMPARE_SCENARIOS))
+    p.add_argument('--controllers', nargs='+', default=list(COMPARE_CONTROLLERS),
+                   help='as scenario --controller')
+    p.add_argument('--in-process', action='store_true')
+    p.set_defaults(func=cmd_compare)
     p = sub.add_parser('metrics', help='step metrics of a recorded bag')
     p.add_argument('bag')
     p.add_argument('--json', action='store_true')
@@ -351,9 +422,10 @@ def main(argv=None) -> int:
                    ).set_defaults(func=cmd_identify)
     p = sub.add_parser('design', help='print a controller design')
     p.add_argument('controller', choices=('hinf', 'switched'))
-    p.add_argument('--rig', default='breganon2021')
-    p.add_argument('--design', choices=('published', 'central', 'optimal'), default='central',
-                   help='the design --json prints (the table shows all three)')
+    p.add_argument('--rig', default=None, help='default breganon2021 (yamanaka2024 for '
+                   'switched --published, whose gains are that rig\'s)')
+    p.add_argument('--design', choices=('published', 'central', 'optimal', 'integral'),
+                   default='central', help='the design --json prints (the table shows all)')
     p.add_argument('--amplitude', type=float, default=3.141592653589793)
     p.add_argument('--json', action='store_true', help='the design as one JSON line')
     p.add_argument('--beta', type=float, default=2.0, help='switched: decay rate (Theorem 1)')

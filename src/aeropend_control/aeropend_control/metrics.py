@@ -314,7 +314,8 @@ def profile_metrics(t, y, r, *, band=0.02, u=None, volts=None, atol=None,
     A step starts at the first sample t[i] where |r[i] - r[i-1]| > atol. Its window
     runs to the last sample before the next change, or to t[-1] for the last step.
     Each step is measured with step_metrics(t, y, r[i], t_step=t[i], t_end=...),
-    with y_initial = y[i], and the same band, u, volts and hold. Every returned
+    with y_initial = r[i - 1] (the commanded step; y[0] for the initial one), and the same
+    band, u, volts and hold. Every returned
     dict also has 'index' (step number), 'i_start' and 'r_initial' (reference
     before the change).
 
@@ -347,8 +348,12 @@ def profile_metrics(t, y, r, *, band=0.02, u=None, volts=None, atol=None,
         if j - i < 2:
             raise ValueError(f'r is not piecewise constant enough: the step at t={t[i]} '
                              f'lasts fewer than 2 samples')
+        # each step measured against the commanded one (from the previous reference), not
+        # from wherever θ happened to be: a rod drifting towards the next reference read
+        # as a 33 181 % overshoot of the few mrad left to go
+        base = float(r[i - 1]) if i > 0 else float(y[i])
         m = step_metrics(t, y, float(r[i]), t_step=float(t[i]), t_end=float(t[j - 1]),
-                         y_initial=float(y[i]), band=band, u=u, volts=volts, hold=hold)
+                         y_initial=base, band=band, u=u, volts=volts, hold=hold)
         m['index'] = n
         m['i_start'] = i
         m['r_initial'] = float(r[i - 1]) if i > 0 else None

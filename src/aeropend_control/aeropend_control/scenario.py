@@ -19,7 +19,7 @@ import os
 import signal
 import subprocess
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -117,8 +117,33 @@ class Scenario:
             params['bag_dir'] = str(bag_dir)
             params['custom_data'] = [f'scenario={self.name}', f'rig={self.rig}',
                                      f"controller={','.join(self.controllers)}",
-                                     f'mode={mode}', 'open_loop=false']
+                                     f'mode={mode}', 'open_loop=false',
+                                     f'mismatch={self.mismatch()}']
         return params
+
+    def mismatch(self) -> str:
+        """What the rig does that the controllers do not know of, in one line ('none'):
+        plant rig values other than the controllers', a torque disturbance, encoder
+        quantization and noise, motor gain errors."""
+        plant, motor = self.nodes.get('plant', {}), self.nodes.get('motor', {})
+        parts = []
+        for key, value in sorted(plant.items()):
+            if key.startswith('rig.'):
+                known = {self.nodes.get(c, {}).get(key, 'the rig file\'s') for c in
+                         self.controllers}
+                parts.append(f"plant {key[4:]} = {value:g} (controllers: "
+                             f"{', '.join(str(k) for k in sorted(known, key=str))})")
+        values = plant.get('disturbance_values', [0.0])
+        if any(values):
+            parts.append(f"torque disturbance {list(values)} N m from t = "
+                         f"{list(plant.get('disturbance_times', [0.0]))} s")
+        if plant.get('encoder_counts'):
+            parts.append(f"encoder {plant['encoder_counts']} counts/rev")
+        if plant.get('noise_std'):
+            parts.append(f"encoder noise {plant['noise_std']:g} rad")
+        if list(motor.get('gains', [1.0, 1.0])) != [1.0, 1.0]:
+            parts.append(f"motor gains {list(motor['gains'])}")
+        return '; '.join(parts) or 'none'
 
     def topics(self) -> list[str]:
         """Absolute names of the topics this graph publishes (all of them are recorded)."""
@@ -184,6 +209,35 @@ def load_scenario(name_or_path: str) -> Scenario:
                     controller=controller,
                     nodes={k: dict(v or {}) for k, v in nodes.items()},
                     metrics=dict(doc.get('metrics') or {}), paper=dict(doc.get('paper') or {}))
+
+
+def with_controller(scenario: Scenario, choice: str) -> Scenario:
+    """The scenario run by another controller: ``hinf[:DESIGN]`` (one of
+    ``hinf.DESIGN_NAMES``, default published) or ``switched[:GAINS]`` (designed or
+    published). The plant, motor and reference stay, so a comparison needs no extra
+    files. On a rig without an operating point of its own (breganon2021) the switched
+    design is linearized at the scenario's last reference, where the rod is asked to end."""
+    from .hinf import DESIGN_NAMES
+    kind, _, option = choice.partition(':')
+    options = {'hinf': DESIGN_NAMES, 'switched': ('designed', 'published')}
+    if kind not in options or (option and option not in options[kind]):
+        raise ScenarioError(f"--controller must be hinf[:{'|'.join(DESIGN_NAMES)}] or "
+                            f"switched[:designed|published], got {choice!r}")
+    if scenario.swap:
+        raise ScenarioError(f'{scenario.name} swaps controllers; --controller runs one')
+    rate = float(scenario.nodes.get('plant', {}).get('rate_hz', 1000.0))
+    nodes = {k: dict(v) for k, v in scenario.nodes.items() if k not in CONTROLLERS}
+    if kind == 'hinf':
+        nodes['hinf'] = {'design': option or 'published', 'rate_hz': rate,
+                         'discretization': 'tustin'}
+    else:
+        nodes['switched'] = {'gains': option or 'designed', 'rate_hz': rate}
+        from aeropend_plant.rig import load_rig
+        if load_rig(scenario.rig).theta0 is None:
+            values = nodes.get('reference', {}).get('values') or [math.pi]
+            nodes['switched']['theta0'] = float(values[-1])
+    return replace(scenario, controller=kind, nodes=nodes,
+                   description=f'{scenario.description} [--controller {choice}]')
 
 
 def _nested(flat: dict[str, Any]) -> dict[str, Any]:

@@ -907,10 +907,12 @@ class BagReader:
     def message_count(self) -> int:
         return sum(self.message_counts().values())
 
-    def lost_counts(self) -> dict[str, int]:
-        """``{topic: messages the recorder declared lost}``, from the ``messages_lost``
-        custom data of metadata.yaml (or, without it, of the MCAP's rosbag2 metadata
-        record); ``{}`` for a bag that does not say."""
+    def custom_data(self) -> dict[str, str]:
+        """The labels of metadata.yaml's ``custom_data`` (or, without it, of the MCAP's
+        rosbag2 metadata record); ``{}`` for a bag without any."""
+        return self._custom()[0]
+
+    def _custom(self) -> tuple[dict, Any]:
         if self.metadata is not None:
             custom = self.metadata.get('custom_data') or {}
             where = self.path / 'metadata.yaml'
@@ -923,6 +925,12 @@ class BagReader:
                     break
         if not isinstance(custom, dict):
             raise BagError(f'{where}: custom_data is not a mapping')
+        return custom, where
+
+    def lost_counts(self) -> dict[str, int]:
+        """``{topic: messages the recorder declared lost}``, from the ``messages_lost``
+        custom data (:meth:`custom_data`); ``{}`` for a bag that does not say."""
+        custom, where = self._custom()
         return _parse_lost(str(where), custom.get(MESSAGES_LOST_KEY))
 
     def require_topics(self, names: Iterable[str]) -> None:
