@@ -113,9 +113,11 @@ def test_integral_linear_pi_step_within_ten_percent(integral):
 
 
 def test_prefilter_starts_at_rest():
-    f = hinf.DiscreteController(*hinf.discretize(hinf.design('integral', J, B).prefilter, 1e-3))
-    f.settle(1.25)
+    f = hinf.ReferencePrefilter(hinf.design('integral', J, B), 1e-3)
     assert [f.step(1.25) for _ in range(3)] == pytest.approx([1.25] * 3, abs=1e-12)
+    f.reset()   # a new timeline: at rest again at its first reference
+    assert f.step(-0.5) == pytest.approx(-0.5, abs=1e-12)
+    assert hinf.ReferencePrefilter(hinf.published_design(), 1e-3).step(0.7) == 0.7
 
 
 # ------------------------------------------------------------------ through ROS

@@ -74,6 +74,7 @@ __all__ = [
     "mixed_sensitivity_norm",
     "discretize",
     "linear_step",
+    "ReferencePrefilter",
     "disturbance_augmented_plant",
     "integral_design",
     "four_block_norm",
@@ -499,6 +500,30 @@ class DiscreteController:
             self._x = x_next
         self._last = (ek, u)
         return u
+
+
+class ReferencePrefilter:
+    """A design's reference prefilter F(z), discretized, starting at rest at the first
+    reference it gets (so a run, a restart or a new timeline starts without a jump), or
+    the reference unchanged for a design without one."""
+
+    def __init__(self, design: HinfDesign, dt: float, method: str = "tustin") -> None:
+        self._f = (DiscreteController(*discretize(design.prefilter, dt, method))
+                   if design.prefilter is not None else None)
+        self._settled = False
+
+    def reset(self) -> None:
+        """Start at rest again at the next reference."""
+        self._settled = False
+
+    def step(self, r: float) -> float:
+        """F r for this sample."""
+        if self._f is None:
+            return r
+        if not self._settled:
+            self._f.settle(r)
+            self._settled = True
+        return self._f.step(r)
 
 
 # --------------------------------------------------------------------------- step test

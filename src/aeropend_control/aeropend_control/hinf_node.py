@@ -55,9 +55,7 @@ class HinfNode(ControllerNode):
         self.design = hinf.design(p['design'], self.rig.J, self.rig.b)
         self.controller = hinf.DiscreteController(
             *hinf.discretize(self.design, self.dt, method=p['discretization']))
-        self.prefilter = None if self.design.prefilter is None else hinf.DiscreteController(
-            *hinf.discretize(self.design.prefilter, self.dt, method=p['discretization']))
-        self._prefilter_settled = False
+        self.prefilter = hinf.ReferencePrefilter(self.design, self.dt, p['discretization'])
         self.get_logger().info(
             f"H-infinity '{self.design.name}' (gamma = {self.design.gamma}) for "
             f'{self.rig.name}, {p["discretization"]} at {1.0 / self.dt:g} Hz')
@@ -77,20 +75,10 @@ class HinfNode(ControllerNode):
 
     def reset(self) -> None:
         super().reset()
-        self._prefilter_settled = False
-
-    def _filtered(self, r: float) -> float:
-        """The reference through the design's prefilter, which starts at rest at the first
-        reference it gets (so a run, a restart or a new timeline starts without a jump)."""
-        if self.prefilter is None:
-            return r
-        if not self._prefilter_settled:
-            self.prefilter.settle(r)
-            self._prefilter_settled = True
-        return self.prefilter.step(r)
+        self.prefilter.reset()
 
     def compute(self, t_ns: int, theta: float, r: float) -> float:
-        return self._gravity(theta) + self.controller.step(self._filtered(r) - theta,
+        return self._gravity(theta) + self.controller.step(self.prefilter.step(r) - theta,
                                                            self.limited)
 
 

@@ -69,17 +69,10 @@ class HinfLoop:
         d = hinf.design(design, nominal.J, nominal.b)
         self.k_g, self.dt = nominal.k_g, dt
         self.K = hinf.DiscreteController(*hinf.discretize(d, dt))
-        self.F = (hinf.DiscreteController(*hinf.discretize(d.prefilter, dt))
-                  if d.prefilter is not None else None)
-        self._settled = False
+        self.F = hinf.ReferencePrefilter(d, dt)
 
     def step(self, theta, omega, r):
-        if self.F is not None:
-            if not self._settled:
-                self.F.settle(r)
-                self._settled = True
-            r = self.F.step(r)
-        return self.k_g * math.sin(theta) + self.K.step(r - theta), 0
+        return self.k_g * math.sin(theta) + self.K.step(self.F.step(r) - theta), 0
 
 
 U0S = (('nominal', None), ('u0min', switched.U0_MIN), ('u0max', switched.U0_MAX))
