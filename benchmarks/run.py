@@ -72,7 +72,9 @@ def _bare(mode: str, layout: str, amount: float, domain: int) -> dict:
 def lockstep(steps: int, domain: int) -> dict:
     from aeropend_control.scenario import load_scenario, run
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    sc = dataclasses.replace(load_scenario('breganon-pi-step'), duration=steps / 1000.0)
+    # (without viz: the bare chain has the loop's topology, and viz is no part of the loop)
+    sc = dataclasses.replace(load_scenario('breganon-pi-step'), duration=steps / 1000.0,
+                             viz=False)
     ours, bare = {}, {}
     for layout, in_process in (('one_process', True), ('separate_processes', False)):
         bare[layout] = _bare('lockstep', 'one' if in_process else 'procs', steps, domain)[

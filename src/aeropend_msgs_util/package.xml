@@ -3,7 +3,7 @@
 <package format="3">
   <name>aeropend_msgs_util</name>
   <version>0.1.0</version>
-  <description>Recorder, bag reader, QoS profiles and message helpers shared by the aeropend nodes.</description>
+  <description>Recorder, live Foxglove bridge, bag reader, QoS profiles and message helpers shared by the aeropend nodes.</description>
   <maintainer email="aeropend@example.org">aeropend developers</maintainer>
   <license>Apache-2.0</license>
 

@@ -15,12 +15,13 @@ setup(
     zip_safe=True,
     maintainer='aeropend developers',
     maintainer_email='aeropend@example.org',
-    description='Recorder, bag reader, QoS profiles and message helpers shared by the aeropend nodes.',
+    description='Recorder, live Foxglove bridge, bag reader, QoS profiles and message helpers shared by the aeropend nodes.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'recorder = aeropend_msgs_util.recorder_node:main',
             'replay = aeropend_msgs_util.replay_node:main',
+            'bridge = aeropend_msgs_util.bridge_node:main',
         ],
     },
 )

@@ -3,7 +3,7 @@
 <package format="3">
   <name>aeropend_plant</name>
   <version>0.1.0</version>
-  <description>Aeropendulum rigs, nonlinear model, identification, plant and motor nodes.</description>
+  <description>Aeropendulum rigs, nonlinear model, identification, plant, motor and viz nodes.</description>
   <maintainer email="aeropend@example.org">aeropend developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -11,6 +11,9 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>aeropend_msgs_util</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

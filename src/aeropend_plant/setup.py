@@ -18,12 +18,13 @@ setup(
     zip_safe=True,
     maintainer='aeropend developers',
     maintainer_email='aeropend@example.org',
-    description='Aeropendulum rigs, nonlinear model, identification, plant and motor nodes.',
+    description='Aeropendulum rigs, nonlinear model, identification, plant, motor and viz nodes.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'plant = aeropend_plant.plant_node:main',
             'motor = aeropend_plant.motor_node:main',
+            'viz = aeropend_plant.viz_node:main',
         ],
     },
 )

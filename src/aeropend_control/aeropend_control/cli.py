@@ -2,17 +2,20 @@
 
     aeropend scenarios
     aeropend scenario NAME --out DIR [--mode lockstep|realtime] [--in-process]
-                           [--controller hinf[:DESIGN]|switched[:GAINS]]
+                           [--controller hinf[:DESIGN]|switched[:GAINS]] [--no-viz]
+                           [--live [--host H] [--port P] [--wait-for-client]]
     aeropend compare --out DIR [--scenarios S ...] [--controllers C ...] [--in-process]
     aeropend metrics BAG [--json] [--strict]
     aeropend plot BAG --out PNG
+    aeropend animate BAG --out FILE.gif [--fps F]
+    aeropend layout [--scenario NAME] --out FILE.json
     aeropend reindex BAG
     aeropend identify
     aeropend design hinf [--rig RIG] [--json [--design published|central|optimal|integral]]
     aeropend design switched [--rig RIG] [--beta B --eta E --eta-x X] [--published] [--json]
     aeropend sweep [--rig yamanaka2024] [--random N] [--duration S] [--json]
     aeropend replay BAG [--rate R] [--loop --timeout S] [--topics T ...] [--start-offset S]
-                        [--record OUTDIR]
+                        [--record OUTDIR] [--live [--host H] [--port P]]
     aeropend reevaluate BAG --controller hinf|switched --out DIR [--set NAME=VALUE ...]
     aeropend export BAG --csv DIR
 
@@ -25,9 +28,11 @@ exits 1 when the bag raises warnings.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import yaml
@@ -37,7 +42,7 @@ from aeropend_msgs_util.bag import BagError, BagReader, os_error_text, reindex
 
 from . import analysis
 from .analysis import _jsonable
-from .scenario import (MODES, ScenarioError, load_scenario, run, scenario_names,
+from .scenario import (MODES, Live, ScenarioError, load_scenario, run, scenario_names,
                        with_controller)
 
 PAPER_KEYS = (('peak', 'peak', 'rad'), ('overshoot_percent', 'overshoot', '%'),
@@ -115,12 +120,22 @@ def cmd_scenarios(args) -> int:
     return 0
 
 
+def _live(args) -> Live | None:
+    if not args.live:
+        return None
+    return Live(host=args.host, port=args.port,
+                wait_for_client=getattr(args, 'wait_for_client', False))
+
+
 def cmd_scenario(args) -> int:
     sc = load_scenario(args.name)
     if args.controller:
         sc = with_controller(sc, args.controller)
+    if args.no_viz:
+        sc = replace(sc, viz=False)
     out = Path(args.out)
-    bag = run(sc, out, mode=args.mode, in_process=args.in_process)
+    bag = run(sc, out, mode=args.mode, in_process=args.in_process, live=_live(args),
+              log=functools.partial(print, flush=True))
     metrics = analysis.bag_metrics(bag, sc.metrics)
     for warning in metrics['warnings']:
         _warn(warning)
@@ -184,6 +199,24 @@ def cmd_metrics(args) -> int:
 
 def cmd_plot(args) -> int:
     print(analysis.plot_bag(_open_bag(args.bag), args.out))
+    return 0
+
+
+def cmd_animate(args) -> int:
+    from .animation import animate
+    reader = _open_bag(args.bag)
+    out = animate(reader, args.out, fps=args.fps,
+                  title=reader.custom_data().get('scenario', ''))
+    print(f'  {out}')
+    return 0
+
+
+def cmd_layout(args) -> int:
+    from .layout import layout_json
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(layout_json(load_scenario(args.scenario)))
+    print(f'  {out} (Foxglove: Layouts > Import from file)')
     return 0
 
 
@@ -307,8 +340,19 @@ def cmd_sweep(args) -> int:
 
 def cmd_replay(args) -> int:
     from aeropend_msgs_util.replay import replay
+
+    def live_bridge(context):
+        from rclpy.parameter import Parameter
+
+        from aeropend_msgs_util.bridge_node import BridgeNode
+        bridge = BridgeNode(context=context, parameter_overrides=[
+            Parameter('host', value=args.host), Parameter('port', value=args.port)])
+        print(f'  live: {bridge.url} (Foxglove: Open connection > Foxglove WebSocket)',
+              flush=True)
+        return [bridge]
     counts = replay(args.bag, rate=args.rate, loop=args.loop, topics=args.topics or (),
-                    start_offset=args.start_offset, record=args.record, timeout=args.timeout)
+                    start_offset=args.start_offset, record=args.record, timeout=args.timeout,
+                    extra_nodes=live_bridge if args.live else None)
     if args.record:
         print(f"  recorded {counts['recorded']} messages into {args.record}")
     return 0
@@ -350,6 +394,7 @@ def _checked(convert, valid, what: str):
 count = _checked(int, lambda v: v >= 0, 'an integer >= 0')
 positive_count = _checked(int, lambda v: v >= 1, 'an integer >= 1')
 positive_seconds = _checked(float, lambda v: math.isfinite(v) and v > 0, 'a number > 0')
+port_number = _checked(int, lambda v: 0 <= v <= 65535, 'a port number in 0..65535')
 non_negative_seconds = _checked(float, lambda v: math.isfinite(v) and v >= 0, 'a number >= 0')
 
 
@@ -382,6 +427,14 @@ def cmd_bench(args) -> int:
                        + ([f'--duration={args.duration}'] if args.duration else []))
 
 
+def _live_arguments(p) -> None:
+    p.add_argument('--live', action='store_true',
+                   help='serve every topic over the Foxglove WebSocket protocol while it runs')
+    p.add_argument('--host', default='127.0.0.1', help='--live: address (default this host only)')
+    p.add_argument('--port', type=port_number, default=8765,
+                   help='--live: TCP port (default 8765; 0: any free port)')
+
+
 def main(argv=None) -> int:
     parser = _Parser(prog='aeropend', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
@@ -395,6 +448,11 @@ def main(argv=None) -> int:
     p.add_argument('--controller', default=None, metavar='KIND[:DESIGN]',
                    help='run it with another controller: hinf[:published|central|optimal|'
                         'integral] or switched[:designed|published]')
+    p.add_argument('--no-viz', action='store_true', help='without the viz node (no markers)')
+    _live_arguments(p)
+    p.add_argument('--wait-for-client', action='store_true',
+                   help='--live: start the loop only once a client has subscribed to the '
+                        'encoder')
     p.set_defaults(func=cmd_scenario)
     p = sub.add_parser('compare', help='scenarios x controllers, and the table of their metrics')
     p.add_argument('--out', required=True, help='output folder (a bag per run, comparison.json)')
@@ -418,6 +476,17 @@ def main(argv=None) -> int:
     p.add_argument('bag')
     p.add_argument('--out', required=True)
     p.set_defaults(func=cmd_plot)
+    p = sub.add_parser('animate', help='the rig moving, from a bag, as a GIF')
+    p.add_argument('bag')
+    p.add_argument('--out', required=True, help='the GIF to write (FILE.gif)')
+    p.add_argument('--fps', type=positive_seconds, default=20.0,
+                   help='frames per second of sim time (20)')
+    p.set_defaults(func=cmd_animate)
+    p = sub.add_parser('layout', help="a Foxglove layout for a scenario's topics (3-D panel "
+                       'and plots)')
+    p.add_argument('--scenario', default='breganon-pi-step')
+    p.add_argument('--out', required=True, help='the layout file to write (.json)')
+    p.set_defaults(func=cmd_layout)
     sub.add_parser('identify', help='Breganon 2021 Sec. 2.2 identification from Table 1'
                    ).set_defaults(func=cmd_identify)
     p = sub.add_parser('design', help='print a controller design')
@@ -455,6 +524,7 @@ def main(argv=None) -> int:
     p.add_argument('--start-offset', type=non_negative_seconds, default=0.0,
                    help='seconds into the bag')
     p.add_argument('--record', help='record what the replay publishes into this bag folder')
+    _live_arguments(p)
     p.set_defaults(func=cmd_replay)
     p = sub.add_parser('reevaluate', help="feed a bag's encoder and reference to a "
                        'controller, open loop, and record what it would command')

@@ -6,6 +6,9 @@ rosbag2-layout MCAP bag:
 - as separate processes (the executables colcon installed, the default), or
 - in one process (``in_process=True``): the same node classes in one EventsExecutor.
 
+Every graph has a ``viz`` node (``viz: false`` in the file, or ``--no-viz``, leaves it
+out), so every bag holds the rig's markers and plays back as an animation.
+
 Either way a supervisor node waits until every node is up and the recorder subscribes to
 every topic, unpauses the plant, follows /clock to the scenario's duration, lets the
 recorder drain, and stops the graph (SIGINT, so the recorder finalizes its bag).
@@ -39,6 +42,7 @@ NODES = {
                  'SwitchedNode'),
     'selector': ('aeropend_control', 'selector', 'aeropend_control.selector_node',
                  'SelectorNode'),
+    'viz': ('aeropend_plant', 'viz', 'aeropend_plant.viz_node', 'VizNode'),
     'recorder': ('aeropend_msgs_util', 'recorder', 'aeropend_msgs_util.recorder_node',
                  'Recorder'),
 }
@@ -60,6 +64,7 @@ class Scenario:
     nodes: dict[str, dict[str, Any]] = field(default_factory=dict)
     metrics: dict[str, Any] = field(default_factory=dict)
     paper: dict[str, Any] = field(default_factory=dict)
+    viz: bool = True   # run the viz node (and so record its markers)
 
     @property
     def namespace(self) -> str:
@@ -76,7 +81,7 @@ class Scenario:
     @property
     def graph(self) -> list[str]:
         return ['plant', 'motor', 'reference'] + self.controllers + (
-            ['selector'] if self.swap else [])
+            ['selector'] if self.swap else []) + (['viz'] if self.viz else [])
 
     @property
     def steps(self) -> int:
@@ -155,6 +160,8 @@ class Scenario:
             names.append('switching_index')
         if self.swap:
             names += [f'{c}/torque_command' for c in self.controllers] + ['active_controller']
+        if self.viz:
+            names.append('markers')
         return [f'{self.namespace}/{n}' for n in names] + [self.clock_topic]
 
     def rig_has_voltages(self) -> bool:
@@ -204,11 +211,15 @@ def load_scenario(name_or_path: str) -> Scenario:
     unknown = set(nodes) - set(NODES)
     if unknown:
         raise ScenarioError(f'{source}: unknown nodes {sorted(unknown)}')
+    viz = doc.get('viz', True)
+    if not isinstance(viz, bool):
+        raise ScenarioError(f'{source}: viz must be true or false, got {viz!r}')
     return Scenario(name=str(doc['name']), description=str(doc.get('description', '')),
                     rig=str(doc['rig']), duration=float(duration),
                     controller=controller,
                     nodes={k: dict(v or {}) for k, v in nodes.items()},
-                    metrics=dict(doc.get('metrics') or {}), paper=dict(doc.get('paper') or {}))
+                    metrics=dict(doc.get('metrics') or {}), paper=dict(doc.get('paper') or {}),
+                    viz=viz)
 
 
 def with_controller(scenario: Scenario, choice: str) -> Scenario:
@@ -278,15 +289,30 @@ def executable(package: str, name: str) -> Path:
 LOCKSTEP_TIMEOUT = 60.0
 
 
+@dataclass(frozen=True)
+class Live:
+    """Serve the run live over the Foxglove WebSocket protocol (the ``bridge`` node, hosted
+    in the runner's own process: with separate processes it stays out of the loop's).
+    ``port`` 0 takes a free one. ``wait_for_client``: the loop starts only once the bridge
+    serves every topic of the graph and a client has subscribed to the encoder, so the
+    run is watched from its first step."""
+
+    host: str = '127.0.0.1'
+    port: int = 8765
+    wait_for_client: bool = False
+
+
 class Supervisor:
     """Drives a scenario's graph from a node of its own; used by both run modes."""
 
     def __init__(self, node, scenario: Scenario, mode: str, *, discovery_timeout=60.0,
-                 stall_timeout=30.0, drain_time=1.0, match_reports=True):
+                 stall_timeout=30.0, drain_time=1.0, match_reports=True,
+                 hold=lambda: None):
         """``match_reports``: the graph runs as executables, each reporting what its
         endpoints matched (``aeropend_msgs_util.matching``); the loop starts only once
         every endpoint the graph shows is matched. In one process matching is
-        synchronous: without reports a short settle suffices."""
+        synchronous: without reports a short settle suffices. ``hold()``: what the start
+        still waits for besides the graph (a live client), or None."""
         from rclpy.parameter import Parameter
         from rclpy.parameter_client import AsyncParameterClient
         from rclpy.qos import ReliabilityPolicy
@@ -300,6 +326,7 @@ class Supervisor:
         from aeropend_msgs_util.cdr import PIVOT, decode_clock, joint_value
         from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
         self.node, self.scenario, self.mode = node, scenario, mode
+        self.hold = hold
         self.Parameter = Parameter
         self.RELIABLE = ReliabilityPolicy.RELIABLE
         self.compatible = compatible
@@ -449,6 +476,8 @@ class Supervisor:
                     return False
             if not self.params.wait_for_services(timeout_sec=0.0):
                 return False
+            if self.hold() is not None:   # (a user's client: no timeout)
+                return False
             self.unpause_future = self.params.set_parameters(
                 [self.Parameter('paused', value=False)])
             self._enter('running')
@@ -488,9 +517,11 @@ def _make_nodes_in_process(scenario: Scenario, mode: str, bag_dir: Path, context
 
 
 def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
-        in_process: bool = False, log=print, timing: dict | None = None) -> Path:
+        in_process: bool = False, log=print, timing: dict | None = None,
+        live: Live | None = None) -> Path:
     """Run a scenario through ROS; return the bag folder. ``timing``, if given, gets the
-    loop's ``wall_s`` from its first step to its last, and its ``steps``."""
+    loop's ``wall_s`` from its first step to its last, and its ``steps``. ``live``: serve
+    it over the Foxglove WebSocket protocol while it runs."""
     import rclpy
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
@@ -535,7 +566,24 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
                 executor.add_node(n)
         else:
             _spawn(scenario, mode, bag_dir, out_dir, procs)
-        supervisor = Supervisor(supervisor_node, scenario, mode, match_reports=not in_process)
+        waiting_for: list = []   # what the start waits for besides the graph
+        if live is not None:
+            bridge = _start_bridge(scenario, live, context)
+            nodes.append(bridge)
+            executor.add_node(bridge)
+            log(f'  live: {bridge.url} (Foxglove: Open connection > Foxglove WebSocket)'
+                + ('; the run starts once a client subscribes to the encoder'
+                   if live.wait_for_client else ''))
+            if live.wait_for_client:
+                def watcher() -> str | None:
+                    missing = bridge.not_served(scenario.topics())
+                    if missing is not None:
+                        return f'the bridge on {missing}'
+                    encoder = f'{scenario.namespace}/encoder'
+                    return None if bridge.watched(encoder) else f'a client on {encoder}'
+                waiting_for.append(watcher)
+        supervisor = Supervisor(supervisor_node, scenario, mode, match_reports=not in_process,
+                                hold=lambda: next((w() for w in waiting_for if w()), None))
         never = Future()
         while context.ok():
             # 10 ms of events in C++ per turn (spin_once would come back after each one:
@@ -571,6 +619,22 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
         executor.shutdown()
         rclpy.try_shutdown(context=context)
     return bag_dir
+
+
+def _start_bridge(scenario: Scenario, live: Live, context):
+    from rclpy.parameter import Parameter
+
+    from aeropend_msgs_util.bridge_node import BridgeNode
+    from aeropend_msgs_util.params import ParameterError
+    try:
+        return BridgeNode(context=context, namespace=scenario.namespace,
+                          parameter_overrides=[
+                              Parameter('use_sim_time', value=True),
+                              Parameter('host', value=live.host),
+                              Parameter('port', value=int(live.port))],
+                          cli_args=['--ros-args'] + scenario.remaps())
+    except ParameterError as exc:
+        raise ScenarioError(f'--live: {exc}') from None
 
 
 def _spawn(scenario: Scenario, mode: str, bag_dir: Path, out_dir: Path, procs: dict) -> dict:

@@ -38,7 +38,6 @@ reliably, and a best-effort subscription lost samples of it at 1 kHz.
 
 from __future__ import annotations
 
-import importlib
 import struct
 import sys
 import threading
@@ -47,9 +46,7 @@ from typing import Iterable, Optional
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
@@ -59,8 +56,9 @@ from aeropend_msgs_util.messages import NS_PER_S
 from aeropend_msgs_util.qos import CLOCK_QOS
 from aeropend_msgs_util.spin import node_main
 from aeropend_msgs_util.status import Diagnostics, Throttle
+from aeropend_msgs_util.topic_selection import TopicSelection, import_message, \
+    sanitize_overrides
 
-CLOCK_TOPIC = '/clock'
 DISCOVERY_PERIOD_S = 0.2
 #: wall seconds between completed chunks (ending one costs about 1 µs per message in it:
 #: 0.7 ms at 7000 messages/s) and between rewrites of metadata.yaml: small, frequent
@@ -71,16 +69,6 @@ FLUSH_PERIOD_S = 0.1
 METADATA_PERIOD_S = 1.0
 RECORD_DEPTH = 1000
 EARLY_LIMIT = 100_000   # messages held before the first /clock (then counted as lost)
-_EXCLUDED_AUTO = frozenset({'/rosout', '/parameter_events'})
-
-
-def _import_message(type_name: str):
-    """``'pkg/msg/Type'`` -> the generated Python message class."""
-    parts = type_name.split('/')
-    if len(parts) != 3:
-        raise ValueError(f'not a message type name: {type_name!r}')
-    module = importlib.import_module(f'{parts[0]}.{parts[1]}')
-    return getattr(module, parts[2])
 
 
 def _duration_yaml(duration) -> dict:
@@ -116,30 +104,16 @@ def qos_profiles_yaml(profiles: Iterable[QoSProfile]) -> str:
     return yaml.safe_dump(items, sort_keys=False) if items else ''
 
 
-def _is_hidden(name: str) -> bool:
-    return any(token.startswith('_') for token in name.split('/') if token)
-
-
-def _sanitize_overrides(kwargs: dict) -> None:
-    """rclpy re-infers an override's type from its value, so ``topics=[]`` would arrive as an
-    empty BYTE_ARRAY and clash with the STRING_ARRAY declaration: drop it (= unset = all)."""
-    overrides = kwargs.get('parameter_overrides')
-    if overrides:
-        kwargs['parameter_overrides'] = [
-            p for p in overrides if not (p.name == 'topics' and not p.value)]
-
-
 class Recorder(Node):
     """Record topics (raw CDR) into a rosbag2 MCAP bag; see the module docstring."""
 
     def __init__(self, **kwargs) -> None:
-        _sanitize_overrides(kwargs)
+        sanitize_overrides(kwargs)
         super().__init__('recorder', **kwargs)
         self._lock = threading.Lock()
         self._bag: Optional[BagWriter] = None
         self._subs: dict = {}
         self._types: dict[str, str] = {}
-        self._skipped: set[str] = set()
         self._message_count = 0
         self._sequences: dict[str, int] = {}     # topic -> last publication sequence number
         self._several_writers: set[str] = set()  # topics whose losses cannot be counted
@@ -158,21 +132,7 @@ class Recorder(Node):
                     type=ParameterType.PARAMETER_STRING, read_only=True,
                     description='Bag folder to create (must not exist or be empty). Required.'),
             ).value
-            topics_descriptor = ParameterDescriptor(
-                type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
-                description='Topics to record; unset/empty records every topic in the '
-                            "node's namespace and /clock.")
-            try:
-                topics = self.declare_parameter(
-                    'topics', Parameter.Type.STRING_ARRAY, topics_descriptor).value
-            except InvalidParameterTypeException:
-                # e.g. `-p topics:=[]` from the command line: an empty list of unknown type
-                override = getattr(self, '_parameter_overrides', {}).get('topics')
-                if override is None or override.value:
-                    raise
-                topics = self.declare_parameter(
-                    'topics', Parameter.Type.STRING_ARRAY, topics_descriptor,
-                    ignore_override=True).value
+            self.topics = TopicSelection(self, 'record')
             custom = self.declare_parameter(
                 'custom_data', [''],
                 ParameterDescriptor(
@@ -182,19 +142,16 @@ class Recorder(Node):
             custom_data = dict(item.split('=', 1) for item in custom if '=' in item)
             if not bag_dir or not str(bag_dir).strip():
                 raise ValueError("parameter 'bag_dir' is required and must be a non-empty path")
-            self._requested: Optional[set[str]] = None
-            if topics:
-                self._requested = {self.resolve_topic_name(t) for t in topics}
             self._bag = BagWriter(bag_dir, custom_data=custom_data)
         except BaseException:
             super().destroy_node()
             raise
         self.bag_path = self._bag.path
-        self.clock_topic = self.resolve_topic_name(CLOCK_TOPIC)   # remaps apply
+        self.clock_topic = self.topics.clock_topic   # remaps apply
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
         self.set_sim_time = follow_sim_time(self)   # from the clock it records or times by
         wall = Clock(clock_type=ClockType.STEADY_TIME)
-        if self.sim_time and not self._wanted(self.clock_topic):
+        if self.sim_time and not self.topics.wanted(self.clock_topic):
             # log times need the clock even when it is not recorded
             self._timing = self.create_subscription(
                 ClockMsg, self.clock_topic, with_message_info(
@@ -208,7 +165,7 @@ class Recorder(Node):
             **{f'{t} published before it reached us': n
                for t, n in sorted(self.before_match.items())}})
         self.get_logger().info(
-            f'recording {sorted(self._requested) if self._requested else "all topics"} '
+            f'recording {self.topics} '
             f'to {self._bag.mcap_path}')
 
     # -- public API ---------------------------------------------------------------------
@@ -277,26 +234,9 @@ class Recorder(Node):
             super().destroy_node()
 
     # -- internals ----------------------------------------------------------------------
-    def _wanted(self, name: str) -> bool:
-        if self._requested is not None:
-            return name in self._requested
-        if name == self.clock_topic:
-            return True
-        if name in _EXCLUDED_AUTO or _is_hidden(name):
-            return False
-        ns = self.get_namespace().rstrip('/')
-        return name.startswith(ns + '/')
-
     def _discover(self) -> None:
-        for name, types in self.get_topic_names_and_types():
-            if name in self._subs or name in self._skipped or not self._wanted(name):
-                continue
-            if self.count_publishers(name) < 1:
-                continue  # subscribe once offers are known, so the QoS can adapt to them
-            if len(types) > 1:
-                self.get_logger().warning(
-                    f'topic {name} has several types {types}; recording {types[0]}')
-            self._subscribe(name, types[0])
+        for name, type_name in self.topics.new_topics():
+            self._subscribe(name, type_name)
 
     def _qos_for(self, name: str, offers) -> QoSProfile:
         profiles = [o.qos_profile for o in offers]
@@ -315,9 +255,8 @@ class Recorder(Node):
 
     def _subscribe(self, name: str, type_name: str) -> None:
         try:
-            msg_type = _import_message(type_name)
+            msg_type = import_message(type_name)
         except (ImportError, AttributeError, ValueError) as exc:
-            self._skipped.add(name)
             self.get_logger().error(f'cannot record {name}: type {type_name} unavailable ({exc})')
             return
         offers = self.get_publishers_info_by_topic(name)
@@ -335,7 +274,6 @@ class Recorder(Node):
                                     qos_profiles_yaml([o.qos_profile for o in offers]),
                                     type_hash)
         except Exception as exc:  # e.g. .msg file not installed
-            self._skipped.add(name)
             self.get_logger().error(f'cannot record {name} ({type_name}): {exc}')
             return
         qos = self._qos_for(name, offers)

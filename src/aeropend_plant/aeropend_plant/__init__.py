@@ -1,1 +1,1 @@
-"""Aeropendulum rigs, nonlinear model, identification, plant and motor nodes."""
+"""Aeropendulum rigs, nonlinear model, identification, plant, motor and viz nodes."""
