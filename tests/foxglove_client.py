@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 import struct
 import threading
 import time
@@ -30,6 +31,7 @@ class Session:
     channels: dict[int, dict] = field(default_factory=dict)      # id -> advertised channel
     messages: dict[str, list[tuple[int, bytes]]] = field(default_factory=dict)  # topic ->
     statuses: list[dict] = field(default_factory=list)
+    subscribed: set[str] = field(default_factory=set)             # topics asked for
     closed_by_server: bool = False
 
     def channel(self, topic: str) -> dict:
@@ -72,8 +74,17 @@ async def _session(url: str, topics: set[str] | None, out: Session, stop: thread
                             wanted.append({'id': c['id'], 'channelId': c['id']})
                     if wanted:
                         await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': wanted}))
+                        out.subscribed.update(subscribed[w['id']] for w in wanted)
                 elif doc['op'] == 'status':
                     out.statuses.append(doc)
+                    # foxglove-sdk 0.30.3 sends an advertisement before it records the
+                    # channel as advertised to this client (ConnectedClient::
+                    # advertise_channels): a subscription that answers it at once can be
+                    # refused as "Unknown channel ID"; asked again, it is taken
+                    m = re.search(r'Unknown channel ID: (\d+)', doc['message'])
+                    if m and int(m.group(1)) in subscribed:
+                        await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                            {'id': int(m.group(1)), 'channelId': int(m.group(1))}]}))
             elif frame[0] == MESSAGE_DATA:
                 sub_id, log_time = struct.unpack_from('<IQ', frame, 1)
                 out.messages.setdefault(subscribed[sub_id], []).append((log_time, frame[13:]))

@@ -62,10 +62,15 @@ def test_a_scenario_is_served_to_a_foxglove_client_as_recorded(tmp_path, ros_dom
     ns = load_scenario(str(scenario)).namespace
     client = Client(url, topics=[f'{ns}/{t}' for t in SHOWN])
     try:
-        out, err = proc.communicate(timeout=240)
+        subscribed = client.wait(lambda s: f'{ns}/encoder' in s.subscribed, timeout=120)
+        out, err = proc.communicate(timeout=240 if subscribed else 1)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
     finally:
         if proc.poll() is None:
             proc.kill()
+    assert subscribed, (client.session, err[-3000:])
     assert proc.returncode == 0, err[-2000:]
     assert client.wait(lambda s: s.closed_by_server, timeout=30)
     session = client.close()

@@ -16,7 +16,7 @@ def test_separate_processes_leave_a_complete_bag_equal_to_the_in_process_run(
     # The runner started the colcon-installed executables, one per node.
     for package, exe in (('aeropend_plant', 'plant'), ('aeropend_plant', 'motor'),
                          ('aeropend_control', 'hinf'), ('aeropend_control', 'reference'),
-                         ('aeropend_msgs_util', 'recorder')):
+                         ('aeropend_plant', 'viz'), ('aeropend_msgs_util', 'recorder')):
         assert executable(package, exe).parts[-3:] == ('lib', package, exe)
     assert (bag / 'metadata.yaml').is_file()
 
@@ -28,13 +28,16 @@ def test_separate_processes_leave_a_complete_bag_equal_to_the_in_process_run(
     ns = sc.namespace
     expected = {f'{ns}/{t}': 1301 for t in ('encoder', 'reference', 'torque_command',
                                             'applied_torque', 'motor_voltages', 'clock')}
+    # the viz node's markers: one array per 20 ms of sim time, 0 to 1.3 s
+    expected[f'{ns}/markers'] = 66
     # the run's /clock lives in its namespace; every node reports on diagnostics (1 Hz)
     assert counts.pop(f'{ns}/diagnostics') > 0
     assert counts == expected
+    assert types[f'{ns}/markers'] == 'visualization_msgs/msg/MarkerArray'
     assert types[f'{ns}/clock'] == 'rosgraph_msgs/msg/Clock'
     assert types[f'{ns}/diagnostics'] == 'diagnostic_msgs/msg/DiagnosticArray'
     assert all(types[t] == 'sensor_msgs/msg/JointState' for t in expected
-               if not t.endswith('clock'))
+               if not t.endswith(('clock', 'markers')))
 
     # Lockstep makes the process layout irrelevant: same encoder series, bit for bit.
     ref = run(sc, tmp_path / 'inproc', in_process=True, log=lambda *_: None)

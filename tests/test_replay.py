@@ -196,8 +196,9 @@ def test_reevaluation_matches_the_controllers_run_offline(tmp_path, ros_domain, 
 
 def test_export_writes_one_csv_per_topic(tmp_path, source_bag):
     paths = export_csv(source_bag, tmp_path / 'csv')
-    # encoder, reference, torque_command, applied_torque, motor_voltages, clock, diagnostics
-    assert len(paths) == 7
+    # encoder, reference, torque_command, applied_torque, motor_voltages, markers, clock,
+    # diagnostics
+    assert len(paths) == 8
     enc = next(p for p in paths if p.name.endswith('encoder.csv'))
     with open(enc) as f:
         rows = list(csv.DictReader(f))
@@ -254,7 +255,9 @@ def test_a_truncated_bag_is_read_with_one_warning(tmp_path, ros_domain, source_b
     reader = BagReader(bag)
     warning = reader.warning
     assert 'unfinished bag' in warning and 'skipped a truncated chunk' in warning
-    assert 0.7 * 1501 < reader.message_counts()['/breganon_pi_step/encoder'] < 0.8 * 1501
+    # (80 % of the file's bytes, which end with its summary and hold the markers' larger
+    # messages besides the samples: 81 % of the encoder samples here, within 70 to 90 %)
+    assert 0.7 * 1501 < reader.message_counts()['/breganon_pi_step/encoder'] < 0.9 * 1501
     assert main(_argv(command, bag, tmp_path)) == 0
     err = capfd.readouterr().err
     assert [line for line in err.splitlines() if 'unfinished bag' in line] == \
