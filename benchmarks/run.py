@@ -15,6 +15,8 @@ live here, not in the tests), and ends with one JSON line.
   CPU % and RSS growth (MB/min) per process.
 - ``lmi_design_s``, ``hinf_synthesis_s``, ``bag_read_msgs_per_s`` (``load_series`` on a
   60 s, 1 kHz bag), and the per-sample cost of the ROS-free pieces.
+- ``batch``: the sweep's closed loop on one core, one case at a time and as a batch
+  (``aeropend_control.batch``): plant steps per second and their ratio.
 
 Speeds on a shared machine vary by tens of percent from minute to minute: every ratio is
 taken against the bare chain run right before, in the same conditions.
@@ -280,6 +282,36 @@ def kernels_us() -> dict:
     return out
 
 
+def batch_speed(quick: bool) -> dict:
+    """Plant steps per second of the sweep's closed loop on one core: one case at a time
+    (``switched.simulate``, the reference) and a batch of cases at once (``batch``), for a
+    switched and an H-infinity set-up, on random rigs of the Yamanaka box."""
+    from aeropend_control import batch, switched, sweep
+    from aeropend_plant.rig import load_rig
+    from threadpoolctl import threadpool_limits
+    rig, dt = load_rig('yamanaka2024'), 1e-3
+    n, seconds = (500, 1.0) if quick else (2000, 2.0)
+    plants = sweep.random_rigs(rig, n, seed=1)
+    profile, initial = sweep.eq17_profile(seconds)
+    out = {}
+    with threadpool_limits(1):
+        for name, u0 in (('switched-published', None), ('hinf-integral', None)):
+            t0 = time.perf_counter()
+            switched.simulate(plants[0], sweep.make_controller(name, u0, rig, dt),
+                              profile.value, seconds, dt, theta_init=initial)
+            one = seconds / dt / (time.perf_counter() - t0)
+            controller = batch.batch_controller(sweep.make_controller(name, u0, rig, dt), n)
+            t0 = time.perf_counter()
+            batch.simulate(batch.RigArrays.of(plants), controller, profile.value, seconds, dt,
+                           theta_init=initial)
+            many = n * seconds / dt / (time.perf_counter() - t0)
+            out[name] = {'per_case_steps_per_s': round(one), 'batch_steps_per_s': round(many),
+                         'batch_size': n, 'ratio': round(many / one, 1)}
+            print(f'batch, {name:18s}: {many:9.0f} plant steps/s in batches of {n}, one at a '
+                  f'time {one:7.0f}: {many / one:.0f}x (one core)')
+    return out
+
+
 def machine() -> dict:
     model = next((line.split(':', 1)[1].strip() for line in
                   Path('/proc/cpuinfo').read_text().splitlines()
@@ -310,6 +342,7 @@ def main(argv=None) -> int:
     result['hinf_synthesis_s'] = round(hinf_synthesis_s(), 4)
     result['lmi_design_s'] = round(lmi_design_s(), 4)
     result['bag_read_msgs_per_s'] = round(bag_read_msgs_per_s(), 0)
+    result['batch'] = batch_speed(args.quick)
     sys.stdout = sys.__stdout__
     print(json.dumps(result))
     return 0

@@ -2,7 +2,9 @@
 speaks it, as Foxglove does when it connects to a ROS robot."""
 
 import dataclasses
+import os
 import re
+import signal
 import socket
 import subprocess
 import sys
@@ -34,6 +36,16 @@ def _short_pi_step(tmp_path, duration=2.0):
     return path
 
 
+def _stop(proc):
+    """A runner that did not finish: SIGINT (it stops its graph), then its whole group."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        return proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        return proc.communicate()
+
+
 def _bag_by_stamp(bag, topic):
     """{stamp: raw CDR} of a bag's topic."""
     return {_stamp(m.data): m.data for m in BagReader(bag).messages([topic])}
@@ -51,7 +63,8 @@ def test_a_scenario_is_served_to_a_foxglove_client_as_recorded(tmp_path, ros_dom
     aeropend = [sys.executable, '-m', 'aeropend_control.cli']
     proc = subprocess.Popen([*aeropend, 'scenario', str(scenario), '--out', str(tmp_path / 'run'),
                              '--live', '--port', '0', '--wait-for-client'],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)   # (its graph is stopped with it)
     url = None
     for line in proc.stdout:   # the runner says where it serves before the loop starts
         m = re.search(r'live: (ws://\S+)', line)
@@ -65,11 +78,10 @@ def test_a_scenario_is_served_to_a_foxglove_client_as_recorded(tmp_path, ros_dom
         subscribed = client.wait(lambda s: f'{ns}/encoder' in s.subscribed, timeout=120)
         out, err = proc.communicate(timeout=240 if subscribed else 1)
     except subprocess.TimeoutExpired:
-        proc.kill()
-        out, err = proc.communicate()
+        out, err = _stop(proc)
     finally:
         if proc.poll() is None:
-            proc.kill()
+            _stop(proc)
     assert subscribed, (client.session, err[-3000:])
     assert proc.returncode == 0, err[-2000:]
     assert client.wait(lambda s: s.closed_by_server, timeout=30)

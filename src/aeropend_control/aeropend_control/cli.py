@@ -4,6 +4,7 @@
     aeropend scenario NAME --out DIR [--mode lockstep|realtime] [--in-process]
                            [--controller hinf[:DESIGN]|switched[:GAINS]] [--no-viz]
                            [--live [--host H] [--port P] [--wait-for-client]]
+                           [--remote NODE ...]
     aeropend compare --out DIR [--scenarios S ...] [--controllers C ...] [--in-process]
     aeropend metrics BAG [--json] [--strict]
     aeropend plot BAG --out PNG
@@ -13,7 +14,9 @@
     aeropend identify
     aeropend design hinf [--rig RIG] [--json [--design published|central|optimal|integral]]
     aeropend design switched [--rig RIG] [--beta B --eta E --eta-x X] [--published] [--json]
-    aeropend sweep [--rig yamanaka2024] [--random N] [--duration S] [--json]
+    aeropend sweep [--rig yamanaka2024] [--random N [--sampling uniform|lhs]] [--seed S]
+                   [--duration S] [--workers W | --scheduler ADDRESS] [--chunk C]
+                   [--out DIR [--resume]] [--json]
     aeropend replay BAG [--rate R] [--loop --timeout S] [--topics T ...] [--start-offset S]
                         [--record OUTDIR] [--live [--host H] [--port P]]
     aeropend reevaluate BAG --controller hinf|switched --out DIR [--set NAME=VALUE ...]
@@ -135,7 +138,7 @@ def cmd_scenario(args) -> int:
         sc = replace(sc, viz=False)
     out = Path(args.out)
     bag = run(sc, out, mode=args.mode, in_process=args.in_process, live=_live(args),
-              log=functools.partial(print, flush=True))
+              log=functools.partial(print, flush=True), remote=tuple(args.remote or ()))
     metrics = analysis.bag_metrics(bag, sc.metrics)
     for warning in metrics['warnings']:
         _warn(warning)
@@ -319,15 +322,24 @@ def cmd_sweep(args) -> int:
 
     from . import sweep
     rig = load_rig(args.rig)
-    cases = sweep.sweep(rig, n_random=args.random, duration=args.duration, seed=args.seed,
-                        workers=args.workers, corners=not args.no_corners)
+    if args.resume and not args.out:
+        raise sweep.StudyError('--resume continues the study in --out DIR: give --out')
+    study = dict(n_random=args.random, duration=args.duration, seed=args.seed,
+                 corners=not args.no_corners, sampling=args.sampling, chunk=args.chunk)
+    if args.out:
+        cases = sweep.run_study(rig, args.out, workers=args.workers, scheduler=args.scheduler,
+                                resume=args.resume, progress=not args.json, **study)
+    else:
+        if args.scheduler:
+            raise sweep.StudyError('--scheduler runs a study: give --out DIR for its table')
+        cases = sweep.sweep(rig, workers=args.workers, **study)
     rows = sweep.worst_cases(cases)
     if args.json:
         print(json.dumps(_jsonable(rows)))
         return 0
     print(f'robustness sweep on {rig.name}: {len(cases)} runs of {args.duration:g} s '
-          f'(64 corners{"" if not args.no_corners else " skipped"}, {args.random} draws), '
-          f'2 % band')
+          f'(64 corners{"" if not args.no_corners else " skipped"}, {args.random} draws'
+          f'{", " + args.sampling if args.random else ""}), 2 % band')
     print(f"  {'controller':20s} {'u0':8s} {'runs':>5s} {'worst OS %':>11s} {'at':>10s} "
           f"{'worst settle s':>15s} {'unsettled':>9s} {'worst end err':>14s}")
     for r in rows:
@@ -335,6 +347,8 @@ def cmd_sweep(args) -> int:
               f"{_fmt(r['worst_overshoot_percent']):>11s} {r['worst_overshoot_at']:>10s} "
               f"{_fmt(r['worst_settling_s']):>15s} {r['unsettled']:9d} "
               f"{r['worst_final_error']:14.3g}")
+    if args.out:
+        print(f'  table {Path(args.out) / sweep.TABLE}, figure {Path(args.out) / sweep.FIGURE}')
     return 0
 
 
@@ -449,6 +463,9 @@ def main(argv=None) -> int:
                    help='run it with another controller: hinf[:published|central|optimal|'
                         'integral] or switched[:designed|published]')
     p.add_argument('--no-viz', action='store_true', help='without the viz node (no markers)')
+    p.add_argument('--remote', nargs='+', metavar='NODE',
+                   help='nodes started elsewhere (another host on the domain): the run '
+                        'prints the command for each and waits for them')
     _live_arguments(p)
     p.add_argument('--wait-for-client', action='store_true',
                    help='--live: start the loop only once a client has subscribed to the '
@@ -511,7 +528,16 @@ def main(argv=None) -> int:
     p.add_argument('--duration', type=positive_seconds, default=20.0,
                    help='seconds of eq. 17 per run')
     p.add_argument('--seed', type=int, default=0)
-    p.add_argument('--workers', type=positive_count, default=2)
+    p.add_argument('--sampling', choices=('uniform', 'lhs'), default='uniform',
+                   help='random draws: independent uniform ones, or a Latin hypercube')
+    p.add_argument('--workers', type=positive_count, default=2, help='local processes')
+    p.add_argument('--scheduler', metavar='ADDRESS',
+                   help='run the chunks on a Dask cluster (tcp://host:8786)')
+    p.add_argument('--chunk', type=positive_count, default=2000,
+                   help='cases simulated together, per task (2000)')
+    p.add_argument('--out', help='folder for the table (sweep.csv) and figure (sweep.png)')
+    p.add_argument('--resume', action='store_true',
+                   help='continue the study whose partial table is in --out')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_sweep)
     p = sub.add_parser('replay', help='publish a bag with its recorded timing')

@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shlex
 import signal
 import subprocess
 import time
@@ -518,10 +519,13 @@ def _make_nodes_in_process(scenario: Scenario, mode: str, bag_dir: Path, context
 
 def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
         in_process: bool = False, log=print, timing: dict | None = None,
-        live: Live | None = None) -> Path:
+        live: Live | None = None, remote: tuple[str, ...] = ()) -> Path:
     """Run a scenario through ROS; return the bag folder. ``timing``, if given, gets the
     loop's ``wall_s`` from its first step to its last, and its ``steps``. ``live``: serve
-    it over the Foxglove WebSocket protocol while it runs."""
+    it over the Foxglove WebSocket protocol while it runs. ``remote``: nodes of the graph
+    this runner does not start: they run elsewhere (another machine on the same ROS
+    domain), each started with the command the runner logs (``remote: ...``), and the
+    run waits for them as for its own."""
     import rclpy
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
@@ -529,6 +533,11 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
 
     if mode not in MODES:
         raise ScenarioError(f'mode must be one of {MODES}, got {mode!r}')
+    unknown = [n for n in remote if n not in scenario.graph]
+    if unknown or (remote and in_process):
+        raise ScenarioError(f"--remote names nodes of the graph {scenario.graph} run as "
+                            f"separate processes, got {list(remote)}"
+                            f"{' in one process' if in_process else ''}")
     out_dir = Path(out_dir)
     import tempfile
 
@@ -565,7 +574,8 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
             for n in nodes:
                 executor.add_node(n)
         else:
-            _spawn(scenario, mode, bag_dir, out_dir, procs)
+            for command in _spawn(scenario, mode, bag_dir, out_dir, procs, remote):
+                log(f'  remote: {command}')
         waiting_for: list = []   # what the start waits for besides the graph
         if live is not None:
             bridge = _start_bridge(scenario, live, context)
@@ -637,23 +647,27 @@ def _start_bridge(scenario: Scenario, live: Live, context):
         raise ScenarioError(f'--live: {exc}') from None
 
 
-def _spawn(scenario: Scenario, mode: str, bag_dir: Path, out_dir: Path, procs: dict) -> dict:
+def _spawn(scenario: Scenario, mode: str, bag_dir: Path, out_dir: Path, procs: dict,
+           remote: tuple[str, ...] = ()) -> list[str]:
     """Start the graph's executables into ``procs`` (the caller's, so that a failure
-    part-way still leaves every started process to ``_stop``)."""
+    part-way still leaves every started process to ``_stop``), all but the ``remote``
+    ones; return the command lines that start those (``ros2 run`` on a full install)."""
     params_file = out_dir / 'params.yaml'
     write_params_file(scenario, mode, bag_dir, params_file)
     logs = out_dir / 'logs'
     logs.mkdir(exist_ok=True)
     names = ['recorder'] + scenario.graph
-    commands = {name: [str(executable(*NODES[name][:2])), '--ros-args', '-r',
-                       f'__ns:={scenario.namespace}', *scenario.remaps(),
-                       '--params-file', str(params_file)]
-                for name in names}   # all resolved before anything starts
+    ros_args = ['--ros-args', '-r', f'__ns:={scenario.namespace}', *scenario.remaps(),
+                '--params-file', str(params_file.resolve())]
+    commands = {name: [str(executable(*NODES[name][:2])), *ros_args]
+                for name in names if name not in remote}   # resolved before anything starts
     for name in names:
+        if name in remote:
+            continue
         with open(logs / f'{name}.log', 'w') as log:
             procs[name] = subprocess.Popen(commands[name], stdout=log,
                                            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-    return procs
+    return [shlex.join([str(executable(*NODES[name][:2])), *ros_args]) for name in remote]
 
 
 def _log_tail(out_dir: Path, name: str, lines: int = 5) -> str:

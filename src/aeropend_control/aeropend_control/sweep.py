@@ -21,6 +21,7 @@ steps, and the worst error at the end of a segment.
 from __future__ import annotations
 
 import itertools
+import sys
 import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -29,7 +30,7 @@ import numpy as np
 
 from aeropend_plant.rig import Rig, rig_from_params
 
-from . import hinf, switched
+from . import batch, hinf, switched
 from .metrics import profile_metrics
 from .reference import make_profile
 
@@ -48,17 +49,41 @@ def corner_rigs(rig: Rig) -> list[Rig]:
     return out
 
 
-def random_rigs(rig: Rig, n: int, seed: int = 0) -> list[Rig]:
-    """n rigs with parameters drawn uniformly inside the box."""
-    rng = np.random.default_rng(seed)
+SAMPLINGS = ('uniform', 'lhs')
+
+
+def random_rigs(rig: Rig, n: int, seed: int = 0, sampling: str = 'uniform') -> list[Rig]:
+    """n rigs with parameters drawn inside the box: ``uniform`` (independent draws, numpy's
+    default generator) or ``lhs`` (a Latin hypercube, scipy.stats.qmc: each parameter's
+    range cut into n equal strata, one draw in each; for large studies it covers the six
+    dimensions evenly with no clusters or holes)."""
+    if sampling not in SAMPLINGS:
+        raise ValueError(f'sampling must be one of {SAMPLINGS}, got {sampling!r}')
+    if sampling == 'lhs':
+        from scipy.stats import qmc
+        unit = qmc.LatinHypercube(d=len(UNCERTAIN), seed=seed).random(n) if n else []
+    else:
+        rng = np.random.default_rng(seed)
     out = []
-    for _ in range(n):
+    for i in range(n):
         params = dict(rig.params, name=f'{rig.name}-draw', model=rig.model)
-        for key in UNCERTAIN:
+        for j, key in enumerate(UNCERTAIN):
             lo, hi = params[f'{key}_range']
-            params[key] = float(rng.uniform(lo, hi))
+            params[key] = float(lo + unit[i][j] * (hi - lo)) if sampling == 'lhs' \
+                else float(rng.uniform(lo, hi))
         out.append(rig_from_params(params))
     return out
+
+
+def cases(rig: Rig, n_random: int = 0, seed: int = 0, corners: bool = True,
+          sampling: str = 'uniform') -> list[tuple[str, Rig]]:
+    """The study's plants, labelled: ``corner i`` (the 64 corners), then ``draw i``."""
+    if rig.model != 'counterweight':
+        raise ValueError(f"the sweep needs a rig with parameter intervals "
+                         f"(yamanaka2024), got '{rig.name}'")
+    plants = [(f'corner {i}', r) for i, r in enumerate(corner_rigs(rig))] if corners else []
+    return plants + [(f'draw {i}', r)
+                     for i, r in enumerate(random_rigs(rig, n_random, seed, sampling))]
 
 
 class HinfLoop:
@@ -90,54 +115,137 @@ def make_controller(name: str, u0: float | None, nominal: Rig, dt: float):
     return switched.SwitchedController(_designs[name], u0=u0, dt=dt)
 
 
+def setups(names: tuple[str, ...] = CONTROLLERS) -> list[tuple[str, str, float | None]]:
+    """``(controller, u0 label, u0)`` of each controller set-up: the switched ones with
+    each of the three u0 values, the H-infinity ones once."""
+    return [(name, lab, u0) for name in names
+            for lab, u0 in (U0S if name not in _HINF else (('-', None),))]
+
+
 @dataclass(frozen=True)
 class Case:
     controller: str
     u0: str
-    corner: str
+    corner: str          # the case's label: 'corner i' or 'draw i'
     overshoot: float | None
     settling: float | None
     final_error: float
+    parameters: tuple[float, ...] = ()   # the plant's UNCERTAIN values, in that order
+
+
+def eq17_profile(duration: float):
+    """Eq. 17 up to ``duration``, and the angle it starts at."""
+    times, values, initial = EQ17
+    keep = [i for i, t in enumerate(times) if t < duration]
+    return make_profile([times[i] for i in keep], [values[i] for i in keep], initial), initial
+
+
+def case_metrics(t, theta, r) -> tuple[float | None, float | None, float]:
+    """Worst overshoot and 2 % settling time over the reference steps (None: a step that
+    never settles), and the worst error at the end of a segment."""
+    steps = profile_metrics(t, theta, r, band=0.02)
+    over = [s['overshoot_percent'] for s in steps]
+    settle = [s['settling_time'] for s in steps]
+    ends = [abs(r[i - 1] - theta[i - 1])
+            for i in list(np.flatnonzero(np.diff(r)) + 1) + [len(t)]]
+    return (max(over) if over else None,
+            None if any(s is None for s in settle) else (max(settle) if settle else None),
+            float(max(ends)))
+
+
+def _parameters(rig: Rig) -> tuple[float, ...]:
+    return tuple(float(rig.params[k]) for k in UNCERTAIN)
 
 
 def _run(job) -> Case:
+    """One case, one at a time: the reference the batch engine is held to."""
     name, u0_label, u0, nominal, rig, duration, dt, label = job
-    times, values, initial = EQ17
-    keep = [i for i, t in enumerate(times) if t < duration]
-    profile = make_profile([times[i] for i in keep], [values[i] for i in keep], initial)
+    profile, initial = eq17_profile(duration)
     controller = make_controller(name, u0, nominal, dt)
     res = switched.simulate(rig, controller, profile.value, duration, dt, theta_init=initial)
-    steps = profile_metrics(res.t, res.theta, res.r, band=0.02)
-    over = [s['overshoot_percent'] for s in steps]
-    settle = [s['settling_time'] for s in steps]
-    ends = [abs(res.r[i - 1] - res.theta[i - 1])
-            for i in list(np.flatnonzero(np.diff(res.r)) + 1) + [len(res.t)]]
-    return Case(name, u0_label, label, max(over) if over else None,
-                None if any(s is None for s in settle) else (max(settle) if settle else None),
-                float(max(ends)))
+    return Case(name, u0_label, label, *case_metrics(res.t, res.theta, res.r),
+                parameters=_parameters(rig))
+
+
+def run_chunk(job) -> list[Case]:
+    """A chunk of cases under one controller set-up, as one batch (``batch.simulate``).
+    ``controller`` is a fresh one-case controller designed for the nominal rig; every case
+    gets its own copy of its state."""
+    controller, name, u0_label, plants, duration, dt = job
+    profile, initial = eq17_profile(duration)
+    res = batch.simulate(batch.RigArrays.of([r for _, r in plants]),
+                         batch.batch_controller(controller, len(plants)), profile.value,
+                         duration, dt, theta_init=initial)
+    return [Case(name, u0_label, label, *case_metrics(res.t, res.theta[i], res.r),
+                 parameters=_parameters(rig)) for i, (label, rig) in enumerate(plants)]
+
+
+def chunk_jobs(rig: Rig, plants: list[tuple[str, Rig]], duration: float, dt: float,
+               names: tuple[str, ...] = CONTROLLERS, chunk: int = 2000,
+               done: set[tuple[str, str, str]] = frozenset()) -> list[tuple]:
+    """The study as ``run_chunk`` jobs: every set-up × chunks of at most ``chunk`` of the
+    plants not ``done`` yet (``(controller, u0, label)``). The controllers are designed
+    here, once; a job carries its own (a Dask worker on another machine has no designs)."""
+    if chunk < 1:
+        raise ValueError(f'chunk must be >= 1, got {chunk}')
+    jobs = []
+    for name, u0_label, u0 in setups(names):
+        todo = [(label, r) for label, r in plants if (name, u0_label, label) not in done]
+        if not todo:
+            continue
+        controller = make_controller(name, u0, rig, dt)
+        for i in range(0, len(todo), chunk):
+            jobs.append((controller, name, u0_label, todo[i:i + chunk], duration, dt))
+    return jobs
 
 
 def sweep(rig: Rig, n_random: int = 0, duration: float = 20.0, dt: float = 1e-3,
           seed: int = 0, workers: int = 2, corners: bool = True,
-          names: tuple[str, ...] = CONTROLLERS) -> list[Case]:
-    """Every controller × u0 × (64 corners + n_random draws), in ``workers`` processes."""
-    if rig.model != 'counterweight':
-        raise ValueError(f"the sweep needs a rig with parameter intervals "
-                         f"(yamanaka2024), got '{rig.name}'")
-    plants = [(f'corner {i}', r) for i, r in enumerate(corner_rigs(rig))] if corners else []
-    plants += [(f'draw {i}', r) for i, r in enumerate(random_rigs(rig, n_random, seed))]
-    for name in names:   # design once, here, so forked workers inherit the designs
-        if name not in _HINF:
-            make_controller(name, None, rig, dt)
-    jobs = [(name, lab, u0, rig, plant, duration, dt, label)
-            for name in names
-            for lab, u0 in (U0S if name not in _HINF else (('-', None),))
-            for label, plant in plants]
+          names: tuple[str, ...] = CONTROLLERS, sampling: str = 'uniform',
+          engine: str = 'batch', chunk: int = 2000) -> list[Case]:
+    """Every controller × u0 × (64 corners + n_random draws), in ``workers`` local
+    processes: ``engine='batch'`` a chunk of cases at a time (``run_chunk``), or
+    ``'per-case'`` one at a time (``_run``, the reference). For a table, a cluster and
+    ``--resume``, see :func:`run_study`."""
+    plants = cases(rig, n_random, seed, corners, sampling)
+    if engine == 'per-case':
+        for name in names:   # design once, here, so forked workers inherit the designs
+            if name not in _HINF:
+                make_controller(name, None, rig, dt)
+        jobs = [(name, lab, u0, rig, plant, duration, dt, label)
+                for name, lab, u0 in setups(names) for label, plant in plants]
+        if workers > 1 and len(jobs) > 1:
+            import multiprocessing
+            with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context('fork')
+                                     ) as pool:
+                return list(pool.map(_run, jobs, chunksize=4))
+        return [_run(j) for j in jobs]
+    if engine != 'batch':
+        raise ValueError(f"engine must be 'batch' or 'per-case', got {engine!r}")
+    return sorted_cases(c for cs in _map(run_chunk, chunk_jobs(
+        rig, plants, duration, dt, names, chunk), workers) for c in cs)
+
+
+def _map(fn, jobs, workers: int):
     if workers > 1 and len(jobs) > 1:
         import multiprocessing
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context('fork')) as pool:
-            return list(pool.map(_run, jobs, chunksize=4))
-    return [_run(j) for j in jobs]
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context('fork')
+                                 ) as pool:
+            return list(pool.map(fn, jobs))
+    return [fn(j) for j in jobs]
+
+
+def _order(case: Case) -> tuple:
+    setup = [(n, lab) for n, lab, _ in setups()]
+    kind, _, index = case.corner.partition(' ')
+    key = (case.controller, case.u0)
+    return (setup.index(key) if key in setup else len(setup), key, kind != 'corner',
+            int(index) if index.isdigit() else index)
+
+
+def sorted_cases(items) -> list[Case]:
+    """Cases in the study's order: set-up, then corners, then draws, by number."""
+    return sorted(items, key=_order)
 
 
 def worst_cases(cases: list[Case]) -> list[dict]:
@@ -156,3 +264,209 @@ def worst_cases(cases: list[Case]) -> list[dict]:
                          worst_settling_s=worst_st.settling, worst_settling_at=worst_st.corner,
                          unsettled=len(unsettled), worst_final_error=worst_err.final_error))
     return rows
+
+
+# -- a study on disk: the table, --resume, a cluster -------------------------------------
+
+TABLE = 'sweep.csv'
+STUDY = 'study.json'
+FIGURE = 'sweep.png'
+COLUMNS = ('case', *UNCERTAIN, 'controller', 'u0', 'overshoot_percent', 'settling_s',
+           'final_error')
+
+
+class StudyError(ValueError):
+    """A study that cannot be written, resumed or run as asked (said in one line)."""
+
+
+def _cell(v) -> str:
+    return '' if v is None else repr(v) if isinstance(v, float) else str(v)
+
+
+def _row(case: Case) -> list[str]:
+    return [case.corner, *map(_cell, case.parameters), case.controller, case.u0,
+            _cell(case.overshoot), _cell(case.settling), _cell(case.final_error)]
+
+
+def read_table(path) -> list[Case]:
+    """The cases of a table written by :func:`run_study` (complete or partial: a run that
+    was stopped leaves whole rows only, each chunk's rows written at once)."""
+    import csv
+    from pathlib import Path
+    path = Path(path)
+    try:
+        with path.open(newline='') as f:
+            rows = list(csv.reader(f))
+    except OSError as exc:
+        raise StudyError(f'{path}: cannot read the table: {exc.strerror}') from None
+    if not rows or tuple(rows[0]) != COLUMNS:
+        raise StudyError(f'{path}: not a sweep table (its header is not {",".join(COLUMNS)})')
+    out = []
+    n = len(UNCERTAIN)
+    for i, row in enumerate(rows[1:], start=2):
+        if len(row) != len(COLUMNS):
+            raise StudyError(f'{path}: line {i} has {len(row)} cells, not {len(COLUMNS)}')
+        try:
+            num = [None if c == '' else float(c) for c in row[n + 3:]]
+            out.append(Case(row[n + 1], row[n + 2], row[0], num[0], num[1], num[2],
+                            tuple(float(c) for c in row[1:n + 1])))
+        except ValueError:
+            raise StudyError(f'{path}: line {i} holds a cell that is not a number') from None
+    return out
+
+
+def _write_table(path, cases: list[Case]) -> None:
+    import csv
+    tmp = path.with_suffix('.tmp')
+    with tmp.open('w', newline='') as f:
+        w = csv.writer(f)
+        w.writerow(COLUMNS)
+        w.writerows(_row(c) for c in cases)
+    tmp.replace(path)
+
+
+def _executor(workers: int, scheduler: str | None):
+    """What runs the chunks: a Dask cluster (``scheduler``: its address), ``workers``
+    local processes, or this process."""
+    if scheduler:
+        try:
+            from distributed import Client
+            client = Client(scheduler, timeout='30s')
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise StudyError(f'--scheduler {scheduler}: cannot reach the Dask scheduler: '
+                             f'{exc}') from None
+        return client.get_executor(pure=False), client
+    if workers > 1:
+        # fork: a spawned worker would run the `aeropend` script (it has no main guard)
+        import multiprocessing
+        return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(
+            'fork')), None
+    return None, None
+
+
+def run_study(rig: Rig, out_dir, *, n_random: int = 0, seed: int = 0,
+              sampling: str = 'uniform', corners: bool = True, duration: float = 20.0,
+              dt: float = 1e-3, names: tuple[str, ...] = CONTROLLERS, chunk: int = 2000,
+              workers: int = 2, scheduler: str | None = None, resume: bool = False,
+              progress: bool = True, figure: bool = True) -> list[Case]:
+    """The sweep as a study in ``out_dir``: ``sweep.csv`` (a row per case and set-up: its
+    parameters and metrics), ``study.json`` (what was asked, so ``resume`` continues the
+    same study) and ``sweep.png`` (:func:`plot_study`). Chunks of cases run on a Dask
+    cluster, local processes or here; each finished chunk's rows are appended at once, so
+    a stopped study resumes from its table. The table ends sorted in the study's order:
+    the same bytes whatever the chunking, the workers or the cluster."""
+    import json
+    from concurrent.futures import as_completed
+    from pathlib import Path
+    out = Path(out_dir)
+    study = dict(rig=rig.name, n_random=n_random, seed=seed, sampling=sampling,
+                 corners=corners, duration=duration, dt=dt, controllers=list(names))
+    table, meta = out / TABLE, out / STUDY
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        done: list[Case] = []
+        if table.exists() or meta.exists():
+            if not resume:
+                raise StudyError(f'{out}: holds a study already; --resume continues it, or '
+                                 f'give another --out')
+            try:
+                previous = json.loads(meta.read_text())
+            except (OSError, ValueError):
+                raise StudyError(f'{meta}: missing or not JSON: cannot tell which study '
+                                 f'{table} belongs to') from None
+            if previous != study:
+                raise StudyError(f'{out}: holds another study ({previous}); --resume runs '
+                                 f'the same one')
+            done = read_table(table) if table.exists() else []
+        meta.write_text(json.dumps(study, indent=1) + '\n')
+        if not table.exists():
+            _write_table(table, [])
+    except OSError as exc:
+        raise StudyError(f'{out}: {exc.strerror}') from None
+    plants = cases(rig, n_random, seed, corners, sampling)
+    keys = {(n, lab) for n, lab, _ in setups(names)}
+    done = [c for c in done if (c.controller, c.u0) in keys]
+    jobs = chunk_jobs(rig, plants, duration, dt, names, chunk,
+                      done={(c.controller, c.u0, c.corner) for c in done})
+    total = len(plants) * len(keys)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=total, initial=len(done), unit='case', desc='sweep',
+                   file=sys.stderr, smoothing=0.05)
+    results = list(done)
+    executor, client = _executor(workers, scheduler) if jobs else (None, None)
+    try:
+        import csv
+        with table.open('a', newline='') as f:
+            writer = csv.writer(f)
+
+            def take(chunk_cases):
+                writer.writerows(_row(c) for c in chunk_cases)
+                f.flush()
+                results.extend(chunk_cases)
+                if bar is not None:
+                    bar.update(len(chunk_cases))
+            if executor is None:
+                for job in jobs:
+                    take(run_chunk(job))
+            else:
+                futures = [executor.submit(run_chunk, job) for job in jobs]
+                for future in as_completed(futures):
+                    take(future.result())
+    finally:
+        if executor is not None:
+            try:   # (a stopped study leaves no chunk running behind it)
+                executor.shutdown(wait=False, cancel_futures=True)
+            except TypeError:   # Dask's executor has no cancel_futures
+                executor.shutdown(wait=False)
+        if client is not None:
+            client.close()
+        if bar is not None:
+            bar.close()
+    results = sorted_cases(results)
+    _write_table(table, results)
+    if figure:
+        plot_study(results, out / FIGURE, title=f'{rig.name}: {len(plants)} plants, '
+                   f'{duration:g} s of eq. 17')
+    return results
+
+
+def plot_study(cases_: list[Case], png, title: str = '') -> None:
+    """Distributions of worst overshoot, settling time and final error per controller set-up,
+    the worst case of each marked and named; cases that never settle are counted."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    order = [k for k in dict.fromkeys((c.controller, c.u0) for c in cases_)]
+    labels = [f'{n}\n{u}' if u != '-' else n for n, u in order]
+    fig, axes = plt.subplots(3, 1, figsize=(11, 10), sharex=True)
+    metrics = (('overshoot', 'worst overshoot [%]', False),
+               ('settling', 'worst 2 % settling [s]', False),
+               ('final_error', 'worst error at a segment end [rad]', True))
+    for ax, (field, ylabel, log) in zip(axes, metrics):
+        for x, key in enumerate(order, start=1):
+            group = [c for c in cases_ if (c.controller, c.u0) == key]
+            values = [getattr(c, field) for c in group if getattr(c, field) is not None]
+            if values:
+                ax.boxplot([values], positions=[x], widths=0.6, showfliers=True,
+                           flierprops=dict(markersize=2, alpha=0.4))
+                worst = max(group, key=lambda c: -math.inf if getattr(c, field) is None
+                            else getattr(c, field))
+                ax.plot([x], [getattr(worst, field)], 'rx', markersize=8)
+                ax.annotate(worst.corner, (x, getattr(worst, field)), fontsize=7,
+                            xytext=(4, 2), textcoords='offset points', color='r')
+            missing = len(group) - len(values)
+            if missing and field == 'settling':
+                ax.annotate(f'{missing} never settle', (x, 0), fontsize=7, ha='center',
+                            xytext=(0, -12), textcoords='offset points', color='purple',
+                            xycoords=('data', 'axes fraction'))
+        ax.set_ylabel(ylabel)
+        if log:
+            ax.set_yscale('log')
+        ax.grid(alpha=0.3)
+    axes[-1].set_xticks(range(1, len(order) + 1), labels, fontsize=8)
+    axes[0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(png, dpi=90)
+    plt.close(fig)

@@ -18,23 +18,27 @@ import numpy as np
 from .rig import Rig
 
 
-def acceleration(rig: Rig, theta: float, omega: float, tau: float) -> float:
-    """θ'' from eq. 2.1."""
-    return (-rig.k_g * math.sin(theta) - rig.b * omega + tau) / rig.J
+def acceleration(rig: Rig, theta: float, omega: float, tau: float, sin=math.sin) -> float:
+    """θ'' from eq. 2.1. (``rig`` needs only ``k_g``, ``b`` and ``J``: with arrays of them
+    and ``sin=np.sin`` this is every case of a batch at once, the same operations in the
+    same order, so each case is bit for bit the one-case result.)"""
+    return (-rig.k_g * sin(theta) - rig.b * omega + tau) / rig.J
 
 
-def rk4_step(rig: Rig, theta: float, omega: float, tau: float, dt: float) -> tuple[float, float]:
-    """One classical Runge–Kutta step of length dt with τ held constant."""
-    k1t, k1w = omega, acceleration(rig, theta, omega, tau)
+def rk4_step(rig: Rig, theta: float, omega: float, tau: float, dt: float,
+             sin=math.sin) -> tuple[float, float]:
+    """One classical Runge–Kutta step of length dt with τ held constant (on arrays too, as
+    :func:`acceleration`)."""
+    k1t, k1w = omega, acceleration(rig, theta, omega, tau, sin)
     k2t = omega + 0.5 * dt * k1w
-    k2w = acceleration(rig, theta + 0.5 * dt * k1t, k2t, tau)
+    k2w = acceleration(rig, theta + 0.5 * dt * k1t, k2t, tau, sin)
     k3t = omega + 0.5 * dt * k2w
-    k3w = acceleration(rig, theta + 0.5 * dt * k2t, k3t, tau)
+    k3w = acceleration(rig, theta + 0.5 * dt * k2t, k3t, tau, sin)
     k4t = omega + dt * k3w
-    k4w = acceleration(rig, theta + dt * k3t, k4t, tau)
-    theta += dt / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
-    omega += dt / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
-    return theta, omega
+    k4w = acceleration(rig, theta + dt * k3t, k4t, tau, sin)
+    # (new values, not +=: on arrays that would change the caller's)
+    return (theta + dt / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t),
+            omega + dt / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w))
 
 
 @dataclass

@@ -1,0 +1,204 @@
+"""Closed loops over a batch of cases at once (ROS-free): one numpy expression per step for
+every case, each case a rig of its own.
+
+The one-case loop (``switched.simulate`` with a controller of ``switched`` or
+``sweep.HinfLoop``) stays the reference; the batch is the same arithmetic on arrays:
+
+- the plant is ``aeropend_plant.model.rk4_step`` itself (eq. 1 of Yamanaka 2024, RK4, the
+  same substeps, torque held over a sample), given arrays of k_g, b, J and ``np.sin``;
+- the actuator is the motor node's ``passthrough`` clamp to [0, τ_max] (the counterweight
+  rig's only propeller) or none (``ideal``);
+- the controllers repeat their one-case steps operation for operation: the switched law
+  of eq. 12/14 with its velocity estimate, integrator and hysteresis
+  (:class:`BatchSwitched`), feedback linearization with a discrete H∞ controller and its
+  reference prefilter (:class:`BatchHinf`). Sums run in a fixed order of Python loops
+  over the few states, never through BLAS, whose blocking could depend on the batch size:
+  so a case's result does not depend on which cases share its batch.
+
+Elementwise IEEE arithmetic in the same order gives the same bits, so a batch equals the
+one-case runs wherever numpy's ``sin`` equals ``math.sin`` (everywhere on this machine);
+the tests hold it to 1e-12 on every corner of the sweep.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+from aeropend_plant.model import rk4_step
+
+from . import hinf
+from .switched import SwitchedController
+
+
+@dataclass(frozen=True)
+class RigArrays:
+    """k_g, b, J (and τ_max) of each case, shape (N,): what the plant model reads."""
+
+    k_g: np.ndarray
+    b: np.ndarray
+    J: np.ndarray
+    tau_max: np.ndarray
+
+    @classmethod
+    def of(cls, rigs: Sequence) -> 'RigArrays':
+        if not rigs:
+            raise ValueError('a batch needs at least one rig')
+        tau = [r.tau_max if r.tau_max is not None else math.inf for r in rigs]
+        return cls(*(np.array([getattr(r, k) for r in rigs], dtype=np.float64)
+                     for k in ('k_g', 'b', 'J')), np.array(tau, dtype=np.float64))
+
+    def __len__(self) -> int:
+        return self.k_g.size
+
+
+class BatchSwitched:
+    """:class:`switched.SwitchedController` over N cases (one design, N states)."""
+
+    def __init__(self, controller: SwitchedController, n: int) -> None:
+        c = controller
+        self.K, self.c, self.P = c._K, c._c, c._P
+        self.u0, self.theta0, self.dt = c.u0, c.theta0, c.dt
+        self.hysteresis, self.tau = c.hysteresis, c.velocity_tau
+        self.velocity_method, self.integrator = c.velocity_method, c.integrator
+        self.xi = np.zeros(n)
+        self.omega_hat = np.zeros(n)
+        self.sigma: np.ndarray | None = None      # 0-based
+        self.theta_prev: np.ndarray | None = None
+        self.e_prev: np.ndarray | None = None
+        self._rows = np.arange(n)
+
+    def _velocity(self, theta: np.ndarray) -> np.ndarray:
+        if self.theta_prev is None:
+            self.theta_prev = theta
+            return self.omega_hat
+        d, tau, dt = theta - self.theta_prev, self.tau, self.dt
+        if self.velocity_method == 'backward':
+            w = (tau * self.omega_hat + d) / (tau + dt)
+        else:
+            w = ((2 * tau - dt) * self.omega_hat + 2 * d) / (2 * tau + dt)
+        self.theta_prev = theta
+        self.omega_hat = w
+        return w
+
+    def step(self, theta: np.ndarray, r: float) -> np.ndarray:
+        w = self._velocity(theta)
+        x1 = theta - self.theta0
+        e = x1 - (r - self.theta0)
+        if self.integrator == 'trapezoid':
+            if self.e_prev is not None:
+                self.xi = self.xi + 0.5 * self.dt * (e + self.e_prev)
+            self.e_prev = e
+        xi = self.xi
+        c = self.c
+        s = c[0] * x1 + c[1] * w + c[2] * xi
+        kx = np.stack([k[0] * x1 + k[1] * w + k[2] * xi for k in self.K], axis=1)
+        f = -s[:, None] * kx
+        i_min = np.argmin(f, axis=1)          # the smallest index among equal minima
+        if self.hysteresis > 0.0 and self.sigma is not None:
+            x = (x1, w, xi)
+            V = 0.0
+            for a in range(3):
+                for b in range(3):
+                    V = V + x[a] * self.P[a][b] * x[b]
+            keep = f[self._rows, self.sigma] - f[self._rows, i_min] <= self.hysteresis * V
+            sigma = np.where(keep, self.sigma, i_min)
+        else:
+            sigma = i_min
+        self.sigma = sigma
+        u = self.u0 - kx[self._rows, sigma]
+        if self.integrator == 'forward':
+            self.xi = self.xi + self.dt * e
+        return u
+
+
+class _StateSpace:
+    """:class:`hinf.DiscreteController` (no anti-windup) over N cases."""
+
+    def __init__(self, controller: hinf.DiscreteController, n: int) -> None:
+        self.A = [[float(v) for v in row] for row in controller._a]
+        self.B = [float(v) for v in controller._b]
+        self.C = [float(v) for v in controller._c]
+        self.D = controller._d
+        self.x = [np.zeros(n) for _ in self.B]
+
+    def _dot(self, row, x):
+        # the one-case ``c @ x`` sums in index order; so does this
+        out = row[0] * x[0]
+        for j in range(1, len(x)):
+            out = out + row[j] * x[j]
+        return out
+
+    def step(self, e: np.ndarray) -> np.ndarray:
+        u = self._dot(self.C, self.x) + self.D * e
+        self.x = [self._dot(self.A[i], self.x) + self.B[i] * e for i in range(len(self.x))]
+        return u
+
+
+class BatchHinf:
+    """:class:`sweep.HinfLoop` over N cases: τ = k_g sin θ + K(z)(F(z) r − θ), the
+    nominal k_g and one design for every case."""
+
+    def __init__(self, loop, n: int) -> None:
+        self.k_g, self.n = loop.k_g, n
+        self.K = _StateSpace(loop.K, n)
+        f = loop.F._f
+        # the prefilter sees one r for all cases: a copy of the one-case filter runs once
+        self.F_scalar = copy.deepcopy(f)
+        self._settled = False
+
+    def step(self, theta: np.ndarray, r: float) -> np.ndarray:
+        if self.F_scalar is not None:
+            if not self._settled:
+                self.F_scalar.settle(r)
+                self._settled = True
+            r = self.F_scalar.step(r)
+        return self.k_g * np.sin(theta) + self.K.step(r - theta)
+
+
+def batch_controller(controller, n: int):
+    """The batch form of a one-case controller (a SwitchedController or a HinfLoop), fresh."""
+    if isinstance(controller, SwitchedController):
+        return BatchSwitched(controller, n)
+    if hasattr(controller, 'K') and hasattr(controller, 'F'):
+        return BatchHinf(controller, n)
+    raise TypeError(f'no batch form of {type(controller).__name__}')
+
+
+@dataclass
+class BatchResult:
+    """Samples k = 0 … n−1 at t_k = k dt of every case: θ_k (shape (N, n)) as the
+    controller saw it, and the reference r_k (shape (n,), the same for every case)."""
+
+    t: np.ndarray
+    theta: np.ndarray
+    r: np.ndarray
+
+
+def simulate(rigs: RigArrays, controller, reference_fn: Callable[[float], float],
+             t_final: float, dt: float, theta_init: float = 0.0, *, substeps: int = 10,
+             actuator: str = 'motor') -> BatchResult:
+    """Every case of ``rigs`` in closed loop with its own copy of ``controller`` (a batch
+    controller from :func:`batch_controller`), as ``switched.simulate`` runs one."""
+    if actuator not in ('motor', 'ideal'):
+        raise ValueError(f"actuator must be 'motor' or 'ideal', got {actuator!r}")
+    n_cases, n = len(rigs), int(round(t_final / dt))
+    theta = np.full(n_cases, float(theta_init))
+    omega = np.zeros(n_cases)
+    history = np.empty((n_cases, n))
+    rr = np.empty(n)
+    h = dt / substeps
+    clamp = actuator == 'motor'
+    for k in range(n):
+        r = reference_fn(k * dt)
+        u = controller.step(theta, r)
+        tau = np.minimum(np.maximum(u, 0.0), rigs.tau_max) if clamp else u
+        history[:, k] = theta
+        rr[k] = r
+        for _ in range(substeps):
+            theta, omega = rk4_step(rigs, theta, omega, tau, h, np.sin)
+    return BatchResult(np.arange(n) * dt, history, rr)
