@@ -296,9 +296,10 @@ def batch_speed(quick: bool) -> dict:
     out = {}
     with threadpool_limits(1):
         for name, u0 in (('switched-published', None), ('hinf-integral', None)):
+            alone = sweep.make_controller(name, u0, rig, dt)   # (designed before timing)
             t0 = time.perf_counter()
-            switched.simulate(plants[0], sweep.make_controller(name, u0, rig, dt),
-                              profile.value, seconds, dt, theta_init=initial)
+            switched.simulate(plants[0], alone, profile.value, seconds, dt,
+                              theta_init=initial)
             one = seconds / dt / (time.perf_counter() - t0)
             controller = batch.batch_controller(sweep.make_controller(name, u0, rig, dt), n)
             t0 = time.perf_counter()

@@ -1,6 +1,7 @@
 """The batch simulator against the one-case one, and the sweep built on it: the same table
 from one process, two, and a Dask cluster; resumed from a partial table."""
 
+import copy
 import csv
 import multiprocessing
 import sys
@@ -27,11 +28,12 @@ def _profile():
 
 
 def _one_case(job):
-    name, u0, corner = job
+    controller, corner = job
     profile, initial = _profile()
-    res = switched.simulate(sweep.corner_rigs(RIG)[corner],
-                            sweep.make_controller(name, u0, RIG, DT), profile.value, DURATION,
-                            DT, theta_init=initial)
+    # a fresh copy: jobs pickled together share one object
+    res = switched.simulate(sweep.corner_rigs(RIG)[corner], copy.deepcopy(controller),
+                            profile.value,
+                            DURATION, DT, theta_init=initial)
     return res.theta
 
 
@@ -42,14 +44,14 @@ def test_the_batch_equals_the_one_case_loop_on_every_corner():
     few states in index order where numpy's one-case product may not: 1e-14.)"""
     corners = sweep.corner_rigs(RIG)
     profile, initial = _profile()
-    jobs = [(name, u0, i) for name, _, u0 in sweep.setups() for i in range(len(corners))]
+    designed = [sweep.make_controller(name, u0, RIG, DT) for name, _, u0 in sweep.setups()]
+    jobs = [(c, i) for c in designed for i in range(len(corners))]
     with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context('fork')) as pool:
         alone = list(pool.map(_one_case, jobs, chunksize=8))
     worst = {}
     for s, (name, label, u0) in enumerate(sweep.setups()):
         res = batch.simulate(batch.RigArrays.of(corners), batch.batch_controller(
-            sweep.make_controller(name, u0, RIG, DT), len(corners)), profile.value, DURATION,
-            DT, theta_init=initial)
+            designed[s], len(corners)), profile.value, DURATION, DT, theta_init=initial)
         for i in range(len(corners)):
             theta = alone[s * len(corners) + i]
             worst[name, label] = max(worst.get((name, label), 0.0),
@@ -57,7 +59,8 @@ def test_the_batch_equals_the_one_case_loop_on_every_corner():
             assert sweep.case_metrics(res.t, res.theta[i], res.r) == pytest.approx(
                 sweep.case_metrics(res.t, theta, res.r), abs=1e-9)
     assert max(worst.values()) < 1e-12, worst
-    assert worst['switched-published', 'nominal'] == 0.0   # the same operations
+    # the switched law: the same operations, so the same bits, in every set-up
+    assert all(v == 0.0 for (name, _), v in worst.items() if name.startswith('switched'))
 
 
 def test_a_case_does_not_depend_on_the_cases_beside_it():
@@ -84,9 +87,11 @@ def test_latin_hypercube_draws_fill_each_stratum_once():
         lo, hi = RIG.params[f'{key}_range']
         strata = sorted(int((d.params[key] - lo) / (hi - lo) * n) for d in draws)
         assert strata == list(range(n)), key     # one draw in each of the n strata
-    # the uniform draws are the ones the sweep always drew (the README's 80 cases)
-    assert sweep.random_rigs(RIG, 3, seed=0)[2].params['L1'] == pytest.approx(
-        sweep.random_rigs(RIG, 3, seed=0, sampling='uniform')[2].params['L1'], abs=0)
+    # the uniform draws are the ones the sweep always drew (the README's 80 cases: values
+    # of the sweep before the batch engine, seed 0)
+    old = sweep.random_rigs(RIG, 16, seed=0)
+    assert old[0].params['L1'] == 0.2073695559990546
+    assert old[15].params['b'] == 0.010714420359221927
 
 
 STUDY = dict(n_random=6, seed=3, sampling='lhs', corners=False, duration=2.0,

@@ -100,7 +100,9 @@ def test_a_scenario_is_served_to_a_foxglove_client_as_recorded(tmp_path, ros_dom
     bag = tmp_path / 'run' / 'bag'
     recorded = _bag_by_stamp(bag, f'{ns}/encoder')
     live = session.messages[f'{ns}/encoder']
-    assert len(live) > 1000   # the client subscribed before the loop started
+    # the client watched from the first step (--wait-for-client), and got nearly every
+    # sample (best-effort from the bridge: what it lost it counts, none here as a rule)
+    assert _stamp(live[0][1]) == 0 and len(live) > 0.95 * len(recorded)
     for _, data in live:   # every sample is the one in the bag, byte for byte
         assert recorded[_stamp(data)] == data
     # the angles the client decodes are the run's (the π step reached: 2 s of it)

@@ -60,9 +60,10 @@ def _short_pi_step(tmp_path):
 
 def test_the_pi_step_across_two_hosts_is_the_one_on_one_host(tmp_path, two_hosts, monkeypatch):
     a, b = two_hosts
-    # what two machines would have: discovery on the subnet, UDP only (no shared memory
-    # between hosts; here /dev/shm is shared, so it is switched off to use the veth)
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
+    # what two machines would have: UDP only (no shared memory between hosts; here /dev/shm
+    # is shared, so it is switched off to use the veth). The runner takes discovery to the
+    # subnet itself when nodes are remote, and says so in the commands it prints.
+    monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE')
     monkeypatch.setenv('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
     scenario = _short_pi_step(tmp_path)
     runner = subprocess.Popen(
@@ -75,8 +76,9 @@ def test_the_pi_step_across_two_hosts_is_the_one_on_one_host(tmp_path, two_hosts
             lines.append(line)
             m = re.match(r'\s*remote: (.*)$', line)
             if m:
+                # (`VAR=value ... command`, as a shell takes it: env does the same)
                 remote.append(subprocess.Popen(
-                    ['ip', 'netns', 'exec', b, *shlex.split(m.group(1))],
+                    ['ip', 'netns', 'exec', b, 'env', *shlex.split(m.group(1))],
                     stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
                     start_new_session=True))
             if len(remote) == len(REMOTE):
@@ -95,6 +97,7 @@ def test_the_pi_step_across_two_hosts_is_the_one_on_one_host(tmp_path, two_hosts
     text = ''.join(lines)
     assert runner.returncode == 0, text[-3000:]
     assert len(remote) == len(REMOTE) and all(p.returncode == 0 for p in remote), text
+    assert 'ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET' in text and 'stop reference, hinf' in text
     # the same run on one host, in one process (this host's traffic back on loopback)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     monkeypatch.delenv('FASTDDS_BUILTIN_TRANSPORTS')

@@ -4,10 +4,10 @@ people without Foxglove, and the README.
 Each frame is the ``viz`` node's drawing (``aeropend_plant.drawing.RigDrawing``) at the
 newest encoder sample of its instant, seen along the pivot axis (the x-z plane): the rod,
 the rig's propellers and counterweight, the thrust arrows from the recorded motor voltages
-(or the applied torque, on a rig without a voltage model; at the viz node's default
-scales), the ghost rod at the
-reference. The rig is the bag's (its ``custom_data`` says which); the frames are evenly
-spaced in sim time, ``fps`` per second of it.
+of that sample (or its applied torque, on a rig without a voltage model; at the viz
+node's default scales; the viz node, live, shows the voltages of the sample before), the
+ghost rod at the reference. The rig is the bag's (its ``custom_data`` says which); the
+frames are evenly spaced in sim time, ``fps`` per second of it.
 """
 
 from __future__ import annotations

@@ -144,20 +144,13 @@ class BatchHinf:
     nominal k_g and one design for every case."""
 
     def __init__(self, loop, n: int) -> None:
-        self.k_g, self.n = loop.k_g, n
+        self.k_g, self.dt = loop.k_g, loop.dt
         self.K = _StateSpace(loop.K, n)
-        f = loop.F._f
-        # the prefilter sees one r for all cases: a copy of the one-case filter runs once
-        self.F_scalar = copy.deepcopy(f)
-        self._settled = False
+        # the prefilter sees one r for all cases: a copy of the one-case one runs once
+        self.F = copy.deepcopy(loop.F)
 
     def step(self, theta: np.ndarray, r: float) -> np.ndarray:
-        if self.F_scalar is not None:
-            if not self._settled:
-                self.F_scalar.settle(r)
-                self._settled = True
-            r = self.F_scalar.step(r)
-        return self.k_g * np.sin(theta) + self.K.step(r - theta)
+        return self.k_g * np.sin(theta) + self.K.step(self.F.step(r) - theta)
 
 
 def batch_controller(controller, n: int):
@@ -186,6 +179,13 @@ def simulate(rigs: RigArrays, controller, reference_fn: Callable[[float], float]
     controller from :func:`batch_controller`), as ``switched.simulate`` runs one."""
     if actuator not in ('motor', 'ideal'):
         raise ValueError(f"actuator must be 'motor' or 'ideal', got {actuator!r}")
+    if actuator == 'motor' and not np.all(np.isfinite(rigs.tau_max)):
+        raise ValueError('the batch has the passthrough motor only (one propeller, clamped '
+                         'to [0, tau_max]): rigs with a voltage model need actuator=ideal')
+    if not (math.isfinite(dt) and dt > 0 and math.isfinite(t_final) and t_final > 0):
+        raise ValueError(f'dt and t_final must be > 0, got {dt!r}, {t_final!r}')
+    if abs(dt - controller.dt) > 1e-12 * dt:
+        raise ValueError(f'dt {dt} differs from the controller dt {controller.dt}')
     n_cases, n = len(rigs), int(round(t_final / dt))
     theta = np.full(n_cases, float(theta_init))
     omega = np.zeros(n_cases)

@@ -125,6 +125,12 @@ def cmd_scenarios(args) -> int:
 
 def _live(args) -> Live | None:
     if not args.live:
+        given = [o for o, on in (('--host', args.host != '127.0.0.1'),
+                                 ('--port', args.port != 8765),
+                                 ('--wait-for-client', getattr(args, 'wait_for_client', False)))
+                 if on]
+        if given:
+            raise ScenarioError(f"{', '.join(given)} without --live")
         return None
     return Live(host=args.host, port=args.port,
                 wait_for_client=getattr(args, 'wait_for_client', False))
@@ -354,13 +360,20 @@ def cmd_sweep(args) -> int:
 
 def cmd_replay(args) -> int:
     from aeropend_msgs_util.replay import replay
+    from aeropend_msgs_util.replay_node import clock_topics
+    _live(args)   # (live options without --live)
+    clocks = clock_topics(_open_bag(args.bag).topics()) if args.live else []
 
     def live_bridge(context):
         from rclpy.parameter import Parameter
 
         from aeropend_msgs_util.bridge_node import BridgeNode
-        bridge = BridgeNode(context=context, parameter_overrides=[
-            Parameter('host', value=args.host), Parameter('port', value=args.port)])
+        # the bag's clock (a scenario's lives in its namespace) is the bridge's sim time
+        bridge = BridgeNode(context=context, cli_args=(
+            ['--ros-args', '-r', f'/clock:={clocks[0]}'] if clocks else None),
+            parameter_overrides=[
+                Parameter('host', value=args.host), Parameter('port', value=args.port),
+                Parameter('use_sim_time', value=bool(clocks))])
         print(f'  live: {bridge.url} (Foxglove: Open connection > Foxglove WebSocket)',
               flush=True)
         return [bridge]

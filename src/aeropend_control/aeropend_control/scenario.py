@@ -552,6 +552,8 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
     if bag_dir.exists():
         import shutil
         shutil.rmtree(bag_dir)
+    if remote:   # other hosts: discovery beyond this one (unless the user chose otherwise)
+        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
     domain = isolate_environment()
     log(f'{scenario.name}: {scenario.description}')
     log(f'  {mode}, {"one process" if in_process else "separate processes"}, '
@@ -574,8 +576,10 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
             for n in nodes:
                 executor.add_node(n)
         else:
+            env = (f"ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE="
+                   f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
             for command in _spawn(scenario, mode, bag_dir, out_dir, procs, remote):
-                log(f'  remote: {command}')
+                log(f'  remote: {env} {command}')
         waiting_for: list = []   # what the start waits for besides the graph
         if live is not None:
             bridge = _start_bridge(scenario, live, context)
@@ -593,7 +597,8 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
                     return None if bridge.watched(encoder) else f'a client on {encoder}'
                 waiting_for.append(watcher)
         supervisor = Supervisor(supervisor_node, scenario, mode, match_reports=not in_process,
-                                hold=lambda: next((w() for w in waiting_for if w()), None))
+                                hold=lambda: next((m for m in (w() for w in waiting_for) if m),
+                                                  None))
         never = Future()
         while context.ok():
             # 10 ms of events in C++ per turn (spin_once would come back after each one:
@@ -617,6 +622,8 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
             f'{steps / max(last - first, 1e-9):.0f} steps/s)')
         if timing is not None:
             timing.update(wall_s=last - first, steps=steps)
+        if remote:
+            log(f"  the run is over: stop {', '.join(remote)} where they run (Ctrl-C)")
     finally:
         for n in nodes:
             finish = getattr(n, 'finish', None)

@@ -289,16 +289,20 @@ def _row(case: Case) -> list[str]:
 
 
 def read_table(path) -> list[Case]:
-    """The cases of a table written by :func:`run_study` (complete or partial: a run that
-    was stopped leaves whole rows only, each chunk's rows written at once)."""
+    """The cases of a table written by :func:`run_study`, complete or partial (a study that
+    was stopped: each chunk's rows go out in one write, and a last line cut short by a
+    kill is dropped, its case run again)."""
     import csv
     from pathlib import Path
     path = Path(path)
     try:
-        with path.open(newline='') as f:
-            rows = list(csv.reader(f))
+        text = path.read_text()
     except OSError as exc:
         raise StudyError(f'{path}: cannot read the table: {exc.strerror}') from None
+    if text and not text.endswith('\n'):   # a write cut short: its last line is not whole
+        text = text[:text.rfind('\n') + 1]
+    import io
+    rows = list(csv.reader(io.StringIO(text, newline='')))
     if not rows or tuple(rows[0]) != COLUMNS:
         raise StudyError(f'{path}: not a sweep table (its header is not {",".join(COLUMNS)})')
     out = []
@@ -344,6 +348,18 @@ def _executor(workers: int, scheduler: str | None):
     return None, None
 
 
+def _close(executor, client) -> None:
+    """Pending chunks cancelled (a chunk already running in a local process finishes
+    first: the interpreter waits for its workers), the cluster's client closed."""
+    if executor is not None:
+        try:
+            executor.shutdown(wait=False, cancel_futures=True)
+        except TypeError:   # Dask's executor has no cancel_futures
+            executor.shutdown(wait=False)
+    if client is not None:
+        client.close()
+
+
 def run_study(rig: Rig, out_dir, *, n_random: int = 0, seed: int = 0,
               sampling: str = 'uniform', corners: bool = True, duration: float = 20.0,
               dt: float = 1e-3, names: tuple[str, ...] = CONTROLLERS, chunk: int = 2000,
@@ -362,6 +378,8 @@ def run_study(rig: Rig, out_dir, *, n_random: int = 0, seed: int = 0,
     study = dict(rig=rig.name, n_random=n_random, seed=seed, sampling=sampling,
                  corners=corners, duration=duration, dt=dt, controllers=list(names))
     table, meta = out / TABLE, out / STUDY
+    # (the cluster first: a scheduler that cannot be reached leaves no study behind)
+    executor, client = _executor(workers, scheduler)
     try:
         out.mkdir(parents=True, exist_ok=True)
         done: list[Case] = []
@@ -381,7 +399,10 @@ def run_study(rig: Rig, out_dir, *, n_random: int = 0, seed: int = 0,
         meta.write_text(json.dumps(study, indent=1) + '\n')
         if not table.exists():
             _write_table(table, [])
-    except OSError as exc:
+    except (OSError, StudyError) as exc:
+        _close(executor, client)
+        if isinstance(exc, StudyError):
+            raise
         raise StudyError(f'{out}: {exc.strerror}') from None
     plants = cases(rig, n_random, seed, corners, sampling)
     keys = {(n, lab) for n, lab, _ in setups(names)}
@@ -395,19 +416,21 @@ def run_study(rig: Rig, out_dir, *, n_random: int = 0, seed: int = 0,
         bar = tqdm(total=total, initial=len(done), unit='case', desc='sweep',
                    file=sys.stderr, smoothing=0.05)
     results = list(done)
-    executor, client = _executor(workers, scheduler) if jobs else (None, None)
     try:
         import csv
+        import io
+        if done:   # (a cut last line dropped: the table holds whole rows only)
+            _write_table(table, done)
         with table.open('a', newline='') as f:
-            writer = csv.writer(f)
-
             def take(chunk_cases):
-                writer.writerows(_row(c) for c in chunk_cases)
+                rows = io.StringIO(newline='')
+                csv.writer(rows).writerows(_row(c) for c in chunk_cases)
+                f.write(rows.getvalue())   # one write per chunk
                 f.flush()
                 results.extend(chunk_cases)
                 if bar is not None:
                     bar.update(len(chunk_cases))
-            if executor is None:
+            if executor is None or not jobs:
                 for job in jobs:
                     take(run_chunk(job))
             else:
@@ -415,13 +438,7 @@ def run_study(rig: Rig, out_dir, *, n_random: int = 0, seed: int = 0,
                 for future in as_completed(futures):
                     take(future.result())
     finally:
-        if executor is not None:
-            try:   # (a stopped study leaves no chunk running behind it)
-                executor.shutdown(wait=False, cancel_futures=True)
-            except TypeError:   # Dask's executor has no cancel_futures
-                executor.shutdown(wait=False)
-        if client is not None:
-            client.close()
+        _close(executor, client)
         if bar is not None:
             bar.close()
     results = sorted_cases(results)

@@ -17,13 +17,14 @@ out as the exact CDR bytes received: Foxglove decodes them as it would from a RO
 The topics are those of ``topics`` (default: every topic of the node's namespace and its
 /clock, found again every 0.2 s, as the recorder takes them). With ``use_sim_time`` the
 server also tells clients the sim time (the *Time* capability), and a message's log time
-is the newest /clock received before it.
+is the newest /clock received before it (0 before the first one).
 
 Clients come and go without touching the loop. The bridge takes every stream best-effort
 (latched ones reliably, so a late joiner still gets them): a reliable reader would have
 the graph's writers keep and resend samples for it. Between the bridge and each client the
 SDK keeps ``backlog`` messages at most and drops the oldest when a client reads too
-slowly; messages that never reached the bridge (a gap in a writer's sequence numbers) are
+slowly (the SDK does not say how many: those drops are not counted); messages that never
+reached the bridge (a gap in a writer's sequence numbers) are
 counted per topic on ``diagnostics`` and said in the log.
 
 Parameters: ``host`` (default 127.0.0.1: this host only), ``port`` (8765; 0 takes any
@@ -32,6 +33,7 @@ free port and logs it), ``backlog``, ``topics``.
 
 from __future__ import annotations
 
+import threading
 import time
 from typing import Optional
 
@@ -42,7 +44,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .bag import message_definition
-from .cdr import decode_clock
+from .cdr import CdrError, decode_clock
 from .inputs import follow_sim_time, with_message_info
 from .params import ParameterError, Spec, ValidatedParameters
 from .spin import node_main
@@ -68,16 +70,23 @@ def _qos(offers) -> QoSProfile:
 
 class _Subscriptions:
     """The SDK's server listener: which client is subscribed to which channel (called from
-    the server's threads; it only counts)."""
+    the server's threads, read from the node's: under a lock)."""
 
     def __init__(self) -> None:
-        self.pairs: set[tuple[int, int]] = set()
+        self._pairs: set[tuple[int, int]] = set()
+        self._lock = threading.Lock()
 
     def on_subscribe(self, client, channel) -> None:
-        self.pairs.add((client.id, channel.id))
+        with self._lock:
+            self._pairs.add((client.id, channel.id))
 
     def on_unsubscribe(self, client, channel) -> None:
-        self.pairs.discard((client.id, channel.id))
+        with self._lock:
+            self._pairs.discard((client.id, channel.id))
+
+    def pairs(self) -> set[tuple[int, int]]:
+        with self._lock:
+            return set(self._pairs)
 
 
 class BridgeNode(ValidatedParameters, Node):
@@ -108,11 +117,19 @@ class BridgeNode(ValidatedParameters, Node):
         except Exception as exc:   # the SDK says why (address in use, not an address)
             super().destroy_node()
             raise ParameterError(f"cannot serve on {p['host']}:{p['port']}: {exc}") from None
+        try:
+            self._start(p)
+        except BaseException:
+            self.destroy_node()   # (the server too)
+            raise
+
+    def _start(self, p) -> None:
         self.url = f"ws://{p['host']}:{self.server.port}"
         self.channels: dict[str, foxglove.Channel] = {}
         self._subs: dict = {}
         self.forwarded: dict[str, int] = {}
         self.lost: dict[str, int] = {}
+        self.bad_clock = 0
         self._sequences: dict[str, int] = {}
         self._sim_now: Optional[int] = None
         self._time_sent = -TIME_PERIOD_NS
@@ -124,7 +141,8 @@ class BridgeNode(ValidatedParameters, Node):
             'url': self.url, 'channels': len(self.channels),
             'subscriptions': self.client_subscriptions,
             **{f'{t} forwarded': n for t, n in sorted(self.forwarded.items())},
-            **{f'{t} lost before the bridge': n for t, n in sorted(self.lost.items()) if n}})
+            **{f'{t} lost before the bridge': n for t, n in sorted(self.lost.items()) if n},
+            **({'clock samples not read': self.bad_clock} if self.bad_clock else {})})
         self.get_logger().info(f'serving {self.topics} on {self.url} (Foxglove WebSocket '
                                f'protocol, {SUBPROTOCOL}); in Foxglove: Open connection > '
                                f'Foxglove WebSocket > {self.url}')
@@ -132,12 +150,13 @@ class BridgeNode(ValidatedParameters, Node):
     @property
     def client_subscriptions(self) -> int:
         """Client subscriptions to channels, over all clients."""
-        return len(self.listener.pairs)
+        return len(self.listener.pairs())
 
     def watched(self, topic: str) -> bool:
         """Whether a client is subscribed to ``topic``'s channel."""
         channel = self.channels.get(self.resolve_topic_name(topic))
-        return channel is not None and any(c == channel.id() for _, c in self.listener.pairs)
+        return channel is not None and any(c == channel.id()
+                                           for _, c in self.listener.pairs())
 
     def not_served(self, topics) -> Optional[str]:
         """The first of ``topics`` the bridge does not serve yet (no channel, or its
@@ -174,10 +193,16 @@ class BridgeNode(ValidatedParameters, Node):
             from rosgraph_msgs.msg import Clock as ClockMsg
             self._subs[self.topics.clock_topic] = self.create_subscription(
                 ClockMsg, self.topics.clock_topic, with_message_info(
-                    lambda data, info: self._tick(decode_clock(data))),
-                _qos([]), raw=True)
+                    lambda data, info: self._tick(data)), _qos([]), raw=True)
 
-    def _tick(self, ns: int) -> None:
+    def _tick(self, data: bytes) -> None:
+        try:
+            ns = decode_clock(data)
+        except CdrError as exc:   # forwarded as it is; the time is not taken from it
+            self.bad_clock += 1
+            self._log.warn('clock', f'{self.topics.clock_topic}: not a Clock ({exc}); '
+                           f'{self.bad_clock} so far')
+            return
         self._sim_now = ns
         self.set_sim_time(ns)
         if not 0 <= ns - self._time_sent < TIME_PERIOD_NS:
@@ -195,9 +220,9 @@ class BridgeNode(ValidatedParameters, Node):
                 self._log.warn(f'lost:{topic}', f'{topic}: {seq - last - 1} message(s) lost '
                                f'before reaching the bridge; {self.lost[topic]} so far')
         if is_clock and self.sim_time:
-            self._tick(decode_clock(data))
-        log_time = self._sim_now if self.sim_time and self._sim_now is not None \
-            else time.time_ns()
+            self._tick(data)
+        # (with sim time, what comes before the first /clock goes out at time 0)
+        log_time = (self._sim_now or 0) if self.sim_time else time.time_ns()
         self.channels[topic].log(data, log_time=log_time)
         self.forwarded[topic] += 1
 

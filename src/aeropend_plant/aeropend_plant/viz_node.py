@@ -102,6 +102,7 @@ class VizNode(ValidatedParameters, Node):
 
     def on_change(self, changed):
         self._configure(self.parameter_values())
+        self.slot = None   # (a slot of the old period: the next sample is drawn)
         for m in self.array.markers:
             m.header.frame_id = self.frame_id
 
