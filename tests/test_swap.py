@@ -166,6 +166,10 @@ def test_param_set_swaps_a_running_graph_of_separate_processes(tmp_path, ros_dom
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
         _stop(procs, tmp_path)
+        # the whole graph was started and is stopped (a 600 s run left behind would load
+        # every test after it)
+        assert sorted(procs) == sorted(['recorder'] + sc.graph)
+        assert all(p.poll() is not None for p in procs.values())
         assert math.isfinite(sup.clock_ns)
 
 

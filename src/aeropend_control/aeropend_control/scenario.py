@@ -578,7 +578,8 @@ def run(scenario: Scenario, out_dir: Path, *, mode: str = 'lockstep',
         else:
             env = (f"ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE="
                    f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
-            for command in _spawn(scenario, mode, bag_dir, out_dir, procs, remote):
+            _spawn(scenario, mode, bag_dir, out_dir, procs, remote)
+            for command in remote_commands(scenario, out_dir, remote):
                 log(f'  remote: {env} {command}')
         waiting_for: list = []   # what the start waits for besides the graph
         if live is not None:
@@ -655,26 +656,36 @@ def _start_bridge(scenario: Scenario, live: Live, context):
 
 
 def _spawn(scenario: Scenario, mode: str, bag_dir: Path, out_dir: Path, procs: dict,
-           remote: tuple[str, ...] = ()) -> list[str]:
+           remote: tuple[str, ...] = ()) -> dict:
     """Start the graph's executables into ``procs`` (the caller's, so that a failure
     part-way still leaves every started process to ``_stop``), all but the ``remote``
-    ones; return the command lines that start those (``ros2 run`` on a full install)."""
+    ones (:func:`remote_commands` says how to start those)."""
     params_file = out_dir / 'params.yaml'
     write_params_file(scenario, mode, bag_dir, params_file)
     logs = out_dir / 'logs'
     logs.mkdir(exist_ok=True)
-    names = ['recorder'] + scenario.graph
-    ros_args = ['--ros-args', '-r', f'__ns:={scenario.namespace}', *scenario.remaps(),
-                '--params-file', str(params_file.resolve())]
-    commands = {name: [str(executable(*NODES[name][:2])), *ros_args]
-                for name in names if name not in remote}   # resolved before anything starts
+    names = [n for n in ['recorder'] + scenario.graph if n not in remote]
+    commands = {name: _command(scenario, name, params_file)
+                for name in names}   # all resolved before anything starts
     for name in names:
-        if name in remote:
-            continue
         with open(logs / f'{name}.log', 'w') as log:
             procs[name] = subprocess.Popen(commands[name], stdout=log,
                                            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-    return [shlex.join([str(executable(*NODES[name][:2])), *ros_args]) for name in remote]
+    return procs
+
+
+def _command(scenario: Scenario, name: str, params_file: Path) -> list[str]:
+    return [str(executable(*NODES[name][:2])), '--ros-args', '-r',
+            f'__ns:={scenario.namespace}', *scenario.remaps(),
+            '--params-file', str(params_file.resolve())]
+
+
+def remote_commands(scenario: Scenario, out_dir: Path, remote: tuple[str, ...]) -> list[str]:
+    """The command lines that start the ``remote`` nodes of a run in ``out_dir`` (this
+    machine's executables; ``ros2 run <package> <name>`` on a full install), with the run's
+    parameter file."""
+    return [shlex.join(_command(scenario, name, Path(out_dir) / 'params.yaml'))
+            for name in remote]
 
 
 def _log_tail(out_dir: Path, name: str, lines: int = 5) -> str:
