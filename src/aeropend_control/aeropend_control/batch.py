@@ -32,7 +32,7 @@ import numpy as np
 from aeropend_plant.model import rk4_step
 
 from . import hinf
-from .switched import SwitchedController
+from .switched import SwitchedController, filtered_derivative
 
 
 @dataclass(frozen=True)
@@ -76,11 +76,8 @@ class BatchSwitched:
         if self.theta_prev is None:
             self.theta_prev = theta
             return self.omega_hat
-        d, tau, dt = theta - self.theta_prev, self.tau, self.dt
-        if self.velocity_method == 'backward':
-            w = (tau * self.omega_hat + d) / (tau + dt)
-        else:
-            w = ((2 * tau - dt) * self.omega_hat + 2 * d) / (2 * tau + dt)
+        w = filtered_derivative(self.omega_hat, theta - self.theta_prev, self.tau, self.dt,
+                                self.velocity_method)
         self.theta_prev = theta
         self.omega_hat = w
         return w

@@ -109,7 +109,7 @@ __all__ = [
     'certified_decay_rate', 'fixed_gain_feasible', 'published_gains', 'published_design',
     'check_published_gains', 'switching_functions', 'switching_index', 'reference_eq17',
     'simulate', 'segment_metrics', 'sigma_fractions', 'chattering',
-    'hysteresis_decay_bound',
+    'hysteresis_decay_bound', 'filtered_derivative',
 ]
 
 # ----------------------------------------------------------------- printed numbers
@@ -837,6 +837,15 @@ def switching_index(f: np.ndarray, current: int | None = None, band: float = 0.0
     return i_min if f[current] - f[i_min] > band * V else current
 
 
+def filtered_derivative(omega_hat, d, tau: float, dt: float, method: str):
+    """The next velocity estimate from the angle's increment ``d`` over one sample: s/(τ s
+    + 1) discretized by backward Euler (``'backward'``) or Tustin (``'tustin'``). Floats or
+    arrays alike (``batch`` runs it over many cases), the same operations either way."""
+    if method == 'backward':
+        return (tau * omega_hat + d) / (tau + dt)
+    return ((2 * tau - dt) * omega_hat + 2 * d) / (2 * tau + dt)
+
+
 class SwitchedController:
     """Eq. 12/14 switched state feedback with integral action, u = u0 − K_σ x̂.
 
@@ -981,11 +990,8 @@ class SwitchedController:
         if self._theta_prev is None:
             self._theta_prev = theta
             return self.omega_hat
-        d, tau, dt = theta - self._theta_prev, self.velocity_tau, self.dt
-        if self.velocity_method == 'backward':
-            w = (tau * self.omega_hat + d) / (tau + dt)
-        else:
-            w = ((2 * tau - dt) * self.omega_hat + 2 * d) / (2 * tau + dt)
+        w = filtered_derivative(self.omega_hat, theta - self._theta_prev, self.velocity_tau,
+                                self.dt, self.velocity_method)
         self._theta_prev = theta
         self.omega_hat = w
         return w
