@@ -16,7 +16,7 @@ live here, not in the tests), and ends with one JSON line.
 - ``lmi_design_s``, ``hinf_synthesis_s``, ``bag_read_msgs_per_s`` (``load_series`` on a
   60 s, 1 kHz bag), and the per-sample cost of the ROS-free pieces.
 - ``batch``: the sweep's closed loop on one core, one case at a time and as a batch
-  (``aeropend_control.batch``): plant steps per second and their ratio.
+  (``aeropend_control.simulation.batch``): plant steps per second and their ratio.
 
 Speeds on a shared machine vary by tens of percent from minute to minute: every ratio is
 taken against the bare chain run right before, in the same conditions.
@@ -72,7 +72,7 @@ def _bare(mode: str, layout: str, amount: float, domain: int) -> dict:
 # -- lockstep ---------------------------------------------------------------------------
 
 def lockstep(steps: int, domain: int) -> dict:
-    from aeropend_control.scenario import load_scenario, run
+    from aeropend_control.tools.scenario import load_scenario, run
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     # (without viz: the bare chain has the loop's topology, and viz is no part of the loop)
     sc = dataclasses.replace(load_scenario('breganon-pi-step'), duration=steps / 1000.0,
@@ -132,8 +132,8 @@ class _Diagnostics:
 
 def realtime_ours(layout: str, seconds: float, domain: int) -> dict:
     """The by-hand graph at 1 kHz, as separate processes or in one (``graph``)."""
-    from aeropend_control.byhand import README_ORDER, ByHandGraph
-    from aeropend_control.scenario import executable
+    from aeropend_control.tools.byhand import README_ORDER, ByHandGraph
+    from aeropend_control.tools.scenario import executable
     from aeropend_msgs_util.loopstats import LoopStats
     diagnostics = _Diagnostics(domain)
     with tempfile.TemporaryDirectory() as tmp:
@@ -247,7 +247,7 @@ def write_synthetic_bag(bag_dir: Path, seconds: float = 60.0, rate_hz: int = 100
 
 def bag_read_msgs_per_s(seconds: float = 60.0) -> float:
     """Messages per second that ``analysis.load_series`` reads from a 60 s, 1 kHz bag."""
-    from aeropend_control.analysis import load_series
+    from aeropend_control.tools.analysis import load_series
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / 'bag'
         count = write_synthetic_bag(bag, seconds)
@@ -284,9 +284,10 @@ def kernels_us() -> dict:
 
 def batch_speed(quick: bool) -> dict:
     """Plant steps per second of the sweep's closed loop on one core: one case at a time
-    (``switched.simulate``, the reference) and a batch of cases at once (``batch``), for a
+    (``simulation.simulate``, the reference) and a batch of cases at once (``batch``), for a
     switched and an H-infinity set-up, on random rigs of the Yamanaka box."""
-    from aeropend_control import batch, switched, sweep
+    from aeropend_control.simulation import batch, simulate
+    from aeropend_control.tools import sweep
     from aeropend_plant.rig import load_rig
     from threadpoolctl import threadpool_limits
     rig, dt = load_rig('yamanaka2024'), 1e-3
@@ -298,8 +299,7 @@ def batch_speed(quick: bool) -> dict:
         for name, u0 in (('switched-published', None), ('hinf-integral', None)):
             alone = sweep.make_controller(name, u0, rig, dt)   # (designed before timing)
             t0 = time.perf_counter()
-            switched.simulate(plants[0], alone, profile.value, seconds, dt,
-                              theta_init=initial)
+            simulate(plants[0], alone, profile.value, seconds, dt, theta_init=initial)
             one = seconds / dt / (time.perf_counter() - t0)
             controller = batch.batch_controller(sweep.make_controller(name, u0, rig, dt), n)
             t0 = time.perf_counter()

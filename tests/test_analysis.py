@@ -7,7 +7,7 @@ import struct
 import numpy as np
 import pytest
 
-from aeropend_control.analysis import SERIES, bag_metrics, load_series
+from aeropend_control.tools.analysis import SERIES, bag_metrics, load_series
 from aeropend_msgs_util import cdr
 from aeropend_msgs_util.bag import BagReader, BagWriter
 from synthetic import JOINT_STATE, NS, rclpy_joint_state, step_bag

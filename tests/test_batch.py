@@ -10,8 +10,9 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pytest
 
-from aeropend_control import batch, switched, sweep
 from aeropend_control.reference import make_profile
+from aeropend_control.simulation import batch, simulate
+from aeropend_control.tools import sweep
 from aeropend_plant.rig import load_rig
 
 RIG = load_rig('yamanaka2024')
@@ -31,15 +32,14 @@ def _one_case(job):
     controller, corner = job
     profile, initial = _profile()
     # a fresh copy: jobs pickled together share one object
-    res = switched.simulate(sweep.corner_rigs(RIG)[corner], copy.deepcopy(controller),
-                            profile.value,
-                            DURATION, DT, theta_init=initial)
+    res = simulate(sweep.corner_rigs(RIG)[corner], copy.deepcopy(controller), profile.value,
+                   DURATION, DT, theta_init=initial)
     return res.theta
 
 
 def test_the_batch_equals_the_one_case_loop_on_every_corner():
     """Every controller set-up of the sweep on all 64 corners at once, against each corner
-    run alone through ``switched.simulate``: the angle at every sample to 1e-12 rad, and
+    run alone through ``simulation.simulate``: the angle at every sample to 1e-12 rad, and
     the sweep's metrics. (The switched law is bit for bit; the H-infinity loop sums its
     few states in index order where numpy's one-case product may not: 1e-14.)"""
     corners = sweep.corner_rigs(RIG)
@@ -152,6 +152,6 @@ def test_a_stopped_study_resumes_from_its_table(tmp_path, monkeypatch):
 ])
 def test_bad_sweep_options_are_one_line(args, says):
     import subprocess
-    p = subprocess.run([sys.executable, '-m', 'aeropend_control.cli', 'sweep', *args],
+    p = subprocess.run([sys.executable, '-m', 'aeropend_control.tools.cli', 'sweep', *args],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and says in p.stderr and len(p.stderr.splitlines()) == 1, p.stderr

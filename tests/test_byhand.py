@@ -44,8 +44,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from aeropend_control.analysis import load_series
-from aeropend_control.byhand import README_ORDER, ByHandGraph
+from aeropend_control.tools.analysis import load_series
+from aeropend_control.tools.byhand import README_ORDER, ByHandGraph
 from aeropend_msgs_util.bag import BagReader
 from aeropend_msgs_util.cdr import joint_value
 from aeropend_msgs_util.messages import time_to_ns

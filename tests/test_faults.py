@@ -14,8 +14,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from aeropend_control import hinf
-from aeropend_control.controller_node import STALL_NS
-from aeropend_control.hinf_node import HinfNode
+from aeropend_control.nodes.controller_node import STALL_NS
+from aeropend_control.nodes.hinf_node import HinfNode
 from aeropend_msgs_util.messages import clock, joint_state, stamp_ns
 from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_plant.motor_node import MotorNode

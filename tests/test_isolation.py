@@ -10,8 +10,8 @@ import sys
 import numpy as np
 import yaml
 
-from aeropend_control.analysis import load_series
-from aeropend_control.scenario import load_scenario, run
+from aeropend_control.tools.analysis import load_series
+from aeropend_control.tools.scenario import load_scenario, run
 
 SCENARIOS = ('breganon-pi-step', 'yamanaka-profile-nominal')
 DURATION = 1.5
@@ -30,7 +30,7 @@ def _short(tmp_path, name):
 
 def _cli(tmp_path, scenario_file, out, domain):
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    return subprocess.Popen([sys.executable, '-m', 'aeropend_control.cli', 'scenario',
+    return subprocess.Popen([sys.executable, '-m', 'aeropend_control.tools.cli', 'scenario',
                              str(scenario_file), '--out', str(out)], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 

@@ -15,8 +15,8 @@ import yaml
 from mcap_ros2.decoder import DecoderFactory
 from mcap.records import Schema
 
-from aeropend_control.analysis import load_series
-from aeropend_control.scenario import Live, _scenario_files, executable, load_scenario, run
+from aeropend_control.tools.analysis import load_series
+from aeropend_control.tools.scenario import Live, _scenario_files, executable, load_scenario, run
 from aeropend_msgs_util.bag import BagReader, message_definition
 from aeropend_msgs_util.cdr import decode_joint_state
 
@@ -60,7 +60,7 @@ def test_a_scenario_is_served_to_a_foxglove_client_as_recorded(tmp_path, ros_dom
     """`aeropend scenario --live`, the graph as separate processes: a client gets every
     channel with its ros2msg schema, and the samples it decodes are the bag's."""
     scenario = _short_pi_step(tmp_path)
-    aeropend = [sys.executable, '-m', 'aeropend_control.cli']
+    aeropend = [sys.executable, '-m', 'aeropend_control.tools.cli']
     proc = subprocess.Popen([*aeropend, 'scenario', str(scenario), '--out', str(tmp_path / 'run'),
                              '--live', '--port', '0', '--wait-for-client'],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -158,7 +158,7 @@ def test_a_port_in_use_is_one_line_and_exit_code_2(ros_domain):
     (['--port', '70000'], 'must be a port number'),
 ])
 def test_bad_live_options_are_one_line(args, says):
-    p = subprocess.run([sys.executable, '-m', 'aeropend_control.cli', 'scenario',
+    p = subprocess.run([sys.executable, '-m', 'aeropend_control.tools.cli', 'scenario',
                         'breganon-pi-step', '--out', '/tmp/unused', '--live', *args],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and says in p.stderr and len(p.stderr.splitlines()) == 1

@@ -10,8 +10,8 @@ from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from aeropend_control.hinf_node import HinfNode
-from aeropend_control.reference_node import ReferenceNode
+from aeropend_control.nodes.hinf_node import HinfNode
+from aeropend_control.nodes.reference_node import ReferenceNode
 from aeropend_msgs_util.messages import joint_state
 from aeropend_msgs_util.params import ParameterError
 from aeropend_msgs_util.qos import CONTROL_QOS
@@ -147,7 +147,7 @@ def test_hosted_nodes_take_clock_only_where_they_read_it(context):
     """In the one-process graph every /clock subscription is a Python callback in the loop's
     thread: the container and the plant (which publishes /clock) keep none; the motor and
     the reference each read it once, through their own input, not rclpy's TimeSource."""
-    from aeropend_control.graph_node import GraphNode
+    from aeropend_control.nodes.graph_node import GraphNode
     sim = _params(use_sim_time=True)
     nodes = {'graph': GraphNode(context=context, parameter_overrides=sim),
              'plant': PlantNode(context=context, parameter_overrides=sim),

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from aeropend_control import hinf, switched
-from aeropend_control.analysis import load_series
-from aeropend_control.cli import main
-from aeropend_control.export import export_csv
-from aeropend_control.reevaluate import OUTPUT, reevaluate
-from aeropend_control.scenario import load_scenario, run
+from aeropend_control.tools.analysis import load_series
+from aeropend_control.tools.cli import main
+from aeropend_control.tools.export import export_csv
+from aeropend_control.tools.reevaluate import OUTPUT, reevaluate
+from aeropend_control.tools.scenario import load_scenario, run
 from aeropend_msgs_util.bag import BagReader
 from aeropend_msgs_util.replay import replay
 from aeropend_plant.rig import load_rig

@@ -11,8 +11,8 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from aeropend_control.hinf_node import HinfNode
-from aeropend_control.selector_node import SelectorNode
+from aeropend_control.nodes.hinf_node import HinfNode
+from aeropend_control.nodes.selector_node import SelectorNode
 from aeropend_msgs_util.messages import NS_PER_S, clock, joint_state, stamp_ns
 from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_plant.motor_node import MotorNode

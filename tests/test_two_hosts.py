@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 import yaml
 
-from aeropend_control.analysis import load_series
-from aeropend_control.scenario import _scenario_files, load_scenario, run
+from aeropend_control.tools.analysis import load_series
+from aeropend_control.tools.scenario import _scenario_files, load_scenario, run
 
 REMOTE = ('reference', 'hinf')
 
@@ -67,7 +67,7 @@ def test_the_pi_step_across_two_hosts_is_the_one_on_one_host(tmp_path, two_hosts
     monkeypatch.setenv('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
     scenario = _short_pi_step(tmp_path)
     runner = subprocess.Popen(
-        ['ip', 'netns', 'exec', a, sys.executable, '-m', 'aeropend_control.cli', 'scenario',
+        ['ip', 'netns', 'exec', a, sys.executable, '-m', 'aeropend_control.tools.cli', 'scenario',
          str(scenario), '--out', str(tmp_path / 'split'), '--remote', *REMOTE],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     remote, lines = [], []

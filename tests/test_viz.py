@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from mcap_ros2.reader import read_ros2_messages
 
-from aeropend_control.layout import layout_json
-from aeropend_control.scenario import load_scenario, run
+from aeropend_control.tools.layout import layout_json
+from aeropend_control.tools.scenario import load_scenario, run
 from aeropend_msgs_util.bag import BagReader
 from aeropend_plant.drawing import (ARROW_PER_VOLT, STEEL_DENSITY, RigDrawing, angle_of,
                                     axis_endpoints, rotate, rotation_y)
@@ -203,7 +203,7 @@ def test_the_viz_node_draws_at_its_rate_and_starts_over_on_a_new_timeline(contex
 def test_animate_writes_the_rig_moving_as_a_gif(pi_step_bag, tmp_path):
     from PIL import Image
     gif = tmp_path / 'pi.gif'
-    p = subprocess.run([sys.executable, '-m', 'aeropend_control.cli', 'animate',
+    p = subprocess.run([sys.executable, '-m', 'aeropend_control.tools.cli', 'animate',
                         str(pi_step_bag), '--out', str(gif), '--fps', '4'],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
@@ -225,7 +225,7 @@ def test_animate_writes_the_rig_moving_as_a_gif(pi_step_bag, tmp_path):
 def test_animate_bad_input_is_one_line(pi_step_bag, tmp_path, args, says):
     args = [str(pi_step_bag) if a == 'BAG' else str(tmp_path / a) if a.startswith('x.')
             else a for a in args]
-    p = subprocess.run([sys.executable, '-m', 'aeropend_control.cli', 'animate', *args],
+    p = subprocess.run([sys.executable, '-m', 'aeropend_control.tools.cli', 'animate', *args],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and says in p.stderr and len(p.stderr.splitlines()) == 1, p.stderr
 

@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from aeropend_control.analysis import bag_metrics, load_series
-from aeropend_control.scenario import load_scenario, run
+from aeropend_control.tools.analysis import bag_metrics, load_series
+from aeropend_control.tools.scenario import load_scenario, run
 
 # (scenario, overshoot limit after the first step [%], the independent reproduction)
 CASES = [('yamanaka-profile-nominal', 1.0), ('yamanaka-profile-u0min', 1.0),

@@ -22,12 +22,12 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'hinf = aeropend_control.hinf_node:main',
-            'switched = aeropend_control.switched_node:main',
-            'selector = aeropend_control.selector_node:main',
-            'reference = aeropend_control.reference_node:main',
-            'graph = aeropend_control.graph_node:main',
-            'aeropend = aeropend_control.cli:main',
+            'hinf = aeropend_control.nodes.hinf_node:main',
+            'switched = aeropend_control.nodes.switched_node:main',
+            'selector = aeropend_control.nodes.selector_node:main',
+            'reference = aeropend_control.nodes.reference_node:main',
+            'graph = aeropend_control.nodes.graph_node:main',
+            'aeropend = aeropend_control.tools.cli:main',
         ],
     },
 )

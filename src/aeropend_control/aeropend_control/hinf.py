@@ -59,8 +59,11 @@ import numpy as np
 import slycot
 from slycot.exceptions import SlycotError
 
+from aeropend_msgs_util.checks import finite as _finite
 from aeropend_msgs_util.checks import non_negative as _non_negative
 from aeropend_msgs_util.checks import positive as _positive
+
+from .simulation import closed_loop
 
 __all__ = [
     "HinfDesign",
@@ -75,6 +78,7 @@ __all__ = [
     "discretize",
     "linear_step",
     "ReferencePrefilter",
+    "FeedbackLinearizedHinf",
     "disturbance_augmented_plant",
     "integral_design",
     "four_block_norm",
@@ -516,14 +520,56 @@ class ReferencePrefilter:
         """Start at rest again at the next reference."""
         self._settled = False
 
+    def start_at(self, r: float) -> None:
+        """Be at rest at ``r`` now: the next reference, if another, is a step from it."""
+        if self._f is not None:
+            self._f.settle(r)
+            self._settled = True
+
     def step(self, r: float) -> float:
         """F r for this sample."""
         if self._f is None:
             return r
         if not self._settled:
-            self._f.settle(r)
-            self._settled = True
+            self.start_at(r)
         return self._f.step(r)
+
+
+class FeedbackLinearizedHinf:
+    """τ = k_g sin θ + K(z)(F(z) r − θ): feedback linearization (eq. 2.2) around the discrete
+    H∞ controller K and its reference prefilter F (a design without one: F = 1). What the
+    hinf node computes at each sample, and the H∞ controller of the offline loop
+    (``step(theta, omega, r) -> (u, 0)``, one gain, no σ). ``k_g = 0``: K alone on the
+    error, the linear loop of Fig. 8.
+    """
+
+    def __init__(self, design: HinfDesign, k_g: float, dt: float, method: str = "tustin") -> None:
+        self.k_g, self.dt = _finite("k_g", k_g), _positive("dt", dt)
+        self.controller = DiscreteController(*discretize(design, dt, method))
+        self.prefilter = ReferencePrefilter(design, dt, method)
+
+    def gravity(self, theta: float) -> float:
+        """The feedback-linearizing torque k_g sin θ."""
+        return self.k_g * math.sin(theta)
+
+    def command(self, theta: float, r: float, limited: int = 0) -> float:
+        """The torque for this sample (``limited``: anti-windup, as in
+        :meth:`DiscreteController.step`)."""
+        return self.gravity(theta) + self.controller.step(self.prefilter.step(r) - theta,
+                                                          limited)
+
+    def step(self, theta: float, omega, r: float) -> tuple[float, int]:
+        return self.command(theta, r), 0
+
+    def track(self, tau_applied: float, theta: float) -> None:
+        """Bumpless transfer: the applied torque less the feedback-linearizing part at
+        ``theta`` is what K should have said."""
+        self.controller.track(tau_applied - self.gravity(theta))
+
+    def reset(self) -> None:
+        """Back to rest: K's state at zero, F at rest at the next reference."""
+        self.controller.reset()
+        self.prefilter.reset()
 
 
 # --------------------------------------------------------------------------- step test
@@ -571,20 +617,11 @@ def linear_step(
         if dt > t_final:
             raise ValueError(f"dt={dt} exceeds t_final={t_final}")
         gd = control.sample_system(g, dt, method="zoh")
-        ap, bp, cp = (np.array(m, dtype=np.float64) for m in (gd.A, gd.B, gd.C))
-        bp, cp = bp[:, 0], cp[0, :]
-        ctrl = DiscreteController(*discretize(design, dt, method))
-        pre = (DiscreteController(*discretize(design.prefilter, dt, method))
-               if design.prefilter is not None else None)
-        n = int(round(t_final / dt)) + 1
-        t = dt * np.arange(n)
-        theta = np.empty(n)
-        u = np.empty(n)
-        xp = np.zeros(ap.shape[0])
-        for k in range(n):
-            theta[k] = cp @ xp
-            u[k] = ctrl.step((amp if pre is None else pre.step(amp)) - theta[k])
-            xp = ap @ xp + bp * u[k]
+        loop = FeedbackLinearizedHinf(design, 0.0, dt, method)
+        loop.prefilter.start_at(0.0)   # the step comes from rest at 0, at t = 0
+        res = closed_loop.run(closed_loop.LinearPlant(gd.A, gd.B, gd.C, dt), loop,
+                              lambda t: amp, int(round(t_final / dt)) + 1, dt)
+        t, theta, u = res.t, res.theta, res.u
     rel = theta / amp
     peak = amp * float(np.max(rel))
     return {

@@ -1,6 +1,8 @@
-"""Reference profiles (ROS-free): steps, staircases, piecewise-constant with optional ramps.
+"""Reference profiles (ROS-free): steps, staircases, piecewise-constant with optional ramps,
+and eq. 17 of Yamanaka 2024.
 
 Breganon 2021 Sec. 4: a π step at t = 1 s, and the staircase π/6 … π at t = 10 … 60 s.
+Yamanaka 2024 eq. 17: :func:`reference_eq17`.
 A profile is ``initial`` before ``times[0]``, then ``values[i]`` from ``times[i]`` on.
 With ``ramp_time`` > 0 each change is a linear ramp of that length instead of a jump
 (one documented way to start the switched controller without the first-step transient).
@@ -69,3 +71,23 @@ def make_profile(times: Sequence[float], values: Sequence[float], initial: float
             raise ReferenceError(f'{name} = {v} is outside [{min_value}, {max_value}]')
     return PiecewiseProfile(tuple(float(t) for t in times), tuple(float(v) for v in values),
                             float(initial), float(ramp_time))
+
+
+#: Eq. 17 as a profile (times, values, initial): what the sweep follows. A profile takes a
+#: new value at its instant; :func:`reference_eq17` keeps the printed closed intervals, so
+#: at t = 10, 30 and 40 s exactly the two differ by one sample.
+EQ17 = ([10.0, 20.0, 30.0, 40.0], [0.5235, 0.3490, 0.5235, 0.3490], 0.3490)
+
+
+def reference_eq17(t: float) -> float:
+    """Eq. 17: 0.3490 rad on [0, 10], 0.5235 on (10, 20), 0.3490 on [20, 30],
+    0.5235 on (30, 40], 0.3490 otherwise (t > 40)."""
+    if 0.0 <= t <= 10.0:
+        return 0.3490
+    if 10.0 < t < 20.0:
+        return 0.5235
+    if 20.0 <= t <= 30.0:
+        return 0.3490
+    if 30.0 < t <= 40.0:
+        return 0.5235
+    return 0.3490

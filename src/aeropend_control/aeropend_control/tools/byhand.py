@@ -17,7 +17,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .scenario import NODES, executable
+from ..nodes import NODES
+from .scenario import executable
 
 #: the README's by-hand graph, in its order
 README_ORDER = ('plant', 'motor', 'reference', 'hinf', 'recorder')

@@ -28,7 +28,7 @@ from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_msgs_util.spin import node_main
 from aeropend_msgs_util.status import Diagnostics
 
-from .reference import ReferenceError, make_profile
+from ..reference import ReferenceError, make_profile
 
 
 class ReferenceNode(ValidatedParameters, Node):

@@ -24,7 +24,7 @@ from aeropend_msgs_util.inputs import follow_sim_time
 from aeropend_msgs_util.params import ParameterError
 from aeropend_msgs_util.spin import run_nodes
 
-from .scenario import NODES
+from . import NODES
 
 DEFAULT_NODES = ['plant', 'motor', 'reference', 'hinf', 'recorder']
 

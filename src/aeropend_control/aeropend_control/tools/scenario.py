@@ -32,21 +32,8 @@ import yaml
 
 from aeropend_msgs_util.isolation import isolate_environment
 
-NODES = {
-    # name: (package, executable, module, class)
-    'plant': ('aeropend_plant', 'plant', 'aeropend_plant.plant_node', 'PlantNode'),
-    'motor': ('aeropend_plant', 'motor', 'aeropend_plant.motor_node', 'MotorNode'),
-    'reference': ('aeropend_control', 'reference', 'aeropend_control.reference_node',
-                  'ReferenceNode'),
-    'hinf': ('aeropend_control', 'hinf', 'aeropend_control.hinf_node', 'HinfNode'),
-    'switched': ('aeropend_control', 'switched', 'aeropend_control.switched_node',
-                 'SwitchedNode'),
-    'selector': ('aeropend_control', 'selector', 'aeropend_control.selector_node',
-                 'SelectorNode'),
-    'viz': ('aeropend_plant', 'viz', 'aeropend_plant.viz_node', 'VizNode'),
-    'recorder': ('aeropend_msgs_util', 'recorder', 'aeropend_msgs_util.recorder_node',
-                 'Recorder'),
-}
+from ..nodes import NODES
+
 CONTROLLERS = ('hinf', 'switched')
 MODES = ('lockstep', 'realtime')
 
@@ -171,7 +158,7 @@ class Scenario:
 
 
 def _scenario_files() -> dict[str, Any]:
-    folder = resources.files(__package__) / 'scenarios'
+    folder = resources.files('aeropend_control') / 'scenarios'
     return {p.name[:-5]: p for p in folder.iterdir() if p.name.endswith('.yaml')}
 
 
@@ -229,7 +216,7 @@ def with_controller(scenario: Scenario, choice: str) -> Scenario:
     published). The plant, motor and reference stay, so a comparison needs no extra
     files. On a rig without an operating point of its own (breganon2021) the switched
     design is linearized at the scenario's last reference, where the rod is asked to end."""
-    from .hinf import DESIGN_NAMES
+    from ..hinf import DESIGN_NAMES
     kind, _, option = choice.partition(':')
     options = {'hinf': DESIGN_NAMES, 'switched': ('designed', 'published')}
     if kind not in options or (option and option not in options[kind]):

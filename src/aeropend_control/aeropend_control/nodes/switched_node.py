@@ -20,7 +20,7 @@ from aeropend_msgs_util.params import ParameterError, Spec
 from aeropend_msgs_util.qos import CONTROL_QOS
 from aeropend_msgs_util.spin import node_main
 
-from . import switched
+from .. import switched
 from .controller_node import ControllerNode
 
 

@@ -30,12 +30,12 @@ import numpy as np
 
 from aeropend_plant.rig import Rig, rig_from_params
 
-from . import batch, hinf, switched
+from .. import hinf, switched
+from ..reference import EQ17, make_profile
+from ..simulation import batch, simulate
 from .metrics import profile_metrics
-from .reference import make_profile
 
 UNCERTAIN = ('L1', 'L2', 'm1', 'm2', 'I', 'b')
-EQ17 = ([10.0, 20.0, 30.0, 40.0], [0.5235, 0.3490, 0.5235, 0.3490], 0.3490)
 
 
 def corner_rigs(rig: Rig) -> list[Rig]:
@@ -86,20 +86,6 @@ def cases(rig: Rig, n_random: int = 0, seed: int = 0, corners: bool = True,
                      for i, r in enumerate(random_rigs(rig, n_random, seed, sampling))]
 
 
-class HinfLoop:
-    """τ = k_g sin θ + K(z)(F(z) r − θ) with the nominal k_g, shaped like
-    SwitchedController (F: the design's prefilter, at rest at the first reference)."""
-
-    def __init__(self, nominal: Rig, dt: float, design: str = 'central'):
-        d = hinf.design(design, nominal.J, nominal.b)
-        self.k_g, self.dt = nominal.k_g, dt
-        self.K = hinf.DiscreteController(*hinf.discretize(d, dt))
-        self.F = hinf.ReferencePrefilter(d, dt)
-
-    def step(self, theta, omega, r):
-        return self.k_g * math.sin(theta) + self.K.step(self.F.step(r) - theta), 0
-
-
 U0S = (('nominal', None), ('u0min', switched.U0_MIN), ('u0max', switched.U0_MAX))
 CONTROLLERS = ('switched-published', 'switched-designed', 'hinf', 'hinf-integral')
 _HINF = {'hinf': 'central', 'hinf-integral': 'integral'}
@@ -107,8 +93,9 @@ _designs: dict = {}   # filled by sweep() before the pool forks; workers inherit
 
 
 def make_controller(name: str, u0: float | None, nominal: Rig, dt: float):
-    if name in _HINF:
-        return HinfLoop(nominal, dt, _HINF[name])
+    if name in _HINF:   # feedback linearization with the nominal k_g
+        return hinf.FeedbackLinearizedHinf(hinf.design(_HINF[name], nominal.J, nominal.b),
+                                           nominal.k_g, dt)
     if name not in _designs:
         _designs[name] = (switched.published_design() if name == 'switched-published'
                           else switched.design_for_rig(nominal))
@@ -162,7 +149,7 @@ def _run(job) -> Case:
     name, u0_label, u0, nominal, rig, duration, dt, label = job
     profile, initial = eq17_profile(duration)
     controller = make_controller(name, u0, nominal, dt)
-    res = switched.simulate(rig, controller, profile.value, duration, dt, theta_init=initial)
+    res = simulate(rig, controller, profile.value, duration, dt, theta_init=initial)
     return Case(name, u0_label, label, *case_metrics(res.t, res.theta, res.r),
                 parameters=_parameters(rig))
 

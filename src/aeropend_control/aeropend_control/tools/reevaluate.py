@@ -15,7 +15,7 @@ from aeropend_msgs_util.bag import BagError, BagReader
 from aeropend_msgs_util.replay import replay
 from aeropend_msgs_util.replay_node import clock_topics
 
-from .scenario import NODES
+from ..nodes import NODES
 
 OUTPUT = 'open_loop/torque_command'
 

@@ -1,8 +1,9 @@
 """Closed loops over a batch of cases at once (ROS-free): one numpy expression per step for
 every case, each case a rig of its own.
 
-The one-case loop (``switched.simulate`` with a controller of ``switched`` or
-``sweep.HinfLoop``) stays the reference; the batch is the same arithmetic on arrays:
+The one-case loop (:func:`aeropend_control.simulation.simulate` with a
+``switched.SwitchedController`` or a ``hinf.FeedbackLinearizedHinf``) stays the
+reference; the batch is the same arithmetic on arrays:
 
 - the plant is ``aeropend_plant.model.rk4_step`` itself (eq. 1 of Yamanaka 2024, RK4, the
   same substeps, torque held over a sample), given arrays of k_g, b, J and ``np.sin``;
@@ -31,8 +32,8 @@ import numpy as np
 
 from aeropend_plant.model import rk4_step
 
-from . import hinf
-from .switched import SwitchedController, filtered_derivative
+from .. import hinf
+from ..switched.law import SwitchedController, filtered_derivative
 
 
 @dataclass(frozen=True)
@@ -137,24 +138,25 @@ class _StateSpace:
 
 
 class BatchHinf:
-    """:class:`sweep.HinfLoop` over N cases: τ = k_g sin θ + K(z)(F(z) r − θ), the
-    nominal k_g and one design for every case."""
+    """:class:`hinf.FeedbackLinearizedHinf` over N cases: τ = k_g sin θ + K(z)(F(z) r − θ),
+    the nominal k_g and one design for every case."""
 
-    def __init__(self, loop, n: int) -> None:
+    def __init__(self, loop: hinf.FeedbackLinearizedHinf, n: int) -> None:
         self.k_g, self.dt = loop.k_g, loop.dt
-        self.K = _StateSpace(loop.K, n)
+        self.K = _StateSpace(loop.controller, n)
         # the prefilter sees one r for all cases: a copy of the one-case one runs once
-        self.F = copy.deepcopy(loop.F)
+        self.F = copy.deepcopy(loop.prefilter)
 
     def step(self, theta: np.ndarray, r: float) -> np.ndarray:
         return self.k_g * np.sin(theta) + self.K.step(self.F.step(r) - theta)
 
 
 def batch_controller(controller, n: int):
-    """The batch form of a one-case controller (a SwitchedController or a HinfLoop), fresh."""
+    """The batch form of a one-case controller (a SwitchedController or a
+    FeedbackLinearizedHinf), fresh."""
     if isinstance(controller, SwitchedController):
         return BatchSwitched(controller, n)
-    if hasattr(controller, 'K') and hasattr(controller, 'F'):
+    if isinstance(controller, hinf.FeedbackLinearizedHinf):
         return BatchHinf(controller, n)
     raise TypeError(f'no batch form of {type(controller).__name__}')
 
@@ -173,7 +175,7 @@ def simulate(rigs: RigArrays, controller, reference_fn: Callable[[float], float]
              t_final: float, dt: float, theta_init: float = 0.0, *, substeps: int = 10,
              actuator: str = 'motor') -> BatchResult:
     """Every case of ``rigs`` in closed loop with its own copy of ``controller`` (a batch
-    controller from :func:`batch_controller`), as ``switched.simulate`` runs one."""
+    controller from :func:`batch_controller`), as :func:`.closed_loop.simulate` runs one."""
     if actuator not in ('motor', 'ideal'):
         raise ValueError(f"actuator must be 'motor' or 'ideal', got {actuator!r}")
     if actuator == 'motor' and not np.all(np.isfinite(rigs.tau_max)):

@@ -26,12 +26,10 @@ back.)
 
 from __future__ import annotations
 
-import math
-
 from aeropend_msgs_util.params import Spec
 from aeropend_msgs_util.spin import node_main
 
-from . import hinf
+from .. import hinf
 from .controller_node import ControllerNode
 
 
@@ -51,11 +49,10 @@ class HinfNode(ControllerNode):
             Spec('feedback_linearization', True, 'add k_g sin(theta) to the output '
                  '(eq. 2.2)'),
         ])
-        self.k_g = self.rig.k_g if p['feedback_linearization'] else 0.0
         self.design = hinf.design(p['design'], self.rig.J, self.rig.b)
-        self.controller = hinf.DiscreteController(
-            *hinf.discretize(self.design, self.dt, method=p['discretization']))
-        self.prefilter = hinf.ReferencePrefilter(self.design, self.dt, p['discretization'])
+        self.controller = hinf.FeedbackLinearizedHinf(
+            self.design, self.rig.k_g if p['feedback_linearization'] else 0.0, self.dt,
+            p['discretization'])
         self.get_logger().info(
             f"H-infinity '{self.design.name}' (gamma = {self.design.gamma}) for "
             f'{self.rig.name}, {p["discretization"]} at {1.0 / self.dt:g} Hz')
@@ -64,22 +61,13 @@ class HinfNode(ControllerNode):
     def on_change(self, changed):
         super().on_change(changed)
         if 'feedback_linearization' in changed:
-            self.k_g = self.rig.k_g if changed['feedback_linearization'] else 0.0
-
-    def _gravity(self, theta: float) -> float:
-        return self.k_g * math.sin(theta)
+            self.controller.k_g = self.rig.k_g if changed['feedback_linearization'] else 0.0
 
     def track(self, tau_applied: float) -> None:
-        # The applied torque less the feedback-linearizing part is what K should have said.
-        self.controller.track(tau_applied - self._gravity(self.last_theta))
-
-    def reset(self) -> None:
-        super().reset()
-        self.prefilter.reset()
+        self.controller.track(tau_applied, self.last_theta)
 
     def compute(self, t_ns: int, theta: float, r: float) -> float:
-        return self._gravity(theta) + self.controller.step(self.prefilter.step(r) - theta,
-                                                           self.limited)
+        return self.controller.command(theta, r, self.limited)
 
 
 def main(args=None):

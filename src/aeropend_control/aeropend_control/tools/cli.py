@@ -251,7 +251,7 @@ def cmd_identify(args) -> int:
 def cmd_design(args) -> int:
     from aeropend_plant.rig import load_rig
 
-    from . import hinf
+    from .. import hinf
     published_gains = args.controller == 'switched' and args.published
     rig = load_rig(args.rig or ('yamanaka2024' if published_gains else 'breganon2021'))
     if args.controller == 'switched':
@@ -296,7 +296,7 @@ def cmd_design(args) -> int:
 def _design_switched(args, rig) -> int:
     import numpy as np
 
-    from . import switched
+    from .. import switched
     if args.published:
         d = switched.published_design(beta=args.beta, theta0=args.theta0 or 0.5236)
     else:
