@@ -287,3 +287,36 @@ def test_motors_off_at_the_step_wind_up_the_published_k_unless_conditioned():
     assert _settling_with_motors_off(0.5, anti_windup=False) >= 12.0
     assert _settling_with_motors_off(0.5, anti_windup=True) == pytest.approx(
         nominal + 0.5, abs=0.05)
+
+
+def test_feedback_linearized_hinf_is_eq_2_2_around_k_and_its_prefilter():
+    """What the hinf node runs each sample: τ = k_g sin θ + K(F r − θ), F at rest at its
+    first reference, the anti-windup flag passed to K, k_g changed at runtime (the node's
+    ``feedback_linearization``), bit for bit against K and F run by hand; ``track`` makes
+    K's next output the applied torque less k_g sin θ; ``reset`` starts both over."""
+    design, dt, k_g = hinf.integral_design(J, B), 1e-3, 0.93799
+    loop = hinf.FeedbackLinearizedHinf(design, k_g, dt)
+    K = hinf.DiscreteController(*hinf.discretize(design, dt))
+    F = hinf.DiscreteController(*hinf.discretize(design.prefilter, dt))
+    F.settle(0.5)
+    rng = np.random.default_rng(3)
+    for k in range(400):
+        if k == 200:
+            loop.k_g = k_g = 0.0
+        theta, r = float(rng.uniform(-3.0, 3.0)), 0.5 if k < 100 else 2.0
+        limited = int(rng.integers(-1, 2))
+        expected = k_g * math.sin(theta) + K.step(F.step(r) - theta, limited)
+        assert loop.command(theta, r, limited) == expected
+        assert loop.step(theta, None, r)[1] == 0
+        K.step(F.step(r) - theta)
+    # track, on the published K (no prefilter: the next error is the last one exactly)
+    k_g = 0.93799
+    loop = hinf.FeedbackLinearizedHinf(hinf.published_design(), k_g, dt)
+    for k in range(50):
+        loop.command(0.01 * k, 1.0)
+    loop.track(0.25, 0.49)
+    assert loop.K.step(1.0 - 0.49) == pytest.approx(0.25 - k_g * math.sin(0.49), abs=1e-12)
+    loop.reset()
+    fresh = hinf.FeedbackLinearizedHinf(hinf.published_design(), k_g, dt)
+    assert [loop.command(0.1 * k, 1.0) for k in range(5)] == \
+        [fresh.command(0.1 * k, 1.0) for k in range(5)]

@@ -29,17 +29,42 @@ def _modules() -> dict[str, Path]:
 MODULES = _modules()
 
 
-def _imports(name: str, path: Path) -> set[str]:
-    """The project modules ``name`` imports when it is imported (module level, not inside
-    functions), with the packages each import loads on the way (but not ``name``'s own
-    packages: they are loading already when it is)."""
+def _type_checking(node) -> bool:
+    test = getattr(node, 'test', None)
+    return isinstance(node, ast.If) and (getattr(test, 'id', None) == 'TYPE_CHECKING'
+                                         or getattr(test, 'attr', None) == 'TYPE_CHECKING')
+
+
+def _import_statements(body, module_level: bool):
+    """The import statements that run with ``body``: at module level those of the module
+    and of its ``if``/``try``/``with`` blocks (not of functions, which run later), or, with
+    ``module_level`` False, every one anywhere; never those under ``if TYPE_CHECKING:``."""
+    for node in body:
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            yield node
+        elif _type_checking(node):
+            yield from _import_statements(node.orelse, module_level)
+        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            if not module_level:
+                yield from _import_statements(node.body, module_level)
+        else:
+            for field in ('body', 'orelse', 'finalbody', 'handlers'):
+                yield from _import_statements(getattr(node, field, []), module_level)
+
+
+def _imports(name: str, path: Path, module_level: bool = True) -> set[str]:
+    """The project modules ``name`` imports (when it is imported, or with ``module_level``
+    False anywhere in it), with the packages each import loads on the way. Its own
+    packages are loading already when it is, so an edge to one counts only where a name
+    is taken from it (``from . import NODES``)."""
     tree = ast.parse(path.read_text())
     package = name if path.name == '__init__.py' else name.rpartition('.')[0]
     found = set()
-    for node in tree.body:   # module level only: a function's import runs later
+    for node in _import_statements(tree.body, module_level):
+        from_package = None
         if isinstance(node, ast.Import):
             targets = [a.name for a in node.names]
-        elif isinstance(node, ast.ImportFrom):
+        else:
             if node.level:
                 base = package.split('.')
                 base = base[:len(base) - node.level + 1]
@@ -47,20 +72,22 @@ def _imports(name: str, path: Path) -> set[str]:
             else:
                 mod = node.module
             targets = [mod] + [f'{mod}.{a.name}' for a in node.names]
-        elif isinstance(node, ast.If):   # if TYPE_CHECKING: nothing runs
-            continue
-        else:
-            continue
+            if any(f'{mod}.{a.name}' not in MODULES for a in node.names):
+                from_package = mod
         for t in targets:
             parts = t.split('.')
             for i in range(1, len(parts) + 1):
                 candidate = '.'.join(parts[:i])
-                if candidate in MODULES and not (name + '.').startswith(candidate + '.'):
+                own = (name + '.').startswith(candidate + '.')
+                if candidate in MODULES and (not own or candidate == from_package) \
+                        and candidate != name:
                     found.add(candidate)
     return found
 
 
 GRAPH = {name: _imports(name, path) for name, path in MODULES.items()}
+#: every import anywhere in a module, functions included: what running it may load
+USES = {name: _imports(name, path, module_level=False) for name, path in MODULES.items()}
 
 
 def test_the_scan_sees_the_packages():
@@ -95,14 +122,18 @@ def test_no_import_cycles():
             visit(name, [])
 
 
-def test_a_cycle_is_found():
-    """The check above on a graph with a cycle (it must be able to fail)."""
+@pytest.mark.parametrize('importer, imported', [
+    ('aeropend_control.simulation.closed_loop', 'aeropend_control.simulation.batch'),
+    # a package importing a module that takes a name from it (graph_node: NODES)
+    ('aeropend_control.nodes', 'aeropend_control.nodes.graph_node')])
+def test_a_cycle_is_found(importer, imported):
+    """The check above on the real graph with one import more that closes a cycle (it
+    must be able to fail)."""
     global GRAPH
     saved = GRAPH
-    GRAPH = dict(saved, **{'aeropend_control.simulation.closed_loop': saved[
-        'aeropend_control.simulation.closed_loop'] | {'aeropend_control.simulation.batch'}})
+    GRAPH = dict(saved, **{importer: saved[importer] | {imported}})
     try:
-        with pytest.raises(AssertionError, match='closed_loop'):
+        with pytest.raises(AssertionError, match=imported.rsplit('.', 1)[-1]):
             test_no_import_cycles()
     finally:
         GRAPH = saved
@@ -111,24 +142,50 @@ def test_a_cycle_is_found():
 def _reach(name: str) -> set[str]:
     seen, todo = set(), [name]
     while todo:
-        for dep in GRAPH[todo.pop()]:
+        for dep in USES[todo.pop()]:
             if dep not in seen:
                 seen.add(dep)
                 todo.append(dep)
     return seen
 
 
-@pytest.mark.parametrize('name', [m for m in sorted(MODULES) if m.startswith(DESIGN)])
-def test_the_math_is_ros_free(name):
-    """Designs and the simulator import no node, no tool, and nothing that imports rclpy."""
+#: imported with every ROS module refused: what the design level may load
+_ROS_FREE_IMPORT = """
+import importlib, importlib.abc, sys
+class NoRos(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        top = name.split('.')[0]
+        if top.startswith(('rclpy', 'rcl', 'rmw', 'rosidl', 'rosgraph', 'ament_index')) \\
+                or top.endswith(('_msgs', '_interfaces')):
+            raise ImportError(f'{name} is ROS')
+sys.meta_path.insert(0, NoRos())
+for m in sys.argv[1:]:
+    importlib.import_module(m)
+"""
+
+DESIGN_MODULES = [m for m in sorted(MODULES) if m.startswith(DESIGN)]
+
+
+@pytest.mark.parametrize('name', DESIGN_MODULES)
+def test_the_math_reaches_no_node_or_tool(name):
+    """Designs and the simulator use no node and no tool, even inside a function."""
     wrapped = [d for d in _reach(name) | {name}
                if d.startswith(('aeropend_control.nodes', 'aeropend_control.tools'))]
-    assert not wrapped, f'{name} imports {wrapped}'
-    for dep in _reach(name) | {name}:
-        tree = ast.parse(MODULES[dep].read_text())
-        roots = {a.name.split('.')[0] for n in ast.walk(tree) if isinstance(n, ast.Import)
-                 for a in n.names}
-        roots |= {n.module.split('.')[0] for n in ast.walk(tree)
-                  if isinstance(n, ast.ImportFrom) and n.module and not n.level}
-        assert not roots & {'rclpy', 'rosidl_runtime_py', 'rcl_interfaces'}, \
-            f'{name} reaches {dep}, which imports ROS'
+    assert not wrapped, f'{name} uses {wrapped}'
+
+
+def test_the_math_imports_no_ros():
+    """Everything the design level may load, functions' imports included, imports with
+    rclpy and every message package refused."""
+    import subprocess
+    import sys
+    reached = sorted(set(DESIGN_MODULES).union(*(_reach(m) for m in DESIGN_MODULES)))
+    assert 'aeropend_plant.model' in reached   # (simulate's import inside the function)
+    out = subprocess.run([sys.executable, '-c', _ROS_FREE_IMPORT, *reached],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    # the same check refuses a module that does import ROS
+    out = subprocess.run([sys.executable, '-c', _ROS_FREE_IMPORT,
+                          'aeropend_msgs_util.messages'], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode != 0 and 'is ROS' in out.stderr

@@ -18,6 +18,7 @@ around them. Three kinds of thing, each in its place:
   animation, Foxglove layouts.
 
 The plant, the motor and the rig files are in ``aeropend_plant``; topics, bags, inputs and
-the shared ``main()`` in ``aeropend_msgs_util``. Nothing here imports its submodules on
-import (a node pays only for what it uses).
+the shared ``main()`` in ``aeropend_msgs_util``. This file imports nothing, so a node
+loads only what it uses; ``aeropend_control.switched`` loads all its modules, cvxpy
+included.
 """

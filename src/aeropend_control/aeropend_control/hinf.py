@@ -1,6 +1,9 @@
 """Mixed-sensitivity H-infinity design of Breganon et al. (2021), Sec. 2-4.
 
-ROS-free: imports only numpy, scipy, python-control and slycot.
+ROS-free: numpy, scipy, python-control and slycot (and, for the sampled π step,
+``aeropend_control.simulation``). The design, the discrete controller K
+(:class:`DiscreteController`), its reference prefilter F and the controller the node
+runs, feedback linearization around them (:class:`FeedbackLinearizedHinf`).
 
 Model (eq. 2.1-2.4, 2.15). With the feedback-linearizing torque
 tau = (m1 l1 + m2 l2) g sin(theta) + u (eq. 2.2) the rod obeys
@@ -63,7 +66,6 @@ from aeropend_msgs_util.checks import finite as _finite
 from aeropend_msgs_util.checks import non_negative as _non_negative
 from aeropend_msgs_util.checks import positive as _positive
 
-from .simulation import closed_loop
 
 __all__ = [
     "HinfDesign",
@@ -545,8 +547,8 @@ class FeedbackLinearizedHinf:
 
     def __init__(self, design: HinfDesign, k_g: float, dt: float, method: str = "tustin") -> None:
         self.k_g, self.dt = _finite("k_g", k_g), _positive("dt", dt)
-        self.controller = DiscreteController(*discretize(design, dt, method))
-        self.prefilter = ReferencePrefilter(design, dt, method)
+        self.K = DiscreteController(*discretize(design, dt, method))
+        self.F = ReferencePrefilter(design, dt, method)
 
     def gravity(self, theta: float) -> float:
         """The feedback-linearizing torque k_g sin θ."""
@@ -555,8 +557,7 @@ class FeedbackLinearizedHinf:
     def command(self, theta: float, r: float, limited: int = 0) -> float:
         """The torque for this sample (``limited``: anti-windup, as in
         :meth:`DiscreteController.step`)."""
-        return self.gravity(theta) + self.controller.step(self.prefilter.step(r) - theta,
-                                                          limited)
+        return self.gravity(theta) + self.K.step(self.F.step(r) - theta, limited)
 
     def step(self, theta: float, omega, r: float) -> tuple[float, int]:
         return self.command(theta, r), 0
@@ -564,12 +565,12 @@ class FeedbackLinearizedHinf:
     def track(self, tau_applied: float, theta: float) -> None:
         """Bumpless transfer: the applied torque less the feedback-linearizing part at
         ``theta`` is what K should have said."""
-        self.controller.track(tau_applied - self.gravity(theta))
+        self.K.track(tau_applied - self.gravity(theta))
 
     def reset(self) -> None:
         """Back to rest: K's state at zero, F at rest at the next reference."""
-        self.controller.reset()
-        self.prefilter.reset()
+        self.K.reset()
+        self.F.reset()
 
 
 # --------------------------------------------------------------------------- step test
@@ -616,9 +617,10 @@ def linear_step(
         dt = _positive("dt", dt)
         if dt > t_final:
             raise ValueError(f"dt={dt} exceeds t_final={t_final}")
+        from .simulation import closed_loop
         gd = control.sample_system(g, dt, method="zoh")
         loop = FeedbackLinearizedHinf(design, 0.0, dt, method)
-        loop.prefilter.start_at(0.0)   # the step comes from rest at 0, at t = 0
+        loop.F.start_at(0.0)   # the step comes from rest at 0, at t = 0
         res = closed_loop.run(closed_loop.LinearPlant(gd.A, gd.B, gd.C, dt), loop,
                               lambda t: amp, int(round(t_final / dt)) + 1, dt)
         t, theta, u = res.t, res.theta, res.u

@@ -143,9 +143,9 @@ class BatchHinf:
 
     def __init__(self, loop: hinf.FeedbackLinearizedHinf, n: int) -> None:
         self.k_g, self.dt = loop.k_g, loop.dt
-        self.K = _StateSpace(loop.controller, n)
+        self.K = _StateSpace(loop.K, n)
         # the prefilter sees one r for all cases: a copy of the one-case one runs once
-        self.F = copy.deepcopy(loop.prefilter)
+        self.F = copy.deepcopy(loop.F)
 
     def step(self, theta: np.ndarray, r: float) -> np.ndarray:
         return self.k_g * np.sin(theta) + self.K.step(self.F.step(r) - theta)

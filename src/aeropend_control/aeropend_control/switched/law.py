@@ -28,7 +28,7 @@ import numpy as np
 from aeropend_msgs_util.checks import finite as _finite
 from aeropend_msgs_util.checks import positive as _positive
 
-from .polytope import _as_P
+from ._checks import _as_P
 
 if TYPE_CHECKING:
     from .lmi import SwitchedDesign
@@ -64,7 +64,8 @@ def switching_index(f: np.ndarray, current: int | None = None, band: float = 0.0
 def filtered_derivative(omega_hat, d, tau: float, dt: float, method: str):
     """The next velocity estimate from the angle's increment ``d`` over one sample: s/(τ s
     + 1) discretized by backward Euler (``'backward'``) or Tustin (``'tustin'``). Floats or
-    arrays alike (``batch`` runs it over many cases), the same operations either way."""
+    arrays alike (``simulation.batch`` runs it over many cases), the same operations
+    either way."""
     if method == 'backward':
         return (tau * omega_hat + d) / (tau + dt)
     return ((2 * tau - dt) * omega_hat + 2 * d) / (2 * tau + dt)
@@ -91,7 +92,7 @@ class SwitchedController:
       another index lowers f by more than band·V(x̂), V = x̂ᵀPx̂ — f is quadratic in x̂, so
       the band scales with the state like f does and the rule is scale-invariant. 0 is
       the paper's law exactly (smallest index on ties). Cost: the guaranteed decay rate
-      (r0 = 0) drops to β − g_max·band, :func:`hysteresis_decay_bound`.
+      (r0 = 0) drops to β − g_max·band, ``lmi.hysteresis_decay_bound``.
     """
 
     def __init__(self, design: SwitchedDesign | None = None, *, gains=None, P=None,

@@ -28,8 +28,9 @@ import numpy as np
 from aeropend_msgs_util.checks import finite as _finite
 from aeropend_msgs_util.checks import positive as _positive
 
-from .polytope import (Polytope, _as_gains, _as_P, _as_vertices, u0_nominal,
-                       vertices_from_intervals, vertices_paper_reading, vertices_relative)
+from ._checks import _as_gains, _as_P
+from .polytope import (Polytope, _as_vertices, u0_nominal, vertices_from_intervals,
+                       vertices_paper_reading, vertices_relative)
 
 
 _OK = ('optimal', 'optimal_inaccurate')

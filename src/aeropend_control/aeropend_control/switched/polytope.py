@@ -1,7 +1,6 @@
 """The uncertain model of Yamanaka et al. (2024) as a polytope: the integral-augmented
 linearization (eq. 1-6), its 8 vertices (eq. 7-8) under the paper's readings of the
-parameter uncertainty, u0 (eq. 16), and the checks of vertices, gains and P that the
-design and the law share.
+parameter uncertainty, u0 (eq. 16), and the check of vertices given by hand.
 
 Model (eq. 1-6)
 ---------------
@@ -306,7 +305,7 @@ def explain_printed_vertices(rig) -> dict:
     return out
 
 
-# ----------------------------------------------------------------- vertices/gain checks
+# ----------------------------------------------------------------- vertices as given
 def _as_vertices(vertices) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(vertices, Polytope):
         A, B = vertices.A, vertices.B
@@ -325,26 +324,3 @@ def _as_vertices(vertices) -> tuple[np.ndarray, np.ndarray]:
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
         raise ValueError('vertices must be finite')
     return A, B
-
-
-def _as_gains(gains, N: int, n: int) -> np.ndarray:
-    K = np.asarray(gains, dtype=float)
-    if K.ndim == 3 and K.shape[1] == 1:
-        K = K[:, 0, :]
-    if K.shape != (N, n):
-        raise ValueError(f'gains must be {N} x {n} (one row per vertex), got {K.shape}')
-    if not np.all(np.isfinite(K)):
-        raise ValueError('gains must be finite')
-    return K
-
-
-def _as_P(P, n: int) -> np.ndarray:
-    P = np.asarray(P, dtype=float)
-    if P.shape != (n, n) or not np.all(np.isfinite(P)):
-        raise ValueError(f'P must be a finite {n} x {n} matrix, got shape {P.shape}')
-    if not np.allclose(P, P.T, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(P).max())):
-        raise ValueError('P must be symmetric')
-    P = 0.5 * (P + P.T)
-    if np.linalg.eigvalsh(P).min() <= 0.0:
-        raise ValueError('P must be positive definite')
-    return P

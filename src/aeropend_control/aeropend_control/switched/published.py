@@ -49,7 +49,7 @@ def check_published_gains(beta: float = 2.0, eta: float = 11.0, eta_x: float = 1
     whose diagonal loop is slower than −β: eq. 10 (i) is then infeasible for every X),
     ``cross_abscissa_max``, ``spectral_bound`` (upper bound on β), ``feasible_at_beta`` and
     ``status_at_beta`` (eq. 10 with X free, M_i = K_i X), ``feasible_theorem2`` (also with
-    eq. 11 at η, η_x), ``certified_beta`` (:func:`certified_decay_rate`, X free),
+    eq. 11 at η, η_x), ``certified_beta`` (``lmi.certified_decay_rate``, X free),
     ``min_diag_eig`` (per i, the eigenvalue with the largest real part). Also
     ``relabelings``: the spectral bound for each of the 8 ways of flipping the three
     binary vertex digits (a21, a22, b), and ``consistent`` — the orderings for which eq. 10
@@ -95,7 +95,7 @@ def published_design(ordering: str = 'b_swapped', beta: float = 2.0,
     with M_i = K_i X certifies the gains; this takes the one Clarabel returns for the
     feasibility problem at β (default 2) with Theorem 2 (η = 11, η_x = 13), on the printed
     eq. 8 vertices in the given ``ordering`` ('b_swapped', the only one that is feasible,
-    or 'printed', which raises :class:`DesignError`). u0 defaults to eq. 16 nominal
+    or 'printed', which raises ``lmi.DesignError``). u0 defaults to eq. 16 nominal
     (0.0716 N m for yamanaka2024).
     """
     base = printed_vertices() if vertices is None else vertices
