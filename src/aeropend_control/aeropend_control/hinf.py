@@ -1,9 +1,9 @@
 """Mixed-sensitivity H-infinity design of Breganon et al. (2021), Sec. 2-4.
 
 ROS-free: numpy, scipy, python-control and slycot (and, for the sampled π step,
-``aeropend_control.simulation``). The design, the discrete controller K
-(:class:`DiscreteController`), its reference prefilter F and the controller the node
-runs, feedback linearization around them (:class:`FeedbackLinearizedHinf`).
+``aeropend_control.simulation``). It holds the design, the discrete controller K
+(:class:`DiscreteController`) with its reference prefilter F, and what the hinf node
+runs: feedback linearization around them (:class:`FeedbackLinearizedHinf`).
 
 Model (eq. 2.1-2.4, 2.15). With the feedback-linearizing torque
 tau = (m1 l1 + m2 l2) g sin(theta) + u (eq. 2.2) the rod obeys
@@ -65,7 +65,6 @@ from slycot.exceptions import SlycotError
 from aeropend_msgs_util.checks import finite as _finite
 from aeropend_msgs_util.checks import non_negative as _non_negative
 from aeropend_msgs_util.checks import positive as _positive
-
 
 __all__ = [
     "HinfDesign",
