@@ -281,3 +281,40 @@ def test_realtime_plant_does_not_hold_a_stale_torque(context):
         executor.shutdown()
         for n in (plant, probe):
             n.destroy_node()
+
+
+def test_realtime_plant_says_unpowered_by_the_torque_stamp_not_its_value(context):
+    """A motor whose last word was 0 N m (its motors off, or a clamp) and then died leaves
+    the rod unpowered, and the plant says so; a motor delivering 0 N m again is back. (By
+    the value, a dead motor that last said 0 went unnoticed: nothing logged, diagnostics
+    OK, and no 'applied torque again' when it came back.)"""
+    plant = PlantNode(context=context, parameter_overrides=params(
+        mode='realtime', rate_hz=200.0, torque_timeout=0.1, initial_angle=0.5))
+    probe = rclpy.create_node('probe', context=context)
+    torque = probe.create_publisher(JointState, 'applied_torque', CONTROL_QOS)
+    executor = _graph(context, plant, probe)
+    unpowered = 'unpowered: no applied torque'
+    try:
+        spin_until(executor, lambda: plant.started and torque.get_subscription_count(),
+                    'the plant to start')
+        stamp = plant.t_ns
+        torque.publish(joint_state(stamp, effort=[0.0]))   # motors off, then it dies
+        # (a plant alone says unpowered, 'none yet', from 0.1 s on: wait for it to run on
+        # this torque, so that what follows is the dead motor's doing)
+        spin_until(executor, lambda: plant.tau_stamp == stamp and
+                    plant.state.state == 'running' or plant.t_ns > stamp + 100 * MS,
+                    'the torque to arrive')
+        assert plant.tau_stamp == stamp and plant.state.state == 'running', \
+            'the torque arrived late'
+        spin_until(executor, lambda: plant.state.state == unpowered or
+                    plant.t_ns > stamp + 300 * MS, 'the plant to say unpowered')
+        assert plant.state.state == unpowered
+        stamp = plant.t_ns
+        torque.publish(joint_state(stamp, effort=[0.0]))   # a motor delivering 0 N m
+        spin_until(executor, lambda: plant.state.state == 'running' or
+                    plant.t_ns > stamp + 100 * MS, 'the plant to say running')
+        assert plant.state.state == 'running'
+    finally:
+        executor.shutdown()
+        for n in (plant, probe):
+            n.destroy_node()

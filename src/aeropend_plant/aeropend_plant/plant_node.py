@@ -117,6 +117,8 @@ class PlantNode(ValidatedParameters, Node):
         self.failed = False     # the executable exits non-zero
         self.tau = 0.0          # torque held over the current sample (realtime)
         self.tau_stamp = 0      # realtime: stamp of the torque held
+        self._torque_seen = False   # realtime: an applied torque has come
+        self._lost_torque = False   # realtime: it came, then stopped (unpowered since)
         self._last_progress = None
         self.stalled = False    # lockstep: torques stopped coming; stepping on zero torque
         self._match_wait_since = None
@@ -215,6 +217,7 @@ class PlantNode(ValidatedParameters, Node):
                 self.torque_in.tally.add('stale')
             elif stamp >= self.tau_stamp:   # the motor's answers and trips may interleave
                 self.tau, self.tau_stamp = tau, stamp
+                self._torque_seen = True
             return
         if stamp != self.t_ns:
             return  # a torque for a step we are not at (an older one, after a stall)
@@ -223,6 +226,23 @@ class PlantNode(ValidatedParameters, Node):
             self.stalled = False
             self.state.set('running', 'applied torque is back: lockstep resumed')
         self._advance(self.tau)
+
+    def _follow_torque(self) -> None:
+        """Realtime: a held torque older than ``torque_timeout`` is dropped to zero, and the
+        state says whether applied torque comes. By its stamp, not its value: a motor that
+        delivers 0 N m (clamped, or its motors off) is there, and a dead one whose last
+        word was 0 N m is not."""
+        if self.t_ns - self.tau_stamp > self.torque_timeout_ns:
+            self.tau = 0.0
+            if self.state.state == 'running':
+                self._lost_torque = self._torque_seen
+                self.state.set('unpowered: no applied torque',
+                               f'none since t = {self.tau_stamp / NS_PER_S:g} s'
+                               if self._torque_seen else 'none yet')
+        elif self.state.state != 'running':
+            how = 'again at' if self._lost_torque else 'from'
+            self.state.set('running', f'applied torque {how} t = '
+                           f'{self.tau_stamp / NS_PER_S:g} s')
 
     def _realtime_tick(self) -> None:
         if not self.started or self.finished:
@@ -242,13 +262,7 @@ class PlantNode(ValidatedParameters, Node):
                            f'skips ahead ({self.skipped_ns / NS_PER_S:.3f} s in all)')
             behind = 1
         for _ in range(min(behind, MAX_BURST)):
-            if self.t_ns - self.tau_stamp > self.torque_timeout_ns and self.tau != 0.0:
-                self.tau = 0.0
-                self.state.set('unpowered: no applied torque',
-                               f'none since t = {self.tau_stamp / NS_PER_S:g} s')
-            elif self.tau != 0.0 and self.state.state != 'running':
-                self.state.set('running', f'applied torque again at t = '
-                               f'{self.tau_stamp / NS_PER_S:g} s')
+            self._follow_torque()
             self._advance(self.tau)
             if self.finished:
                 return
