@@ -1,6 +1,6 @@
 # make setup: .venv (Python 3.11) with the pinned requirements, then colcon-build ros2_ws.
 # make demo:  the main job (breganon-pi-step, lockstep, separate processes, recorded).
-# make test:  the test suite.
+# make test:  the test suite (and its 20 slowest tests, to keep it under 10 minutes).
 PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -37,7 +37,7 @@ demo: setup
 	$(VENV)/bin/aeropend scenario $(SCENARIO) --out out/$(SCENARIO)
 
 test: setup
-	$(PY) -m pytest tests -q
+	$(PY) -m pytest tests -q --durations=20
 
 bench: setup
 	$(VENV)/bin/aeropend bench
