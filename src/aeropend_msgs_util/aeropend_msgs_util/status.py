@@ -1,5 +1,6 @@
 """What a node says about itself: repeating warnings throttled (with how many were held
-back), state changes logged once each, and its counters on ``diagnostics``.
+back), state changes logged once each (a flapping state summed up), and its counters
+on ``diagnostics``.
 
 rclpy's own ``throttle_duration_sec`` throttles per call site, so one helper that logs for
 every input of a node would silence all but one of them: :class:`Throttle` keys on what
@@ -14,6 +15,7 @@ wall time: its state and every counter (samples refused per reason, dropped, los
 from __future__ import annotations
 
 import time
+from collections import deque
 from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -44,24 +46,108 @@ class Throttle:
 
 
 class StateLog:
-    """A node's state in words, logged once on each change (info, or warning for the
-    states named in ``warn_states``)."""
+    """A node's state in words: ``state`` is always the current one (diagnostics show
+    it), and each change is logged at once (info, or warning for the states named in
+    ``warn_states``) until the state flaps.
 
-    def __init__(self, logger, initial: str, warn_states: tuple[str, ...] = ()) -> None:
+    A state that flaps (a loaded machine: the plant's unpowered/running, the motor's
+    watchdog tripped/cleared, over a thousand times in eight minutes) would drown
+    everything else in the log. So once ``burst`` changes have been logged within
+    ``window_s`` seconds, further changes are held and summed up once per window, in
+    one line: how many changes, how long in each state, and the state it is in now
+    with what its newest change said. A window without changes ends the summing up:
+    the next change is logged at once again. The first change is always logged at
+    once (a user must see the first trip when it happens).
+
+    Windows close on the next change or on :meth:`flush`, which a node calls every
+    second (:meth:`of` sets that up), so a summary never waits for a change that
+    does not come. ``clock`` (monotonic seconds) is for tests.
+    """
+
+    def __init__(self, logger, initial: str, warn_states: tuple[str, ...] = (), *,
+                 window_s: float = 10.0, burst: int = 4,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        if window_s <= 0 or burst < 1:
+            raise ValueError(f'need window_s > 0 and burst >= 1, got {window_s}, {burst}')
         self.logger, self.state, self.warn_states = logger, initial, warn_states
+        self.window_s, self.burst, self.clock = float(window_s), int(burst), clock
+        self.changes = 0                    # every change, logged or summed up
+        self._entered = clock()             # when the current state was entered
+        self._logged: deque[float] = deque()   # times of the changes logged in a window
+        self._window: _FlapWindow | None = None   # while summing up
+
+    @classmethod
+    def of(cls, node, initial: str, warn_states: tuple[str, ...] = (), **kwargs) -> StateLog:
+        """A node's state log, flushed by a one-second wall-time timer of the node."""
+        log = cls(node.get_logger(), initial, warn_states, **kwargs)
+        node.create_timer(1.0, log.flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        return log
 
     def set(self, state: str, detail: str = '') -> bool:
-        """Enter ``state``; True if it changed (then it is logged)."""
+        """Enter ``state``; True if it changed (then it is logged or summed up)."""
         if state == self.state:
             return False
-        self.state = state
+        now = self.clock()
+        previous, entered = self.state, self._entered
+        self.state, self._entered = state, now
+        self.changes += 1
         text = state + (f': {detail}' if detail else '')
+        if self._window is not None:
+            self._window.left(previous, entered, now)
+            self._window.changes += 1
+            self._window.newest = text
+            self.flush()
+            return True
+        while self._logged and now - self._logged[0] > self.window_s:
+            self._logged.popleft()
+        if len(self._logged) >= self.burst:
+            self._window = _FlapWindow(now)
+            text += (f' ({len(self._logged) + 1} changes within {self.window_s:g} s: further '
+                     f'changes are summed up every {self.window_s:g} s)')
+        else:
+            self._logged.append(now)
+        self._say(text, state in self.warn_states)
+        return True
+
+    def flush(self) -> None:
+        """Close a summing-up window that is over: say what it held, or, if nothing
+        changed in it, go back to logging each change."""
+        w = self._window
+        if w is None:
+            return
+        now = self.clock()
+        if now - w.start < self.window_s:
+            return
+        if not w.changes:
+            self._window = None
+            self._logged.clear()
+            return
+        w.left(self.state, self._entered, now)
+        spent = ', '.join(f'{s} {t:.1f} s' for s, t in w.spent.items())
+        self._say(f'{w.changes} state changes in the last {now - w.start:.1f} s ({spent}); '
+                  f'now {w.newest}', any(s in self.warn_states for s in w.spent))
+        self._window = _FlapWindow(now)
+
+    def _say(self, text: str, warn: bool) -> None:
         # (two call sites: rclpy refuses a second severity from one)
-        if state in self.warn_states:
+        if warn:
             self.logger.warning(text)
         else:
             self.logger.info(text)
-        return True
+
+
+class _FlapWindow:
+    """What a summing-up window of :class:`StateLog` holds."""
+
+    def __init__(self, start: float) -> None:
+        self.start = start
+        self.changes = 0
+        self.newest = ''
+        self.spent: dict[str, float] = {}   # state -> seconds in it within the window
+
+    def left(self, state: str, entered: float, now: float) -> None:
+        """``state``, entered at ``entered``, lasted until ``now``."""
+        self.spent[state] = self.spent.get(state, 0.0) + now - max(entered, self.start)
 
 
 class Diagnostics:

@@ -82,8 +82,8 @@ class MotorNode(ValidatedParameters, Node):
         self.clock_in = GuardedInput(self, ClockMsg, '/clock', CLOCK_QOS, read=clock_sample,
                                      on_sample=self._on_tick, ordered=False)
         self.clock_in.peers = [self.command_in]
-        self.state = StateLog(self.get_logger(), 'waiting for commands',
-                              warn_states=('watchdog tripped: motors off',))
+        self.state = StateLog.of(self, 'waiting for commands',
+                                 warn_states=('watchdog tripped: motors off',))
         self.diagnostics = Diagnostics(
             self, lambda: {'commands': self.commands, 'watchdog trips': self.trips,
                            **self.command_in.counters(), **self.clock_in.counters()},

@@ -136,9 +136,9 @@ class PlantNode(ValidatedParameters, Node):
             self, JointState, 'applied_torque', CONTROL_QOS, read=self._read_torque,
             on_sample=self._on_torque, ordered=False)
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.state = StateLog(self.get_logger(), 'waiting to start',
-                              warn_states=('unpowered: no applied torque',
-                                           'stalled: stepping on zero torque'))
+        self.state = StateLog.of(self, 'waiting to start',
+                                 warn_states=('unpowered: no applied torque',
+                                              'stalled: stepping on zero torque'))
         self._log = Throttle(self.get_logger(), period=5.0)
         if self.mode == 'realtime':
             self.create_timer(self.dt, self._realtime_tick, clock=self.wall)

@@ -140,8 +140,8 @@ class ControllerNode(ValidatedParameters, Node):
         self._short_dir, self._short_run = 0, 0   # its direction, and for how many samples
         self.overflow = 0
         self._waiting_since: float | None = None
-        self.state = StateLog(self.get_logger(), 'waiting for the first encoder sample',
-                              warn_states=('waiting for the first reference', HOLDING))
+        self.state = StateLog.of(self, 'waiting for the first encoder sample',
+                                 warn_states=('waiting for the first reference', HOLDING))
         self._log = Throttle(self.get_logger())
 
     def _read_parameters(self, p) -> None:
