@@ -11,12 +11,18 @@ any stretch of a run are the difference of two snapshots (``figures(since=...)``
 benchmark leaves the start-up out. The same class measures the project's graph (the
 plant node, on its ``diagnostics``) and the bare-rclpy chain of the benchmark, so their
 figures compare.
+
+:class:`LoopHeadroom` reads a stretch of a run from two of the plant's ``diagnostics``
+snapshots and says whether the machine held the loop's rate (:meth:`LoopHeadroom.shortfall`):
+the plant says so when it does not, and the by-hand tests skip rather than judge a loop
+the machine could not run.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Optional
+from dataclasses import dataclass
+from typing import Mapping, Optional
 
 import numpy as np
 
@@ -90,3 +96,90 @@ class LoopStats:
             for name, q in (('p50_us', 0.5), ('p99_us', 0.99)):
                 out[name] = _edge_us(int(np.searchsorted(cumulative, q * total)))
         return out
+
+
+#: Bounds of a loop that holds its rate over a stretch of a run (:meth:`LoopHeadroom.shortfall`).
+#: The median answer within this many periods of its sample. The loop is built for an
+#: answer one period late (sample and hold; the published H-infinity loop's delay margin
+#: is 0.67 s, so a few periods cost it nothing), but a median of N periods means the
+#: processes got the CPU about once every N periods: the graph runs at 1/N of its rate in
+#: effect. Measured on a 2-core VM: 1.2-1.5 periods at 1 kHz on a quiet machine, under 2
+#: at 250 Hz with ``stress-ng --cpu 2``; 5-59 (1 kHz, ``stress-ng --cpu 2``), where the rod
+#: never held pi.
+MAX_P50_PERIODS = 5.0
+#: 99 % of the answers within this [s]: the plant's default ``torque_timeout`` (twice the
+#: motor's ``watchdog_timeout``). Later answers are what the fail-safes cut the rod's power
+#: for: beyond it more than 1 % of the run had the motors off because of the machine.
+MAX_P99_S = 0.1
+
+
+def _number(values: Mapping, key: str, default=0.0) -> float:
+    value = values.get(key, default)
+    return float(value)
+
+
+@dataclass(frozen=True)
+class LoopHeadroom:
+    """How a realtime loop ran over a stretch of a run, from the plant's ``diagnostics``.
+
+    Build it with :meth:`between` from two snapshots of the plant's diagnostics values
+    (a mapping of its keys to numbers or to the strings a ``DiagnosticStatus`` carries).
+    ``p50_ms``/``p99_ms`` are the sensor-to-actuator latencies of the stretch (5 %
+    bins), ``late_fraction`` the periods whose torque came after the next sample,
+    ``late_ticks`` the plant's own ticks that found more than one sample due,
+    ``skipped_s`` the sim time it skipped after stalls; None where no torque came.
+    """
+
+    rate_hz: float
+    sim_s: float
+    samples: int
+    late_fraction: Optional[float]
+    p50_ms: Optional[float]
+    p99_ms: Optional[float]
+    late_ticks: int
+    skipped_s: float
+
+    @classmethod
+    def between(cls, since: Optional[Mapping], now: Mapping) -> 'LoopHeadroom':
+        """The stretch from ``since`` (None: from the start of the run) to ``now``."""
+        def loop(values):
+            return {k[len('loop '):]: v for k, v in values.items() if k.startswith('loop ')}
+        f = LoopStats.figures(loop(now), loop(since) if since is not None else None)
+        before = since if since is not None else {}
+        p50, p99 = f.get('p50_us'), f.get('p99_us')
+        return cls(rate_hz=_number(now, 'rate', math.nan),
+                   sim_s=_number(now, 't') - _number(before, 't'),
+                   samples=f['samples'], late_fraction=f['late_fraction'],
+                   p50_ms=None if p50 is None else p50 / 1e3,
+                   p99_ms=None if p99 is None else p99 / 1e3,
+                   late_ticks=int(_number(now, 'late ticks') - _number(before, 'late ticks')),
+                   skipped_s=_number(now, 'sim time skipped')
+                   - _number(before, 'sim time skipped'))
+
+    def shortfall(self, stalls: bool = True) -> list[str]:
+        """Why the machine did not hold the loop's rate over this stretch (empty: it
+        did): sim time skipped (unless ``stalls`` is False), the median answer over
+        ``MAX_P50_PERIODS`` periods late, or 1 % of them over ``MAX_P99_S``. A stretch
+        with no torque at all is not judged on latency (a missing motor is not a slow
+        machine)."""
+        out = []
+        if stalls and self.skipped_s > 0:
+            out.append(f'the plant stalled and skipped {self.skipped_s:.3f} s of sim time')
+        if self.p50_ms is not None and self.p50_ms * 1e-3 * self.rate_hz > MAX_P50_PERIODS:
+            out.append(f'the median torque came {self.p50_ms:.1f} ms after its sample '
+                       f'({self.p50_ms * 1e-3 * self.rate_hz:.0f} periods; bound '
+                       f'{MAX_P50_PERIODS:g})')
+        if self.p99_ms is not None and self.p99_ms > MAX_P99_S * 1e3:
+            out.append(f'1 % of the torques came over {self.p99_ms:.0f} ms after their '
+                       f'sample (bound {MAX_P99_S * 1e3:g} ms)')
+        return out
+
+    def describe(self) -> str:
+        """The figures in one line."""
+        def ms(x):
+            return 'none' if x is None else f'{x:.1f} ms'
+        late = 'none' if self.late_fraction is None else f'{self.late_fraction:.0%}'
+        return (f'{self.samples} samples at {self.rate_hz:g} Hz over {self.sim_s:.1f} s: '
+                f'{late} of periods late, sensor to actuator p50 {ms(self.p50_ms)}, p99 '
+                f'{ms(self.p99_ms)}; {self.late_ticks} late ticks; {self.skipped_s:.3f} s '
+                f'skipped')

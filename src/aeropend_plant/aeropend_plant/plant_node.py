@@ -11,6 +11,10 @@ Modes:
   warning. The newest applied torque is held, for at most ``torque_timeout`` of sim time:
   then the rod is taken as unpowered (zero torque), as a motor driver's signal-loss
   fail-safe would, so a dead motor node never leaves the rod driven by a stale torque.
+  Whether the machine keeps the loop's rate is judged every second over the last
+  ``KEEP_UP_WINDOW_S`` of wall time (``loopstats.LoopHeadroom``: the median torque
+  within a few periods of its sample, 99 % within 0.1 s): ``keeping up`` on
+  diagnostics, and once, in plain words with what to try, when it does not.
 - ``lockstep`` (scenarios, tests): step k+1 is integrated only once the applied torque
   stamped t_k has arrived, so a run is deterministic and as fast as the graph goes. If
   none arrives within ``lockstep_timeout`` seconds of wall time (a dead motor or
@@ -32,6 +36,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -40,7 +45,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from aeropend_msgs_util.inputs import GuardedInput, follow_sim_time
-from aeropend_msgs_util.loopstats import LoopStats
+from aeropend_msgs_util.loopstats import LoopHeadroom, LoopStats
 from aeropend_msgs_util.matching import compatible
 from aeropend_msgs_util.messages import NS_PER_S, ClockSample, JointSample
 from aeropend_msgs_util.params import ParameterError, Spec, ValidatedParameters
@@ -59,6 +64,11 @@ MATCH_WAIT_S = 10.0
 MAX_BURST = 50
 #: realtime: wall seconds behind after which sim time skips ahead instead of catching up
 MAX_BEHIND_S = 0.5
+#: realtime: wall seconds over which the plant judges whether the machine keeps its rate
+#: (long enough for a median of thousands of samples, short enough to say it in seconds)
+KEEP_UP_WINDOW_S = 5.0
+#: realtime: the rate that a small machine holds for separate processes (the README)
+SMALL_MACHINE_RATE_HZ = 250.0
 
 
 class PlantNode(ValidatedParameters, Node):
@@ -128,6 +138,10 @@ class PlantNode(ValidatedParameters, Node):
         self.torque_limit = plausible_torque_limit(self.rig)
         self.set_sim_time = follow_sim_time(self)   # the plant is the clock
         self.loop = LoopStats() if self.mode == 'realtime' else None
+        self.rate_hz = p['rate_hz']
+        self.keeping_up: list[str] | None = None   # realtime: shortfall of the last window
+        self._rate_marks: deque[tuple[int, dict]] = deque()   # (wall ns, figures) a second
+        self._said_behind = False
 
         self.encoder_pub = self.create_publisher(JointState, 'encoder', CONTROL_QOS)
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
@@ -144,9 +158,9 @@ class PlantNode(ValidatedParameters, Node):
             self.create_timer(self.dt, self._realtime_tick, clock=self.wall)
         self.create_timer(0.01, self._supervise, clock=self.wall)
         self.diagnostics = Diagnostics(self, self._diagnostic_values,
-                                       level=lambda: WARN if self.state.state.startswith(
-                                           ('unpowered', 'stalled')) else OK,
-                                       message=lambda: self.state.state)
+                                       level=lambda: WARN if self.keeping_up or
+                                       self.state.state.startswith(('unpowered', 'stalled'))
+                                       else OK, message=self._diagnostic_message)
         self.get_logger().info(
             f'{self.rig.name}: J={self.rig.J:.6g} kg m^2, k_g={self.rig.k_g:.6g} N m, '
             f'b={self.rig.b:.6g} N m s/rad; {self.mode} at {p["rate_hz"]:g} Hz'
@@ -164,12 +178,68 @@ class PlantNode(ValidatedParameters, Node):
             self.pendulum.substeps = changed['substeps']
         self._read_parameters(self.parameter_values())
 
-    def _diagnostic_values(self) -> dict:
+    def _loop_values(self) -> dict:
+        """What ``LoopHeadroom.between`` reads (of diagnostics' values)."""
         loop = {} if self.loop is None else {
             f'loop {k}': v for k, v in self.loop.snapshot().items()}
-        return {'t': self.t_ns / NS_PER_S, 'theta': self.pendulum.theta, 'mode': self.mode,
-                'late ticks': self.late_ticks, 'sim time skipped': self.skipped_ns / NS_PER_S,
-                **loop, **self.torque_in.counters()}
+        return {'t': self.t_ns / NS_PER_S, 'rate': self.rate_hz, 'late ticks': self.late_ticks,
+                'sim time skipped': self.skipped_ns / NS_PER_S, **loop}
+
+    def _diagnostic_values(self) -> dict:
+        keeping_up = {} if self.loop is None else {'keeping up': (
+            'not judged yet' if self.keeping_up is None else
+            'no: ' + '; '.join(self.keeping_up) if self.keeping_up else 'yes')}
+        return {'theta': self.pendulum.theta, 'mode': self.mode, **self._loop_values(),
+                **keeping_up, **self.torque_in.counters()}
+
+    def _diagnostic_message(self) -> str:
+        return self.state.state + (f'; not keeping up at {self.rate_hz:g} Hz'
+                                   if self.keeping_up else '')
+
+    def _wall_ns(self) -> int:
+        # (the pacing clock, for the loop's figures too: one clock, which a test can drive)
+        return self.wall.now().nanoseconds
+
+    def _judge_rate(self) -> None:
+        """Realtime, every second of wall time: whether the machine kept the loop's rate
+        over the last ``KEEP_UP_WINDOW_S`` (stalls are said on their own, as they come);
+        said once, plainly, when it did not."""
+        now = self._wall_ns()
+        marks = self._rate_marks
+        if marks and now - marks[-1][0] < NS_PER_S:
+            return
+        marks.append((now, self._loop_values()))
+        window_ns = int(KEEP_UP_WINDOW_S * NS_PER_S)
+        while len(marks) > 1 and now - marks[1][0] >= window_ns:
+            marks.popleft()
+        if now - marks[0][0] < window_ns:
+            return
+        headroom = LoopHeadroom.between(marks[0][1], marks[-1][1])
+        if headroom.p50_ms is None:   # no torque came: a missing motor, not a slow machine
+            self.keeping_up = None
+            return
+        self.keeping_up = headroom.shortfall(stalls=False)
+        if self.keeping_up and not self._said_behind:
+            self._said_behind = True
+            self.get_logger().warning(
+                f'this machine is not keeping up with this graph at {self.rate_hz:g} Hz: '
+                f'over the last {KEEP_UP_WINDOW_S:g} s, {"; ".join(self.keeping_up)}, '
+                f'{headroom.late_fraction:.0%} of periods late. {self._advice()}')
+
+    def _advice(self) -> str:
+        """What to try, from what the plant can know: the nodes it sees in the graph,
+        and those sharing its own process (its executor)."""
+        nodes = len([n for n in self.get_node_names() if not n.startswith('_')])
+        here = len(self.executor.get_nodes()) if self.executor is not None else 1
+        lower = (f'rate_hz:={SMALL_MACHINE_RATE_HZ:g}' if self.rate_hz > SMALL_MACHINE_RATE_HZ
+                 else 'a lower rate_hz')
+        if here > 1:
+            return (f'{here} nodes share this process already: try {lower} for the plant '
+                    f'and the controller.')
+        return (f'{nodes} node{"s" if nodes != 1 else ""} in the graph, this plant in a '
+                f'process of its own: each period wakes up every process of the loop. Try '
+                f'{lower} for the plant and the controller, or the one-process graph '
+                f'executable (ros2 run aeropend_control graph).')
 
     @property
     def t_ns(self) -> int:
@@ -182,7 +252,7 @@ class PlantNode(ValidatedParameters, Node):
         self.encoder_pub.publish(
             self._encoder_msg.fill(ns, self.encoder.measure(self.pendulum.theta)))
         if self.loop is not None:
-            self.loop.published_sample(self.k, time.monotonic_ns())
+            self.loop.published_sample(self.k, self._wall_ns())
         else:
             self._last_progress = time.monotonic()
 
@@ -212,7 +282,7 @@ class PlantNode(ValidatedParameters, Node):
         if not self.started or self.finished:
             return
         if self.mode == 'realtime':
-            self.loop.answered(stamp // self.dt_ns, self.k, time.monotonic_ns())
+            self.loop.answered(stamp // self.dt_ns, self.k, self._wall_ns())
             if self.t_ns - stamp > self.torque_timeout_ns:
                 self.torque_in.tally.add('stale')
             elif stamp >= self.tau_stamp:   # the motor's answers and trips may interleave
@@ -247,7 +317,7 @@ class PlantNode(ValidatedParameters, Node):
     def _realtime_tick(self) -> None:
         if not self.started or self.finished:
             return
-        due = (self.wall.now().nanoseconds - self._t0_wall_ns) // self.dt_ns
+        due = (self._wall_ns() - self._t0_wall_ns) // self.dt_ns
         behind = due - self.k
         if behind <= 0:
             return
@@ -296,7 +366,7 @@ class PlantNode(ValidatedParameters, Node):
 
     def _start(self) -> None:
         self.started = True
-        self._t0_wall_ns = self.wall.now().nanoseconds
+        self._t0_wall_ns = self._wall_ns()
         self.state.set('running', f'starting the simulation ({self.mode})')
         self._publish()
 
@@ -312,6 +382,7 @@ class PlantNode(ValidatedParameters, Node):
             self._start()
             return
         if self.mode != 'lockstep':
+            self._judge_rate()
             return
         waited = time.monotonic() - self._last_progress
         if not self.stalled and waited > self.lockstep_timeout:
