@@ -132,3 +132,23 @@ def test_state_log_refuses_a_window_that_cannot_be():
         StateLog(FakeLogger(), 'x', window_s=0.0)
     with pytest.raises(ValueError):
         StateLog(FakeLogger(), 'x', burst=0)
+    with pytest.raises(ValueError):
+        StateLog(FakeLogger(), 'x', quiet_s=0.0)
+
+
+def test_a_change_after_a_quiet_spell_is_logged_at_once(log):
+    """A start-up that flapped must not hide the trip that comes seconds later (a node
+    killed mid-run): after ``quiet_s`` without a change, the next one is news."""
+    state, logger, clock = log
+    state.set(RUNNING)
+    flap(state, clock, 8, every=0.05)           # start-up: summing up from the 4th on
+    assert len(logger.lines) == 5 and state.state == RUNNING
+    clock.t += 6.0                              # quiet, within the summing-up window
+    state.set(UNPOWERED, 'none since t = 9 s')
+    # the held changes summed up first, then the news, at once
+    assert logger.lines[-2][1].startswith('4 state changes in the last 6.') and \
+        logger.lines[-2][1].endswith('now running: change 7')
+    assert logger.lines[-1] == ('warn', 'unpowered: no applied torque: none since t = 9 s')
+    clock.t += 1.0
+    state.set(RUNNING, 'applied torque again at t = 10 s')
+    assert logger.lines[-1] == ('info', 'running: applied torque again at t = 10 s')

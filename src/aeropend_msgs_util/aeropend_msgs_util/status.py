@@ -55,9 +55,10 @@ class StateLog:
     everything else in the log. So once ``burst`` changes have been logged within
     ``window_s`` seconds, further changes are held and summed up once per window, in
     one line: how many changes, how long in each state, and the state it is in now
-    with what its newest change said. A window without changes ends the summing up:
-    the next change is logged at once again. The first change is always logged at
-    once (a user must see the first trip when it happens).
+    with what its newest change said. A window without changes ends the summing up,
+    and so does a change after ``quiet_s`` without one (a new event after a quiet
+    spell is news): that change is logged at once again. The first change is always
+    logged at once (a user must see the first trip when it happens).
 
     Windows close on the next change or on :meth:`flush`, which a node calls every
     second (:meth:`of` sets that up), so a summary never waits for a change that
@@ -65,12 +66,14 @@ class StateLog:
     """
 
     def __init__(self, logger, initial: str, warn_states: tuple[str, ...] = (), *,
-                 window_s: float = 10.0, burst: int = 4,
+                 window_s: float = 10.0, burst: int = 4, quiet_s: float = 5.0,
                  clock: Callable[[], float] = time.monotonic) -> None:
-        if window_s <= 0 or burst < 1:
-            raise ValueError(f'need window_s > 0 and burst >= 1, got {window_s}, {burst}')
+        if window_s <= 0 or burst < 1 or quiet_s <= 0:
+            raise ValueError(f'need window_s > 0, burst >= 1 and quiet_s > 0, got '
+                             f'{window_s}, {burst}, {quiet_s}')
         self.logger, self.state, self.warn_states = logger, initial, warn_states
-        self.window_s, self.burst, self.clock = float(window_s), int(burst), clock
+        self.window_s, self.burst, self.quiet_s = float(window_s), int(burst), float(quiet_s)
+        self.clock = clock
         self.changes = 0                    # every change, logged or summed up
         self._entered = clock()             # when the current state was entered
         self._logged: deque[float] = deque()   # times of the changes logged in a window
@@ -89,9 +92,12 @@ class StateLog:
             return False
         now = self.clock()
         previous, entered = self.state, self._entered
-        self.state, self._entered = state, now
         self.changes += 1
         text = state + (f': {detail}' if detail else '')
+        if self._window is not None and now - entered >= self.quiet_s:
+            self._close(now)          # after a quiet spell: this change is news
+            self._end_summing()
+        self.state, self._entered = state, now
         if self._window is not None:
             self._window.left(previous, entered, now)
             self._window.changes += 1
@@ -119,14 +125,24 @@ class StateLog:
         if now - w.start < self.window_s:
             return
         if not w.changes:
-            self._window = None
-            self._logged.clear()
+            self._end_summing()
+            return
+        self._close(now)
+        self._window = _FlapWindow(now)
+
+    def _close(self, now: float) -> None:
+        """Say what the summing-up window held until ``now`` (nothing if no change)."""
+        w = self._window
+        if not w.changes:
             return
         w.left(self.state, self._entered, now)
         spent = ', '.join(f'{s} {t:.1f} s' for s, t in w.spent.items())
         self._say(f'{w.changes} state changes in the last {now - w.start:.1f} s ({spent}); '
                   f'now {w.newest}', any(s in self.warn_states for s in w.spent))
-        self._window = _FlapWindow(now)
+
+    def _end_summing(self) -> None:
+        self._window = None
+        self._logged.clear()
 
     def _say(self, text: str, warn: bool) -> None:
         # (two call sites: rclpy refuses a second severity from one)
