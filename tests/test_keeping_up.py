@@ -15,7 +15,8 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
-from aeropend_msgs_util.loopstats import MAX_P50_PERIODS, MAX_P99_S, LoopHeadroom, LoopStats
+from aeropend_msgs_util.loopstats import (FAIL_SAFE_S, MAX_ANSWER_S, MAX_P50_PERIODS,
+                                         LoopHeadroom, LoopStats)
 from aeropend_plant.plant_node import KEEP_UP_WINDOW_S, PlantNode
 
 from inprocess import params
@@ -59,7 +60,9 @@ def test_headroom_of_a_stretch_is_the_difference_of_two_snapshots():
     assert reasons[0] == 'the plant stalled and skipped 0.500 s of sim time'
     assert reasons[1].startswith('the median torque came 4') and '(4' in reasons[1]
     assert whole.shortfall(stalls=False) == reasons[1:]
-    assert '5000 samples at 1000 Hz over 5.0 s: 100% of periods late' in whole.describe()
+    assert whole.describe().startswith('5000 samples at 1000 Hz over 5.0 s: 100% of '
+                                       'periods late, sensor to actuator p50 4')
+    assert whole.longest_ms == pytest.approx(40, rel=0.05) and whole.fail_safe_fraction == 0
 
 
 @pytest.mark.parametrize('latency_ms, late', [
@@ -72,14 +75,25 @@ def test_the_median_bound_is_in_periods(latency_ms, late):
     assert bool(h.shortfall()) is late
 
 
-def test_a_late_tail_beyond_the_fail_safes_is_a_shortfall():
+@pytest.mark.parametrize('late, latency_s, says', [
+    (20, FAIL_SAFE_S * 1.5, None),        # 2 % past the fail-safes: a hiccup
+    (60, FAIL_SAFE_S * 1.5, '6.0% of the torques came over 100 ms after their sample '
+                            '(bound 5%)'),
+    (1, MAX_ANSWER_S * 1.2, 'a torque came 6'),   # one stall longer than the rod stands
+])
+def test_a_late_tail_beyond_the_fail_safes_is_a_shortfall(late, latency_s, says):
     stats, period = LoopStats(), MS
-    _run(stats, 0, 980, MS, period)
-    _run(stats, 980, 20, int(MAX_P99_S * 1.5e9), period)   # 2 %: 150 ms late
+    _run(stats, 0, 1000 - late, MS, period)
+    _run(stats, 1000 - late, late, int(latency_s * 1e9), period)
     h = LoopHeadroom.between(None, _values(stats, 1.0, 1000.0))
-    assert h.p50_ms < 1.1 and h.p99_ms > 100
-    assert h.shortfall() == [f'1 % of the torques came over {h.p99_ms:.0f} ms after their '
-                             f'sample (bound 100 ms)']
+    assert h.p50_ms < 1.1 and h.longest_ms >= latency_s * 1e3
+    assert h.fail_safe_fraction == pytest.approx(late / 1000)
+    reasons = h.shortfall()
+    if says is None:
+        assert reasons == []
+    else:
+        assert len(reasons) == 1 and reasons[0].startswith(says), reasons
+        assert h.shortfall(tail=False) == []   # (what the plant warns of: the median)
 
 
 def test_no_torque_at_all_is_not_judged_a_slow_machine():

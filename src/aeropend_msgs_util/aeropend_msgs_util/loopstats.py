@@ -79,14 +79,19 @@ class LoopStats:
                 'max_us': self.max_ns / 1e3, 'hist': ' '.join(map(str, self.hist.tolist()))}
 
     @staticmethod
-    def figures(now: dict, since: Optional[dict] = None) -> dict:
-        """samples, late_fraction, p50_us, p99_us (bin upper edges: 5 % resolution), and
-        max_us (over the whole run) between two snapshots."""
+    def _counts(now: dict, since: Optional[dict]) -> np.ndarray:
         def hist(s):
             return np.array([int(x) for x in str(s['hist']).split()], dtype=np.int64)
+        return hist(now) - (hist(since) if since else 0)
+
+    @staticmethod
+    def figures(now: dict, since: Optional[dict] = None) -> dict:
+        """samples, late_fraction, p50_us, p99_us and longest_us (the stretch's slowest
+        answer; bin upper edges: 5 % resolution), and max_us (over the whole run)
+        between two snapshots."""
         published = int(now['published']) - (int(since['published']) if since else 0)
         on_time = int(now['on_time']) - (int(since['on_time']) if since else 0)
-        counts = hist(now) - (hist(since) if since else 0)
+        counts = LoopStats._counts(now, since)
         out = {'samples': published,
                'late_fraction': 1.0 - on_time / published if published > 0 else None,
                'max_us': float(now['max_us'])}
@@ -95,7 +100,19 @@ class LoopStats:
             cumulative = np.cumsum(counts)
             for name, q in (('p50_us', 0.5), ('p99_us', 0.99)):
                 out[name] = _edge_us(int(np.searchsorted(cumulative, q * total)))
+            out['longest_us'] = _edge_us(int(np.flatnonzero(counts)[-1]))
         return out
+
+    @staticmethod
+    def fraction_later(now: dict, since: Optional[dict], latency_us: float) -> Optional[float]:
+        """The fraction of the stretch's answers that came later than ``latency_us``
+        (whole bins above it: 5 % resolution); None without answers."""
+        counts = LoopStats._counts(now, since)
+        total = int(counts.sum())
+        if not total:
+            return None
+        lower_us = np.array([_edge_us(i - 1) if i else 0.0 for i in range(BINS)])
+        return float(counts[lower_us >= latency_us].sum()) / total
 
 
 #: Bounds of a loop that holds its rate over a stretch of a run (:meth:`LoopHeadroom.shortfall`).
@@ -104,13 +121,20 @@ class LoopStats:
 #: is 0.67 s, so a few periods cost it nothing), but a median of N periods means the
 #: processes got the CPU about once every N periods: the graph runs at 1/N of its rate in
 #: effect. Measured on a 2-core VM: 1.2-1.5 periods at 1 kHz on a quiet machine, under 2
-#: at 250 Hz with ``stress-ng --cpu 2``; 5-59 (1 kHz, ``stress-ng --cpu 2``), where the rod
-#: never held pi.
+#: at 250 Hz with ``stress-ng --cpu 2``; 20 (per second 4 to 59) at 1 kHz with
+#: ``stress-ng --cpu 2``, where the rod never held pi.
 MAX_P50_PERIODS = 5.0
-#: 99 % of the answers within this [s]: the plant's default ``torque_timeout`` (twice the
-#: motor's ``watchdog_timeout``). Later answers are what the fail-safes cut the rod's power
-#: for: beyond it more than 1 % of the run had the motors off because of the machine.
-MAX_P99_S = 0.1
+#: No answer later than this [s]: unactuated for half a second at the top, about three
+#: time constants of the inverted rod's unstable mode (sqrt(J / k_g) = 0.18 s), a
+#: deviation grows tenfold (cosh 3 = 10): the run no longer tests the loop. It is also
+#: how far behind the plant falls before it skips sim time (a stall of its own).
+MAX_ANSWER_S = 0.5
+#: At most this fraction of the answers later than ``FAIL_SAFE_S`` (the plant's default
+#: ``torque_timeout``, twice the motor's watchdog): the fail-safes switch the rod's power
+#: off for those; beyond 5 % (as a by-hand check asks 95 % of the samples answered) the
+#: rod was unpowered too often for the machine's sake to judge the loop.
+MAX_FAIL_SAFE_FRACTION = 0.05
+FAIL_SAFE_S = 0.1
 
 
 def _number(values: Mapping, key: str, default=0.0) -> float:
@@ -126,8 +150,10 @@ class LoopHeadroom:
     (a mapping of its keys to numbers or to the strings a ``DiagnosticStatus`` carries).
     ``p50_ms``/``p99_ms`` are the sensor-to-actuator latencies of the stretch (5 %
     bins), ``late_fraction`` the periods whose torque came after the next sample,
-    ``late_ticks`` the plant's own ticks that found more than one sample due,
-    ``skipped_s`` the sim time it skipped after stalls; None where no torque came.
+    ``longest_ms`` the slowest answer, ``fail_safe_fraction`` the answers later than
+    ``FAIL_SAFE_S``, ``late_ticks`` the plant's own ticks that found more than one
+    sample due, ``skipped_s`` the sim time it skipped after stalls; None where no
+    torque came.
     """
 
     rate_hz: float
@@ -136,6 +162,8 @@ class LoopHeadroom:
     late_fraction: Optional[float]
     p50_ms: Optional[float]
     p99_ms: Optional[float]
+    longest_ms: Optional[float]
+    fail_safe_fraction: Optional[float]
     late_ticks: int
     skipped_s: float
 
@@ -144,24 +172,30 @@ class LoopHeadroom:
         """The stretch from ``since`` (None: from the start of the run) to ``now``."""
         def loop(values):
             return {k[len('loop '):]: v for k, v in values.items() if k.startswith('loop ')}
-        f = LoopStats.figures(loop(now), loop(since) if since is not None else None)
+        a, b = loop(now), loop(since) if since is not None else None
+        f = LoopStats.figures(a, b)
         before = since if since is not None else {}
-        p50, p99 = f.get('p50_us'), f.get('p99_us')
+        p50, p99, longest = f.get('p50_us'), f.get('p99_us'), f.get('longest_us')
         return cls(rate_hz=_number(now, 'rate', math.nan),
                    sim_s=_number(now, 't') - _number(before, 't'),
                    samples=f['samples'], late_fraction=f['late_fraction'],
                    p50_ms=None if p50 is None else p50 / 1e3,
                    p99_ms=None if p99 is None else p99 / 1e3,
+                   longest_ms=None if longest is None else longest / 1e3,
+                   fail_safe_fraction=LoopStats.fraction_later(a, b, FAIL_SAFE_S * 1e6),
                    late_ticks=int(_number(now, 'late ticks') - _number(before, 'late ticks')),
                    skipped_s=_number(now, 'sim time skipped')
                    - _number(before, 'sim time skipped'))
 
-    def shortfall(self, stalls: bool = True) -> list[str]:
+    def shortfall(self, stalls: bool = True, tail: bool = True) -> list[str]:
         """Why the machine did not hold the loop's rate over this stretch (empty: it
-        did): sim time skipped (unless ``stalls`` is False), the median answer over
-        ``MAX_P50_PERIODS`` periods late, or 1 % of them over ``MAX_P99_S``. A stretch
-        with no torque at all is not judged on latency (a missing motor is not a slow
-        machine)."""
+        did): sim time skipped (``stalls``); the median answer over ``MAX_P50_PERIODS``
+        periods late; an answer later than ``MAX_ANSWER_S``, or over
+        ``MAX_FAIL_SAFE_FRACTION`` of them later than ``FAIL_SAFE_S`` (``tail``). The
+        median alone says the loop ran late for as long as the stretch (what the plant
+        warns of); a stall or the tail may be one moment of it (what a check of the run
+        must know). A stretch with no torque at all is not judged on latency (a missing
+        motor is not a slow machine)."""
         out = []
         if stalls and self.skipped_s > 0:
             out.append(f'the plant stalled and skipped {self.skipped_s:.3f} s of sim time')
@@ -169,9 +203,14 @@ class LoopHeadroom:
             out.append(f'the median torque came {self.p50_ms:.1f} ms after its sample '
                        f'({self.p50_ms * 1e-3 * self.rate_hz:.0f} periods; bound '
                        f'{MAX_P50_PERIODS:g})')
-        if self.p99_ms is not None and self.p99_ms > MAX_P99_S * 1e3:
-            out.append(f'1 % of the torques came over {self.p99_ms:.0f} ms after their '
-                       f'sample (bound {MAX_P99_S * 1e3:g} ms)')
+        if tail and self.longest_ms is not None and self.longest_ms > MAX_ANSWER_S * 1e3:
+            out.append(f'a torque came {self.longest_ms:.0f} ms after its sample (bound '
+                       f'{MAX_ANSWER_S * 1e3:g} ms)')
+        if tail and self.fail_safe_fraction is not None and \
+                self.fail_safe_fraction > MAX_FAIL_SAFE_FRACTION:
+            out.append(f'{self.fail_safe_fraction:.1%} of the torques came over '
+                       f'{FAIL_SAFE_S * 1e3:g} ms after their sample (bound '
+                       f'{MAX_FAIL_SAFE_FRACTION:.0%})')
         return out
 
     def describe(self) -> str:
@@ -179,7 +218,10 @@ class LoopHeadroom:
         def ms(x):
             return 'none' if x is None else f'{x:.1f} ms'
         late = 'none' if self.late_fraction is None else f'{self.late_fraction:.0%}'
+        over = ('none' if self.fail_safe_fraction is None
+                else f'{self.fail_safe_fraction:.1%}')
         return (f'{self.samples} samples at {self.rate_hz:g} Hz over {self.sim_s:.1f} s: '
                 f'{late} of periods late, sensor to actuator p50 {ms(self.p50_ms)}, p99 '
-                f'{ms(self.p99_ms)}; {self.late_ticks} late ticks; {self.skipped_s:.3f} s '
-                f'skipped')
+                f'{ms(self.p99_ms)}, slowest {ms(self.longest_ms)}, {over} over '
+                f'{FAIL_SAFE_S * 1e3:g} ms; {self.late_ticks} late ticks; '
+                f'{self.skipped_s:.3f} s skipped')

@@ -13,8 +13,8 @@ Modes:
   fail-safe would, so a dead motor node never leaves the rod driven by a stale torque.
   Whether the machine keeps the loop's rate is judged every second over the last
   ``KEEP_UP_WINDOW_S`` of wall time (``loopstats.LoopHeadroom``: the median torque
-  within a few periods of its sample, 99 % within 0.1 s): ``keeping up`` on
-  diagnostics, and once, in plain words with what to try, when it does not.
+  within a few periods of its sample): ``keeping up`` on diagnostics, and once, in
+  plain words with what to try, when it does not.
 - ``lockstep`` (scenarios, tests): step k+1 is integrated only once the applied torque
   stamped t_k has arrived, so a run is deterministic and as fast as the graph goes. If
   none arrives within ``lockstep_timeout`` seconds of wall time (a dead motor or
@@ -202,8 +202,9 @@ class PlantNode(ValidatedParameters, Node):
 
     def _judge_rate(self) -> None:
         """Realtime, every second of wall time: whether the machine kept the loop's rate
-        over the last ``KEEP_UP_WINDOW_S`` (stalls are said on their own, as they come);
-        said once, plainly, when it did not."""
+        over the last ``KEEP_UP_WINDOW_S``, by the median answer: the loop late for
+        seconds, not one moment of it (a process starting beside it: stalls are said on
+        their own, as they come); said once, plainly, when it did not."""
         now = self._wall_ns()
         marks = self._rate_marks
         if marks and now - marks[-1][0] < NS_PER_S:
@@ -218,7 +219,7 @@ class PlantNode(ValidatedParameters, Node):
         if headroom.p50_ms is None:   # no torque came: a missing motor, not a slow machine
             self.keeping_up = None
             return
-        self.keeping_up = headroom.shortfall(stalls=False)
+        self.keeping_up = headroom.shortfall(stalls=False, tail=False)
         if self.keeping_up and not self._said_behind:
             self._said_behind = True
             self.get_logger().warning(
