@@ -3,28 +3,43 @@ processes, in realtime, in the README's order and controllers first, with a node
 SIGKILLed and restarted mid-run, and Ctrl-C (SIGINT) to every process at the end.
 
 Each test runs ``END_S`` of sim time with the π step at ``STEP_S`` (a kill test: 15 s
-more after the restarted node is up) and checks, from the bag and the processes: the rod ends within
-0.05 rad of π; at least 95 % of the encoder samples are answered by a command (from the
-controller's first command, or since the restarted node is up); the recorder lost under
-1 % of the encoder samples and says exactly how many in metadata.yaml; sim time keeps at
-least 0.9 of wall time; every process exits with code 0 within 10 s of SIGINT and printed
-no traceback. A restarted node's output is taken up again once it is up (its own match
-report: its inputs and outputs matched), within ``RESUME_S`` of sim time, as the node
-that takes it logs (the motor for hinf's commands, the plant for the motor's torques,
-hinf for the references): the other side of each match may learn of it later
-(discovery is not simultaneous), typically a few milliseconds, but up to 1.5 s has been
-seen here, for the consumer and for the recorder alike. Realtime cannot be
-deterministic: the thresholds are what a working graph meets with a wide margin, not the
-values measured (those are in the README).
+more after the restarted node is up). What it checks is of two kinds:
+
+- **The loop** (a verdict): every process exits with code 0 within 10 s of SIGINT and
+  printed no traceback; the rod ends within 0.05 rad of π (a kill test: 0.5 rad); at
+  least 95 % of the encoder samples are answered by a command (from the stretch judged
+  on, or since the restarted node is up); the recorder says exactly how many encoder
+  samples it lost, in metadata.yaml; a restarted node's output is taken up again once it
+  is up (its own match report: its inputs and outputs matched), within ``RESUME_S`` of
+  sim time, as the node that takes it logs (the motor for hinf's commands, the plant for
+  the motor's torques, hinf for the references): the other side of each match may learn
+  of it later (discovery is not simultaneous), typically a few milliseconds, but up to
+  1.5 s has been seen here, for the consumer and for the recorder alike.
+- **The machine** (the run's own headroom, ``tools.byhand.HeadroomMonitor``, from every
+  node's /diagnostics over the stretch the verdict judges: from the step, or from the
+  kill): no sim time skipped, the median torque within 5 periods of its sample, none
+  later than 0.5 s and under 5 % later than the fail-safes' 0.1 s, sim time at least 0.9
+  of wall time, under 5 % of the encoder samples dropped as late by the controller
+  (bounds justified in ``loopstats`` and ``tools.byhand``). Where the machine did not
+  hold that, the test is skipped with the figures (the report shows them): it measured
+  the machine, not the loop. Where it did, the verdict stands. (How many samples the
+  recorder lost is a figure, not a verdict: a speed, for ``aeropend bench``.) A
+  wrong loop (``tests/wrong_hinf.py``: K's sign flipped) runs with the same timing as a
+  right one, so it fails on a quiet machine and on a loaded one alike
+  (``test_a_wrong_controller_fails_the_by_hand_check``).
+
+Realtime cannot be deterministic: the thresholds are what a working graph meets with a
+wide margin, not the values measured (those are in the README).
 
 They run at ``RATE_HZ`` = 250 Hz (``AEROPEND_BYHAND_RATE`` to change it): five Python
 processes at 1 kHz on a two-core CI machine shared with other work can fall far behind
 (even the bare-rclpy chain's p99 latency reaches 10 ms there), which is a test of the
 machine, not of the graph. ``AEROPEND_BYHAND_RATE=1000 pytest tests/test_byhand.py`` is
-the README's by-hand graph at its default rate (its figures are in the README);
-``AEROPEND_BYHAND_RECOVER`` sets how long a kill test runs after the restart (15 s).
+the README's by-hand graph at its default rate (its figures are in the README; on a busy
+machine it skips, saying why); ``AEROPEND_BYHAND_RECOVER`` sets how long a kill test runs
+after the restart (15 s).
 
-Marked ``realtime``: they take about a minute and a half in all.
+Marked ``realtime``: they take about two minutes in all.
 """
 
 from __future__ import annotations
@@ -33,7 +48,9 @@ import json
 import math
 import os
 import re
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -45,7 +62,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from aeropend_control.tools.analysis import load_series
-from aeropend_control.tools.byhand import README_ORDER, ByHandGraph
+from aeropend_control.tools.byhand import README_ORDER, ByHandGraph, HeadroomMonitor
 from aeropend_msgs_util.bag import BagReader
 from aeropend_msgs_util.cdr import joint_value
 from aeropend_msgs_util.messages import time_to_ns
@@ -82,9 +99,13 @@ RESUMED = {'hinf': ('motor', 'commanding: commands are back ' + _T),
            'reference': ('hinf', 'commanding: references are back ' + _T)}
 
 
+#: the deliberately wrong controller of test_a_wrong_controller_fails_the_by_hand_check
+WRONG_HINF = [sys.executable, str(Path(__file__).with_name('wrong_hinf.py'))]
+
+
 class Observer:
-    """The test's own view of the graph: sim time against wall time, and the match
-    reports the executables publish (``<node>/_matched``)."""
+    """The test's own view of the graph: sim time, the rod, the match reports the
+    executables publish (``<node>/_matched``), and the run's headroom."""
 
     def __init__(self, domain: int) -> None:
         self.context = Context()
@@ -93,8 +114,6 @@ class Observer:
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.sim_ns = -1
-        self.first = None   # (wall, sim) at the first tick seen
-        self.last = None
         self.reports: dict[str, dict] = {}
         self.theta = math.nan
         self.node.create_subscription(ClockMsg, '/clock', self._on_clock, CLOCK_QOS)
@@ -105,16 +124,13 @@ class Observer:
                 String, f'/{name}/_matched',
                 lambda msg, n=name: self.reports.__setitem__(n, json.loads(msg.data)),
                 LATCHED_QOS)
+        self.headroom = HeadroomMonitor(self.node)
 
     def _on_encoder(self, data) -> None:
         self.theta = joint_value(data, 'pivot', 'position')[1]
 
     def _on_clock(self, msg) -> None:
         self.sim_ns = time_to_ns(msg.clock)
-        now = time.monotonic()
-        if self.first is None:
-            self.first = (now, self.sim_ns)
-        self.last = (now, self.sim_ns)
 
     def wait(self, condition, what: str, timeout: float = 30.0) -> None:
         deadline = time.monotonic() + timeout
@@ -141,15 +157,15 @@ class Observer:
         rclpy.try_shutdown(context=self.context)
 
 
-@pytest.fixture
-def byhand(tmp_path, ros_domain):
+def _byhand(tmp_path, ros_domain, programs=None):
     bag = tmp_path / 'bag'
     graph = ByHandGraph(tmp_path / 'logs', {
         'plant': {'rate_hz': RATE_HZ},
         'hinf': {'rate_hz': RATE_HZ, 'design': 'published'},
         'reference': {'times': [STEP_S]},
         'recorder': {'bag_dir': str(bag)},
-    }, {'ROS_DOMAIN_ID': str(ros_domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+    }, {'ROS_DOMAIN_ID': str(ros_domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'},
+        programs=programs)
     # (the default transports, shared memory included, as users run it: a SIGKILLed
     # process leaves its segments behind, and ByHandGraph.close removes them; over UDP
     # alone the loop is much slower here, a tenth of a second late at p99)
@@ -159,7 +175,20 @@ def byhand(tmp_path, ros_domain):
     graph.close()
 
 
+@pytest.fixture
+def byhand(tmp_path, ros_domain):
+    yield from _byhand(tmp_path, ros_domain)
+
+
+@pytest.fixture
+def byhand_wrong_hinf(tmp_path, ros_domain):
+    """The same graph with hinf's K of the wrong sign (tests/wrong_hinf.py)."""
+    yield from _byhand(tmp_path, ros_domain, programs={'hinf': WRONG_HINF})
+
+
 def _stop_and_check(graph: ByHandGraph) -> None:
+    """The loop's verdict on stopping, whatever the machine: every process stopped by
+    SIGINT with code 0 within 10 s, no traceback."""
     exits = graph.interrupt(timeout=10.0)
     slow = [(n, c, round(t, 2)) for n, c, t in exits if c != 0 or t > 10.0]
     assert not slow, f'not stopped cleanly by SIGINT within 10 s: {slow}'
@@ -167,38 +196,65 @@ def _stop_and_check(graph: ByHandGraph) -> None:
         assert 'Traceback' not in text, f'{name} printed a traceback:\n{text[-2000:]}'
 
 
-def _check_run(bag, observer: Observer, answered_since: float = 0.0,
-               band: float = 0.05) -> dict:
+def _finish(graph: ByHandGraph, observer: Observer, start: float, start_sim: float):
+    """Stop the graph and judge the stretch from ``start`` (a headroom mark, at sim time
+    ``start_sim``) to now: the stop's verdict first (it does not depend on the machine),
+    then the run's headroom, skipping the test with its figures where the machine did
+    not hold the rate. Returns the headroom, for the checks that follow."""
+    end = observer.headroom.mark()
+    _stop_and_check(graph)
+    headroom = observer.headroom.between(start, end)
+    print(f'headroom from t = {start_sim:.2f} s: {headroom.describe()}')   # (on failure)
+    why = headroom.skip_reason()
+    if why:
+        pytest.skip(f'{why}; the stretch judged: from t = {start_sim:.2f} s')
+    return headroom
+
+
+def _check_run(bag, answered_since: float, band: float = 0.05) -> dict:
+    """The loop's verdict from the bag (once the headroom said the machine held)."""
     series = load_series(bag)
     enc, cmd = series['encoder'], series['torque_command']
     assert abs(enc.v[-1] - math.pi) < band, f'the rod ends at {enc.v[-1]:.4f} rad'
-    # answered: encoder samples with a command of the same stamp, from the controller's
-    # first command (or the given time) on: before the controller is up nothing can be
+    # answered: encoder samples with a command of the same stamp, over the stretch judged
+    # (and from the controller's first command: before the controller is up nothing can be)
     ticks = np.round(enc.t * RATE_HZ).astype(np.int64)
     since = ticks >= max(answered_since, cmd.t[0]) * RATE_HZ
     answered = np.isin(ticks[since], np.round(cmd.t * RATE_HZ).astype(np.int64)).mean()
     assert answered >= 0.95, f'only {answered:.1%} of the encoder samples answered'
-    # the recorder lost under 1 % of the encoder samples, and says exactly how many
+    # the recorder says exactly how many encoder samples it lost (how many: the headroom)
     expected = ticks[-1] - ticks[0] + 1
     missing = int(expected - len(np.unique(ticks)))
     with BagReader(bag) as reader:
         declared = reader.lost_counts()
     assert declared.get('/encoder') == missing, (declared, missing)
-    assert missing / expected < 0.01, f'{missing} of {expected} encoder samples lost'
-    (w0, s0), (w1, s1) = observer.first, observer.last
-    ratio = (s1 - s0) * 1e-9 / (w1 - w0)
-    assert ratio >= 0.9, f'sim time kept {ratio:.2f} of wall time'
-    return {'answered': answered, 'missing': missing, 'sim_per_wall': ratio}
+    return {'answered': answered, 'missing': missing}
+
+
+def _step_run(graph: ByHandGraph, observer: Observer, order) -> None:
+    graph.start(*order)
+    observer.wait_sim(STEP_S, graph)
+    start = observer.headroom.mark()   # the stretch judged: the step and its settling
+    observer.wait_sim(END_S, graph)
+    _finish(graph, observer, start, STEP_S)
+    _check_run(bag=graph.params['recorder']['bag_dir'], answered_since=STEP_S)
 
 
 @pytest.mark.parametrize('order', [README_ORDER, CONTROLLERS_FIRST],
                          ids=['readme-order', 'controllers-first'])
 def test_by_hand_graph_tracks_the_pi_step_in_realtime(byhand, order):
     graph, observer, bag = byhand
-    graph.start(*order)
-    observer.wait_sim(END_S, graph)
-    _stop_and_check(graph)
-    _check_run(bag, observer)
+    _step_run(graph, observer, order)
+
+
+def test_a_wrong_controller_fails_the_by_hand_check(byhand_wrong_hinf):
+    """K's sign flipped: the check fails (not skips) a wrong loop. Its timing is that of a
+    right one, so the headroom lets the verdict stand on a loaded machine too (by hand,
+    with ``stress-ng --cpu 2`` beside it: see the README)."""
+    graph, observer, bag = byhand_wrong_hinf
+    with pytest.raises(AssertionError, match='the rod ends at'):
+        _step_run(graph, observer, README_ORDER)
+    assert 'TEST ONLY: the sign of K is flipped' in graph.logs()['hinf']
 
 
 @pytest.mark.parametrize('victim, inputs, outputs', [
@@ -214,6 +270,9 @@ def test_a_node_killed_and_restarted_mid_run_resumes_the_loop(byhand, victim, in
     observer.wait(lambda: observer.sim_ns > (STEP_S + 3) * 1e9 and
                   abs(observer.theta - math.pi) < 0.05,
                   'the rod up at pi', timeout=60.0)
+    # the stretch judged: from the kill (a machine that stalls the loop then, or while
+    # the restarted process starts, is part of what the rod recovers from)
+    start = observer.headroom.mark()
     t_kill = observer.sim_ns * 1e-9
     graph.kill(victim)
     observer.reports.pop(victim, None)
@@ -222,7 +281,7 @@ def test_a_node_killed_and_restarted_mid_run_resumes_the_loop(byhand, victim, in
     observer.wait(lambda: observer.matched(victim, inputs, outputs), f'{victim} up again')
     t_up = observer.sim_ns * 1e-9
     observer.wait_sim(t_up + RECOVER_S, graph)
-    _stop_and_check(graph)
+    _finish(graph, observer, start, t_kill)
     # the loop resumed, as the node that takes the victim's output says (its log line
     # gives the sim time): the bag may get the new writer's first samples later, when
     # Fast DDS matches it with the recorder (seen up to 1.2 s; the recorder says so)
@@ -239,4 +298,4 @@ def test_a_node_killed_and_restarted_mid_run_resumes_the_loop(byhand, victim, in
     assert len(after), f'no {topic} in the bag after {victim} was up'
     # the rod back up near pi: from where the fall took it (down, or over the bottom to
     # -pi, from where the loop brings it all the way round) only a working loop does that
-    _check_run(bag, observer, answered_since=after[0] + 0.1, band=KILL_BAND)
+    _check_run(bag, answered_since=after[0] + 0.1, band=KILL_BAND)

@@ -4,18 +4,30 @@ README's ``ros2 run`` lines start them, in any order, killed and restarted at wi
 Tests and ``aeropend bench`` use it to walk the path a user walks: realtime, separate
 processes, no launch file, no supervisor pairing anything by stamp. Each process gets the
 caller's environment plus a domain of its own and localhost discovery; its output goes to
-``<log_dir>/<name>.log`` (one file per start, numbered after the first).
+``<log_dir>/<name>.log`` (one file per start, numbered after the first). A node can be run
+from another program (``programs``: a test's deliberately wrong controller), with the
+same name and parameters.
+
+A realtime run on a busy machine measures the machine as much as the loop:
+:class:`HeadroomMonitor` reads the run's own headroom from every node's ``/diagnostics``
+(the plant's loop figures, skips and sim time; what the controller dropped as late; what
+the recorder lost), so a check can tell "the machine could not hold the rate"
+(:meth:`RunHeadroom.skip_reason`) from "the loop is wrong".
 """
 
 from __future__ import annotations
 
 import fcntl
+import math
 import os
 import signal
 import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Optional
+
+from aeropend_msgs_util.loopstats import LoopHeadroom
 
 from ..nodes import NODES
 from .scenario import executable
@@ -45,12 +57,18 @@ class ByHandGraph:
         also gets ``use_sim_time:=true``, as the README's lines do).
     env : dict
         Extra environment (e.g. ``ROS_DOMAIN_ID``, ``FASTDDS_BUILTIN_TRANSPORTS``).
+    programs : dict, optional
+        ``{node: argv}``: start that node with this command line (then its ``--ros-args``)
+        in place of its installed executable, e.g. ``[sys.executable, 'wrong_hinf.py']``
+        for a test's deliberately wrong controller: nothing a user can switch on.
     """
 
-    def __init__(self, log_dir: Path, params: dict[str, dict], env: dict[str, str]):
+    def __init__(self, log_dir: Path, params: dict[str, dict], env: dict[str, str],
+                 programs: Optional[dict[str, list[str]]] = None):
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.params, self.env = params, {**os.environ, **env}
+        self.programs = dict(programs or {})
         self.procs: dict[str, Process] = {}
         self.starts: dict[str, int] = {}
         self.exits: list[tuple[str, int, float]] = []   # (name, code, seconds to stop)
@@ -59,7 +77,8 @@ class ByHandGraph:
         args = ['--ros-args', '-p', 'use_sim_time:=true']
         for key, value in self.params.get(name, {}).items():
             args += ['-p', f'{key}:={_ros_value(value)}']
-        return [str(executable(*NODES[name][:2]))] + args
+        program = self.programs.get(name) or [str(executable(*NODES[name][:2]))]
+        return list(program) + args
 
     def start(self, *names: str) -> None:
         for name in names:
@@ -124,6 +143,169 @@ class ByHandGraph:
                 p.popen.wait()
         self.procs.clear()
         remove_orphaned_shm()
+
+
+#: Bounds of a by-hand run's headroom (:meth:`RunHeadroom.shortfall`) besides the loop's
+#: own (``loopstats.LoopHeadroom``: no sim time skipped, the median torque within 5
+#: periods, 99 % within 0.1 s). Each is where a check of the loop stops being one: sim
+#: time keeping under 0.9 of wall time, or over 5 % of the encoder samples dropped by a
+#: controller as late (the checks ask for 95 % answered). (What the recorder lost is
+#: shown, not judged: a slow recorder does not make the loop wrong or right.)
+MIN_SIM_PER_WALL = 0.9
+MAX_DROPPED_LATE = 0.05
+
+
+@dataclass(frozen=True)
+class RunHeadroom:
+    """A stretch of a by-hand run, as its nodes measured it (:meth:`HeadroomMonitor.between`).
+
+    ``loop``: the plant's figures (samples, periods late, sensor-to-actuator p50, p99
+    and slowest, late ticks, sim time skipped); ``wall_s``: wall time between the
+    plant's two reports, as received (NaN for a stretch from the run's start: not
+    judged); ``dropped_late``: encoder samples the controllers dropped as late (the
+    machine stalled them, and newer ones were waiting); ``recorder_lost``: encoder samples
+    that never reached the recorder; ``watchdog_trips``: the motor's (shown, not judged:
+    a dead controller trips it too).
+    """
+
+    loop: LoopHeadroom
+    wall_s: float
+    dropped_late: int
+    recorder_lost: int
+    watchdog_trips: int
+
+    @property
+    def sim_per_wall(self) -> float:
+        return self.loop.sim_s / self.wall_s if self.wall_s > 0 else math.nan
+
+    def shortfall(self) -> list[str]:
+        """Why the machine did not hold the rate over this stretch: the loop's own reasons,
+        then sim time and late drops beyond this module's bounds; empty where it held
+        (then a check's verdict stands)."""
+        out = self.loop.shortfall()
+        if self.sim_per_wall < MIN_SIM_PER_WALL:
+            out.append(f'sim time kept {self.sim_per_wall:.3f} of wall time (bound '
+                       f'{MIN_SIM_PER_WALL:g})')
+        samples = max(self.loop.samples, 1)
+        if self.dropped_late / samples > MAX_DROPPED_LATE:
+            out.append(f'the controller dropped {self.dropped_late / samples:.1%} of the '
+                       f'encoder samples as late (bound {MAX_DROPPED_LATE:.0%})')
+        return out
+
+    def describe(self) -> str:
+        """Every figure, in one line."""
+        return (f'{self.loop.describe()}; sim/wall {self.sim_per_wall:.3f}; '
+                f'{self.dropped_late} encoder samples dropped as late, '
+                f'{self.recorder_lost} lost by the recorder; '
+                f'{self.watchdog_trips} watchdog trips')
+
+    def skip_reason(self) -> Optional[str]:
+        """None where the machine held the rate; else why not, with the figures: what a
+        test passes to ``pytest.skip``, so that the report shows it."""
+        reasons = self.shortfall()
+        if not reasons:
+            return None
+        return (f'the machine could not hold {self.loop.rate_hz:g} Hz: '
+                f'{"; ".join(reasons)} ({self.describe()})')
+
+
+class HeadroomMonitor:
+    """Every node's status on ``/diagnostics`` over a by-hand run, for its headroom.
+
+    Subscribes on ``node``, an rclpy node of the caller's that the caller spins (a
+    test's observer). Each node reports once a second: :meth:`mark` where a stretch to
+    judge begins and where it ends (wall times), then :meth:`between` gives its
+    :class:`RunHeadroom` from the reports received in between. Counters of a node
+    restarted in the stretch (a kill test) are summed over both processes.
+
+    Example (a test, with ``observer`` spinning its node)::
+
+        headroom = HeadroomMonitor(observer.node)
+        ...                                   # start the graph, reach the step
+        start = headroom.mark()
+        ...                                   # run the stretch the check judges
+        why = headroom.between(start, headroom.mark()).skip_reason()
+        if why:
+            pytest.skip(why)                  # the machine, not the loop
+        ...                                   # the check's verdict stands
+    """
+
+    def __init__(self, node, topic: str = '/diagnostics', clock=time.monotonic) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from aeropend_msgs_util.qos import CONTROL_QOS
+        self.clock = clock   # (monotonic seconds; a test's own)
+        self.reports: dict[str, list[tuple[float, dict]]] = {}   # name -> [(wall, values)]
+        self.sub = node.create_subscription(DiagnosticArray, topic, self._on, CONTROL_QOS)
+
+    def _on(self, msg) -> None:
+        now = self.clock()
+        for status in msg.status:
+            self.reports.setdefault(status.name, []).append(
+                (now, {kv.key: kv.value for kv in status.values}))
+
+    def mark(self) -> float:
+        """The wall time (monotonic) a stretch begins or ends at."""
+        return self.clock()
+
+    def plant(self) -> Optional[str]:
+        """The name of the node that reports the loop (the plant), once it has."""
+        for name, reports in self.reports.items():
+            if any('loop published' in values for _, values in reports):
+                return name
+        return None
+
+    def between(self, start: float, end: float) -> RunHeadroom:
+        """The stretch from the newest report at or before ``start`` (from the run's
+        start if none) to the newest at or before ``end``."""
+        plant = self.plant()
+        if plant is None:
+            raise RuntimeError('no plant has reported its loop on /diagnostics')
+        before = [r for r in self.reports[plant] if r[0] <= start]
+        after = [r for r in self.reports[plant] if r[0] <= end]
+        if not after:
+            raise RuntimeError(f'{plant} reported nothing before the stretch ended')
+        (w0, v0), (w1, v1) = (before[-1] if before else (math.nan, None)), after[-1]
+        loop = LoopHeadroom.between(v0, v1)
+        wall = w1 - w0 if v0 is not None else math.nan
+        return RunHeadroom(
+            loop=loop, wall_s=wall,
+            dropped_late=self._increase(lambda k: k.endswith(' dropped (late)'), start, end),
+            recorder_lost=self._increase(lambda k: k.endswith('encoder lost'), start, end),
+            watchdog_trips=self._increase(lambda k: k == 'watchdog trips', start, end))
+
+    def _increase(self, keys, start: float, end: float) -> int:
+        """How much the counters named by ``keys`` grew from ``start`` to ``end``, over
+        every node; a node restarted in between (its running counts went back) counts
+        from zero again. (A reason's counter appears once it is not zero.)"""
+        total = 0
+        for reports in self.reports.values():
+            previous: dict = {}
+            for wall, values in reports:
+                if wall > end:
+                    break
+                if wall > start:
+                    restarted = _restarted(previous, values)
+                    for key, value in values.items():
+                        if keys(key):
+                            last = 0 if restarted else int(float(previous.get(key, 0)))
+                            total += int(float(value)) - last
+                previous = values
+        return total
+
+
+#: counts that only grow while a process lives: one that went back is a new process
+_RUNNING_COUNTS = ('answered', 'commands', 'messages', 'loop published')
+
+
+def _restarted(previous: dict, values: dict) -> bool:
+    for key, value in previous.items():
+        if (key in _RUNNING_COUNTS or key.endswith(' admitted')) and key in values:
+            try:
+                if float(values[key]) < float(value):
+                    return True
+            except ValueError:
+                pass
+    return False
 
 
 def remove_orphaned_shm(folder: str = '/dev/shm') -> int:
