@@ -201,7 +201,7 @@ class LoopHeadroom:
             out.append(f'the plant stalled and skipped {self.skipped_s:.3f} s of sim time')
         if self.p50_ms is not None and self.p50_ms * 1e-3 * self.rate_hz > MAX_P50_PERIODS:
             out.append(f'the median torque came {self.p50_ms:.1f} ms after its sample '
-                       f'({self.p50_ms * 1e-3 * self.rate_hz:.0f} periods; bound '
+                       f'({self.p50_ms * 1e-3 * self.rate_hz:.1f} periods; bound '
                        f'{MAX_P50_PERIODS:g})')
         if tail and self.longest_ms is not None and self.longest_ms > MAX_ANSWER_S * 1e3:
             out.append(f'a torque came {self.longest_ms:.0f} ms after its sample (bound '
