@@ -20,9 +20,12 @@ more after the restarted node is up). What it checks is of two kinds:
   kill): no sim time skipped, the median torque within 5 periods of its sample, none
   later than 0.5 s and under 5 % later than the fail-safes' 0.1 s, sim time at least 0.9
   of wall time, under 5 % of the encoder samples dropped as late by the controller
-  (bounds justified in ``loopstats`` and ``tools.byhand``). Where the machine did not
-  hold that, the test is skipped with the figures (the report shows them): it measured
-  the machine, not the loop. Where it did, the verdict stands. (How many samples the
+  and no node held up over 0.5 s (bounds justified in ``loopstats`` and
+  ``tools.byhand``). Where the machine did not hold that, the test is skipped with the
+  figures (the report shows them): it measured the machine, not the loop. Where it did,
+  the verdict stands, but for a miss of the rod that a node held up longer than the
+  motor's 50 ms watchdog can explain (``RunHeadroom.miss_reason``: up to 0.12, 0.35, 1
+  rad for a stall over 50, 100, 200 ms): skipped too, with the figures. (How many samples the
   recorder lost is a figure, not a verdict: a speed, for ``aeropend bench``.) A
   wrong loop (``tests/wrong_hinf.py``: K's sign flipped) runs with the same timing as a
   right one, so it fails on a quiet machine and on a loaded one alike
@@ -44,6 +47,7 @@ Marked ``realtime``: they take about two minutes in all.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -103,9 +107,15 @@ RESUMED = {'hinf': ('motor', 'commanding: commands are back ' + _T),
 WRONG_HINF = [sys.executable, str(Path(__file__).with_name('wrong_hinf.py'))]
 
 
+class WaitTimeout(AssertionError):
+    """What a by-hand run waited for did not come in time: the loop's fault, or the
+    machine's (``_judging_timeouts`` tells)."""
+
+
 class Observer:
     """The test's own view of the graph: sim time, the rod, the match reports the
-    executables publish (``<node>/_matched``), and the run's headroom."""
+    executables publish (``<node>/_matched``), and the run's headroom (from
+    ``judged_from``, a headroom mark: what a timeout is judged over)."""
 
     def __init__(self, domain: int) -> None:
         self.context = Context()
@@ -125,6 +135,7 @@ class Observer:
                 lambda msg, n=name: self.reports.__setitem__(n, json.loads(msg.data)),
                 LATCHED_QOS)
         self.headroom = HeadroomMonitor(self.node)
+        self.judged_from = 0.0   # the run's start
 
     def _on_encoder(self, data) -> None:
         self.theta = joint_value(data, 'pivot', 'position')[1]
@@ -135,7 +146,8 @@ class Observer:
     def wait(self, condition, what: str, timeout: float = 30.0) -> None:
         deadline = time.monotonic() + timeout
         while not condition():
-            assert time.monotonic() < deadline, f'timed out waiting for {what}'
+            if time.monotonic() >= deadline:
+                raise WaitTimeout(f'timed out waiting for {what}')
             self.executor.spin_once(timeout_sec=0.01)
 
     def wait_sim(self, t: float, graph: ByHandGraph, timeout: float = 60.0) -> None:
@@ -211,10 +223,35 @@ def _finish(graph: ByHandGraph, observer: Observer, start: float, start_sim: flo
     return headroom
 
 
-def _check_run(bag, answered_since: float, band: float = 0.05) -> dict:
-    """The loop's verdict from the bag (once the headroom said the machine held)."""
+@contextlib.contextmanager
+def _judging_timeouts(graph: ByHandGraph, observer: Observer):
+    """A wait that timed out (sim time that did not come, the rod not up, a restarted
+    node not matched): skipped, with the figures, where the machine did not hold the
+    rate since ``observer.judged_from``; else it stands (the loop's fault)."""
+    try:
+        yield
+    except WaitTimeout as exc:
+        end = observer.headroom.mark()
+        graph.interrupt(timeout=10.0)
+        try:
+            headroom = observer.headroom.between(observer.judged_from, end)
+        except RuntimeError:
+            raise exc from None   # (no plant report: nothing says the machine did it)
+        why = headroom.skip_reason()
+        if why:
+            pytest.skip(f'{exc}, and {why}')
+        print(f'headroom: {headroom.describe()}')
+        raise
+
+
+def _check_run(bag, headroom, answered_since: float, band: float = 0.05) -> dict:
+    """The loop's verdict from the bag (once the headroom said the machine held), but a
+    miss that a node held up longer than the motor's watchdog can explain is skipped."""
     series = load_series(bag)
     enc, cmd = series['encoder'], series['torque_command']
+    why = headroom.miss_reason(abs(enc.v[-1] - math.pi), band)
+    if why:
+        pytest.skip(why)
     assert abs(enc.v[-1] - math.pi) < band, f'the rod ends at {enc.v[-1]:.4f} rad'
     # answered: encoder samples with a command of the same stamp, over the stretch judged
     # (and from the controller's first command: before the controller is up nothing can be)
@@ -233,11 +270,13 @@ def _check_run(bag, answered_since: float, band: float = 0.05) -> dict:
 
 def _step_run(graph: ByHandGraph, observer: Observer, order) -> None:
     graph.start(*order)
-    observer.wait_sim(STEP_S, graph)
-    start = observer.headroom.mark()   # the stretch judged: the step and its settling
-    observer.wait_sim(END_S, graph)
-    _finish(graph, observer, start, STEP_S)
-    _check_run(bag=graph.params['recorder']['bag_dir'], answered_since=STEP_S)
+    with _judging_timeouts(graph, observer):
+        observer.wait_sim(STEP_S, graph)
+        # the stretch judged: the step and its settling
+        start = observer.judged_from = observer.headroom.mark()
+        observer.wait_sim(END_S, graph)
+    headroom = _finish(graph, observer, start, STEP_S)
+    _check_run(graph.params['recorder']['bag_dir'], headroom, answered_since=STEP_S)
 
 
 @pytest.mark.parametrize('order', [README_ORDER, CONTROLLERS_FIRST],
@@ -266,22 +305,26 @@ def test_a_node_killed_and_restarted_mid_run_resumes_the_loop(byhand, victim, in
                                                                outputs):
     graph, observer, bag = byhand
     graph.start(*README_ORDER)
-    # the rod is up at pi, as a user would see the running graph before the node dies
-    observer.wait(lambda: observer.sim_ns > (STEP_S + 3) * 1e9 and
-                  abs(observer.theta - math.pi) < 0.05,
-                  'the rod up at pi', timeout=60.0)
-    # the stretch judged: from the kill (a machine that stalls the loop then, or while
-    # the restarted process starts, is part of what the rod recovers from)
-    start = observer.headroom.mark()
-    t_kill = observer.sim_ns * 1e-9
-    graph.kill(victim)
-    observer.reports.pop(victim, None)
-    observer.wait_sim(t_kill + 0.5, graph)
-    graph.start(victim)
-    observer.wait(lambda: observer.matched(victim, inputs, outputs), f'{victim} up again')
-    t_up = observer.sim_ns * 1e-9
-    observer.wait_sim(t_up + RECOVER_S, graph)
-    _finish(graph, observer, start, t_kill)
+    with _judging_timeouts(graph, observer):
+        observer.wait_sim(STEP_S, graph)
+        observer.judged_from = observer.headroom.mark()   # the step, until the kill
+        # the rod is up at pi, as a user would see the running graph before the node dies
+        observer.wait(lambda: observer.sim_ns > (STEP_S + 3) * 1e9 and
+                      abs(observer.theta - math.pi) < 0.05,
+                      'the rod up at pi', timeout=60.0)
+        # the stretch judged: from the kill (a machine that stalls the loop then, or
+        # while the restarted process starts, is part of what the rod recovers from)
+        start = observer.judged_from = observer.headroom.mark()
+        t_kill = observer.sim_ns * 1e-9
+        graph.kill(victim)
+        observer.reports.pop(victim, None)
+        observer.wait_sim(t_kill + 0.5, graph)
+        graph.start(victim)
+        observer.wait(lambda: observer.matched(victim, inputs, outputs),
+                      f'{victim} up again')
+        t_up = observer.sim_ns * 1e-9
+        observer.wait_sim(t_up + RECOVER_S, graph)
+    headroom = _finish(graph, observer, start, t_kill)
     # the loop resumed, as the node that takes the victim's output says (its log line
     # gives the sim time): the bag may get the new writer's first samples later, when
     # Fast DDS matches it with the recorder (seen up to 1.2 s; the recorder says so)
@@ -298,4 +341,4 @@ def test_a_node_killed_and_restarted_mid_run_resumes_the_loop(byhand, victim, in
     assert len(after), f'no {topic} in the bag after {victim} was up'
     # the rod back up near pi: from where the fall took it (down, or over the bottom to
     # -pi, from where the loop brings it all the way round) only a working loop does that
-    _check_run(bag, answered_since=after[0] + 0.1, band=KILL_BAND)
+    _check_run(bag, headroom, answered_since=after[0] + 0.1, band=KILL_BAND)

@@ -6,10 +6,13 @@ would, on a fake clock."""
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from aeropend_control.tools.byhand import HeadroomMonitor
+from aeropend_control.tools.byhand import STALL_MISS_RAD, HeadroomMonitor
 from aeropend_msgs_util.loopstats import LoopStats
 
 MS = 1_000_000
@@ -136,3 +139,69 @@ def test_no_plant_report_is_said():
     monitor = HeadroomMonitor(FakeNode(), clock=Clock())
     with pytest.raises(RuntimeError, match='no plant has reported its loop'):
         monitor.between(0.0, 100.0)
+
+
+# -- how far a stall can leave the rod (tools.byhand.STALL_MISS_RAD) -------------------
+
+def _stalled_pi_step(t0: float, stall_s: float, t_end: float = 9.0) -> float:
+    """The ROS-free loop at 250 Hz (the nonlinear rod, feedback linearization and the
+    published K, the motor's allocation), the π step at 0, and the controller held up
+    for ``stall_s`` from ``t0``: no command meanwhile, the motor holding the last one
+    for its 50 ms watchdog (plus a period), then off; anti-windup as the node
+    (limited once three samples in a row fell short by over 0.01 N m). Returns
+    |theta - pi| at ``t_end``."""
+    from aeropend_control import hinf
+    from aeropend_control.simulation.closed_loop import actuator_for
+    from aeropend_plant.model import Pendulum
+    from aeropend_plant.rig import load_rig
+    rig, dt = load_rig('breganon2021'), 1 / 250
+    apply = actuator_for(rig)
+    rod = Pendulum(rig)
+    loop = hinf.FeedbackLinearizedHinf(hinf.published_design(), rig.k_g, dt)
+    u, last_command, short, limited = 0.0, 0.0, 0, 0
+    for k in range(int(round(t_end / dt))):
+        t = k * dt
+        stalled = t0 <= t < t0 + stall_s
+        if not stalled:
+            u, last_command = loop.command(rod.theta, math.pi, limited), t
+        tau = apply(u) if t - last_command <= 0.05 + dt else 0.0
+        if not stalled:
+            short = short + 1 if u - tau > 0.01 else 0
+            limited = 1 if short >= 3 else 0
+        rod.advance(tau, dt)
+    return abs(rod.theta - math.pi)
+
+
+@pytest.mark.parametrize('bound_ms, stall_s, t0, worst', [
+    (50, 0.1, 0.65, 0.0962), (100, 0.2, 0.65, 0.2883), (200, 0.5, 0.68, 0.9225)])
+def test_a_stall_leaves_the_rod_at_most_what_the_headroom_allows(bound_ms, stall_s, t0,
+                                                                 worst):
+    """The worst start of each stall (found over the first 8 s, every 50 ms, then every
+    10 ms around it), recomputed:
+    within what a miss may be for a stall over the bound, and near it (the allowance is
+    not loose)."""
+    error = _stalled_pi_step(t0, stall_s)
+    assert error == pytest.approx(worst, abs=1e-3)
+    assert 0.75 * STALL_MISS_RAD[bound_ms] < error < STALL_MISS_RAD[bound_ms]
+
+
+def test_a_node_held_up_less_than_the_watchdog_leaves_the_loop_within_its_band():
+    assert _stalled_pi_step(0.0, 0.0) < 0.005                 # the run as it should be
+    assert _stalled_pi_step(0.80, 0.06) < 0.03                # 60 ms at its worst moment
+
+
+def test_a_miss_is_skipped_only_as_far_as_the_stall_explains_it():
+    run = Run()
+    run.second()
+    start = run.monitor.mark()
+    run.second()
+    h = run.monitor.between(start, run.monitor.mark())
+    assert h.stalled_ms == 0 and h.miss_reason(0.08, 0.05) is None   # nothing held up
+    held = dataclasses.replace(h, stalled_ms=100, held_up=3)
+    assert held.miss_reason(0.03, 0.05) is None                       # no miss
+    assert held.miss_reason(0.2, 0.05).startswith(
+        'the rod ends 0.200 rad from its target (band 0.05), and the machine held a node '
+        'up over 100 ms (3 times over 50 ms): a stall that long can leave it up to 0.35 '
+        'rad off, so this miss is not the loop\'s to judge')
+    assert held.miss_reason(0.5, 0.05) is None                        # the loop's
+    assert held.miss_reason(47.0, 0.05) is None                       # K's sign flipped

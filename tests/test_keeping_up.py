@@ -215,3 +215,45 @@ def test_in_one_process_the_advice_is_a_lower_rate(plant, context):
     finally:
         executor.shutdown()
         other.destroy_node()
+
+
+def test_a_stalled_plant_counts_how_far_it_caught_up(plant):
+    """The loop is open while the plant is held up (the rod runs on the held torque):
+    a catch-up over the motor's watchdog is counted by how long it was."""
+    plant, lines = plant
+    _drive(plant, 0.5, lag=1)
+    plant.wall.ns += 120 * MS            # held up 120 ms: 121 samples due at once
+    _drive(plant, 0.1, lag=1)
+    values = plant._diagnostic_values()
+    # (MAX_BURST = 50 samples a tick: the ticks found it 120, 70 and 20 ms behind)
+    assert (values['late ticks'], values['caught up over 50 ms'],
+            values['caught up over 100 ms']) == (3, 2, 1)
+    assert 'caught up over 200 ms' not in values and plant.skipped_ns == 0
+
+
+def test_an_input_counts_the_samples_that_reached_it_late(context):
+    """Every guarded input counts samples by how late they arrived (wall time from their
+    publication), apart from its refusals."""
+    import time
+    from sensor_msgs.msg import JointState
+    from aeropend_msgs_util.inputs import GuardedInput
+    from aeropend_msgs_util.messages import joint_state
+    from aeropend_msgs_util.qos import CONTROL_QOS
+    from rclpy.serialization import serialize_message
+    node = rclpy.create_node('lags', context=context)
+    try:
+        got, stamps = [], iter(range(1, 100))
+        inp = GuardedInput(node, JointState, 'encoder', CONTROL_QOS,
+                           read=lambda d: (next(stamps) * MS, 0.0, None),
+                           on_sample=lambda *s: got.append(s))
+        data = serialize_message(joint_state(0, position=[0.0]))
+        for seq, late_ms in enumerate((1, 60, 300, 700), start=1):
+            inp._admit(data, {'source_timestamp': time.time_ns() - late_ms * MS,
+                              'publication_sequence_number': seq}, deliver=True)
+        counters = inp.counters()
+        assert {k: v for k, v in counters.items() if 'late' in k} == {
+            '/encoder arrived over 50 ms late': 3, '/encoder arrived over 100 ms late': 2,
+            '/encoder arrived over 200 ms late': 2, '/encoder arrived over 500 ms late': 1}
+        assert inp.tally.total() == 0 and len(got) == 4   # taken, late or not
+    finally:
+        node.destroy_node()

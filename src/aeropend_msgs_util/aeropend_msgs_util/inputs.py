@@ -11,6 +11,11 @@ message info with one argument, the ``(message, info)`` tuple, where the other e
 pass two; a plain two-argument callback then fails with "SystemError: null argument to
 internal routine" (what looked like raw subscriptions crashing it).
 
+Every input also counts the samples that reached it late (``arrived over N ms late``, wall
+time from the writer's publication, for N in ``LAG_BOUNDS_MS``): a node the machine held up
+(a loaded machine, a process starting beside it) shows there, whatever it then made of the
+sample; a by-hand run's headroom reads it (``tools.byhand.RunHeadroom``).
+
 A jump in an input's stamps is corroborated by another stream of the node that follows
 the same clock (``clock_ns``): the controller's encoder by its reference and back, a
 command by the motor's /clock. Inputs that corroborate each other are ``peers``: a held
@@ -28,9 +33,22 @@ from typing import Any, Callable, Optional
 from .status import Throttle
 from .streams import DUPLICATE, HELD, NEW_TIMELINE, StampTimeline, Tally, WriterTracker
 
+#: arrival lags counted per input [ms], each lag in every bound it is over: from the
+#: motor's watchdog (50 ms: a controller held up longer leaves the motors off) up
+LAG_BOUNDS_MS = (50, 100, 200, 500)
+_LAG_MIN_NS = LAG_BOUNDS_MS[0] * 1_000_000
+
 _TWO_ARGUMENTS = inspect.Signature([
     inspect.Parameter('msg', inspect.Parameter.POSITIONAL_ONLY),
     inspect.Parameter('info', inspect.Parameter.POSITIONAL_ONLY)])
+
+
+def count_lag(tally: Tally, lag_ns: int, reason: str) -> None:
+    """Count a lag under ``reason.format(bound)`` for every bound of ``LAG_BOUNDS_MS`` it is
+    over (a plant that caught up after a stall counts its own the same way)."""
+    for ms in LAG_BOUNDS_MS:
+        if lag_ns > ms * 1_000_000:
+            tally.add(reason.format(ms))
 
 
 class with_message_info:
@@ -94,6 +112,7 @@ class GuardedInput:
         self.timeline = StampTimeline(confirm=confirm)
         self.writer = WriterTracker(handover_s=writer_handover_s)
         self.tally = Tally()
+        self.lags = Tally()   # samples that arrived late, by bound (not refusals)
         self.admitted = 0
         self.newest_seen: Optional[int] = None   # newest plausible stamp, held or admitted
         self.peers: list[GuardedInput] = []
@@ -111,6 +130,7 @@ class GuardedInput:
 
     def counters(self) -> dict[str, int]:
         out = {f'{self.name} {k}': v for k, v in self.tally.as_dict().items()}
+        out.update({f'{self.name} {k}': v for k, v in self.lags.as_dict().items()})
         out[f'{self.name} admitted'] = self.admitted
         if self.writer.lost:
             out[f'{self.name} lost'] = self.writer.lost
@@ -161,6 +181,10 @@ class GuardedInput:
     def _admit(self, data: bytes, info: dict, deliver: bool) -> list[tuple[int, Any]]:
         """Checks one message; returns the samples it admits (delivered at once unless
         ``deliver`` is False)."""
+        sent = info.get('source_timestamp') if info else None
+        lag = time.time_ns() - sent if sent else 0
+        if lag > _LAG_MIN_NS:
+            count_lag(self.lags, lag, 'arrived over {} ms late')
         seq = info.get('publication_sequence_number') if info else None
         if not self.writer.admit(seq, time.monotonic(), self.sub.get_publisher_count):
             self.refuse('second writer', f'{self.sub.get_publisher_count()} writers on '

@@ -44,7 +44,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.inputs import GuardedInput, follow_sim_time
+from aeropend_msgs_util.inputs import GuardedInput, count_lag, follow_sim_time
 from aeropend_msgs_util.loopstats import LoopHeadroom, LoopStats
 from aeropend_msgs_util.matching import compatible
 from aeropend_msgs_util.messages import NS_PER_S, ClockSample, JointSample
@@ -53,6 +53,7 @@ from aeropend_msgs_util.plausible import pivot_sample
 from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_msgs_util.spin import node_main
 from aeropend_msgs_util.status import WARN, OK, Diagnostics, StateLog, Throttle
+from aeropend_msgs_util.streams import Tally
 
 from .model import Encoder, Pendulum, TorqueDisturbance
 from .motor import plausible_torque_limit
@@ -135,6 +136,7 @@ class PlantNode(ValidatedParameters, Node):
         self._t0_wall_ns = 0    # realtime: wall time of sample 0 (moved on a skip)
         self.skipped_ns = 0     # realtime: sim time skipped after stalls
         self.late_ticks = 0     # realtime: ticks that found more than one sample due
+        self.catch_ups = Tally()   # realtime: those late by over 50, 100, 200, 500 ms
         self.torque_limit = plausible_torque_limit(self.rig)
         self.set_sim_time = follow_sim_time(self)   # the plant is the clock
         self.loop = LoopStats() if self.mode == 'realtime' else None
@@ -183,7 +185,8 @@ class PlantNode(ValidatedParameters, Node):
         loop = {} if self.loop is None else {
             f'loop {k}': v for k, v in self.loop.snapshot().items()}
         return {'t': self.t_ns / NS_PER_S, 'rate': self.rate_hz, 'late ticks': self.late_ticks,
-                'sim time skipped': self.skipped_ns / NS_PER_S, **loop}
+                **self.catch_ups.as_dict(), 'sim time skipped': self.skipped_ns / NS_PER_S,
+                **loop}
 
     def _diagnostic_values(self) -> dict:
         keeping_up = {} if self.loop is None else {'keeping up': (
@@ -324,6 +327,8 @@ class PlantNode(ValidatedParameters, Node):
             return
         if behind > 1:
             self.late_ticks += 1
+            # (the loop was open meanwhile: the rod ran on the held torque)
+            count_lag(self.catch_ups, (behind - 1) * self.dt_ns, 'caught up over {} ms')
         if behind * self.dt > MAX_BEHIND_S:
             # A suspended process: catching up would flood the graph with old samples.
             skip = behind - 1

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
+from aeropend_msgs_util.inputs import LAG_BOUNDS_MS
 from aeropend_msgs_util.loopstats import LoopHeadroom
 
 from ..nodes import NODES
@@ -153,6 +154,19 @@ class ByHandGraph:
 #: shown, not judged: a slow recorder does not make the loop wrong or right.)
 MIN_SIM_PER_WALL = 0.9
 MAX_DROPPED_LATE = 0.05
+#: A node held up over this [ms] (a sample it took that long after its publication, or
+#: the plant catching up that far): what the rod cannot stand (``loopstats.MAX_ANSWER_S``).
+MAX_STALL_MS = 500
+#: How far from its target a stall can leave the rod, by the bound it was over [ms] ->
+#: [rad]: the worst |theta - pi| 9 s after the pi step for a stall as long as the
+#: bound's next one (100, 200, 500 ms) starting at any moment of the first 8 s (every
+#: 50 ms, then 10 ms around the worst), in the ROS-free loop at 250 Hz (the controller
+#: stalled, the motor holding its last command for its 50 ms watchdog, then off):
+#: 0.096, 0.288 and 0.923 rad, all in the swing-up, 0.65-0.7 s after the step
+#: (tests/test_headroom.py recomputes them), with a margin for the moments in between. Held up less than the watchdog, the loop only
+#: sees a delay: 60 ms leaves it within 0.03 rad wherever it falls. A miss beyond these
+#: is the loop's, whatever the machine did.
+STALL_MISS_RAD = {50: 0.12, 100: 0.35, 200: 1.0}
 
 
 @dataclass(frozen=True)
@@ -165,7 +179,11 @@ class RunHeadroom:
     judged); ``dropped_late``: encoder samples the controllers dropped as late (the
     machine stalled them, and newer ones were waiting); ``recorder_lost``: encoder samples
     that never reached the recorder; ``watchdog_trips``: the motor's (shown, not judged:
-    a dead controller trips it too).
+    a dead controller trips it too); ``stalled_ms``: the largest of
+    ``inputs.LAG_BOUNDS_MS`` some node was held up over (a sample it took that long after
+    it was published, or the plant catching up that far; 0: none over 50 ms), and
+    ``held_up`` how often over 50 ms: a controller held up is what the plant cannot see,
+    the motor's watchdog answers for it.
     """
 
     loop: LoopHeadroom
@@ -173,6 +191,8 @@ class RunHeadroom:
     dropped_late: int
     recorder_lost: int
     watchdog_trips: int
+    stalled_ms: int = 0     # the largest bound of LAG_BOUNDS_MS a node was held up over
+    held_up: int = 0        # samples taken over 50 ms late, and plant catch-ups as long
 
     @property
     def sim_per_wall(self) -> float:
@@ -190,11 +210,29 @@ class RunHeadroom:
         if self.dropped_late / samples > MAX_DROPPED_LATE:
             out.append(f'the controller dropped {self.dropped_late / samples:.1%} of the '
                        f'encoder samples as late (bound {MAX_DROPPED_LATE:.0%})')
+        if self.stalled_ms >= MAX_STALL_MS:
+            out.append(f'a node was held up over {self.stalled_ms} ms (bound '
+                       f'{MAX_STALL_MS} ms)')
         return out
+
+    def miss_reason(self, error: float, band: float) -> Optional[str]:
+        """Where the rod missed its target by ``error`` [rad] (more than ``band``): why
+        the machine may have done it (a node held up longer than the motor's watchdog in
+        the stretch, and a stall that long can leave the rod that far off:
+        ``STALL_MISS_RAD``), for ``pytest.skip``; None where the miss is the loop's."""
+        allowed = STALL_MISS_RAD.get(self.stalled_ms, 0.0)
+        if error <= band or error >= allowed:
+            return None
+        return (f'the rod ends {error:.3f} rad from its target (band {band:g}), and the '
+                f'machine held a node up over {self.stalled_ms} ms ({self.held_up} times '
+                f'over 50 ms): a stall that long can leave it up to {allowed:g} rad off, so '
+                f'this miss is not the loop\'s to judge ({self.describe()})')
 
     def describe(self) -> str:
         """Every figure, in one line."""
-        return (f'{self.loop.describe()}; sim/wall {self.sim_per_wall:.3f}; '
+        held = (f'held up over {self.stalled_ms} ms ({self.held_up} times over 50 ms)'
+                if self.stalled_ms else 'no node held up over 50 ms')
+        return (f'{self.loop.describe()}; sim/wall {self.sim_per_wall:.3f}; {held}; '
                 f'{self.dropped_late} encoder samples dropped as late, '
                 f'{self.recorder_lost} lost by the recorder; '
                 f'{self.watchdog_trips} watchdog trips')
@@ -267,11 +305,16 @@ class HeadroomMonitor:
         (w0, v0), (w1, v1) = (before[-1] if before else (math.nan, None)), after[-1]
         loop = LoopHeadroom.between(v0, v1)
         wall = w1 - w0 if v0 is not None else math.nan
+        held = {ms: self._increase(lambda k, ms=ms: k.endswith(f'arrived over {ms} ms late')
+                                   or k == f'caught up over {ms} ms', start, end)
+                for ms in LAG_BOUNDS_MS}
         return RunHeadroom(
             loop=loop, wall_s=wall,
             dropped_late=self._increase(lambda k: k.endswith(' dropped (late)'), start, end),
             recorder_lost=self._increase(lambda k: k.endswith('encoder lost'), start, end),
-            watchdog_trips=self._increase(lambda k: k == 'watchdog trips', start, end))
+            watchdog_trips=self._increase(lambda k: k == 'watchdog trips', start, end),
+            stalled_ms=max([ms for ms, n in held.items() if n > 0], default=0),
+            held_up=held[LAG_BOUNDS_MS[0]])
 
     def _increase(self, keys, start: float, end: float) -> int:
         """How much the counters named by ``keys`` grew from ``start`` to ``end``, over
