@@ -66,7 +66,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from aeropend_control.tools.analysis import load_series
-from aeropend_control.tools.byhand import README_ORDER, ByHandGraph, HeadroomMonitor
+from aeropend_control.tools.byhand import (MAX_RUN_QUEUE_PER_CORE, README_ORDER, ByHandGraph,
+                                           HeadroomMonitor, run_queue_per_core)
 from aeropend_msgs_util.bag import BagReader
 from aeropend_msgs_util.cdr import joint_value
 from aeropend_msgs_util.messages import time_to_ns
@@ -231,12 +232,17 @@ def _judging_timeouts(graph: ByHandGraph, observer: Observer):
     try:
         yield
     except WaitTimeout as exc:
-        end = observer.headroom.mark()
+        end, dead, load = observer.headroom.mark(), graph.dead(), run_queue_per_core()
         graph.interrupt(timeout=10.0)
         try:
             headroom = observer.headroom.between(observer.judged_from, end)
-        except RuntimeError:
-            raise exc from None   # (no plant report: nothing says the machine did it)
+        except RuntimeError:   # no plant report: the graph not even started
+            if not dead and load > MAX_RUN_QUEUE_PER_CORE:
+                pytest.skip(f'{exc}, with no plant report yet, and the machine\'s run queue '
+                            f'at {load:.1f} per core over the last minute (bound '
+                            f'{MAX_RUN_QUEUE_PER_CORE:g}): the graph did not get the CPU '
+                            f'to start')
+            raise exc from None
         why = headroom.skip_reason()
         if why:
             pytest.skip(f'{exc}, and {why}')

@@ -169,6 +169,20 @@ MAX_STALL_MS = 500
 STALL_MISS_RAD = {50: 0.12, 100: 0.35, 200: 1.0}
 
 
+#: A run queue over this many runnable processes per core (the 1-minute load average):
+#: each gets under half a core. What a check can say when a by-hand graph did not even
+#: start (no plant report to read): five processes import 100-200 MB of Python each,
+#: seconds of CPU apiece, and at a load of 17 on two cores they were still importing
+#: after a minute.
+MAX_RUN_QUEUE_PER_CORE = 2.0
+
+
+def run_queue_per_core() -> float:
+    """The machine's 1-minute load average per core: its headroom where the graph's own
+    figures are not there yet (the graph still starting)."""
+    return os.getloadavg()[0] / (os.cpu_count() or 1)
+
+
 @dataclass(frozen=True)
 class RunHeadroom:
     """A stretch of a by-hand run, as its nodes measured it (:meth:`HeadroomMonitor.between`).
