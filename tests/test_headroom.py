@@ -205,3 +205,18 @@ def test_a_miss_is_skipped_only_as_far_as_the_stall_explains_it():
         'rad off, so this miss is not the loop\'s to judge')
     assert held.miss_reason(0.5, 0.05) is None                        # the loop's
     assert held.miss_reason(47.0, 0.05) is None                       # K's sign flipped
+
+
+def test_two_controllers_beside_a_selector_are_not_twice_late():
+    """A swap graph: each controller answers every sample; the headroom takes the one
+    that dropped most, not their sum."""
+    run = Run()
+    run.second()
+    start = run.monitor.mark()
+    run.second(dropped=10)
+    switched = DiagnosticStatus(name='/switched', values=[
+        KeyValue(key='answered', value='240'), KeyValue(key='/encoder admitted', value='250'),
+        KeyValue(key='/encoder dropped (late)', value='4')])
+    run.monitor._on(DiagnosticArray(status=[switched]))
+    h = run.monitor.between(start, run.monitor.mark())
+    assert h.dropped_late == 10

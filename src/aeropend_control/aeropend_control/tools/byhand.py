@@ -190,10 +190,11 @@ class RunHeadroom:
     ``loop``: the plant's figures (samples, periods late, sensor-to-actuator p50, p99
     and slowest, late ticks, sim time skipped); ``wall_s``: wall time between the
     plant's two reports, as received (NaN for a stretch from the run's start: not
-    judged); ``dropped_late``: encoder samples the controllers dropped as late (the
-    machine stalled them, and newer ones were waiting); ``recorder_lost``: encoder samples
-    that never reached the recorder; ``watchdog_trips``: the motor's (shown, not judged:
-    a dead controller trips it too); ``stalled_ms``: the largest of
+    judged); ``dropped_late``: encoder samples a controller dropped as late (the
+    machine stalled it, and newer ones were waiting; of the controllers, the one that
+    dropped most); ``recorder_lost``: encoder samples that never reached the recorder;
+    ``watchdog_trips``: the motor's (shown, not judged: a dead controller trips it too);
+    ``stalled_ms``: the largest of
     ``inputs.LAG_BOUNDS_MS`` some node was held up over (a sample it took that long after
     it was published, or the plant catching up that far; 0: none over 50 ms), and
     ``held_up`` how often over 50 ms: a controller held up is what the plant cannot see,
@@ -324,19 +325,22 @@ class HeadroomMonitor:
                 for ms in LAG_BOUNDS_MS}
         return RunHeadroom(
             loop=loop, wall_s=wall,
-            dropped_late=self._increase(lambda k: k.endswith(' dropped (late)'), start, end),
+            # (each controller answers every sample: two beside a selector are not twice late)
+            dropped_late=self._increase(lambda k: k.endswith(' dropped (late)'), start, end,
+                                        most=True),
             recorder_lost=self._increase(lambda k: k.endswith('encoder lost'), start, end),
             watchdog_trips=self._increase(lambda k: k == 'watchdog trips', start, end),
             stalled_ms=max([ms for ms, n in held.items() if n > 0], default=0),
             held_up=held[LAG_BOUNDS_MS[0]])
 
-    def _increase(self, keys, start: float, end: float) -> int:
+    def _increase(self, keys, start: float, end: float, most: bool = False) -> int:
         """How much the counters named by ``keys`` grew from ``start`` to ``end``, over
-        every node; a node restarted in between (its running counts went back) counts
-        from zero again. (A reason's counter appears once it is not zero.)"""
-        total = 0
+        every node (``most``: in the node where they grew most); a node restarted in
+        between (its running counts went back) counts from zero again. (A reason's
+        counter appears once it is not zero.)"""
+        grew = []
         for reports in self.reports.values():
-            previous: dict = {}
+            total, previous = 0, {}
             for wall, values in reports:
                 if wall > end:
                     break
@@ -347,7 +351,8 @@ class HeadroomMonitor:
                             last = 0 if restarted else int(float(previous.get(key, 0)))
                             total += int(float(value)) - last
                 previous = values
-        return total
+            grew.append(total)
+        return (max(grew, default=0) if most else sum(grew))
 
 
 #: counts that only grow while a process lives: one that went back is a new process
