@@ -1,6 +1,7 @@
 # make setup: .venv (Python 3.11) with the pinned requirements, then colcon-build ros2_ws.
 # make demo:  the main job (breganon-pi-step, lockstep, separate processes, recorded).
-# make test:  the test suite (and its 20 slowest tests, to keep it under 10 minutes).
+# make test:  the test suite, why any test skipped (a by-hand test on a machine that could
+#             not hold the rate says it with its figures), and its 20 slowest tests.
 PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -37,7 +38,7 @@ demo: setup
 	$(VENV)/bin/aeropend scenario $(SCENARIO) --out out/$(SCENARIO)
 
 test: setup
-	$(PY) -m pytest tests -q --durations=20
+	$(PY) -m pytest tests -q -rs --durations=20
 
 bench: setup
 	$(VENV)/bin/aeropend bench
