@@ -201,8 +201,8 @@ def test_a_miss_is_skipped_only_as_far_as_the_stall_explains_it():
     assert held.miss_reason(0.03, 0.05) is None                       # no miss
     assert held.miss_reason(0.2, 0.05).startswith(
         'the rod ends 0.200 rad from its target (band 0.05), and the machine held a node '
-        'up over 100 ms (3 times over 50 ms): a stall that long can leave it up to 0.35 '
-        'rad off, so this miss is not the loop\'s to judge')
+        'up over 100 ms (3 samples taken over 50 ms late): a stall that long can leave it '
+        'up to 0.35 rad off, so this miss is not the loop\'s to judge')
     assert held.miss_reason(0.5, 0.05) is None                        # the loop's
     assert held.miss_reason(47.0, 0.05) is None                       # K's sign flipped
 

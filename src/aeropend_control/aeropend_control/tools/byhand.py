@@ -239,14 +239,15 @@ class RunHeadroom:
         if error <= band or error >= allowed:
             return None
         return (f'the rod ends {error:.3f} rad from its target (band {band:g}), and the '
-                f'machine held a node up over {self.stalled_ms} ms ({self.held_up} times '
-                f'over 50 ms): a stall that long can leave it up to {allowed:g} rad off, so '
-                f'this miss is not the loop\'s to judge ({self.describe()})')
+                f'machine held a node up over {self.stalled_ms} ms ({self.held_up} samples '
+                f'taken over 50 ms late): a stall that long can leave it up to '
+                f'{allowed:g} rad off, so this miss is not the loop\'s to judge '
+                f'({self.describe()})')
 
     def describe(self) -> str:
         """Every figure, in one line."""
-        held = (f'held up over {self.stalled_ms} ms ({self.held_up} times over 50 ms)'
-                if self.stalled_ms else 'no node held up over 50 ms')
+        held = (f'held up over {self.stalled_ms} ms ({self.held_up} samples taken over '
+                f'50 ms late)' if self.stalled_ms else 'no node held up over 50 ms')
         return (f'{self.loop.describe()}; sim/wall {self.sim_per_wall:.3f}; {held}; '
                 f'{self.dropped_late} encoder samples dropped as late, '
                 f'{self.recorder_lost} lost by the recorder; '
