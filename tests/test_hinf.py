@@ -17,6 +17,7 @@ import slycot
 from slycot.exceptions import SlycotArithmeticError
 
 from aeropend_control import hinf
+from aeropend_plant.rig import load_rig
 
 # Rig breganon2021 (Sec. 2.1); J from eq. 2.5, computed here (inertia_breganon lives elsewhere).
 M1, M2, L1, L2, MC, R1, R2 = 0.02, 0.295, 0.1465, 0.306, 0.045, 0.02, 0.004
@@ -110,6 +111,57 @@ def test_gamma_independent_of_eps():
     # The central controller (gamma = 1) is likewise eps-insensitive.
     cen = [hinf.mixed_sensitivity_norm(hinf.synthesize(J, B, "central", eps=e), J, B) for e in (1e-3, 1e-4, 1e-5)]
     assert np.ptp(cen) <= 1e-3 * np.mean(cen)
+
+
+# The rigs whose designs `aeropend design hinf --rig` synthesizes.
+RIGS = {"breganon2021": (J, B),
+        "yamanaka2024": (load_rig("yamanaka2024").J, load_rig("yamanaka2024").b)}
+
+
+@pytest.mark.parametrize("eps", [1e-3, 1e-4, 1e-5])
+@pytest.mark.parametrize("rig", sorted(RIGS))
+def test_every_synthesis_is_clear_of_the_edge(rig, eps):
+    """Every design the project synthesizes, at every eps it may use, stabilizes the
+    regularized loop with the margin eps / 2, and the S/KS designs leave the mode that
+    cancels the regularized plant pole within 2 % of -eps. At gamma_opt itself (what
+    'optimal' returned before) that mode came out at +0.53 eps (eps 1e-5) and -0.91 eps
+    (1e-4) with OpenBLAS's Haswell kernels, -3.1 and -1.07 eps with Sandybridge's, -1.93
+    and -1.11 with Nehalem's, -3.1 and -1.15 with Prescott's: off by 7 % or more on every
+    kernel tried. Backed off by OPTIMAL_GAMMA_RTOL it sits at -0.9992 eps (breganon2021)
+    and -0.9945 eps (yamanaka2024) on all of them, to 2.4e-4 eps."""
+    j, b = RIGS[rig]
+    two_block = hinf.augmented_plant(j, b, eps)
+    four_block = hinf.disturbance_augmented_plant(j, b, eps)
+    opt = hinf.synthesize(j, b, "optimal", eps=eps)
+    loops = {
+        "central": (two_block, hinf.synthesize(j, b, "central", gamma=1.0, eps=eps)),
+        "optimal": (two_block, opt),
+        "central near gamma_opt": (two_block, hinf.synthesize(j, b, "central",
+                                                              gamma=1.02 * opt.gamma, eps=eps)),
+        "integral": (four_block, hinf.integral_design(j, b, eps=eps)),
+    }
+    for name, (plant, design) in loops.items():
+        ev = np.linalg.eigvals(plant.lft(design.ss()).A)
+        slowest = float(np.max(ev.real))
+        print(f"{rig} eps={eps:g} {name}: slowest closed-loop eigenvalue {slowest / eps:+.6f} eps")
+        assert slowest < -0.5 * eps, name
+        if plant is two_block:
+            cancelled = ev[np.argmin(np.abs(ev + eps))]
+            assert cancelled.real == pytest.approx(-eps, rel=0.02), name
+            assert abs(cancelled.imag) < 1e-3 * eps, name
+
+
+def test_optimal_is_the_central_controller_just_above_gamma_opt():
+    _k, _cl, gamma_opt, _rcond = control.hinfsyn(hinf.augmented_plant(J, B, 1e-4), 1, 1)
+    opt = hinf.design("optimal", J, B)
+    assert opt.gamma == pytest.approx((1 + hinf.OPTIMAL_GAMMA_RTOL) * gamma_opt, rel=1e-12)
+    # It keeps the bound it was computed for, on the true Gn, to the regularization's shift.
+    assert hinf.mixed_sensitivity_norm(opt, J, B) == pytest.approx(opt.gamma, rel=1e-4)
+    # Its realization no longer carries a pole at about -3e7 rad/s: about -1.37 / rtol.
+    fastest = float(np.min(np.linalg.eigvals(opt.A).real))
+    assert fastest == pytest.approx(-1.37 / hinf.OPTIMAL_GAMMA_RTOL, rel=0.05)
+    with pytest.raises(ValueError, match="rtol"):
+        hinf.synthesize(J, B, "optimal", rtol=0.0)
 
 
 def test_published_stable_and_norm_below_one(designs):

@@ -25,12 +25,23 @@ Numerical notes (all reproduced by ``tests/test_hinf.py``, nothing hard-coded):
   the true Gn gives a closed-loop pole at about -eps (near-cancelled in r -> theta).
 * Matlab's old ``hinf`` returned the *central* controller for gamma = 1, not the
   gamma-optimal one: ``sb10fd`` at gamma = 1 reproduces eq. 3.18 to about 0.1 dB
-  over 0.01-1000 rad/s. ``control.hinfsyn`` iterates to gamma_opt ~ 0.047 and gives
-  a faster controller (about 2 % overshoot, about 2.7x the control peak) whose
-  realization has a pole near -3e7 rad/s.
+  over 0.01-1000 rad/s. ``control.hinfsyn`` iterates to gamma_opt ~ 0.047; the
+  controller near it is faster (about 2 % overshoot, about 2.7x the control peak).
+* A controller *at* gamma_opt sits on the edge by construction: sb10ad stops within
+  sqrt(machine eps) of gamma_opt, where (I - X Y / gamma^2) is all but singular, the
+  realization has a pole near -3e7 rad/s, and the closed-loop mode at -eps (K cancels the
+  regularized plant pole with a zero, as an S/KS design cancels stable plant poles) is
+  lost to round-off: at eps = 1e-5 it came out at +0.53 eps with OpenBLAS's Haswell
+  kernels and -3.1 eps with Sandybridge's. So 'optimal' is, as in Matlab's ``hinfsyn``
+  (which returns a controller within a relative tolerance of gamma_opt), the central
+  controller at ``(1 + OPTIMAL_GAMMA_RTOL) gamma_opt``: its fast pole is at about
+  -1.37/rtol rad/s, and the mode at -eps is the same on every kernel to 2.4e-4 eps.
 * ``sb10fd`` does not always detect gamma < gamma_opt: for gamma in roughly
   (0.018, 0.047) it returns a controller without error that does not stabilize the
-  loop. :func:`synthesize` therefore checks closed-loop stability itself.
+  loop. :func:`synthesize` therefore checks closed-loop stability itself, with a margin
+  of eps / 2 (:func:`_check_stabilizing`): the slowest mode of the regularized loop is the
+  one at about -eps, so a computed eigenvalue above -eps / 2 is a lost mode or an
+  unstable one, on any kernel.
 * Discretized controllers have poles at |z| ~ 0.999997 at 1 kHz (the W1 pole at
   -0.0025 rad/s): keep float64 throughout.
 
@@ -45,8 +56,8 @@ W2 K S, -wd W2 T]) prices G S, so K can no longer cancel the slow pole: it gets 
 zero-frequency gain (its pole at -0.0025, W1's, acts as an integrator over the loop's
 band). The same W1 and W2 as the paper, wd = ``DISTURBANCE_WEIGHT``, and the central
 controller at ``INTEGRAL_BACKOFF`` times γ_opt (at γ_opt the realization has a pole near
--3e7 rad/s, as 'optimal' has). Integral action puts the slow zeros of K into r -> θ:
-a one-degree-of-freedom loop overshoots by 50 % and more. A reference prefilter whose
+-3e7 rad/s, as the two-block problem's has). Integral action puts the slow zeros of K
+into r -> θ: a one-degree-of-freedom loop overshoots by 50 % and more. A reference prefilter whose
 poles are those zeros (unit gain at s = 0) takes them out again; it acts on r alone, so
 disturbance rejection and robustness are the feedback's.
 """
@@ -96,6 +107,12 @@ DESIGN_NAMES = ("published", "central", "optimal", "integral")
 DISTURBANCE_WEIGHT = 0.2
 #: integral design: the central controller at this many times gamma_opt
 INTEGRAL_BACKOFF = 1.1
+#: 'optimal': the central controller at (1 + this) gamma_opt. At eps = 1e-5 the mode at
+#: -eps then agrees across OpenBLAS kernels to 2.4e-4 eps (rtol 1e-5: 3.4e-3 eps; at
+#: gamma_opt itself its sign flips), the fast pole is at -1.4e4 rad/s (-3e7 at gamma_opt),
+#: gamma and the norm keep the digits printed (0.04717), the gain margin drops 0.04 dB.
+#: Matlab's hinfsyn default (RelTol 1e-2) would cost 1 % of gamma and 3 dB of gain margin.
+OPTIMAL_GAMMA_RTOL = 1e-4
 SYNTHESIS_METHODS = ("central", "optimal")
 DISCRETIZATION_METHODS = ("tustin", "bilinear", "zoh", "foh", "euler", "backward_diff")
 
@@ -161,8 +178,9 @@ def augmented_plant(J: float, b: float, eps: float) -> control.StateSpace:
 class HinfDesign:
     """A SISO controller K(s) = Cc (sI - Ac)^-1 Bc + Dc acting on e = r - theta.
 
-    ``gamma`` is the gamma used by the synthesis: the bound passed to sb10fd for
-    ``central`` and ``integral``, slycot's gamma_opt estimate for ``optimal``; ``None``
+    ``gamma`` is the gamma used by the synthesis: the bound passed to sb10fd (for
+    ``optimal`` (1 + :data:`OPTIMAL_GAMMA_RTOL`) gamma_opt, for ``integral``
+    :data:`INTEGRAL_BACKOFF` gamma_opt); ``None``
     for the published eq. 3.18 controller (its achieved norm is what
     :func:`mixed_sensitivity_norm` computes). ``prefilter``: a filter F(s) of the
     reference, u = K (F r - θ), or None (u = K (r - θ)).
@@ -221,24 +239,59 @@ def _closed_loop(k: control.StateSpace, g: control.StateSpace) -> control.StateS
     return control.ss(a, b, c, d, dt=g.dt)
 
 
+def _check_stabilizing(p: control.StateSpace, k: control.StateSpace, eps: float,
+                       what: str) -> None:
+    """Raise RuntimeError unless every eigenvalue of the loop of the regularized plant
+    ``p`` closed by ``k`` has a real part below -eps / 2.
+
+    The regularization puts the slowest mode of an S/KS loop at about -eps (K cancels the
+    plant pole at -eps with a zero; the four-block loop's slowest is W1's -0.0025), so
+    half of eps is the margin that mode has of its own: above it, the mode is unstable or
+    its computed place is round-off (a controller at gamma_opt: +0.53 eps on one OpenBLAS
+    kernel, -3.1 eps on another). A margin of eps / 2 is 2000 times the spread measured
+    across kernels at :data:`OPTIMAL_GAMMA_RTOL`."""
+    slowest = float(np.max(np.linalg.eigvals(p.lft(k).A).real))
+    if slowest >= -0.5 * eps:
+        raise RuntimeError(
+            f"{what} returned a controller that does not stabilize the loop with the margin "
+            f"the regularization leaves (slowest closed-loop eigenvalue {slowest:.3g}, not "
+            f"below -eps/2 = {-0.5 * eps:.3g}); gamma is probably below gamma_opt, or too "
+            f"close to it")
+
+
+def _central_above_optimum(p: control.StateSpace, factor: float) -> tuple[float, tuple]:
+    """gamma_opt of ``p`` by ``control.hinfsyn`` (slycot sb10ad), then slycot sb10fd's
+    central controller at ``factor`` gamma_opt: returns (gamma, (Ak, Bk, Ck, Dk)).
+    SlycotError propagates."""
+    _k, _cl, gamma_opt, _rcond = control.hinfsyn(p, 1, 1)
+    gamma = factor * float(gamma_opt)
+    ak, bk, ck, dk, _rcond = slycot.sb10fd(p.nstates, p.ninputs, p.noutputs, 1, 1, gamma,
+                                           p.A, p.B, p.C, p.D)
+    return gamma, (ak, bk, ck, dk)
+
+
 def synthesize(
     J: float,
     b: float,
     method: str = "central",
     gamma: float = 1.0,
     eps: float = 1e-4,
+    rtol: float = OPTIMAL_GAMMA_RTOL,
 ) -> HinfDesign:
     """Synthesize K for the augmented plant of eq. 3.13/3.17 with 1/s -> 1/(s+eps).
 
     ``method='central'``: slycot ``sb10fd`` at the given ``gamma`` (the central
     controller; gamma = 1 is what Matlab's ``hinf`` returned as eq. 3.18).
-    ``method='optimal'``: gamma iteration with ``control.hinfsyn`` (slycot
-    ``sb10ad``); ``gamma`` is validated but not used (hinfsyn starts from 1e100).
+    ``method='optimal'``: gamma_opt by gamma iteration with ``control.hinfsyn`` (slycot
+    ``sb10ad``), then the central controller at (1 + ``rtol``) gamma_opt, the
+    ``gamma`` of the result (see the module notes: at gamma_opt itself the controller
+    is on the edge of stability); the ``gamma`` argument is validated but not used.
 
     Raises ValueError for an unknown method or non-positive / non-finite J, b,
-    gamma, eps; RuntimeError carrying slycot's message if the synthesis fails, or
-    if the returned controller does not stabilize the (regularized) loop, which
-    sb10fd does not always report when gamma < gamma_opt.
+    gamma, eps, rtol; RuntimeError carrying slycot's message if the synthesis fails,
+    or if the returned controller does not stabilize the (regularized) loop with a
+    margin of eps / 2 (:func:`_check_stabilizing`), which sb10fd does not always
+    report when gamma < gamma_opt.
     """
     if method not in SYNTHESIS_METHODS:
         raise ValueError(f"unknown synthesis method {method!r}; expected one of {SYNTHESIS_METHODS}")
@@ -246,6 +299,7 @@ def synthesize(
     b = _positive("b", b)
     gamma = _positive("gamma", gamma)
     eps = _positive("eps (regularization of the plant integrator; SLICOT rejects eps = 0)", eps)
+    rtol = _positive("rtol", rtol)
     p = augmented_plant(J, b, eps)
     n, m, np_ = p.nstates, p.ninputs, p.noutputs
     if method == "central":
@@ -258,18 +312,14 @@ def synthesize(
         result = HinfDesign("central", ak, bk, ck, dk, gamma)
     else:
         try:
-            k, _cl, gam, _rcond = control.hinfsyn(p, 1, 1)
+            gamma, k = _central_above_optimum(p, 1.0 + rtol)
         except SlycotError as exc:
             raise RuntimeError(
-                f"control.hinfsyn (slycot sb10ad) failed (eps={eps:g}): {_slycot_message(exc)}"
+                f"optimal synthesis (hinfsyn, then sb10fd at (1 + {rtol:g}) gamma_opt) failed "
+                f"(eps={eps:g}): {_slycot_message(exc)}"
             ) from exc
-        result = HinfDesign("optimal", k.A, k.B, k.C, k.D, float(gam))
-    cl = p.lft(result.ss())
-    if np.max(np.linalg.eigvals(cl.A).real) >= 0.0:
-        raise RuntimeError(
-            f"{method} synthesis returned a controller that does not stabilize the loop "
-            f"(gamma={gamma:g}, eps={eps:g}); gamma is probably below gamma_opt"
-        )
+        result = HinfDesign("optimal", *k, gamma)
+    _check_stabilizing(p, result.ss(), eps, f"{method} synthesis (gamma={gamma:g}, eps={eps:g})")
     return result
 
 
@@ -318,27 +368,23 @@ def integral_design(J: float, b: float, wd: float = DISTURBANCE_WEIGHT,
     if backoff <= 1.0:
         raise ValueError(f"backoff must exceed 1 (the central controller above gamma_opt), "
                          f"got {backoff}")
-    p = disturbance_augmented_plant(J, b, _positive("eps", eps), wd)
+    eps = _positive("eps", eps)
+    p = disturbance_augmented_plant(J, b, eps, wd)
     try:
-        _k, _cl, gamma_opt, _rcond = control.hinfsyn(p, 1, 1)
-        gamma = backoff * float(gamma_opt)
-        ak, bk, ck, dk, _rcond = slycot.sb10fd(p.nstates, p.ninputs, p.noutputs, 1, 1,
-                                               gamma, p.A, p.B, p.C, p.D)
+        gamma, (ak, bk, ck, dk) = _central_above_optimum(p, backoff)
     except SlycotError as exc:
         raise RuntimeError(f"integral H-infinity synthesis failed (wd={wd:g}, eps={eps:g}): "
                            f"{_slycot_message(exc)}") from exc
     k = control.ss(ak, bk, ck, dk)
-    if np.max(np.linalg.eigvals(p.lft(k).A).real) >= 0.0:
-        raise RuntimeError(f"integral synthesis returned a controller that does not "
-                           f"stabilize the loop (gamma={gamma:g})")
+    _check_stabilizing(p, k, eps, f"integral synthesis (gamma={gamma:g}, eps={eps:g})")
     crossover = float(control.margin(control.ss(nominal_plant(J, b)) * k)[3])
     return HinfDesign("integral", ak, bk, ck, dk, gamma, _zero_prefilter(k, crossover))
 
 
 def design(name: str, J: float, b: float) -> HinfDesign:
     """Named design: 'published' (eq. 3.18; J, b only validated), 'central'
-    (sb10fd at gamma = 1, eps = 1e-4), 'optimal' (hinfsyn, eps = 1e-4) or 'integral'
-    (:func:`integral_design`)."""
+    (sb10fd at gamma = 1, eps = 1e-4), 'optimal' (sb10fd at (1 + OPTIMAL_GAMMA_RTOL)
+    gamma_opt from hinfsyn, eps = 1e-4) or 'integral' (:func:`integral_design`)."""
     if name not in DESIGN_NAMES:
         raise ValueError(f"unknown design {name!r}; expected one of {DESIGN_NAMES}")
     _positive("J", J)
