@@ -2,7 +2,8 @@
 
 τ = k_g sin θ + u (eq. 2.2), u = K(z) e with e = r − θ, where K is the published
 controller (eq. 3.18) or one synthesized at start-up from the rig's J and b ('central':
-the γ = 1 central controller that Matlab's ``hinf`` returned; 'optimal': γ-iteration;
+the γ = 1 central controller that Matlab's ``hinf`` returned; 'optimal': γ-iteration,
+then the central controller just above γ_opt, ``hinf.OPTIMAL_GAMMA_RTOL``;
 'integral': ours, with integral action against torque disturbances and model errors,
 e = F(z) r − θ with its reference prefilter F, see ``hinf.integral_design``),
 discretized at ``rate_hz`` (Tustin by default) and run in double precision.
@@ -41,7 +42,7 @@ class HinfNode(ControllerNode):
         super().__init__('hinf', **kwargs)
         p = self.declare_validated([
             Spec('design', 'published', 'H-infinity controller: published (eq. 3.18), '
-                 'central (synthesized, gamma = 1), optimal (gamma-iteration) or integral '
+                 'central (synthesized, gamma = 1), optimal (just above gamma_opt) or integral '
                  '(integral action, reference prefilter)',
                  choices=hinf.DESIGN_NAMES, read_only=True),
             Spec('discretization', 'tustin', 'continuous-to-discrete method',
