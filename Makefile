@@ -1,4 +1,5 @@
-# make setup: .venv (Python 3.11) with the pinned requirements, then colcon-build ros2_ws.
+# make setup: .venv (Python 3.11) with the pinned requirements (requirements.txt, which
+#             includes requirements-ros.txt), then colcon-build ros2_ws.
 # make demo:  the main job (breganon-pi-step, lockstep, separate processes, recorded).
 # make test:  the test suite.
 PYTHON ?= python3.11
@@ -14,7 +15,7 @@ SCENARIO ?= breganon-pi-step
 
 setup: ros2_ws/install/.built
 
-$(VENV)/.installed: requirements.txt
+$(VENV)/.installed: requirements.txt requirements-ros.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
 	touch $@
