@@ -17,7 +17,11 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-cvxpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- python-control, slycot, cvxpy, foxglove-sdk, Dask: no apt package, so no
+       rosdep key here (rosdep's pip keys would install some unpinned, system-wide): pinned
+       in requirements-ros.txt at the repository's root. -->
 
   <test_depend>python3-pytest</test_depend>
 

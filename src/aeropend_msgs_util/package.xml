@@ -14,11 +14,11 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-threadpoolctl</exec_depend>
+  <!-- mcap, mcap-ros2-support, foxglove-sdk, threadpoolctl: no apt package, so no
+       rosdep key here (rosdep's pip keys would install some unpinned, system-wide): pinned
+       in requirements-ros.txt at the repository's root. -->
 
   <test_depend>python3-pytest</test_depend>
 
