@@ -12,6 +12,7 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>aeropend_plant</exec_depend>
   <exec_depend>aeropend_msgs_util</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
