@@ -87,6 +87,15 @@ def test_a_silent_peer_does_not_veto_a_jump_another_corroborates():
     assert tl.admit(0, clock_ns=[5009 * MS, 0]).verdict == NEW_TIMELINE
 
 
+def test_a_peer_with_no_sample_yet_corroborates_nothing():
+    # (issue 26: a jump on a torque input before any encoder sample raised a TypeError)
+    tl = StampTimeline()
+    for stamp in (5000 * MS, 6000 * MS):
+        assert tl.admit(stamp, clock_ns=lambda: [None]).verdict == ACCEPT
+    assert tl.admit(1000 * MS, clock_ns=lambda: [None]).verdict == HELD
+    assert tl.admit(1001 * MS, clock_ns=[None, 1001 * MS]).verdict == NEW_TIMELINE
+
+
 def test_inconsistent_candidates_do_not_add_up_to_a_jump():
     tl = _running()
     assert tl.admit(0).verdict == HELD

@@ -220,6 +220,13 @@ class GuardedInput:
         return samples
 
 
+def newest_stamps(*inputs: GuardedInput) -> Callable[[], list[int]]:
+    """A ``clock_ns`` for :class:`GuardedInput`: the newest stamps seen on ``inputs``, of
+    those that have had a sample (one that has had none yet, say an encoder that a stray
+    torque command came before, says nothing)."""
+    return lambda: [i.newest_seen for i in inputs if i.newest_seen is not None]
+
+
 def corroborate(*inputs: GuardedInput) -> None:
     """Make each input's jumps corroborated by the newest stamp seen on any of the others
     (they follow the same clock: the plant's; one of them near the jump is enough, a
@@ -227,8 +234,7 @@ def corroborate(*inputs: GuardedInput) -> None:
     for i in inputs:
         others = [o for o in inputs if o is not i]
         i.peers = i.peers + others
-        i.clock_ns = lambda others=others: [o.newest_seen for o in others
-                                            if o.newest_seen is not None]
+        i.clock_ns = newest_stamps(*others)
 
 
 class SimTime:

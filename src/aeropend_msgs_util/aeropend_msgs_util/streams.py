@@ -92,14 +92,17 @@ class StampTimeline:
     def _corroborated(self, stamp: int, clock_ns) -> bool:
         """A clock is at the held stamp (within the tolerance, or the minimum one when the
         stream's period is not known). ``clock_ns``: a time, a list of times (any one
-        near is enough), a callable giving either, or None."""
+        near is enough), a callable giving either, or None. None stands for a clock that
+        has no time yet (a peer stream that has had no sample): it corroborates nothing,
+        in a list as alone, so a sample that comes before the one it is judged against
+        is held, never a crash."""
         if callable(clock_ns):
             clock_ns = clock_ns()
         if clock_ns is None:
             return False
         near = self.min_tolerance_ns if self.period is None else self.tolerance
         times = clock_ns if isinstance(clock_ns, (list, tuple)) else (clock_ns,)
-        return any(abs(stamp - t) <= near for t in times)
+        return any(t is not None and abs(stamp - t) <= near for t in times)
 
     def admit(self, stamp: int, payload: Any = None, clock_ns=None) -> Admission:
         """Judge a sample. ``clock_ns``: the time to corroborate a jump with (a value or a

@@ -54,7 +54,8 @@ from collections import deque
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.inputs import GuardedInput, corroborate, follow_sim_time
+from aeropend_msgs_util.inputs import GuardedInput, corroborate, follow_sim_time, \
+    newest_stamps
 from aeropend_msgs_util.messages import NS_PER_S, JointSample
 from aeropend_msgs_util.params import Spec, ValidatedParameters
 from aeropend_msgs_util.plausible import SpeedCheck, pivot_sample
@@ -64,7 +65,8 @@ from aeropend_msgs_util.status import OK, WARN, Diagnostics, StateLog, Throttle
 from aeropend_plant.motor import plausible_torque_limit
 from aeropend_plant.rig_params import declare_rig
 
-#: encoder samples ahead of an awaited forwarded or applied torque after which it is given up
+#: encoder samples (or controller periods of sim time) ahead of an awaited forwarded or
+#: applied torque after which it is given up
 STALE_SAMPLES = 100
 #: encoder samples waiting for their inputs at most (lockstep), and stored stamps per input
 MAX_QUEUE = 1000
@@ -174,8 +176,9 @@ class ControllerNode(ValidatedParameters, Node):
         corroborate(self.encoder_in, self.reference_in)
         self.inputs = [self.encoder_in, self.reference_in]
         self.forwarded_in = self.applied_in = None
+        # (before the first encoder sample a torque jump is held: nothing corroborates it)
         torque = dict(read=lambda d: pivot_sample(d, 'effort', self.torque_limit),
-                      clock_ns=lambda: [self.encoder_in.newest_seen])
+                      clock_ns=newest_stamps(self.encoder_in))
         if self.swappable:
             self.forwarded_in = GuardedInput(
                 self, JointState, 'torque_command', CONTROL_QOS,
@@ -314,14 +317,18 @@ class ControllerNode(ValidatedParameters, Node):
     def _forwarded_lockstep(self):
         """Lockstep: the forwarded command of our last sample; None if it cannot come any
         more (a later one came: one writer, in order; or the plant is far ahead: it
-        steps on zero torque once the active controller is dead); False while it is on
-        its way (a couple of encoder samples ahead is only message reordering)."""
+        steps on zero torque once the active controller is dead, or its stream went on
+        after a gap, say from a stray encoder sample stamped long before it, whose
+        answer no selector forwards); False while it is on its way (a couple of encoder
+        samples ahead is only message reordering)."""
         value = self.forwarded.get(self.last_compute_ns)
         if value is not None:
             return value
         # (Stamps beyond our newest encoder sample may be an old timeline's: no proof.)
-        if len(self.pending) > STALE_SAMPLES or any(
-                self.last_compute_ns < s <= self.last_encoder_ns for s in self.forwarded):
+        if (len(self.pending) > STALE_SAMPLES
+                or self.last_encoder_ns - self.last_compute_ns > STALE_SAMPLES * self.dt_ns
+                or any(self.last_compute_ns < s <= self.last_encoder_ns
+                       for s in self.forwarded)):
             return None
         return False
 
@@ -402,6 +409,15 @@ class ControllerNode(ValidatedParameters, Node):
                 self._publish(ns)  # between samples: hold
                 continue
             r = self._reference_at(ns)
+            if (r is None and self.reference_stamps and self.reference_stamps[0] > ns
+                    and not self.reference_in.timeline.held):
+                # The references (one writer, in order) are past this sample and none is
+                # at or before it: it has none and never will (a stray encoder sample
+                # stamped before the graph's stream): left unanswered, not waited for.
+                # (Unless a new timeline of them is being confirmed: it may have one.)
+                self.pending.popleft()
+                self.encoder_in.tally.add('unanswered (no reference)')
+                continue
             if r is None:
                 self._waiting_for_reference()
                 return  # the reference for this instant has not arrived yet
