@@ -4,11 +4,15 @@ and a context that cannot discover anything outside this process."""
 from __future__ import annotations
 
 import os
+import struct
 import time
+from collections import defaultdict
 
 import rclpy
 from rclpy.context import Context
 from rclpy.parameter import Parameter
+
+from aeropend_msgs_util import cdr
 
 
 def params(**kw) -> list[Parameter]:
@@ -37,3 +41,43 @@ def local_context() -> Context:
         else:
             os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = old
     return ctx
+
+
+# -- samples straight into a node's subscriptions (an order DDS cannot be asked for) --------
+
+_S = 1_000_000_000
+
+
+class Feed:
+    """Serialized samples into a node's subscriptions, through each one's own callback,
+    with the message info the executor gives it (DDS numbers each writer's samples)."""
+
+    def __init__(self) -> None:
+        self.seq: dict = defaultdict(int)
+
+    def send(self, sub, data: bytes, writer: str) -> None:
+        self.seq[(sub.topic_name, writer)] += 1
+        now = time.time_ns()
+        sub.callback(data, {'publication_sequence_number': self.seq[(sub.topic_name, writer)],
+                            'source_timestamp': now, 'received_timestamp': now})
+
+
+def joint_bytes(ns: int, **field) -> bytes:
+    """A serialized JointState of joint ``pivot`` stamped ``ns``."""
+    return cdr.encode_joint_state(*divmod(ns, _S), name=['pivot'], **field)
+
+
+def clock_bytes(ns: int) -> bytes:
+    """A serialized rosgraph_msgs/Clock at ``ns``."""
+    return b'\x00\x01\x00\x00' + struct.pack('<iI', *divmod(ns, _S))
+
+
+class Capture:
+    """Stands in for a node's publisher: keeps (stamp, first value) of what it publishes."""
+
+    def __init__(self, field: str) -> None:
+        self.field, self.out = field, []
+
+    def publish(self, msg) -> None:
+        stamp = msg.header.stamp.sec * _S + msg.header.stamp.nanosec
+        self.out.append((stamp, float(getattr(msg, self.field)[0])))

@@ -20,8 +20,6 @@ from __future__ import annotations
 import functools
 import itertools
 import math
-import time
-from collections import defaultdict
 
 import pytest
 import rclpy
@@ -31,13 +29,12 @@ from sensor_msgs.msg import JointState
 from aeropend_control.nodes.hinf_node import HinfNode
 from aeropend_control.nodes.selector_node import SelectorNode
 from aeropend_control.nodes.switched_node import SwitchedNode
-from aeropend_msgs_util import cdr
 from aeropend_msgs_util.messages import joint_state
 from aeropend_msgs_util.qos import CONTROL_QOS
 from aeropend_plant.motor_node import MotorNode
 from aeropend_plant.viz_node import VizNode
 
-from inprocess import params, spin_until
+from inprocess import Capture, Feed, clock_bytes, joint_bytes, params, spin_until
 
 S, MS = 1_000_000_000, 1_000_000
 #: the issue's stray samples: stamps 5, 6 and 1 s (the last one out of line)
@@ -46,39 +43,6 @@ STRAY = (5 * S, 6 * S, 1 * S)
 #: graph running for long, the strays stamped in its past)
 STARTS = {'graph from 0 s': 0, 'graph at 100 s': 100 * S}
 LOOP = 40   # samples of the graph's stream, at 1 kHz
-
-
-class Feed:
-    """Serialized samples into a node's subscriptions, through each one's own callback,
-    numbered per writer as DDS numbers them."""
-
-    def __init__(self) -> None:
-        self.seq: dict = defaultdict(int)
-
-    def send(self, sub, data: bytes, writer: str) -> None:
-        self.seq[(sub.topic_name, writer)] += 1
-        now = time.time_ns()
-        sub.callback(data, {'publication_sequence_number': self.seq[(sub.topic_name, writer)],
-                            'source_timestamp': now, 'received_timestamp': now})
-
-
-def _joint(ns: int, **field) -> bytes:
-    return cdr.encode_joint_state(*divmod(ns, S), name=['pivot'], **field)
-
-
-def _clock(ns: int) -> bytes:
-    return b'\x00\x01\x00\x00' + cdr._STAMP.pack(*divmod(ns, S))
-
-
-class _Capture:
-    """Stands in for a node's publisher: keeps (stamp, first value) of what it publishes."""
-
-    def __init__(self, field: str) -> None:
-        self.field, self.out = field, []
-
-    def publish(self, msg) -> None:
-        stamp = msg.header.stamp.sec * S + msg.header.stamp.nanosec
-        self.out.append((stamp, float(getattr(msg, self.field)[0])))
 
 
 # -- controllers ----------------------------------------------------------------------------
@@ -104,7 +68,7 @@ def _controller_run(context, name: str, mode: str, start_ns: int, early) -> list
     forwarded command and the motor's applied torque of its answer."""
     node = CONTROLLERS[name](context, mode)
     try:
-        out = node.torque_pub = _Capture('effort')
+        out = node.torque_pub = Capture('effort')
         subs = {'encoder': node.encoder_in.sub, 'reference': node.reference_in.sub,
                 'forwarded': node.forwarded_in.sub, 'applied': node.applied_in.sub}
         feed = Feed()
@@ -112,16 +76,16 @@ def _controller_run(context, name: str, mode: str, start_ns: int, early) -> list
             for stamp in STRAY:
                 value = ({'position': [0.31]} if which in ('encoder', 'reference')
                          else {'effort': [0.1]})
-                feed.send(subs[which], _joint(stamp, **value), 'stray')
+                feed.send(subs[which], joint_bytes(stamp, **value), 'stray')
         start = len(out.out)
         for k in range(LOOP):
             ns = start_ns + k * MS
-            feed.send(subs['reference'], _joint(ns, position=[0.5]), 'graph')
-            feed.send(subs['encoder'], _joint(ns, position=[_theta(k)]), 'graph')
+            feed.send(subs['reference'], joint_bytes(ns, position=[0.5]), 'graph')
+            feed.send(subs['encoder'], joint_bytes(ns, position=[_theta(k)]), 'graph')
             answers = [(s, tau) for s, tau in out.out[start:] if s == ns]
             for s, tau in answers[-1:]:
-                feed.send(subs['forwarded'], _joint(s, effort=[tau]), 'graph')
-                feed.send(subs['applied'], _joint(s, effort=[tau]), 'graph')
+                feed.send(subs['forwarded'], joint_bytes(s, effort=[tau]), 'graph')
+                feed.send(subs['applied'], joint_bytes(s, effort=[tau]), 'graph')
         return [(s, tau) for s, tau in out.out[start:] if s >= start_ns]
     finally:
         node.destroy_node()
@@ -228,12 +192,12 @@ def test_the_selector_survives_its_controllers_commands_in_every_order(context, 
     for order in _orders('hinf', 'switched'):
         node = SelectorNode(context=context, parameter_overrides=params(use_sim_time=True))
         try:
-            out = node.out = _Capture('effort')
+            out = node.out = Capture('effort')
             subs = {i.name.rsplit('/', 2)[-2]: i.sub for i in node.inputs}
             feed = Feed()
             for which in order:
                 for stamp in STRAY:
-                    feed.send(subs[which], _joint(stamp, effort=[0.1]), 'stray')
+                    feed.send(subs[which], joint_bytes(stamp, effort=[0.1]), 'stray')
             first = len(out.out)
             for k in range(LOOP):
                 if k == LOOP // 2:
@@ -241,7 +205,7 @@ def test_the_selector_survives_its_controllers_commands_in_every_order(context, 
                         'active_controller', value='switched')])
                     assert result.successful, (order, result.reason)
                 for name, tau in (('hinf', 0.2 + 1e-3 * k), ('switched', 0.2 + 2e-3 * k)):
-                    feed.send(subs[name], _joint(start_ns + k * MS, effort=[tau]), 'graph')
+                    feed.send(subs[name], joint_bytes(start_ns + k * MS, effort=[tau]), 'graph')
             forwarded = dict(out.out[first:])
             for k in range(2, LOOP):
                 tau = 0.2 + (1e-3 if k < LOOP // 2 else 2e-3) * k
@@ -258,17 +222,17 @@ def test_the_motor_survives_commands_and_clock_in_every_order(context, start):
     for order in _orders('command', 'clock'):
         node = MotorNode(context=context, parameter_overrides=params(use_sim_time=True))
         try:
-            out = node.applied_pub = _Capture('effort')
+            out = node.applied_pub = Capture('effort')
             subs = {'command': node.command_in.sub, 'clock': node.clock_in.sub}
             feed = Feed()
             for which in order:
                 for stamp in STRAY:
-                    feed.send(subs[which], _joint(stamp, effort=[0.1]) if which == 'command'
-                              else _clock(stamp), 'stray')
+                    feed.send(subs[which], joint_bytes(stamp, effort=[0.1]) if which == 'command'
+                              else clock_bytes(stamp), 'stray')
             first = len(out.out)
             for k in range(LOOP):
-                feed.send(subs['clock'], _clock(start_ns + k * MS), 'graph')
-                feed.send(subs['command'], _joint(start_ns + k * MS, effort=[0.3]), 'graph')
+                feed.send(subs['clock'], clock_bytes(start_ns + k * MS), 'graph')
+                feed.send(subs['command'], joint_bytes(start_ns + k * MS, effort=[0.3]), 'graph')
             applied = dict(out.out[first:])
             expected = node.allocator.allocate(0.3).tau_applied
             for k in range(2, LOOP):
@@ -293,11 +257,11 @@ def test_viz_survives_encoder_and_reference_in_every_order(context, start):
             feed = Feed()
             for which in order:
                 for stamp in STRAY:
-                    feed.send(subs[which], _joint(stamp, position=[0.31]), 'stray')
+                    feed.send(subs[which], joint_bytes(stamp, position=[0.31]), 'stray')
             first = len(drawn)
             for k in range(100):   # 0.1 s: five arrays at 50 Hz
-                feed.send(subs['reference'], _joint(start_ns + k * MS, position=[0.5]), 'graph')
-                feed.send(subs['encoder'], _joint(start_ns + k * MS, position=[_theta(k)]),
+                feed.send(subs['reference'], joint_bytes(start_ns + k * MS, position=[0.5]), 'graph')
+                feed.send(subs['encoder'], joint_bytes(start_ns + k * MS, position=[_theta(k)]),
                           'graph')
             stamps = [s for s, _ in drawn[first:]]
             # (a stray one may be drawn too: stamped 1 s, at 1 Hz, it is within 20 of its
@@ -310,7 +274,7 @@ def test_viz_survives_encoder_and_reference_in_every_order(context, start):
 
 
 @pytest.mark.parametrize('when', ['before it starts', 'once it runs'])
-def test_the_plant_survives_stray_torques_against_its_own_clock(context, when):
+def test_the_plant_survives_stray_torques_against_its_ownclock_bytes(context, when):
     """Applied torques stamped 5, 6 and 1 s, ahead of a lockstep plant at t = 0, before it
     starts or once it runs: refused, counted, and the plant steps on the motor's real
     answers."""
@@ -327,7 +291,7 @@ def test_the_plant_survives_stray_torques_against_its_own_clock(context, when):
 
         def strays():
             for stamp in STRAY:
-                feed.send(plant.torque_in.sub, _joint(stamp, effort=[0.1]), 'stray')
+                feed.send(plant.torque_in.sub, joint_bytes(stamp, effort=[0.1]), 'stray')
         if when == 'before it starts':
             strays()
             plant.set_parameters([rclpy.parameter.Parameter('paused', value=False)])
@@ -337,7 +301,7 @@ def test_the_plant_survives_stray_torques_against_its_own_clock(context, when):
         assert plant.torque_in.tally['implausible'] == 3   # (ahead of t = 0, either way)
         for k in range(LOOP):
             assert plant.k == k
-            feed.send(plant.torque_in.sub, _joint(plant.t_ns, effort=[0.2]), 'graph')
+            feed.send(plant.torque_in.sub, joint_bytes(plant.t_ns, effort=[0.2]), 'graph')
         assert plant.k == LOOP and not plant.stalled
     finally:
         executor.shutdown()
