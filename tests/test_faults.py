@@ -255,6 +255,30 @@ def test_hinf_conditions_its_integration_by_default_while_the_motors_are_off(con
         bench.close()
 
 
+def test_the_switched_node_conditions_its_integral_state_by_default(context):
+    # issue 21: its anti_windup was declared and ignored. The motors give nothing (held
+    # off), the rod 0.3 rad below r: after three shortfalls in a row xi is no longer
+    # integrated into the limit, so the command stops growing (it grew k3 dt e, 1.6e-4
+    # N m a sample, without)
+    from aeropend_control.nodes.switched_node import SwitchedNode
+    from inprocess import Capture, Feed, joint_bytes
+    node = SwitchedNode(context=context, parameter_overrides=params(
+        use_sim_time=True, gains='published', **{'rig.name': 'yamanaka2024'}))
+    try:
+        assert node.get_parameter('anti_windup').value is True
+        out = node.torque_pub = Capture('effort')
+        feed = Feed()
+        for k in range(200):
+            feed.send(node.reference_in.sub, joint_bytes(k * MS, position=[0.5235]), 'plant')
+            feed.send(node.encoder_in.sub, joint_bytes(k * MS, position=[0.2235]), 'plant')
+            feed.send(node.applied_in.sub, joint_bytes(k * MS, effort=[0.0]), 'motor')
+        assert node.conditioned == 200 - 3 and node.limited == 1   # (after the first three)
+        taus = [tau for _, tau in out.out]
+        assert taus[-1] - taus[10] == 0.0 and taus[10] > 0.1
+    finally:
+        node.destroy_node()
+
+
 def test_realtime_hinf_does_not_integrate_commands_no_motor_has_acknowledged(context):
     # By hand, Fast DDS now and then matches hinf and the motor seconds after each is up:
     # the commands go nowhere meanwhile, and integrating them wound the published K up

@@ -474,3 +474,70 @@ def test_bad_inputs(yam, breg, published):
         sw.simulate(yam, c, _hold, 1.0, actuator='magic')
     with pytest.raises(ValueError):
         sw.published_design(ordering='sideways')
+
+
+# ----------------------------------------------------------------- anti-windup (ours)
+def _outage_run(yam, published, anti_windup: bool, r=0.5235, off=(10.0, 11.0), t_end=30.0,
+                dt=1e-3):
+    """At rest at r, the motors off for a second, then back: the loop of the switched
+    node with its anti-windup rule (the applied torque short of the command by more than
+    0.01 N m for 3 samples in a row: ``controller_node``), written out independently."""
+    from aeropend_control.simulation.closed_loop import actuator_for
+    from aeropend_plant.model import Pendulum
+    c = sw.SwitchedController(published, dt=dt)
+    apply = actuator_for(yam)
+    plant = Pendulum(yam, r, 0.0, 10)
+    limited = run = last = 0
+    theta = np.empty(int(round(t_end / dt)))
+    for k in range(len(theta)):
+        theta[k] = plant.theta
+        u, _ = c.step(plant.theta, None, r, limited if anti_windup else 0)
+        tau = 0.0 if off[0] <= k * dt < off[1] else apply(u)
+        short = 0 if abs(u - tau) <= 0.01 else (1 if u > tau else -1)
+        run = run + 1 if short and short == last else (1 if short else 0)
+        last, limited = short, (short if run >= 3 else 0)
+        plant.advance(tau, dt)
+    t = np.arange(len(theta)) * dt
+    return float(np.max(theta[t >= off[1]])) - r
+
+
+def test_conditional_integration_stops_the_windup_of_a_motor_outage(yam, published):
+    """Issue 21's case, computed independently there: a 1 s motor outage at r = 0.5235
+    with the published gains winds ξ up, and the rod overshoots by +0.83 rad once the
+    motors are back; with conditional integration by +0.13 rad (to 0.01 rad: RK4 on
+    the same model, the independent figures given to two decimals)."""
+    assert _outage_run(yam, published, False) == pytest.approx(0.83, abs=0.01)
+    assert _outage_run(yam, published, True) == pytest.approx(0.13, abs=0.01)
+
+
+def test_output_bounds_never_act_on_the_papers_profile(yam, published):
+    """u_limits of ±τ_max (what the node uses: the most the motors give) change nothing
+    in the eq. 17 runs, bit for bit: their commands stay within -0.0015..0.277 N m."""
+    for u0 in (None, sw.U0_MIN, sw.U0_MAX):
+        free = sw.simulate(yam, sw.SwitchedController(published, u0=u0), sw.reference_eq17,
+                           50.0, 1e-3)
+        bounded = sw.simulate(yam, sw.SwitchedController(
+            published, u0=u0, u_limits=(-yam.tau_max, yam.tau_max)), sw.reference_eq17,
+            50.0, 1e-3)
+        np.testing.assert_array_equal(free.u_cmd, bounded.u_cmd)
+        np.testing.assert_array_equal(free.theta, bounded.theta)
+
+
+@pytest.mark.parametrize('integrator', ['forward', 'trapezoid'])
+def test_a_controller_left_with_a_large_error_stays_within_its_bounds(published, integrator):
+    """A standby controller that nothing tracks (issue 26: one wound up to 369.9 N m with
+    the rod 2 rad off): with u_limits its output stays at the bound and ξ stops where
+    the output reached it, so the error going away brings the output back within a
+    few samples; without, ξ integrates the whole error."""
+    lo, hi = -0.3, 0.3
+    free = sw.SwitchedController(published, integrator=integrator)
+    bounded = sw.SwitchedController(published, u_limits=(lo, hi), integrator=integrator)
+    for _ in range(100_000):   # 100 s at 0.5 rad below the reference
+        u_free, _ = free.step(0.0235, None, 0.5235)
+        u, _ = bounded.step(0.0235, None, 0.5235)
+        assert lo <= u <= hi
+    assert u == hi and u_free > 10.0 and free.xi < -45.0
+    assert -1.0 < bounded.xi < 0.0   # (where the output reached 0.3 N m)
+    back = [bounded.step(0.5235, None, 0.5235)[0] for _ in range(200)]
+    still = [free.step(0.5235, None, 0.5235)[0] for _ in range(200)]
+    assert lo < back[-1] < hi - 0.1 and still[-1] > 10.0   # (it unwinds for 100 s)

@@ -172,12 +172,18 @@ class MotorAllocator:
 PLAUSIBLE_FACTOR = 10.0
 
 
-def plausible_torque_limit(rig, v_max: float = 24.0) -> float:
-    """The largest |torque| a node accepts on its inputs: ``PLAUSIBLE_FACTOR`` times the
-    most the rig's motors give at ``v_max`` (both propellers forward), or its ``tau_max``
-    for a rig without a voltage model."""
+def most_torque(rig, v_max: float = 24.0) -> float:
+    """The most |torque| the rig's motors give at ``v_max`` in any allocation (both
+    propellers forward, as ``shared`` can), or its ``tau_max`` for a rig without a
+    voltage model: what a controller's output may ask for at all."""
     if rig.has_voltage_model:
         most = CubicFit(rig.left_fit).torque(v_max) + CubicFit(rig.right_fit).torque(v_max)
     else:
         most = rig.tau_max
-    return PLAUSIBLE_FACTOR * abs(most)
+    return abs(most)
+
+
+def plausible_torque_limit(rig, v_max: float = 24.0) -> float:
+    """The largest |torque| a node accepts on its inputs: ``PLAUSIBLE_FACTOR`` times
+    :func:`most_torque`."""
+    return PLAUSIBLE_FACTOR * most_torque(rig, v_max)

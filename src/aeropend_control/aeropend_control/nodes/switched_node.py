@@ -8,6 +8,13 @@ encoder (the rig has no tachometer). Publishes ``torque_command`` and ``switchin
 
 A design that fails (infeasible LMIs, solver error) leaves the node running but silent,
 with the solver's status in the log: the motor watchdog keeps the rod unpowered.
+
+Anti-windup (``anti_windup``, on by default, as hinf's; see ``controller_node``): while
+the applied torque falls short of the command, ξ is not integrated further into the
+limit (conditional integration, ``switched.SwitchedController``); and the output stays
+within ± what the motors give at all (``motor.most_torque``), with ξ conditioned the same
+way at that bound. Neither acts on the paper's profile (its commands stay within
+-0.0015..0.277 N m, the motor's clamp is [0, 0.3]).
 """
 
 from __future__ import annotations
@@ -19,12 +26,15 @@ from std_msgs.msg import Int32
 from aeropend_msgs_util.params import ParameterError, Spec
 from aeropend_msgs_util.qos import CONTROL_QOS
 from aeropend_msgs_util.spin import node_main
+from aeropend_plant.motor import most_torque
 
 from .. import switched
 from .controller_node import ControllerNode
 
 
 class SwitchedNode(ControllerNode):
+
+    ANTI_WINDUP = True   # (compute passes self.limited on)
 
     def __init__(self, **kwargs):
         super().__init__('switched', **kwargs)
@@ -68,9 +78,12 @@ class SwitchedNode(ControllerNode):
         # eq. 16 with this node's rig parameters (a params file may override them)
         u0 = p['u0'] if p['u0_source'] == 'given' else switched.u0_nominal(self.rig.k_g,
                                                                             p['theta0'])
+        # Its output bounded by what the motors can give at all (never reached on the
+        # paper's profile): on standby, untracked, it once wound up to 369.9 N m.
+        most = most_torque(self.rig)
         self.controller = switched.SwitchedController(
             design, u0=u0, theta0=p['theta0'], hysteresis=p['hysteresis'], dt=self.dt,
-            velocity_tau=p['velocity_tau'])
+            velocity_tau=p['velocity_tau'], u_limits=(-most, most))
         self.get_logger().info(
             f"switched '{p['gains']}' gains for {self.rig.name}: {len(design.gains)} "
             f"vertices, beta = {design.beta:g}, theta0 = {p['theta0']:.4f} rad, "
@@ -99,7 +112,7 @@ class SwitchedNode(ControllerNode):
         self.controller.track(tau_applied)
 
     def compute(self, t_ns: int, theta: float, r: float) -> float:
-        u, sigma = self.controller.step(theta, None, r)
+        u, sigma = self.controller.step(theta, None, r, self.limited)
         self._index.data = sigma
         self.index_pub.publish(self._index)
         return u

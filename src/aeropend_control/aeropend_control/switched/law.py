@@ -87,7 +87,16 @@ class SwitchedController:
       bilinear discretization of the same filter (needs τ > 0). ω̂ starts at 0.
     * Integrator: ``'forward'`` (default) forward Euler, ξ_{k+1} = ξ_k + dt (x1_k − r0_k),
       u_k uses ξ_k (strictly causal); ``'trapezoid'``: ξ_k = ξ_{k−1} + dt/2 (e_k + e_{k−1}),
-      u_k uses ξ_k. ξ starts at 0. No anti-windup (the paper has none).
+      u_k uses ξ_k. ξ starts at 0.
+    * Anti-windup (ours; the paper has none): conditional integration, as the H∞
+      controller's (``hinf.DiscreteController.step``). ``step(..., limited=±1)`` says the
+      actuator did not deliver the last command, short upwards (+1) or downwards (−1):
+      this sample's integration is skipped if it would move the output further that way
+      (−K_σ,3 dt e of that sign); one back out of the limit is taken as usual.
+      ``u_limits = (lo, hi)`` bounds the output itself to what the motors can give (a
+      standby controller's output must never leave it: issue 26 saw one at 369.9 N m),
+      and at a bound the integration is conditioned the same way. With neither, the law
+      is the paper's, operation for operation.
     * Hysteresis (``hysteresis`` = band ≥ 0, dimensionless): keep the current σ unless
       another index lowers f by more than band·V(x̂), V = x̂ᵀPx̂ — f is quadratic in x̂, so
       the band scales with the state like f does and the rule is scale-invariant. 0 is
@@ -98,7 +107,8 @@ class SwitchedController:
     def __init__(self, design: SwitchedDesign | None = None, *, gains=None, P=None,
                  B0=None, u0: float | None = None, theta0: float | None = None,
                  hysteresis: float = 0.0, dt: float = 1e-3, velocity_tau: float = 0.0,
-                 velocity_method: str = 'backward', integrator: str = 'forward'):
+                 velocity_method: str = 'backward', integrator: str = 'forward',
+                 u_limits: tuple[float, float] | None = None):
         if design is not None:
             if gains is not None or P is not None:
                 raise ValueError('give a design or gains + P, not both')
@@ -139,6 +149,12 @@ class SwitchedController:
         if integrator not in ('forward', 'trapezoid'):
             raise ValueError(f"integrator must be 'forward' or 'trapezoid', got {integrator!r}")
         self.velocity_method, self.integrator = velocity_method, integrator
+        if u_limits is not None:
+            lo, hi = (_finite('u_limits', v) for v in u_limits)
+            if not lo < hi:
+                raise ValueError(f'u_limits must be (lo, hi) with lo < hi, got {u_limits!r}')
+            u_limits = (lo, hi)
+        self.u_limits = u_limits
         # plain-float copies for the 1 kHz loop
         self._K = [tuple(float(v) for v in row) for row in K]
         self._c = tuple(float(v) for v in self.P @ Bv)      # P B0, so s = x̂ᵀ P B0
@@ -154,6 +170,7 @@ class SwitchedController:
         self.last_state = (0.0, 0.0, 0.0)
         self.last_f: tuple[float, ...] = ()
         self._last_u = 0.0
+        self._at_bound = 0   # +1/-1: the last output was at the upper/lower u_limit
 
     def _law(self, x, current: int | None):
         """Eq. 12/14 at x̂ = x: (σ, f, K x̂), σ 0-based. The smallest index among the
@@ -188,7 +205,7 @@ class SwitchedController:
         """
         if self.sigma is None:
             return
-        u_applied = _finite('u_applied', u_applied)
+        u_applied = self._bounded(_finite('u_applied', u_applied))
         if u_applied == self._last_u:
             return
         x1, x2, xi_last = self.last_state
@@ -221,8 +238,21 @@ class SwitchedController:
         self.omega_hat = w
         return w
 
-    def step(self, theta: float, omega: float | None, r: float) -> tuple[float, int]:
-        """One sample: (u, σ) with σ 1-based."""
+    def _bounded(self, u: float) -> float:
+        if self.u_limits is None:
+            return u
+        return min(max(u, self.u_limits[0]), self.u_limits[1])
+
+    def _integrate(self, increment: float, k3: float, limited: int) -> None:
+        """ξ += increment, unless that moves the output (−k3 ξ) further the ``limited``
+        way (conditional integration)."""
+        if not limited or -k3 * increment * limited <= 0.0:
+            self.xi += increment
+
+    def step(self, theta: float, omega: float | None, r: float,
+             limited: int = 0) -> tuple[float, int]:
+        """One sample: (u, σ) with σ 1-based. ``limited`` (+1, −1, 0): anti-windup, see
+        the class docstring."""
         theta, r = _finite('theta', theta), _finite('r', r)
         w_est = self._velocity(theta)
         w = w_est if omega is None else _finite('omega', omega)
@@ -230,14 +260,22 @@ class SwitchedController:
         e = x1 - (r - self.theta0)                       # ξ' = x1 − r0 = θ − r
         if self.integrator == 'trapezoid':
             if self._e_prev is not None:
-                self.xi += 0.5 * self.dt * (e + self._e_prev)
+                # (σ and bound of the last sample: this one's follow from the new ξ)
+                k3 = self._K[self.sigma][2] if self.sigma is not None else 0.0
+                self._integrate(0.5 * self.dt * (e + self._e_prev), k3,
+                                limited or self._at_bound)
             self._e_prev = e
         x = (x1, w, self.xi)
         sigma, f, kx = self._law(x, self.sigma)
         self.sigma = sigma
         u = self.u0 - kx[sigma]
+        if self.u_limits is not None:
+            bounded = self._bounded(u)
+            # at a bound: the output cannot go further that way
+            self._at_bound = 0 if bounded == u else (1 if u > bounded else -1)
+            limited, u = self._at_bound or limited, bounded
         if self.integrator == 'forward':
-            self.xi += self.dt * e
+            self._integrate(self.dt * e, self._K[sigma][2], limited)
         self.last_state, self.last_f = x, tuple(f)
         self._last_u = u
         return u, sigma + 1
