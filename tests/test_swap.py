@@ -214,3 +214,37 @@ def test_switching_away_from_a_dead_controller_resumes_the_loop(context):
     finally:
         sel.destroy_node()
         probe.destroy_node()
+
+
+@pytest.mark.parametrize('name', ['hinf', 'switched'])
+def test_a_realtime_standby_tracks_commands_of_samples_it_did_not_answer(context, name):
+    """Under load each controller drops its own late encoder samples, so the active one's
+    forwarded commands may be for samples the standby never answered (issue 26: waiting
+    for a stamp both had answered left the switched node untracked while the rod was off,
+    and it wound up to 369.9 N m). The standby here answers the even milliseconds, the
+    active one's 0.05 N m is forwarded for the odd ones, the rod 0.3 rad off: the
+    standby's output stays on the forwarded command."""
+    from aeropend_control.nodes.hinf_node import HinfNode
+    from aeropend_control.nodes.switched_node import SwitchedNode
+    from inprocess import Capture, Feed, joint_bytes, params
+    make = {'hinf': lambda: HinfNode(context=context, parameter_overrides=params(
+        use_sim_time=True, output_topic='hinf/torque_command')),
+        'switched': lambda: SwitchedNode(context=context, parameter_overrides=params(
+            use_sim_time=True, output_topic='switched/torque_command', gains='published',
+            hysteresis=0.01, **{'rig.name': 'yamanaka2024'}))}   # (as yamanaka-swap)
+    node = make[name]()
+    try:
+        out = node.torque_pub = Capture('effort')
+        feed = Feed()
+        for k in range(200):
+            ns = k * 1_000_000
+            feed.send(node.reference_in.sub, joint_bytes(ns, position=[0.5235]), 'graph')
+            if k % 2 == 0:
+                feed.send(node.encoder_in.sub, joint_bytes(ns, position=[0.2235]), 'graph')
+            else:
+                feed.send(node.forwarded_in.sub, joint_bytes(ns, effort=[0.05]), 'graph')
+        tail = [tau for _, tau in out.out[-50:]]
+        assert max(abs(tau - 0.05) for tau in tail) < 1e-3, tail[-5:]
+    finally:
+        node.destroy_node()
+

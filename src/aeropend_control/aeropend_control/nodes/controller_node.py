@@ -21,16 +21,18 @@ Runtime swap: with ``output_topic`` set to ``<name>/torque_command``, a selector
 forwards one controller's command to ``torque_command``. Each controller then listens to
 that forwarded command and, with ``bumpless`` on, steers its own state so that its last
 output equals what really drove the plant (``track``): a no-op while it is the active one,
-output tracking while it is not, so at a switch the torque continues without a jump.
+output tracking while it is not, so at a switch the torque continues without a jump. (In
+realtime the newest forwarded command is tracked, whichever sample it answered: each
+controller drops its own late samples.)
 
-Anti-windup (``anti_windup``, on by default where ``compute`` uses it: hinf): while this
-controller drives the plant, it also listens to ``applied_torque``; when the torque the
+Anti-windup (``anti_windup``, on by default where ``compute`` uses it: hinf, switched):
+while this controller drives the plant, it also listens to ``applied_torque``; when the torque the
 rod really got for one of its samples fell short of the command by more than
 ``windup_tolerance`` for ``WINDUP_SAMPLES`` samples in a row (the motor saturated, its
 watchdog held it off, or the loop stalled and the plant stepped unpowered), the next
 sample is computed ``limited`` in that direction: the controller does not integrate an
 error its actuator cannot act on (conditional integration, see
-``hinf.DiscreteController.step``).
+``hinf.DiscreteController.step`` and ``switched.SwitchedController``).
 In lockstep the applied torque (and the forwarded command) of the last sample is awaited
 by stamp, so this stays deterministic; in realtime the newest one at or before it is
 used.
@@ -135,7 +137,7 @@ class ControllerNode(ValidatedParameters, Node):
         self.last_theta = 0.0
         self.forwarded: dict[int, float] = {}   # stamp -> torque the selector forwarded
         self.applied: dict[int, float] = {}     # stamp -> torque the rod got (anti-windup)
-        self.commanded: dict[int, float] = {}   # stamp -> our command
+        self.commanded: dict[int, float] = {}   # stamp -> our command (computed or held)
         self.answered = 0
         self.conditioned = 0                    # samples anti-windup acted on
         self.limited = 0   # +1/-1: the rod got less/more than our last command (anti-windup)
@@ -347,14 +349,15 @@ class ControllerNode(ValidatedParameters, Node):
         return False
 
     def _forwarded_realtime(self):
-        """Realtime: (stamp, torque) forwarded for the newest of our computed samples that
-        has one (not a held sample's: that would compare our own stale output)."""
-        if not self.forwarded:   # (not swappable: no walk through 0.1 s of commands)
+        """Realtime: (stamp, torque) of the newest forwarded command at or before our last
+        sample. Ours if it is one of our commands (computed or held: ``commanded``);
+        otherwise another controller's, though we may not have answered that sample at
+        all: under load each controller drops other late encoder samples, and waiting
+        for a stamp both answered left a standby untracked while the rod was 2 rad off,
+        winding the switched law up to 369.9 N m (issue 26)."""
+        if not self.forwarded:   # (not swappable: nothing to walk through)
             return None
-        for stamp in reversed(self.commanded):
-            if stamp in self.forwarded:
-                return stamp, self.forwarded[stamp]
-        return None
+        return self._newest_at_or_before(self.forwarded, self.last_compute_ns)
 
     def _applied_realtime(self):
         """Realtime: (stamp, torque) the rod got at or before our last sample, or (our last
@@ -406,7 +409,7 @@ class ControllerNode(ValidatedParameters, Node):
             ns, theta = self.pending[0]
             if ns < self.next_sample_ns:
                 self.pending.popleft()
-                self._publish(ns)  # between samples: hold
+                self._hold(ns)
                 continue
             r = self._reference_at(ns)
             if (r is None and self.reference_stamps and self.reference_stamps[0] > ns
@@ -442,7 +445,7 @@ class ControllerNode(ValidatedParameters, Node):
     def _answer(self, ns: int, theta: float) -> None:
         """Realtime: answer this sample now, with whatever inputs are in."""
         if ns < self.next_sample_ns:
-            self._publish(ns)  # between samples: hold
+            self._hold(ns)
             return
         r = self._reference_now(ns)
         if r is None:
@@ -502,6 +505,12 @@ class ControllerNode(ValidatedParameters, Node):
         if not self.answered:
             self.state.set('commanding', f'first command at t = {ns / NS_PER_S:g} s')
         self.answered += 1
+
+    def _hold(self, ns: int) -> None:
+        """Between samples: the last output again (a command of ours too, so that its
+        forwarded copy is known for ours)."""
+        self.commanded[ns] = self.tau
+        self._publish(ns)
 
     def _publish(self, ns: int) -> None:
         self.torque_pub.publish(self._command.fill(ns, self.tau))
