@@ -248,3 +248,50 @@ def test_a_realtime_standby_tracks_commands_of_samples_it_did_not_answer(context
     finally:
         node.destroy_node()
 
+
+def test_a_swap_to_a_wound_up_or_untracking_controller_is_refused_with_its_reason(context):
+    """Issue 26: the selector accepted a swap to a switched node wound up to 369.9 N m,
+    then refused all its commands as implausible, and the rod spun down. Now the swap is
+    refused, in one line with the reason (the parameter's refusal: what `ros2 param
+    set` prints), while the controller's newest command was refused, is beyond what the
+    motors give (breganon2021: 2.195 N m, both propellers at 24 V), or differs from the
+    forwarded one by more than bump_tolerance (5 %: 0.11 N m); accepted once it tracks,
+    or with bumpless off."""
+    from inprocess import Capture, Feed, joint_bytes
+    sel = SelectorNode(context=context)
+    try:
+        sel.out = Capture('effort')
+        subs = {i.name.split('/')[-2]: i.sub for i in sel.inputs}
+        feed = Feed()
+        k = 0
+
+        def commands(switched_tau, n=5):
+            nonlocal k
+            for _ in range(n):
+                feed.send(subs['hinf'], joint_bytes(k * 1_000_000, effort=[0.3]), 'hinf')
+                feed.send(subs['switched'], joint_bytes(k * 1_000_000, effort=[switched_tau]),
+                          'switched')
+                k += 1
+
+        def swap():
+            (r,) = sel.set_parameters([Parameter('active_controller', value='switched')])
+            return r
+        for tau, why in ((369.9, 'its newest command was refused'),
+                         (-3.4, 'beyond what the motors give'),
+                         (0.3 + 0.12, 'is not tracking')):
+            commands(tau)
+            r = swap()
+            assert not r.successful and why in r.reason and '\n' not in r.reason, r.reason
+            assert sel.active == 'hinf'
+        commands(0.3 + 0.1)                        # within 0.11 N m: a bump it accepts
+        r = swap()
+        assert r.successful, r.reason
+        assert sel.active == 'switched'
+        (r,) = sel.set_parameters([Parameter('active_controller', value='hinf')])
+        assert r.successful, r.reason              # hinf forwarded 0.3, switched 0.4
+        commands(1.0)
+        assert not swap().successful
+        (r,) = sel.set_parameters([Parameter('bumpless', value=False)])
+        assert r.successful and swap().successful  # a naive swap, asked for
+    finally:
+        sel.destroy_node()

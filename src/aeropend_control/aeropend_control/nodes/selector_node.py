@@ -8,9 +8,19 @@ schedule in sim time (``switch_times`` / ``switch_to``, applied at the first sam
 stamped at or after each time, so scripted swaps are deterministic in lockstep). The
 choice is published on the latched ``active_controller`` topic (std_msgs/String).
 
-A request for an unknown controller, or for one that is not ready (no command within
-``ready_timeout`` of sim time before the newest sample, e.g. a switched node whose LMI
-design failed), is refused with a reason and nothing changes.
+A request for an unknown controller, or for one that is not ready, is refused with a
+reason in one line (the parameter's refusal, which ``ros2 param set`` prints) and nothing
+changes. Not ready: no command within ``ready_timeout`` of sim time before the newest
+sample (e.g. a switched node whose LMI design failed); or its output is implausible: its
+newest command was refused (not finite, beyond ten times what the motors give) or is
+beyond what the motors give at all (``motor.most_torque``: issue 26 saw a standby wound
+up to 369.9 N m accepted, then every command of it refused and the rod spin down); or,
+with ``bumpless`` on, it is not tracking: its newest command differs from the forwarded
+one by more than ``bump_tolerance`` of what the motors give. (Why 5 %: held for the
+0.1 s a loop needs to act, such a bump moves the rod about a degree, 0.11 N m on
+breganon2021 (J = 0.028 kg m^2), 0.015 N m on yamanaka2024; a tracking standby differs
+by far less (0.00085 N m in the breganon-swap scenario, a millinewton metre or so at the
+top in realtime) and a naive one by far more (21 % and 27 % in the naive scenarios).)
 
 Each controller's commands are admitted from one writer, for joint ``pivot``, finite and
 within ten times what the motors give, and in line with that controller's timeline. A
@@ -23,6 +33,7 @@ already made are not repeated.
 
 from __future__ import annotations
 
+from collections import deque
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -37,7 +48,7 @@ from aeropend_msgs_util.qos import CONTROL_QOS, LATCHED_QOS
 from aeropend_msgs_util.spin import node_main
 from aeropend_msgs_util.status import Diagnostics
 
-from aeropend_plant.motor import plausible_torque_limit
+from aeropend_plant.motor import most_torque, plausible_torque_limit
 from aeropend_plant.rig_params import declare_rig
 
 
@@ -45,7 +56,8 @@ class SelectorNode(ValidatedParameters, Node):
 
     def __init__(self, **kwargs):
         super().__init__('selector', **kwargs)
-        self.torque_limit = plausible_torque_limit(declare_rig(self))
+        self.rig = declare_rig(self)
+        self.torque_limit = plausible_torque_limit(self.rig)
         p = self.declare_validated([
             Spec('controllers', ['hinf', 'switched'], 'controller node names; each '
                  'publishes <name>/torque_command', read_only=True),
@@ -56,20 +68,29 @@ class SelectorNode(ValidatedParameters, Node):
                  read_only=True),
             Spec('ready_timeout', 0.05, 'a controller is ready if it commanded within this '
                  'much sim time of the newest sample [s]', min=1e-4, max=60.0),
+            Spec('bumpless', True, 'the controllers track the forwarded command: refuse a '
+                 'swap to one whose newest command differs from it by more than '
+                 'bump_tolerance (false for naive swaps)'),
+            Spec('bump_tolerance', 0.05, 'with bumpless: the largest difference from the '
+                 'forwarded command a swap accepts, as a fraction of the most torque the '
+                 'motors give', min=0.0, max=10.0),
         ])
+        self.most_torque = most_torque(self.rig)
         self.names = list(p['controllers'])
         self.schedule = [(seconds_to_ns(t), c) for t, c in zip(p['switch_times'],
                                                                  p['switch_to']) if c]
         self.active = p['active_controller']
         self.latest: dict[str, tuple[int, float]] = {}
+        self.refused: dict[str, tuple[int, str]] = {}   # newest implausible command: why
         self.last_forwarded = -1
+        self.recent: deque[tuple[int, float]] = deque()   # forwarded, ready_timeout back
         self.out = self.create_publisher(JointState, 'torque_command', CONTROL_QOS)
         self._msg = JointSample(field='effort')
         self.active_pub = self.create_publisher(String, 'active_controller', LATCHED_QOS)
         self.set_sim_time = follow_sim_time(self)   # from the commands it forwards
         self.inputs = [GuardedInput(
             self, JointState, f'{name}/torque_command', CONTROL_QOS,
-            read=lambda d: pivot_sample(d, 'effort', self.torque_limit),
+            read=lambda d, n=name: self._read_command(n, d),
             on_sample=lambda ns, tau, n=name: self._on_command(n, ns, tau),
             on_new_timeline=lambda ns, n=name: self._new_timeline(n, ns))
             for name in self.names]
@@ -104,15 +125,48 @@ class SelectorNode(ValidatedParameters, Node):
         if 'active_controller' in changed and changed['active_controller'] != self.active:
             self._switch(changed['active_controller'], 'parameter')
 
+    def _read_command(self, name: str, data: bytes):
+        stamp, tau, why = pivot_sample(data, 'effort', self.torque_limit)
+        if why is not None:
+            self.refused[name] = (stamp, why)
+        return stamp, tau, why
+
     def _not_ready(self, name: str) -> str | None:
+        """Why a swap to ``name`` is refused (see the module docstring), or None."""
+        stamp, tau = self.latest.get(name, (None, None))
+        refused = self.refused.get(name)
+        if refused is not None and (stamp is None or refused[0] >= stamp):
+            return (f'controller {name!r} is not ready: its newest command was refused '
+                    f'at t = {refused[0] / 1e9:g} s ({refused[1]})')
         if self.last_forwarded < 0:
             return None  # nothing has run yet: any controller may start
         timeout = seconds_to_ns(self.get_parameter('ready_timeout').value)
-        stamp = self.latest.get(name, (None,))[0]
         if stamp is None or stamp < self.last_forwarded - timeout:
             return (f'controller {name!r} is not ready: no command within '
                     f'{timeout / 1e9:g} s of t = {self.last_forwarded / 1e9:g} s')
+        if abs(tau) > self.most_torque:
+            return (f'controller {name!r} is not ready: its command {tau:.6g} N m at t = '
+                    f'{stamp / 1e9:g} s is beyond what the motors give '
+                    f'(+/-{self.most_torque:.4g} N m): it has wound up')
+        if not self.get_parameter('bumpless').value:
+            return None
+        tolerance = self.get_parameter('bump_tolerance').value * self.most_torque
+        at, forwarded = self._forwarded_at(stamp)
+        if abs(tau - forwarded) > tolerance:
+            return (f'controller {name!r} is not tracking: its command {tau:.6g} N m at '
+                    f't = {stamp / 1e9:g} s differs from the forwarded {forwarded:.6g} N m '
+                    f'(t = {at / 1e9:g} s) by more than {tolerance:.4g} N m (bump_tolerance '
+                    f'{self.get_parameter("bump_tolerance").value:g} of '
+                    f'{self.most_torque:.4g} N m); try again, or set bumpless:=false')
         return None
+
+    def _forwarded_at(self, ns: int) -> tuple[int, float]:
+        """The forwarded command at the newest stamp at or before ``ns`` (the oldest kept
+        if none is): what drove the plant when that command was computed."""
+        for stamp, tau in reversed(self.recent):
+            if stamp <= ns:
+                return stamp, tau
+        return self.recent[0]
 
     def _switch(self, name: str, why: str) -> None:
         self.get_logger().info(f'active controller: {self.active} -> {name} ({why}, at '
@@ -127,6 +181,10 @@ class SelectorNode(ValidatedParameters, Node):
 
     def _forward(self, ns: int, tau: float) -> None:
         self.last_forwarded = ns
+        self.recent.append((ns, tau))
+        keep = ns - seconds_to_ns(self.get_parameter('ready_timeout').value)
+        while self.recent[0][0] < keep:
+            self.recent.popleft()
         self.set_sim_time(ns)
         self.out.publish(self._msg.fill(ns, tau))
 
@@ -134,9 +192,11 @@ class SelectorNode(ValidatedParameters, Node):
         self.active_pub.publish(String(data=self.active))
 
     def _new_timeline(self, name: str, ns: int) -> None:
+        self.refused.pop(name, None)
         if name == self.active:
             # time went backwards: forward the new timeline from its start
             self.latest.clear()
+            self.recent.clear()
             self.last_forwarded = -1
         else:
             self.latest.pop(name, None)

@@ -11,6 +11,6 @@ nodes:
   reference: {times: [1.0, 10.0], values: [0.7853981633974483, 1.0471975511965976], initial: 0.0}
   hinf: {design: published, bumpless: false}
   switched: {gains: designed, theta0: 0.7853981633974483, bumpless: false}
-  selector: {active_controller: hinf, switch_times: [5.0, 15.0], switch_to: [switched, hinf]}
+  selector: {active_controller: hinf, switch_times: [5.0, 15.0], switch_to: [switched, hinf], bumpless: false}
 metrics: {kind: swap, switch_times: [5.0, 15.0]}
 paper: {}

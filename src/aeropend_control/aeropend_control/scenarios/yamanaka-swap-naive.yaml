@@ -13,6 +13,6 @@ nodes:
   reference: {times: [10.0], values: [0.5235], initial: 0.349}
   hinf: {design: central, bumpless: false}
   switched: {gains: published, hysteresis: 0.01, bumpless: false}
-  selector: {active_controller: hinf, switch_times: [5.0, 15.0], switch_to: [switched, hinf]}
+  selector: {active_controller: hinf, switch_times: [5.0, 15.0], switch_to: [switched, hinf], bumpless: false}
 metrics: {kind: swap, switch_times: [5.0, 15.0]}
 paper: {}
