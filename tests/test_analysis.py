@@ -160,3 +160,54 @@ def test_an_unfinished_bag_is_measured_with_its_warning(tmp_path):
     m = bag_metrics(bag)
     assert m['warnings'] == [reader.warning]
     assert m['samples']['encoder'] == 3001
+
+
+def swap_bag(path, theta_before: float, forwarded_after: bool = True, n=4000):
+    """hinf drives to r = 1 rad, switched takes over at t = 2 s: the rod at
+    ``theta_before`` until then, at r after; ``forwarded_after`` False: the selector
+    forwarded nothing after the switch (it refused every command: the motors were off)."""
+    with BagWriter(path) as bag:
+        for topic in ('encoder', 'reference', 'torque_command', 'applied_torque',
+                      'hinf/torque_command', 'switched/torque_command'):
+            bag.add_topic(f'{NS}/{topic}', JOINT_STATE)
+        for k in range(n):
+            stamp, log = divmod(k * 1_000_000, 1_000_000_000), k * 1_000_000
+            up = k >= 2000
+            theta = 1.0 if up else theta_before
+            hinf, switched = 0.1, 0.1 + (0.004 if up else 0.005)
+            tau = switched if up else hinf
+            for topic, kw in (('encoder', {'position': [theta]}),
+                              ('reference', {'position': [1.0]}),
+                              ('hinf/torque_command', {'effort': [hinf]}),
+                              ('switched/torque_command', {'effort': [switched]}),
+                              ('applied_torque', {'effort': [tau if forwarded_after or not up
+                                                             else 0.0]})):
+                bag.write(f'{NS}/{topic}', cdr.encode_joint_state(*stamp, name=['pivot'], **kw),
+                          log)
+            if forwarded_after or not up:
+                bag.write(f'{NS}/torque_command',
+                          cdr.encode_joint_state(*stamp, name=['pivot'], effort=[tau]), log)
+    return path
+
+
+@pytest.mark.parametrize('case', ['settled', 'rod not up', 'motors off after'])
+def test_a_swap_jump_is_said_to_mean_nothing_when_the_loop_was_not_settled(tmp_path, case):
+    """Issue 26: a realtime swap reported a 0.064 N m jump with the rod 2.01 rad off
+    before it, and the motors off after it. The jump is still measured, and a warning
+    says why it tells nothing of bumpless transfer."""
+    bag = swap_bag(tmp_path / 'bag', theta_before=1.0 if case != 'rod not up' else -1.01,
+                   forwarded_after=case != 'motors off after')
+    m = bag_metrics(bag, {'kind': 'swap', 'switch_times': [2.0]})
+    (sw,) = m['switches']
+    assert sw['t'] == 2.0
+    swap_lines = [w for w in m['warnings'] if w.startswith('switch at t = 2 s')]
+    if case == 'settled':
+        assert sw['torque_jump'] == pytest.approx(0.004) and not swap_lines
+        assert sw['settled_before'] and sw['forwarded_after'] == 1.0
+    elif case == 'rod not up':
+        assert not sw['settled_before']
+        assert len(swap_lines) == 1 and 'not settled' in swap_lines[0] and '2.01 rad' in \
+            swap_lines[0], m['warnings']
+    else:
+        assert sw['forwarded_after'] == 0.0
+        assert len(swap_lines) == 1 and 'the motors were off' in swap_lines[0], m['warnings']

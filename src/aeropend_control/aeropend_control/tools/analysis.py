@@ -204,6 +204,7 @@ def bag_metrics(bag: Bag, spec: dict | None = None) -> dict:
         for sw in result['switches']:
             sw['jump_percent_of_peak'] = (100.0 * abs(sw['torque_jump']) / peak
                                           if peak else None)
+        warnings += swap_warnings(series, result['switches'])
     elif kind == 'step':
         if len(changes) == 0:
             raise BagError(f'{bag_path}: the reference never changes: no step to measure')
@@ -339,6 +340,48 @@ def swap_metrics(t, y, r, u, t_switch: float, window: float = 2.0) -> dict:
     return {'t': float(t[k]), 'torque_before': float(u[k - 1]), 'torque_after': float(u[k]),
             'torque_jump': float(u[k] - u[k - 1]), 'error_before': float(err[k - 1]),
             'max_error_after': float(err[after].max())}
+
+
+#: a switch's torque jump measures bumpless transfer only if the loop was settled before
+#: it: |r - θ| at most this [rad] over SETTLED_WINDOW_S before the switch (3°, the by-hand
+#: tests' band: a rod held up is within a few mrad, one falling or swinging is not)
+SETTLED_BAND = 0.05
+SETTLED_WINDOW_S = 0.5
+#: and only if the new controller's commands drove the motors after it: forwarded
+#: commands for at least this share of the encoder samples in the second after it
+FORWARDED_SHARE = 0.5
+
+
+def swap_warnings(series: dict[str, Series], switches: list[dict]) -> list[str]:
+    """One line for each switch whose jump says nothing of bumpless transfer: the loop
+    was not settled before it (the rod not up: issue 26 reported a 0.064 N m jump with the
+    rod 2.01 rad off), or the new controller's commands did not drive the motors after
+    it (the selector refused them: the motors were off). Each switch also gets
+    ``settled_before`` (bool) and ``forwarded_after`` (share of encoder samples)."""
+    enc = series['encoder']
+    r = on_encoder_grid(series, 'reference')
+    cmd = series.get('torque_command')
+    out = []
+    for sw in switches:
+        ts = sw['t']
+        before = (enc.t >= ts - SETTLED_WINDOW_S) & (enc.t < ts)
+        worst = float(np.max(np.abs(r[before] - enc.v[before]))) if before.any() else math.inf
+        sw['settled_before'] = worst <= SETTLED_BAND
+        if not sw['settled_before']:
+            out.append(f"switch at t = {ts:g} s: the loop was not settled before it (|r - θ| "
+                       f"up to {worst:.3g} rad in the {SETTLED_WINDOW_S:g} s before, over "
+                       f"{SETTLED_BAND:g}): its torque jump of {sw['torque_jump']:.3g} N m "
+                       f"says nothing of bumpless transfer")
+        after = (enc.t >= ts) & (enc.t < ts + 1.0)
+        n = int(after.sum())
+        # (the same stamps make the same floats: both are sec + nanosec * 1e-9)
+        got = int(np.isin(enc.t[after], cmd.t).sum()) if cmd is not None else 0
+        sw['forwarded_after'] = got / n if n else None
+        if n and got / n < FORWARDED_SHARE:
+            out.append(f'switch at t = {ts:g} s: only {got} of the {n} encoder samples in '
+                       f'the second after it got a forwarded torque_command (the motors '
+                       f'were off): its torque jump says nothing of bumpless transfer')
+    return out
 
 
 def switching_summary(s: Series) -> dict:
