@@ -188,6 +188,43 @@ def test_discrete_controller_matches_dlsim(designs):
     assert ctrl.step(1.0) == pytest.approx(float(dd[0, 0]))
 
 
+@pytest.mark.parametrize("dt", [1e-3, 4e-3])
+def test_discretize_is_control_sample_system_bit_for_bit(designs, dt):
+    """discretize computes Tustin and ZOH with scipy.linalg alone (issue 26: importing
+    python-control was most of a hinf node's start-up): the same floats, bit for bit, as
+    control.sample_system, for every design, prefilter and method."""
+    filters = [d.prefilter for d in designs.values() if d.prefilter is not None]
+    assert filters   # (the integral design's)
+    for design in list(designs.values()) + filters:
+        for method in hinf.DISCRETIZATION_METHODS:
+            ref = control.sample_system(design.ss(), dt, method=method)
+            for got, want in zip(hinf.discretize(design, dt, method),
+                                 (ref.A, ref.B, ref.C, ref.D)):
+                want = np.asarray(want, dtype=np.float64)
+                assert got.shape == want.shape and got.tobytes() == want.tobytes(), \
+                    (design.name, method)
+
+
+def test_the_published_design_needs_neither_python_control_nor_slycot():
+    """A hinf node with the published K imports neither (nor scipy.signal, which loads
+    scipy.stats and scipy.ndimage): the node's module, the rig, the design, Tustin and
+    ZOH."""
+    import subprocess
+    import sys
+    code = ("import sys\n"
+            "import aeropend_control.nodes.hinf_node\n"
+            "from aeropend_control import hinf\n"
+            "from aeropend_plant.rig import load_rig\n"
+            "r = load_rig('breganon2021')\n"
+            "for m in ('tustin', 'zoh'):\n"
+            "    hinf.FeedbackLinearizedHinf(hinf.design('published', r.J, r.b), r.k_g, 1e-3, m)\n"
+            "print(sorted(m for m in ('control', 'slycot', 'scipy.signal') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "[]"
+
+
 def test_discretization_overshoot_deltas(designs, steps):
     k = designs["published"]
     os_c = steps["published"]["overshoot_percent"]

@@ -1,7 +1,10 @@
 """Mixed-sensitivity H-infinity design of Breganon et al. (2021), Sec. 2-4.
 
 ROS-free: numpy, scipy, python-control and slycot (and, for the sampled π step,
-``aeropend_control.simulation``). It holds the design, the discrete controller K
+``aeropend_control.simulation``); python-control and slycot are imported only by what
+synthesizes, interconnects or measures a design, so the published K, discretized by
+Tustin or the zero-order hold, runs on numpy and scipy.linalg alone (a node's start-up:
+:func:`discretize`). It holds the design, the discrete controller K
 (:class:`DiscreteController`) with its reference prefilter F, and what the hinf node
 runs: feedback linearization around them (:class:`FeedbackLinearizedHinf`).
 
@@ -57,10 +60,7 @@ import math
 import warnings
 from dataclasses import dataclass
 
-import control
 import numpy as np
-import slycot
-from slycot.exceptions import SlycotError
 
 from aeropend_msgs_util.checks import finite as _finite
 from aeropend_msgs_util.checks import non_negative as _non_negative
@@ -122,6 +122,7 @@ def _slycot_message(exc: Exception) -> str:
 # --------------------------------------------------------------------------- model
 def weights() -> tuple[control.TransferFunction, control.TransferFunction]:
     """Weighting functions of eq. 3.16: W1 = 0.1125/(s+0.0025), W2 = (0.27 s+5.4)/(s+50)."""
+    import control
     w1 = control.tf([0.1125], [1.0, 0.0025])
     w2 = control.tf([0.27, 5.4], [1.0, 50.0])
     return w1, w2
@@ -133,6 +134,7 @@ def nominal_plant(J: float, b: float, eps: float = 0.0) -> control.TransferFunct
     ``eps = 0`` gives the true plant of eq. 2.4 (pure integrator); ``eps > 0`` is the
     regularized synthesis plant, with 1/s replaced by 1/(s + eps).
     """
+    import control
     J = _positive("J", J)
     b = _positive("b", b)
     eps = _non_negative("eps", eps)
@@ -147,6 +149,7 @@ def augmented_plant(J: float, b: float, eps: float) -> control.StateSpace:
     G = :func:`nominal_plant` (J, b, eps). Equivalent (up to a state transformation)
     to the ``augtf`` realization printed as eq. 3.17 when ``eps = 0``.
     """
+    import control
     w1, w2 = weights()
     g = nominal_plant(J, b, eps)
     with warnings.catch_warnings():
@@ -199,6 +202,7 @@ class HinfDesign:
 
     def ss(self) -> control.StateSpace:
         """The controller as a continuous-time ``control.StateSpace``."""
+        import control
         return control.ss(self.A, self.B, self.C, self.D)
 
 
@@ -209,6 +213,7 @@ def published_design() -> HinfDesign:
 
 def _closed_loop(k: control.StateSpace, g: control.StateSpace) -> control.StateSpace:
     """Unity-feedback loop r -> [theta, u] for u = K (r - theta), strictly proper g."""
+    import control
     ag, bg, cg = g.A, g.B, g.C
     if np.any(g.D != 0.0):
         raise ValueError("plant must be strictly proper")
@@ -240,6 +245,9 @@ def synthesize(
     if the returned controller does not stabilize the (regularized) loop, which
     sb10fd does not always report when gamma < gamma_opt.
     """
+    import control
+    import slycot
+    from slycot.exceptions import SlycotError
     if method not in SYNTHESIS_METHODS:
         raise ValueError(f"unknown synthesis method {method!r}; expected one of {SYNTHESIS_METHODS}")
     J = _positive("J", J)
@@ -279,6 +287,7 @@ def disturbance_augmented_plant(J: float, b: float, eps: float,
     [z1, z2, e], where θ = G (u + wd d), e = r - θ, z1 = W1 e, z2 = W2 u (W1, W2 of eq.
     3.16, G = :func:`nominal_plant` (J, b, eps)). From d: z1 = -wd W1 G S d and
     z2 = -wd W2 T d, the blocks that price an input disturbance."""
+    import control
     wd = _positive("wd", wd)
     w1, w2 = weights()
     g = control.ss(nominal_plant(J, b, eps), inputs="p", outputs="theta", name="G")
@@ -296,6 +305,7 @@ def disturbance_augmented_plant(J: float, b: float, eps: float,
 def _zero_prefilter(k: control.StateSpace, crossover: float) -> HinfDesign | None:
     """F(s) with K's zeros below the crossover (in the left half-plane) as its poles and
     unit gain at s = 0, or None if K has none there."""
+    import control
     slow = [z for z in k.zeros() if z.real < 0.0 and abs(z) < crossover]
     if not slow:
         return None
@@ -312,6 +322,9 @@ def integral_design(J: float, b: float, wd: float = DISTURBANCE_WEIGHT,
     ``sb10fd``'s central controller at ``backoff`` γ_opt (``gamma`` of the result), with
     the reference prefilter of its slow zeros. Raises RuntimeError as
     :func:`synthesize` does."""
+    import control
+    import slycot
+    from slycot.exceptions import SlycotError
     J = _positive("J", J)
     b = _positive("b", b)
     backoff = _positive("backoff", backoff)
@@ -358,6 +371,7 @@ def mixed_sensitivity_norm(design: HinfDesign, J: float, b: float) -> float:
     Computed as the lower LFT of :func:`augmented_plant` (J, b, eps=0) with K and
     slycot's ab13dd (``control.linfnorm``). Returns ``inf`` if K does not stabilize.
     """
+    import control
     p0 = augmented_plant(J, b, 0.0)
     t = p0.lft(design.ss())
     if np.max(np.linalg.eigvals(t.A).real) >= 0.0:
@@ -369,6 +383,7 @@ def four_block_norm(design: HinfDesign, J: float, b: float,
                     wd: float = DISTURBANCE_WEIGHT) -> float:
     """||T_zw||_inf of :func:`disturbance_augmented_plant` closed by K, on the TRUE Gn
     (the bound the integral design was synthesized for); ``inf`` if K does not stabilize."""
+    import control
     t = disturbance_augmented_plant(J, b, 0.0, wd).lft(design.ss())
     if np.max(np.linalg.eigvals(t.A).real) >= 0.0:
         return math.inf
@@ -384,6 +399,7 @@ def loop_figures(design: HinfDesign, J: float, b: float) -> dict:
     ``K0`` = K(0) [N m/rad] and ``GS0`` = |G S(j0)| = 1/|K(0)| [rad per N m], the steady
     angle error per newton metre of constant input disturbance (0 for a K with a pole at 0).
     """
+    import control
     g = control.ss(nominal_plant(J, b))
     k = design.ss()
     loop = g * k
@@ -407,16 +423,49 @@ def loop_figures(design: HinfDesign, J: float, b: float) -> dict:
 def discretize(
     design: HinfDesign, dt: float, method: str = "tustin"
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Discretize K at sample time ``dt`` with ``control.sample_system``
-    (scipy.signal.cont2discrete underneath).
+    """Discretize K at sample time ``dt``: exactly what ``control.sample_system`` returns
+    (it calls ``scipy.signal.cont2discrete``), bit for bit (``tests/test_hinf.py``).
 
-    Returns float64 (Ad, Bd, Cd, Dd). ``method`` in :data:`DISCRETIZATION_METHODS`.
+    Returns float64 (Ad, Bd, Cd, Dd). ``method`` in :data:`DISCRETIZATION_METHODS`:
+    Tustin (``'tustin'``, ``'bilinear'``), forward and backward Euler (``'euler'``,
+    ``'backward_diff'``), all three the generalized bilinear transform with α = 1/2, 0, 1
+    (Zhang, Shi and Chen 2009): Ad = (I − α dt A)⁻¹ (I + (1 − α) dt A), Bd = (I − α dt
+    A)⁻¹ dt B, Cd = C (I − α dt A)⁻¹, Dd = D + α C Bd; the zero-order hold (``'zoh'``):
+    [[Ad, Bd], [0, I]] = exp(dt [[A, B], [0, 0]]); ``'foh'`` through python-control.
+
+    The first two, what the hinf node offers, with scipy.linalg only: importing
+    python-control (or scipy.signal, which loads scipy.stats and scipy.ndimage with it)
+    was most of the node's start-up, 5-24 s before a restarted hinf's first command on a
+    loaded machine, for a published K that needs neither (issue 26).
     """
     dt = _positive("dt", dt)
     if method not in DISCRETIZATION_METHODS:
         raise ValueError(f"unknown discretization method {method!r}; expected one of {DISCRETIZATION_METHODS}")
-    kd = control.sample_system(design.ss(), dt, method=method)
-    return tuple(np.array(m, dtype=np.float64, copy=True) for m in (kd.A, kd.B, kd.C, kd.D))  # type: ignore[return-value]
+    a, b, c, d = design.A, design.B, design.C, design.D
+    n = a.shape[0]
+    alpha = _GBT_ALPHA.get(method)
+    if alpha is not None:
+        from scipy import linalg
+        ima = np.eye(n) - alpha * dt * a
+        ad = linalg.solve(ima, np.eye(n) + (1.0 - alpha) * dt * a)
+        bd = linalg.solve(ima, dt * b)
+        cd = linalg.solve(ima.transpose(), c.transpose()).transpose()
+        dd = d + alpha * np.dot(c, bd)
+    elif method == "zoh":
+        from scipy import linalg
+        m = b.shape[1]
+        em = np.vstack((np.hstack((a, b)), np.zeros((m, n + m))))
+        ms = linalg.expm(dt * em)[:n, :]
+        ad, bd, cd, dd = ms[:, :n], ms[:, n:], c, d
+    else:
+        import control
+        kd = control.sample_system(design.ss(), dt, method=method)
+        ad, bd, cd, dd = kd.A, kd.B, kd.C, kd.D
+    return tuple(np.array(m, dtype=np.float64, copy=True) for m in (ad, bd, cd, dd))  # type: ignore[return-value]
+
+
+#: the generalized bilinear transform's α of each method that is one
+_GBT_ALPHA = {"tustin": 0.5, "bilinear": 0.5, "euler": 0.0, "backward_diff": 1.0}
 
 
 class DiscreteController:
@@ -598,6 +647,7 @@ def linear_step(
     of the plant integrator), ``u_peak`` (max |u|, N m), and the arrays ``t``,
     ``theta``, ``u``.
     """
+    import control
     J = _positive("J", J)
     b = _positive("b", b)
     t_final = _positive("t_final", t_final)
