@@ -50,6 +50,24 @@ def test_the_realtime_plant_stops_at_its_duration_and_exits(ros_domain):
     assert 'reached duration at t = 0.3 s' in output and 'Traceback' not in output
 
 
+def test_the_reference_says_what_it_publishes_once_it_starts(ros_domain):
+    # issue 26: it printed nothing, so a by-hand user could not tell it was up
+    p = subprocess.Popen([str(executable('aeropend_control', 'reference')), '--ros-args',
+                          '-p', 'use_sim_time:=true', '-p', 'times:=[2.0]'],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        code, output = _run('aeropend_plant', 'plant', '-p', 'duration:=3.0', '-p',
+                            'rate_hz:=100.0')
+        assert code == 0, output
+    finally:
+        p.send_signal(signal.SIGINT)
+        said = p.communicate(timeout=20)[0]
+    assert ('publishing r = 0 rad, then 3.14159 rad from t = 2 s on /reference, one sample '
+            'per /clock tick' in said), said
+    first = [line for line in said.splitlines() if 'first reference at t = ' in line]
+    assert len(first) == 1 and first[0].endswith(' s, r = 0 rad'), said
+
+
 def test_sigint_and_sigterm_stop_a_node_at_once_with_code_0(context):
     import rclpy
     watcher = rclpy.create_node('watcher', context=context)

@@ -27,6 +27,13 @@ class PiecewiseProfile:
     initial: float = 0.0
     ramp_time: float = 0.0
 
+    def describe(self) -> str:
+        """The profile in words: ``r = 0 rad, then 3.14159 rad from t = 1 s``."""
+        steps = ', '.join(f'{v:g} rad from t = {t:g} s' for t, v in zip(self.times,
+                                                                       self.values))
+        ramp = f' (ramps of {self.ramp_time:g} s)' if self.ramp_time > 0.0 else ''
+        return f'r = {self.initial:g} rad' + (f', then {steps}{ramp}' if steps else '')
+
     def value(self, t: float) -> float:
         i = bisect.bisect_right(self.times, t)
         if i == 0:

@@ -53,6 +53,11 @@ class ReferenceNode(ValidatedParameters, Node):
         self.clock_in = GuardedInput(self, ClockMsg, '/clock', CLOCK_QOS, read=clock_sample,
                                      on_sample=self._on_tick, ordered=False)
         self.diagnostics = Diagnostics(self, self.clock_in.counters)
+        self.published = 0
+        # (a by-hand user sees what it will publish, and then that it does)
+        self.get_logger().info(
+            f'publishing {self.profile.describe()} on {self.pub.topic_name}, one sample '
+            f'per {self.clock_in.sub.topic_name} tick: waiting for the first tick')
 
     @staticmethod
     def _profile(v):
@@ -68,11 +73,16 @@ class ReferenceNode(ValidatedParameters, Node):
 
     def on_change(self, changed):
         self.profile = self._profile(self.parameter_values())
-        self.get_logger().info(f'new reference profile {self.profile}')
+        self.get_logger().info(f'new reference profile: {self.profile.describe()}')
 
     def _on_tick(self, ns: int, _value) -> None:
         self.set_sim_time(ns)
-        self.pub.publish(self._msg.fill(ns, self.profile.value(ns / NS_PER_S)))
+        r = self.profile.value(ns / NS_PER_S)
+        self.pub.publish(self._msg.fill(ns, r))
+        if not self.published:
+            self.get_logger().info(f'publishing: first reference at t = {ns / NS_PER_S:g} s, '
+                                   f'r = {r:g} rad')
+        self.published += 1
 
 
 def main(args=None):
