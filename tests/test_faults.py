@@ -255,6 +255,25 @@ def test_hinf_conditions_its_integration_by_default_while_the_motors_are_off(con
         bench.close()
 
 
+def test_a_controller_behind_a_selector_conditions_while_no_torque_reaches_the_rod(context):
+    # A realtime hinf started behind the selector (output hinf/torque_command): no
+    # forwarded command and no applied torque for STALL_S (Fast DDS matched the selector
+    # and the motor 2.4 s late in a by-hand swap): nobody drives the rod, so it does not
+    # integrate into the limit either, whoever is the active controller
+    from inprocess import Feed, joint_bytes
+    node = HinfNode(context=context, parameter_overrides=params(
+        use_sim_time=True, output_topic='hinf/torque_command'))
+    try:
+        feed = Feed()
+        stall = STALL_NS // MS
+        for k in range(stall + 10):
+            feed.send(node.reference_in.sub, joint_bytes(k * MS, position=[math.pi]), 'ref')
+            feed.send(node.encoder_in.sub, joint_bytes(k * MS, position=[0.0]), 'plant')
+        assert node.unpowered and node.conditioned >= 5 and node.limited == 1
+    finally:
+        node.destroy_node()
+
+
 def test_the_switched_node_conditions_its_integral_state_by_default(context):
     # issue 21: its anti_windup was declared and ignored. The motors give nothing (held
     # off), the rod 0.3 rad below r: after three shortfalls in a row xi is no longer

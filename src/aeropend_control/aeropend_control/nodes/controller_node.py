@@ -141,6 +141,7 @@ class ControllerNode(ValidatedParameters, Node):
         self.answered = 0
         self.conditioned = 0                    # samples anti-windup acted on
         self.limited = 0   # +1/-1: the rod got less/more than our last command (anti-windup)
+        self.unpowered = False   # realtime: no applied torque at all for STALL_S
         self._short_dir, self._short_run = 0, 0   # its direction, and for how many samples
         self.overflow = 0
         self._waiting_since: float | None = None
@@ -367,7 +368,8 @@ class ControllerNode(ValidatedParameters, Node):
         wound the published K up for over ten seconds)."""
         newest = self._newest_at_or_before(self.applied, self.last_compute_ns)
         since = self.first_compute_ns if newest is None else newest[0]
-        if since is not None and self.last_compute_ns - since > STALL_NS:
+        self.unpowered = since is not None and self.last_compute_ns - since > STALL_NS
+        if self.unpowered:
             if newest is None and not self.applied_in.admitted:
                 self._log.warn('no applied', 'no applied_torque has come yet: not '
                                'integrating further into the limit (anti_windup:=false '
@@ -386,8 +388,12 @@ class ControllerNode(ValidatedParameters, Node):
                 if self.bumpless:   # another controller drove the plant
                     self.track(forwarded[1])   # (the selector forwards floats exactly)
                 return              # and its windup is not ours
-        elif self.swappable:
-            return                  # who drove the plant is not known
+        elif self.swappable and not self.unpowered:
+            # Who drove the plant is not known; but with no torque at all reaching the
+            # rod for STALL_S (realtime), nobody did: a hinf started behind a selector
+            # whose output Fast DDS matched with the motor 2.4 s late integrated that
+            # whole time, and the rod then took 14 s to rise to pi.
+            return
         if not self.anti_windup or applied is None or applied[0] not in self.commanded:
             return
         shortfall = self.commanded[applied[0]] - applied[1]
