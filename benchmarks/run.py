@@ -13,6 +13,8 @@ live here, not in the tests), and ends with one JSON line.
   and the bare chain alike: ``late_fraction``, sensor-to-actuator latency ``p50_us``,
   ``p99_us``, ``max_us`` (from the plant's ``diagnostics``: ``aeropend_msgs_util.loopstats``),
   CPU % and RSS growth (MB/min) per process.
+- ``first_output_s``: each node's time to first output (process start to its first
+  message on its output topic), quiet and loaded (``first_output.py``).
 - ``lmi_design_s``, ``hinf_synthesis_s``, ``bag_read_msgs_per_s`` (``load_series`` on a
   60 s, 1 kHz bag), and the per-sample cost of the ROS-free pieces.
 - ``batch``: the sweep's closed loop on one core, one case at a time and as a batch
@@ -194,6 +196,18 @@ def realtime(seconds: float, domain: int) -> dict:
     return out
 
 
+# -- start-up ---------------------------------------------------------------------------
+
+def first_output(domain: int, repeats: int) -> dict:
+    """Each node's time to first output, quiet and loaded (``first_output.py``)."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location('aeropend_first_output',
+                                                  HERE / 'first_output.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.measure(domain, repeats)
+
+
 # -- design, bags, kernels --------------------------------------------------------------
 
 def hinf_synthesis_s() -> float:
@@ -340,6 +354,7 @@ def main(argv=None) -> int:
     result['kernels_us'] = kernels_us()
     result.update(lockstep(3000 if args.quick else 10000, domain))
     result['realtime'] = realtime(seconds, domain)
+    result['first_output_s'] = first_output(domain, 1 if args.quick else 3)
     result['hinf_synthesis_s'] = round(hinf_synthesis_s(), 4)
     result['lmi_design_s'] = round(lmi_design_s(), 4)
     result['bag_read_msgs_per_s'] = round(bag_read_msgs_per_s(), 0)
