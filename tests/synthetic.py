@@ -28,7 +28,8 @@ def rclpy_joint_state(sec, nanosec, **fields) -> bytes:
 
 def step_bag(path: Path, *, n: int = 3001, torque: str | None = 'model', missing=(),
              empty_topics=(), lost: dict | None = None, encode=cdr.encode_joint_state,
-             unfinished: bool = False) -> Path:
+             unfinished: bool = False, strays: dict | None = None,
+             second_run: int = 0) -> Path:
     """A first-order step (tau = 0.2 s) to 1 rad at t = 1 s, sampled at 1 kHz.
 
     Parameters
@@ -46,6 +47,13 @@ def step_bag(path: Path, *, n: int = 3001, torque: str | None = 'model', missing
         The JointState encoder (``cdr.encode_joint_state`` or :func:`rclpy_joint_state`).
     unfinished : bool
         Leave the bag as a writer killed after its last flush() leaves it (no summary).
+    strays : dict, optional
+        ``{k: value}``: an encoder sample of another writer (a stray ``ros2 topic pub``),
+        stamped like sample ``k`` and written after it.
+    second_run : int
+        After the run, a second one of this many samples from t = 0 again (a restarted
+        plant), its step twice as slow (tau = 0.4 s), logged at its sim time (so log
+        times go back, as a sim-time recorder's do).
 
     Returns
     -------
@@ -59,19 +67,25 @@ def step_bag(path: Path, *, n: int = 3001, torque: str | None = 'model', missing
     topics = ['encoder', 'reference'] + (['torque_command', 'applied_torque'] if torque else [])
     for topic in topics + list(empty_topics):
         bag.add_topic(f'{NS}/{topic}', JOINT_STATE)
-    for k in range(n):
-        t = k * 1e-3
-        stamp = divmod(k * 1_000_000, 1_000_000_000)
-        r = 1.0 if t >= 1.0 else 0.0
-        y = 0.0 if t < 1.0 else 1.0 - math.exp(-(t - 1.0) / 0.2)
-        log = k * 1_000_000
-        if k not in missing:
-            bag.write(f'{NS}/encoder', encode(*stamp, name=['pivot'], position=[y]), log)
-        bag.write(f'{NS}/reference', encode(*stamp, name=['pivot'], position=[r]), log)
-        if torque:
-            u = 0.0 if torque == 'zero' else 0.5 * (r - y)
-            for topic in ('torque_command', 'applied_torque'):
-                bag.write(f'{NS}/{topic}', encode(*stamp, name=['pivot'], effort=[u]), log)
+    strays = strays or {}
+    for run, (samples, tau) in enumerate(((n, 0.2), (second_run, 0.4))):
+        for k in range(samples):
+            t = k * 1e-3
+            stamp = divmod(k * 1_000_000, 1_000_000_000)
+            r = 1.0 if t >= 1.0 else 0.0
+            y = 0.0 if t < 1.0 else 1.0 - math.exp(-(t - 1.0) / tau)
+            log = k * 1_000_000
+            if k not in missing or run:
+                bag.write(f'{NS}/encoder', encode(*stamp, name=['pivot'], position=[y]), log)
+            if k in strays and not run:
+                bag.write(f'{NS}/encoder', encode(*stamp, name=['pivot'],
+                                                  position=[strays[k]]), log)
+            bag.write(f'{NS}/reference', encode(*stamp, name=['pivot'], position=[r]), log)
+            if torque:
+                u = 0.0 if torque == 'zero' else 0.5 * (r - y)
+                for topic in ('torque_command', 'applied_torque'):
+                    bag.write(f'{NS}/{topic}', encode(*stamp, name=['pivot'], effort=[u]),
+                              log)
     for topic, count in (lost or {}).items():
         bag.set_lost(f'{NS}/{topic}', count)
     if unfinished:

@@ -211,3 +211,37 @@ def test_a_swap_jump_is_said_to_mean_nothing_when_the_loop_was_not_settled(tmp_p
     else:
         assert sw['forwarded_after'] == 0.0
         assert len(swap_lines) == 1 and 'the motors were off' in swap_lines[0], m['warnings']
+
+
+@pytest.mark.parametrize('stray', [math.nan, math.inf, 0.37])
+def test_a_stray_sample_is_left_out_and_said(tmp_path, stray):
+    """Issue 26: a bag with a stray NaN sample (the recorder records every writer) stopped
+    `aeropend metrics` with 'y contains NaN'. The sample is left out, said in one
+    warning, and the metrics are those of the bag without it."""
+    clean = bag_metrics(step_bag(tmp_path / 'clean'))
+    m = bag_metrics(step_bag(tmp_path / 'stray', strays={1500: stray}))
+    left = [w for w in m['warnings'] if w.startswith('encoder: 1 sample(s)')]
+    assert len(left) == 1, m['warnings']
+    assert ('not finite' in left[0]) == (not math.isfinite(stray))
+    assert m['step'] == clean['step'] and m['samples'] == clean['samples']
+
+
+def test_a_bag_across_a_plant_restart_is_measured_on_its_last_timeline(tmp_path):
+    """Issue 26: `plot` on a bag recorded across a plant restart overlaid both timelines
+    (and `metrics` stopped: 't must be strictly increasing'). The last run is measured and
+    drawn alone, and a warning says what was left out."""
+    from aeropend_control.tools.analysis import plot_bag
+    bag = step_bag(tmp_path / 'restart', n=2000, second_run=3001)
+    series = load_series(bag)
+    assert len(series['encoder'].t) == 3001 and np.all(np.diff(series['encoder'].t) > 0)
+    (line,) = series.left_out
+    assert 'the bag holds 2 timelines' in line and 't = 0..1.999 s (2000' in line, line
+    m = bag_metrics(bag)
+    slow = bag_metrics(step_bag(tmp_path / 'slow', n=3001, second_run=0))   # (tau 0.2)
+    assert line in m['warnings']
+    # the second run's step (tau = 0.4 s): 10-90 % rise 0.4 ln 9 = 0.879 s
+    assert m['step']['rise_time'] == pytest.approx(0.4 * math.log(9), abs=2e-3)
+    assert slow['step']['rise_time'] == pytest.approx(0.2 * math.log(9), abs=2e-3)
+    said = []
+    plot_bag(bag, tmp_path / 'figure.png', warn=said.append)
+    assert said == [line] and (tmp_path / 'figure.png').stat().st_size > 0

@@ -79,6 +79,19 @@ def test_metrics_warns_and_strict_fails_when_the_loop_never_moved(tmp_path, caps
     assert capsys.readouterr().err == ''
 
 
+def test_metrics_and_plot_say_what_they_left_out(tmp_path, capsys):
+    # a stray NaN (another writer) and a plant restart: measured, drawn, and said
+    for bag, says in ((step_bag(tmp_path / 'nan', strays={1500: float('nan')}),
+                       'encoder: 1 sample(s) not finite (nan) left out'),
+                      (step_bag(tmp_path / 'restart', n=2000, second_run=3001),
+                       'the bag holds 2 timelines')):
+        assert main(['metrics', str(bag)]) == 0
+        out, err = capsys.readouterr()
+        assert 'overshoot' in out and err.startswith(f'aeropend: warning: {says}'), err
+        assert main(['plot', str(bag), '--out', str(tmp_path / f'{bag.name}.png')]) == 0
+        assert capsys.readouterr().err.startswith(f'aeropend: warning: {says}')
+
+
 def test_unfinished_bag_is_read_with_one_warning_line(tmp_path, capsys):
     bag = step_bag(tmp_path / 'bag', unfinished=True)
     warning = f'aeropend: warning: {BagReader(bag).warning}\n'

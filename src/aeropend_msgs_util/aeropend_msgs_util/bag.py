@@ -611,11 +611,15 @@ class BagMessage(NamedTuple):
 
 
 class TopicPayloads(NamedTuple):
-    """Every message of one topic: raw CDR bytes and log times, in log-time order."""
+    """Every message of one topic: raw CDR bytes and log times, in log-time order, and
+    where each was in the bag (``position``: its index in file order among the messages
+    read, every topic's counted alike: the order they reached the recorder, which log
+    times do not keep when sim time went back)."""
 
     type_name: str
     log_time_ns: np.ndarray   # int64, non-decreasing
     data: list[bytes]
+    position: Optional[np.ndarray] = None   # int64
 
 
 class _Raw(NamedTuple):
@@ -995,11 +999,13 @@ class BagReader:
         log times, in log-time order: the fast path for decoding a whole topic at once."""
         times: dict[str, list[int]] = {}
         datas: dict[str, list[bytes]] = {}
+        places: dict[str, list[int]] = {}
         types = self.topics()
         for name in (types if topics is None else [topics] if isinstance(topics, str)
                      else topics):
             if name in types:
-                times[name], datas[name] = [], []
+                times[name], datas[name], places[name] = [], [], []
+        n = 0
         for f in self._files:
             topic_of = {cid: ch.topic for cid, ch in f.channels.items() if ch.topic in times}
             if not topic_of:
@@ -1008,14 +1014,18 @@ class BagReader:
                 topic = topic_of[raw.channel_id]
                 times[topic].append(raw.log_time)
                 datas[topic].append(raw.data)
+                places[topic].append(n)
+                n += 1
         out = {}
         for topic, t in times.items():
             log_times = np.asarray(t, dtype=np.int64)
+            position = np.asarray(places[topic], dtype=np.int64)
             data = datas[topic]
             if np.any(np.diff(log_times) < 0):
                 order = np.argsort(log_times, kind='stable')
                 log_times, data = log_times[order], [data[i] for i in order]
-            out[topic] = TopicPayloads(types[topic], log_times, data)
+                position = position[order]
+            out[topic] = TopicPayloads(types[topic], log_times, data, position)
         return out
 
     def decoder_for(self, topic: str) -> Callable[[bytes], Any]:

@@ -60,11 +60,14 @@ def load_series(bag: Bag, namespace: str | None = None) -> dict[str, Series]:
 
     Returns
     -------
-    dict of str to Series
-        JointState topics timed by their header stamps, with the first value (two for
-        ``motor_voltages``) of their field; messages with fewer values are left out.
-        ``switching_index`` and ``active_controller`` are timed by log time. Each series
-        is sorted by time (stable).
+    SeriesSet
+        A dict of str to Series: JointState topics timed by their header stamps, with
+        the first value (two for ``motor_voltages``) of their field; messages with fewer
+        values are left out. ``switching_index`` and ``active_controller`` are timed by
+        log time. Each series is sorted by time (stable). Samples a run's numbers cannot
+        be made of are left out too, each kind said in a line of its ``left_out``: values
+        not finite, encoder samples out of line, and every timeline but the last
+        (:func:`_what_to_analyse`).
     """
     reader = open_bag(bag)
     topics = reader.topics()
@@ -82,48 +85,67 @@ def load_series(bag: Bag, namespace: str | None = None) -> dict[str, Series]:
             by_short[topic[len(ns) + 1:] if topic.startswith(ns + '/')
                      else topic.lstrip('/')] = topic
     payloads = reader.payloads(list(by_short.values()))
-    out = {}
+    raw = {}
     for short, topic in by_short.items():
         field, width = SERIES[short.rsplit('/', 1)[-1]]
         try:
-            t, v = _fast_series(payloads[topic], field, width)
+            got = _fast_series(payloads[topic], field, width)
         except cdr.CdrError:
-            t = v = None   # e.g. big-endian CDR from another middleware
-        if t is None:
-            t, v = _generic_series(reader, topic, payloads[topic], field, width)
+            got = None   # e.g. big-endian CDR from another middleware
+        if got is None:
+            got = _generic_series(reader, topic, payloads[topic], field, width)
+        raw[short] = got
+    out = SeriesSet()
+    for short, (t, v, position, ns) in _what_to_analyse(raw, out.left_out).items():
         order = np.argsort(t, kind='stable')
         out[short] = Series(t[order], v[order])
     return out
 
 
+class SeriesSet(dict):
+    """:func:`load_series`' result: a Series per topic, and ``left_out``, one line for each
+    kind of sample it left out (not finite, out of line, another timeline)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.left_out: list[str] = []
+
+
 def _fast_series(p: TopicPayloads, field: str, width: int):
-    """(t, v) of a topic whose type the cdr module decodes, else (None, None)."""
+    """(t, v, position, stamp_ns) of a topic whose type the cdr module decodes, else
+    None."""
     if width == 0:
         if p.type_name == cdr.INT32:
-            return p.log_time_ns * 1e-9, cdr.int32_column(p.data).astype(float)
+            return (p.log_time_ns * 1e-9, cdr.int32_column(p.data).astype(float), p.position,
+                    p.log_time_ns)
         if p.type_name == cdr.STRING:
-            return p.log_time_ns * 1e-9, np.array(cdr.string_column(p.data), dtype=object)
-        return None, None
+            return (p.log_time_ns * 1e-9, np.array(cdr.string_column(p.data), dtype=object),
+                    p.position, p.log_time_ns)
+        return None
     if p.type_name != cdr.JOINT_STATE:
-        return None, None
+        return None
     column = cdr.joint_state_column(p.data, field, width)
     keep = column.complete
     # the same float operations as stamp.sec + stamp.nanosec * 1e-9 per message
     t = column.sec[keep] + column.nanosec[keep] * 1e-9
     v = column.values[keep]
-    return t, (v[:, 0] if width == 1 else v)
+    ns = column.sec[keep].astype(np.int64) * 1_000_000_000 + column.nanosec[keep]
+    return t, (v[:, 0] if width == 1 else v), p.position[keep], ns
 
 
 def _generic_series(reader: BagReader, topic: str, p: TopicPayloads, field: str, width: int):
-    """(t, v) of a topic decoded message by message by mcap_ros2 (any ROS 2 type)."""
+    """(t, v, position, stamp_ns) of a topic decoded message by message by mcap_ros2 (any
+    ROS 2 type)."""
     decode = reader.decoder_for(topic)
-    t, v = [], []
-    for log_ns, data in zip(p.log_time_ns.tolist(), p.data):
+    t, v, position, ns = [], [], [], []
+    for log_ns, data, where in zip(p.log_time_ns.tolist(), p.data, p.position.tolist()):
         try:
             msg = decode(data)
             if width == 0:
                 t.append(log_ns * 1e-9)
                 v.append(getattr(msg, field))
+                position.append(where)
+                ns.append(log_ns)
                 continue
             values = list(getattr(msg, field))
             stamp = msg.header.stamp
@@ -137,10 +159,104 @@ def _generic_series(reader: BagReader, topic: str, p: TopicPayloads, field: str,
             continue
         t.append(stamp.sec + stamp.nanosec * 1e-9)
         v.append(values[:width] if width > 1 else values[0])
+        position.append(where)
+        ns.append(stamp.sec * 1_000_000_000 + stamp.nanosec)
     v_arr = np.asarray(v, dtype=object if v and isinstance(v[0], str) else float)
     if width > 1:
         v_arr = v_arr.reshape(-1, width)
-    return np.asarray(t, dtype=float), v_arr
+    return (np.asarray(t, dtype=float), v_arr, np.asarray(position, dtype=np.int64),
+            np.asarray(ns, dtype=np.int64))
+
+
+def _what_to_analyse(raw: dict, left_out: list[str]) -> dict:
+    """The samples a bag's numbers can be made of, and a line in ``left_out`` for each kind
+    of the others (nothing is dropped unsaid):
+
+    - values that are not finite (a stray ``ros2 topic pub`` of a NaN: the recorder records
+      every writer), on any topic;
+    - encoder samples out of line, or of a stamp already seen, judged in the order they
+      reached the recorder by the stamp policy the nodes follow (``streams.StampTimeline``:
+      a jump is a new timeline only if the samples after it continue it);
+    - every timeline but the last, when the stamps went back (a plant restarted, a replay
+      looped): its encoder samples, and on the other topics what came before the last
+      timeline's or is stamped outside its span (each run on its own, never overlaid).
+    """
+    out = {}
+    for short, (t, v, position, ns) in raw.items():
+        if v.dtype != object and len(v):
+            bad = ~(np.isfinite(v) if v.ndim == 1 else np.all(np.isfinite(v), axis=1))
+            if bad.any():
+                kinds = sorted({str(x) for x in np.asarray(v[bad]).ravel()
+                                if not np.isfinite(x)})
+                left_out.append(f'{short}: {int(bad.sum())} sample(s) not finite '
+                                f'({", ".join(kinds)}) left out, the first stamped t = '
+                                f'{t[bad][0]:.6g} s')
+                t, v, position, ns = t[~bad], v[~bad], position[~bad], ns[~bad]
+        out[short] = (t, v, position, ns)
+    if 'encoder' not in out or len(out['encoder'][0]) < 2:
+        return out
+    t, v, position, ns = out['encoder']
+    timeline = _timelines(ns, position)
+    if timeline is None:   # one timeline, every sample in line: the common case
+        return out
+    keep = timeline == timeline.max()
+    stray = int(np.sum(timeline == -1))
+    if stray:
+        left_out.append(f'encoder: {stray} sample(s) out of line with the stream, or of a '
+                        f'stamp already seen, left out (another writer\'s: the recorder '
+                        f'records every writer)')
+    earlier = sorted(set(timeline[(timeline >= 0) & ~keep].tolist()))
+    if not earlier:
+        out['encoder'] = (t[keep], v[keep], position[keep], ns[keep])
+        return out
+    spans = [f't = {t[timeline == k].min():.6g}..{t[timeline == k].max():.6g} s '
+             f'({int(np.sum(timeline == k))} encoder samples)' for k in earlier]
+    lo, hi = t[keep].min(), t[keep].max()
+    left_out.append(f'the bag holds {len(earlier) + 1} timelines (the stamps went back: a '
+                    f'plant restarted, a replay looped): analysed the last, t = {lo:.6g}..'
+                    f'{hi:.6g} s ({int(keep.sum())} encoder samples); left out '
+                    + ', '.join(spans))
+    start = int(position[(timeline >= 0) & ~keep].max()) + 1   # after the earlier ones
+    margin = 20 * float(np.median(np.diff(np.sort(t[keep])))) if keep.sum() > 1 else 0.0
+    for short, (ts, vs, ps, nss) in out.items():
+        if short == 'encoder':
+            out[short] = (t[keep], v[keep], position[keep], ns[keep])
+            continue
+        mine = ps >= start
+        if SERIES[short.rsplit('/', 1)[-1]][1] == 0:
+            before = np.flatnonzero(~mine)   # a latched state carries over
+            if len(before):
+                mine[before[np.argmax(ps[before])]] = True
+        else:
+            mine &= (ts >= lo - margin) & (ts <= hi + margin)
+        out[short] = (ts[mine], vs[mine], ps[mine], nss[mine])
+    return out
+
+
+def _timelines(ns: np.ndarray, position: np.ndarray) -> np.ndarray | None:
+    """Each encoder sample's timeline (0, 1, ...; -1: left out), its stamps judged in the
+    order the recorder got them; None when every step is simply in line (no need to)."""
+    order = np.argsort(position, kind='stable')
+    stamps = ns[order]
+    steps = np.diff(stamps)
+    if np.all(steps > 0) and steps.max() <= max(10_000_000, 20 * int(steps.min())):
+        return None
+    from aeropend_msgs_util.streams import DUPLICATE, GAP, HELD, NEW_TIMELINE, StampTimeline
+    policy = StampTimeline()
+    timeline = np.full(len(stamps), -1)
+    current = 0
+    for i, stamp in enumerate(stamps.tolist()):
+        admission = policy.admit(stamp, i)
+        if admission.verdict in (DUPLICATE, HELD):
+            continue
+        if admission.verdict == NEW_TIMELINE:
+            current += 1
+        for _, j in (admission.released if admission.verdict in (GAP, NEW_TIMELINE)
+                     else [(stamp, i)]):
+            timeline[j] = current
+    out = np.empty_like(timeline)
+    out[order] = timeline
+    return out
 
 
 def on_encoder_grid(series: dict[str, Series], name: str) -> np.ndarray | None:
@@ -278,11 +394,13 @@ def bag_warnings(reader: BagReader, series: dict[str, Series]) -> list[str]:
       reference changes (an unpowered rod "tracks" a step with 0 % overshoot);
     - encoder samples are missing: spacings of the stamps longer than 1.5 median
       periods (how many samples, the largest gap);
-    - the recorder declared lost messages (``messages_lost`` in metadata.yaml).
+    - the recorder declared lost messages (``messages_lost`` in metadata.yaml);
+    - what :func:`load_series` left out (``series.left_out``).
     """
     warnings = []
     if reader.warning:
         warnings.append(reader.warning)
+    warnings += getattr(series, 'left_out', [])
     for topic, count in reader.message_counts().items():
         if count == 0:
             warnings.append(f'{topic}: no messages (the topic was recorded but is empty)')
@@ -406,12 +524,14 @@ def _jsonable(x):
     return x
 
 
-def plot_bag(bag: Bag, png: str | Path, title: str = '') -> Path:
+def plot_bag(bag: Bag, png: str | Path, title: str = '', warn=None) -> Path:
     """Angle with reference, error, torque, voltages: the panels of Breganon 2021 Fig. 9.
 
     The folder of ``png`` is created first, so a place that cannot hold it fails (as an
     OSError naming it) before the bag is read. Returns the file written (``.png`` is
-    added to a name without a suffix).
+    added to a name without a suffix). What :func:`load_series` left out (another
+    timeline, samples not finite) is not drawn: ``warn(line)`` is called for each, and
+    the figure's title says so.
     """
     import matplotlib
     matplotlib.use('Agg')
@@ -422,6 +542,14 @@ def plot_bag(bag: Bag, png: str | Path, title: str = '') -> Path:
         png = png.with_name(png.name + '.png')
     png.parent.mkdir(parents=True, exist_ok=True)
     series = load_series(bag)
+    for line in series.left_out:
+        if warn is not None:
+            warn(line)
+    if series.left_out:
+        title = (title + '\n' if title else '') + (
+            'the last of several timelines only' if any('timelines' in x for x in
+                                                       series.left_out)
+            else 'samples left out: see the warnings')
     t, y = series['encoder'].t, series['encoder'].v
     r = on_encoder_grid(series, 'reference')
     extra = [k for k in ('motor_voltages', 'switching_index') if k in series]

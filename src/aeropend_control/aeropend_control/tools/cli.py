@@ -207,7 +207,7 @@ def cmd_metrics(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    print(analysis.plot_bag(_open_bag(args.bag), args.out))
+    print(analysis.plot_bag(_open_bag(args.bag), args.out, warn=_warn))
     return 0
 
 
