@@ -15,6 +15,7 @@ from aeropend_control.tools.reevaluate import OUTPUT, reevaluate
 from aeropend_control.tools.scenario import load_scenario, run
 from aeropend_msgs_util.bag import BagReader
 from aeropend_msgs_util.replay import replay
+from aeropend_plant.motor import most_torque
 from aeropend_plant.rig import load_rig
 
 
@@ -185,13 +186,39 @@ def test_reevaluation_matches_the_controllers_run_offline(tmp_path, ros_domain, 
     # The other controller on the same samples equals it run offline on them.
     out = reevaluate(source_bag, 'switched', tmp_path / 'switched', log=lambda *_: None)
     got = load_series(out, namespace='/breganon_pi_step')[OUTPUT].v
+    # (within what the motors give at all, as the node bounds it: its commands on this
+    # pi step, from a law linearized at pi/4, reach 3.65 N m)
+    most = most_torque(rig)
     c = switched.SwitchedController(switched.design_for_rig(rig, theta0=math.pi / 4),
-                                    dt=1e-3)
+                                    dt=1e-3, u_limits=(-most, most))
     offline = np.array([c.step(th, None, rr)[0] for th, rr in zip(theta, r)])
     assert len(got) == len(offline)
     assert np.max(np.abs(got - offline)) < 1e-12
     assert np.max(np.abs(got - src['torque_command'].v)) > 0.01   # it is another law
     assert hinf.published_design() is not None
+
+
+def test_reevaluate_says_how_it_compares_and_metrics_reads_its_bag(tmp_path, ros_domain,
+                                                                    source_bag, capfd):
+    """Issue 26: `aeropend reevaluate` printed no comparison with the original, and
+    `metrics` on its output said "expected one encoder topic, found []". It now prints
+    the re-evaluated commands against the recorded ones (the same controller: to
+    1e-12), and `metrics` on its bag gives that comparison with a warning that the
+    plant never felt them."""
+    from aeropend_control.tools.reevaluate import open_loop_comparison
+    assert main(['reevaluate', str(source_bag), '--controller', 'hinf', '--out',
+                 str(tmp_path / 're')]) == 0
+    said = capfd.readouterr()
+    assert 'against the recorded torque_command' in said.out, said
+    c = open_loop_comparison(tmp_path / 're' / 'bag')
+    assert c['compared'] == c['reevaluated_commands'] == len(load_series(source_bag)[
+        'encoder'].t)
+    assert c['max_abs_difference'] < 1e-12
+    assert main(['metrics', str(tmp_path / 're' / 'bag')]) == 0
+    said = capfd.readouterr()
+    assert 'open-loop re-evaluation by hinf' in said.out and 'max |difference|' in said.out
+    assert 'the plant never felt these torques' in said.err
+    assert 'expected one encoder topic' not in said.out + said.err
 
 
 def test_export_writes_one_csv_per_topic(tmp_path, source_bag):

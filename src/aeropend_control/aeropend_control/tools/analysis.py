@@ -271,7 +271,9 @@ def on_encoder_grid(series: dict[str, Series], name: str) -> np.ndarray | None:
 
 def bag_metrics(bag: Bag, spec: dict | None = None) -> dict:
     """Step metrics (kind 'step'), per-step metrics of a profile (kind 'profile') or the
-    bumps of controller switches (kind 'swap'), plus what makes the run suspect.
+    bumps of controller switches (kind 'swap'), plus what makes the run suspect; of a
+    re-evaluation's bag (``open_loop: true``), its commands compared with the run's
+    (kind 'open_loop': ``reevaluate.open_loop_comparison``).
 
     With no spec, a single change of the reference is read as a step, several as a profile.
 
@@ -283,6 +285,13 @@ def bag_metrics(bag: Bag, spec: dict | None = None) -> dict:
     """
     reader = open_bag(bag)
     bag_path = reader.path
+    if reader.custom_data().get('open_loop') == 'true':
+        # a re-evaluation: commands the plant never felt, compared with the run's
+        from .reevaluate import open_loop_comparison
+        result = open_loop_comparison(bag_path)
+        if reader.warning:
+            result['warnings'].insert(0, reader.warning)
+        return _jsonable(result)
     series = load_series(reader)
     warnings = bag_warnings(reader, series)
     if len(series['encoder'].t) == 0:

@@ -59,6 +59,16 @@ def _fmt(x) -> str:
 def _print_comparison(metrics: dict, paper: dict) -> None:
     if metrics.get('mismatch', 'none') != 'none':
         print(f"  mismatch: {metrics['mismatch']}")
+    if metrics['kind'] == 'open_loop':
+        print(f"  open-loop re-evaluation by {metrics['controller']}: "
+              f"{metrics['reevaluated_commands']} commands, peak |torque| "
+              f"{_fmt(metrics['peak_torque'])} N m")
+        if 'compared' in metrics:
+            print(f"  against the recorded torque_command of {metrics['source_bag']}, on "
+                  f"{metrics['compared']} stamps: max |difference| "
+                  f"{_fmt(metrics['max_abs_difference'])} N m, RMS "
+                  f"{_fmt(metrics['rms_difference'])} N m")
+        return
     if metrics['kind'] == 'swap':
         print(f"  {'switch at s':>11s} {'torque before':>14s} {'after':>9s} {'jump':>10s} "
               f"{'% of peak':>9s} {'|e| before':>11s} {'max |e| 2 s after':>18s}")
@@ -391,9 +401,14 @@ def cmd_reevaluate(args) -> int:
     for item in args.set or ():
         key, _, value = item.partition('=')
         params[key] = yaml.safe_load(value)
+    from .reevaluate import open_loop_comparison
     out = reevaluate(args.bag, args.controller, args.out, rig=args.rig, parameters=params)
     print(f'  open-loop re-evaluation by {args.controller} (the plant never felt these '
           f'torques): {out}')
+    comparison = open_loop_comparison(out, args.bag)
+    for warning in comparison['warnings'][1:]:   # (the first says what open loop means)
+        _warn(warning)
+    _print_comparison(comparison, {})
     return 0
 
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from aeropend_msgs_util.bag import BagError, BagReader
 from aeropend_msgs_util.replay import replay
 from aeropend_msgs_util.replay_node import clock_topics
@@ -68,4 +70,60 @@ def reevaluate(bag: str | Path, controller: str, out_dir: str | Path, *,
            # one answer per encoder sample: pace on the encoder samples not yet answered
            backlog=lambda rep, rec: rep.published_on[f'{ns}/encoder'] - rec.message_count,
            log=log)
+    return out
+
+
+def open_loop_comparison(reevaluated: str | Path, source: str | Path | None = None) -> dict:
+    """What a re-evaluation's commands say beside the run they were fed from.
+
+    ``reevaluated``: a bag :func:`reevaluate` wrote (``open_loop: true``); ``source``:
+    the bag it replayed (default: its ``source_bag`` label). On the stamps both have,
+    the re-evaluated command against the recorded ``torque_command`` (what drove the
+    motor): ``compared``, ``max_abs_difference`` and ``rms_difference`` [N m]; and what
+    is left out of it, in ``warnings``: encoder samples the controller did not answer,
+    recorded commands with no re-evaluated one (and the reverse), a source that is gone.
+    ``reevaluated_commands``, ``peak_torque`` are the re-evaluation's own.
+    """
+    from .analysis import load_series
+    with BagReader(reevaluated) as reader:
+        labels = reader.custom_data()
+        topics = [t for t in reader.topics() if t.endswith('/' + OUTPUT)]
+    if labels.get('open_loop') != 'true' or len(topics) != 1:
+        raise BagError(f'{reevaluated}: not a re-evaluation (no open_loop label and one '
+                       f'{OUTPUT} topic)')
+    ns = topics[0][:-len(OUTPUT) - 1]
+    new = load_series(reevaluated, namespace=ns or '/')[OUTPUT]
+    out = {'kind': 'open_loop', 'controller': labels.get('controller'),
+           'source_bag': str(source or labels.get('source_bag')),
+           'reevaluated_commands': int(len(new.t)),
+           'peak_torque': float(np.max(np.abs(new.v))) if len(new.t) else None,
+           'warnings': ['open loop: the plant never felt these torques, so there is no '
+                        'response to measure, only commands to compare with the run '
+                        '(`aeropend metrics` on the source bag measures the run itself)']}
+    source = source or labels.get('source_bag')
+    if not source or not Path(source).exists():
+        out['warnings'].append(f'the source bag {source!r} is not there: no comparison '
+                               f'with the recorded commands')
+        return out
+    src = load_series(source)
+    out['warnings'] += src.left_out
+    recorded = src.get('torque_command')
+    if recorded is None or not len(recorded.t):
+        out['warnings'].append(f'{source}: no torque_command recorded: nothing to compare')
+        return out
+    _, i, j = np.intersect1d(recorded.t, new.t, assume_unique=False, return_indices=True)
+    diff = new.v[j] - recorded.v[i]
+    out.update(compared=int(len(i)),
+               max_abs_difference=float(np.max(np.abs(diff))) if len(i) else None,
+               rms_difference=float(np.sqrt(np.mean(diff ** 2))) if len(i) else None)
+    unanswered = int(len(src['encoder'].t) - np.isin(src['encoder'].t, new.t).sum())
+    if unanswered:
+        out['warnings'].append(f'{unanswered} of the {len(src["encoder"].t)} encoder '
+                               f'samples got no re-evaluated command (left out)')
+    if len(recorded.t) - len(i):
+        out['warnings'].append(f'{len(recorded.t) - len(i)} recorded commands have no '
+                               f're-evaluated one at their stamp (left out of the comparison)')
+    if len(new.t) - len(j):
+        out['warnings'].append(f'{len(new.t) - len(j)} re-evaluated commands have no '
+                               f'recorded one at their stamp (left out of the comparison)')
     return out
