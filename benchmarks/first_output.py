@@ -20,7 +20,6 @@ import argparse
 import json
 import math
 import os
-import signal
 import statistics
 import subprocess
 import sys
@@ -30,22 +29,21 @@ from pathlib import Path
 
 RATE_HZ = 250.0
 TIMEOUT_S = 120.0
-_RATE = ['-p', f'rate_hz:={RATE_HZ}']
-#: node -> (its arguments, topics fed to it, its output topic)
+#: node -> (its parameters, topics fed to it, its output topic)
 NODES = {
-    'plant': (_RATE, (), '/encoder'),
-    'motor': ([], ('/clock', '/torque_command'), '/applied_torque'),
-    'reference': ([], ('/clock',), '/reference'),
-    'hinf': (_RATE + ['-p', 'design:=published'], ('/encoder', '/reference'),
+    'plant': ({'rate_hz': RATE_HZ}, (), '/encoder'),
+    'motor': ({}, ('/clock', '/torque_command'), '/applied_torque'),
+    'reference': ({}, ('/clock',), '/reference'),
+    'hinf': ({'rate_hz': RATE_HZ, 'design': 'published'}, ('/encoder', '/reference'),
              '/torque_command'),
-    'hinf integral': (_RATE + ['-p', 'design:=integral'], ('/encoder', '/reference'),
+    'hinf integral': ({'rate_hz': RATE_HZ, 'design': 'integral'}, ('/encoder', '/reference'),
                       '/torque_command'),
-    'switched': (_RATE + ['-p', f'theta0:={math.pi!r}'], ('/encoder', '/reference'),
+    'switched': ({'rate_hz': RATE_HZ, 'theta0': math.pi}, ('/encoder', '/reference'),
                  '/torque_command'),
-    'selector': ([], ('/hinf/torque_command',), '/torque_command'),
-    'viz': ([], ('/encoder', '/reference'), '/markers'),
+    'selector': ({}, ('/hinf/torque_command',), '/torque_command'),
+    'viz': ({}, ('/encoder', '/reference'), '/markers'),
     # (the first message it wrote, from its diagnostics; it logs by /clock: fed too)
-    'recorder': (['-p', 'topics:=[/encoder, /clock]'], ('/clock', '/encoder'), None),
+    'recorder': ({'topics': ['/encoder', '/clock']}, ('/clock', '/encoder'), None),
 }
 
 
@@ -63,8 +61,10 @@ class _Feeder:
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
 
-    def measure(self, start, fed: tuple[str, ...], output: str | None) -> float | None:
-        """Seconds from ``start()`` (which starts the process) to the first output."""
+    def measure(self, graph, name: str, fed: tuple[str, ...],
+                output: str | None) -> float | None:
+        """Seconds from the start of node ``name``'s process (``graph``: a ByHandGraph) to
+        its first output."""
         from diagnostic_msgs.msg import DiagnosticArray
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
@@ -113,18 +113,14 @@ class _Feeder:
         timer = node.create_timer(1.0 / RATE_HZ, publish)
         try:
             t0 = time.monotonic()
-            proc = start()
+            graph.start(name)
             try:
-                while not first and time.monotonic() - t0 < TIMEOUT_S and proc.poll() is None:
+                while (not first and time.monotonic() - t0 < TIMEOUT_S
+                       and graph.alive(name)):
                     self.executor.spin_once(timeout_sec=0.002)
                 return first[0] - t0 if first else None
             finally:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(timeout=20)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+                graph.interrupt([name], timeout=20.0)
         finally:
             alive[0] = False
             node.destroy_timer(timer)
@@ -144,18 +140,6 @@ def _marker_array():
     return MarkerArray
 
 
-def _start(name: str, args: list[str], env: dict, tmp: Path):
-    """A function that starts the node's executable, as ``ros2 run`` would."""
-    from aeropend_control.nodes import NODES as EXECUTABLES
-    from aeropend_control.tools.scenario import executable
-    package, exe = EXECUTABLES[name.split()[0]][:2]
-    command = [str(executable(package, exe)), '--ros-args', '-p', 'use_sim_time:=true', *args]
-    if exe == 'recorder':
-        command += ['-p', f'bag_dir:={tmp / f"bag{time.monotonic_ns()}"}']
-    return lambda: subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL,
-                                    stderr=subprocess.DEVNULL)
-
-
 def _load(on: bool) -> list[subprocess.Popen]:
     """One CPU-bound process per core (the loaded machine), or none."""
     if not on:
@@ -167,20 +151,28 @@ def _load(on: bool) -> list[subprocess.Popen]:
 def measure(domain: int, repeats: int = 1, nodes=tuple(NODES)) -> dict:
     """``{'quiet': {node: s}, 'loaded': {node: s}}`` (medians; None: no output), with the
     load average at the start of each half."""
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    from aeropend_control.tools.byhand import ByHandGraph
     out: dict = {}
     feeder = _Feeder(domain)
     try:
         with tempfile.TemporaryDirectory() as tmp:
+            graph = ByHandGraph(Path(tmp) / 'logs', {}, {
+                'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
             for condition in ('quiet', 'loaded'):
                 hogs = _load(condition == 'loaded')
                 try:
                     time.sleep(1.0 if hogs else 0.0)
                     figures = {'load_average': round(os.getloadavg()[0], 2)}
                     for name in nodes:
-                        args, fed, output = NODES[name]
-                        runs = [feeder.measure(_start(name, args, env, Path(tmp)), fed, output)
-                                for _ in range(repeats)]
+                        params, fed, output = NODES[name]
+                        node = name.split()[0]   # ('hinf integral': hinf, other params)
+                        runs = []
+                        for k in range(repeats):
+                            graph.params[node] = dict(params)
+                            if node == 'recorder':
+                                graph.params[node]['bag_dir'] = str(Path(tmp) /
+                                                                    f'bag-{condition}-{k}')
+                            runs.append(feeder.measure(graph, node, fed, output))
                         got = [r for r in runs if r is not None]
                         figures[name] = (round(statistics.median(got), 2)
                                          if len(got) == len(runs) else None)
@@ -192,6 +184,7 @@ def measure(domain: int, repeats: int = 1, nodes=tuple(NODES)) -> dict:
                 print(f'time to first output, {condition} (load {figures["load_average"]}) [s]: '
                       + ', '.join(f'{k} {v}' for k, v in figures.items()
                                   if k != 'load_average'))
+            graph.close()
     finally:
         feeder.close()
     return out

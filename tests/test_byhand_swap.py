@@ -37,7 +37,8 @@ from aeropend_control.tools.byhand import README_ORDER, ByHandGraph
 from aeropend_msgs_util.loopstats import LoopStats
 from aeropend_msgs_util.qos import CONTROL_QOS
 
-from test_byhand import RATE_HZ, STEP_S, Observer, _stop_and_check
+from test_byhand import RATE_HZ, Observer, _stop_and_check
+from test_byhand import byhand  # noqa: F401  (the fixture)
 
 pytestmark = pytest.mark.realtime
 
@@ -112,20 +113,13 @@ def machine_could_not_keep_up(headroom: Headroom) -> str | None:
 
 
 @pytest.fixture
-def swap_graph(tmp_path, ros_domain):
-    bag = tmp_path / 'bag'
-    graph = ByHandGraph(tmp_path / 'logs', {
-        'plant': {'rate_hz': RATE_HZ},
-        'hinf': {'rate_hz': RATE_HZ, 'design': 'published'},
-        'switched': {'rate_hz': RATE_HZ, 'theta0': THETA0,
-                     'output_topic': 'switched/torque_command'},
-        'reference': {'times': [STEP_S]},
-        'recorder': {'bag_dir': str(bag)},
-    }, {'ROS_DOMAIN_ID': str(ros_domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
-    observer = Observer(ros_domain)
-    yield graph, observer, bag
-    observer.close()
-    graph.close()
+def swap_graph(byhand):
+    """test_byhand's graph (plant, hinf at RATE_HZ, the step at STEP_S, a recorder), and
+    the switched node's parameters."""
+    graph, observer, bag = byhand
+    graph.params['switched'] = {'rate_hz': RATE_HZ, 'theta0': THETA0,
+                                'output_topic': 'switched/torque_command'}
+    return graph, observer, bag
 
 
 def _wait_up(observer: Observer, graph: ByHandGraph, what: str, timeout: float = 90.0):
@@ -182,8 +176,8 @@ def test_a_realtime_swap_hinf_switched_hinf_keeps_the_rod_up(swap_graph):
 
 def _swap_block(graph: ByHandGraph, observer: Observer, bag):
     """The README's swap block, from the by-hand graph holding the rod up; returns, for
-    each swap, the largest |theta - pi| over HOLD_S after it and the one at the end,
-    and the bag's swap metrics."""
+    each swap made (none after one that lost the rod), the largest |theta - pi| over
+    HOLD_S after it and the one at the end, and the bag's swap metrics."""
     graph.start(*README_ORDER)
     _wait_up(observer, graph, 'the rod up at pi (the first block)')
     graph.start('selector', 'switched')
@@ -216,5 +210,7 @@ def _swap_block(graph: ByHandGraph, observer: Observer, bag):
         result = set_active(target)
         assert result.successful, f'swap to {target}: {result.reason}'
         worst[target] = (_hold(observer, graph, HOLD_S), abs(observer.theta - math.pi))
+        if max(worst[target]) >= STAY_BAND:
+            break   # (the rod is not up: nothing to swap back from)
     _stop_and_check(graph)
     return worst, bag_metrics(bag, {'kind': 'swap'})['switches']
