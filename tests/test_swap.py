@@ -195,10 +195,10 @@ def test_switching_away_from_a_dead_controller_resumes_the_loop(context):
                 pubs['switched'].get_subscription_count() < 1:
             ex.spin_once(timeout_sec=0.01)
             assert time.monotonic() < deadline
-        for k in range(50):
+        for k in range(50):   # (switched tracking hinf, as a bumpless standby does)
             pubs['hinf'].publish(joint_state(k * 1_000_000, effort=[1.0]))
-            pubs['switched'].publish(joint_state(k * 1_000_000, effort=[2.0]))
-        pubs['switched'].publish(joint_state(50 * 1_000_000, effort=[2.5]))  # hinf is dead
+            pubs['switched'].publish(joint_state(k * 1_000_000, effort=[1.01]))
+        pubs['switched'].publish(joint_state(50 * 1_000_000, effort=[1.05]))  # hinf is dead
         deadline = time.monotonic() + 5
         while len(forwarded) < 50 and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.01)
@@ -210,7 +210,7 @@ def test_switching_away_from_a_dead_controller_resumes_the_loop(context):
         deadline = time.monotonic() + 5
         while len(forwarded) < 51 and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.01)
-        assert forwarded[-1] == (50_000_000, 2.5)
+        assert forwarded[-1] == (50_000_000, 1.05)
     finally:
         sel.destroy_node()
         probe.destroy_node()
@@ -293,5 +293,17 @@ def test_a_swap_to_a_wound_up_or_untracking_controller_is_refused_with_its_reaso
         assert not swap().successful
         (r,) = sel.set_parameters([Parameter('bumpless', value=False)])
         assert r.successful and swap().successful  # a naive swap, asked for
+        # hinf active again, then silent (dead) for ready_timeout while switched, not
+        # tracking, answers on: the swap that brings the motors back is not refused
+        (r,) = sel.set_parameters([Parameter('bumpless', value=True)])
+        (r,) = sel.set_parameters([Parameter('active_controller', value='hinf')])
+        assert r.successful, r.reason
+        commands(1.0)
+        assert not swap().successful
+        for _ in range(60):   # 60 ms of switched alone
+            feed.send(subs['switched'], joint_bytes(k * 1_000_000, effort=[1.0]), 'switched')
+            k += 1
+        r = swap()
+        assert r.successful, r.reason
     finally:
         sel.destroy_node()

@@ -15,8 +15,10 @@ sample (e.g. a switched node whose LMI design failed); or its output is implausi
 newest command was refused (not finite, beyond ten times what the motors give) or is
 beyond what the motors give at all (``motor.most_torque``: issue 26 saw a standby wound
 up to 369.9 N m accepted, then every command of it refused and the rod spin down); or,
-with ``bumpless`` on, it is not tracking: its newest command differs from the forwarded
-one by more than ``bump_tolerance`` of what the motors give. (Why 5 %: held for the
+with ``bumpless`` on and the active controller not silent for ``ready_timeout`` (a swap
+away from a dead one is what brings the motors back), it is not tracking: its newest
+command differs from the forwarded one by more than ``bump_tolerance`` of what the
+motors give. (Why 5 %: held for the
 0.1 s a loop needs to act, such a bump moves the rod about a degree, 0.11 N m on
 breganon2021 (J = 0.028 kg m^2), 0.015 N m on yamanaka2024; a tracking standby differs
 by far less (0.00085 N m in the breganon-swap scenario, a millinewton metre or so at the
@@ -150,6 +152,8 @@ class SelectorNode(ValidatedParameters, Node):
                     f'(+/-{self.most_torque:.4g} N m): it has wound up')
         if not self.get_parameter('bumpless').value:
             return None
+        if self.last_forwarded < stamp - timeout:
+            return None   # the active one is silent (dead?): a bump beats the motors off
         tolerance = self.get_parameter('bump_tolerance').value * self.most_torque
         at, forwarded = self._forwarded_at(stamp)
         if abs(tau - forwarded) > tolerance:
