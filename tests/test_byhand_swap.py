@@ -57,7 +57,7 @@ UP_BAND, UP_S = 0.15, 1.0
 #: rod drifts to a new rest 0.02-0.08 rad off in a few seconds: the published K's slow
 #: mode carries a memory the bumpless projection leaves alone (README, *Runtime swap*:
 #: 14 mrad in the lockstep scenario; more here, after the fall and its recovery)
-HOLD_S = float(os.environ.get('AEROPEND_SWAP_HOLD', '10'))
+HOLD_S = float(os.environ.get('AEROPEND_SWAP_HOLD', '6'))
 STAY_BAND = END_BAND = 0.2
 #: torque jump at each switch [N m]: under the selector's bump tolerance on this rig
 #: (5 % of 2.195 N m); a tracking standby is a few mN m off at most
