@@ -160,3 +160,88 @@ def test_an_unfinished_bag_is_measured_with_its_warning(tmp_path):
     m = bag_metrics(bag)
     assert m['warnings'] == [reader.warning]
     assert m['samples']['encoder'] == 3001
+
+
+def swap_bag(path, theta_before: float, forwarded_after: bool = True, n=4000):
+    """hinf drives to r = 1 rad, switched takes over at t = 2 s: the rod at
+    ``theta_before`` until then, at r after; ``forwarded_after`` False: the selector
+    forwarded nothing after the switch (it refused every command: the motors were off)."""
+    with BagWriter(path) as bag:
+        for topic in ('encoder', 'reference', 'torque_command', 'applied_torque',
+                      'hinf/torque_command', 'switched/torque_command'):
+            bag.add_topic(f'{NS}/{topic}', JOINT_STATE)
+        for k in range(n):
+            stamp, log = divmod(k * 1_000_000, 1_000_000_000), k * 1_000_000
+            up = k >= 2000
+            theta = 1.0 if up else theta_before
+            hinf, switched = 0.1, 0.1 + (0.004 if up else 0.005)
+            tau = switched if up else hinf
+            for topic, kw in (('encoder', {'position': [theta]}),
+                              ('reference', {'position': [1.0]}),
+                              ('hinf/torque_command', {'effort': [hinf]}),
+                              ('switched/torque_command', {'effort': [switched]}),
+                              ('applied_torque', {'effort': [tau if forwarded_after or not up
+                                                             else 0.0]})):
+                bag.write(f'{NS}/{topic}', cdr.encode_joint_state(*stamp, name=['pivot'], **kw),
+                          log)
+            if forwarded_after or not up:
+                bag.write(f'{NS}/torque_command',
+                          cdr.encode_joint_state(*stamp, name=['pivot'], effort=[tau]), log)
+    return path
+
+
+@pytest.mark.parametrize('case', ['settled', 'rod not up', 'motors off after'])
+def test_a_swap_jump_is_said_to_mean_nothing_when_the_loop_was_not_settled(tmp_path, case):
+    """Issue 26: a realtime swap reported a 0.064 N m jump with the rod 2.01 rad off
+    before it, and the motors off after it. The jump is still measured, and a warning
+    says why it tells nothing of bumpless transfer."""
+    bag = swap_bag(tmp_path / 'bag', theta_before=1.0 if case != 'rod not up' else -1.01,
+                   forwarded_after=case != 'motors off after')
+    m = bag_metrics(bag, {'kind': 'swap', 'switch_times': [2.0]})
+    (sw,) = m['switches']
+    assert sw['t'] == 2.0
+    swap_lines = [w for w in m['warnings'] if w.startswith('switch at t = 2 s')]
+    if case == 'settled':
+        assert sw['torque_jump'] == pytest.approx(0.004) and not swap_lines
+        assert sw['settled_before'] and sw['forwarded_after'] == 1.0
+    elif case == 'rod not up':
+        assert not sw['settled_before']
+        assert len(swap_lines) == 1 and 'not settled' in swap_lines[0] and '2.01 rad' in \
+            swap_lines[0], m['warnings']
+    else:
+        assert sw['forwarded_after'] == 0.0
+        assert len(swap_lines) == 1 and 'the motors were off' in swap_lines[0], m['warnings']
+
+
+@pytest.mark.parametrize('stray', [math.nan, math.inf, 0.37])
+def test_a_stray_sample_is_left_out_and_said(tmp_path, stray):
+    """Issue 26: a bag with a stray NaN sample (the recorder records every writer) stopped
+    `aeropend metrics` with 'y contains NaN'. The sample is left out, said in one
+    warning, and the metrics are those of the bag without it."""
+    clean = bag_metrics(step_bag(tmp_path / 'clean'))
+    m = bag_metrics(step_bag(tmp_path / 'stray', strays={1500: stray}))
+    left = [w for w in m['warnings'] if w.startswith('encoder: 1 sample(s)')]
+    assert len(left) == 1, m['warnings']
+    assert ('not finite' in left[0]) == (not math.isfinite(stray))
+    assert m['step'] == clean['step'] and m['samples'] == clean['samples']
+
+
+def test_a_bag_across_a_plant_restart_is_measured_on_its_last_timeline(tmp_path):
+    """Issue 26: `plot` on a bag recorded across a plant restart overlaid both timelines
+    (and `metrics` stopped: 't must be strictly increasing'). The last run is measured and
+    drawn alone, and a warning says what was left out."""
+    from aeropend_control.tools.analysis import plot_bag
+    bag = step_bag(tmp_path / 'restart', n=2000, second_run=3001)
+    series = load_series(bag)
+    assert len(series['encoder'].t) == 3001 and np.all(np.diff(series['encoder'].t) > 0)
+    (line,) = series.left_out
+    assert 'the bag holds 2 timelines' in line and 't = 0..1.999 s (2000' in line, line
+    m = bag_metrics(bag)
+    slow = bag_metrics(step_bag(tmp_path / 'slow', n=3001, second_run=0))   # (tau 0.2)
+    assert line in m['warnings']
+    # the second run's step (tau = 0.4 s): 10-90 % rise 0.4 ln 9 = 0.879 s
+    assert m['step']['rise_time'] == pytest.approx(0.4 * math.log(9), abs=2e-3)
+    assert slow['step']['rise_time'] == pytest.approx(0.2 * math.log(9), abs=2e-3)
+    said = []
+    plot_bag(bag, tmp_path / 'figure.png', warn=said.append)
+    assert said == [line] and (tmp_path / 'figure.png').stat().st_size > 0

@@ -195,10 +195,10 @@ def test_switching_away_from_a_dead_controller_resumes_the_loop(context):
                 pubs['switched'].get_subscription_count() < 1:
             ex.spin_once(timeout_sec=0.01)
             assert time.monotonic() < deadline
-        for k in range(50):
+        for k in range(50):   # (switched tracking hinf, as a bumpless standby does)
             pubs['hinf'].publish(joint_state(k * 1_000_000, effort=[1.0]))
-            pubs['switched'].publish(joint_state(k * 1_000_000, effort=[2.0]))
-        pubs['switched'].publish(joint_state(50 * 1_000_000, effort=[2.5]))  # hinf is dead
+            pubs['switched'].publish(joint_state(k * 1_000_000, effort=[1.01]))
+        pubs['switched'].publish(joint_state(50 * 1_000_000, effort=[1.05]))  # hinf is dead
         deadline = time.monotonic() + 5
         while len(forwarded) < 50 and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.01)
@@ -210,7 +210,100 @@ def test_switching_away_from_a_dead_controller_resumes_the_loop(context):
         deadline = time.monotonic() + 5
         while len(forwarded) < 51 and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.01)
-        assert forwarded[-1] == (50_000_000, 2.5)
+        assert forwarded[-1] == (50_000_000, 1.05)
     finally:
         sel.destroy_node()
         probe.destroy_node()
+
+
+@pytest.mark.parametrize('name', ['hinf', 'switched'])
+def test_a_realtime_standby_tracks_commands_of_samples_it_did_not_answer(context, name):
+    """Under load each controller drops its own late encoder samples, so the active one's
+    forwarded commands may be for samples the standby never answered (issue 26: waiting
+    for a stamp both had answered left the switched node untracked while the rod was off,
+    and it wound up to 369.9 N m). The standby here answers the even milliseconds, the
+    active one's 0.05 N m is forwarded for the odd ones, the rod 0.3 rad off: the
+    standby's output stays on the forwarded command."""
+    from aeropend_control.nodes.hinf_node import HinfNode
+    from aeropend_control.nodes.switched_node import SwitchedNode
+    from inprocess import Capture, Feed, joint_bytes, params
+    make = {'hinf': lambda: HinfNode(context=context, parameter_overrides=params(
+        use_sim_time=True, output_topic='hinf/torque_command')),
+        'switched': lambda: SwitchedNode(context=context, parameter_overrides=params(
+            use_sim_time=True, output_topic='switched/torque_command', gains='published',
+            hysteresis=0.01, **{'rig.name': 'yamanaka2024'}))}   # (as yamanaka-swap)
+    node = make[name]()
+    try:
+        out = node.torque_pub = Capture('effort')
+        feed = Feed()
+        for k in range(200):
+            ns = k * 1_000_000
+            feed.send(node.reference_in.sub, joint_bytes(ns, position=[0.5235]), 'graph')
+            if k % 2 == 0:
+                feed.send(node.encoder_in.sub, joint_bytes(ns, position=[0.2235]), 'graph')
+            else:
+                feed.send(node.forwarded_in.sub, joint_bytes(ns, effort=[0.05]), 'graph')
+        tail = [tau for _, tau in out.out[-50:]]
+        assert max(abs(tau - 0.05) for tau in tail) < 1e-3, tail[-5:]
+    finally:
+        node.destroy_node()
+
+
+def test_a_swap_to_a_wound_up_or_untracking_controller_is_refused_with_its_reason(context):
+    """Issue 26: the selector accepted a swap to a switched node wound up to 369.9 N m,
+    then refused all its commands as implausible, and the rod spun down. Now the swap is
+    refused, in one line with the reason (the parameter's refusal: what `ros2 param
+    set` prints), while the controller's newest command was refused, is beyond what the
+    motors give (breganon2021: 2.195 N m, both propellers at 24 V), or differs from the
+    forwarded one by more than bump_tolerance (5 %: 0.11 N m); accepted once it tracks,
+    or with bumpless off."""
+    from inprocess import Capture, Feed, joint_bytes
+    sel = SelectorNode(context=context)
+    try:
+        sel.out = Capture('effort')
+        subs = {i.name.split('/')[-2]: i.sub for i in sel.inputs}
+        feed = Feed()
+        k = 0
+
+        def commands(switched_tau, n=5):
+            nonlocal k
+            for _ in range(n):
+                feed.send(subs['hinf'], joint_bytes(k * 1_000_000, effort=[0.3]), 'hinf')
+                feed.send(subs['switched'], joint_bytes(k * 1_000_000, effort=[switched_tau]),
+                          'switched')
+                k += 1
+
+        def swap():
+            (r,) = sel.set_parameters([Parameter('active_controller', value='switched')])
+            return r
+        for tau, why in ((369.9, 'its newest command was refused'),
+                         (-3.4, 'beyond what the motors give'),
+                         (0.3 + 0.12, 'is not tracking')):
+            commands(tau)
+            r = swap()
+            assert not r.successful and why in r.reason and '\n' not in r.reason, r.reason
+            assert sel.active == 'hinf'
+        commands(0.3 + 0.1)                        # within 0.11 N m: a bump it accepts
+        r = swap()
+        assert r.successful, r.reason
+        assert sel.active == 'switched'
+        (r,) = sel.set_parameters([Parameter('active_controller', value='hinf')])
+        assert r.successful, r.reason              # hinf forwarded 0.3, switched 0.4
+        commands(1.0)
+        assert not swap().successful
+        (r,) = sel.set_parameters([Parameter('bumpless', value=False)])
+        assert r.successful and swap().successful  # a naive swap, asked for
+        # hinf active again, then silent (dead) for ready_timeout while switched, not
+        # tracking, answers on: the swap that brings the motors back is not refused
+        (r,) = sel.set_parameters([Parameter('bumpless', value=True)])
+        (r,) = sel.set_parameters([Parameter('active_controller', value='hinf')])
+        assert r.successful, r.reason
+        commands(1.0)
+        assert not swap().successful
+        for _ in range(60):   # 60 ms of switched alone
+            feed.send(subs['switched'], joint_bytes(k * 1_000_000, effort=[1.0]), 'switched')
+            k += 1
+        r = swap()
+        assert r.successful, r.reason
+    finally:
+        sel.destroy_node()

@@ -21,16 +21,18 @@ Runtime swap: with ``output_topic`` set to ``<name>/torque_command``, a selector
 forwards one controller's command to ``torque_command``. Each controller then listens to
 that forwarded command and, with ``bumpless`` on, steers its own state so that its last
 output equals what really drove the plant (``track``): a no-op while it is the active one,
-output tracking while it is not, so at a switch the torque continues without a jump.
+output tracking while it is not, so at a switch the torque continues without a jump. (In
+realtime the newest forwarded command is tracked, whichever sample it answered: each
+controller drops its own late samples.)
 
-Anti-windup (``anti_windup``, on by default where ``compute`` uses it: hinf): while this
-controller drives the plant, it also listens to ``applied_torque``; when the torque the
+Anti-windup (``anti_windup``, on by default where ``compute`` uses it: hinf, switched):
+while this controller drives the plant, it also listens to ``applied_torque``; when the torque the
 rod really got for one of its samples fell short of the command by more than
 ``windup_tolerance`` for ``WINDUP_SAMPLES`` samples in a row (the motor saturated, its
 watchdog held it off, or the loop stalled and the plant stepped unpowered), the next
 sample is computed ``limited`` in that direction: the controller does not integrate an
 error its actuator cannot act on (conditional integration, see
-``hinf.DiscreteController.step``).
+``hinf.DiscreteController.step`` and ``switched.SwitchedController``).
 In lockstep the applied torque (and the forwarded command) of the last sample is awaited
 by stamp, so this stays deterministic; in realtime the newest one at or before it is
 used.
@@ -54,7 +56,8 @@ from collections import deque
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.inputs import GuardedInput, corroborate, follow_sim_time
+from aeropend_msgs_util.inputs import GuardedInput, corroborate, follow_sim_time, \
+    newest_stamps
 from aeropend_msgs_util.messages import NS_PER_S, JointSample
 from aeropend_msgs_util.params import Spec, ValidatedParameters
 from aeropend_msgs_util.plausible import SpeedCheck, pivot_sample
@@ -64,7 +67,8 @@ from aeropend_msgs_util.status import OK, WARN, Diagnostics, StateLog, Throttle
 from aeropend_plant.motor import plausible_torque_limit
 from aeropend_plant.rig_params import declare_rig
 
-#: encoder samples ahead of an awaited forwarded or applied torque after which it is given up
+#: encoder samples (or controller periods of sim time) ahead of an awaited forwarded or
+#: applied torque after which it is given up
 STALE_SAMPLES = 100
 #: encoder samples waiting for their inputs at most (lockstep), and stored stamps per input
 MAX_QUEUE = 1000
@@ -133,10 +137,11 @@ class ControllerNode(ValidatedParameters, Node):
         self.last_theta = 0.0
         self.forwarded: dict[int, float] = {}   # stamp -> torque the selector forwarded
         self.applied: dict[int, float] = {}     # stamp -> torque the rod got (anti-windup)
-        self.commanded: dict[int, float] = {}   # stamp -> our command
+        self.commanded: dict[int, float] = {}   # stamp -> our command (computed or held)
         self.answered = 0
         self.conditioned = 0                    # samples anti-windup acted on
         self.limited = 0   # +1/-1: the rod got less/more than our last command (anti-windup)
+        self.unpowered = False   # realtime: no applied torque at all for STALL_S
         self._short_dir, self._short_run = 0, 0   # its direction, and for how many samples
         self.overflow = 0
         self._waiting_since: float | None = None
@@ -174,8 +179,9 @@ class ControllerNode(ValidatedParameters, Node):
         corroborate(self.encoder_in, self.reference_in)
         self.inputs = [self.encoder_in, self.reference_in]
         self.forwarded_in = self.applied_in = None
+        # (before the first encoder sample a torque jump is held: nothing corroborates it)
         torque = dict(read=lambda d: pivot_sample(d, 'effort', self.torque_limit),
-                      clock_ns=lambda: [self.encoder_in.newest_seen])
+                      clock_ns=newest_stamps(self.encoder_in))
         if self.swappable:
             self.forwarded_in = GuardedInput(
                 self, JointState, 'torque_command', CONTROL_QOS,
@@ -314,14 +320,18 @@ class ControllerNode(ValidatedParameters, Node):
     def _forwarded_lockstep(self):
         """Lockstep: the forwarded command of our last sample; None if it cannot come any
         more (a later one came: one writer, in order; or the plant is far ahead: it
-        steps on zero torque once the active controller is dead); False while it is on
-        its way (a couple of encoder samples ahead is only message reordering)."""
+        steps on zero torque once the active controller is dead, or its stream went on
+        after a gap, say from a stray encoder sample stamped long before it, whose
+        answer no selector forwards); False while it is on its way (a couple of encoder
+        samples ahead is only message reordering)."""
         value = self.forwarded.get(self.last_compute_ns)
         if value is not None:
             return value
         # (Stamps beyond our newest encoder sample may be an old timeline's: no proof.)
-        if len(self.pending) > STALE_SAMPLES or any(
-                self.last_compute_ns < s <= self.last_encoder_ns for s in self.forwarded):
+        if (len(self.pending) > STALE_SAMPLES
+                or self.last_encoder_ns - self.last_compute_ns > STALE_SAMPLES * self.dt_ns
+                or any(self.last_compute_ns < s <= self.last_encoder_ns
+                       for s in self.forwarded)):
             return None
         return False
 
@@ -340,14 +350,15 @@ class ControllerNode(ValidatedParameters, Node):
         return False
 
     def _forwarded_realtime(self):
-        """Realtime: (stamp, torque) forwarded for the newest of our computed samples that
-        has one (not a held sample's: that would compare our own stale output)."""
-        if not self.forwarded:   # (not swappable: no walk through 0.1 s of commands)
+        """Realtime: (stamp, torque) of the newest forwarded command at or before our last
+        sample. Ours if it is one of our commands (computed or held: ``commanded``);
+        otherwise another controller's, though we may not have answered that sample at
+        all: under load each controller drops other late encoder samples, and waiting
+        for a stamp both answered left a standby untracked while the rod was 2 rad off,
+        winding the switched law up to 369.9 N m (issue 26)."""
+        if not self.forwarded:   # (not swappable: nothing to walk through)
             return None
-        for stamp in reversed(self.commanded):
-            if stamp in self.forwarded:
-                return stamp, self.forwarded[stamp]
-        return None
+        return self._newest_at_or_before(self.forwarded, self.last_compute_ns)
 
     def _applied_realtime(self):
         """Realtime: (stamp, torque) the rod got at or before our last sample, or (our last
@@ -357,7 +368,8 @@ class ControllerNode(ValidatedParameters, Node):
         wound the published K up for over ten seconds)."""
         newest = self._newest_at_or_before(self.applied, self.last_compute_ns)
         since = self.first_compute_ns if newest is None else newest[0]
-        if since is not None and self.last_compute_ns - since > STALL_NS:
+        self.unpowered = since is not None and self.last_compute_ns - since > STALL_NS
+        if self.unpowered:
             if newest is None and not self.applied_in.admitted:
                 self._log.warn('no applied', 'no applied_torque has come yet: not '
                                'integrating further into the limit (anti_windup:=false '
@@ -376,8 +388,12 @@ class ControllerNode(ValidatedParameters, Node):
                 if self.bumpless:   # another controller drove the plant
                     self.track(forwarded[1])   # (the selector forwards floats exactly)
                 return              # and its windup is not ours
-        elif self.swappable:
-            return                  # who drove the plant is not known
+        elif self.swappable and not self.unpowered:
+            # Who drove the plant is not known; but with no torque at all reaching the
+            # rod for STALL_S (realtime), nobody did: a hinf started behind a selector
+            # whose output Fast DDS matched with the motor 2.4 s late integrated that
+            # whole time, and the rod then took 14 s to rise to pi.
+            return
         if not self.anti_windup or applied is None or applied[0] not in self.commanded:
             return
         shortfall = self.commanded[applied[0]] - applied[1]
@@ -399,9 +415,18 @@ class ControllerNode(ValidatedParameters, Node):
             ns, theta = self.pending[0]
             if ns < self.next_sample_ns:
                 self.pending.popleft()
-                self._publish(ns)  # between samples: hold
+                self._hold(ns)
                 continue
             r = self._reference_at(ns)
+            if (r is None and self.reference_stamps and self.reference_stamps[0] > ns
+                    and not self.reference_in.timeline.held):
+                # The references (one writer, in order) are past this sample and none is
+                # at or before it: it has none and never will (a stray encoder sample
+                # stamped before the graph's stream): left unanswered, not waited for.
+                # (Unless a new timeline of them is being confirmed: it may have one.)
+                self.pending.popleft()
+                self.encoder_in.tally.add('unanswered (no reference)')
+                continue
             if r is None:
                 self._waiting_for_reference()
                 return  # the reference for this instant has not arrived yet
@@ -426,7 +451,7 @@ class ControllerNode(ValidatedParameters, Node):
     def _answer(self, ns: int, theta: float) -> None:
         """Realtime: answer this sample now, with whatever inputs are in."""
         if ns < self.next_sample_ns:
-            self._publish(ns)  # between samples: hold
+            self._hold(ns)
             return
         r = self._reference_now(ns)
         if r is None:
@@ -486,6 +511,12 @@ class ControllerNode(ValidatedParameters, Node):
         if not self.answered:
             self.state.set('commanding', f'first command at t = {ns / NS_PER_S:g} s')
         self.answered += 1
+
+    def _hold(self, ns: int) -> None:
+        """Between samples: the last output again (a command of ours too, so that its
+        forwarded copy is known for ours)."""
+        self.commanded[ns] = self.tau
+        self._publish(ns)
 
     def _publish(self, ns: int) -> None:
         self.torque_pub.publish(self._command.fill(ns, self.tau))
