@@ -268,6 +268,9 @@ def _central_above_optimum(p: control.StateSpace, factor: float) -> tuple[float,
     """gamma_opt of ``p`` by ``control.hinfsyn`` (slycot sb10ad), then slycot sb10fd's
     central controller at ``factor`` gamma_opt: returns (gamma, (Ak, Bk, Ck, Dk)).
     SlycotError propagates."""
+    import control
+    import slycot
+
     _k, _cl, gamma_opt, _rcond = control.hinfsyn(p, 1, 1)
     gamma = factor * float(gamma_opt)
     ak, bk, ck, dk, _rcond = slycot.sb10fd(p.nstates, p.ninputs, p.noutputs, 1, 1, gamma,
