@@ -16,9 +16,10 @@ switches, every sample driven after each, with a torque jump under ``MAX_JUMP``,
 loop settled before the swap back; every process stops on SIGINT with code 0, no
 traceback.
 
-A realtime test measures the machine as much as the graph: if the plant could not hold
-its rate (``machine_could_not_keep_up``), the test is skipped with the measured figures
-rather than failed or passed. Marked ``realtime``; about a minute and a half.
+A realtime test measures the machine as much as the graph: judged as test_byhand's are
+(``tools.byhand.HeadroomMonitor`` over the stretch from the first swap request), where the
+machine could not hold the rate the test is skipped with the measured figures rather
+than failed or passed. Marked ``realtime``; about a minute and a half.
 """
 
 from __future__ import annotations
@@ -28,16 +29,13 @@ import os
 import time
 
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
 from aeropend_control.tools.analysis import bag_metrics
 from aeropend_control.tools.byhand import README_ORDER, ByHandGraph
-from aeropend_msgs_util.loopstats import LoopStats
-from aeropend_msgs_util.qos import CONTROL_QOS
 
-from test_byhand import RATE_HZ, Observer, _stop_and_check
+from test_byhand import RATE_HZ, Observer, _finish, _judging_timeouts
 from test_byhand import byhand  # noqa: F401  (the fixture)
 
 pytestmark = pytest.mark.realtime
@@ -62,56 +60,6 @@ STAY_BAND = END_BAND = 0.2
 #: torque jump at each switch [N m]: under the selector's bump tolerance on this rig
 #: (5 % of 2.195 N m); a tracking standby is a few mN m off at most
 MAX_JUMP = 0.05
-#: headroom: the plant skipped sim time, kept under this much of wall time, had half its
-#: answers more than this many periods late, or more than 1 % later than the motor's
-#: watchdog allows (50 ms: the motors then go off and on, 150 times in a minute under
-#: stress-ng plus a load of 20, where a run that holds trips them a few times at most)
-MIN_SIM_PER_WALL, MAX_P50_PERIODS, MAX_P99_MS = 0.9, 2.0, 50.0
-
-
-class Headroom:
-    """What the plant says of its loop (its /diagnostics: loop figures, sim time
-    skipped), and sim time against wall time from the observer's clock."""
-
-    def __init__(self, observer: Observer) -> None:
-        self.observer, self.plant = observer, None
-        observer.node.create_subscription(DiagnosticArray, '/diagnostics', self._on,
-                                          CONTROL_QOS)
-
-    def _on(self, msg) -> None:
-        for status in msg.status:
-            if status.name == '/plant':
-                self.plant = {kv.key: kv.value for kv in status.values}
-
-    def figures(self) -> dict:
-        (w0, s0), (w1, s1) = self.observer.first, self.observer.last
-        out = {'sim_per_wall': round((s1 - s0) * 1e-9 / (w1 - w0), 3)}
-        if self.plant:
-            out['sim_skipped_s'] = float(self.plant.get('sim time skipped', 0.0))
-            if 'loop published' in self.plant:
-                loop = LoopStats.figures({k[5:]: v for k, v in self.plant.items()
-                                          if k.startswith('loop ')})
-                out.update(late_fraction=round(loop['late_fraction'] or 0.0, 3),
-                           p50_ms=round(loop.get('p50_us', math.nan) / 1e3, 2),
-                           p99_ms=round(loop.get('p99_us', math.nan) / 1e3, 1))
-        return out
-
-
-def machine_could_not_keep_up(headroom: Headroom) -> str | None:
-    """Why this run measured the machine rather than the graph (with the figures), or
-    None if the plant held its rate. (The seam where a shared headroom reading goes.)"""
-    f = headroom.figures()
-    period_ms = 1e3 / RATE_HZ
-    if (f['sim_per_wall'] < MIN_SIM_PER_WALL or f.get('sim_skipped_s', 0.0) > 0.0
-            or f.get('p50_ms', 0.0) > MAX_P50_PERIODS * period_ms
-            or f.get('p99_ms', 0.0) > MAX_P99_MS):
-        return (f'the machine could not hold {RATE_HZ:g} Hz (load {os.getloadavg()[0]:.1f}): '
-                f'{f}; bounds: sim/wall >= {MIN_SIM_PER_WALL}, no sim time skipped, p50 <= '
-                f'{MAX_P50_PERIODS:g} periods ({MAX_P50_PERIODS * period_ms:g} ms), p99 <= '
-                f'{MAX_P99_MS:g} ms')
-    return None
-
-
 @pytest.fixture
 def swap_graph(byhand):
     """test_byhand's graph (plant, hinf at RATE_HZ, the step at STEP_S, a recorder), and
@@ -151,33 +99,31 @@ def _hold(observer: Observer, graph: ByHandGraph, seconds: float) -> float:
 
 def test_a_realtime_swap_hinf_switched_hinf_keeps_the_rod_up(swap_graph):
     graph, observer, bag = swap_graph
-    headroom = Headroom(observer)
-    try:
-        worst, switches = _swap_block(graph, observer, bag)
-    except AssertionError:
-        skip = machine_could_not_keep_up(headroom)
-        if skip:
-            pytest.skip(skip)
-        raise
-    skip = machine_could_not_keep_up(headroom)
-    if skip:
-        pytest.skip(skip)
+    with _judging_timeouts(graph, observer):
+        worst, start, start_sim = _swap_block(graph, observer)
+    headroom = _finish(graph, observer, start, start_sim)
     for target, (stayed, end) in worst.items():
+        why = headroom.miss_reason(stayed, STAY_BAND)
+        if why:
+            pytest.skip(f'under {target}: {why}')
         assert stayed < STAY_BAND, f'under {target} the rod went {stayed:.3f} rad from pi'
         assert end < END_BAND, f'under {target} the rod ends {end:.3f} rad from pi'
+    switches = bag_metrics(bag, {'kind': 'swap'})['switches']
     assert len(switches) == 2, switches
     for sw in switches:
         assert sw['forwarded_after'] > 0.95 and abs(sw['torque_jump']) < MAX_JUMP, sw
     assert switches[1]['settled_before'], switches[1]   # (switched held it at pi)
     print(f'swap: rod off pi at most / at the end {worst}, jumps '
           f'{[round(s["torque_jump"], 5) for s in switches]} N m, headroom '
-          f'{headroom.figures()}, load {os.getloadavg()}')
+          f'{headroom.describe()}, load {os.getloadavg()}')
 
 
-def _swap_block(graph: ByHandGraph, observer: Observer, bag):
+def _swap_block(graph: ByHandGraph, observer: Observer):
     """The README's swap block, from the by-hand graph holding the rod up; returns, for
     each swap made (none after one that lost the rod), the largest |theta - pi| over
-    HOLD_S after it and the one at the end, and the bag's swap metrics."""
+    HOLD_S after it and the one at the end, and where the stretch judged began (a
+    headroom mark, and its sim time: the first swap request). The graph is left
+    running, for ``_finish`` to stop and judge."""
     graph.start(*README_ORDER)
     _wait_up(observer, graph, 'the rod up at pi (the first block)')
     graph.start('selector', 'switched')
@@ -205,6 +151,8 @@ def _swap_block(graph: ByHandGraph, observer: Observer, bag):
     assert not refused.successful and 'unknown controller' in refused.reason
     assert '\n' not in refused.reason
     worst = {}
+    start = observer.judged_from = observer.headroom.mark()
+    start_sim = observer.sim_ns * 1e-9
     for target in ('switched', 'hinf'):
         _wait_up(observer, graph, f'the rod settled before the swap to {target}')
         result = set_active(target)
@@ -212,5 +160,4 @@ def _swap_block(graph: ByHandGraph, observer: Observer, bag):
         worst[target] = (_hold(observer, graph, HOLD_S), abs(observer.theta - math.pi))
         if max(worst[target]) >= STAY_BAND:
             break   # (the rod is not up: nothing to swap back from)
-    _stop_and_check(graph)
-    return worst, bag_metrics(bag, {'kind': 'swap'})['switches']
+    return worst, start, start_sim
