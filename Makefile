@@ -1,8 +1,9 @@
 # make setup: .venv (Python 3.11) with the pinned requirements (requirements.txt, which
 #             includes requirements-ros.txt), then colcon-build ros2_ws.
 # make demo:  the main job (breganon-pi-step, lockstep, separate processes, recorded).
-# make test:  the test suite, why any test skipped (a by-hand test on a machine that could
-#             not hold the rate says it with its figures), and its 20 slowest tests.
+# make test:  the test suite (on two workers, then the realtime tests alone), why any test
+#             skipped (a by-hand test on a machine that could not hold the rate says it
+#             with its figures), and the slowest tests.
 PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -38,8 +39,12 @@ ros2_ws/install/.built: $(VENV)/.installed $(SOURCES)
 demo: setup
 	$(VENV)/bin/aeropend scenario $(SCENARIO) --out out/$(SCENARIO)
 
+# The tests that run no realtime graph run on two workers (each claims its own ROS domain;
+# lockstep runs are deterministic, so sharing the cores makes them slower, not different);
+# the by-hand realtime tests then run alone, so that they measure the graph, not the suite.
 test: setup
-	$(PY) -m pytest tests -q -rs --durations=20
+	$(PY) -m pytest tests -q -rs --durations=15 -m "not realtime" -n 2
+	$(PY) -m pytest tests -q -rs --durations=10 -m realtime
 
 bench: setup
 	$(VENV)/bin/aeropend bench
