@@ -37,14 +37,24 @@ from sensor_msgs.msg import JointState
 
 from aeropend_msgs_util.loopstats import LoopStats
 
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                 reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 DT_NS = 1_000_000
 #: realtime: seconds run before the figures count (the project's graph is measured so too)
 WARM_UP_S = 2.0
 ROLES = ('reference', 'controller', 'motor', 'recorder')
-TOPICS = (('encoder', JointState), ('reference', JointState), ('torque_command', JointState),
-          ('applied_torque', JointState), ('motor_voltages', JointState), ('/clock', Clock))
+TOPICS = (
+    ('encoder', JointState),
+    ('reference', JointState),
+    ('torque_command', JointState),
+    ('applied_torque', JointState),
+    ('motor_voltages', JointState),
+    ('/clock', Clock),
+)
 
 
 def _stamped(ns: int, names, position=(), effort=()) -> JointState:
@@ -88,7 +98,7 @@ class Plant(Node):
         if self.done:
             return
         if self.warm is None and time.monotonic() - self.t0 >= WARM_UP_S:
-            self.warm = self.stats.snapshot()   # figures from here on
+            self.warm = self.stats.snapshot()  # figures from here on
         if time.monotonic() - self.t0 >= self.limit + WARM_UP_S:
             self.t1, self.done = time.monotonic(), True
             return
@@ -122,7 +132,7 @@ class Reference(Node):
 class Controller(Node):
     def __init__(self):
         super().__init__('controller')
-        self.waiting = ({}, {})   # encoder stamps, reference stamps not yet paired
+        self.waiting = ({}, {})  # encoder stamps, reference stamps not yet paired
         self.pub = self.create_publisher(JointState, 'torque_command', QOS)
         self.create_subscription(JointState, 'encoder', lambda m: self.on(m, 0), QOS)
         self.create_subscription(JointState, 'reference', lambda m: self.on(m, 1), QOS)
@@ -161,13 +171,13 @@ class Recorder(Node):
         self.count += 1
 
 
-NODES = {'reference': Reference, 'controller': Controller, 'motor': Motor,
-         'recorder': Recorder}
+NODES = {'reference': Reference, 'controller': Controller, 'motor': Motor, 'recorder': Recorder}
 
 
 def _spin_until(executor, condition, timeout: float) -> bool:
     end = time.monotonic() + timeout
     from rclpy.task import Future
+
     never = Future()
     while not condition():
         if time.monotonic() > end:
@@ -193,17 +203,21 @@ def run(mode: str, layout: str, amount: float) -> dict:
     for n in nodes:
         executor.add_node(n)
     try:
+
         def matched():
-            return (plant.encoder.get_subscription_count() >= 2
-                    and plant.clock.get_subscription_count() >= 2
-                    and plant.count_publishers('applied_torque') >= 1)
+            return (
+                plant.encoder.get_subscription_count() >= 2
+                and plant.clock.get_subscription_count() >= 2
+                and plant.count_publishers('applied_torque') >= 1
+            )
+
         if not _spin_until(executor, matched, 60.0):
             raise RuntimeError('bare chain: the graph did not match within 60 s')
         # the other endpoints (between the other processes) match too
         _spin_until(executor, lambda: False, 1.0 if others else 0.2)
         plant.start()
         _spin_until(executor, lambda: plant.done, amount * 10 + 60)
-        _spin_until(executor, lambda: False, 0.2)   # the last answers
+        _spin_until(executor, lambda: False, 0.2)  # the last answers
         wall = plant.t1 - plant.t0 - (WARM_UP_S if realtime else 0.0)
         out = {'bare': True, 'mode': mode, 'layout': layout, 'wall_s': round(wall, 3)}
         if realtime:

@@ -47,6 +47,7 @@ WARM_UP_S = 2.0
 
 # -- processes --------------------------------------------------------------------------
 
+
 def _cpu_s(pid: int) -> float:
     fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
@@ -64,8 +65,13 @@ def _env(domain: int) -> dict:
 
 
 def _bare(mode: str, layout: str, amount: float, domain: int) -> dict:
-    out = subprocess.run([sys.executable, str(HERE / 'bare_chain.py'), mode, layout, str(amount)],
-                         env=_env(domain), capture_output=True, text=True, timeout=amount * 10 + 120)
+    out = subprocess.run(
+        [sys.executable, str(HERE / 'bare_chain.py'), mode, layout, str(amount)],
+        env=_env(domain),
+        capture_output=True,
+        text=True,
+        timeout=amount * 10 + 120,
+    )
     if out.returncode != 0:
         raise RuntimeError(f'bare chain {mode} {layout} failed: {out.stderr[-500:]}')
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -73,27 +79,35 @@ def _bare(mode: str, layout: str, amount: float, domain: int) -> dict:
 
 # -- lockstep ---------------------------------------------------------------------------
 
+
 def lockstep(steps: int, domain: int) -> dict:
     from aeropend_control.tools.scenario import load_scenario, run
+
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     # (without viz: the bare chain has the loop's topology, and viz is no part of the loop)
-    sc = dataclasses.replace(load_scenario('breganon-pi-step'), duration=steps / 1000.0,
-                             viz=False)
+    sc = dataclasses.replace(load_scenario('breganon-pi-step'), duration=steps / 1000.0, viz=False)
     ours, bare = {}, {}
     for layout, in_process in (('one_process', True), ('separate_processes', False)):
         bare[layout] = _bare('lockstep', 'one' if in_process else 'procs', steps, domain)[
-            'steps_per_s']
+            'steps_per_s'
+        ]
         timing: dict = {}
         with tempfile.TemporaryDirectory() as tmp:
             run(sc, Path(tmp), in_process=in_process, log=lambda *_: None, timing=timing)
         ours[layout] = round(timing['steps'] / timing['wall_s'], 1)
-        print(f'lockstep, {layout.replace("_", " "):18s}: {ours[layout]:7.0f} steps/s, bare '
-              f'chain {bare[layout]:7.0f}: ratio {ours[layout] / bare[layout]:.2f}')
-    return {'lockstep_steps_per_s': ours, 'bare_steps_per_s': bare,
-            'ratio': {k: round(ours[k] / bare[k], 3) for k in ours}}
+        print(
+            f'lockstep, {layout.replace("_", " "):18s}: {ours[layout]:7.0f} steps/s, bare '
+            f'chain {bare[layout]:7.0f}: ratio {ours[layout] / bare[layout]:.2f}'
+        )
+    return {
+        'lockstep_steps_per_s': ours,
+        'bare_steps_per_s': bare,
+        'ratio': {k: round(ours[k] / bare[k], 3) for k in ours},
+    }
 
 
 # -- realtime ---------------------------------------------------------------------------
+
 
 class _Diagnostics:
     """The plant's newest loop snapshot, read from ``/diagnostics``."""
@@ -104,6 +118,7 @@ class _Diagnostics:
         from rclpy.experimental import EventsExecutor
         from diagnostic_msgs.msg import DiagnosticArray
         from aeropend_msgs_util.qos import CONTROL_QOS
+
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node('bench_observer', context=self.context)
@@ -117,8 +132,9 @@ class _Diagnostics:
             if status.name == '/plant':
                 values = {kv.key: kv.value for kv in status.values}
                 if 'loop published' in values:
-                    self.loop = {k[len('loop '):]: v for k, v in values.items()
-                                 if k.startswith('loop ')}
+                    self.loop = {
+                        k[len('loop ') :]: v for k, v in values.items() if k.startswith('loop ')
+                    }
 
     def spin(self, seconds: float, until=lambda: False) -> None:
         end = time.monotonic() + seconds
@@ -127,6 +143,7 @@ class _Diagnostics:
 
     def close(self) -> None:
         import rclpy
+
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
@@ -137,25 +154,42 @@ def realtime_ours(layout: str, seconds: float, domain: int) -> dict:
     from aeropend_control.tools.byhand import README_ORDER, ByHandGraph
     from aeropend_control.tools.scenario import executable
     from aeropend_msgs_util.loopstats import LoopStats
+
     diagnostics = _Diagnostics(domain)
     with tempfile.TemporaryDirectory() as tmp:
         bag = str(Path(tmp) / 'bag')
         if layout == 'separate_processes':
-            graph = ByHandGraph(Path(tmp) / 'logs', {'hinf': {'design': 'published'},
-                                                     'recorder': {'bag_dir': bag}},
-                                {'ROS_DOMAIN_ID': str(domain),
-                                 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+            graph = ByHandGraph(
+                Path(tmp) / 'logs',
+                {'hinf': {'design': 'published'}, 'recorder': {'bag_dir': bag}},
+                {'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'},
+            )
             graph.start(*README_ORDER)
             pids = {n: p.popen.pid for n, p in graph.procs.items()}
         else:
             proc = subprocess.Popen(
-                [str(executable('aeropend_control', 'graph')), '--ros-args', '-p',
-                 'use_sim_time:=true', '-p', f'bag_dir:={bag}', '-p', 'design:=published'],
-                env=_env(domain), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                [
+                    str(executable('aeropend_control', 'graph')),
+                    '--ros-args',
+                    '-p',
+                    'use_sim_time:=true',
+                    '-p',
+                    f'bag_dir:={bag}',
+                    '-p',
+                    'design:=published',
+                ],
+                env=_env(domain),
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
             pids = {'graph': proc.pid}
         try:
-            diagnostics.spin(60.0, until=lambda: diagnostics.loop is not None
-                             and int(diagnostics.loop['published']) > 0)
+            diagnostics.spin(
+                60.0,
+                until=lambda: (
+                    diagnostics.loop is not None and int(diagnostics.loop['published']) > 0
+                ),
+            )
             if diagnostics.loop is None:
                 raise RuntimeError(f'realtime {layout}: the plant never reported its loop')
             diagnostics.spin(WARM_UP_S)
@@ -185,24 +219,31 @@ def realtime(seconds: float, domain: int) -> dict:
     for layout, bare_layout in (('one_process', 'one'), ('separate_processes', 'procs')):
         bare = _bare('realtime', bare_layout, seconds, domain)
         ours = realtime_ours(layout, seconds, domain)
-        out[layout] = {**ours, 'bare': {k: bare.get(k) for k in (
-            'late_fraction', 'p50_us', 'p99_us', 'max_us')}}
-        print(f'realtime 1 kHz, {layout.replace("_", " "):18s}: late {ours["late_fraction"]:.1%} '
-              f'(bare {bare["late_fraction"]:.1%}), sensor to actuator p50 '
-              f'{ours.get("p50_us", math.nan):.0f} / p99 {ours.get("p99_us", math.nan):.0f} / max '
-              f'{ours["max_us"]:.0f} us (bare {bare.get("p50_us", math.nan):.0f} / '
-              f'{bare.get("p99_us", math.nan):.0f} / {bare["max_us"]:.0f}); CPU % '
-              f'{ours["cpu_percent"]}; RSS MB/min {ours["rss_growth_mb_per_min"]}')
+        out[layout] = {
+            **ours,
+            'bare': {k: bare.get(k) for k in ('late_fraction', 'p50_us', 'p99_us', 'max_us')},
+        }
+        print(
+            f'realtime 1 kHz, {layout.replace("_", " "):18s}: late {ours["late_fraction"]:.1%} '
+            f'(bare {bare["late_fraction"]:.1%}), sensor to actuator p50 '
+            f'{ours.get("p50_us", math.nan):.0f} / p99 {ours.get("p99_us", math.nan):.0f} / max '
+            f'{ours["max_us"]:.0f} us (bare {bare.get("p50_us", math.nan):.0f} / '
+            f'{bare.get("p99_us", math.nan):.0f} / {bare["max_us"]:.0f}); CPU % '
+            f'{ours["cpu_percent"]}; RSS MB/min {ours["rss_growth_mb_per_min"]}'
+        )
     return out
 
 
 # -- start-up ---------------------------------------------------------------------------
 
+
 def first_output(domain: int, repeats: int) -> dict:
     """Each node's time to first output, quiet and loaded (``first_output.py``)."""
     import importlib.util
-    spec = importlib.util.spec_from_file_location('aeropend_first_output',
-                                                  HERE / 'first_output.py')
+
+    spec = importlib.util.spec_from_file_location(
+        'aeropend_first_output', HERE / 'first_output.py'
+    )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module.measure(domain, repeats)
@@ -210,12 +251,13 @@ def first_output(domain: int, repeats: int) -> dict:
 
 # -- design, bags, kernels --------------------------------------------------------------
 
+
 def hinf_synthesis_s() -> float:
     from aeropend_control import hinf
     from aeropend_plant.rig import load_rig
+
     rig = load_rig('breganon2021')
-    runs = sorted(timeit.repeat(lambda: hinf.design('central', rig.J, rig.b), number=1,
-                                repeat=5))
+    runs = sorted(timeit.repeat(lambda: hinf.design('central', rig.J, rig.b), number=1, repeat=5))
     print(f'H-infinity synthesis (central): {runs[2] * 1e3:6.1f} ms (median of 5)')
     return runs[2]
 
@@ -223,10 +265,12 @@ def hinf_synthesis_s() -> float:
 def lmi_design_s() -> float:
     from aeropend_control import switched
     from aeropend_plant.rig import load_rig
+
     rig = load_rig('yamanaka2024')
     runs = sorted(timeit.repeat(lambda: switched.design_for_rig(rig), number=1, repeat=5))
-    print(f'LMI design (yamanaka2024), cvxpy set-up included: {runs[2] * 1e3:6.1f} ms '
-          f'(median of 5)')
+    print(
+        f'LMI design (yamanaka2024), cvxpy set-up included: {runs[2] * 1e3:6.1f} ms (median of 5)'
+    )
     return runs[2]
 
 
@@ -236,11 +280,17 @@ def write_synthetic_bag(bag_dir: Path, seconds: float = 60.0, rate_hz: int = 100
     encoders (mcap_ros2's bytes, which rosbags reads too). Returns the message count."""
     from aeropend_msgs_util import cdr
     from aeropend_msgs_util.bag import BagWriter
+
     js, ns = 'sensor_msgs/msg/JointState', '/bench'
     with BagWriter(bag_dir) as bag:
         bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
-        for topic in ('encoder', 'reference', 'torque_command', 'applied_torque',
-                      'motor_voltages'):
+        for topic in (
+            'encoder',
+            'reference',
+            'torque_command',
+            'applied_torque',
+            'motor_voltages',
+        ):
             bag.add_topic(f'{ns}/{topic}', js)
         bag.add_topic(f'{ns}/switching_index', 'std_msgs/msg/Int32')
         for k in range(int(seconds * rate_hz)):
@@ -248,13 +298,17 @@ def write_synthetic_bag(bag_dir: Path, seconds: float = 60.0, rate_hz: int = 100
             sec, nanosec = divmod(t_ns, 1_000_000_000)
             y, u = math.sin(k * 1e-3), 0.1 * math.cos(k * 1e-3)
             bag.write('/clock', b'\x00\x01\x00\x00' + struct.pack('<iI', sec, nanosec), t_ns)
-            for topic, kw in (('encoder', {'position': [y]}), ('reference', {'position': [1.0]}),
-                              ('torque_command', {'effort': [u]}),
-                              ('applied_torque', {'effort': [u]}),
-                              ('motor_voltages', {'effort': [max(u, 0) * 20, 0.0]})):
+            for topic, kw in (
+                ('encoder', {'position': [y]}),
+                ('reference', {'position': [1.0]}),
+                ('torque_command', {'effort': [u]}),
+                ('applied_torque', {'effort': [u]}),
+                ('motor_voltages', {'effort': [max(u, 0) * 20, 0.0]}),
+            ):
                 names = ['left_motor', 'right_motor'] if topic == 'motor_voltages' else ['pivot']
-                bag.write(f'{ns}/{topic}', cdr.encode_joint_state(sec, nanosec, name=names, **kw),
-                          t_ns)
+                bag.write(
+                    f'{ns}/{topic}', cdr.encode_joint_state(sec, nanosec, name=names, **kw), t_ns
+                )
             bag.write(f'{ns}/switching_index', cdr.encode_int32(1 + k % 8), t_ns)
         return bag.message_count
 
@@ -262,6 +316,7 @@ def write_synthetic_bag(bag_dir: Path, seconds: float = 60.0, rate_hz: int = 100
 def bag_read_msgs_per_s(seconds: float = 60.0) -> float:
     """Messages per second that ``analysis.load_series`` reads from a 60 s, 1 kHz bag."""
     from aeropend_control.tools.analysis import load_series
+
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / 'bag'
         count = write_synthetic_bag(bag, seconds)
@@ -272,8 +327,10 @@ def bag_read_msgs_per_s(seconds: float = 60.0) -> float:
             load_series(bag)
             runs.append(time.perf_counter() - t0)
         wall = sorted(runs)[1]
-    print(f'bag read: {count / wall:9.0f} messages/s ({count} messages, {size / 1e6:.0f} MB, '
-          f'{seconds:g} s at 1 kHz, load_series in {wall:.2f} s, median of 3)')
+    print(
+        f'bag read: {count / wall:9.0f} messages/s ({count} messages, {size / 1e6:.0f} MB, '
+        f'{seconds:g} s at 1 kHz, load_series in {wall:.2f} s, median of 3)'
+    )
     return count / wall
 
 
@@ -282,15 +339,18 @@ def kernels_us() -> dict:
     from aeropend_plant.model import Pendulum
     from aeropend_plant.motor import MotorAllocator
     from aeropend_plant.rig import load_rig
+
     rig = load_rig('breganon2021')
     p = Pendulum(rig, 0.1, 0.0, 10)
     m = MotorAllocator('differential', left_fit=rig.left_fit, right_fit=rig.right_fit)
     c = hinf.DiscreteController(*hinf.discretize(hinf.published_design(), 1e-3))
     n, out = 2000, {}
-    for key, fn in (('plant_sample', lambda: p.advance(0.1, 1e-3)),
-                    ('motor_allocation', lambda: m.allocate(0.3)),
-                    ('motor_allocation_saturated', lambda: m.allocate(5.0)),
-                    ('hinf_step', lambda: c.step(0.01))):
+    for key, fn in (
+        ('plant_sample', lambda: p.advance(0.1, 1e-3)),
+        ('motor_allocation', lambda: m.allocate(0.3)),
+        ('motor_allocation_saturated', lambda: m.allocate(5.0)),
+        ('hinf_step', lambda: c.step(0.01)),
+    ):
         out[key] = round(timeit.timeit(fn, number=n) / n * 1e6, 2)
     print(f'per sample [us]: {out}')
     return out
@@ -304,6 +364,7 @@ def batch_speed(quick: bool) -> dict:
     from aeropend_control.tools import sweep
     from aeropend_plant.rig import load_rig
     from threadpoolctl import threadpool_limits
+
     rig, dt = load_rig('yamanaka2024'), 1e-3
     n, seconds = (500, 1.0) if quick else (2000, 2.0)
     plants = sweep.random_rigs(rig, n, seed=1)
@@ -311,43 +372,71 @@ def batch_speed(quick: bool) -> dict:
     out = {}
     with threadpool_limits(1):
         for name, u0 in (('switched-published', None), ('hinf-integral', None)):
-            alone = sweep.make_controller(name, u0, rig, dt)   # (designed before timing)
+            alone = sweep.make_controller(name, u0, rig, dt)  # (designed before timing)
             t0 = time.perf_counter()
             simulate(plants[0], alone, profile.value, seconds, dt, theta_init=initial)
             one = seconds / dt / (time.perf_counter() - t0)
             controller = batch.batch_controller(sweep.make_controller(name, u0, rig, dt), n)
             t0 = time.perf_counter()
-            batch.simulate(batch.RigArrays.of(plants), controller, profile.value, seconds, dt,
-                           theta_init=initial)
+            batch.simulate(
+                batch.RigArrays.of(plants),
+                controller,
+                profile.value,
+                seconds,
+                dt,
+                theta_init=initial,
+            )
             many = n * seconds / dt / (time.perf_counter() - t0)
-            out[name] = {'per_case_steps_per_s': round(one), 'batch_steps_per_s': round(many),
-                         'batch_size': n, 'ratio': round(many / one, 1)}
-            print(f'batch, {name:18s}: {many:9.0f} plant steps/s in batches of {n}, one at a '
-                  f'time {one:7.0f}: {many / one:.0f}x (one core)')
+            out[name] = {
+                'per_case_steps_per_s': round(one),
+                'batch_steps_per_s': round(many),
+                'batch_size': n,
+                'ratio': round(many / one, 1),
+            }
+            print(
+                f'batch, {name:18s}: {many:9.0f} plant steps/s in batches of {n}, one at a '
+                f'time {one:7.0f}: {many / one:.0f}x (one core)'
+            )
     return out
 
 
 def machine() -> dict:
-    model = next((line.split(':', 1)[1].strip() for line in
-                  Path('/proc/cpuinfo').read_text().splitlines()
-                  if line.startswith('model name')), platform.processor())
+    model = next(
+        (
+            line.split(':', 1)[1].strip()
+            for line in Path('/proc/cpuinfo').read_text().splitlines()
+            if line.startswith('model name')
+        ),
+        platform.processor(),
+    )
     import importlib.metadata as md
-    return {'cpu': model, 'cores': os.cpu_count(), 'python': platform.python_version(),
-            'rclpy': md.version('ros-jazzy-rclpy'), 'kernel': platform.release()}
+
+    return {
+        'cpu': model,
+        'cores': os.cpu_count(),
+        'python': platform.python_version(),
+        'rclpy': md.version('ros-jazzy-rclpy'),
+        'kernel': platform.release(),
+    }
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='aeropend bench', description=__doc__.splitlines()[0])
     ap.add_argument('--quick', action='store_true', help='10 s realtime runs, fewer steps')
     ap.add_argument('--json', action='store_true', help='only the JSON line')
-    ap.add_argument('--duration', type=float, default=None,
-                    help='seconds of each realtime run (60; 10 with --quick)')
+    ap.add_argument(
+        '--duration',
+        type=float,
+        default=None,
+        help='seconds of each realtime run (60; 10 with --quick)',
+    )
     args = ap.parse_args(argv)
     if args.duration is not None and not args.duration > 0:
         ap.error(f'--duration must be > 0, got {args.duration}')
     if args.json:
-        sys.stdout = open(os.devnull, 'w')   # the figures' lines; the JSON goes to the real one
+        sys.stdout = open(os.devnull, 'w')  # the figures' lines; the JSON goes to the real one
     from aeropend_msgs_util.isolation import claim_domain
+
     domain = claim_domain()
     seconds = args.duration or (10.0 if args.quick else 60.0)
     result = {'machine': machine(), 'quick': args.quick, 'realtime_seconds': seconds}

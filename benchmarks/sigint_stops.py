@@ -21,10 +21,11 @@ from aeropend_msgs_util.isolation import claim_domain
 
 
 def one_round(folder: Path, domain: int) -> list[str]:
-    graph = ByHandGraph(folder / 'logs', {'hinf': {'design': 'published'},
-                                          'recorder': {'bag_dir': str(folder / 'bag')}},
-                        {'ROS_DOMAIN_ID': str(domain),
-                         'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+    graph = ByHandGraph(
+        folder / 'logs',
+        {'hinf': {'design': 'published'}, 'recorder': {'bag_dir': str(folder / 'bag')}},
+        {'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'},
+    )
     problems = []
     try:
         graph.start(*README_ORDER)
@@ -34,7 +35,7 @@ def one_round(folder: Path, domain: int) -> list[str]:
                 problems.append(f'no command within 60 s (dead: {graph.dead()})')
                 break
             time.sleep(0.1)
-        time.sleep(0.3)   # the loop runs a moment (what is interrupted is the point)
+        time.sleep(0.3)  # the loop runs a moment (what is interrupted is the point)
         for name, code, seconds in graph.interrupt(timeout=10.0):
             if code != 0:
                 problems.append(f'{name} exited with {code}')
@@ -42,12 +43,16 @@ def one_round(folder: Path, domain: int) -> list[str]:
                 problems.append(f'{name} took {seconds:.1f} s to stop')
         for name, text in graph.logs().items():
             if 'Traceback' in text:
-                problems.append(f'{name} printed a traceback: {text[text.index("Traceback"):][:300]}')
+                problems.append(
+                    f'{name} printed a traceback: {text[text.index("Traceback") :][:300]}'
+                )
             for line in text.splitlines():
-                if 'tearing down took' in line:   # the last resort of spin.run_nodes
+                if 'tearing down took' in line:  # the last resort of spin.run_nodes
                     problems.append(f'{name}: {line}')
-            if 'most recent call first' in text:   # faulthandler's dump of a hung teardown
-                problems.append(f'{name} hung in teardown:\n{text[text.index("Thread 0x"):][:3000]}')
+            if 'most recent call first' in text:  # faulthandler's dump of a hung teardown
+                problems.append(
+                    f'{name} hung in teardown:\n{text[text.index("Thread 0x") :][:3000]}'
+                )
     finally:
         graph.close()
     return problems
@@ -65,8 +70,16 @@ def main(argv=None) -> int:
             print(f'round {i}: {p}', flush=True)
         if problems:
             failed.append(i)
-    print(json.dumps({'rounds': rounds, 'rounds_with_problems': len(failed),
-                      'failed_rounds': failed, 'wall_s': round(time.monotonic() - t0, 1)}))
+    print(
+        json.dumps(
+            {
+                'rounds': rounds,
+                'rounds_with_problems': len(failed),
+                'failed_rounds': failed,
+                'wall_s': round(time.monotonic() - t0, 1),
+            }
+        )
+    )
     return 1 if failed else 0
 
 

@@ -14,10 +14,12 @@ def ros_domain(monkeypatch):
     discovery, for in- and multi-process tests alike; AMENT_PREFIX_PATH set as sourcing
     a workspace would."""
     from aeropend_msgs_util.isolation import claim_domain, release_domain
+
     domain = claim_domain(os.getpid() + next(_domains))
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     import sys
+
     monkeypatch.setenv('AMENT_PREFIX_PATH', os.environ.get('AMENT_PREFIX_PATH', sys.prefix))
     yield domain
     release_domain(domain)
@@ -28,6 +30,7 @@ def context(ros_domain):
     """An rclpy Context of the test's own, initialized on its domain."""
     import rclpy
     from rclpy.context import Context
+
     ctx = Context()
     rclpy.init(context=ctx, domain_id=ros_domain)
     yield ctx
@@ -36,5 +39,7 @@ def context(ros_domain):
 
 def pytest_configure(config):
     config.addinivalue_line(
-        'markers', 'realtime: the by-hand graph as separate processes in realtime (about a '
-        'minute and a half; deselect with -m "not realtime")')
+        'markers',
+        'realtime: the by-hand graph as separate processes in realtime (about a '
+        'minute and a half; deselect with -m "not realtime")',
+    )

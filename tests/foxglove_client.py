@@ -28,10 +28,10 @@ MESSAGE_DATA = 0x01
 class Session:
     subprotocol: str | None = None
     server_info: dict | None = None
-    channels: dict[int, dict] = field(default_factory=dict)      # id -> advertised channel
+    channels: dict[int, dict] = field(default_factory=dict)  # id -> advertised channel
     messages: dict[str, list[tuple[int, bytes]]] = field(default_factory=dict)  # topic ->
     statuses: list[dict] = field(default_factory=list)
-    subscribed: set[str] = field(default_factory=set)             # topics asked for
+    subscribed: set[str] = field(default_factory=set)  # topics asked for
     closed_by_server: bool = False
 
     def channel(self, topic: str) -> dict:
@@ -39,8 +39,9 @@ class Session:
         return c
 
 
-async def _session(url: str, topics: set[str] | None, out: Session, stop: threading.Event,
-                   connect_timeout: float) -> None:
+async def _session(
+    url: str, topics: set[str] | None, out: Session, stop: threading.Event, connect_timeout: float
+) -> None:
     deadline = time.monotonic() + connect_timeout
     while True:
         try:
@@ -70,7 +71,7 @@ async def _session(url: str, topics: set[str] | None, out: Session, stop: thread
                     for c in doc['channels']:
                         out.channels[c['id']] = c
                         if topics is None or c['topic'] in topics:
-                            subscribed[c['id']] = c['topic']   # subscription id = channel id
+                            subscribed[c['id']] = c['topic']  # subscription id = channel id
                             wanted.append({'id': c['id'], 'channelId': c['id']})
                     if wanted:
                         await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': wanted}))
@@ -83,8 +84,16 @@ async def _session(url: str, topics: set[str] | None, out: Session, stop: thread
                     # refused as "Unknown channel ID"; asked again, it is taken
                     m = re.search(r'Unknown channel ID: (\d+)', doc['message'])
                     if m and int(m.group(1)) in subscribed:
-                        await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
-                            {'id': int(m.group(1)), 'channelId': int(m.group(1))}]}))
+                        await ws.send(
+                            json.dumps(
+                                {
+                                    'op': 'subscribe',
+                                    'subscriptions': [
+                                        {'id': int(m.group(1)), 'channelId': int(m.group(1))}
+                                    ],
+                                }
+                            )
+                        )
             elif frame[0] == MESSAGE_DATA:
                 sub_id, log_time = struct.unpack_from('<IQ', frame, 1)
                 out.messages.setdefault(subscribed[sub_id], []).append((log_time, frame[13:]))
@@ -102,10 +111,18 @@ class Client:
 
         def main() -> None:
             try:
-                asyncio.run(_session(url, None if topics is None else set(topics),
-                                     self.session, self._stop, connect_timeout))
-            except BaseException as exc:   # said by wait()/close()
+                asyncio.run(
+                    _session(
+                        url,
+                        None if topics is None else set(topics),
+                        self.session,
+                        self._stop,
+                        connect_timeout,
+                    )
+                )
+            except BaseException as exc:  # said by wait()/close()
                 self.error = exc
+
         self._thread = threading.Thread(target=main, daemon=True)
         self._thread.start()
 

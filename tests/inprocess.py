@@ -58,8 +58,14 @@ class Feed:
     def send(self, sub, data: bytes, writer: str) -> None:
         self.seq[(sub.topic_name, writer)] += 1
         now = time.time_ns()
-        sub.callback(data, {'publication_sequence_number': self.seq[(sub.topic_name, writer)],
-                            'source_timestamp': now, 'received_timestamp': now})
+        sub.callback(
+            data,
+            {
+                'publication_sequence_number': self.seq[(sub.topic_name, writer)],
+                'source_timestamp': now,
+                'received_timestamp': now,
+            },
+        )
 
 
 def joint_bytes(ns: int, **field) -> bytes:

@@ -17,19 +17,31 @@ def rclpy_joint_state(sec, nanosec, **fields) -> bytes:
     """What a raw subscription delivers: rclpy's CDR, with its garbage padding."""
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
-    msg = JointState(name=list(fields.get('name', ())),
-                     position=list(fields.get('position', ())),
-                     velocity=list(fields.get('velocity', ())),
-                     effort=list(fields.get('effort', ())))
+
+    msg = JointState(
+        name=list(fields.get('name', ())),
+        position=list(fields.get('position', ())),
+        velocity=list(fields.get('velocity', ())),
+        effort=list(fields.get('effort', ())),
+    )
     msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
     msg.header.frame_id = fields.get('frame_id', '')
     return serialize_message(msg)
 
 
-def step_bag(path: Path, *, n: int = 3001, torque: str | None = 'model', missing=(),
-             empty_topics=(), lost: dict | None = None, encode=cdr.encode_joint_state,
-             unfinished: bool = False, strays: dict | None = None,
-             second_run: int = 0) -> Path:
+def step_bag(
+    path: Path,
+    *,
+    n: int = 3001,
+    torque: str | None = 'model',
+    missing=(),
+    empty_topics=(),
+    lost: dict | None = None,
+    encode=cdr.encode_joint_state,
+    unfinished: bool = False,
+    strays: dict | None = None,
+    second_run: int = 0,
+) -> Path:
     """A first-order step (tau = 0.2 s) to 1 rad at t = 1 s, sampled at 1 kHz.
 
     Parameters
@@ -62,8 +74,9 @@ def step_bag(path: Path, *, n: int = 3001, torque: str | None = 'model', missing
     """
     missing = set(missing)
     live = path.with_name(path.name + '.live') if unfinished else path
-    bag = BagWriter(live, custom_data={'scenario': 'synthetic'},
-                    storage_filename=f'{path.name}_0.mcap')
+    bag = BagWriter(
+        live, custom_data={'scenario': 'synthetic'}, storage_filename=f'{path.name}_0.mcap'
+    )
     topics = ['encoder', 'reference'] + (['torque_command', 'applied_torque'] if torque else [])
     for topic in topics + list(empty_topics):
         bag.add_topic(f'{NS}/{topic}', JOINT_STATE)
@@ -78,18 +91,18 @@ def step_bag(path: Path, *, n: int = 3001, torque: str | None = 'model', missing
             if k not in missing or run:
                 bag.write(f'{NS}/encoder', encode(*stamp, name=['pivot'], position=[y]), log)
             if k in strays and not run:
-                bag.write(f'{NS}/encoder', encode(*stamp, name=['pivot'],
-                                                  position=[strays[k]]), log)
+                bag.write(
+                    f'{NS}/encoder', encode(*stamp, name=['pivot'], position=[strays[k]]), log
+                )
             bag.write(f'{NS}/reference', encode(*stamp, name=['pivot'], position=[r]), log)
             if torque:
                 u = 0.0 if torque == 'zero' else 0.5 * (r - y)
                 for topic in ('torque_command', 'applied_torque'):
-                    bag.write(f'{NS}/{topic}', encode(*stamp, name=['pivot'], effort=[u]),
-                              log)
+                    bag.write(f'{NS}/{topic}', encode(*stamp, name=['pivot'], effort=[u]), log)
     for topic, count in (lost or {}).items():
         bag.set_lost(f'{NS}/{topic}', count)
     if unfinished:
         bag.flush()
-        shutil.copytree(live, path)   # what is on disk now, before close() finishes it
+        shutil.copytree(live, path)  # what is on disk now, before close() finishes it
     bag.close()
     return path

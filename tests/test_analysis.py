@@ -19,7 +19,7 @@ def generic_series(bag):
     reader = BagReader(bag)
     raw = {}
     for topic, log_ns, msg in reader.decoded([t for t in reader.topics() if t != '/clock']):
-        short = topic[len(NS) + 1:]
+        short = topic[len(NS) + 1 :]
         field, width = SERIES[short.rsplit('/', 1)[-1]]
         t, v = raw.setdefault(short, ([], []))
         if width == 0:
@@ -44,33 +44,51 @@ def graph_bag(path, n=600):
     messages without values, several joints, an odd frame id, out-of-order log times."""
     rng = np.random.default_rng(11)
     with BagWriter(path) as bag:
-        for topic in ('encoder', 'reference', 'torque_command', 'applied_torque',
-                      'motor_voltages', 'hinf/torque_command'):
+        for topic in (
+            'encoder',
+            'reference',
+            'torque_command',
+            'applied_torque',
+            'motor_voltages',
+            'hinf/torque_command',
+        ):
             bag.add_topic(f'{NS}/{topic}', JOINT_STATE)
         bag.add_topic(f'{NS}/switching_index', 'std_msgs/msg/Int32')
         bag.add_topic(f'{NS}/active_controller', 'std_msgs/msg/String')
         bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
         for k in range(n):
             stamp = divmod(k * 1_000_000 + 7, 1_000_000_000)
-            log = k * 1_000_000 + (500_000 if k % 50 == 3 else 0)   # a late receive now and then
+            log = k * 1_000_000 + (500_000 if k % 50 == 3 else 0)  # a late receive now and then
             encode = rclpy_joint_state if k % 4 == 0 else cdr.encode_joint_state
-            bag.write(f'{NS}/encoder', encode(*stamp, name=['pivot'],
-                                              position=[rng.normal()]), log)
-            bag.write(f'{NS}/reference', encode(*stamp, name=['pivot'], frame_id='odd',
-                                                position=[float(k > 100)]), log)
-            effort = [] if k % 97 == 5 else [rng.normal()]   # commands with no value
+            bag.write(
+                f'{NS}/encoder', encode(*stamp, name=['pivot'], position=[rng.normal()]), log
+            )
+            bag.write(
+                f'{NS}/reference',
+                encode(*stamp, name=['pivot'], frame_id='odd', position=[float(k > 100)]),
+                log,
+            )
+            effort = [] if k % 97 == 5 else [rng.normal()]  # commands with no value
             bag.write(f'{NS}/torque_command', encode(*stamp, name=['pivot'], effort=effort), log)
             bag.write(f'{NS}/hinf/torque_command', encode(*stamp, effort=effort), log)
-            bag.write(f'{NS}/applied_torque', encode(*stamp, name=['pivot'],
-                                                     effort=[rng.normal()]), log)
-            bag.write(f'{NS}/motor_voltages', encode(
-                *stamp, name=['left_motor', 'right_motor'], effort=list(rng.normal(size=2))),
-                log)
+            bag.write(
+                f'{NS}/applied_torque', encode(*stamp, name=['pivot'], effort=[rng.normal()]), log
+            )
+            bag.write(
+                f'{NS}/motor_voltages',
+                encode(
+                    *stamp, name=['left_motor', 'right_motor'], effort=list(rng.normal(size=2))
+                ),
+                log,
+            )
             bag.write(f'{NS}/switching_index', cdr.encode_int32(int(rng.integers(1, 9))), log)
             bag.write('/clock', b'\x00\x01\x00\x00' + struct.pack('<iI', *stamp), log)
             if k in (0, 250, 251):
-                bag.write(f'{NS}/active_controller',
-                          cdr.encode_string('hinf' if k != 250 else 'switched'), log)
+                bag.write(
+                    f'{NS}/active_controller',
+                    cdr.encode_string('hinf' if k != 250 else 'switched'),
+                    log,
+                )
     return path
 
 
@@ -81,8 +99,7 @@ def assert_same_series(got, want):
         if v.dtype == object:
             assert list(got[short].v) == list(v), short
         else:
-            assert got[short].v.shape == v.shape and got[short].v.tobytes() == v.tobytes(), \
-                short
+            assert got[short].v.shape == v.shape and got[short].v.tobytes() == v.tobytes(), short
 
 
 def test_fast_series_equal_the_generic_decoder_bit_for_bit(tmp_path):
@@ -97,6 +114,7 @@ def test_fast_series_equal_the_generic_decoder_bit_for_bit(tmp_path):
 def test_other_types_and_big_endian_cdr_go_to_the_generic_decoder(tmp_path):
     """switching_index as std_msgs/Int64 (no fast decoder) and an encoder published in
     big-endian CDR (the fast decoder refuses it) still give the right series."""
+
     def big_endian_joint_state(sec, nanosec, position):
         body = struct.pack('>iI', sec, nanosec) + struct.pack('>I', 1) + b'\x00'  # frame_id ''
         body += b'\x00' * 3 + struct.pack('>I', 1) + struct.pack('>I', 6) + b'pivot\x00'
@@ -110,8 +128,11 @@ def test_other_types_and_big_endian_cdr_go_to_the_generic_decoder(tmp_path):
         bag.add_topic(f'{NS}/switching_index', 'std_msgs/msg/Int64')
         for k in range(20):
             bag.write(f'{NS}/encoder', big_endian_joint_state(0, k * 1000, k / 8), k * 1000)
-            bag.write(f'{NS}/switching_index',
-                      b'\x00\x01\x00\x00' + struct.pack('<q', 2**40 + k), k * 1000)
+            bag.write(
+                f'{NS}/switching_index',
+                b'\x00\x01\x00\x00' + struct.pack('<q', 2**40 + k),
+                k * 1000,
+            )
     with pytest.raises(cdr.CdrError):
         cdr.decode_joint_state(big_endian_joint_state(0, 0, 1.0))
     series = load_series(path)
@@ -124,6 +145,7 @@ def test_other_types_and_big_endian_cdr_go_to_the_generic_decoder(tmp_path):
 # bag_metrics warnings
 # ---------------------------------------------------------------------------------------
 
+
 def test_a_clean_run_has_no_warnings(tmp_path):
     m = bag_metrics(step_bag(tmp_path / 'bag'))
     assert m['warnings'] == []
@@ -132,18 +154,28 @@ def test_a_clean_run_has_no_warnings(tmp_path):
 
 def test_a_loop_that_never_moved_is_warned_about(tmp_path):
     m = bag_metrics(step_bag(tmp_path / 'zero', torque='zero'))
-    assert m['step']['overshoot_percent'] == 0.0      # what the numbers alone say
-    assert m['warnings'] == ['applied_torque: all 3001 torques are exactly 0 while the '
-                             'reference changes: the loop never moved']
+    assert m['step']['overshoot_percent'] == 0.0  # what the numbers alone say
+    assert m['warnings'] == [
+        'applied_torque: all 3001 torques are exactly 0 while the '
+        'reference changes: the loop never moved'
+    ]
     m = bag_metrics(step_bag(tmp_path / 'none', torque=None))
-    assert m['warnings'] == ['no torque_command or applied_torque messages: the loop never '
-                             'drove the rod (these metrics are of an unpowered run)']
+    assert m['warnings'] == [
+        'no torque_command or applied_torque messages: the loop never '
+        'drove the rod (these metrics are of an unpowered run)'
+    ]
 
 
 def test_empty_topics_missing_samples_and_lost_messages_are_warned_about(tmp_path):
     missing = list(range(1500, 1510)) + [2000]
-    m = bag_metrics(step_bag(tmp_path / 'bag', missing=missing, empty_topics=['motor_voltages'],
-                             lost={'encoder': 11, 'reference': 2}))
+    m = bag_metrics(
+        step_bag(
+            tmp_path / 'bag',
+            missing=missing,
+            empty_topics=['motor_voltages'],
+            lost={'encoder': 11, 'reference': 2},
+        )
+    )
     assert m['samples']['encoder'] == 3001 - 11
     assert m['warnings'] == [
         f'{NS}/motor_voltages: no messages (the topic was recorded but is empty)',
@@ -167,8 +199,14 @@ def swap_bag(path, theta_before: float, forwarded_after: bool = True, n=4000):
     ``theta_before`` until then, at r after; ``forwarded_after`` False: the selector
     forwarded nothing after the switch (it refused every command: the motors were off)."""
     with BagWriter(path) as bag:
-        for topic in ('encoder', 'reference', 'torque_command', 'applied_torque',
-                      'hinf/torque_command', 'switched/torque_command'):
+        for topic in (
+            'encoder',
+            'reference',
+            'torque_command',
+            'applied_torque',
+            'hinf/torque_command',
+            'switched/torque_command',
+        ):
             bag.add_topic(f'{NS}/{topic}', JOINT_STATE)
         for k in range(n):
             stamp, log = divmod(k * 1_000_000, 1_000_000_000), k * 1_000_000
@@ -176,17 +214,22 @@ def swap_bag(path, theta_before: float, forwarded_after: bool = True, n=4000):
             theta = 1.0 if up else theta_before
             hinf, switched = 0.1, 0.1 + (0.004 if up else 0.005)
             tau = switched if up else hinf
-            for topic, kw in (('encoder', {'position': [theta]}),
-                              ('reference', {'position': [1.0]}),
-                              ('hinf/torque_command', {'effort': [hinf]}),
-                              ('switched/torque_command', {'effort': [switched]}),
-                              ('applied_torque', {'effort': [tau if forwarded_after or not up
-                                                             else 0.0]})):
-                bag.write(f'{NS}/{topic}', cdr.encode_joint_state(*stamp, name=['pivot'], **kw),
-                          log)
+            for topic, kw in (
+                ('encoder', {'position': [theta]}),
+                ('reference', {'position': [1.0]}),
+                ('hinf/torque_command', {'effort': [hinf]}),
+                ('switched/torque_command', {'effort': [switched]}),
+                ('applied_torque', {'effort': [tau if forwarded_after or not up else 0.0]}),
+            ):
+                bag.write(
+                    f'{NS}/{topic}', cdr.encode_joint_state(*stamp, name=['pivot'], **kw), log
+                )
             if forwarded_after or not up:
-                bag.write(f'{NS}/torque_command',
-                          cdr.encode_joint_state(*stamp, name=['pivot'], effort=[tau]), log)
+                bag.write(
+                    f'{NS}/torque_command',
+                    cdr.encode_joint_state(*stamp, name=['pivot'], effort=[tau]),
+                    log,
+                )
     return path
 
 
@@ -195,8 +238,11 @@ def test_a_swap_jump_is_said_to_mean_nothing_when_the_loop_was_not_settled(tmp_p
     """Issue 26: a realtime swap reported a 0.064 N m jump with the rod 2.01 rad off
     before it, and the motors off after it. The jump is still measured, and a warning
     says why it tells nothing of bumpless transfer."""
-    bag = swap_bag(tmp_path / 'bag', theta_before=1.0 if case != 'rod not up' else -1.01,
-                   forwarded_after=case != 'motors off after')
+    bag = swap_bag(
+        tmp_path / 'bag',
+        theta_before=1.0 if case != 'rod not up' else -1.01,
+        forwarded_after=case != 'motors off after',
+    )
     m = bag_metrics(bag, {'kind': 'swap', 'switch_times': [2.0]})
     (sw,) = m['switches']
     assert sw['t'] == 2.0
@@ -206,8 +252,9 @@ def test_a_swap_jump_is_said_to_mean_nothing_when_the_loop_was_not_settled(tmp_p
         assert sw['settled_before'] and sw['forwarded_after'] == 1.0
     elif case == 'rod not up':
         assert not sw['settled_before']
-        assert len(swap_lines) == 1 and 'not settled' in swap_lines[0] and '2.01 rad' in \
-            swap_lines[0], m['warnings']
+        assert (
+            len(swap_lines) == 1 and 'not settled' in swap_lines[0] and '2.01 rad' in swap_lines[0]
+        ), m['warnings']
     else:
         assert sw['forwarded_after'] == 0.0
         assert len(swap_lines) == 1 and 'the motors were off' in swap_lines[0], m['warnings']
@@ -231,13 +278,14 @@ def test_a_bag_across_a_plant_restart_is_measured_on_its_last_timeline(tmp_path)
     (and `metrics` stopped: 't must be strictly increasing'). The last run is measured and
     drawn alone, and a warning says what was left out."""
     from aeropend_control.tools.analysis import plot_bag
+
     bag = step_bag(tmp_path / 'restart', n=2000, second_run=3001)
     series = load_series(bag)
     assert len(series['encoder'].t) == 3001 and np.all(np.diff(series['encoder'].t) > 0)
     (line,) = series.left_out
     assert 'the bag holds 2 timelines' in line and 't = 0..1.999 s (2000' in line, line
     m = bag_metrics(bag)
-    slow = bag_metrics(step_bag(tmp_path / 'slow', n=3001, second_run=0))   # (tau 0.2)
+    slow = bag_metrics(step_bag(tmp_path / 'slow', n=3001, second_run=0))  # (tau 0.2)
     assert line in m['warnings']
     # the second run's step (tau = 0.4 s): 10-90 % rise 0.4 ln 9 = 0.879 s
     assert m['step']['rise_time'] == pytest.approx(0.4 * math.log(9), abs=2e-3)

@@ -20,8 +20,14 @@ from pathlib import Path
 import pytest
 import yaml
 
-from aeropend_msgs_util.bag import (BagError, BagReader, BagWriter, DEFINITION_SEPARATOR,
-                                    message_definition, reindex)
+from aeropend_msgs_util.bag import (
+    BagError,
+    BagReader,
+    BagWriter,
+    DEFINITION_SEPARATOR,
+    message_definition,
+    reindex,
+)
 
 SRC = Path(__file__).resolve().parents[1] / 'src' / 'aeropend_msgs_util'
 
@@ -50,11 +56,13 @@ def clock_cdr(sec: int, nanosec: int) -> bytes:
 
 
 #: offered QoS as rosbag2 v9 serializes it (rosbags wants every key)
-QOS_YAML = ('- history: keep_last\n  depth: 10\n  reliability: reliable\n  durability: volatile\n'
-            '  deadline: {sec: 9223372036, nsec: 854775807}\n'
-            '  lifespan: {sec: 9223372036, nsec: 854775807}\n  liveliness: automatic\n'
-            '  liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}\n'
-            '  avoid_ros_namespace_conventions: false\n')
+QOS_YAML = (
+    '- history: keep_last\n  depth: 10\n  reliability: reliable\n  durability: volatile\n'
+    '  deadline: {sec: 9223372036, nsec: 854775807}\n'
+    '  lifespan: {sec: 9223372036, nsec: 854775807}\n  liveliness: automatic\n'
+    '  liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}\n'
+    '  avoid_ros_namespace_conventions: false\n'
+)
 
 
 def string_cdr(text: str) -> bytes:
@@ -65,6 +73,7 @@ def string_cdr(text: str) -> bytes:
 # ---------------------------------------------------------------------------------------
 # message_definition
 # ---------------------------------------------------------------------------------------
+
 
 def test_message_definition_joint_state_has_each_dependency_once():
     text = message_definition('sensor_msgs/msg/JointState')
@@ -91,13 +100,18 @@ def test_message_definition_rules(tmp_path, monkeypatch):
         'float64[<=3] small\n'
         'Part[2] parts\n'
         'aeropend_fake_msgs/Part[] more_parts\n'
-        'builtin_interfaces/Duration age\n')
+        'builtin_interfaces/Duration age\n'
+    )
     (msg_dir / 'Part.msg').write_text('int32 id 7\nstd_msgs/Header header\n')
     monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path))
     text = message_definition('aeropend_fake_msgs/msg/Sample')
     sections = [line for line in text.splitlines() if line.startswith('MSG: ')]
-    assert sections == ['MSG: aeropend_fake_msgs/Part', 'MSG: std_msgs/Header',
-                        'MSG: builtin_interfaces/Time', 'MSG: builtin_interfaces/Duration']
+    assert sections == [
+        'MSG: aeropend_fake_msgs/Part',
+        'MSG: std_msgs/Header',
+        'MSG: builtin_interfaces/Time',
+        'MSG: builtin_interfaces/Duration',
+    ]
     with pytest.raises(LookupError):
         message_definition('aeropend_fake_msgs/msg/Missing')
 
@@ -105,6 +119,7 @@ def test_message_definition_rules(tmp_path, monkeypatch):
 # ---------------------------------------------------------------------------------------
 # BagWriter / BagReader round trip
 # ---------------------------------------------------------------------------------------
+
 
 def test_writer_reader_round_trip(tmp_path):
     bag_dir = tmp_path / 'run1'
@@ -131,9 +146,14 @@ def test_writer_reader_round_trip(tmp_path):
     assert meta['starting_time'] == {'nanoseconds_since_epoch': 4_000_000_000}
     assert meta['duration'] == {'nanoseconds': 3_000_000_000}
     assert meta['relative_file_paths'] == ['run1_0.mcap']
-    assert meta['files'] == [{'path': 'run1_0.mcap',
-                              'starting_time': {'nanoseconds_since_epoch': 4_000_000_000},
-                              'duration': {'nanoseconds': 3_000_000_000}, 'message_count': 4}]
+    assert meta['files'] == [
+        {
+            'path': 'run1_0.mcap',
+            'starting_time': {'nanoseconds_since_epoch': 4_000_000_000},
+            'duration': {'nanoseconds': 3_000_000_000},
+            'message_count': 4,
+        }
+    ]
     assert meta['compression_format'] == '' and meta['compression_mode'] == ''
     topics = {t['topic_metadata']['name']: t for t in meta['topics_with_message_count']}
     assert topics['/clock']['message_count'] == 2 and topics['/unused']['message_count'] == 0
@@ -145,14 +165,21 @@ def test_writer_reader_round_trip(tmp_path):
     for path in (bag_dir, bag_dir / 'run1_0.mcap'):
         reader = BagReader(path)
         assert reader.indexed
-        assert reader.topics() == {'/clock': 'rosgraph_msgs/msg/Clock',
-                                   '/chatter': 'std_msgs/msg/String',
-                                   '/unused': 'std_msgs/msg/String'}
+        assert reader.topics() == {
+            '/clock': 'rosgraph_msgs/msg/Clock',
+            '/chatter': 'std_msgs/msg/String',
+            '/unused': 'std_msgs/msg/String',
+        }
         assert reader.message_counts() == {'/clock': 2, '/chatter': 2, '/unused': 0}
         msgs = list(reader.messages())
         assert [m.log_time_ns for m in msgs] == sorted(m.log_time_ns for m in msgs)
-        assert msgs[0] == ('/chatter', 'std_msgs/msg/String', 4_000_000_000, 4_000_000_000,
-                           string_cdr('early'))
+        assert msgs[0] == (
+            '/chatter',
+            'std_msgs/msg/String',
+            4_000_000_000,
+            4_000_000_000,
+            string_cdr('early'),
+        )
         assert msgs[-1].publish_time_ns == 6_900_000_000
         assert [m.topic for m in reader.messages(topics=['/clock'])] == ['/clock', '/clock']
         decoded = list(reader.decoded())
@@ -206,17 +233,23 @@ def recorded_bag(tmp_path_factory):
         talker = rclpy.create_node('talker', context=ctx)
         js_pub = talker.create_publisher(JointState, 'joint_states', 10)
         clock_pub = talker.create_publisher(
-            Clock, '/clock', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+            Clock, '/clock', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        )
         # topics unset: record everything in the namespace (+ /clock), by discovery
-        recorder = Recorder(context=ctx,
-                            parameter_overrides=[Parameter('bag_dir', value=str(bag_dir))])
+        recorder = Recorder(
+            context=ctx, parameter_overrides=[Parameter('bag_dir', value=str(bag_dir))]
+        )
         executor.add_node(talker)
         executor.add_node(recorder)
         assert _spin_until(executor, lambda: recorder.matched(['/joint_states', 'clock']), 5.0)
         sent_js, sent_clock = [], []
         for i in range(N_JOINT_STATES):
-            msg = JointState(name=['pivot', 'prop'], position=[0.1 * i, -0.5],
-                             velocity=[float(i), 2.0], effort=[])
+            msg = JointState(
+                name=['pivot', 'prop'],
+                position=[0.1 * i, -0.5],
+                velocity=[float(i), 2.0],
+                effort=[],
+            )
             msg.header.stamp.sec = 100 + i
             msg.header.stamp.nanosec = 1000 * i
             msg.header.frame_id = f'frame{i}'
@@ -229,13 +262,16 @@ def recorded_bag(tmp_path_factory):
                 sent_clock.append(c)
             executor.spin_once(timeout_sec=0.002)
         total = N_JOINT_STATES + N_CLOCKS
-        assert _spin_until(executor, lambda: recorder.message_count >= total, 5.0), \
+        assert _spin_until(executor, lambda: recorder.message_count >= total, 5.0), (
             f'recorded {recorder.message_count} of {total}'
-        assert recorder.recorded_topics == {'/joint_states': 'sensor_msgs/msg/JointState',
-                                            '/clock': 'rosgraph_msgs/msg/Clock'}
+        )
+        assert recorder.recorded_topics == {
+            '/joint_states': 'sensor_msgs/msg/JointState',
+            '/clock': 'rosgraph_msgs/msg/Clock',
+        }
     finally:
         if recorder is not None:
-            recorder.destroy_node()   # closes the bag
+            recorder.destroy_node()  # closes the bag
         if talker is not None:
             talker.destroy_node()
         executor.shutdown()
@@ -264,11 +300,14 @@ def test_recorded_bag_opens_with_rosbags(recorded_bag):
         assert list(got.position) == pytest.approx(list(sent.position))
         assert list(got.velocity) == pytest.approx(list(sent.velocity))
         assert len(got.effort) == 0
-        assert (got.header.stamp.sec, got.header.stamp.nanosec) == \
-            (sent.header.stamp.sec, sent.header.stamp.nanosec)
+        assert (got.header.stamp.sec, got.header.stamp.nanosec) == (
+            sent.header.stamp.sec,
+            sent.header.stamp.nanosec,
+        )
         assert got.header.frame_id == sent.header.frame_id
-    assert [(c.clock.sec, c.clock.nanosec) for c in got_clock] == \
-        [(c.clock.sec, c.clock.nanosec) for c in sent_clock]
+    assert [(c.clock.sec, c.clock.nanosec) for c in got_clock] == [
+        (c.clock.sec, c.clock.nanosec) for c in sent_clock
+    ]
 
 
 def test_recorded_mcap_opens_with_mcap_ros2(recorded_bag):
@@ -286,8 +325,11 @@ def test_recorded_mcap_opens_with_mcap_ros2(recorded_bag):
         assert {s.encoding for s in summary.schemas.values()} == {'ros2msg'}
         assert {c.message_encoding for c in summary.channels.values()} == {'cdr'}
         assert all('offered_qos_profiles' in c.metadata for c in summary.channels.values())
-        js = [x.decoded_message for x in reader.iter_decoded_messages()
-              if x.channel.topic == '/joint_states']
+        js = [
+            x.decoded_message
+            for x in reader.iter_decoded_messages()
+            if x.channel.topic == '/joint_states'
+        ]
     assert [m.header.frame_id for m in js] == [m.header.frame_id for m in sent_js]
     assert [list(m.position) for m in js] == [list(m.position) for m in sent_js]
 
@@ -305,6 +347,7 @@ def test_recorded_mcap_opens_with_mcap_ros2(recorded_bag):
 # ---------------------------------------------------------------------------------------
 # Bad bags
 # ---------------------------------------------------------------------------------------
+
 
 def test_missing_path(tmp_path):
     missing = tmp_path / 'nope'
@@ -336,12 +379,22 @@ def test_mcap_without_summary_is_read_linearly(tmp_path):
 
     path = tmp_path / 'nosummary.mcap'
     with open(path, 'wb') as f:
-        w = Writer(f, compression=CompressionType.NONE, index_types=IndexType.NONE,
-                   use_chunking=False, use_statistics=False, use_summary_offsets=False,
-                   repeat_channels=False, repeat_schemas=False)
+        w = Writer(
+            f,
+            compression=CompressionType.NONE,
+            index_types=IndexType.NONE,
+            use_chunking=False,
+            use_statistics=False,
+            use_summary_offsets=False,
+            repeat_channels=False,
+            repeat_schemas=False,
+        )
         w.start(profile='ros2')
-        sid = w.register_schema('rosgraph_msgs/msg/Clock', 'ros2msg',
-                                message_definition('rosgraph_msgs/msg/Clock').encode())
+        sid = w.register_schema(
+            'rosgraph_msgs/msg/Clock',
+            'ros2msg',
+            message_definition('rosgraph_msgs/msg/Clock').encode(),
+        )
         cid = w.register_channel('/clock', 'cdr', sid, {'offered_qos_profiles': ''})
         for t in (3, 1, 2):
             w.add_message(cid, t * 10**9, clock_cdr(t, 0), t * 10**9)
@@ -356,14 +409,16 @@ def test_bag_cut_in_half_is_read_as_unfinished(recorded_bag, tmp_path):
     """The recorded bag has one chunk: cut in half, nothing complete is left, and the
     reader says so instead of refusing the file (alone or in its folder)."""
     from mcap.reader import make_reader
+
     bag_dir = recorded_bag[0]
     data = (bag_dir / 'recorded_0.mcap').read_bytes()
     with open(bag_dir / 'recorded_0.mcap', 'rb') as f:
         (chunk,) = make_reader(f).get_summary().chunk_indexes
     cut = tmp_path / 'cut_0.mcap'
     cut.write_bytes(data[: len(data) // 2])
-    assert chunk.chunk_start_offset < len(data) // 2 < chunk.chunk_start_offset + \
-        chunk.chunk_length
+    assert (
+        chunk.chunk_start_offset < len(data) // 2 < chunk.chunk_start_offset + chunk.chunk_length
+    )
     reader = within(5, BagReader, cut)
     assert reader.unfinished and not reader.indexed
     assert reader.message_count == 0 and list(reader.messages()) == []
@@ -371,7 +426,8 @@ def test_bag_cut_in_half_is_read_as_unfinished(recorded_bag, tmp_path):
         f'{cut}: unfinished bag (no summary: recorder killed?): read 0 messages from its '
         f'complete chunks, skipped a truncated chunk at the end '
         f'({len(data) // 2 - chunk.chunk_start_offset} bytes); `aeropend reindex {cut}` '
-        'repairs it')
+        'repairs it'
+    )
     folder = tmp_path / 'cutbag'
     folder.mkdir()
     shutil.copy(bag_dir / 'metadata.yaml', folder / 'metadata.yaml')
@@ -381,8 +437,10 @@ def test_bag_cut_in_half_is_read_as_unfinished(recorded_bag, tmp_path):
     # the file alone, as the warning says: rebuilt in place, empty, and finished
     report = reindex(cut)
     assert report.kept == {} and report.dropped.startswith('a truncated chunk at the end')
-    assert BagReader(cut).indexed and sorted(p.name for p in tmp_path.iterdir()) == \
-        ['cut_0.mcap', 'cutbag']
+    assert BagReader(cut).indexed and sorted(p.name for p in tmp_path.iterdir()) == [
+        'cut_0.mcap',
+        'cutbag',
+    ]
 
 
 def test_corrupt_chunk_fails_while_reading(recorded_bag, tmp_path):
@@ -392,9 +450,10 @@ def test_corrupt_chunk_fails_while_reading(recorded_bag, tmp_path):
     data = bytearray((bag_dir / 'recorded_0.mcap').read_bytes())
     with open(bag_dir / 'recorded_0.mcap', 'rb') as f:
         from mcap.reader import make_reader
+
         chunk = make_reader(f).get_summary().chunk_indexes[0]
     middle = chunk.chunk_start_offset + chunk.chunk_length // 2
-    data[middle:middle + 16] = b'\xff' * 16
+    data[middle : middle + 16] = b'\xff' * 16
     bad = tmp_path / 'bad_0.mcap'
     bad.write_bytes(bytes(data))
     reader = within(5, BagReader, bad)
@@ -406,15 +465,27 @@ def test_corrupt_chunk_fails_while_reading(recorded_bag, tmp_path):
 # The recorder executable finalizes the bag on SIGTERM
 # ---------------------------------------------------------------------------------------
 
+
 def test_main_finalizes_bag_on_sigterm(tmp_path):
     bag_dir = tmp_path / 'sigterm_bag'
     env = dict(os.environ)
     env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(SRC), env.get('PYTHONPATH')]))
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
     proc = subprocess.Popen(
-        [sys.executable, '-m', 'aeropend_msgs_util.recorder_node',
-         '--ros-args', '-p', f'bag_dir:={bag_dir}', '-p', 'topics:=[/chatter]'],
-        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        [
+            sys.executable,
+            '-m',
+            'aeropend_msgs_util.recorder_node',
+            '--ros-args',
+            '-p',
+            f'bag_dir:={bag_dir}',
+            '-p',
+            'topics:=[/chatter]',
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
     try:
         deadline = time.monotonic() + 10
         while not (bag_dir / 'sigterm_bag_0.mcap').exists():
@@ -461,7 +532,7 @@ def test_metadata_yaml_is_written_at_creation_and_by_flush(tmp_path):
     assert meta['relative_file_paths'] == ['live_0.mcap']
     assert meta['files'][0]['path'] == 'live_0.mcap'
     assert meta['custom_data'] == {'rig': 'breganon2021', 'messages_lost': '{}'}
-    reader = BagReader(bag_dir)      # an empty, unfinished bag is readable at once
+    reader = BagReader(bag_dir)  # an empty, unfinished bag is readable at once
     assert reader.unfinished and reader.message_count == 0
     bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
     for k in range(10):
@@ -471,10 +542,11 @@ def test_metadata_yaml_is_written_at_creation_and_by_flush(tmp_path):
     def records_on_disk(**options):
         found = []
         with open(bag.mcap_path, 'rb') as f:
-            with pytest.raises(EndOfFile):   # no footer yet: the file ends after the chunk
+            with pytest.raises(EndOfFile):  # no footer yet: the file ends after the chunk
                 for record in StreamReader(f, validate_crcs=True, **options).records:
                     found.append(record)
         return found
+
     assert sum(isinstance(r, Chunk) for r in records_on_disk(emit_chunks=True)) == 1
     messages = [r for r in records_on_disk() if isinstance(r, Message)]
     assert [m.log_time for m in messages] == [k * 10**9 for k in range(10)]
@@ -498,7 +570,7 @@ def test_set_lost_counts_every_topic_and_reads_back(tmp_path):
         bag.write('/a', string_cdr('x'), 1)
         bag.set_lost('/a', 2)
         bag.set_lost('/b', 5)
-        bag.set_lost('/b', 7)     # absolute: replaces
+        bag.set_lost('/b', 7)  # absolute: replaces
         with pytest.raises(BagError, match='/nope.*not added'):
             bag.set_lost('/nope', 1)
         for bad in (-1, 1.5, True, '3'):
@@ -511,29 +583,38 @@ def test_set_lost_counts_every_topic_and_reads_back(tmp_path):
     assert BagReader(bag_dir / 'lossy_0.mcap').lost_counts() == {'/a': 2, '/b': 7, '/c': 0}
     # a bag that does not say
     (bag_dir / 'metadata.yaml').write_text(
-        (bag_dir / 'metadata.yaml').read_text().replace('messages_lost', 'other_label'))
+        (bag_dir / 'metadata.yaml').read_text().replace('messages_lost', 'other_label')
+    )
     assert BagReader(bag_dir).lost_counts() == {}
     (bag_dir / 'metadata.yaml').write_text(
-        (bag_dir / 'metadata.yaml').read_text().replace('other_label', 'messages_lost')
-        .replace('"/b": 7', '"/b": -7'))
+        (bag_dir / 'metadata.yaml')
+        .read_text()
+        .replace('other_label', 'messages_lost')
+        .replace('"/b": 7', '"/b": -7')
+    )
     with pytest.raises(BagError, match='metadata.yaml: custom_data messages_lost must map'):
         BagReader(bag_dir).lost_counts()
     with pytest.raises(ValueError, match='reserved'):
         BagWriter(tmp_path / 'other', custom_data={'messages_lost': '{}'})
 
 
-@pytest.mark.parametrize('where, reason', [
-    ('under_file', 'is a file, not a folder'),
-    ('proc', 'cannot create bag'),
-    ('sys', 'cannot create bag: Operation not permitted'),
-    ('is_file', 'path exists and is not a folder'),
-])
+@pytest.mark.parametrize(
+    'where, reason',
+    [
+        ('under_file', 'is a file, not a folder'),
+        ('proc', 'cannot create bag'),
+        ('sys', 'cannot create bag: Operation not permitted'),
+        ('is_file', 'path exists and is not a folder'),
+    ],
+)
 def test_unwritable_bag_dir_is_one_line_bag_error(tmp_path, where, reason):
     (tmp_path / 'plain_file').write_text('x')
-    bag_dir = {'under_file': tmp_path / 'plain_file' / 'bag',
-               'proc': Path('/proc/aeropend_bag'),
-               'sys': Path('/sys/aeropend_bag'),   # read-only even for root
-               'is_file': tmp_path / 'plain_file'}[where]
+    bag_dir = {
+        'under_file': tmp_path / 'plain_file' / 'bag',
+        'proc': Path('/proc/aeropend_bag'),
+        'sys': Path('/sys/aeropend_bag'),  # read-only even for root
+        'is_file': tmp_path / 'plain_file',
+    }[where]
     with pytest.raises(BagError) as info:
         BagWriter(bag_dir)
     text = str(info.value)
@@ -547,11 +628,13 @@ def test_metadata_that_is_not_yaml_is_one_line(tmp_path):
     (bag_dir / 'metadata.yaml').write_text('rosbag2_bagfile_information:\n  a: [1,\n  b: c: d\n')
     with pytest.raises(BagError) as info:
         BagReader(bag_dir)
-    assert str(info.value) == (f'{bag_dir / "metadata.yaml"}: bag metadata is not valid YAML '
-                               "(line 3, column 7: expected ',' or ']', but got ':')")
+    assert str(info.value) == (
+        f'{bag_dir / "metadata.yaml"}: bag metadata is not valid YAML '
+        "(line 3, column 7: expected ',' or ']', but got ':')"
+    )
 
 
-KILLED_WRITER = '''
+KILLED_WRITER = """
 import sys
 from aeropend_msgs_util import cdr
 from aeropend_msgs_util.bag import BagWriter
@@ -573,16 +656,28 @@ for k in range(n_flushed, n_flushed + n_after):   # never flushed: lost with the
     bag.write('/k/encoder', encoder(k), k * 1_000_000)
 print('flushed', flush=True)
 sys.stdin.read()
-'''
+"""
 
 
 def killed_bag(bag_dir: Path, n_flushed: int, n_after: int) -> None:
     """A bag whose writer was SIGKILLed after flush() (and a few unflushed writes)."""
     import select
-    proc = subprocess.Popen([sys.executable, '-c', KILLED_WRITER, str(bag_dir),
-                             str(n_flushed), str(n_after), QOS_YAML, TYPE_HASH],
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE)
+
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            '-c',
+            KILLED_WRITER,
+            str(bag_dir),
+            str(n_flushed),
+            str(n_after),
+            QOS_YAML,
+            TYPE_HASH,
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     try:
         ready, _, _ = select.select([proc.stdout], [], [], 60)
         assert ready, 'the writer did not flush within 60 s'
@@ -602,16 +697,20 @@ def test_sigkill_after_flush_loses_only_unflushed_and_reindex_repairs(tmp_path):
     killed_bag(bag_dir, n, 200)
     assert not (bag_dir / 'killed_0.mcap').read_bytes().endswith(b'\x89MCAP0\r\n')
     meta = read_metadata(bag_dir)
-    assert meta['message_count'] == 2 * n      # as of the last flush
-    assert [t['topic_metadata']['name'] for t in meta['topics_with_message_count']] == \
-        ['/k/encoder', '/k/sigma', '/k/quiet']
+    assert meta['message_count'] == 2 * n  # as of the last flush
+    assert [t['topic_metadata']['name'] for t in meta['topics_with_message_count']] == [
+        '/k/encoder',
+        '/k/sigma',
+        '/k/quiet',
+    ]
 
     reader = BagReader(bag_dir)
     assert reader.unfinished and not reader.indexed
     mcap_path = bag_dir / 'killed_0.mcap'
     assert reader.warning == (
         f'{mcap_path}: unfinished bag (no summary: recorder killed?): read {2 * n} '
-        f'messages from its complete chunks; `aeropend reindex {bag_dir}` repairs it')
+        f'messages from its complete chunks; `aeropend reindex {bag_dir}` repairs it'
+    )
     assert reader.message_counts() == {'/k/encoder': n, '/k/sigma': n}
     assert reader.lost_counts() == {'/k/encoder': 0, '/k/sigma': 3, '/k/quiet': 0}
     before = list(reader.messages())
@@ -628,8 +727,10 @@ def test_sigkill_after_flush_loses_only_unflushed_and_reindex_repairs(tmp_path):
     report = reindex(bag_dir)
     assert not report.already_indexed and report.dropped == ''
     assert report.kept == {'/k/encoder': n, '/k/sigma': n, '/k/quiet': 0}
-    assert str(report) == (f'{bag_dir}: reindexed: kept {2 * n} messages (/k/encoder {n}, '
-                           f'/k/sigma {n}, /k/quiet 0); dropped nothing')
+    assert str(report) == (
+        f'{bag_dir}: reindexed: kept {2 * n} messages (/k/encoder {n}, '
+        f'/k/sigma {n}, /k/quiet 0); dropped nothing'
+    )
     assert sorted(p.name for p in bag_dir.iterdir()) == ['killed_0.mcap', 'metadata.yaml']
 
     reader = BagReader(bag_dir)
@@ -645,24 +746,31 @@ def test_sigkill_after_flush_loses_only_unflushed_and_reindex_repairs(tmp_path):
     assert topics['/k/encoder']['topic_metadata']['type_description_hash'] == TYPE_HASH
     assert topics['/k/encoder']['topic_metadata']['offered_qos_profiles'][0]['depth'] == 10
     from mcap.reader import make_reader
+
     with open(mcap_path, 'rb') as f:
         mcap = make_reader(f)
         summary = mcap.get_summary()
         channels = {c.topic: c for c in summary.channels.values()}
-        assert channels['/k/encoder'].metadata == {'offered_qos_profiles': QOS_YAML,
-                                                   'topic_type_hash': TYPE_HASH}
+        assert channels['/k/encoder'].metadata == {
+            'offered_qos_profiles': QOS_YAML,
+            'topic_type_hash': TYPE_HASH,
+        }
         schemas = {s.name: s.data for s in summary.schemas.values()}
-        assert schemas['sensor_msgs/msg/JointState'] == \
-            message_definition('sensor_msgs/msg/JointState').encode()
+        assert (
+            schemas['sensor_msgs/msg/JointState']
+            == message_definition('sensor_msgs/msg/JointState').encode()
+        )
         sequences = [m.sequence for _s, c, m in mcap.iter_messages(topics=['/k/sigma'])]
         assert sequences == list(range(1, n + 1))
 
     with AnyReader([bag_dir]) as any_reader:
         counts = {c.topic: c.msgcount for c in any_reader.connections}
         assert counts == {'/k/encoder': n, '/k/sigma': n, '/k/quiet': 0}
-        positions = [any_reader.deserialize(raw, c.msgtype).position[0]
-                     for c, _t, raw in any_reader.messages(connections=any_reader.connections)
-                     if c.topic == '/k/encoder']
+        positions = [
+            any_reader.deserialize(raw, c.msgtype).position[0]
+            for c, _t, raw in any_reader.messages(connections=any_reader.connections)
+            if c.topic == '/k/encoder'
+        ]
     assert positions == [k * 0.001 for k in range(n)]
 
     again = reindex(bag_dir)
@@ -677,6 +785,7 @@ def test_truncated_last_chunk_is_skipped_and_reindex_drops_it(tmp_path):
     from rosbags.highlevel import AnyReader
 
     from aeropend_msgs_util import cdr
+
     bag_dir = tmp_path / 'cut'
     with BagWriter(bag_dir, chunk_size=8000) as bag:
         bag.add_topic('/c/encoder', 'sensor_msgs/msg/JointState')
@@ -689,7 +798,7 @@ def test_truncated_last_chunk_is_skipped_and_reindex_drops_it(tmp_path):
     sixth = chunks[5]
     cut_at = sixth.chunk_start_offset + sixth.chunk_length // 2
     mcap_path.write_bytes(mcap_path.read_bytes()[:cut_at])
-    kept = sixth.message_start_time // 1000    # messages are one per 1000 ns from 0
+    kept = sixth.message_start_time // 1000  # messages are one per 1000 ns from 0
 
     reader = BagReader(bag_dir)
     assert reader.unfinished and reader.message_counts() == {'/c/encoder': kept}
@@ -698,7 +807,8 @@ def test_truncated_last_chunk_is_skipped_and_reindex_drops_it(tmp_path):
     assert reader.warning == (
         f'{mcap_path}: unfinished bag (no summary: recorder killed?): read {kept} messages '
         f'from its complete chunks, skipped a truncated chunk at the end ({skipped} bytes); '
-        f'`aeropend reindex {bag_dir}` repairs it')
+        f'`aeropend reindex {bag_dir}` repairs it'
+    )
 
     report = reindex(bag_dir)
     assert report.kept == {'/c/encoder': kept}
@@ -707,8 +817,10 @@ def test_truncated_last_chunk_is_skipped_and_reindex_drops_it(tmp_path):
     with AnyReader([bag_dir]) as any_reader:
         (connection,) = any_reader.connections
         assert connection.msgcount == kept
-        stamps = [any_reader.deserialize(raw, connection.msgtype).header.stamp.nanosec
-                  for _c, _t, raw in any_reader.messages()]
+        stamps = [
+            any_reader.deserialize(raw, connection.msgtype).header.stamp.nanosec
+            for _c, _t, raw in any_reader.messages()
+        ]
     assert stamps == [k * 1000 for k in range(kept)]
 
 
@@ -716,6 +828,7 @@ def test_corrupt_chunk_of_an_unfinished_bag_stops_the_read_there(tmp_path):
     from mcap.reader import make_reader
 
     from aeropend_msgs_util import cdr
+
     bag_dir = tmp_path / 'bad'
     with BagWriter(bag_dir, chunk_size=8000) as bag:
         bag.add_topic('/c/encoder', 'sensor_msgs/msg/JointState')
@@ -724,16 +837,18 @@ def test_corrupt_chunk_of_an_unfinished_bag_stops_the_read_there(tmp_path):
     mcap_path = bag_dir / 'bad_0.mcap'
     with open(mcap_path, 'rb') as f:
         chunks = make_reader(f).get_summary().chunk_indexes
-    data = bytearray(mcap_path.read_bytes()[:chunks[8].chunk_start_offset])  # no summary
+    data = bytearray(mcap_path.read_bytes()[: chunks[8].chunk_start_offset])  # no summary
     third = chunks[2]
     middle = third.chunk_start_offset + third.chunk_length // 2
-    data[middle:middle + 8] = b'\xff' * 8
+    data[middle : middle + 8] = b'\xff' * 8
     mcap_path.write_bytes(bytes(data))
     reader = BagReader(bag_dir)
     assert reader.message_counts() == {'/c/encoder': third.message_start_time}
-    assert f'skipped a corrupt chunk at byte {third.chunk_start_offset} and the ' \
-           f'{len(data) - third.chunk_start_offset} bytes from there (CRCValidationError' \
+    assert (
+        f'skipped a corrupt chunk at byte {third.chunk_start_offset} and the '
+        f'{len(data) - third.chunk_start_offset} bytes from there (CRCValidationError'
         in reader.warning
+    )
 
 
 def test_payloads_are_every_message_per_topic_in_log_time_order(tmp_path):
@@ -749,7 +864,7 @@ def test_payloads_are_every_message_per_topic_in_log_time_order(tmp_path):
     a = payloads['/a']
     assert a.type_name == 'std_msgs/msg/String'
     assert a.log_time_ns.tolist() == [10, 10, 20, 30]
-    assert a.data == [string_cdr(x) for x in ('a', 'a2', 'b', 'c')]   # ties: written order
+    assert a.data == [string_cdr(x) for x in ('a', 'a2', 'b', 'c')]  # ties: written order
     assert BagReader(bag_dir).payloads()['/b'].data == [clock_cdr(1, 0)]
 
 
@@ -757,9 +872,11 @@ def test_payloads_are_every_message_per_topic_in_log_time_order(tmp_path):
 # The recorder executable SIGKILLed, then `aeropend reindex`
 # --------------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize('run_s', [0.5, 3.0])
 def test_a_sigkilled_recorder_loses_under_a_second_and_reindex_repairs_it(
-        tmp_path, ros_domain, run_s):
+    tmp_path, ros_domain, run_s
+):
     """The recorder completes a chunk every FLUSH_PERIOD_S (0.1 s) and rewrites
     metadata.yaml every second: killed, it loses what came since the last chunk, and
     `aeropend reindex` makes the rest a finished bag that rosbags reads."""
@@ -777,9 +894,17 @@ def test_a_sigkilled_recorder_loses_under_a_second_and_reindex_repairs_it(
 
     bag_dir = tmp_path / 'bag'
     recorder = subprocess.Popen(
-        [str(executable('aeropend_msgs_util', 'recorder')), '--ros-args', '-p',
-         'use_sim_time:=true', '-p', f'bag_dir:={bag_dir}'],
-        stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+        [
+            str(executable('aeropend_msgs_util', 'recorder')),
+            '--ros-args',
+            '-p',
+            'use_sim_time:=true',
+            '-p',
+            f'bag_dir:={bag_dir}',
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.STDOUT,
+    )
     ctx = Context()
     rclpy.init(context=ctx, domain_id=ros_domain)
     node = rclpy.create_node('source', context=ctx)
@@ -808,11 +933,14 @@ def test_a_sigkilled_recorder_loses_under_a_second_and_reindex_repairs_it(
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    assert not BagReader(bag_dir).indexed     # killed: no summary
+    assert not BagReader(bag_dir).indexed  # killed: no summary
     assert cli(['reindex', str(bag_dir)]) == 0
     with AnyReader([bag_dir]) as reader:
-        stamps = [reader.deserialize(raw, c.msgtype).header.stamp
-                  for c, _, raw in reader.messages() if c.topic == '/encoder']
+        stamps = [
+            reader.deserialize(raw, c.msgtype).header.stamp
+            for c, _, raw in reader.messages()
+            if c.topic == '/encoder'
+        ]
     assert stamps, 'nothing of the run survived'
     last = stamps[-1].sec * 1_000_000_000 + stamps[-1].nanosec
     assert t_kill - last < 1_000_000_000, f'lost {(t_kill - last) / 1e9:.3f} s of the run'
@@ -836,11 +964,15 @@ def test_the_recorder_says_what_a_writer_published_before_it_reached_it(tmp_path
     talker = rclpy.create_node('talker', context=ctx)
     try:
         pub = talker.create_publisher(JointState, 'joint_states', 10)
-        for _ in range(4):            # nobody listens yet: sequence numbers 1-4
+        for _ in range(4):  # nobody listens yet: sequence numbers 1-4
             pub.publish(JointState(name=['pivot'], position=[0.0]))
-        recorder = Recorder(context=ctx, parameter_overrides=[
-            Parameter('bag_dir', value=str(tmp_path / 'bag')),
-            Parameter('topics', value=['/joint_states'])])
+        recorder = Recorder(
+            context=ctx,
+            parameter_overrides=[
+                Parameter('bag_dir', value=str(tmp_path / 'bag')),
+                Parameter('topics', value=['/joint_states']),
+            ],
+        )
         executor.add_node(talker)
         executor.add_node(recorder)
         assert _spin_until(executor, lambda: recorder.matched(['/joint_states']), 5.0)

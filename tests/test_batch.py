@@ -32,8 +32,14 @@ def _one_case(job):
     controller, corner = job
     profile, initial = _profile()
     # a fresh copy: jobs pickled together share one object
-    res = simulate(sweep.corner_rigs(RIG)[corner], copy.deepcopy(controller), profile.value,
-                   DURATION, DT, theta_init=initial)
+    res = simulate(
+        sweep.corner_rigs(RIG)[corner],
+        copy.deepcopy(controller),
+        profile.value,
+        DURATION,
+        DT,
+        theta_init=initial,
+    )
     return res.theta
 
 
@@ -50,14 +56,22 @@ def test_the_batch_equals_the_one_case_loop_on_every_corner():
         alone = list(pool.map(_one_case, jobs, chunksize=8))
     worst = {}
     for s, (name, label, u0) in enumerate(sweep.setups()):
-        res = batch.simulate(batch.RigArrays.of(corners), batch.batch_controller(
-            designed[s], len(corners)), profile.value, DURATION, DT, theta_init=initial)
+        res = batch.simulate(
+            batch.RigArrays.of(corners),
+            batch.batch_controller(designed[s], len(corners)),
+            profile.value,
+            DURATION,
+            DT,
+            theta_init=initial,
+        )
         for i in range(len(corners)):
             theta = alone[s * len(corners) + i]
-            worst[name, label] = max(worst.get((name, label), 0.0),
-                                     float(np.max(np.abs(res.theta[i] - theta))))
+            worst[name, label] = max(
+                worst.get((name, label), 0.0), float(np.max(np.abs(res.theta[i] - theta)))
+            )
             assert sweep.case_metrics(res.t, res.theta[i], res.r) == pytest.approx(
-                sweep.case_metrics(res.t, theta, res.r), abs=1e-9)
+                sweep.case_metrics(res.t, theta, res.r), abs=1e-9
+            )
     assert max(worst.values()) < 1e-12, worst
     # the switched law: the same operations, so the same bits, in every set-up
     assert all(v == 0.0 for (name, _), v in worst.items() if name.startswith('switched'))
@@ -69,10 +83,17 @@ def test_a_case_does_not_depend_on_the_cases_beside_it():
     corners = sweep.corner_rigs(RIG)
     profile, initial = sweep.eq17_profile(1.0)
     for name, _, u0 in sweep.setups(('switched-designed', 'hinf-integral'))[-2:]:
+
         def run(rigs):
-            return batch.simulate(batch.RigArrays.of(rigs), batch.batch_controller(
-                sweep.make_controller(name, u0, RIG, DT), len(rigs)), profile.value, 1.0,
-                DT, theta_init=initial).theta
+            return batch.simulate(
+                batch.RigArrays.of(rigs),
+                batch.batch_controller(sweep.make_controller(name, u0, RIG, DT), len(rigs)),
+                profile.value,
+                1.0,
+                DT,
+                theta_init=initial,
+            ).theta
+
         whole = run(corners)
         assert np.array_equal(run(corners[14:21]), whole[14:21])
         assert np.array_equal(run(corners[40:41]), whole[40:41])
@@ -81,12 +102,13 @@ def test_a_case_does_not_depend_on_the_cases_beside_it():
 def test_latin_hypercube_draws_fill_each_stratum_once():
     n = 50
     draws = sweep.random_rigs(RIG, n, seed=7, sampling='lhs')
-    assert [d.params for d in draws] == [d.params for d in
-                                         sweep.random_rigs(RIG, n, seed=7, sampling='lhs')]
+    assert [d.params for d in draws] == [
+        d.params for d in sweep.random_rigs(RIG, n, seed=7, sampling='lhs')
+    ]
     for key in sweep.UNCERTAIN:
         lo, hi = RIG.params[f'{key}_range']
         strata = sorted(int((d.params[key] - lo) / (hi - lo) * n) for d in draws)
-        assert strata == list(range(n)), key     # one draw in each of the n strata
+        assert strata == list(range(n)), key  # one draw in each of the n strata
     # the uniform draws are the ones the sweep always drew (the README's 80 cases: values
     # of the sweep before the batch engine, seed 0)
     old = sweep.random_rigs(RIG, 16, seed=0)
@@ -94,8 +116,14 @@ def test_latin_hypercube_draws_fill_each_stratum_once():
     assert old[15].params['b'] == 0.010714420359221927
 
 
-STUDY = dict(n_random=6, seed=3, sampling='lhs', corners=False, duration=2.0,
-             names=('switched-published', 'hinf'))
+STUDY = dict(
+    n_random=6,
+    seed=3,
+    sampling='lhs',
+    corners=False,
+    duration=2.0,
+    names=('switched-published', 'hinf'),
+)
 
 
 def _table(path):
@@ -104,12 +132,20 @@ def _table(path):
 
 def test_the_study_table_is_the_same_from_one_two_and_a_dask_cluster(tmp_path):
     from distributed import LocalCluster
+
     one = sweep.run_study(RIG, tmp_path / 'one', workers=1, chunk=2, progress=False, **STUDY)
     sweep.run_study(RIG, tmp_path / 'two', workers=2, chunk=5, progress=False, **STUDY)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
-        sweep.run_study(RIG, tmp_path / 'dask', scheduler=cluster.scheduler_address, chunk=3,
-                        progress=False, **STUDY)
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        sweep.run_study(
+            RIG,
+            tmp_path / 'dask',
+            scheduler=cluster.scheduler_address,
+            chunk=3,
+            progress=False,
+            **STUDY,
+        )
     assert _table(tmp_path / 'one') == _table(tmp_path / 'two') == _table(tmp_path / 'dask')
     # a row per case and set-up: 6 draws x (3 u0 of the switched gains + hinf)
     rows = list(csv.DictReader((tmp_path / 'one' / sweep.TABLE).open()))
@@ -124,34 +160,43 @@ def test_the_study_table_is_the_same_from_one_two_and_a_dask_cluster(tmp_path):
 
 
 def test_a_stopped_study_resumes_from_its_table(tmp_path, monkeypatch):
-    whole = sweep.run_study(RIG, tmp_path / 'whole', workers=1, progress=False, figure=False,
-                            **STUDY)
+    whole = sweep.run_study(
+        RIG, tmp_path / 'whole', workers=1, progress=False, figure=False, **STUDY
+    )
     part = tmp_path / 'part'
     sweep.run_study(RIG, part, workers=1, progress=False, figure=False, **STUDY)
     lines = (part / sweep.TABLE).read_text().splitlines(keepends=True)
-    (part / sweep.TABLE).write_text(''.join(lines[:1 + 9]))   # as if stopped after 9 rows
+    (part / sweep.TABLE).write_text(''.join(lines[: 1 + 9]))  # as if stopped after 9 rows
     with pytest.raises(sweep.StudyError, match='--resume'):
         sweep.run_study(RIG, part, workers=1, progress=False, **STUDY)
     ran = []
     real = sweep.run_chunk
     monkeypatch.setattr(sweep, 'run_chunk', lambda job: ran.append(len(job[3])) or real(job))
-    resumed = sweep.run_study(RIG, part, workers=1, resume=True, progress=False,
-                              figure=False, **STUDY)
-    assert sum(ran) == len(whole) - 9       # only what was missing ran again
+    resumed = sweep.run_study(
+        RIG, part, workers=1, resume=True, progress=False, figure=False, **STUDY
+    )
+    assert sum(ran) == len(whole) - 9  # only what was missing ran again
     assert resumed == whole and _table(part) == _table(tmp_path / 'whole')
     # another study in that folder is not resumed into it
     with pytest.raises(sweep.StudyError, match='another study'):
-        sweep.run_study(RIG, part, workers=1, resume=True, progress=False,
-                        **dict(STUDY, seed=4))
+        sweep.run_study(RIG, part, workers=1, resume=True, progress=False, **dict(STUDY, seed=4))
 
 
-@pytest.mark.parametrize('args, says', [
-    (['--resume'], '--resume continues the study in --out DIR'),
-    (['--scheduler', 'tcp://127.0.0.1:9'], '--scheduler runs a study: give --out'),
-    (['--random', '2', '--sampling', 'sobol'], "invalid choice: 'sobol'"),
-])
+@pytest.mark.parametrize(
+    'args, says',
+    [
+        (['--resume'], '--resume continues the study in --out DIR'),
+        (['--scheduler', 'tcp://127.0.0.1:9'], '--scheduler runs a study: give --out'),
+        (['--random', '2', '--sampling', 'sobol'], "invalid choice: 'sobol'"),
+    ],
+)
 def test_bad_sweep_options_are_one_line(args, says):
     import subprocess
-    p = subprocess.run([sys.executable, '-m', 'aeropend_control.tools.cli', 'sweep', *args],
-                       capture_output=True, text=True, timeout=120)
+
+    p = subprocess.run(
+        [sys.executable, '-m', 'aeropend_control.tools.cli', 'sweep', *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 2 and says in p.stderr and len(p.stderr.splitlines()) == 1, p.stderr

@@ -66,8 +66,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from aeropend_control.tools.analysis import load_series
-from aeropend_control.tools.byhand import (MAX_RUN_QUEUE_PER_CORE, README_ORDER, ByHandGraph,
-                                           HeadroomMonitor, run_queue_per_core)
+from aeropend_control.tools.byhand import (
+    MAX_RUN_QUEUE_PER_CORE,
+    README_ORDER,
+    ByHandGraph,
+    HeadroomMonitor,
+    run_queue_per_core,
+)
 from aeropend_msgs_util.bag import BagReader
 from aeropend_msgs_util.cdr import joint_value
 from aeropend_msgs_util.messages import time_to_ns
@@ -99,9 +104,11 @@ KILL_BAND = 0.5
 CONTROLLERS_FIRST = ('hinf', 'recorder', 'motor', 'reference', 'plant')
 #: who takes a victim's output, and the line it logs when that output is back
 _T = r'at t = ([0-9.e+-]+) s'
-RESUMED = {'hinf': ('motor', 'commanding: commands are back ' + _T),
-           'motor': ('plant', 'running: applied torque again ' + _T),
-           'reference': ('hinf', 'commanding: references are back ' + _T)}
+RESUMED = {
+    'hinf': ('motor', 'commanding: commands are back ' + _T),
+    'motor': ('plant', 'running: applied torque again ' + _T),
+    'reference': ('hinf', 'commanding: references are back ' + _T),
+}
 
 
 #: the deliberately wrong controller of test_a_wrong_controller_fails_the_by_hand_check
@@ -128,15 +135,18 @@ class Observer:
         self.reports: dict[str, dict] = {}
         self.theta = math.nan
         self.node.create_subscription(ClockMsg, '/clock', self._on_clock, CLOCK_QOS)
-        self.node.create_subscription(JointState, '/encoder', self._on_encoder, CONTROL_QOS,
-                                      raw=True)
+        self.node.create_subscription(
+            JointState, '/encoder', self._on_encoder, CONTROL_QOS, raw=True
+        )
         for name in ('plant', 'motor', 'reference', 'hinf', 'recorder'):
             self.node.create_subscription(
-                String, f'/{name}/_matched',
+                String,
+                f'/{name}/_matched',
                 lambda msg, n=name: self.reports.__setitem__(n, json.loads(msg.data)),
-                LATCHED_QOS)
+                LATCHED_QOS,
+            )
         self.headroom = HeadroomMonitor(self.node)
-        self.judged_from = 0.0   # the run's start
+        self.judged_from = 0.0  # the run's start
 
     def _on_encoder(self, data) -> None:
         self.theta = joint_value(data, 'pivot', 'position')[1]
@@ -155,14 +165,16 @@ class Observer:
         def reached():
             assert not graph.dead(), f'a node died: {graph.dead()}'
             return self.sim_ns >= t * 1e9
+
         self.wait(reached, f'sim time {t} s', timeout)
 
     def matched(self, name: str, subs: tuple[str, ...], pubs: dict[str, int]) -> bool:
         """Whether the node reports its inputs matched to a writer each and its outputs
         to ``pubs[topic]`` readers each: it is up, connected to the graph."""
         report = self.reports.get(name, {})
-        return (all(report.get('sub', {}).get(t, 0) >= 1 for t in subs)
-                and all(report.get('pub', {}).get(t, 0) >= n for t, n in pubs.items()))
+        return all(report.get('sub', {}).get(t, 0) >= 1 for t in subs) and all(
+            report.get('pub', {}).get(t, 0) >= n for t, n in pubs.items()
+        )
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -172,13 +184,17 @@ class Observer:
 
 def _byhand(tmp_path, ros_domain, programs=None):
     bag = tmp_path / 'bag'
-    graph = ByHandGraph(tmp_path / 'logs', {
-        'plant': {'rate_hz': RATE_HZ},
-        'hinf': {'rate_hz': RATE_HZ, 'design': 'published'},
-        'reference': {'times': [STEP_S]},
-        'recorder': {'bag_dir': str(bag)},
-    }, {'ROS_DOMAIN_ID': str(ros_domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'},
-        programs=programs)
+    graph = ByHandGraph(
+        tmp_path / 'logs',
+        {
+            'plant': {'rate_hz': RATE_HZ},
+            'hinf': {'rate_hz': RATE_HZ, 'design': 'published'},
+            'reference': {'times': [STEP_S]},
+            'recorder': {'bag_dir': str(bag)},
+        },
+        {'ROS_DOMAIN_ID': str(ros_domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'},
+        programs=programs,
+    )
     # (the default transports, shared memory included, as users run it: a SIGKILLed
     # process leaves its segments behind, and ByHandGraph.close removes them; over UDP
     # alone the loop is much slower here, a tenth of a second late at p99)
@@ -217,7 +233,7 @@ def _finish(graph: ByHandGraph, observer: Observer, start: float, start_sim: flo
     end = observer.headroom.mark()
     _stop_and_check(graph)
     headroom = observer.headroom.between(start, end)
-    print(f'headroom from t = {start_sim:.2f} s: {headroom.describe()}')   # (on failure)
+    print(f'headroom from t = {start_sim:.2f} s: {headroom.describe()}')  # (on failure)
     why = headroom.skip_reason()
     if why:
         pytest.skip(f'{why}; the stretch judged: from t = {start_sim:.2f} s')
@@ -236,12 +252,14 @@ def _judging_timeouts(graph: ByHandGraph, observer: Observer):
         graph.interrupt(timeout=10.0)
         try:
             headroom = observer.headroom.between(observer.judged_from, end)
-        except RuntimeError:   # no plant report: the graph not even started
+        except RuntimeError:  # no plant report: the graph not even started
             if not dead and load > MAX_RUN_QUEUE_PER_CORE:
-                pytest.skip(f'{exc}, with no plant report yet, and the machine\'s run queue '
-                            f'at {load:.1f} per core over the last minute (bound '
-                            f'{MAX_RUN_QUEUE_PER_CORE:g}): the graph did not get the CPU '
-                            f'to start')
+                pytest.skip(
+                    f"{exc}, with no plant report yet, and the machine's run queue "
+                    f'at {load:.1f} per core over the last minute (bound '
+                    f'{MAX_RUN_QUEUE_PER_CORE:g}): the graph did not get the CPU '
+                    f'to start'
+                )
             raise exc from None
         why = headroom.skip_reason()
         if why:
@@ -285,8 +303,9 @@ def _step_run(graph: ByHandGraph, observer: Observer, order) -> None:
     _check_run(graph.params['recorder']['bag_dir'], headroom, answered_since=STEP_S)
 
 
-@pytest.mark.parametrize('order', [README_ORDER, CONTROLLERS_FIRST],
-                         ids=['readme-order', 'controllers-first'])
+@pytest.mark.parametrize(
+    'order', [README_ORDER, CONTROLLERS_FIRST], ids=['readme-order', 'controllers-first']
+)
 def test_by_hand_graph_tracks_the_pi_step_in_realtime(byhand, order):
     graph, observer, bag = byhand
     _step_run(graph, observer, order)
@@ -302,22 +321,26 @@ def test_a_wrong_controller_fails_the_by_hand_check(byhand_wrong_hinf):
     assert 'TEST ONLY: the sign of K is flipped' in graph.logs()['hinf']
 
 
-@pytest.mark.parametrize('victim, inputs, outputs', [
-    ('hinf', ('/encoder', '/reference'), {'/torque_command': 2}),       # motor, recorder
-    ('motor', ('/torque_command', '/clock'), {'/applied_torque': 2}),   # plant, recorder
-    ('reference', ('/clock',), {'/reference': 2}),                      # hinf, recorder
-])
-def test_a_node_killed_and_restarted_mid_run_resumes_the_loop(byhand, victim, inputs,
-                                                               outputs):
+@pytest.mark.parametrize(
+    'victim, inputs, outputs',
+    [
+        ('hinf', ('/encoder', '/reference'), {'/torque_command': 2}),  # motor, recorder
+        ('motor', ('/torque_command', '/clock'), {'/applied_torque': 2}),  # plant, recorder
+        ('reference', ('/clock',), {'/reference': 2}),  # hinf, recorder
+    ],
+)
+def test_a_node_killed_and_restarted_mid_run_resumes_the_loop(byhand, victim, inputs, outputs):
     graph, observer, bag = byhand
     graph.start(*README_ORDER)
     with _judging_timeouts(graph, observer):
         observer.wait_sim(STEP_S, graph)
-        observer.judged_from = observer.headroom.mark()   # the step, until the kill
+        observer.judged_from = observer.headroom.mark()  # the step, until the kill
         # the rod is up at pi, as a user would see the running graph before the node dies
-        observer.wait(lambda: observer.sim_ns > (STEP_S + 3) * 1e9 and
-                      abs(observer.theta - math.pi) < 0.05,
-                      'the rod up at pi', timeout=60.0)
+        observer.wait(
+            lambda: observer.sim_ns > (STEP_S + 3) * 1e9 and abs(observer.theta - math.pi) < 0.05,
+            'the rod up at pi',
+            timeout=60.0,
+        )
         # the stretch judged: from the kill (a machine that stalls the loop then, or
         # while the restarted process starts, is part of what the rod recovers from)
         start = observer.judged_from = observer.headroom.mark()
@@ -326,8 +349,7 @@ def test_a_node_killed_and_restarted_mid_run_resumes_the_loop(byhand, victim, in
         observer.reports.pop(victim, None)
         observer.wait_sim(t_kill + 0.5, graph)
         graph.start(victim)
-        observer.wait(lambda: observer.matched(victim, inputs, outputs),
-                      f'{victim} up again')
+        observer.wait(lambda: observer.matched(victim, inputs, outputs), f'{victim} up again')
         t_up = observer.sim_ns * 1e-9
         observer.wait_sim(t_up + RECOVER_S, graph)
     headroom = _finish(graph, observer, start, t_kill)
@@ -337,12 +359,12 @@ def test_a_node_killed_and_restarted_mid_run_resumes_the_loop(byhand, victim, in
     consumer, pattern = RESUMED[victim]
     times = [float(t) for t in re.findall(pattern, graph.logs()[consumer])]
     back = [t for t in times if t > t_kill]
-    assert back and back[0] - t_up <= RESUME_S, \
+    assert back and back[0] - t_up <= RESUME_S, (
         f'{consumer} saw {victim} back at {back[:1]} s, {victim} was up at {t_up:.3f} s'
+    )
     series = load_series(bag)
     # and the bag has the victim's output again
-    topic = {'hinf': 'torque_command', 'motor': 'applied_torque',
-             'reference': 'reference'}[victim]
+    topic = {'hinf': 'torque_command', 'motor': 'applied_torque', 'reference': 'reference'}[victim]
     after = series[topic].t[series[topic].t > t_up]
     assert len(after), f'no {topic} in the bag after {victim} was up'
     # the rod back up near pi: from where the fall took it (down, or over the bottom to

@@ -60,13 +60,18 @@ STAY_BAND = END_BAND = 0.2
 #: torque jump at each switch [N m]: under the selector's bump tolerance on this rig
 #: (5 % of 2.195 N m); a tracking standby is a few mN m off at most
 MAX_JUMP = 0.05
+
+
 @pytest.fixture
 def swap_graph(byhand):
     """test_byhand's graph (plant, hinf at RATE_HZ, the step at STEP_S, a recorder), and
     the switched node's parameters."""
     graph, observer, bag = byhand
-    graph.params['switched'] = {'rate_hz': RATE_HZ, 'theta0': THETA0,
-                                'output_topic': 'switched/torque_command'}
+    graph.params['switched'] = {
+        'rate_hz': RATE_HZ,
+        'theta0': THETA0,
+        'output_topic': 'switched/torque_command',
+    }
     return graph, observer, bag
 
 
@@ -76,11 +81,12 @@ def _wait_up(observer: Observer, graph: ByHandGraph, what: str, timeout: float =
 
     def up():
         assert not graph.dead(), f'a node died: {graph.dead()}'
-        if not abs(observer.theta - math.pi) < UP_BAND:   # (NaN before the first sample)
+        if not abs(observer.theta - math.pi) < UP_BAND:  # (NaN before the first sample)
             since[0] = None
         elif since[0] is None:
             since[0] = observer.sim_ns
         return since[0] is not None and observer.sim_ns - since[0] >= UP_S * 1e9
+
     observer.wait(up, what, timeout)
 
 
@@ -93,6 +99,7 @@ def _hold(observer: Observer, graph: ByHandGraph, seconds: float) -> float:
         assert not graph.dead(), f'a node died: {graph.dead()}'
         worst[0] = max(worst[0], abs(observer.theta - math.pi))
         return observer.sim_ns >= end
+
     observer.wait(done, f'{seconds} s of sim time', timeout=seconds * 5 + 30)
     return worst[0]
 
@@ -112,10 +119,12 @@ def test_a_realtime_swap_hinf_switched_hinf_keeps_the_rod_up(swap_graph):
     assert len(switches) == 2, switches
     for sw in switches:
         assert sw['forwarded_after'] > 0.95 and abs(sw['torque_jump']) < MAX_JUMP, sw
-    assert switches[1]['settled_before'], switches[1]   # (switched held it at pi)
-    print(f'swap: rod off pi at most / at the end {worst}, jumps '
-          f'{[round(s["torque_jump"], 5) for s in switches]} N m, headroom '
-          f'{headroom.describe()}, load {os.getloadavg()}')
+    assert switches[1]['settled_before'], switches[1]  # (switched held it at pi)
+    print(
+        f'swap: rod off pi at most / at the end {worst}, jumps '
+        f'{[round(s["torque_jump"], 5) for s in switches]} N m, headroom '
+        f'{headroom.describe()}, load {os.getloadavg()}'
+    )
 
 
 def _swap_block(graph: ByHandGraph, observer: Observer):
@@ -127,9 +136,12 @@ def _swap_block(graph: ByHandGraph, observer: Observer):
     graph.start(*README_ORDER)
     _wait_up(observer, graph, 'the rod up at pi (the first block)')
     graph.start('selector', 'switched')
-    observer.wait(lambda: 'commanding: first command' in graph.logs().get('switched', ''),
-                  "switched's first command (its LMI design first)", timeout=120)
-    graph.interrupt(['hinf'])   # (Ctrl-C: else two /hinf nodes, and a second writer)
+    observer.wait(
+        lambda: 'commanding: first command' in graph.logs().get('switched', ''),
+        "switched's first command (its LMI design first)",
+        timeout=120,
+    )
+    graph.interrupt(['hinf'])  # (Ctrl-C: else two /hinf nodes, and a second writer)
     graph.params['hinf'] = {**graph.params['hinf'], 'output_topic': 'hinf/torque_command'}
     graph.start('hinf')
     _wait_up(observer, graph, 'the rod up again under the selector', timeout=180)
@@ -159,5 +171,5 @@ def _swap_block(graph: ByHandGraph, observer: Observer):
         assert result.successful, f'swap to {target}: {result.reason}'
         worst[target] = (_hold(observer, graph, HOLD_S), abs(observer.theta - math.pi))
         if max(worst[target]) >= STAY_BAND:
-            break   # (the rod is not up: nothing to swap back from)
+            break  # (the rod is not up: nothing to swap back from)
     return worst, start, start_sim

@@ -15,10 +15,17 @@ def test_real_numbers_pass_as_floats(value):
     assert type(out) is float and out == float(value)
 
 
-@pytest.mark.parametrize('value, message', [
-    (True, 'x must be a real number'), ('1.5', 'x must be a real number'),
-    (None, 'x must be a real number'), (np.array([1.0, 2.0]), 'x must be a real number'),
-    (math.nan, 'x must be finite'), (-math.inf, 'x must be finite')])
+@pytest.mark.parametrize(
+    'value, message',
+    [
+        (True, 'x must be a real number'),
+        ('1.5', 'x must be a real number'),
+        (None, 'x must be a real number'),
+        (np.array([1.0, 2.0]), 'x must be a real number'),
+        (math.nan, 'x must be finite'),
+        (-math.inf, 'x must be finite'),
+    ],
+)
 def test_anything_else_is_a_clear_error(value, message):
     with pytest.raises(ValueError, match=f'^{message}'):
         finite('x', value)

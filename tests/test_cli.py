@@ -30,7 +30,7 @@ def test_design_hinf_json_is_one_line_with_the_controller(capsys):
     assert d['gamma'] == 1.0
     A, B, C = np.array(d['A']), np.array(d['B']), np.array(d['C'])
     assert A.shape == (4, 4) and B.shape == (4, 1) and C.shape == (1, 4)
-    assert d['norm'] < 1.0      # the central controller meets its gamma = 1 bound
+    assert d['norm'] < 1.0  # the central controller meets its gamma = 1 bound
 
 
 def test_metrics_and_plot_of_a_bag(tmp_path, capsys):
@@ -54,8 +54,9 @@ def one_error_line(capsys_or_fd) -> str:
     return lines[0]
 
 
-@pytest.mark.parametrize('argv', [['metrics', '/no/such/bag'], ['scenario', 'nope', '--out',
-                                                                  '/tmp/x']])
+@pytest.mark.parametrize(
+    'argv', [['metrics', '/no/such/bag'], ['scenario', 'nope', '--out', '/tmp/x']]
+)
 def test_bad_input_is_an_error_message_not_a_traceback(argv, capsys):
     assert main(argv) == 2
     one_error_line(capsys)
@@ -65,10 +66,13 @@ def test_bad_input_is_an_error_message_not_a_traceback(argv, capsys):
 # metrics warnings, --strict, unfinished bags, reindex
 # ---------------------------------------------------------------------------------------
 
+
 def test_metrics_warns_and_strict_fails_when_the_loop_never_moved(tmp_path, capsys):
     bag = step_bag(tmp_path / 'bag', torque='zero')
-    warning = ('applied_torque: all 3001 torques are exactly 0 while the reference changes: '
-               'the loop never moved')
+    warning = (
+        'applied_torque: all 3001 torques are exactly 0 while the reference changes: '
+        'the loop never moved'
+    )
     assert main(['metrics', str(bag), '--json']) == 0
     out, err = capsys.readouterr()
     assert json.loads(out)['warnings'] == [warning]
@@ -81,10 +85,13 @@ def test_metrics_warns_and_strict_fails_when_the_loop_never_moved(tmp_path, caps
 
 def test_metrics_and_plot_say_what_they_left_out(tmp_path, capsys):
     # a stray NaN (another writer) and a plant restart: measured, drawn, and said
-    for bag, says in ((step_bag(tmp_path / 'nan', strays={1500: float('nan')}),
-                       'encoder: 1 sample(s) not finite (nan) left out'),
-                      (step_bag(tmp_path / 'restart', n=2000, second_run=3001),
-                       'the bag holds 2 timelines')):
+    for bag, says in (
+        (
+            step_bag(tmp_path / 'nan', strays={1500: float('nan')}),
+            'encoder: 1 sample(s) not finite (nan) left out',
+        ),
+        (step_bag(tmp_path / 'restart', n=2000, second_run=3001), 'the bag holds 2 timelines'),
+    ):
         assert main(['metrics', str(bag)]) == 0
         out, err = capsys.readouterr()
         assert 'overshoot' in out and err.startswith(f'aeropend: warning: {says}'), err
@@ -113,14 +120,17 @@ def test_reindex_command_repairs_an_unfinished_bag(tmp_path, capsys):
     assert main(['reindex', str(bag)]) == 0
     assert capsys.readouterr().out == (
         f'{bag}: reindexed: kept 12004 messages (/x/encoder 3001, /x/reference 3001, '
-        '/x/torque_command 3001, /x/applied_torque 3001); dropped nothing\n')
+        '/x/torque_command 3001, /x/applied_torque 3001); dropped nothing\n'
+    )
     assert main(['metrics', str(bag), '--strict']) == 0
     capsys.readouterr()
     assert main(['reindex', str(bag)]) == 0
     assert capsys.readouterr().out == f'{bag}: already indexed, left as it is\n'
     assert main(['reindex', str(tmp_path / 'nope')]) == 2
-    assert one_error_line(capsys) == \
-        f'aeropend: error: {tmp_path / "nope"}: no such bag folder or .mcap file'
+    assert (
+        one_error_line(capsys)
+        == f'aeropend: error: {tmp_path / "nope"}: no such bag folder or .mcap file'
+    )
 
 
 def test_replay_of_an_unfinished_bag_warns_and_replays(tmp_path, capfd, ros_domain):
@@ -135,20 +145,24 @@ def test_replay_of_an_unfinished_bag_warns_and_replays(tmp_path, capfd, ros_doma
 # Bad input: one line, exit code 2, never a traceback
 # ---------------------------------------------------------------------------------------
 
-def test_scenario_out_that_cannot_be_written_fails_before_ros_starts(tmp_path, capsys,
-                                                                      monkeypatch):
+
+def test_scenario_out_that_cannot_be_written_fails_before_ros_starts(
+    tmp_path, capsys, monkeypatch
+):
     import rclpy
 
     def no_ros(*args, **kwargs):
         raise AssertionError('a ROS context was initialized for an unwritable --out')
+
     monkeypatch.setattr(rclpy, 'init', no_ros)
     (tmp_path / 'plain_file').write_text('x')
-    cases = {'/proc/x': 'cannot write the output folder: No such file or directory',
-             str(tmp_path / 'plain_file' / 'out'):
-                 f'cannot write the output folder: {tmp_path / "plain_file"} is a file, '
-                 'not a folder',
-             str(tmp_path / 'plain_file'): 'cannot write the output folder: exists and is '
-                                           'not a folder'}
+    cases = {
+        '/proc/x': 'cannot write the output folder: No such file or directory',
+        str(
+            tmp_path / 'plain_file' / 'out'
+        ): f'cannot write the output folder: {tmp_path / "plain_file"} is a file, not a folder',
+        str(tmp_path / 'plain_file'): 'cannot write the output folder: exists and is not a folder',
+    }
     for out, reason in cases.items():
         assert main(['scenario', 'breganon-pi-step', '--out', out]) == 2
         assert one_error_line(capsys) == f'aeropend: error: {out}: {reason}'
@@ -160,28 +174,36 @@ def bag_and_file(tmp_path):
     return step_bag(tmp_path / 'bag', n=1500), tmp_path / 'plain_file'
 
 
-@pytest.mark.parametrize('command, where, expected', [
-    ('export', 'proc', '/proc/x: No such file or directory'),
-    ('export', 'under_file', '{file}/csv: {file} is a file, not a folder'),
-    ('export', 'file', '{file}: exists and is not a folder'),
-    ('plot', 'proc', '/proc/x.png: No such file or directory'),   # matplotlib adds .png
-    ('plot', 'under_file', '{file}: exists and is not a folder'),
-    ('plot', 'dir', '{file}.png: Is a directory'),
-])
-def test_output_that_cannot_be_written_is_one_line(bag_and_file, capsys, command, where,
-                                                   expected):
+@pytest.mark.parametrize(
+    'command, where, expected',
+    [
+        ('export', 'proc', '/proc/x: No such file or directory'),
+        ('export', 'under_file', '{file}/csv: {file} is a file, not a folder'),
+        ('export', 'file', '{file}: exists and is not a folder'),
+        ('plot', 'proc', '/proc/x.png: No such file or directory'),  # matplotlib adds .png
+        ('plot', 'under_file', '{file}: exists and is not a folder'),
+        ('plot', 'dir', '{file}.png: Is a directory'),
+    ],
+)
+def test_output_that_cannot_be_written_is_one_line(bag_and_file, capsys, command, where, expected):
     bag, plain_file = bag_and_file
     Path(f'{plain_file}.png').mkdir()
-    out = {'proc': '/proc/x', 'under_file': f'{plain_file}/csv' if command == 'export'
-           else f'{plain_file}/f.png', 'file': str(plain_file), 'dir': f'{plain_file}.png'}[where]
+    out = {
+        'proc': '/proc/x',
+        'under_file': f'{plain_file}/csv' if command == 'export' else f'{plain_file}/f.png',
+        'file': str(plain_file),
+        'dir': f'{plain_file}.png',
+    }[where]
     option = '--csv' if command == 'export' else '--out'
     assert main([command, str(bag), option, out]) == 2
-    assert one_error_line(capsys) == \
-        'aeropend: error: ' + expected.format(file=plain_file, bag=bag)
+    assert one_error_line(capsys) == 'aeropend: error: ' + expected.format(
+        file=plain_file, bag=bag
+    )
 
 
 def test_replay_of_a_non_ros2_mcap_is_one_line(tmp_path, capsys):
     from mcap.writer import Writer
+
     path = tmp_path / 'json.mcap'
     with open(path, 'wb') as f:
         writer = Writer(f)
@@ -193,35 +215,47 @@ def test_replay_of_a_non_ros2_mcap_is_one_line(tmp_path, capsys):
     assert main(['replay', str(path)]) == 2
     assert one_error_line(capsys) == (
         f"aeropend: error: {path}: topic /foo is not ROS 2 data (message encoding 'json', "
-        "schema encoding 'jsonschema'; expected cdr messages with a ros2msg schema)")
+        "schema encoding 'jsonschema'; expected cdr messages with a ros2msg schema)"
+    )
 
 
 def test_metadata_that_is_not_yaml_is_one_line(tmp_path, capsys):
     bag = step_bag(tmp_path / 'bag', n=100)
     (bag / 'metadata.yaml').write_text('rosbag2_bagfile_information:\n  version: [9\n')
-    for command in (['metrics', str(bag)], ['export', str(bag), '--csv', str(tmp_path / 'c')],
-                    ['replay', str(bag)]):
+    for command in (
+        ['metrics', str(bag)],
+        ['export', str(bag), '--csv', str(tmp_path / 'c')],
+        ['replay', str(bag)],
+    ):
         assert main(command) == 2
         line = one_error_line(capsys)
-        assert line.startswith(f'aeropend: error: {bag / "metadata.yaml"}: bag metadata is '
-                               'not valid YAML (line 3, column 1: '), line
+        assert line.startswith(
+            f'aeropend: error: {bag / "metadata.yaml"}: bag metadata is '
+            'not valid YAML (line 3, column 1: '
+        ), line
 
 
-@pytest.mark.parametrize('argv, expected', [
-    (['sweep', '--random', '-3'], 'argument --random: -3: must be an integer >= 0'),
-    (['sweep', '--duration', '0'], 'argument --duration: 0: must be a number > 0'),
-    (['sweep', '--duration', '-2.5'], 'argument --duration: -2.5: must be a number > 0'),
-    (['sweep', '--duration', 'nan'], 'argument --duration: nan: must be a number > 0'),
-    (['sweep', '--workers', '0'], 'argument --workers: 0: must be an integer >= 1'),
-    (['sweep', '--random', 'many'], 'argument --random: many: not an integer >= 0'),
-    (['replay', 'bag', '--rate', '0'], 'argument --rate: 0: must be a number > 0'),
-    (['replay', 'bag', '--timeout', '-1'], 'argument --timeout: -1: must be a number > 0'),
-    (['replay', 'bag', '--start-offset', '-1'],
-     'argument --start-offset: -1: must be a number >= 0'),
-])
+@pytest.mark.parametrize(
+    'argv, expected',
+    [
+        (['sweep', '--random', '-3'], 'argument --random: -3: must be an integer >= 0'),
+        (['sweep', '--duration', '0'], 'argument --duration: 0: must be a number > 0'),
+        (['sweep', '--duration', '-2.5'], 'argument --duration: -2.5: must be a number > 0'),
+        (['sweep', '--duration', 'nan'], 'argument --duration: nan: must be a number > 0'),
+        (['sweep', '--workers', '0'], 'argument --workers: 0: must be an integer >= 1'),
+        (['sweep', '--random', 'many'], 'argument --random: many: not an integer >= 0'),
+        (['replay', 'bag', '--rate', '0'], 'argument --rate: 0: must be a number > 0'),
+        (['replay', 'bag', '--timeout', '-1'], 'argument --timeout: -1: must be a number > 0'),
+        (
+            ['replay', 'bag', '--start-offset', '-1'],
+            'argument --start-offset: -1: must be a number >= 0',
+        ),
+    ],
+)
 def test_bad_numbers_are_refused_before_running(argv, expected, capsys):
     with pytest.raises(SystemExit) as info:
         main(argv)
     assert info.value.code == 2
-    assert one_error_line(capsys) == \
-        f'aeropend: error: {expected} (see `aeropend {argv[0]} --help`)'
+    assert (
+        one_error_line(capsys) == f'aeropend: error: {expected} (see `aeropend {argv[0]} --help`)'
+    )

@@ -30,8 +30,7 @@ def test_pi_step_published_k_matches_paper_through_ros(tmp_path, ros_domain):
     bag = _run(tmp_path / 'pi', 'breganon-pi-step', 3.5)
     series = load_series(bag)
     # Every step of the lockstep run is in the bag, once: 0 .. 3.5 s at 1 kHz.
-    for topic in ('encoder', 'reference', 'torque_command', 'applied_torque',
-                  'motor_voltages'):
+    for topic in ('encoder', 'reference', 'torque_command', 'applied_torque', 'motor_voltages'):
         assert len(series[topic].t) == 3501, topic
         assert np.all(np.diff(series[topic].t) > 0), topic
     step = bag_metrics(bag, {'kind': 'step', 't_step': 1.0})['step']
@@ -43,8 +42,9 @@ def test_pi_step_published_k_matches_paper_through_ros(tmp_path, ros_domain):
     # must equal the sampled linear loop of the H-infinity module (same K, same 1 kHz
     # Tustin). The right motor's 0.0037 N m dead band at v_min = 0 is the only difference.
     rig = load_rig('breganon2021')
-    linear = hinf.linear_step(hinf.published_design(), rig.J, rig.b, amplitude=math.pi,
-                              t_final=2.5, dt=1e-3)
+    linear = hinf.linear_step(
+        hinf.published_design(), rig.J, rig.b, amplitude=math.pi, t_final=2.5, dt=1e-3
+    )
     assert step['peak'] == pytest.approx(linear['peak'], abs=2e-3)
 
     # The torque the motor applied is the controller's command wherever no clamp acts.
@@ -60,8 +60,8 @@ def test_two_lockstep_runs_are_bit_identical(tmp_path, ros_domain):
     b = load_series(_run(tmp_path / 'b', 'breganon-pi-step', 1.3))['encoder']
     assert len(a.t) == len(b.t) == 1301
     assert np.array_equal(a.t, b.t)
-    assert np.array_equal(a.v, b.v)          # bit for bit, not approximately
-    assert a.v[-1] > 0.2                      # and the rod did move after the step
+    assert np.array_equal(a.v, b.v)  # bit for bit, not approximately
+    assert a.v[-1] > 0.2  # and the rod did move after the step
 
 
 def test_12v_supply_saturates_the_left_motor(tmp_path, ros_domain):
@@ -71,6 +71,7 @@ def test_12v_supply_saturates_the_left_motor(tmp_path, ros_domain):
     cmd, applied = series['torque_command'].v, series['applied_torque'].v
     # While clamped, the rod feels the 12 V torque of the inverse fit, less than asked.
     from aeropend_plant.motor import CubicFit
+
     tau_12 = CubicFit(load_rig('breganon2021').left_fit).torque(12.0)
     clamped = volts[:, 0] >= 12.0
     assert clamped.sum() > 50

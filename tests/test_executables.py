@@ -13,20 +13,35 @@ from aeropend_plant.plant_node import PlantNode
 
 
 def _run(package, name, *args, timeout=60):
-    p = subprocess.run([str(executable(package, name)), '--ros-args', *args],
-                       capture_output=True, text=True, timeout=timeout)
+    p = subprocess.run(
+        [str(executable(package, name)), '--ros-args', *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
     return p.returncode, p.stdout + p.stderr
 
 
-@pytest.mark.parametrize('package, name, args, says', [
-    ('aeropend_plant', 'plant', ['-p', 'rig.L1:=0.2'], 'unknown rig parameter(s) rig.L1'),
-    ('aeropend_plant', 'plant', ['--params-file', '/no/such/file.yaml'],
-     '--params-file /no/such/file.yaml: No such file or directory'),
-    ('aeropend_control', 'hinf', ['-p', 'design:=best'], "'design' must be one of"),
-    ('aeropend_msgs_util', 'recorder', ['-p', 'bag_dir:=/proc/aeropend_bag'],
-     '/proc/aeropend_bag'),
-    ('aeropend_control', 'graph', ['-p', 'nodes:=[plant, nope]'], "'nodes' must be"),
-])
+@pytest.mark.parametrize(
+    'package, name, args, says',
+    [
+        ('aeropend_plant', 'plant', ['-p', 'rig.L1:=0.2'], 'unknown rig parameter(s) rig.L1'),
+        (
+            'aeropend_plant',
+            'plant',
+            ['--params-file', '/no/such/file.yaml'],
+            '--params-file /no/such/file.yaml: No such file or directory',
+        ),
+        ('aeropend_control', 'hinf', ['-p', 'design:=best'], "'design' must be one of"),
+        (
+            'aeropend_msgs_util',
+            'recorder',
+            ['-p', 'bag_dir:=/proc/aeropend_bag'],
+            '/proc/aeropend_bag',
+        ),
+        ('aeropend_control', 'graph', ['-p', 'nodes:=[plant, nope]'], "'nodes' must be"),
+    ],
+)
 def test_bad_start_up_input_is_one_line_and_exit_code_2(ros_domain, package, name, args, says):
     code, output = _run(package, name, *args)
     assert code == 2, output
@@ -44,39 +59,60 @@ def test_a_bad_params_file_is_one_line(ros_domain, tmp_path):
 
 
 def test_the_realtime_plant_stops_at_its_duration_and_exits(ros_domain):
-    code, output = _run('aeropend_plant', 'plant', '-p', 'duration:=0.3', '-p',
-                        'rate_hz:=200.0')
+    code, output = _run('aeropend_plant', 'plant', '-p', 'duration:=0.3', '-p', 'rate_hz:=200.0')
     assert code == 0, output
     assert 'reached duration at t = 0.3 s' in output and 'Traceback' not in output
 
 
 def test_the_reference_says_what_it_publishes_once_it_starts(ros_domain):
     # issue 26: it printed nothing, so a by-hand user could not tell it was up
-    p = subprocess.Popen([str(executable('aeropend_control', 'reference')), '--ros-args',
-                          '-p', 'use_sim_time:=true', '-p', 'times:=[2.0]'],
-                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    p = subprocess.Popen(
+        [
+            str(executable('aeropend_control', 'reference')),
+            '--ros-args',
+            '-p',
+            'use_sim_time:=true',
+            '-p',
+            'times:=[2.0]',
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     try:
-        code, output = _run('aeropend_plant', 'plant', '-p', 'duration:=3.0', '-p',
-                            'rate_hz:=100.0')
+        code, output = _run(
+            'aeropend_plant', 'plant', '-p', 'duration:=3.0', '-p', 'rate_hz:=100.0'
+        )
         assert code == 0, output
     finally:
         p.send_signal(signal.SIGINT)
         said = p.communicate(timeout=20)[0]
-    assert ('publishing r = 0 rad, then 3.14159 rad from t = 2 s on /reference, one sample '
-            'per /clock tick' in said), said
+    assert (
+        'publishing r = 0 rad, then 3.14159 rad from t = 2 s on /reference, one sample '
+        'per /clock tick' in said
+    ), said
     first = [line for line in said.splitlines() if 'first reference at t = ' in line]
     assert len(first) == 1 and first[0].endswith(' s, r = 0 rad'), said
 
 
 def test_sigint_and_sigterm_stop_a_node_at_once_with_code_0(context):
     import rclpy
+
     watcher = rclpy.create_node('watcher', context=context)
     for sig in (signal.SIGINT, signal.SIGTERM):
-        p = subprocess.Popen([str(executable('aeropend_control', 'reference')), '--ros-args',
-                              '-p', 'use_sim_time:=true'], stdout=subprocess.PIPE,
-                             stderr=subprocess.STDOUT, text=True)
+        p = subprocess.Popen(
+            [
+                str(executable('aeropend_control', 'reference')),
+                '--ros-args',
+                '-p',
+                'use_sim_time:=true',
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
         deadline = time.monotonic() + 30
-        while 'reference' not in watcher.get_node_names():   # up and spinning
+        while 'reference' not in watcher.get_node_names():  # up and spinning
             assert time.monotonic() < deadline and p.poll() is None
             time.sleep(0.05)
         t0 = time.monotonic()
@@ -85,7 +121,7 @@ def test_sigint_and_sigterm_stop_a_node_at_once_with_code_0(context):
         assert p.returncode == 0 and time.monotonic() - t0 < 2.0, (sig, output)
         assert 'Traceback' not in output
         deadline = time.monotonic() + 30
-        while 'reference' in watcher.get_node_names():   # gone before the next one
+        while 'reference' in watcher.get_node_names():  # gone before the next one
             assert time.monotonic() < deadline
             time.sleep(0.05)
     watcher.destroy_node()

@@ -30,22 +30,32 @@ class _Controller:
     or injected faults and returns the commands as (stamp, torque)."""
 
     def __init__(self, context, k0=None, mode='lockstep'):
-        self.k0 = K0 if k0 is None else k0   # the first sample's index: angles from 0.3 rad
-        self.node = HinfNode(context=context, parameter_overrides=params(
-            use_sim_time=True, mode=mode))
+        self.k0 = K0 if k0 is None else k0  # the first sample's index: angles from 0.3 rad
+        self.node = HinfNode(
+            context=context, parameter_overrides=params(use_sim_time=True, mode=mode)
+        )
         self.probe = rclpy.create_node('probe', context=context)
         self.out = []
         self.probe.create_subscription(
-            JointState, 'torque_command', lambda m: self.out.append((stamp_ns(m), m.effort[0])),
-            CONTROL_QOS)
+            JointState,
+            'torque_command',
+            lambda m: self.out.append((stamp_ns(m), m.effort[0])),
+            CONTROL_QOS,
+        )
         self.encoder = self.probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
         self.reference = self.probe.create_publisher(JointState, 'reference', CONTROL_QOS)
         self.executor = SingleThreadedExecutor(context=context)
         for n in (self.node, self.probe):
             self.executor.add_node(n)
-        spin_until(self.executor, lambda: self.encoder.get_subscription_count() and
-                    self.reference.get_subscription_count() and
-                    self.probe.count_publishers('torque_command'), 'discovery')
+        spin_until(
+            self.executor,
+            lambda: (
+                self.encoder.get_subscription_count()
+                and self.reference.get_subscription_count()
+                and self.probe.count_publishers('torque_command')
+            ),
+            'discovery',
+        )
 
     def run(self, script):
         for item in script:
@@ -54,16 +64,21 @@ class _Controller:
                 _, k = item
                 n = len(self.out)
                 self.reference.publish(joint_state(k * MS, position=[math.pi]))
-                self.encoder.publish(joint_state(k * MS,
-                                                 position=[0.3 + 0.001 * (k - self.k0)]))
+                self.encoder.publish(joint_state(k * MS, position=[0.3 + 0.001 * (k - self.k0)]))
                 spin_until(self.executor, lambda: len(self.out) > n, f'the answer to {k}')
-            else:   # a fault on the encoder: wait until it has been judged
+            else:  # a fault on the encoder: wait until it has been judged
                 _, msg = item
                 seen = self.node.encoder_in.newest_seen
                 self.encoder.publish(msg)
-                spin_until(self.executor, lambda: self.node.encoder_in.tally.total() > n_refused
-                            or self.node.encoder_in.newest_seen != seen
-                            or self.node.encoder_in.timeline.held, 'the fault judged')
+                spin_until(
+                    self.executor,
+                    lambda: (
+                        self.node.encoder_in.tally.total() > n_refused
+                        or self.node.encoder_in.newest_seen != seen
+                        or self.node.encoder_in.timeline.held
+                    ),
+                    'the fault judged',
+                )
         return list(self.out)
 
     def close(self):
@@ -72,13 +87,13 @@ class _Controller:
             n.destroy_node()
 
 
-K0 = 2000   # the samples run from t = 2 s, 1 kHz, a rod rising at 1 rad/s
-AT = (K0 + 12) * MS   # where the fault comes: with the stamp of the next sample
+K0 = 2000  # the samples run from t = 2 s, 1 kHz, a rod rising at 1 rad/s
+AT = (K0 + 12) * MS  # where the fault comes: with the stamp of the next sample
 FAULTS = {
     '1e300': joint_state(AT, position=[1e300]),
     'nan': joint_state(AT, position=[math.nan]),
     'wrong joint': joint_state(AT, ('wrist',), position=[0.31]),
-    'glitch': joint_state(AT, position=[2.5]),          # 2000 rad/s from its neighbours
+    'glitch': joint_state(AT, position=[2.5]),  # 2000 rad/s from its neighbours
     'stamp 0': joint_state(0, position=[0.31]),
     'stamp 1 s back': joint_state(AT - 1_000_000_000, position=[0.31]),
     'stamp far ahead': joint_state(AT + 3_600_000 * MS, position=[0.31]),
@@ -101,7 +116,7 @@ def test_an_encoder_fault_is_refused_and_changes_no_answer(context, fault):
         clean = bench.run(clean_script)
     finally:
         bench.close()
-    assert faulty == clean   # every real sample answered, each exactly as without the fault
+    assert faulty == clean  # every real sample answered, each exactly as without the fault
     assert len(clean) == 25
     assert sum(refused.values()) == 1 and not held_at_end, refused
 
@@ -116,8 +131,11 @@ def test_a_second_writer_on_the_encoder_is_refused(context):
         spin_until(bench.executor, lambda: rogue.get_subscription_count(), 'the rogue matched')
         # the next stamp and a plausible angle, from another writer
         rogue.publish(joint_state((K0 + 5) * MS, position=[0.3051]))
-        spin_until(bench.executor, lambda: bench.node.encoder_in.tally['second writer'] == 1,
-                    'the rogue refused')
+        spin_until(
+            bench.executor,
+            lambda: bench.node.encoder_in.tally['second writer'] == 1,
+            'the rogue refused',
+        )
         out = bench.run([('sample', k) for k in range(K0 + 5, K0 + 10)])
         assert [s for s, _ in out] == [k * MS for k in range(K0, K0 + 10)]
     finally:
@@ -135,22 +153,30 @@ class _Motor:
         self.rogue_node = rclpy.create_node('rogue', context=context)
         self.applied, self.volts = [], []
         self.probe.create_subscription(
-            JointState, 'applied_torque', lambda m: self.applied.append((stamp_ns(m),
-                                                                          m.effort[0])),
-            CONTROL_QOS)
+            JointState,
+            'applied_torque',
+            lambda m: self.applied.append((stamp_ns(m), m.effort[0])),
+            CONTROL_QOS,
+        )
         self.probe.create_subscription(
-            JointState, 'motor_voltages', lambda m: self.volts.append(list(m.effort)),
-            CONTROL_QOS)
+            JointState, 'motor_voltages', lambda m: self.volts.append(list(m.effort)), CONTROL_QOS
+        )
         self.clock = self.probe.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
         self.command = self.probe.create_publisher(JointState, 'torque_command', CONTROL_QOS)
         self.rogue = self.rogue_node.create_publisher(JointState, 'torque_command', CONTROL_QOS)
         self.executor = SingleThreadedExecutor(context=context)
         for n in (self.motor, self.probe, self.rogue_node):
             self.executor.add_node(n)
-        spin_until(self.executor, lambda: self.clock.get_subscription_count() and
-                    self.command.get_subscription_count() and
-                    self.rogue.get_subscription_count() and
-                    self.probe.count_publishers('applied_torque'), 'discovery')
+        spin_until(
+            self.executor,
+            lambda: (
+                self.clock.get_subscription_count()
+                and self.command.get_subscription_count()
+                and self.rogue.get_subscription_count()
+                and self.probe.count_publishers('applied_torque')
+            ),
+            'discovery',
+        )
 
     def step(self, k, fault=None):
         """Tick k and the command for it (or a ``fault`` instead); returns the applied
@@ -160,12 +186,16 @@ class _Motor:
         spin_until(self.executor, lambda: self.motor.previous_tick == k * MS, 'the tick')
         if fault is None:
             self.command.publish(joint_state(k * MS, effort=[0.2]))
-            spin_until(self.executor, lambda: any(s == k * MS for s, _ in self.applied[n:]),
-                        'the answer')
+            spin_until(
+                self.executor, lambda: any(s == k * MS for s, _ in self.applied[n:]), 'the answer'
+            )
         else:
             self.command.publish(fault)
-            spin_until(self.executor, lambda: self.motor.command_in.tally.total() > refused,
-                        'the fault refused')
+            spin_until(
+                self.executor,
+                lambda: self.motor.command_in.tally.total() > refused,
+                'the fault refused',
+            )
         return [a for a in self.applied[n:] if a[0] == k * MS]
 
     def close(self):
@@ -174,20 +204,23 @@ class _Motor:
             n.destroy_node()
 
 
-@pytest.mark.parametrize('fault, reason', [
-    (joint_state(3 * MS, effort=[1e300]), 'implausible'),
-    (joint_state(3 * MS, effort=[-1e300]), 'implausible'),
-    (joint_state(3 * MS, ('wrist',), effort=[0.5]), 'implausible'),
-])
+@pytest.mark.parametrize(
+    'fault, reason',
+    [
+        (joint_state(3 * MS, effort=[1e300]), 'implausible'),
+        (joint_state(3 * MS, effort=[-1e300]), 'implausible'),
+        (joint_state(3 * MS, ('wrist',), effort=[0.5]), 'implausible'),
+    ],
+)
 def test_a_command_fault_never_drives_the_motor(context, fault, reason):
     bench = _Motor(context)
     try:
         for k in range(3):
             assert bench.step(k) == [(k * MS, 0.2)]
-        assert bench.step(3, fault) == []           # no answer: the watchdog covers it
+        assert bench.step(3, fault) == []  # no answer: the watchdog covers it
         assert bench.motor.command_in.tally[reason] == 1
-        assert max(v for vs in bench.volts for v in vs) < 5.0   # never near 24 V
-        assert bench.step(4) == [(4 * MS, 0.2)]      # the stream goes on
+        assert max(v for vs in bench.volts for v in vs) < 5.0  # never near 24 V
+        assert bench.step(4) == [(4 * MS, 0.2)]  # the stream goes on
     finally:
         bench.close()
 
@@ -200,8 +233,11 @@ def test_a_second_writer_on_torque_command_is_ignored(context):
         # a stray writer with plausible, current commands: refused, said, counted
         n = len(bench.applied)
         bench.rogue.publish(joint_state(3 * MS, effort=[0.9]))
-        spin_until(bench.executor, lambda: bench.motor.command_in.tally['second writer'] == 1,
-                    'the second writer refused')
+        spin_until(
+            bench.executor,
+            lambda: bench.motor.command_in.tally['second writer'] == 1,
+            'the second writer refused',
+        )
         assert bench.step(3) == [(3 * MS, 0.2)]
         assert all(tau == 0.2 for _, tau in bench.applied[n:])
     finally:
@@ -211,11 +247,11 @@ def test_a_second_writer_on_torque_command_is_ignored(context):
 def test_conditional_integration_stops_the_state_going_further_into_the_limit():
     c = hinf.DiscreteController(*hinf.discretize(hinf.published_design(), 1e-3))
     free = hinf.DiscreteController(*hinf.discretize(hinf.published_design(), 1e-3))
-    for _ in range(200):              # a constant error the actuator cannot follow
+    for _ in range(200):  # a constant error the actuator cannot follow
         c.step(1.0, limited=+1)
         free.step(1.0)
     u_limited, u_free = c.step(1.0, limited=+1), free.step(1.0)
-    assert u_free > u_limited         # unconditioned, the output keeps growing
+    assert u_free > u_limited  # unconditioned, the output keeps growing
     # held: the output moves only by the direct term's share, not the state's
     assert abs(u_limited - c.step(1.0, limited=+1)) < 1e-12
     # a step back out of the limit is taken as usual
@@ -261,8 +297,11 @@ def test_a_controller_behind_a_selector_conditions_while_no_torque_reaches_the_r
     # and the motor 2.4 s late in a by-hand swap): nobody drives the rod, so it does not
     # integrate into the limit either, whoever is the active controller
     from inprocess import Feed, joint_bytes
-    node = HinfNode(context=context, parameter_overrides=params(
-        use_sim_time=True, output_topic='hinf/torque_command'))
+
+    node = HinfNode(
+        context=context,
+        parameter_overrides=params(use_sim_time=True, output_topic='hinf/torque_command'),
+    )
     try:
         feed = Feed()
         stall = STALL_NS // MS
@@ -281,8 +320,13 @@ def test_the_switched_node_conditions_its_integral_state_by_default(context):
     # N m a sample, without)
     from aeropend_control.nodes.switched_node import SwitchedNode
     from inprocess import Capture, Feed, joint_bytes
-    node = SwitchedNode(context=context, parameter_overrides=params(
-        use_sim_time=True, gains='published', **{'rig.name': 'yamanaka2024'}))
+
+    node = SwitchedNode(
+        context=context,
+        parameter_overrides=params(
+            use_sim_time=True, gains='published', **{'rig.name': 'yamanaka2024'}
+        ),
+    )
     try:
         assert node.get_parameter('anti_windup').value is True
         out = node.torque_pub = Capture('effort')
@@ -291,7 +335,7 @@ def test_the_switched_node_conditions_its_integral_state_by_default(context):
             feed.send(node.reference_in.sub, joint_bytes(k * MS, position=[0.5235]), 'plant')
             feed.send(node.encoder_in.sub, joint_bytes(k * MS, position=[0.2235]), 'plant')
             feed.send(node.applied_in.sub, joint_bytes(k * MS, effort=[0.0]), 'motor')
-        assert node.conditioned == 200 - 3 and node.limited == 1   # (after the first three)
+        assert node.conditioned == 200 - 3 and node.limited == 1  # (after the first three)
         taus = [tau for _, tau in out.out]
         assert taus[-1] - taus[10] == 0.0 and taus[10] > 0.1
     finally:

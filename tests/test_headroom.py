@@ -34,8 +34,10 @@ class Clock:
 
 
 def status(name: str, **values) -> DiagnosticStatus:
-    return DiagnosticStatus(name=name, values=[KeyValue(key=k.replace('_', ' '), value=str(v))
-                                               for k, v in values.items()])
+    return DiagnosticStatus(
+        name=name,
+        values=[KeyValue(key=k.replace('_', ' '), value=str(v)) for k, v in values.items()],
+    )
 
 
 class Run:
@@ -49,12 +51,19 @@ class Run:
         self.hinf = {'answered': 0, '/encoder admitted': 0}
         self.dropped = self.lost = 0
 
-    def second(self, latency_ns: int = PERIOD, dropped: int = 0, lost: int = 0,
-               skip: float = 0.0, wall: float = 1.0) -> None:
+    def second(
+        self,
+        latency_ns: int = PERIOD,
+        dropped: int = 0,
+        lost: int = 0,
+        skip: float = 0.0,
+        wall: float = 1.0,
+    ) -> None:
         for _ in range(int(RATE)):
             self.stats.published_sample(self.k, self.k * PERIOD)
-            self.stats.answered(self.k, self.k + latency_ns // PERIOD,
-                                self.k * PERIOD + latency_ns)
+            self.stats.answered(
+                self.k, self.k + latency_ns // PERIOD, self.k * PERIOD + latency_ns
+            )
             self.k += 1
         self.skipped += skip
         self.hinf['answered'] += int(RATE) - dropped
@@ -63,19 +72,53 @@ class Run:
         self.lost += lost
         self.clock.t += wall
         loop = {f'loop {k}': v for k, v in self.stats.snapshot().items()}
-        self.monitor._on(DiagnosticArray(status=[
-            DiagnosticStatus(name='/plant', values=[KeyValue(key=k, value=str(v)) for k, v in {
-                't': self.k / RATE, 'rate': RATE, 'late ticks': 0,
-                'sim time skipped': self.skipped, **loop}.items()]),
-            DiagnosticStatus(name='/hinf', values=[KeyValue(key=k, value=str(v)) for k, v in {
-                **self.hinf, **({'/encoder dropped (late)': self.dropped}
-                                if self.dropped else {})}.items()]),
-            DiagnosticStatus(name='/recorder', values=[
-                KeyValue(key='messages', value=str(self.k * 6)),
-                KeyValue(key='/encoder lost', value=str(self.lost))]),
-            DiagnosticStatus(name='/motor', values=[
-                KeyValue(key='commands', value=str(self.k)),
-                KeyValue(key='watchdog trips', value='1')])]))
+        self.monitor._on(
+            DiagnosticArray(
+                status=[
+                    DiagnosticStatus(
+                        name='/plant',
+                        values=[
+                            KeyValue(key=k, value=str(v))
+                            for k, v in {
+                                't': self.k / RATE,
+                                'rate': RATE,
+                                'late ticks': 0,
+                                'sim time skipped': self.skipped,
+                                **loop,
+                            }.items()
+                        ],
+                    ),
+                    DiagnosticStatus(
+                        name='/hinf',
+                        values=[
+                            KeyValue(key=k, value=str(v))
+                            for k, v in {
+                                **self.hinf,
+                                **(
+                                    {'/encoder dropped (late)': self.dropped}
+                                    if self.dropped
+                                    else {}
+                                ),
+                            }.items()
+                        ],
+                    ),
+                    DiagnosticStatus(
+                        name='/recorder',
+                        values=[
+                            KeyValue(key='messages', value=str(self.k * 6)),
+                            KeyValue(key='/encoder lost', value=str(self.lost)),
+                        ],
+                    ),
+                    DiagnosticStatus(
+                        name='/motor',
+                        values=[
+                            KeyValue(key='commands', value=str(self.k)),
+                            KeyValue(key='watchdog trips', value='1'),
+                        ],
+                    ),
+                ]
+            )
+        )
 
     def restart_hinf(self) -> None:
         self.hinf = {'answered': 0, '/encoder admitted': 0}
@@ -85,7 +128,7 @@ class Run:
 def test_a_stretch_that_kept_up_lets_the_verdict_stand():
     run = Run()
     for _ in range(3):
-        run.second(latency_ns=40 * PERIOD)   # start-up, late: before the stretch
+        run.second(latency_ns=40 * PERIOD)  # start-up, late: before the stretch
     start = run.monitor.mark()
     for _ in range(10):
         run.second(latency_ns=PERIOD, dropped=2, lost=1)
@@ -99,7 +142,8 @@ def test_a_stretch_that_kept_up_lets_the_verdict_stand():
     # the whole run has the start-up in it: 160 ms late, past the fail-safes, for 3 of 13 s
     whole = run.monitor.between(0.0, run.monitor.mark())
     assert whole.loop.samples == 3250 and whole.shortfall() == [
-        '23.1% of the torques came over 100 ms after their sample (bound 5%)']
+        '23.1% of the torques came over 100 ms after their sample (bound 5%)'
+    ]
 
 
 def test_a_stretch_the_machine_did_not_hold_is_a_skip_with_its_figures():
@@ -107,30 +151,33 @@ def test_a_stretch_the_machine_did_not_hold_is_a_skip_with_its_figures():
     run.second()
     start = run.monitor.mark()
     for _ in range(4):
-        run.second(latency_ns=30 * PERIOD, dropped=20, wall=1.2)   # behind, and slower
+        run.second(latency_ns=30 * PERIOD, dropped=20, wall=1.2)  # behind, and slower
     run.second(skip=0.6, wall=1.6)
     h = run.monitor.between(start, run.monitor.mark())
     why = h.skip_reason()
-    assert why.startswith('the machine could not hold 250 Hz: the plant stalled and '
-                          'skipped 0.600 s of sim time; the median torque came 12')
+    assert why.startswith(
+        'the machine could not hold 250 Hz: the plant stalled and '
+        'skipped 0.600 s of sim time; the median torque came 12'
+    )
     assert 'sim time kept 0.781 of wall time (bound 0.9)' in why
     assert 'the controller dropped 6.4% of the encoder samples as late (bound 5%)' in why
-    assert why.endswith('80 encoder samples dropped as late, 0 lost by the recorder; '
-                        '0 watchdog trips)')
+    assert why.endswith(
+        '80 encoder samples dropped as late, 0 lost by the recorder; 0 watchdog trips)'
+    )
 
 
 def test_a_node_restarted_in_the_stretch_counts_from_zero_again():
     """A kill test: the controller's counters restart with its new process."""
     run = Run()
     for _ in range(5):
-        run.second(dropped=3)                 # 15 dropped before the stretch
+        run.second(dropped=3)  # 15 dropped before the stretch
     start = run.monitor.mark()
     for _ in range(3):
-        run.second(dropped=4)                 # 12 in the old process
+        run.second(dropped=4)  # 12 in the old process
     run.restart_hinf()
-    run.clock.t += 2.0                        # the restart: no reports from hinf
+    run.clock.t += 2.0  # the restart: no reports from hinf
     for _ in range(4):
-        run.second(dropped=5)                 # 20 in the new one
+        run.second(dropped=5)  # 20 in the new one
     h = run.monitor.between(start, run.monitor.mark())
     assert h.dropped_late == 32
 
@@ -143,6 +190,7 @@ def test_no_plant_report_is_said():
 
 # -- how far a stall can leave the rod (tools.byhand.STALL_MISS_RAD) -------------------
 
+
 def _stalled_pi_step(t0: float, stall_s: float, t_end: float = 9.0) -> float:
     """The ROS-free loop at 250 Hz (the nonlinear rod, feedback linearization and the
     published K, the motor's allocation), the π step at 0, and the controller held up
@@ -154,6 +202,7 @@ def _stalled_pi_step(t0: float, stall_s: float, t_end: float = 9.0) -> float:
     from aeropend_control.simulation.closed_loop import actuator_for
     from aeropend_plant.model import Pendulum
     from aeropend_plant.rig import load_rig
+
     rig, dt = load_rig('breganon2021'), 1 / 250
     apply = actuator_for(rig)
     rod = Pendulum(rig)
@@ -172,10 +221,11 @@ def _stalled_pi_step(t0: float, stall_s: float, t_end: float = 9.0) -> float:
     return abs(rod.theta - math.pi)
 
 
-@pytest.mark.parametrize('bound_ms, stall_s, t0, worst', [
-    (50, 0.1, 0.65, 0.0962), (100, 0.2, 0.65, 0.2883), (200, 0.5, 0.68, 0.9225)])
-def test_a_stall_leaves_the_rod_at_most_what_the_headroom_allows(bound_ms, stall_s, t0,
-                                                                 worst):
+@pytest.mark.parametrize(
+    'bound_ms, stall_s, t0, worst',
+    [(50, 0.1, 0.65, 0.0962), (100, 0.2, 0.65, 0.2883), (200, 0.5, 0.68, 0.9225)],
+)
+def test_a_stall_leaves_the_rod_at_most_what_the_headroom_allows(bound_ms, stall_s, t0, worst):
     """The worst start of each stall (found over the first 8 s, every 50 ms, then every
     10 ms around it), recomputed:
     within what a miss may be for a stall over the bound, and near it (the allowance is
@@ -186,8 +236,8 @@ def test_a_stall_leaves_the_rod_at_most_what_the_headroom_allows(bound_ms, stall
 
 
 def test_a_node_held_up_less_than_the_watchdog_leaves_the_loop_within_its_band():
-    assert _stalled_pi_step(0.0, 0.0) < 0.005                 # the run as it should be
-    assert _stalled_pi_step(0.80, 0.06) < 0.03                # 60 ms at its worst moment
+    assert _stalled_pi_step(0.0, 0.0) < 0.005  # the run as it should be
+    assert _stalled_pi_step(0.80, 0.06) < 0.03  # 60 ms at its worst moment
 
 
 def test_a_miss_is_skipped_only_as_far_as_the_stall_explains_it():
@@ -196,15 +246,16 @@ def test_a_miss_is_skipped_only_as_far_as_the_stall_explains_it():
     start = run.monitor.mark()
     run.second()
     h = run.monitor.between(start, run.monitor.mark())
-    assert h.stalled_ms == 0 and h.miss_reason(0.08, 0.05) is None   # nothing held up
+    assert h.stalled_ms == 0 and h.miss_reason(0.08, 0.05) is None  # nothing held up
     held = dataclasses.replace(h, stalled_ms=100, held_up=3)
-    assert held.miss_reason(0.03, 0.05) is None                       # no miss
+    assert held.miss_reason(0.03, 0.05) is None  # no miss
     assert held.miss_reason(0.2, 0.05).startswith(
         'the rod ends 0.200 rad from its target (band 0.05), and the machine held a node '
         'up over 100 ms (3 samples taken over 50 ms late): a stall that long can leave it '
-        'up to 0.35 rad off, so this miss is not the loop\'s to judge')
-    assert held.miss_reason(0.5, 0.05) is None                        # the loop's
-    assert held.miss_reason(47.0, 0.05) is None                       # K's sign flipped
+        "up to 0.35 rad off, so this miss is not the loop's to judge"
+    )
+    assert held.miss_reason(0.5, 0.05) is None  # the loop's
+    assert held.miss_reason(47.0, 0.05) is None  # K's sign flipped
 
 
 def test_two_controllers_beside_a_selector_are_not_twice_late():
@@ -214,9 +265,14 @@ def test_two_controllers_beside_a_selector_are_not_twice_late():
     run.second()
     start = run.monitor.mark()
     run.second(dropped=10)
-    switched = DiagnosticStatus(name='/switched', values=[
-        KeyValue(key='answered', value='240'), KeyValue(key='/encoder admitted', value='250'),
-        KeyValue(key='/encoder dropped (late)', value='4')])
+    switched = DiagnosticStatus(
+        name='/switched',
+        values=[
+            KeyValue(key='answered', value='240'),
+            KeyValue(key='/encoder admitted', value='250'),
+            KeyValue(key='/encoder dropped (late)', value='4'),
+        ],
+    )
     run.monitor._on(DiagnosticArray(status=[switched]))
     h = run.monitor.between(start, run.monitor.mark())
     assert h.dropped_late == 10

@@ -22,7 +22,9 @@ T2, Y2 = 2.18, 0.3063
 PEAKS = (T0, Y0, T1, Y1, T2, Y2)
 
 # eq. 2.5 with the Sec. 2.1 rig values
-J_PAPER = (1 / 3) * 0.02 * (2 * 0.1465) ** 2 + 0.295 * 0.306 ** 2 + 0.5 * 0.045 * (0.02 ** 2 + 0.004 ** 2)
+J_PAPER = (
+    (1 / 3) * 0.02 * (2 * 0.1465) ** 2 + 0.295 * 0.306**2 + 0.5 * 0.045 * (0.02**2 + 0.004**2)
+)
 
 # Printed values (eqs. 2.13, 2.14 and the b that follows)
 A1_PAPER, A2_PAPER, B_PAPER = 0.3045, 33.257, 0.0086
@@ -43,7 +45,7 @@ def test_two_period_reproduces_printed_numbers():
     assert ident.b / J_PAPER == pytest.approx(0.305, abs=1e-3)
     assert ident.alpha == pytest.approx(-ident.a1 / 2)
     assert ident.beta == pytest.approx(2 * math.pi / 1.09, rel=1e-12)
-    assert ident.a2 - ident.a1 ** 2 / 4 == pytest.approx(ident.beta ** 2, rel=1e-12)
+    assert ident.a2 - ident.a1**2 / 4 == pytest.approx(ident.beta**2, rel=1e-12)
     assert 0 < ident.zeta < 0.05
     assert ident.wn == pytest.approx(math.sqrt(ident.a2))
 
@@ -79,9 +81,12 @@ def _true_peaks(a1, a2, theta0, n=3):
         if i == 0:
             out.append((0.0, theta0))
             continue
-        res = minimize_scalar(lambda s: -free_response(a1, a2, theta0, 0.0, np.array([s]))[0],
-                              bounds=(t[i - 1], t[i + 1]), method='bounded',
-                              options={'xatol': 1e-12})
+        res = minimize_scalar(
+            lambda s: -free_response(a1, a2, theta0, 0.0, np.array([s]))[0],
+            bounds=(t[i - 1], t[i + 1]),
+            method='bounded',
+            options={'xatol': 1e-12},
+        )
         out.append((res.x, -res.fun))
     return out
 
@@ -99,18 +104,21 @@ def test_from_peaks_inverts_exact_response():
         assert ident.a2 == pytest.approx(a2, abs=1e-5)
 
 
-@pytest.mark.parametrize('name, kwargs', [
-    ('t0', dict(t0=float('nan'))),
-    ('y1', dict(y1=float('inf'))),
-    ('y0', dict(y0=0.0)),
-    ('y2', dict(y2=-0.3)),
-    ('J', dict(J=0.0)),
-    ('J', dict(J=float('nan'))),
-    ('t1', dict(t1=0.0)),
-    ('t2', dict(t2=1.0)),
-    ('y2', dict(y2=0.5)),           # growing swing
-    ('y0', dict(y0='abc')),
-])
+@pytest.mark.parametrize(
+    'name, kwargs',
+    [
+        ('t0', dict(t0=float('nan'))),
+        ('y1', dict(y1=float('inf'))),
+        ('y0', dict(y0=0.0)),
+        ('y2', dict(y2=-0.3)),
+        ('J', dict(J=0.0)),
+        ('J', dict(J=float('nan'))),
+        ('t1', dict(t1=0.0)),
+        ('t2', dict(t2=1.0)),
+        ('y2', dict(y2=0.5)),  # growing swing
+        ('y0', dict(y0='abc')),
+    ],
+)
 def test_from_peaks_validation(name, kwargs):
     args = dict(t0=T0, y0=Y0, t1=T1, y1=Y1, t2=T2, y2=Y2, J=J_PAPER)
     args.update(kwargs)
@@ -136,10 +144,17 @@ T_SWING = np.arange(0.0, 20.0, 0.01)  # 20 s at 100 Hz, like Fig. 3
 
 def test_simulate_free_swing_is_the_ode_solution():
     from scipy.integrate import solve_ivp
+
     a1, a2, th0 = 0.3045, 33.257, 0.4267
     y = simulate_free_swing(a1, a2, th0, T_SWING)
-    sol = solve_ivp(lambda _t, x: [x[1], -a1 * x[1] - a2 * x[0]], (0, T_SWING[-1]), [th0, 0.0],
-                    t_eval=T_SWING, rtol=1e-10, atol=1e-12)
+    sol = solve_ivp(
+        lambda _t, x: [x[1], -a1 * x[1] - a2 * x[0]],
+        (0, T_SWING[-1]),
+        [th0, 0.0],
+        t_eval=T_SWING,
+        rtol=1e-10,
+        atol=1e-12,
+    )
     assert np.max(np.abs(y - sol.y[0])) < 1e-7
     # noise is reproducible with a seed
     n1 = simulate_free_swing(a1, a2, th0, T_SWING, noise_std=0.002, seed=3)
@@ -150,11 +165,18 @@ def test_simulate_free_swing_is_the_ode_solution():
 
 def test_free_response_overdamped_and_critical_match_ode():
     from scipy.integrate import solve_ivp
+
     tt = np.linspace(0, 5, 201)
     for a1, a2 in ((5.0, 2.0), (4.0, 4.0)):
         y = free_response(a1, a2, 0.3, -0.2, tt)
-        sol = solve_ivp(lambda _t, x: [x[1], -a1 * x[1] - a2 * x[0]], (0, 5), [0.3, -0.2],
-                        t_eval=tt, rtol=1e-11, atol=1e-13)
+        sol = solve_ivp(
+            lambda _t, x: [x[1], -a1 * x[1] - a2 * x[0]],
+            (0, 5),
+            [0.3, -0.2],
+            t_eval=tt,
+            rtol=1e-11,
+            atol=1e-13,
+        )
         assert np.max(np.abs(y - sol.y[0])) < 1e-8
 
 
@@ -190,7 +212,7 @@ def test_fit_noisy_trace_recovers_parameters(seed):
     assert fit.success
     assert abs(fit.a1 - A1_PAPER) < A1_TOL
     assert abs(fit.a2 - A2_PAPER) < A2_TOL
-    assert abs(fit.b - B_PAPER) < A1_TOL * J_PAPER + 5e-5   # B_PAPER itself is rounded
+    assert abs(fit.b - B_PAPER) < A1_TOL * J_PAPER + 5e-5  # B_PAPER itself is rounded
     assert fit.rms == pytest.approx(0.002, rel=0.08)
     # reported standard errors are consistent with the Monte Carlo spread
     assert 1.2e-4 < fit.a1_std < 4.6e-4
@@ -205,8 +227,8 @@ def test_fit_with_offset_and_start_time():
     fit = fit_free_swing(t, y, fit_offset=True)
     assert fit.b is None and plain.b is None
     assert fit.offset == pytest.approx(0.015, abs=1e-3)
-    assert fit.a1 == pytest.approx(0.5, abs=3e-3)      # ~5x the reported a1_std 6.3e-4
-    assert fit.a2 == pytest.approx(30.0, abs=1.8e-2)   # ~5x the reported a2_std 3.6e-3
+    assert fit.a1 == pytest.approx(0.5, abs=3e-3)  # ~5x the reported a1_std 6.3e-4
+    assert fit.a2 == pytest.approx(30.0, abs=1.8e-2)  # ~5x the reported a2_std 3.6e-3
     assert fit.omega0 == pytest.approx(0.4, abs=2e-2)
     assert fit.rms < plain.rms
 
@@ -215,7 +237,7 @@ def test_fit_robust_loss_with_outliers():
     y = simulate_free_swing(A1_PAPER, A2_PAPER, 0.4267, T_SWING, noise_std=0.002, seed=5)
     rng = np.random.default_rng(6)
     idx = rng.choice(y.size, 40, replace=False)
-    y[idx] += rng.choice([-1, 1], 40) * 0.3           # 2 % of samples: encoder glitches
+    y[idx] += rng.choice([-1, 1], 40) * 0.3  # 2 % of samples: encoder glitches
     lsq = fit_free_swing(T_SWING, y)
     rob = fit_free_swing(T_SWING, y, loss='soft_l1', f_scale=0.004)
     assert abs(rob.a1 - A1_PAPER) < A1_TOL
@@ -234,15 +256,18 @@ def test_fit_overdamped_trace():
     assert roots == pytest.approx([-5.0, -1.0], abs=0.3)
 
 
-@pytest.mark.parametrize('t, theta, J, match', [
-    (np.arange(10.0), np.ones(9), None, 'same length'),
-    (np.arange(9.0), np.ones(9), None, 'at least 10'),
-    (np.r_[np.arange(9.0), np.nan], np.ones(10), None, r'^t must be finite'),
-    (np.arange(10.0), np.r_[np.ones(9), np.nan], None, 'theta must be finite'),
-    (np.r_[np.arange(9.0), 5.0], np.ones(10), None, 'increasing'),
-    (np.ones((10, 2)), np.ones(10), None, 't must be 1-D'),
-    (np.arange(10.0), np.ones(10), -1.0, 'J'),
-])
+@pytest.mark.parametrize(
+    't, theta, J, match',
+    [
+        (np.arange(10.0), np.ones(9), None, 'same length'),
+        (np.arange(9.0), np.ones(9), None, 'at least 10'),
+        (np.r_[np.arange(9.0), np.nan], np.ones(10), None, r'^t must be finite'),
+        (np.arange(10.0), np.r_[np.ones(9), np.nan], None, 'theta must be finite'),
+        (np.r_[np.arange(9.0), 5.0], np.ones(10), None, 'increasing'),
+        (np.ones((10, 2)), np.ones(10), None, 't must be 1-D'),
+        (np.arange(10.0), np.ones(10), -1.0, 'J'),
+    ],
+)
 def test_fit_validation(t, theta, J, match):
     with pytest.raises(ValueError, match=match):
         fit_free_swing(t, theta, J=J)

@@ -42,23 +42,35 @@ STRAY = (5 * S, 6 * S, 1 * S)
 #: the graph's own stream starts at t = 0 (a graph started after the strays) or 100 s (a
 #: graph running for long, the strays stamped in its past)
 STARTS = {'graph from 0 s': 0, 'graph at 100 s': 100 * S}
-LOOP = 40   # samples of the graph's stream, at 1 kHz
+LOOP = 40  # samples of the graph's stream, at 1 kHz
 
 
 # -- controllers ----------------------------------------------------------------------------
 
 CONTROLLERS = {
-    'hinf': lambda ctx, mode: HinfNode(context=ctx, parameter_overrides=params(
-        use_sim_time=True, mode=mode, output_topic='hinf/torque_command', design='published')),
-    'switched': lambda ctx, mode: SwitchedNode(context=ctx, parameter_overrides=params(
-        use_sim_time=True, mode=mode, output_topic='switched/torque_command',
-        gains='published', anti_windup=True, **{'rig.name': 'yamanaka2024'})),
+    'hinf': lambda ctx, mode: HinfNode(
+        context=ctx,
+        parameter_overrides=params(
+            use_sim_time=True, mode=mode, output_topic='hinf/torque_command', design='published'
+        ),
+    ),
+    'switched': lambda ctx, mode: SwitchedNode(
+        context=ctx,
+        parameter_overrides=params(
+            use_sim_time=True,
+            mode=mode,
+            output_topic='switched/torque_command',
+            gains='published',
+            anti_windup=True,
+            **{'rig.name': 'yamanaka2024'},
+        ),
+    ),
 }
 INPUTS = ('encoder', 'reference', 'forwarded', 'applied')
 
 
 def _theta(k: int) -> float:
-    return 0.3 + 0.001 * k    # a rod rising at 1 rad/s
+    return 0.3 + 0.001 * k  # a rod rising at 1 rad/s
 
 
 def _controller_run(context, name: str, mode: str, start_ns: int, early) -> list:
@@ -69,13 +81,20 @@ def _controller_run(context, name: str, mode: str, start_ns: int, early) -> list
     node = CONTROLLERS[name](context, mode)
     try:
         out = node.torque_pub = Capture('effort')
-        subs = {'encoder': node.encoder_in.sub, 'reference': node.reference_in.sub,
-                'forwarded': node.forwarded_in.sub, 'applied': node.applied_in.sub}
+        subs = {
+            'encoder': node.encoder_in.sub,
+            'reference': node.reference_in.sub,
+            'forwarded': node.forwarded_in.sub,
+            'applied': node.applied_in.sub,
+        }
         feed = Feed()
         for which in early:
             for stamp in STRAY:
-                value = ({'position': [0.31]} if which in ('encoder', 'reference')
-                         else {'effort': [0.1]})
+                value = (
+                    {'position': [0.31]}
+                    if which in ('encoder', 'reference')
+                    else {'effort': [0.1]}
+                )
                 feed.send(subs[which], joint_bytes(stamp, **value), 'stray')
         start = len(out.out)
         for k in range(LOOP):
@@ -96,6 +115,7 @@ def published_gains_once():
     """The switched nodes here run the published gains, whose P comes from an LMI solve
     (about a second): solved once for the module, not for each of the hundred nodes."""
     from aeropend_control import switched
+
     solve = functools.lru_cache(maxsize=None)(switched.published_design)
     mp = pytest.MonkeyPatch()
     mp.setattr(switched, 'published_design', lambda **kw: solve(**kw))
@@ -109,9 +129,12 @@ def clean_runs():
     rclpy_context = rclpy.context.Context()
     rclpy.init(context=rclpy_context)
     try:
-        yield {(name, mode, start): _controller_run(rclpy_context, name, mode, start, ())
-               for name in CONTROLLERS for mode in ('realtime', 'lockstep')
-               for start in STARTS.values()}
+        yield {
+            (name, mode, start): _controller_run(rclpy_context, name, mode, start, ())
+            for name in CONTROLLERS
+            for mode in ('realtime', 'lockstep')
+            for start in STARTS.values()
+        }
     finally:
         rclpy.try_shutdown(context=rclpy_context)
 
@@ -119,8 +142,7 @@ def clean_runs():
 @pytest.mark.parametrize('start', list(STARTS), ids=list(STARTS))
 @pytest.mark.parametrize('mode', ['realtime', 'lockstep'])
 @pytest.mark.parametrize('name', list(CONTROLLERS))
-def test_a_controller_survives_its_inputs_in_every_order(context, clean_runs, name, mode,
-                                                         start):
+def test_a_controller_survives_its_inputs_in_every_order(context, clean_runs, name, mode, start):
     """For each of the 24 orders of the four inputs' stray samples, and for stray
     samples on one input only: the controller raises nothing and answers the graph's
     stream. In lockstep (every answer known) the strays change no answer at all once the
@@ -155,20 +177,32 @@ def test_torque_commands_before_any_encoder_sample_over_dds(context):
         encoder = probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
         reference = probe.create_publisher(JointState, 'reference', CONTROL_QOS)
         commands = []
-        probe.create_subscription(JointState, 'hinf/torque_command',
-                                  lambda m: commands.append(m.header.stamp.sec), CONTROL_QOS)
-        spin_until(executor, lambda: pub.get_subscription_count() and
-                   encoder.get_subscription_count() and reference.get_subscription_count()
-                   and probe.count_publishers('hinf/torque_command'), 'discovery')
+        probe.create_subscription(
+            JointState,
+            'hinf/torque_command',
+            lambda m: commands.append(m.header.stamp.sec),
+            CONTROL_QOS,
+        )
+        spin_until(
+            executor,
+            lambda: (
+                pub.get_subscription_count()
+                and encoder.get_subscription_count()
+                and reference.get_subscription_count()
+                and probe.count_publishers('hinf/torque_command')
+            ),
+            'discovery',
+        )
         for stamp in STRAY:
             pub.publish(joint_state(stamp, effort=[0.1]))
         spin_until(executor, lambda: node.forwarded_in.newest_seen == 1 * S, 'the strays')
-        assert node.forwarded_in.timeline.held == [(1 * S, 0.1)]   # held: nothing says yet
+        assert node.forwarded_in.timeline.held == [(1 * S, 0.1)]  # held: nothing says yet
         # and the graph's stream is answered: the held stray is refused by it
         for k in range(3):
             reference.publish(joint_state(7 * S + k * MS, position=[0.5]))
-            spin_until(executor, lambda: node.reference_in.newest_seen == 7 * S + k * MS,
-                       'the reference')
+            spin_until(
+                executor, lambda: node.reference_in.newest_seen == 7 * S + k * MS, 'the reference'
+            )
             encoder.publish(joint_state(7 * S + k * MS, position=[0.3]))
             spin_until(executor, lambda: len(commands) == k + 1, 'the answer')
     finally:
@@ -178,6 +212,7 @@ def test_torque_commands_before_any_encoder_sample_over_dds(context):
 
 
 # -- the other nodes ------------------------------------------------------------------------
+
 
 def _orders(*inputs):
     """Every order of the inputs' stray samples, and each input's alone."""
@@ -201,8 +236,9 @@ def test_the_selector_survives_its_controllers_commands_in_every_order(context, 
             first = len(out.out)
             for k in range(LOOP):
                 if k == LOOP // 2:
-                    (result,) = node.set_parameters([rclpy.parameter.Parameter(
-                        'active_controller', value='switched')])
+                    (result,) = node.set_parameters(
+                        [rclpy.parameter.Parameter('active_controller', value='switched')]
+                    )
                     assert result.successful, (order, result.reason)
                 for name, tau in (('hinf', 0.2 + 1e-3 * k), ('switched', 0.2 + 2e-3 * k)):
                     feed.send(subs[name], joint_bytes(start_ns + k * MS, effort=[tau]), 'graph')
@@ -227,8 +263,13 @@ def test_the_motor_survives_commands_and_clock_in_every_order(context, start):
             feed = Feed()
             for which in order:
                 for stamp in STRAY:
-                    feed.send(subs[which], joint_bytes(stamp, effort=[0.1]) if which == 'command'
-                              else clock_bytes(stamp), 'stray')
+                    feed.send(
+                        subs[which],
+                        joint_bytes(stamp, effort=[0.1])
+                        if which == 'command'
+                        else clock_bytes(stamp),
+                        'stray',
+                    )
             first = len(out.out)
             for k in range(LOOP):
                 feed.send(subs['clock'], clock_bytes(start_ns + k * MS), 'graph')
@@ -250,24 +291,35 @@ def test_viz_survives_encoder_and_reference_in_every_order(context, start):
         node = VizNode(context=context, parameter_overrides=params(use_sim_time=True))
         try:
             drawn = []
-            node.pub = type('Drawn', (), {'publish': lambda self, a: drawn.append(
-                (a.markers[0].header.stamp.sec * S + a.markers[0].header.stamp.nanosec,
-                 a.markers[-1].text))})()
+            node.pub = type(
+                'Drawn',
+                (),
+                {
+                    'publish': lambda self, a: drawn.append(
+                        (
+                            a.markers[0].header.stamp.sec * S + a.markers[0].header.stamp.nanosec,
+                            a.markers[-1].text,
+                        )
+                    )
+                },
+            )()
             subs = {'encoder': node.encoder_in.sub, 'reference': node.reference_in.sub}
             feed = Feed()
             for which in order:
                 for stamp in STRAY:
                     feed.send(subs[which], joint_bytes(stamp, position=[0.31]), 'stray')
             first = len(drawn)
-            for k in range(100):   # 0.1 s: five arrays at 50 Hz
-                feed.send(subs['reference'], joint_bytes(start_ns + k * MS, position=[0.5]), 'graph')
-                feed.send(subs['encoder'], joint_bytes(start_ns + k * MS, position=[_theta(k)]),
-                          'graph')
+            for k in range(100):  # 0.1 s: five arrays at 50 Hz
+                feed.send(
+                    subs['reference'], joint_bytes(start_ns + k * MS, position=[0.5]), 'graph'
+                )
+                feed.send(
+                    subs['encoder'], joint_bytes(start_ns + k * MS, position=[_theta(k)]), 'graph'
+                )
             stamps = [s for s, _ in drawn[first:]]
             # (a stray one may be drawn too: stamped 1 s, at 1 Hz, it is within 20 of its
             # own periods of the graph's t = 0, the tolerance of a stream that slow)
-            assert stamps[-4:] == [start_ns + k * 20 * MS for k in range(1, 5)], (order,
-                                                                                 stamps)
+            assert stamps[-4:] == [start_ns + k * 20 * MS for k in range(1, 5)], (order, stamps)
             assert 'r = 0.500' in drawn[-1][1], (order, drawn[-1])
         finally:
             node.destroy_node()
@@ -279,26 +331,32 @@ def test_the_plant_survives_stray_torques_against_its_ownclock_bytes(context, wh
     starts or once it runs: refused, counted, and the plant steps on the motor's real
     answers."""
     from aeropend_plant.plant_node import PlantNode
-    plant = PlantNode(context=context, parameter_overrides=params(
-        use_sim_time=True, mode='lockstep', paused=(when == 'before it starts')))
+
+    plant = PlantNode(
+        context=context,
+        parameter_overrides=params(
+            use_sim_time=True, mode='lockstep', paused=(when == 'before it starts')
+        ),
+    )
     probe = rclpy.create_node('probe', context=context)
     executor = SingleThreadedExecutor(context=context)
     for n in (plant, probe):
         executor.add_node(n)
     try:
-        probe.create_publisher(JointState, 'applied_torque', CONTROL_QOS)   # a motor is there
+        probe.create_publisher(JointState, 'applied_torque', CONTROL_QOS)  # a motor is there
         feed = Feed()
 
         def strays():
             for stamp in STRAY:
                 feed.send(plant.torque_in.sub, joint_bytes(stamp, effort=[0.1]), 'stray')
+
         if when == 'before it starts':
             strays()
             plant.set_parameters([rclpy.parameter.Parameter('paused', value=False)])
         spin_until(executor, lambda: plant.started, 'the plant to start')
         if when == 'once it runs':
             strays()
-        assert plant.torque_in.tally['implausible'] == 3   # (ahead of t = 0, either way)
+        assert plant.torque_in.tally['implausible'] == 3  # (ahead of t = 0, either way)
         for k in range(LOOP):
             assert plant.k == k
             feed.send(plant.torque_in.sub, joint_bytes(plant.t_ns, effort=[0.2]), 'graph')
@@ -320,26 +378,39 @@ def test_the_recorder_keeps_every_message_whichever_comes_first(context, tmp_pat
     from aeropend_msgs_util.recorder_node import Recorder
     from rosgraph_msgs.msg import Clock as ClockMsg
     from aeropend_msgs_util.messages import clock
+
     probe = rclpy.create_node('probe', context=context)
     encoder = probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
     ticks = probe.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
-    rec = Recorder(context=context, parameter_overrides=params(
-        use_sim_time=True, bag_dir=str(tmp_path / 'bag'), topics=['/encoder', '/clock']))
+    rec = Recorder(
+        context=context,
+        parameter_overrides=params(
+            use_sim_time=True, bag_dir=str(tmp_path / 'bag'), topics=['/encoder', '/clock']
+        ),
+    )
     executor = SingleThreadedExecutor(context=context)
     for n in (rec, probe):
         executor.add_node(n)
     try:
         spin_until(executor, lambda: rec.matched(['/encoder', '/clock']), 'the recorder')
-        def publish(pub, msg):   # one at a time: taken (written, or held) before the next
+
+        def publish(pub, msg):  # one at a time: taken (written, or held) before the next
             n = rec.message_count + len(rec._early)
             pub.publish(msg)
-            spin_until(executor, lambda: rec.message_count + len(rec._early) > n,
-                       'the recorder to take it')
-        steps = ([('encoder', 5 * S), ('encoder', 6 * S)] if first == 'encoder' else
-                 [('clock', s) for s in STRAY])
+            spin_until(
+                executor,
+                lambda: rec.message_count + len(rec._early) > n,
+                'the recorder to take it',
+            )
+
+        steps = (
+            [('encoder', 5 * S), ('encoder', 6 * S)]
+            if first == 'encoder'
+            else [('clock', s) for s in STRAY]
+        )
         steps += [(kind, 2 * S + k * MS) for k in range(5) for kind in ('clock', 'encoder')]
         newest = None
-        expected = []   # (topic, log time)
+        expected = []  # (topic, log time)
         for kind, ns in steps:
             if kind == 'clock':
                 newest = ns

@@ -21,18 +21,39 @@ def _short(tmp_path, name):
     """A scenario file: the shipped one, shortened."""
     sc = load_scenario(name)
     path = tmp_path / f'{name}.yaml'
-    path.write_text(yaml.safe_dump({'name': sc.name, 'description': sc.description,
-                                    'rig': sc.rig, 'duration': DURATION,
-                                    'controller': sc.controller, 'nodes': sc.nodes,
-                                    'metrics': sc.metrics}))
+    path.write_text(
+        yaml.safe_dump(
+            {
+                'name': sc.name,
+                'description': sc.description,
+                'rig': sc.rig,
+                'duration': DURATION,
+                'controller': sc.controller,
+                'nodes': sc.nodes,
+                'metrics': sc.metrics,
+            }
+        )
+    )
     return path
 
 
 def _cli(tmp_path, scenario_file, out, domain):
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    return subprocess.Popen([sys.executable, '-m', 'aeropend_control.tools.cli', 'scenario',
-                             str(scenario_file), '--out', str(out)], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'aeropend_control.tools.cli',
+            'scenario',
+            str(scenario_file),
+            '--out',
+            str(out),
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def test_two_different_scenarios_on_one_domain_give_their_own_numbers(tmp_path, ros_domain):
@@ -42,8 +63,12 @@ def test_two_different_scenarios_on_one_domain_give_their_own_numbers(tmp_path, 
         assert p.returncode == 0, f'{name}: {err[-2000:]}'
         assert 'Traceback' not in err
     for name in SCENARIOS:
-        alone = run(dataclasses.replace(load_scenario(name), duration=DURATION),
-                    tmp_path / f'{name}-alone', in_process=True, log=lambda *_: None)
+        alone = run(
+            dataclasses.replace(load_scenario(name), duration=DURATION),
+            tmp_path / f'{name}-alone',
+            in_process=True,
+            log=lambda *_: None,
+        )
         a, b = load_series(tmp_path / name / 'bag')['encoder'], load_series(alone)['encoder']
         assert np.array_equal(a.t, b.t) and np.array_equal(a.v, b.v), name
 

@@ -15,8 +15,13 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
-from aeropend_msgs_util.loopstats import (FAIL_SAFE_S, MAX_ANSWER_S, MAX_P50_PERIODS,
-                                         LoopHeadroom, LoopStats)
+from aeropend_msgs_util.loopstats import (
+    FAIL_SAFE_S,
+    MAX_ANSWER_S,
+    MAX_P50_PERIODS,
+    LoopHeadroom,
+    LoopStats,
+)
 from aeropend_plant.plant_node import KEEP_UP_WINDOW_S, PlantNode
 
 from inprocess import params
@@ -26,11 +31,16 @@ MS = 1_000_000
 
 # -- LoopHeadroom (ROS-free) -----------------------------------------------------------
 
+
 def _values(stats: LoopStats, t: float, rate: float, late_ticks=0, skipped=0.0) -> dict:
     """The plant's diagnostics values as a DiagnosticStatus carries them (strings)."""
-    return {'t': str(t), 'rate': str(rate), 'late ticks': str(late_ticks),
-            'sim time skipped': str(skipped),
-            **{f'loop {k}': str(v) for k, v in stats.snapshot().items()}}
+    return {
+        't': str(t),
+        'rate': str(rate),
+        'late ticks': str(late_ticks),
+        'sim time skipped': str(skipped),
+        **{f'loop {k}': str(v) for k, v in stats.snapshot().items()},
+    }
 
 
 def _run(stats: LoopStats, k0: int, n: int, latency_ns: int, period_ns: int) -> None:
@@ -41,13 +51,18 @@ def _run(stats: LoopStats, k0: int, n: int, latency_ns: int, period_ns: int) -> 
 
 def test_headroom_of_a_stretch_is_the_difference_of_two_snapshots():
     stats, period = LoopStats(), MS
-    _run(stats, 0, 3000, 40 * MS, period)            # start-up: 40 periods late
+    _run(stats, 0, 3000, 40 * MS, period)  # start-up: 40 periods late
     since = _values(stats, 3.0, 1000.0, late_ticks=7, skipped=0.5)
-    _run(stats, 3000, 2000, 2 * MS + MS // 2, period)   # then 2.5 periods late
+    _run(stats, 3000, 2000, 2 * MS + MS // 2, period)  # then 2.5 periods late
     now = _values(stats, 5.0, 1000.0, late_ticks=9, skipped=0.5)
     h = LoopHeadroom.between(since, now)
     assert (h.rate_hz, h.sim_s, h.samples, h.late_ticks, h.skipped_s) == (
-        1000.0, 2.0, 2000, 2, 0.0)
+        1000.0,
+        2.0,
+        2000,
+        2,
+        0.0,
+    )
     assert h.late_fraction == 1.0
     # (a percentile is its 5 % bin's upper edge)
     assert 2.5 <= h.p50_ms <= 2.5 * 1.05 and 2.5 <= h.p99_ms <= 2.5 * 1.05
@@ -60,13 +75,15 @@ def test_headroom_of_a_stretch_is_the_difference_of_two_snapshots():
     assert reasons[0] == 'the plant stalled and skipped 0.500 s of sim time'
     assert reasons[1].startswith('the median torque came 4') and '(4' in reasons[1]
     assert whole.shortfall(stalls=False) == reasons[1:]
-    assert whole.describe().startswith('5000 samples at 1000 Hz over 5.0 s: 100% of '
-                                       'periods late, sensor to actuator p50 4')
+    assert whole.describe().startswith(
+        '5000 samples at 1000 Hz over 5.0 s: 100% of periods late, sensor to actuator p50 4'
+    )
     assert whole.longest_ms == pytest.approx(40, rel=0.05) and whole.fail_safe_fraction == 0
 
 
-@pytest.mark.parametrize('latency_ms, late', [
-    (MAX_P50_PERIODS * 4 * 0.9, False), (MAX_P50_PERIODS * 4 * 1.1, True)])
+@pytest.mark.parametrize(
+    'latency_ms, late', [(MAX_P50_PERIODS * 4 * 0.9, False), (MAX_P50_PERIODS * 4 * 1.1, True)]
+)
 def test_the_median_bound_is_in_periods(latency_ms, late):
     """At 250 Hz the bound is 5 periods, 20 ms."""
     stats, period = LoopStats(), 4 * MS
@@ -75,12 +92,18 @@ def test_the_median_bound_is_in_periods(latency_ms, late):
     assert bool(h.shortfall()) is late
 
 
-@pytest.mark.parametrize('late, latency_s, says', [
-    (20, FAIL_SAFE_S * 1.5, None),        # 2 % past the fail-safes: a hiccup
-    (60, FAIL_SAFE_S * 1.5, '6.0% of the torques came over 100 ms after their sample '
-                            '(bound 5%)'),
-    (1, MAX_ANSWER_S * 1.2, 'a torque came 6'),   # one stall longer than the rod stands
-])
+@pytest.mark.parametrize(
+    'late, latency_s, says',
+    [
+        (20, FAIL_SAFE_S * 1.5, None),  # 2 % past the fail-safes: a hiccup
+        (
+            60,
+            FAIL_SAFE_S * 1.5,
+            '6.0% of the torques came over 100 ms after their sample (bound 5%)',
+        ),
+        (1, MAX_ANSWER_S * 1.2, 'a torque came 6'),  # one stall longer than the rod stands
+    ],
+)
 def test_a_late_tail_beyond_the_fail_safes_is_a_shortfall(late, latency_s, says):
     stats, period = LoopStats(), MS
     _run(stats, 0, 1000 - late, MS, period)
@@ -93,7 +116,7 @@ def test_a_late_tail_beyond_the_fail_safes_is_a_shortfall(late, latency_s, says)
         assert reasons == []
     else:
         assert len(reasons) == 1 and reasons[0].startswith(says), reasons
-        assert h.shortfall(tail=False) == []   # (what the plant warns of: the median)
+        assert h.shortfall(tail=False) == []  # (what the plant warns of: the median)
 
 
 def test_no_torque_at_all_is_not_judged_a_slow_machine():
@@ -105,6 +128,7 @@ def test_no_torque_at_all_is_not_judged_a_slow_machine():
 
 
 # -- the plant -------------------------------------------------------------------------
+
 
 class FakeWall:
     """The plant's steady clock, moved by the test."""
@@ -135,12 +159,11 @@ class Lines:
 
 @pytest.fixture
 def plant(context):
-    node = PlantNode(context=context, parameter_overrides=params(mode='realtime',
-                                                                 rate_hz=1000.0))
+    node = PlantNode(context=context, parameter_overrides=params(mode='realtime', rate_hz=1000.0))
     node.wall = FakeWall()
     lines = Lines(node.get_logger())
     node.get_logger = lambda: lines
-    node._supervise()          # starts it: sample 0 at the fake wall's time
+    node._supervise()  # starts it: sample 0 at the fake wall's time
     assert node.started
     yield node, lines
     node.destroy_node()
@@ -164,20 +187,24 @@ def _said(lines: Lines) -> list[str]:
 def test_the_plant_says_once_that_the_machine_does_not_keep_up(plant):
     plant, lines = plant
     assert plant._diagnostic_values()['keeping up'] == 'not judged yet'
-    _drive(plant, KEEP_UP_WINDOW_S + 1, lag=1)     # answered a period late: as designed
+    _drive(plant, KEEP_UP_WINDOW_S + 1, lag=1)  # answered a period late: as designed
     assert plant.keeping_up == [] and plant._diagnostic_values()['keeping up'] == 'yes'
     assert _said(lines) == []
     # a loaded machine: every torque 30 periods late (the issue's p50 was 27-65 ms)
     _drive(plant, KEEP_UP_WINDOW_S + 1, lag=30)
     said = _said(lines)
     assert len(said) == 1, lines.warnings
-    assert said[0].startswith('this machine is not keeping up with this graph at 1000 Hz: '
-                              'over the last 5 s, the median torque came 3')
-    assert said[0].endswith('periods; bound 5), 100% of periods late. 1 node in the graph, '
-                            'this plant in a process of its own: each period wakes up every '
-                            'process of the loop. Try rate_hz:=250 for the plant and the '
-                            'controller, or the one-process graph executable (ros2 run '
-                            'aeropend_control graph).')
+    assert said[0].startswith(
+        'this machine is not keeping up with this graph at 1000 Hz: '
+        'over the last 5 s, the median torque came 3'
+    )
+    assert said[0].endswith(
+        'periods; bound 5), 100% of periods late. 1 node in the graph, '
+        'this plant in a process of its own: each period wakes up every '
+        'process of the loop. Try rate_hz:=250 for the plant and the '
+        'controller, or the one-process graph executable (ros2 run '
+        'aeropend_control graph).'
+    )
     assert plant._diagnostic_values()['keeping up'].startswith('no: the median torque came')
     assert plant._diagnostic_message() == 'running; not keeping up at 1000 Hz'
     # it goes on: said once, not again (diagnostics keep saying it)
@@ -211,7 +238,8 @@ def test_in_one_process_the_advice_is_a_lower_rate(plant, context):
         said = _said(lines)
         assert len(said) == 1 and said[0].endswith(
             '100% of periods late. 2 nodes share this process already: try rate_hz:=250 '
-            'for the plant and the controller.')
+            'for the plant and the controller.'
+        )
     finally:
         executor.shutdown()
         other.destroy_node()
@@ -222,12 +250,15 @@ def test_a_stalled_plant_counts_how_far_it_caught_up(plant):
     a catch-up over the motor's watchdog is counted by how long it was."""
     plant, lines = plant
     _drive(plant, 0.5, lag=1)
-    plant.wall.ns += 120 * MS            # held up 120 ms: 121 samples due at once
+    plant.wall.ns += 120 * MS  # held up 120 ms: 121 samples due at once
     _drive(plant, 0.1, lag=1)
     values = plant._diagnostic_values()
     # (MAX_BURST = 50 samples a tick: the ticks found it 120, 70 and 20 ms behind)
-    assert (values['late ticks'], values['caught up over 50 ms'],
-            values['caught up over 100 ms']) == (3, 2, 1)
+    assert (
+        values['late ticks'],
+        values['caught up over 50 ms'],
+        values['caught up over 100 ms'],
+    ) == (3, 2, 1)
     assert 'caught up over 200 ms' not in values and plant.skipped_ns == 0
 
 
@@ -240,20 +271,35 @@ def test_an_input_counts_the_samples_that_reached_it_late(context):
     from aeropend_msgs_util.messages import joint_state
     from aeropend_msgs_util.qos import CONTROL_QOS
     from rclpy.serialization import serialize_message
+
     node = rclpy.create_node('lags', context=context)
     try:
         got, stamps = [], iter(range(1, 100))
-        inp = GuardedInput(node, JointState, 'encoder', CONTROL_QOS,
-                           read=lambda d: (next(stamps) * MS, 0.0, None),
-                           on_sample=lambda *s: got.append(s))
+        inp = GuardedInput(
+            node,
+            JointState,
+            'encoder',
+            CONTROL_QOS,
+            read=lambda d: (next(stamps) * MS, 0.0, None),
+            on_sample=lambda *s: got.append(s),
+        )
         data = serialize_message(joint_state(0, position=[0.0]))
         for seq, late_ms in enumerate((1, 60, 300, 700), start=1):
-            inp._admit(data, {'source_timestamp': time.time_ns() - late_ms * MS,
-                              'publication_sequence_number': seq}, deliver=True)
+            inp._admit(
+                data,
+                {
+                    'source_timestamp': time.time_ns() - late_ms * MS,
+                    'publication_sequence_number': seq,
+                },
+                deliver=True,
+            )
         counters = inp.counters()
         assert {k: v for k, v in counters.items() if 'late' in k} == {
-            '/encoder arrived over 50 ms late': 3, '/encoder arrived over 100 ms late': 2,
-            '/encoder arrived over 200 ms late': 2, '/encoder arrived over 500 ms late': 1}
-        assert inp.tally.total() == 0 and len(got) == 4   # taken, late or not
+            '/encoder arrived over 50 ms late': 3,
+            '/encoder arrived over 100 ms late': 2,
+            '/encoder arrived over 200 ms late': 2,
+            '/encoder arrived over 500 ms late': 1,
+        }
+        assert inp.tally.total() == 0 and len(got) == 4  # taken, late or not
     finally:
         node.destroy_node()

@@ -10,8 +10,12 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / 'src'
 PACKAGES = ('aeropend_msgs_util', 'aeropend_plant', 'aeropend_control')
 #: aeropend_control's ROS-free level: the designs and the simulator
-DESIGN = ('aeropend_control.hinf', 'aeropend_control.reference', 'aeropend_control.switched',
-          'aeropend_control.simulation')
+DESIGN = (
+    'aeropend_control.hinf',
+    'aeropend_control.reference',
+    'aeropend_control.switched',
+    'aeropend_control.simulation',
+)
 
 
 def _modules() -> dict[str, Path]:
@@ -31,8 +35,10 @@ MODULES = _modules()
 
 def _type_checking(node) -> bool:
     test = getattr(node, 'test', None)
-    return isinstance(node, ast.If) and (getattr(test, 'id', None) == 'TYPE_CHECKING'
-                                         or getattr(test, 'attr', None) == 'TYPE_CHECKING')
+    return isinstance(node, ast.If) and (
+        getattr(test, 'id', None) == 'TYPE_CHECKING'
+        or getattr(test, 'attr', None) == 'TYPE_CHECKING'
+    )
 
 
 def _import_statements(body, module_level: bool):
@@ -67,7 +73,7 @@ def _imports(name: str, path: Path, module_level: bool = True) -> set[str]:
         else:
             if node.level:
                 base = package.split('.')
-                base = base[:len(base) - node.level + 1]
+                base = base[: len(base) - node.level + 1]
                 mod = '.'.join(base + ([node.module] if node.module else []))
             else:
                 mod = node.module
@@ -79,8 +85,11 @@ def _imports(name: str, path: Path, module_level: bool = True) -> set[str]:
             for i in range(1, len(parts) + 1):
                 candidate = '.'.join(parts[:i])
                 own = (name + '.').startswith(candidate + '.')
-                if candidate in MODULES and (not own or candidate == from_package) \
-                        and candidate != name:
+                if (
+                    candidate in MODULES
+                    and (not own or candidate == from_package)
+                    and candidate != name
+                ):
                     found.add(candidate)
     return found
 
@@ -92,9 +101,14 @@ USES = {name: _imports(name, path, module_level=False) for name, path in MODULES
 
 def test_the_scan_sees_the_packages():
     # (a scan that found nothing would pass every test below)
-    assert {'aeropend_control.switched.law', 'aeropend_control.simulation.batch',
-            'aeropend_control.nodes.hinf_node', 'aeropend_control.tools.cli',
-            'aeropend_plant.model', 'aeropend_msgs_util.spin'} <= set(MODULES)
+    assert {
+        'aeropend_control.switched.law',
+        'aeropend_control.simulation.batch',
+        'aeropend_control.nodes.hinf_node',
+        'aeropend_control.tools.cli',
+        'aeropend_plant.model',
+        'aeropend_msgs_util.spin',
+    } <= set(MODULES)
     assert 'aeropend_control.switched.polytope' in GRAPH['aeropend_control.switched.lmi']
     assert 'aeropend_control.hinf' in GRAPH['aeropend_control.nodes.hinf_node']
 
@@ -122,10 +136,14 @@ def test_no_import_cycles():
             visit(name, [])
 
 
-@pytest.mark.parametrize('importer, imported', [
-    ('aeropend_control.simulation.closed_loop', 'aeropend_control.simulation.batch'),
-    # a package importing a module that takes a name from it (graph_node: NODES)
-    ('aeropend_control.nodes', 'aeropend_control.nodes.graph_node')])
+@pytest.mark.parametrize(
+    'importer, imported',
+    [
+        ('aeropend_control.simulation.closed_loop', 'aeropend_control.simulation.batch'),
+        # a package importing a module that takes a name from it (graph_node: NODES)
+        ('aeropend_control.nodes', 'aeropend_control.nodes.graph_node'),
+    ],
+)
 def test_a_cycle_is_found(importer, imported):
     """The check above on the real graph with one import more that closes a cycle (it
     must be able to fail)."""
@@ -169,8 +187,11 @@ DESIGN_MODULES = [m for m in sorted(MODULES) if m.startswith(DESIGN)]
 @pytest.mark.parametrize('name', DESIGN_MODULES)
 def test_the_math_reaches_no_node_or_tool(name):
     """Designs and the simulator use no node and no tool, even inside a function."""
-    wrapped = [d for d in _reach(name) | {name}
-               if d.startswith(('aeropend_control.nodes', 'aeropend_control.tools'))]
+    wrapped = [
+        d
+        for d in _reach(name) | {name}
+        if d.startswith(('aeropend_control.nodes', 'aeropend_control.tools'))
+    ]
     assert not wrapped, f'{name} uses {wrapped}'
 
 
@@ -179,13 +200,21 @@ def test_the_math_imports_no_ros():
     rclpy and every message package refused."""
     import subprocess
     import sys
+
     reached = sorted(set(DESIGN_MODULES).union(*(_reach(m) for m in DESIGN_MODULES)))
-    assert 'aeropend_plant.model' in reached   # (simulate's import inside the function)
-    out = subprocess.run([sys.executable, '-c', _ROS_FREE_IMPORT, *reached],
-                         capture_output=True, text=True, timeout=120)
+    assert 'aeropend_plant.model' in reached  # (simulate's import inside the function)
+    out = subprocess.run(
+        [sys.executable, '-c', _ROS_FREE_IMPORT, *reached],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     # the same check refuses a module that does import ROS
-    out = subprocess.run([sys.executable, '-c', _ROS_FREE_IMPORT,
-                          'aeropend_msgs_util.messages'], capture_output=True, text=True,
-                         timeout=120)
+    out = subprocess.run(
+        [sys.executable, '-c', _ROS_FREE_IMPORT, 'aeropend_msgs_util.messages'],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode != 0 and 'is ROS' in out.stderr

@@ -23,9 +23,12 @@ from aeropend_msgs_util.cdr import decode_joint_state
 from foxglove_client import Client
 
 SHOWN = ('encoder', 'torque_command', 'motor_voltages', 'markers')
-TYPES = {'encoder': 'sensor_msgs/msg/JointState', 'torque_command': 'sensor_msgs/msg/JointState',
-         'motor_voltages': 'sensor_msgs/msg/JointState',
-         'markers': 'visualization_msgs/msg/MarkerArray'}
+TYPES = {
+    'encoder': 'sensor_msgs/msg/JointState',
+    'torque_command': 'sensor_msgs/msg/JointState',
+    'motor_voltages': 'sensor_msgs/msg/JointState',
+    'markers': 'visualization_msgs/msg/MarkerArray',
+}
 
 
 def _short_pi_step(tmp_path, duration=2.0):
@@ -61,12 +64,25 @@ def test_a_scenario_is_served_to_a_foxglove_client_as_recorded(tmp_path, ros_dom
     channel with its ros2msg schema, and the samples it decodes are the bag's."""
     scenario = _short_pi_step(tmp_path)
     aeropend = [sys.executable, '-m', 'aeropend_control.tools.cli']
-    proc = subprocess.Popen([*aeropend, 'scenario', str(scenario), '--out', str(tmp_path / 'run'),
-                             '--live', '--port', '0', '--wait-for-client'],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)   # (its graph is stopped with it)
+    proc = subprocess.Popen(
+        [
+            *aeropend,
+            'scenario',
+            str(scenario),
+            '--out',
+            str(tmp_path / 'run'),
+            '--live',
+            '--port',
+            '0',
+            '--wait-for-client',
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )  # (its graph is stopped with it)
     url = None
-    for line in proc.stdout:   # the runner says where it serves before the loop starts
+    for line in proc.stdout:  # the runner says where it serves before the loop starts
         m = re.search(r'live: (ws://\S+)', line)
         if m:
             url = m.group(1)
@@ -90,7 +106,7 @@ def test_a_scenario_is_served_to_a_foxglove_client_as_recorded(tmp_path, ros_dom
     # The SDK's name for the foxglove.websocket.v1 protocol (foxglove_bridge 3.x's too)
     assert session.subprotocol == 'foxglove.sdk.v1'
     assert session.server_info['supportedEncodings'] == ['cdr']
-    assert 'time' in session.server_info['capabilities']    # sim time, from the run's clock
+    assert 'time' in session.server_info['capabilities']  # sim time, from the run's clock
     for name in SHOWN:
         channel = session.channel(f'{ns}/{name}')
         assert channel['encoding'] == 'cdr' and channel['schemaEncoding'] == 'ros2msg'
@@ -103,7 +119,7 @@ def test_a_scenario_is_served_to_a_foxglove_client_as_recorded(tmp_path, ros_dom
     # the client watched from the first step (--wait-for-client), and got nearly every
     # sample (best-effort from the bridge: what it lost it counts, none here as a rule)
     assert _stamp(live[0][1]) == 0 and len(live) > 0.95 * len(recorded)
-    for _, data in live:   # every sample is the one in the bag, byte for byte
+    for _, data in live:  # every sample is the one in the bag, byte for byte
         assert recorded[_stamp(data)] == data
     # the angles the client decodes are the run's (the π step reached: 2 s of it)
     angles = np.array([decode_joint_state(d).position[0] for _, d in live])
@@ -111,13 +127,18 @@ def test_a_scenario_is_served_to_a_foxglove_client_as_recorded(tmp_path, ros_dom
 
     # The markers decode with Foxglove's own ROS 2 decoder from the advertised schema.
     channel = session.channel(f'{ns}/markers')
-    decode = DecoderFactory().decoder_for('cdr', Schema(
-        id=1, name=channel['schemaName'], encoding='ros2msg', data=channel['schema'].encode()))
+    decode = DecoderFactory().decoder_for(
+        'cdr',
+        Schema(
+            id=1, name=channel['schemaName'], encoding='ros2msg', data=channel['schema'].encode()
+        ),
+    )
     arrays = [decode(d) for _, d in session.messages[f'{ns}/markers']]
     assert arrays and all(len(a.markers) == 9 for a in arrays)
     encoder_stamps = {_stamp(d) for _, d in live}
-    stamps = {a.markers[0].header.stamp.sec * 10**9 + a.markers[0].header.stamp.nanosec
-              for a in arrays}
+    stamps = {
+        a.markers[0].header.stamp.sec * 10**9 + a.markers[0].header.stamp.nanosec for a in arrays
+    }
     assert stamps <= set(recorded) and len(stamps & encoder_stamps) > 50
 
 
@@ -130,8 +151,10 @@ def test_the_loop_is_the_same_with_a_client_connected(tmp_path, ros_domain):
         m = re.search(r'live: (ws://\S+)', str(text))
         if m:
             clients.append(Client(m.group(1)))
-    watched = run(sc, tmp_path / 'watched', in_process=True, log=log,
-                  live=Live(port=0, wait_for_client=True))
+
+    watched = run(
+        sc, tmp_path / 'watched', in_process=True, log=log, live=Live(port=0, wait_for_client=True)
+    )
     session = clients[0].close()
     plain = run(sc, tmp_path / 'plain', in_process=True, log=lambda *_: None)
     assert len(session.messages[f'{sc.namespace}/encoder']) > 100
@@ -145,8 +168,12 @@ def test_a_port_in_use_is_one_line_and_exit_code_2(ros_domain):
         taken.bind(('127.0.0.1', 0))
         taken.listen()
         port = taken.getsockname()[1]
-        p = subprocess.run([str(executable('aeropend_msgs_util', 'bridge')), '--ros-args',
-                            '-p', f'port:={port}'], capture_output=True, text=True, timeout=60)
+        p = subprocess.run(
+            [str(executable('aeropend_msgs_util', 'bridge')), '--ros-args', '-p', f'port:={port}'],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
     output = p.stdout + p.stderr
     assert p.returncode == 2, output
     errors = [line for line in output.splitlines() if line.startswith('[ERROR]')]
@@ -154,11 +181,27 @@ def test_a_port_in_use_is_one_line_and_exit_code_2(ros_domain):
     assert 'Traceback' not in output
 
 
-@pytest.mark.parametrize('args, says', [
-    (['--port', '70000'], 'must be a port number'),
-])
+@pytest.mark.parametrize(
+    'args, says',
+    [
+        (['--port', '70000'], 'must be a port number'),
+    ],
+)
 def test_bad_live_options_are_one_line(args, says):
-    p = subprocess.run([sys.executable, '-m', 'aeropend_control.tools.cli', 'scenario',
-                        'breganon-pi-step', '--out', '/tmp/unused', '--live', *args],
-                       capture_output=True, text=True, timeout=60)
+    p = subprocess.run(
+        [
+            sys.executable,
+            '-m',
+            'aeropend_control.tools.cli',
+            'scenario',
+            'breganon-pi-step',
+            '--out',
+            '/tmp/unused',
+            '--live',
+            *args,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert p.returncode == 2 and says in p.stderr and len(p.stderr.splitlines()) == 1

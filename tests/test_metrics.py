@@ -11,12 +11,13 @@ from aeropend_control.tools.metrics import SSE_FRACTION, profile_metrics, sample
 
 # --- analytic responses ----------------------------------------------------------
 
+
 def second_order_step(t, zeta, wn, t_step=0.0, y0=0.0, r=1.0):
     """Unit-gain 2nd-order step response from y0 to r at t_step (0 < zeta < 1)."""
     s = np.clip(np.asarray(t, float) - t_step, 0.0, None)
-    wd = wn * math.sqrt(1 - zeta ** 2)
+    wd = wn * math.sqrt(1 - zeta**2)
     phi = math.acos(zeta)
-    g = 1.0 - np.exp(-zeta * wn * s) / math.sqrt(1 - zeta ** 2) * np.sin(wd * s + phi)
+    g = 1.0 - np.exp(-zeta * wn * s) / math.sqrt(1 - zeta**2) * np.sin(wd * s + phi)
     return y0 + (r - y0) * g
 
 
@@ -43,6 +44,7 @@ def dense_crossing(f, level, t_a, t_b, n=400001):
 
 # --- second order ---------------------------------------------------------------
 
+
 @pytest.mark.parametrize('zeta, wn', [(0.5, 5.0), (0.63, 2.0), (0.2, 8.0)])
 def test_second_order_step(zeta, wn):
     t_step, T = 1.0, 1.0 + 12.0 / (zeta * wn)
@@ -52,8 +54,8 @@ def test_second_order_step(zeta, wn):
     m = step_metrics(t, y, 1.0, t_step=t_step)
 
     # exact peak and overshoot
-    wd = wn * math.sqrt(1 - zeta ** 2)
-    mp = math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2))
+    wd = wn * math.sqrt(1 - zeta**2)
+    mp = math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
     assert m['step'] == pytest.approx(1.0)
     assert m['direction'] == 1
     assert m['overshoot_percent'] == pytest.approx(100 * mp, abs=2e-3)
@@ -75,7 +77,7 @@ def test_second_order_step(zeta, wn):
     # ...and the envelope bound: |e| <= e^{-zeta wn t}/sqrt(1-zeta^2), so it settles
     # no later than t_env. The envelope is reached at some extremum of the sine in
     # the half period before t_env, so it settles no earlier than t_env - pi/wd.
-    t_env = -math.log(0.02 * math.sqrt(1 - zeta ** 2)) / (zeta * wn)
+    t_env = -math.log(0.02 * math.sqrt(1 - zeta**2)) / (zeta * wn)
     assert t_env - math.pi / wd - 1e-9 <= m['settling_time'] <= t_env + 1e-9
     # the "4/(zeta wn)" rule of thumb lies within the same half-period bracket
     assert abs(m['settling_time'] - 4 / (zeta * wn)) < math.pi / wd
@@ -92,7 +94,7 @@ def test_paper_fig9_like_step():
     t = np.arange(0.0, 15.0, 1e-3)
     y = second_order_step(t, zeta, 1.4, t_step=1.0, r=math.pi)
     m = step_metrics(t, y, math.pi, t_step=1.0)
-    mp = math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2))
+    mp = math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
     assert m['overshoot_percent'] == pytest.approx(100 * mp, abs=1e-3)
     assert m['peak'] == pytest.approx(math.pi * (1 + mp), abs=1e-4)
     assert m['peak'] == pytest.approx(3.386, abs=2e-3)
@@ -104,11 +106,11 @@ def test_downward_step_and_band():
     f = lambda tt: second_order_step(tt, zeta, wn, t_step=0.5, y0=2.0, r=-1.0)  # noqa: E731
     y = f(t)
     m = step_metrics(t, y, -1.0, t_step=0.5, band=0.05)
-    mp = math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2))
+    mp = math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
     assert m['direction'] == -1
     assert m['step'] == pytest.approx(-3.0)
     assert m['y_initial'] == pytest.approx(2.0)
-    assert m['peak'] == pytest.approx(-1.0 - 3.0 * mp, abs=1e-4)     # min, not max
+    assert m['peak'] == pytest.approx(-1.0 - 3.0 * mp, abs=1e-4)  # min, not max
     assert m['overshoot_percent'] == pytest.approx(100 * mp, abs=2e-3)
     ts = dense_settling_time(f, -1.0, 0.05 * 3.0, 0.5, 15.0)
     assert m['settling_time_abs'] == pytest.approx(ts, abs=1e-4)
@@ -119,6 +121,7 @@ def test_downward_step_and_band():
 
 # --- first order ----------------------------------------------------------------
 
+
 def test_first_order_step():
     tau, t_step = 0.4, 2.0
     t = np.linspace(0.0, 10.0, 10001)
@@ -128,7 +131,7 @@ def test_first_order_step():
     assert m['peak'] <= 1.5
     assert m['rise_time'] == pytest.approx(math.log(9) * tau, abs=1e-5)
     assert m['t10'] == pytest.approx(t_step + math.log(10 / 9) * tau, abs=1e-5)
-    assert m['settling_time'] == pytest.approx(math.log(50) * tau, abs=1e-5)   # e^{-t/tau} = 0.02
+    assert m['settling_time'] == pytest.approx(math.log(50) * tau, abs=1e-5)  # e^{-t/tau} = 0.02
     # SSE: mean of e^{-s/tau} over the last 5 % of the window [s_a, s_b]
     s_b = 10.0 - t_step
     s_a = s_b - SSE_FRACTION * s_b
@@ -171,16 +174,17 @@ def test_step_between_samples_and_explicit_y_initial():
     assert m['t10'] == pytest.approx(t10, abs=6e-5)
     assert m['t90'] == pytest.approx(t90, abs=6e-5)
     assert m['rise_time'] == pytest.approx(math.log(9) * tau, abs=5e-3)
-    m2 = step_metrics(t, y, 1.0, t_step=1.005, y_initial=-1.0)   # step of 2
+    m2 = step_metrics(t, y, 1.0, t_step=1.005, y_initial=-1.0)  # step of 2
     assert m2['step'] == pytest.approx(2.0)
     assert m2['t10'] < m['t10']
 
 
 # --- never settles ----------------------------------------------------------------
 
+
 def test_never_settling_oscillation():
     # undamped: y = 1 - cos(2 pi t), 100 % overshoot, never stays within 2 %
-    t = np.linspace(0.0, 10.25, 4101)         # ends where cos(2 pi t) = 0
+    t = np.linspace(0.0, 10.25, 4101)  # ends where cos(2 pi t) = 0
     y = 1.0 - np.cos(2 * np.pi * t)
     m = step_metrics(t, y, 1.0, t_step=0.0)
     # at t = 10.25, cos = 0, so y = 1 exactly: the final sample is inside the band
@@ -196,7 +200,9 @@ def test_never_settling_oscillation():
     assert m2['settled'] is False
     assert m2['settling_time'] is None and m2['settling_time_abs'] is None
     # 10 %: cos(2 pi t) = 0.9, 90 %: cos(2 pi t) = 0.1 (first quarter period)
-    assert m2['rise_time'] == pytest.approx((math.acos(0.1) - math.acos(0.9)) / (2 * math.pi), abs=1e-5)
+    assert m2['rise_time'] == pytest.approx(
+        (math.acos(0.1) - math.acos(0.9)) / (2 * math.pi), abs=1e-5
+    )
 
 
 def test_hold_accepts_a_truly_settled_response():
@@ -208,13 +214,14 @@ def test_hold_accepts_a_truly_settled_response():
 
 # --- effort ------------------------------------------------------------------------
 
+
 def test_peak_u_and_volts_in_window_only():
     t = np.linspace(0.0, 4.0, 401)
     y = first_order_step(t, 0.3, t_step=1.0)
-    u = np.where(t < 1.0, -9.0, 2.0 * np.exp(-(t - 1.0)))   # big value before the step
+    u = np.where(t < 1.0, -9.0, 2.0 * np.exp(-(t - 1.0)))  # big value before the step
     u[-100] = -3.0
     volts = np.column_stack([np.linspace(0, 5, t.size), -np.linspace(0, 7, t.size)])
-    volts[0] = [100.0, 100.0]                                 # before the step: ignored
+    volts[0] = [100.0, 100.0]  # before the step: ignored
     m = step_metrics(t, y, 1.0, t_step=1.0, u=u, volts=volts, t_end=3.5)
     assert m['peak_u'] == pytest.approx(3.0)
     assert isinstance(m['peak_volts'], list) and len(m['peak_volts']) == 2
@@ -222,6 +229,7 @@ def test_peak_u_and_volts_in_window_only():
 
 
 # --- staircase profiles --------------------------------------------------------------
+
 
 def staircase(tau=0.3, dt=1e-3):
     changes = [1.0, 6.0, 11.0, 16.0]
@@ -284,7 +292,7 @@ def test_profile_include_initial_and_no_changes():
 def test_profile_rejects_non_staircase():
     t = np.linspace(0.0, 1.0, 101)
     with pytest.raises(ValueError, match='piecewise constant'):
-        profile_metrics(t, t ** 2, t)            # a ramp changes every sample
+        profile_metrics(t, t**2, t)  # a ramp changes every sample
     with pytest.raises(ValueError, match='r contains NaN'):
         profile_metrics(t, t, np.r_[np.zeros(100), np.nan])
     with pytest.raises(ValueError, match='r and t'):
@@ -297,31 +305,34 @@ T_OK = np.linspace(0.0, 2.0, 201)
 Y_OK = first_order_step(T_OK, 0.2, t_step=0.5)
 
 
-@pytest.mark.parametrize('kwargs, match', [
-    (dict(y=np.r_[Y_OK[:-1], np.nan]), 'y contains NaN'),
-    (dict(t=np.r_[T_OK[:-1], np.nan]), 't contains NaN'),
-    (dict(u=np.r_[np.zeros(200), np.nan]), 'u contains NaN'),
-    (dict(volts=np.r_[np.zeros((200, 2)), [[0.0, np.nan]]]), 'volts contains NaN'),
-    (dict(r_final=np.nan), 'r_final is NaN'),
-    (dict(t_step=np.nan), 't_step is NaN'),
-    (dict(y_initial=np.nan), 'y_initial is NaN'),
-    (dict(y=np.r_[Y_OK[:-1], np.inf]), 'y contains inf'),
-    (dict(t=np.array([]), y=np.array([])), 't is empty'),
-    (dict(y=Y_OK[:-1]), 'different lengths'),
-    (dict(u=np.zeros(10)), 'u and t'),
-    (dict(volts=np.zeros((201,))), r'volts must be an \(n, k\)'),
-    (dict(volts=np.zeros((200, 2))), 'volts and t'),
-    (dict(band=0.0), 'band'),
-    (dict(band=-0.02), 'band'),
-    (dict(band=1.5), 'band'),
-    (dict(t=T_OK[::-1].copy()), 'increasing'),
-    (dict(t_step=3.0), 't_step'),
-    (dict(t_end=0.2), 't_end'),
-    (dict(t_end=9.0), 't_end'),
-    (dict(r_final=0.0, t_step=0.0), 'zero step'),
-    (dict(hold=-1.0), 'hold'),
-    (dict(y=np.ones((201, 2))), 'y must be 1-D'),
-])
+@pytest.mark.parametrize(
+    'kwargs, match',
+    [
+        (dict(y=np.r_[Y_OK[:-1], np.nan]), 'y contains NaN'),
+        (dict(t=np.r_[T_OK[:-1], np.nan]), 't contains NaN'),
+        (dict(u=np.r_[np.zeros(200), np.nan]), 'u contains NaN'),
+        (dict(volts=np.r_[np.zeros((200, 2)), [[0.0, np.nan]]]), 'volts contains NaN'),
+        (dict(r_final=np.nan), 'r_final is NaN'),
+        (dict(t_step=np.nan), 't_step is NaN'),
+        (dict(y_initial=np.nan), 'y_initial is NaN'),
+        (dict(y=np.r_[Y_OK[:-1], np.inf]), 'y contains inf'),
+        (dict(t=np.array([]), y=np.array([])), 't is empty'),
+        (dict(y=Y_OK[:-1]), 'different lengths'),
+        (dict(u=np.zeros(10)), 'u and t'),
+        (dict(volts=np.zeros((201,))), r'volts must be an \(n, k\)'),
+        (dict(volts=np.zeros((200, 2))), 'volts and t'),
+        (dict(band=0.0), 'band'),
+        (dict(band=-0.02), 'band'),
+        (dict(band=1.5), 'band'),
+        (dict(t=T_OK[::-1].copy()), 'increasing'),
+        (dict(t_step=3.0), 't_step'),
+        (dict(t_end=0.2), 't_end'),
+        (dict(t_end=9.0), 't_end'),
+        (dict(r_final=0.0, t_step=0.0), 'zero step'),
+        (dict(hold=-1.0), 'hold'),
+        (dict(y=np.ones((201, 2))), 'y must be 1-D'),
+    ],
+)
 def test_step_metrics_bad_inputs(kwargs, match):
     args = dict(t=T_OK, y=Y_OK, r_final=1.0, t_step=0.5)
     args.update(kwargs)
@@ -337,11 +348,12 @@ def test_t_step_is_keyword_only():
 
 # --- gaps in sampled streams --------------------------------------------------------
 
+
 def test_sample_gaps_counts_missing_samples_and_the_largest_gap():
     t = np.arange(1000) * 1e-3
     keep = np.ones(1000, bool)
-    keep[[100, 101, 102]] = False      # a gap of 4 periods: 3 missing
-    keep[500] = False                  # 2 periods: 1 missing
+    keep[[100, 101, 102]] = False  # a gap of 4 periods: 3 missing
+    keep[500] = False  # 2 periods: 1 missing
     gaps = sample_gaps(t[keep])
     assert gaps.period == pytest.approx(1e-3)
     assert (gaps.gaps, gaps.missing) == (2, 4)

@@ -31,15 +31,14 @@ def integral():
 
 # ------------------------------------------------------------------ the mismatch itself
 def test_identified_gravity_term_is_2_6_percent_above_the_masses():
-    identified = rig_from_params(dict(RIG.params, name='x', model=RIG.model,
-                                      k_g=33.257 * J))
+    identified = rig_from_params(dict(RIG.params, name='x', model=RIG.model, k_g=33.257 * J))
     assert RIG.k_g == pytest.approx(0.914292, rel=1e-6)
     assert identified.k_g == pytest.approx(0.93799, abs=1e-5)
     assert identified.k_g / RIG.k_g - 1 == pytest.approx(0.026, abs=0.001)
-    assert identified.J == RIG.J   # only gravity moves
+    assert identified.J == RIG.J  # only gravity moves
     sc = load_scenario('breganon-mismatch-gravity')
     assert sc.nodes['plant']['rig.k_g'] == pytest.approx(identified.k_g, abs=1e-8)
-    assert 'rig.k_g' not in sc.nodes['hinf']   # the controller keeps the masses'
+    assert 'rig.k_g' not in sc.nodes['hinf']  # the controller keeps the masses'
 
 
 def test_torque_disturbance_is_piecewise_constant():
@@ -47,8 +46,12 @@ def test_torque_disturbance_is_piecewise_constant():
     assert [d.at(t) for t in (0.0, 4.999, 5.0, 100.0)] == [0.005, 0.005, -0.01, -0.01]
     assert TorqueDisturbance((1.0,), (0.2,)).at(0.5) == 0.0
     assert not TorqueDisturbance() and TorqueDisturbance((0.0,), (0.005,))
-    for times, values in (((0.0, 1.0), (0.1,)), ((1.0, 0.5), (0.1, 0.2)), ((0.0,), (math.nan,)),
-                          ((-1.0,), (0.1,))):
+    for times, values in (
+        ((0.0, 1.0), (0.1,)),
+        ((1.0, 0.5), (0.1, 0.2)),
+        ((0.0,), (math.nan,)),
+        ((-1.0,), (0.1,)),
+    ):
         with pytest.raises(ValueError, match='disturbance'):
             TorqueDisturbance(times, values)
 
@@ -56,9 +59,11 @@ def test_torque_disturbance_is_piecewise_constant():
 def test_scenarios_say_which_mismatch_ran():
     assert load_scenario('breganon-pi-step').mismatch() == 'none'
     assert load_scenario('breganon-mismatch-gravity').mismatch() == (
-        "plant k_g = 0.937991 (controllers: the rig file's)")
+        "plant k_g = 0.937991 (controllers: the rig file's)"
+    )
     assert load_scenario('breganon-torque-bias-integral').mismatch() == (
-        'torque disturbance [0.005] N m from t = [0.0] s')
+        'torque disturbance [0.005] N m from t = [0.0] s'
+    )
     both = load_scenario('breganon-staircase-mismatch').mismatch()
     assert 'k_g' in both and 'torque disturbance' in both
 
@@ -69,7 +74,7 @@ def test_another_controller_from_the_command_line():
     assert sc.nodes['plant'] == load_scenario('breganon-torque-bias').nodes['plant']
     sw = with_controller(load_scenario('breganon-pi-step'), 'switched')
     assert sw.controller == 'switched' and 'hinf' not in sw.nodes
-    assert sw.nodes['switched']['theta0'] == math.pi   # linearized where the rod ends
+    assert sw.nodes['switched']['theta0'] == math.pi  # linearized where the rod ends
     for bad in ('lqr', 'hinf:lqr', 'switched:central'):
         with pytest.raises(ScenarioError, match='--controller'):
             with_controller(load_scenario('breganon-pi-step'), bad)
@@ -79,10 +84,14 @@ def test_another_controller_from_the_command_line():
 
 # ------------------------------------------------------------------ the design (ROS-free)
 def test_integral_design_gamma_stability_and_margins(integral):
-    figures = {name: hinf.loop_figures(hinf.design(name, J, B), J, B)
-               for name in ('published', 'integral')}
-    print(f'integral: gamma = {integral.gamma:.5f}, four-block norm '
-          f'{hinf.four_block_norm(integral, J, B):.5f}; {figures}')
+    figures = {
+        name: hinf.loop_figures(hinf.design(name, J, B), J, B)
+        for name in ('published', 'integral')
+    }
+    print(
+        f'integral: gamma = {integral.gamma:.5f}, four-block norm '
+        f'{hinf.four_block_norm(integral, J, B):.5f}; {figures}'
+    )
     # sb10fd's central controller at 1.1 gamma_opt; its bound holds on the TRUE plant
     assert integral.gamma == pytest.approx(1.1 * 0.10351, rel=1e-3)
     assert hinf.four_block_norm(integral, J, B) <= integral.gamma
@@ -91,7 +100,7 @@ def test_integral_design_gamma_stability_and_margins(integral):
     pub, ours = figures['published'], figures['integral']
     # |G S(j0)| = 1 / K(0): the steady angle error per N m of constant disturbance
     assert pub['GS0'] == pytest.approx(632.7, rel=1e-3)
-    assert ours['K0'] == pytest.approx(81.2, rel=1e-2)   # 1/K(0) = 0.0123 rad per N m
+    assert ours['K0'] == pytest.approx(81.2, rel=1e-2)  # 1/K(0) = 0.0123 rad per N m
     assert ours['GS0'] == pytest.approx(1 / ours['K0'])
     # stable, with margins a rig can live with (two integrators in the loop: a gain
     # drop destabilizes too, which gain_margin_db reports as negative)
@@ -115,7 +124,7 @@ def test_integral_linear_pi_step_within_ten_percent(integral):
 def test_prefilter_starts_at_rest():
     f = hinf.ReferencePrefilter(hinf.design('integral', J, B), 1e-3)
     assert [f.step(1.25) for _ in range(3)] == pytest.approx([1.25] * 3, abs=1e-12)
-    f.reset()   # a new timeline: at rest again at its first reference
+    f.reset()  # a new timeline: at rest again at its first reference
     assert f.step(-0.5) == pytest.approx(-0.5, abs=1e-12)
     assert hinf.ReferencePrefilter(hinf.published_design(), 1e-3).step(0.7) == 0.7
 
@@ -130,8 +139,9 @@ def _theta(tmp_path, name, duration, controller=None):
     return enc.t, enc.v
 
 
-@pytest.mark.parametrize('name, at_11s', [('breganon-mismatch-gravity', 2.1195),
-                                          ('breganon-torque-bias', 3.4971)])
+@pytest.mark.parametrize(
+    'name, at_11s', [('breganon-mismatch-gravity', 2.1195), ('breganon-torque-bias', 3.4971)]
+)
 def test_published_k_does_not_settle_under_mismatch(tmp_path, ros_domain, name, at_11s):
     # 11 s: 10 s after the step. The mismatch makes the loop unstable (a pole near +0.2/s:
     # the rod falls back towards 1.27 rad by t = 60 s); the bias is met only by the
@@ -141,12 +151,12 @@ def test_published_k_does_not_settle_under_mismatch(tmp_path, ros_domain, name, 
     assert abs(theta[-1] - math.pi) > 0.3
 
 
-@pytest.mark.parametrize('name', ['breganon-mismatch-gravity-integral',
-                                  'breganon-torque-bias-integral'])
-def test_integral_design_settles_within_a_milliradian_in_ten_seconds(tmp_path, ros_domain,
-                                                                     name):
+@pytest.mark.parametrize(
+    'name', ['breganon-mismatch-gravity-integral', 'breganon-torque-bias-integral']
+)
+def test_integral_design_settles_within_a_milliradian_in_ten_seconds(tmp_path, ros_domain, name):
     t, theta = _theta(tmp_path, name, 12.0)
-    after = t >= 11.0   # 10 s after the step at t = 1 s, to the end
+    after = t >= 11.0  # 10 s after the step at t = 1 s, to the end
     print(f'{name}: max |theta - pi| from t = 11 s: {np.max(np.abs(theta[after] - math.pi)):.2e}')
     assert np.max(np.abs(theta[after] - math.pi)) < 1e-3
     assert np.max(theta) < 1.10 * math.pi

@@ -24,7 +24,7 @@ def undamped(name):
 
 
 def energy(rig, theta, omega):
-    return 0.5 * rig.J * omega ** 2 + rig.k_g * (1.0 - math.cos(theta))
+    return 0.5 * rig.J * omega**2 + rig.k_g * (1.0 - math.cos(theta))
 
 
 def simulate(rig, theta0, dt, t_end, tau=0.0, substeps=10):
@@ -81,11 +81,10 @@ def test_small_angle_envelope_decays_at_b_over_2J():
     # Successive positive peaks shrink by exp(−(b/2J) T): checks b's magnitude, not just T.
     rig = YAMANAKA
     sigma = rig.b / (2 * rig.J)
-    wd = math.sqrt(rig.k_g / rig.J - sigma ** 2)
+    wd = math.sqrt(rig.k_g / rig.J - sigma**2)
     dt = 1e-3
     x = simulate(rig, 0.01, dt, 6.0)
-    peaks = [k for k in range(1, len(x) - 1) if x[k] > x[k - 1] and x[k] >= x[k + 1]
-             and x[k] > 0]
+    peaks = [k for k in range(1, len(x) - 1) if x[k] > x[k - 1] and x[k] >= x[k + 1] and x[k] > 0]
     ratio = x[peaks[3]] / x[peaks[2]]
     # Sampling a peak on a 1 ms grid: relative error ≤ (ωd dt)²/2 ~ 1e-5 per peak.
     assert ratio == pytest.approx(math.exp(-sigma * 2 * math.pi / wd), rel=5e-5)
@@ -129,8 +128,11 @@ def test_friction_dissipates_energy():
     assert prev / e0 == pytest.approx(math.exp(-2 * rig.b / (2 * rig.J) * 10.0), rel=0.05)
 
 
-@pytest.mark.parametrize('rig,tau', [(BREGANON, 0.3), (BREGANON, -0.6), (YAMANAKA, 0.0716)],
-                         ids=['breganon+', 'breganon-', 'yamanaka-u0'])
+@pytest.mark.parametrize(
+    'rig,tau',
+    [(BREGANON, 0.3), (BREGANON, -0.6), (YAMANAKA, 0.0716)],
+    ids=['breganon+', 'breganon-', 'yamanaka-u0'],
+)
 def test_static_equilibrium(rig, tau):
     # Constant τ < k_g: the rod settles at θ* = asin(τ/k_g). Starting from rest at 0 the
     # transient decays like e^{−σt}, σ = b/2J (0.152 or 0.754 s⁻¹); after 150 s / 40 s it is
@@ -162,7 +164,7 @@ def test_deterministic_bit_identical():
     for _ in range(2):
         p = Pendulum(BREGANON, theta=0.2, omega=-0.1, substeps=7)
         runs.append([p.advance(float(t), 0.01) for t in torques])
-    assert runs[0] == runs[1]          # exact float equality, not approx
+    assert runs[0] == runs[1]  # exact float equality, not approx
     # The result does depend on the torques (so the equality is not vacuous).
     p = Pendulum(BREGANON, theta=0.2, omega=-0.1, substeps=7)
     other = [p.advance(float(t) + 1e-9, 0.01) for t in torques]
@@ -213,6 +215,7 @@ def test_rk4_single_step_local_error_order_5():
 
 # --- encoder -------------------------------------------------------------------------
 
+
 def test_encoder_quantization():
     counts = 4096
     enc = Encoder(counts_per_rev=counts)
@@ -221,8 +224,8 @@ def test_encoder_quantization():
     for theta in np.linspace(-4.0, 4.0, 2001):
         m = enc.measure(float(theta))
         k = m / q
-        assert abs(k - round(k)) < 1e-9          # an integer number of counts
-        assert abs(m - theta) <= q / 2 + 1e-15   # nearest count
+        assert abs(k - round(k)) < 1e-9  # an integer number of counts
+        assert abs(m - theta) <= q / 2 + 1e-15  # nearest count
     assert enc.measure(0.0) == 0.0
     assert enc.measure(10 * q) == pytest.approx(10 * q, rel=1e-15)
     assert enc.measure(0.4 * q) == 0.0 and enc.measure(0.6 * q) == pytest.approx(q)
@@ -259,8 +262,15 @@ def test_encoder_noise_then_quantization():
         assert abs(k - round(k)) < 1e-9
 
 
-@pytest.mark.parametrize('kwargs', [{'counts_per_rev': -1}, {'noise_std': -0.1},
-                                    {'noise_std': math.nan}, {'noise_std': math.inf}])
+@pytest.mark.parametrize(
+    'kwargs',
+    [
+        {'counts_per_rev': -1},
+        {'noise_std': -0.1},
+        {'noise_std': math.nan},
+        {'noise_std': math.inf},
+    ],
+)
 def test_encoder_bad_arguments(kwargs):
     with pytest.raises(ValueError):
         Encoder(**kwargs)
@@ -268,12 +278,13 @@ def test_encoder_bad_arguments(kwargs):
 
 # --- bad inputs ----------------------------------------------------------------------
 
+
 @pytest.mark.parametrize('tau', [math.nan, math.inf, -math.inf])
 def test_non_finite_torque_raises(tau):
     p = Pendulum(BREGANON, theta=0.1)
     with pytest.raises(ValueError, match='torque'):
         p.advance(tau, 0.01)
-    assert (p.theta, p.omega) == (0.1, 0.0)     # state untouched
+    assert (p.theta, p.omega) == (0.1, 0.0)  # state untouched
 
 
 @pytest.mark.parametrize('substeps', [0, -1, 2.5])

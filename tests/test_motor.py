@@ -14,7 +14,7 @@ RIGHT = (33.1576, -28.5849, 13.5630, -0.05)
 
 
 def poly(c, tau):
-    return c[0] * tau ** 3 + c[1] * tau ** 2 + c[2] * tau + c[3]
+    return c[0] * tau**3 + c[1] * tau**2 + c[2] * tau + c[3]
 
 
 def inverse(c, volts):
@@ -32,11 +32,13 @@ def shared(**kw):
 
 def test_shipped_rig_fits_are_eq_2_16():
     from aeropend_plant.rig import load_rig
+
     rig = load_rig('breganon2021')
     assert rig.left_fit == LEFT and rig.right_fit == RIGHT
 
 
 # --- CubicFit ------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize('coeffs', [LEFT, RIGHT], ids=['left', 'right'])
 def test_fit_voltage_is_the_polynomial(coeffs):
@@ -71,14 +73,17 @@ def test_fit_zero_torque_voltages():
     assert CubicFit(LEFT).torque(0.0) < 0.0
 
 
-@pytest.mark.parametrize('coeffs', [(1.0, 3.0, 1.0, 0.0), (-1.0, 0.0, 1.0, 0.0),
-                                    (1.0, 0.0, 0.0, 0.0), (1.0, 3.0, 3.0, 0.0)])
+@pytest.mark.parametrize(
+    'coeffs',
+    [(1.0, 3.0, 1.0, 0.0), (-1.0, 0.0, 1.0, 0.0), (1.0, 0.0, 0.0, 0.0), (1.0, 3.0, 3.0, 0.0)],
+)
 def test_fit_rejects_non_monotone(coeffs):
     with pytest.raises(ValueError, match='increasing'):
         CubicFit(coeffs)
 
 
 # --- differential mode ---------------------------------------------------------------
+
 
 def test_differential_direction_and_exact_torque():
     m = differential()
@@ -96,7 +101,7 @@ def test_differential_direction_and_exact_torque():
 
 def test_differential_zero_command_uses_left_only():
     out = differential().allocate(0.0)
-    assert out.v_left == LEFT[3] and out.v_right == 0.0     # 0.0839 V: the fit's τ = 0
+    assert out.v_left == LEFT[3] and out.v_right == 0.0  # 0.0839 V: the fit's τ = 0
     assert out.tau_applied == pytest.approx(0.0, abs=1e-12)
     assert not out.saturated
 
@@ -116,15 +121,15 @@ def test_paper_peak_torque_voltage():
     m = differential()
     out = m.allocate(0.95)
     assert 15.0 < out.v_left < 17.5
-    assert out.v_left == pytest.approx(15.9914184375, abs=1e-9)   # by hand from eq. 2.16
-    assert not out.saturated            # default 24 V supply leaves it unsaturated
+    assert out.v_left == pytest.approx(15.9914184375, abs=1e-9)  # by hand from eq. 2.16
+    assert not out.saturated  # default 24 V supply leaves it unsaturated
     # The torque that needs exactly 16.2 V is only slightly above 0.95 N m.
     assert inverse(LEFT, 16.2) == pytest.approx(0.9547, abs=1e-4)
 
 
 def test_12V_clamp_limits_torque_left():
     m = differential(v_max=12.0)
-    limit = inverse(LEFT, 12.0)              # 0.8491 N m
+    limit = inverse(LEFT, 12.0)  # 0.8491 N m
     assert limit == pytest.approx(0.849104, abs=1e-6)
     for tau in (0.86, 0.95, 2.0, 100.0):
         out = m.allocate(tau)
@@ -153,6 +158,7 @@ def test_differential_v_min_above_zero_torque_voltage():
 
 # --- shared mode ---------------------------------------------------------------------
 
+
 def test_shared_splits_half_each():
     m = shared()
     for tau in (0.05, 0.2, 0.8):
@@ -164,7 +170,7 @@ def test_shared_splits_half_each():
 
 
 def test_shared_needs_negative_supply_to_reverse():
-    out = shared().allocate(-0.2)               # v_min = 0: both clamp to 0 V (off)
+    out = shared().allocate(-0.2)  # v_min = 0: both clamp to 0 V (off)
     assert out.v_left == 0.0 and out.v_right == 0.0
     assert out.tau_applied == 0.0 and out.saturated
     m = shared(v_min=-24.0)
@@ -181,16 +187,22 @@ def test_shared_saturates_symmetrically():
     m = shared(v_min=-12.0, v_max=12.0)
     out = m.allocate(5.0)
     assert out.v_left == 12.0 and out.v_right == 12.0 and out.saturated
-    assert out.tau_applied == pytest.approx(inverse(LEFT, 12.0) + inverse(RIGHT, 12.0),
-                                            abs=1e-12)
+    assert out.tau_applied == pytest.approx(inverse(LEFT, 12.0) + inverse(RIGHT, 12.0), abs=1e-12)
 
 
 # --- passthrough ---------------------------------------------------------------------
 
+
 def test_passthrough_clamps_to_zero_and_tau_max():
     m = MotorAllocator('passthrough', tau_max=0.3)
-    for tau, applied, sat in [(0.0, 0.0, False), (0.0716, 0.0716, False), (0.3, 0.3, False),
-                              (0.31, 0.3, True), (5.0, 0.3, True), (-0.1, 0.0, True)]:
+    for tau, applied, sat in [
+        (0.0, 0.0, False),
+        (0.0716, 0.0716, False),
+        (0.3, 0.3, False),
+        (0.31, 0.3, True),
+        (5.0, 0.3, True),
+        (-0.1, 0.0, True),
+    ]:
         out = m.allocate(tau)
         assert out.tau_applied == applied and out.saturated is sat
         assert math.isnan(out.v_left) and math.isnan(out.v_right)
@@ -204,9 +216,12 @@ def test_passthrough_needs_tau_max():
 
 # --- off, bad inputs, constructor ---------------------------------------------------
 
-@pytest.mark.parametrize('mk', [differential, shared,
-                                lambda: MotorAllocator('passthrough', tau_max=0.3)],
-                         ids=['differential', 'shared', 'passthrough'])
+
+@pytest.mark.parametrize(
+    'mk',
+    [differential, shared, lambda: MotorAllocator('passthrough', tau_max=0.3)],
+    ids=['differential', 'shared', 'passthrough'],
+)
 def test_off_gives_zero_torque(mk):
     out = mk().off()
     assert isinstance(out, MotorOutput)
@@ -218,17 +233,20 @@ def test_off_voltages_zero_with_fits():
     assert out.v_left == 0.0 and out.v_right == 0.0
 
 
-@pytest.mark.parametrize('mk', [differential, shared,
-                                lambda: MotorAllocator('passthrough', tau_max=0.3)],
-                         ids=['differential', 'shared', 'passthrough'])
+@pytest.mark.parametrize(
+    'mk',
+    [differential, shared, lambda: MotorAllocator('passthrough', tau_max=0.3)],
+    ids=['differential', 'shared', 'passthrough'],
+)
 @pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
 def test_non_finite_command_raises(mk, bad):
     with pytest.raises(ValueError, match='finite'):
         mk().allocate(bad)
 
 
-@pytest.mark.parametrize('v_min,v_max', [(12.0, 12.0), (24.0, 0.0), (math.nan, 24.0),
-                                         (0.0, math.inf)])
+@pytest.mark.parametrize(
+    'v_min,v_max', [(12.0, 12.0), (24.0, 0.0), (math.nan, 24.0), (0.0, math.inf)]
+)
 def test_bad_supply_rejected(v_min, v_max):
     with pytest.raises(ValueError, match='v_min < v_max'):
         differential(v_min=v_min, v_max=v_max)
@@ -269,7 +287,7 @@ def test_motor_gain_error_scales_what_the_rod_gets():
     plain, worn = differential(), differential(gains=(0.9, 1.1))
     for tau in (0.5, -0.5):
         a, b = plain.allocate(tau), worn.allocate(tau)
-        assert (a.v_left, a.v_right) == (b.v_left, b.v_right)   # the motor does not know
+        assert (a.v_left, a.v_right) == (b.v_left, b.v_right)  # the motor does not know
         assert b.tau_applied == pytest.approx((0.9 if tau > 0 else 1.1) * tau, rel=1e-15)
     # gains of 1 change nothing, bit for bit (the README's scenarios stay as they were)
     for tau in np.linspace(-0.6, 0.9, 31):

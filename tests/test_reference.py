@@ -19,7 +19,7 @@ def test_pi_step_at_one_second():
     assert isinstance(p, PiecewiseProfile)
     assert p.value(0.0) == 0.0
     assert p.value(1.0 - EPS) == 0.0
-    assert p.value(1.0) == math.pi            # the new value holds from times[i] on
+    assert p.value(1.0) == math.pi  # the new value holds from times[i] on
     assert p.value(1.0 + EPS) == math.pi
     assert p.value(1e6) == math.pi
 
@@ -57,7 +57,7 @@ def test_empty_profile_is_constant_initial():
 def test_ramp_single_step():
     p = make_profile([1.0], [math.pi], ramp_time=2.0)
     assert p.value(0.5) == 0.0
-    assert p.value(1.0) == 0.0                       # a ramp starts from the old value
+    assert p.value(1.0) == 0.0  # a ramp starts from the old value
     assert p.value(1.5) == pytest.approx(math.pi / 4, rel=1e-15)
     assert p.value(2.0) == pytest.approx(math.pi / 2, rel=1e-15)
     assert p.value(3.0 - EPS) == pytest.approx(math.pi, abs=1e-8)
@@ -90,7 +90,7 @@ def test_ramp_staircase_is_continuous():
 def test_ramp_equal_to_step_spacing_allowed():
     p = make_profile([1.0, 3.0], [1.0, 2.0], ramp_time=2.0)
     assert p.value(2.0) == pytest.approx(0.5)
-    assert p.value(3.0) == 1.0                        # first ramp just finished
+    assert p.value(3.0) == 1.0  # first ramp just finished
     assert p.value(4.0) == pytest.approx(1.5)
     assert p.value(5.0) == 2.0
 
@@ -115,15 +115,19 @@ def test_range_bounds_inclusive():
 
 # --- validation ----------------------------------------------------------------------
 
-@pytest.mark.parametrize('times,values,part', [
-    ([1.0, math.nan], [0.0, 1.0], 'times[1]'),
-    ([1.0], [math.nan], 'values[0]'),
-    ([1.0], [math.inf], 'values[0]'),
-    ([math.inf], [1.0], 'times[0]'),
-    ([1.0], ['1.0'], 'values[0]'),
-    ([1.0], [True], 'values[0]'),
-    ([None], [1.0], 'times[0]'),
-])
+
+@pytest.mark.parametrize(
+    'times,values,part',
+    [
+        ([1.0, math.nan], [0.0, 1.0], 'times[1]'),
+        ([1.0], [math.nan], 'values[0]'),
+        ([1.0], [math.inf], 'values[0]'),
+        ([math.inf], [1.0], 'times[0]'),
+        ([1.0], ['1.0'], 'values[0]'),
+        ([1.0], [True], 'values[0]'),
+        ([None], [1.0], 'times[0]'),
+    ],
+)
 def test_non_finite_or_non_number_entries(times, values, part):
     with pytest.raises(ReferenceError) as exc:
         make_profile(times, values)

@@ -23,6 +23,7 @@ from aeropend_plant.rig import load_rig
 def source_bag(tmp_path_factory):
     """A short closed-loop pi-step bag (in-process lockstep run) on its own domain."""
     import os
+
     old = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
     os.environ['ROS_DOMAIN_ID'] = str(10 + (os.getpid() + 57) % 90)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -60,8 +61,13 @@ def test_replay_publishes_the_recorded_messages(tmp_path, ros_domain, source_bag
 
 def test_replay_options_select_topics_and_offset(tmp_path, ros_domain, source_bag):
     ns = '/breganon_pi_step'
-    replay(source_bag, topics=[f'{ns}/encoder'], start_offset=1.0, record=tmp_path / 'bag',
-           log=lambda *_: None)
+    replay(
+        source_bag,
+        topics=[f'{ns}/encoder'],
+        start_offset=1.0,
+        record=tmp_path / 'bag',
+        log=lambda *_: None,
+    )
     rec = load_series(tmp_path / 'bag')
     assert list(rec) == ['encoder']
     # The offset is on log (receive) time, as ros2 bag play's: exactly the encoder
@@ -85,28 +91,34 @@ def test_replay_into_a_slow_node_is_paced_not_lossy(tmp_path, ros_domain, source
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
     from aeropend_msgs_util.qos import CONTROL_QOS
+
     ns = '/breganon_pi_step'
 
     class SlowEcho(Node):
         def __init__(self, context):
             super().__init__('slow_echo', context=context)
             self.pub = self.create_publisher(JointState, '/echo', CONTROL_QOS)
-            self.create_subscription(JointState, f'{ns}/encoder', self.on_encoder,
-                                     CONTROL_QOS)
+            self.create_subscription(JointState, f'{ns}/encoder', self.on_encoder, CONTROL_QOS)
 
         def on_encoder(self, msg):
             time.sleep(0.003)
             self.pub.publish(msg)
 
-    replay(source_bag, topics=[f'{ns}/encoder'], record=tmp_path / 'bag',
-           record_topics=['/echo'], extra_nodes=lambda ctx: [SlowEcho(ctx)],
-           backlog=lambda rep, rec: rep.published_on[f'{ns}/encoder'] - rec.message_count,
-           log=lambda *_: None)
+    replay(
+        source_bag,
+        topics=[f'{ns}/encoder'],
+        record=tmp_path / 'bag',
+        record_topics=['/echo'],
+        extra_nodes=lambda ctx: [SlowEcho(ctx)],
+        backlog=lambda rep, rec: rep.published_on[f'{ns}/encoder'] - rec.message_count,
+        log=lambda *_: None,
+    )
     assert _by_topic(tmp_path / 'bag')['/echo'] == _by_topic(source_bag)[f'{ns}/encoder']
 
 
 def test_samples_a_node_never_answers_are_written_off_not_waited_for(
-        tmp_path, ros_domain, source_bag, monkeypatch):
+    tmp_path, ros_domain, source_bag, monkeypatch
+):
     # A node that never answers every 10th encoder sample (as a controller ignores a NaN
     # position): the owed count only grows, so after a stall the replay writes those off
     # (with a warning) and goes on, instead of holding for good or crawling.
@@ -114,6 +126,7 @@ def test_samples_a_node_never_answers_are_written_off_not_waited_for(
     from sensor_msgs.msg import JointState
     from aeropend_msgs_util import replay as replay_module
     from aeropend_msgs_util.qos import CONTROL_QOS
+
     monkeypatch.setattr(replay_module._Pacer, 'STALL_S', 0.5)
     ns = '/breganon_pi_step'
 
@@ -122,8 +135,7 @@ def test_samples_a_node_never_answers_are_written_off_not_waited_for(
             super().__init__('picky', context=context)
             self.seen = 0
             self.pub = self.create_publisher(JointState, '/echo', CONTROL_QOS)
-            self.create_subscription(JointState, f'{ns}/encoder', self.on_encoder,
-                                     CONTROL_QOS)
+            self.create_subscription(JointState, f'{ns}/encoder', self.on_encoder, CONTROL_QOS)
 
         def on_encoder(self, msg):
             self.seen += 1
@@ -131,10 +143,15 @@ def test_samples_a_node_never_answers_are_written_off_not_waited_for(
                 self.pub.publish(msg)
 
     said = []
-    replay(source_bag, topics=[f'{ns}/encoder'], record=tmp_path / 'bag',
-           record_topics=['/echo'], extra_nodes=lambda ctx: [Picky(ctx)],
-           backlog=lambda rep, rec: rep.published_on[f'{ns}/encoder'] - rec.message_count,
-           log=said.append)
+    replay(
+        source_bag,
+        topics=[f'{ns}/encoder'],
+        record=tmp_path / 'bag',
+        record_topics=['/echo'],
+        extra_nodes=lambda ctx: [Picky(ctx)],
+        backlog=lambda rep, rec: rep.published_on[f'{ns}/encoder'] - rec.message_count,
+        log=said.append,
+    )
     encoder = _by_topic(source_bag)[f'{ns}/encoder']
     assert _by_topic(tmp_path / 'bag')['/echo'] == [m for k, m in enumerate(encoder, 1) if k % 10]
     assert any('taking them as lost' in line for line in said)
@@ -189,30 +206,36 @@ def test_reevaluation_matches_the_controllers_run_offline(tmp_path, ros_domain, 
     # (within what the motors give at all, as the node bounds it: its commands on this
     # pi step, from a law linearized at pi/4, reach 3.65 N m)
     most = most_torque(rig)
-    c = switched.SwitchedController(switched.design_for_rig(rig, theta0=math.pi / 4),
-                                    dt=1e-3, u_limits=(-most, most))
+    c = switched.SwitchedController(
+        switched.design_for_rig(rig, theta0=math.pi / 4), dt=1e-3, u_limits=(-most, most)
+    )
     offline = np.array([c.step(th, None, rr)[0] for th, rr in zip(theta, r)])
     assert len(got) == len(offline)
     assert np.max(np.abs(got - offline)) < 1e-12
-    assert np.max(np.abs(got - src['torque_command'].v)) > 0.01   # it is another law
+    assert np.max(np.abs(got - src['torque_command'].v)) > 0.01  # it is another law
     assert hinf.published_design() is not None
 
 
-def test_reevaluate_says_how_it_compares_and_metrics_reads_its_bag(tmp_path, ros_domain,
-                                                                    source_bag, capfd):
+def test_reevaluate_says_how_it_compares_and_metrics_reads_its_bag(
+    tmp_path, ros_domain, source_bag, capfd
+):
     """Issue 26: `aeropend reevaluate` printed no comparison with the original, and
     `metrics` on its output said "expected one encoder topic, found []". It now prints
     the re-evaluated commands against the recorded ones (the same controller: to
     1e-12), and `metrics` on its bag gives that comparison with a warning that the
     plant never felt them."""
     from aeropend_control.tools.reevaluate import open_loop_comparison
-    assert main(['reevaluate', str(source_bag), '--controller', 'hinf', '--out',
-                 str(tmp_path / 're')]) == 0
+
+    assert (
+        main(
+            ['reevaluate', str(source_bag), '--controller', 'hinf', '--out', str(tmp_path / 're')]
+        )
+        == 0
+    )
     said = capfd.readouterr()
     assert 'against the recorded torque_command' in said.out, said
     c = open_loop_comparison(tmp_path / 're' / 'bag')
-    assert c['compared'] == c['reevaluated_commands'] == len(load_series(source_bag)[
-        'encoder'].t)
+    assert c['compared'] == c['reevaluated_commands'] == len(load_series(source_bag)['encoder'].t)
     assert c['max_abs_difference'] < 1e-12
     assert main(['metrics', str(tmp_path / 're' / 'bag')]) == 0
     said = capfd.readouterr()
@@ -230,8 +253,13 @@ def test_export_writes_one_csv_per_topic(tmp_path, source_bag):
     with open(enc) as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 1501
-    assert set(rows[0]) >= {'log_time_ns', 'header.stamp.sec', 'header.stamp.nanosec',
-                            'name.0', 'position.0'}
+    assert set(rows[0]) >= {
+        'log_time_ns',
+        'header.stamp.sec',
+        'header.stamp.nanosec',
+        'name.0',
+        'position.0',
+    }
     series = load_series(source_bag)['encoder']
     assert float(rows[-1]['position.0']) == series.v[-1]
 
@@ -249,8 +277,11 @@ def _bad_bag(folder, case):
 
 
 def _argv(command, bag, tmp_path):
-    return {'replay': ['replay', str(bag)], 'metrics': ['metrics', str(bag)],
-            'export': ['export', str(bag), '--csv', str(tmp_path / 'csv')]}[command]
+    return {
+        'replay': ['replay', str(bag)],
+        'metrics': ['metrics', str(bag)],
+        'export': ['export', str(bag), '--csv', str(tmp_path / 'csv')],
+    }[command]
 
 
 @pytest.mark.parametrize('case', ['missing', 'not mcap', 'empty dir'])
@@ -261,16 +292,18 @@ def test_bad_bags_are_clear_errors(tmp_path, ros_domain, capsys, case, command):
     err = capsys.readouterr().err
     assert err.startswith('aeropend: error:') and 'Traceback' not in err
     assert len(err.splitlines()) == 1
-    assert str(bag) in err or bag.name in err     # names the file
+    assert str(bag) in err or bag.name in err  # names the file
 
 
 @pytest.mark.parametrize('command', ['replay', 'metrics', 'export'])
-def test_a_truncated_bag_is_read_with_one_warning(tmp_path, ros_domain, source_bag, capfd,
-                                                  command):
+def test_a_truncated_bag_is_read_with_one_warning(
+    tmp_path, ros_domain, source_bag, capfd, command
+):
     """Cut inside a chunk as a killed recorder leaves it: read from its complete chunks
     (the run rewritten in 64 KiB chunks, cut at 80 %: past the step at 1 s), and said so
     once on stderr (replay's warning comes through the ROS logger)."""
     from aeropend_msgs_util.bag import BagWriter
+
     bag = tmp_path / 'chunked'
     with BagReader(source_bag) as reader, BagWriter(bag, chunk_size=65536) as writer:
         for topic, type_name in reader.topics().items():
@@ -287,8 +320,9 @@ def test_a_truncated_bag_is_read_with_one_warning(tmp_path, ros_domain, source_b
     assert 0.7 * 1501 < reader.message_counts()['/breganon_pi_step/encoder'] < 0.9 * 1501
     assert main(_argv(command, bag, tmp_path)) == 0
     err = capfd.readouterr().err
-    assert [line for line in err.splitlines() if 'unfinished bag' in line] == \
-        [line for line in err.splitlines() if warning in line]
+    assert [line for line in err.splitlines() if 'unfinished bag' in line] == [
+        line for line in err.splitlines() if warning in line
+    ]
     assert sum(warning in line for line in err.splitlines()) == 1
 
 

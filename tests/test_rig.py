@@ -9,13 +9,17 @@ import math
 import pytest
 
 from aeropend_plant.rig import (
-    Rig, RigError, builtin_rig_names, inertia_two_propeller, load_rig, rig_defaults,
+    Rig,
+    RigError,
+    builtin_rig_names,
+    inertia_two_propeller,
+    load_rig,
+    rig_defaults,
     rig_from_params,
 )
 
 # Breganon 2021 Sec. 2.1 values, typed in from the paper (not read from the rig file).
-B = dict(m1=0.02, m2=0.295, l1=0.1465, l2=0.306, mc=0.045, r1=0.02, r2=0.004,
-         b=0.0086, g=9.81)
+B = dict(m1=0.02, m2=0.295, l1=0.1465, l2=0.306, mc=0.045, r1=0.02, r2=0.004, b=0.0086, g=9.81)
 # Yamanaka 2024 Table 1 (mm -> m, g -> kg).
 Y = dict(L1=0.20185, L2=0.08548, m1=0.11827, m2=0.10859, I=0.0065, b=0.0098, g=9.81)
 
@@ -39,6 +43,7 @@ def error(rig_name, /, **changes):
 
 # --- breganon2021 against the paper --------------------------------------------------
 
+
 def test_builtin_rigs_listed():
     assert {'breganon2021', 'yamanaka2024'} <= set(builtin_rig_names())
 
@@ -47,16 +52,16 @@ def test_breganon_inertia_matches_eq_2_5_by_hand():
     rig = load_rig('breganon2021')
     # eq. 2.5 term by term: rod (1/3) m1 (2 l1)^2, point mass m2 l2^2, cylinder
     # (1/2) mc (r1^2 + r2^2).
-    rod = 0.02 / 3.0 * (2 * 0.1465) ** 2          # 5.72327e-4
-    mass = 0.295 * 0.306 ** 2                     # 2.762262e-2
-    cyl = 0.5 * 0.045 * (0.02 ** 2 + 0.004 ** 2)  # 9.36e-6
+    rod = 0.02 / 3.0 * (2 * 0.1465) ** 2  # 5.72327e-4
+    mass = 0.295 * 0.306**2  # 2.762262e-2
+    cyl = 0.5 * 0.045 * (0.02**2 + 0.004**2)  # 9.36e-6
     assert rod == pytest.approx(5.7232667e-4, rel=1e-7)
     assert mass == pytest.approx(2.762262e-2, rel=1e-7)
     assert cyl == pytest.approx(9.36e-6, rel=1e-9)
     assert rig.J == pytest.approx(rod + mass + cyl, rel=1e-14)
-    assert inertia_two_propeller(**{k: B[k] for k in ('m1', 'm2', 'l1', 'l2', 'mc', 'r1',
-                                                      'r2')}) == pytest.approx(rig.J,
-                                                                               rel=1e-14)
+    assert inertia_two_propeller(
+        **{k: B[k] for k in ('m1', 'm2', 'l1', 'l2', 'mc', 'r1', 'r2')}
+    ) == pytest.approx(rig.J, rel=1e-14)
 
 
 def test_breganon_inertia_matches_printed_value():
@@ -77,7 +82,7 @@ def test_breganon_transfer_function_coefficients_eq_2_15():
 def test_breganon_gravity_coefficient():
     rig = load_rig('breganon2021')
     k_g = (B['m1'] * B['l1'] + B['m2'] * B['l2']) * B['g']
-    assert k_g == pytest.approx(0.914292, rel=1e-12)   # (0.00293 + 0.09027) * 9.81
+    assert k_g == pytest.approx(0.914292, rel=1e-12)  # (0.00293 + 0.09027) * 9.81
     assert rig.k_g == pytest.approx(k_g, rel=1e-14)
 
 
@@ -85,7 +90,7 @@ def test_breganon_params_are_the_papers():
     rig = load_rig('breganon2021')
     for key, value in B.items():
         assert rig.params[key] == value, key
-    assert rig.left_fit == (24.1725, -16.6195, 10.7176, 0.0839)     # eq. 2.16
+    assert rig.left_fit == (24.1725, -16.6195, 10.7176, 0.0839)  # eq. 2.16
     assert rig.right_fit == (33.1576, -28.5849, 13.5630, -0.05)
     assert rig.has_voltage_model
     assert rig.model == 'two_propeller'
@@ -94,11 +99,12 @@ def test_breganon_params_are_the_papers():
 
 # --- yamanaka2024 against the paper --------------------------------------------------
 
+
 def test_yamanaka_inertia_and_gravity_coefficient():
     rig = load_rig('yamanaka2024')
     assert rig.model == 'counterweight'
-    assert rig.J == 0.0065                       # J = I from Table 1
-    k_g = (Y['m1'] * Y['L1'] - Y['m2'] * Y['L2']) * Y['g']   # eq. 1: (m1 L1 - m2 L2) g
+    assert rig.J == 0.0065  # J = I from Table 1
+    k_g = (Y['m1'] * Y['L1'] - Y['m2'] * Y['L2']) * Y['g']  # eq. 1: (m1 L1 - m2 L2) g
     assert k_g == pytest.approx(0.143133063, rel=1e-9)
     assert rig.k_g == pytest.approx(k_g, rel=1e-14)
     assert rig.b == 0.0098
@@ -115,9 +121,14 @@ def test_yamanaka_operating_torque_eq_16():
 def test_yamanaka_ranges_are_the_papers():
     # Intervals printed above eq. 7 (mm -> m, g -> kg).
     rig = load_rig('yamanaka2024')
-    expected = {'L1_range': (0.1817, 0.2220), 'L2_range': (0.0769, 0.0940),
-                'm1_range': (0.1065, 0.1301), 'm2_range': (0.0977, 0.1194),
-                'I_range': (0.0058, 0.0071), 'b_range': (0.0088, 0.0108)}
+    expected = {
+        'L1_range': (0.1817, 0.2220),
+        'L2_range': (0.0769, 0.0940),
+        'm1_range': (0.1065, 0.1301),
+        'm2_range': (0.0977, 0.1194),
+        'I_range': (0.0058, 0.0071),
+        'b_range': (0.0088, 0.0108),
+    }
     for key, value in expected.items():
         assert rig.params[key] == pytest.approx(value, abs=1e-12), key
     for key, value in Y.items():
@@ -126,9 +137,17 @@ def test_yamanaka_ranges_are_the_papers():
 
 # --- validation: every error names the key -------------------------------------------
 
-@pytest.mark.parametrize('name,key', [('breganon2021', 'm1'), ('breganon2021', 'l2'),
-                                      ('breganon2021', 'b'), ('yamanaka2024', 'I'),
-                                      ('yamanaka2024', 'm2')])
+
+@pytest.mark.parametrize(
+    'name,key',
+    [
+        ('breganon2021', 'm1'),
+        ('breganon2021', 'l2'),
+        ('breganon2021', 'b'),
+        ('yamanaka2024', 'I'),
+        ('yamanaka2024', 'm2'),
+    ],
+)
 def test_negative_value_names_key(name, key):
     assert f"'{key}'" in error(name, **{key: -0.01})
 
@@ -151,7 +170,7 @@ def test_zero_inertia_two_propeller_guard():
 def test_zero_allowed_where_nonnegative():
     rig = rig_from_params(params('breganon2021', b=0.0, mc=0.0, r1=0.0, r2=0.0))
     assert rig.b == 0.0
-    assert rig.J == pytest.approx(0.02 / 3 * 0.293 ** 2 + 0.295 * 0.306 ** 2, rel=1e-14)
+    assert rig.J == pytest.approx(0.02 / 3 * 0.293**2 + 0.295 * 0.306**2, rel=1e-14)
 
 
 @pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
@@ -182,7 +201,7 @@ def test_int_is_accepted_as_number():
 
 
 def test_unknown_key_named():
-    msg = error('breganon2021', tau_max=0.3)    # a counterweight key on a two-propeller rig
+    msg = error('breganon2021', tau_max=0.3)  # a counterweight key on a two-propeller rig
     assert "'tau_max'" in msg and 'unknown' in msg
 
 
@@ -198,12 +217,15 @@ def test_rig_prefix_accepted():
     assert rig_from_params(flat).J == 0.0065
 
 
-@pytest.mark.parametrize('fit', [
-    [24.1725, -40.0, 10.7176, 0.0839],   # c2^2 = 1600 > 3 c3 c1 = 777: V' < 0 near 0.55
-    [-1.0, 0.0, 1.0, 0.0],               # c3 < 0: decreasing for large tau
-    [1.0, 0.0, 0.0, 0.0],                # V' = 3 tau^2 vanishes at 0: not strictly
-    [1.0, 3.0, 3.0, 0.0],                # (tau + 1)^3: c2^2 == 3 c3 c1, V'(-1) = 0
-])
+@pytest.mark.parametrize(
+    'fit',
+    [
+        [24.1725, -40.0, 10.7176, 0.0839],  # c2^2 = 1600 > 3 c3 c1 = 777: V' < 0 near 0.55
+        [-1.0, 0.0, 1.0, 0.0],  # c3 < 0: decreasing for large tau
+        [1.0, 0.0, 0.0, 0.0],  # V' = 3 tau^2 vanishes at 0: not strictly
+        [1.0, 3.0, 3.0, 0.0],  # (tau + 1)^3: c2^2 == 3 c3 c1, V'(-1) = 0
+    ],
+)
 def test_non_monotone_fit_rejected(fit):
     msg = error('breganon2021', right_fit=fit)
     assert "'right_fit'" in msg and 'increasing' in msg
@@ -216,10 +238,15 @@ def test_monotone_fit_just_inside_boundary_accepted():
     assert rig.left_fit == (1.0, c2, 1.0, 0.0)
 
 
-@pytest.mark.parametrize('fit,part', [([1.0, 2.0, 3.0], '4 cubic'),
-                                      ('1 2 3 4', '4 cubic'),
-                                      ([1.0, 'x', 3.0, 4.0], "'left_fit[1]'"),
-                                      ([1.0, 0.0, math.nan, 0.0], "'left_fit[2]'")])
+@pytest.mark.parametrize(
+    'fit,part',
+    [
+        ([1.0, 2.0, 3.0], '4 cubic'),
+        ('1 2 3 4', '4 cubic'),
+        ([1.0, 'x', 3.0, 4.0], "'left_fit[1]'"),
+        ([1.0, 0.0, math.nan, 0.0], "'left_fit[2]'"),
+    ],
+)
 def test_malformed_fit_named(fit, part):
     assert part in error('breganon2021', left_fit=fit)
 
@@ -227,16 +254,21 @@ def test_malformed_fit_named(fit, part):
 def test_nominal_outside_range_named():
     msg = error('yamanaka2024', L1=0.25)
     assert "'L1'" in msg and "'L1_range'" in msg and 'outside' in msg
-    msg = error('yamanaka2024', b=0.0087)      # just below b_range[0] = 0.0088
+    msg = error('yamanaka2024', b=0.0087)  # just below b_range[0] = 0.0088
     assert "'b'" in msg and "'b_range'" in msg
     # The interval ends themselves are admissible.
     assert rig_from_params(params('yamanaka2024', b=0.0108)).b == 0.0108
 
 
-@pytest.mark.parametrize('rng,part', [([0.0071, 0.0058], 'min <= max'),
-                                      ([0.0058], '[min, max]'),
-                                      ([-0.001, 0.0071], "'I_range[0]'"),
-                                      ([0.0058, math.nan], "'I_range[1]'")])
+@pytest.mark.parametrize(
+    'rng,part',
+    [
+        ([0.0071, 0.0058], 'min <= max'),
+        ([0.0058], '[min, max]'),
+        ([-0.001, 0.0071], "'I_range[0]'"),
+        ([0.0058, math.nan], "'I_range[1]'"),
+    ],
+)
 def test_bad_range_named(rng, part):
     msg = error('yamanaka2024', I_range=rng)
     assert part in msg
@@ -250,10 +282,12 @@ def test_theta0_outside_pi_named():
 
 # --- loading from files ------------------------------------------------------------
 
+
 def rig_yaml(**changes):
     p = params('yamanaka2024', **changes)
-    lines = '\n'.join(f'      {k}: {list(v) if isinstance(v, (list, tuple)) else v}'
-                      for k, v in p.items())
+    lines = '\n'.join(
+        f'      {k}: {list(v) if isinstance(v, (list, tuple)) else v}' for k, v in p.items()
+    )
     return '/**:\n  ros__parameters:\n    rig:\n' + lines + '\n'
 
 
@@ -281,9 +315,16 @@ def test_load_rig_corrupt_yaml_names_file(tmp_path):
     assert str(path) in str(exc.value) and 'YAML' in str(exc.value)
 
 
-@pytest.mark.parametrize('text', ['', 'just a string\n', '/**:\n  other: 1\n',
-                                  '/**:\n  ros__parameters:\n    rig: [1, 2]\n',
-                                  'a: {ros__parameters: {rig: {}}}\nb: 1\n'])
+@pytest.mark.parametrize(
+    'text',
+    [
+        '',
+        'just a string\n',
+        '/**:\n  other: 1\n',
+        '/**:\n  ros__parameters:\n    rig: [1, 2]\n',
+        'a: {ros__parameters: {rig: {}}}\nb: 1\n',
+    ],
+)
 def test_load_rig_wrong_structure_names_file(tmp_path, text):
     path = tmp_path / 'bad.yaml'
     path.write_text(text)
@@ -299,11 +340,13 @@ def test_load_rig_unknown_name():
 
 def test_shipped_file_text_is_ros_params_file():
     from aeropend_plant.rig import rig_file_text
+
     text = rig_file_text('breganon2021')
     assert text.lstrip().startswith('#') and '/**:' in text and 'ros__parameters' in text
 
 
 # --- round trip ----------------------------------------------------------------------
+
 
 @pytest.mark.parametrize('name', ['breganon2021', 'yamanaka2024'])
 def test_as_parameters_round_trip(name):
@@ -315,6 +358,6 @@ def test_as_parameters_round_trip(name):
     assert all(not isinstance(v, tuple) for v in flat.values())
     again = rig_from_params(flat)
     assert isinstance(again, Rig)
-    assert again == rig                      # dataclass equality: name, model, J, k_g, b
+    assert again == rig  # dataclass equality: name, model, J, k_g, b
     assert dict(again.params) == dict(rig.params)
     assert again.as_parameters() == flat

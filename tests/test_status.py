@@ -36,8 +36,9 @@ class FakeClock:
 @pytest.fixture
 def log():
     logger, clock = FakeLogger(), FakeClock()
-    state = StateLog(logger, 'waiting to start', warn_states=(UNPOWERED,), window_s=10.0,
-                     burst=4, clock=clock)
+    state = StateLog(
+        logger, 'waiting to start', warn_states=(UNPOWERED,), window_s=10.0, burst=4, clock=clock
+    )
     return state, logger, clock
 
 
@@ -45,7 +46,7 @@ def test_each_change_is_logged_at_once_with_its_severity(log):
     state, logger, clock = log
     assert state.set(UNPOWERED, 'none yet')
     assert logger.lines == [('warn', 'unpowered: no applied torque: none yet')]
-    assert not state.set(UNPOWERED, 'none yet')     # no change, nothing said
+    assert not state.set(UNPOWERED, 'none yet')  # no change, nothing said
     clock.t += 0.2
     assert state.set(RUNNING, 'applied torque from t = 0.2 s')
     assert logger.lines[-1] == ('info', 'running: applied torque from t = 0.2 s')
@@ -58,7 +59,7 @@ def flap(state, clock, n: int, every: float) -> list[str]:
     seen = []
     for i in range(n):
         going_down = state.state == RUNNING
-        clock.t += every * (0.6 if going_down else 1.4)   # time in the state left
+        clock.t += every * (0.6 if going_down else 1.4)  # time in the state left
         state.set(UNPOWERED if going_down else RUNNING, f'change {i}')
         seen.append(state.state)
     return seen
@@ -68,7 +69,7 @@ def test_a_flapping_state_is_summed_up_once_per_window(log):
     state, logger, clock = log
     state.set(RUNNING, 'starting')
     start = clock.t
-    seen = flap(state, clock, 400, every=0.05)    # 20 s of flapping, 20 changes a second
+    seen = flap(state, clock, 400, every=0.05)  # 20 s of flapping, 20 changes a second
     # the state is exact at every change, whatever the log says
     assert seen == [UNPOWERED, RUNNING] * 200 and state.state == RUNNING
     assert state.changes == 401
@@ -76,19 +77,26 @@ def test_a_flapping_state_is_summed_up_once_per_window(log):
     # window: 401 changes in 20 s make 5 + 1 lines, not 401
     assert len(logger.lines) == 6, logger.lines
     assert [t for _, t in logger.lines[:4]] == [
-        'running: starting', 'unpowered: no applied torque: change 0', 'running: change 1',
-        'unpowered: no applied torque: change 2']
-    assert logger.lines[4][1].startswith('running: change 3 (5 changes within 10 s: further '
-                                         'changes are summed up every 10 s)')
+        'running: starting',
+        'unpowered: no applied torque: change 0',
+        'running: change 1',
+        'unpowered: no applied torque: change 2',
+    ]
+    assert logger.lines[4][1].startswith(
+        'running: change 3 (5 changes within 10 s: further changes are summed up every 10 s)'
+    )
     level, summary = logger.lines[5]
-    assert level == 'warn'    # it was unpowered part of the time
-    m = re.fullmatch(r'(\d+) state changes in the last ([0-9.]+) s \(running ([0-9.]+) s, '
-                     r'unpowered: no applied torque ([0-9.]+) s\); now (.*)', summary)
+    assert level == 'warn'  # it was unpowered part of the time
+    m = re.fullmatch(
+        r'(\d+) state changes in the last ([0-9.]+) s \(running ([0-9.]+) s, '
+        r'unpowered: no applied torque ([0-9.]+) s\); now (.*)',
+        summary,
+    )
     assert m, summary
     changes, window, running, unpowered = (float(x) for x in m.groups()[:4])
     assert window == pytest.approx(10.0, abs=0.1)
     assert unpowered / window == pytest.approx(0.7, abs=0.02)
-    assert running + unpowered == pytest.approx(window, abs=0.1)   # (printed to 0.1 s)
+    assert running + unpowered == pytest.approx(window, abs=0.1)  # (printed to 0.1 s)
     assert changes == pytest.approx(window / 0.05, abs=2)
     assert m.group(5).startswith(('running: change', 'unpowered: no applied torque: change'))
     # the second window closes on flush (a node's one-second timer), with no change coming
@@ -141,13 +149,14 @@ def test_a_change_after_a_quiet_spell_is_logged_at_once(log):
     killed mid-run): after ``quiet_s`` without a change, the next one is news."""
     state, logger, clock = log
     state.set(RUNNING)
-    flap(state, clock, 8, every=0.05)           # start-up: summing up from the 4th on
+    flap(state, clock, 8, every=0.05)  # start-up: summing up from the 4th on
     assert len(logger.lines) == 5 and state.state == RUNNING
-    clock.t += 6.0                              # quiet, within the summing-up window
+    clock.t += 6.0  # quiet, within the summing-up window
     state.set(UNPOWERED, 'none since t = 9 s')
     # the held changes summed up first, then the news, at once
-    assert logger.lines[-2][1].startswith('4 state changes in the last 6.') and \
-        logger.lines[-2][1].endswith('now running: change 7')
+    assert logger.lines[-2][1].startswith('4 state changes in the last 6.') and logger.lines[-2][
+        1
+    ].endswith('now running: change 7')
     assert logger.lines[-1] == ('warn', 'unpowered: no applied torque: none since t = 9 s')
     clock.t += 1.0
     state.set(RUNNING, 'applied torque again at t = 10 s')

@@ -4,8 +4,15 @@ import pytest
 
 from aeropend_msgs_util.cdr import encode_joint_state
 from aeropend_msgs_util.plausible import SpeedCheck, clock_sample, pivot_sample
-from aeropend_msgs_util.streams import (ACCEPT, DUPLICATE, GAP, HELD, NEW_TIMELINE,
-                                        StampTimeline, WriterTracker)
+from aeropend_msgs_util.streams import (
+    ACCEPT,
+    DUPLICATE,
+    GAP,
+    HELD,
+    NEW_TIMELINE,
+    StampTimeline,
+    WriterTracker,
+)
 
 MS = 1_000_000
 
@@ -21,13 +28,13 @@ def _running(start_ms=5000, n=10, **kw):
 def test_in_line_stamps_lost_samples_and_duplicates():
     tl = StampTimeline()
     verdicts = [tl.admit(s).verdict for s in (0, MS, 2 * MS, 2 * MS, 12 * MS, 13 * MS)]
-    assert verdicts == [ACCEPT, ACCEPT, ACCEPT, DUPLICATE, ACCEPT, ACCEPT]   # 9 lost: in line
+    assert verdicts == [ACCEPT, ACCEPT, ACCEPT, DUPLICATE, ACCEPT, ACCEPT]  # 9 lost: in line
     assert tl.period == MS and tl.tolerance == 20 * MS
 
 
 def test_tolerance_follows_the_stream_rate():
     slow = StampTimeline()
-    for k in range(5):                    # a 1 Hz plant: every step is 1 s
+    for k in range(5):  # a 1 Hz plant: every step is 1 s
         assert slow.admit(k * 1000 * MS).verdict == ACCEPT
     assert slow.tolerance == 20_000 * MS
 
@@ -52,8 +59,8 @@ def test_a_jump_back_corroborated_by_the_clock_is_a_new_timeline_at_once():
 def test_a_jump_is_confirmed_later_by_the_clock_or_by_samples():
     tl = _running()
     assert tl.admit(0, 'a', clock_ns=5009 * MS).verdict == HELD
-    assert tl.recheck(4990 * MS) is None        # the clock has not gone back
-    a = tl.recheck(0)                          # now it has (a restarted plant)
+    assert tl.recheck(4990 * MS) is None  # the clock has not gone back
+    a = tl.recheck(0)  # now it has (a restarted plant)
     assert a.verdict == NEW_TIMELINE and a.released == [(0, 'a')]
 
     tl = _running()
@@ -66,7 +73,7 @@ def test_a_confirmed_jump_ahead_is_a_gap_not_a_new_timeline():
     tl = _running()
     a = tl.admit(5509 * MS, 'x', clock_ns=5509 * MS)
     assert a.verdict == GAP and a.released == [(5509 * MS, 'x')]
-    assert tl.admit(5510 * MS).verdict == ACCEPT and tl.period == MS   # the rate is back
+    assert tl.admit(5510 * MS).verdict == ACCEPT and tl.period == MS  # the rate is back
 
 
 def test_a_restart_at_a_lower_rate_is_followed():
@@ -99,16 +106,16 @@ def test_a_peer_with_no_sample_yet_corroborates_nothing():
 def test_inconsistent_candidates_do_not_add_up_to_a_jump():
     tl = _running()
     assert tl.admit(0).verdict == HELD
-    a = tl.admit(90_000 * MS)              # neither the timeline nor the held one
+    a = tl.admit(90_000 * MS)  # neither the timeline nor the held one
     assert a.verdict == HELD and a.refused == 1
-    assert tl.admit(0).verdict == HELD     # behind the held one: refuses it again
+    assert tl.admit(0).verdict == HELD  # behind the held one: refuses it again
     assert len(tl.held) == 1
 
 
 def test_writer_tracker_follows_one_writer_counts_gaps_and_hands_over_after_silence():
     w = WriterTracker(window=1000, handover_s=0.1)
     assert all(w.admit(s, 0.001 * s) for s in range(1, 50))
-    assert w.admit(53, 0.05)                       # 50..52 lost
+    assert w.admit(53, 0.05)  # 50..52 lost
     assert w.lost == 3
     # a second writer, numbered from 1, while the first is alive: refused
     assert not w.admit(1, 0.051, writer_count=lambda: 2)
@@ -119,7 +126,7 @@ def test_writer_tracker_follows_one_writer_counts_gaps_and_hands_over_after_sile
     assert not w.admit(1, 0.1, writer_count=lambda: 2)
     assert w.admit(2, 0.2, writer_count=lambda: 2)
     assert w.changes == 1 and w.lost == 3
-    assert w.admit(3, 0.201) and w.admit(None, 0.202)   # no numbers: no judgement
+    assert w.admit(3, 0.201) and w.admit(None, 0.202)  # no numbers: no judgement
 
 
 def test_with_two_writers_only_the_very_next_number_is_the_followed_writers():
@@ -134,13 +141,16 @@ def test_with_two_writers_only_the_very_next_number_is_the_followed_writers():
 def test_pivot_sample_reads_the_pivot_and_names_the_reason():
     def sample(names, field='position', **arrays):
         return pivot_sample(encode_joint_state(1, 500, name=names, **arrays), field, 10.0)
+
     assert sample(['pivot'], position=[0.5]) == (1_000_000_500, 0.5, None)
     assert sample(['left', 'pivot'], position=[9.0, 0.5])[1] == 0.5
     assert sample(['pivot'], 'effort', effort=[-2.0])[1] == -2.0
-    for names, arrays, why in ((['wrist'], {'position': [0.5]}, "no joint 'pivot'"),
-                               (['pivot'], {}, 'no position'),
-                               (['pivot'], {'position': [float('nan')]}, 'is nan'),
-                               (['pivot'], {'position': [1e300]}, 'beyond')):
+    for names, arrays, why in (
+        (['wrist'], {'position': [0.5]}, "no joint 'pivot'"),
+        (['pivot'], {}, 'no position'),
+        (['pivot'], {'position': [float('nan')]}, 'is nan'),
+        (['pivot'], {'position': [1e300]}, 'beyond'),
+    ):
         stamp, value, reason = sample(names, **arrays)
         assert value is None and why in reason
     assert 'not a JointState' in pivot_sample(b'\x00\x01\x00\x00xx', 'position', 1.0)[2]
@@ -155,10 +165,11 @@ def test_speed_check_refuses_a_jump_and_heals_with_time():
         if why is None:
             check.accept(stamp, angle)
         return why
+
     assert take(0, 0.10) is None
-    assert take(1 * MS, 0.15) is None            # 50 rad/s
-    assert 'rad/s' in take(2 * MS, 3.0)           # 2850 rad/s: a glitch, not taken
-    assert take(3 * MS, 0.16) is None             # the real rod, next sample
-    assert take(40 * MS, 3.0) is None             # 76 rad/s over 37 ms: possible
+    assert take(1 * MS, 0.15) is None  # 50 rad/s
+    assert 'rad/s' in take(2 * MS, 3.0)  # 2850 rad/s: a glitch, not taken
+    assert take(3 * MS, 0.16) is None  # the real rod, next sample
+    assert take(40 * MS, 3.0) is None  # 76 rad/s over 37 ms: possible
     with pytest.raises(ValueError):
         StampTimeline(min_tolerance_ns=0)

@@ -28,17 +28,21 @@ def test_discovery_waits_while_the_graph_grows_and_fails_when_it_stops(context, 
             now[0] = t
             executor.spin_once(timeout_sec=0.01)
             return sup.step()
+
         assert not at(0.0) and sup.missing == f'node {sc.namespace}/plant'
         assert not at(9.0)
-        plant = PlantNode(context=context, namespace=sc.namespace,
-                          parameter_overrides=[Parameter('paused', value=True)])
-        for _ in range(100):           # until the graph shows it
+        plant = PlantNode(
+            context=context,
+            namespace=sc.namespace,
+            parameter_overrides=[Parameter('paused', value=True)],
+        )
+        for _ in range(100):  # until the graph shows it
             if not at(15.0) and sup.missing != f'node {sc.namespace}/plant':
                 break
         # 15 s after the start, but the graph grew at 15 s: no error yet.
         assert sup.error is None and sup.missing == f'node {sc.namespace}/motor'
         assert not at(24.0)
-        assert at(25.5)                # 10 s stuck on the motor
+        assert at(25.5)  # 10 s stuck on the motor
         assert sup.error == f'graph not ready after 26 s: no node {sc.namespace}/motor'
     finally:
         executor.shutdown()
@@ -52,6 +56,7 @@ def test_the_loop_waits_for_every_endpoint_to_report_its_matches(context, tmp_pa
     # the supervisor reads the reports and names an endpoint that has not matched.
     from aeropend_control.tools.scenario import _make_nodes_in_process
     from aeropend_msgs_util.matching import MatchReporter
+
     sc = load_scenario('breganon-pi-step')
     nodes = _make_nodes_in_process(sc, 'lockstep', tmp_path / 'bag', context)
     node = rclpy.create_node('supervisor', namespace=sc.namespace, context=context)
@@ -65,8 +70,11 @@ def test_the_loop_waits_for_every_endpoint_to_report_its_matches(context, tmp_pa
         members = set(sc.graph + ['recorder'])
         for _ in range(2000):
             executor.spin_once(timeout_sec=0.01)
-            if sup._graph_ready() is None and set(sup.reports) == members \
-                    and sup._unmatched() is None:
+            if (
+                sup._graph_ready() is None
+                and set(sup.reports) == members
+                and sup._unmatched() is None
+            ):
                 break
         assert sup._unmatched() is None, sup._unmatched()
         # One process matches synchronously, so tamper with the reports to see the check.

@@ -49,7 +49,7 @@ def test_switched_tracking_sets_the_integrator():
     f = switched.switching_functions(np.array([x1, x2, xi_new]), c.P, switched.published_gains())
     assert c.sigma == int(np.argmin(f))
     before = c.xi
-    c.track(u + 0.01)            # already consistent: nothing moves
+    c.track(u + 0.01)  # already consistent: nothing moves
     assert c.xi == before
 
 
@@ -58,22 +58,28 @@ def test_selector_refuses_unknown_and_not_ready_controllers(context):
     probe = rclpy.create_node('probe', context=context)
     hinf_pub = probe.create_publisher(type(joint_state(0)), 'hinf/torque_command', CONTROL_QOS)
     forwarded, announced = [], []
-    probe.create_subscription(type(joint_state(0)), 'torque_command',
-                              lambda m: forwarded.append(m.effort[0]), CONTROL_QOS)
-    probe.create_subscription(String, 'active_controller',
-                              lambda m: announced.append(m.data), LATCHED_QOS)
+    probe.create_subscription(
+        type(joint_state(0)),
+        'torque_command',
+        lambda m: forwarded.append(m.effort[0]),
+        CONTROL_QOS,
+    )
+    probe.create_subscription(
+        String, 'active_controller', lambda m: announced.append(m.data), LATCHED_QOS
+    )
     ex = EventsExecutor(context=context)
     for n in (sel, probe):
         ex.add_node(n)
     try:
         deadline = time.monotonic() + 5
-        while (not announced or sel.count_subscribers('torque_command') < 1) \
-                and time.monotonic() < deadline:
+        while (
+            not announced or sel.count_subscribers('torque_command') < 1
+        ) and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.01)
-        assert announced == ['hinf']           # latched: a late joiner hears it
-        for k in range(100):                   # hinf commands, switched never does
+        assert announced == ['hinf']  # latched: a late joiner hears it
+        for k in range(100):  # hinf commands, switched never does
             hinf_pub.publish(joint_state(k * 1_000_000, effort=[0.1 * k]))
-            ex.spin_once(timeout_sec=0.0)      # never a full depth-100 queue
+            ex.spin_once(timeout_sec=0.0)  # never a full depth-100 queue
         deadline = time.monotonic() + 5
         while len(forwarded) < 100 and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.01)
@@ -92,8 +98,12 @@ def _short_swap(name: str, duration: float, switch_times):
     sc = load_scenario(name)
     nodes = {k: dict(v) for k, v in sc.nodes.items()}
     nodes['selector']['switch_times'] = list(switch_times)
-    return dataclasses.replace(sc, duration=duration, nodes=nodes,
-                               metrics={'kind': 'swap', 'switch_times': list(switch_times)})
+    return dataclasses.replace(
+        sc,
+        duration=duration,
+        nodes=nodes,
+        metrics={'kind': 'swap', 'switch_times': list(switch_times)},
+    )
 
 
 @pytest.mark.parametrize('rig_name', ['breganon', 'yamanaka'])
@@ -125,8 +135,9 @@ def test_param_set_swaps_a_running_graph_of_separate_processes(tmp_path, ros_dom
     rclpy.init(context=ctx, domain_id=ros_domain)
     node = rclpy.create_node('client', namespace=sc.namespace, context=ctx)
     announced = []
-    node.create_subscription(String, 'active_controller', lambda m: announced.append(m.data),
-                             LATCHED_QOS)
+    node.create_subscription(
+        String, 'active_controller', lambda m: announced.append(m.data), LATCHED_QOS
+    )
     ex = EventsExecutor(context=ctx)
     ex.add_node(node)
     try:
@@ -179,23 +190,30 @@ def test_switching_away_from_a_dead_controller_resumes_the_loop(context):
     sel = SelectorNode(context=context)
     probe = rclpy.create_node('probe', context=context)
     JointState = type(joint_state(0))
-    pubs = {c: probe.create_publisher(JointState, f'{c}/torque_command', CONTROL_QOS)
-            for c in ('hinf', 'switched')}
+    pubs = {
+        c: probe.create_publisher(JointState, f'{c}/torque_command', CONTROL_QOS)
+        for c in ('hinf', 'switched')
+    }
     forwarded = []
-    probe.create_subscription(JointState, 'torque_command',
-                              lambda m: forwarded.append((m.header.stamp.nanosec, m.effort[0])),
-                              CONTROL_QOS)
+    probe.create_subscription(
+        JointState,
+        'torque_command',
+        lambda m: forwarded.append((m.header.stamp.nanosec, m.effort[0])),
+        CONTROL_QOS,
+    )
     ex = EventsExecutor(context=context)
     for n in (sel, probe):
         ex.add_node(n)
     try:
         deadline = time.monotonic() + 5
-        while sel.count_subscribers('torque_command') < 1 or \
-                pubs['hinf'].get_subscription_count() < 1 or \
-                pubs['switched'].get_subscription_count() < 1:
+        while (
+            sel.count_subscribers('torque_command') < 1
+            or pubs['hinf'].get_subscription_count() < 1
+            or pubs['switched'].get_subscription_count() < 1
+        ):
             ex.spin_once(timeout_sec=0.01)
             assert time.monotonic() < deadline
-        for k in range(50):   # (switched tracking hinf, as a bumpless standby does)
+        for k in range(50):  # (switched tracking hinf, as a bumpless standby does)
             pubs['hinf'].publish(joint_state(k * 1_000_000, effort=[1.0]))
             pubs['switched'].publish(joint_state(k * 1_000_000, effort=[1.01]))
         pubs['switched'].publish(joint_state(50 * 1_000_000, effort=[1.05]))  # hinf is dead
@@ -227,11 +245,23 @@ def test_a_realtime_standby_tracks_commands_of_samples_it_did_not_answer(context
     from aeropend_control.nodes.hinf_node import HinfNode
     from aeropend_control.nodes.switched_node import SwitchedNode
     from inprocess import Capture, Feed, joint_bytes, params
-    make = {'hinf': lambda: HinfNode(context=context, parameter_overrides=params(
-        use_sim_time=True, output_topic='hinf/torque_command')),
-        'switched': lambda: SwitchedNode(context=context, parameter_overrides=params(
-            use_sim_time=True, output_topic='switched/torque_command', gains='published',
-            hysteresis=0.01, **{'rig.name': 'yamanaka2024'}))}   # (as yamanaka-swap)
+
+    make = {
+        'hinf': lambda: HinfNode(
+            context=context,
+            parameter_overrides=params(use_sim_time=True, output_topic='hinf/torque_command'),
+        ),
+        'switched': lambda: SwitchedNode(
+            context=context,
+            parameter_overrides=params(
+                use_sim_time=True,
+                output_topic='switched/torque_command',
+                gains='published',
+                hysteresis=0.01,
+                **{'rig.name': 'yamanaka2024'},
+            ),
+        ),
+    }  # (as yamanaka-swap)
     node = make[name]()
     try:
         out = node.torque_pub = Capture('effort')
@@ -258,6 +288,7 @@ def test_a_swap_to_a_wound_up_or_untracking_controller_is_refused_with_its_reaso
     forwarded one by more than bump_tolerance (5 %: 0.11 N m); accepted once it tracks,
     or with bumpless off."""
     from inprocess import Capture, Feed, joint_bytes
+
     sel = SelectorNode(context=context)
     try:
         sel.out = Capture('effort')
@@ -269,26 +300,30 @@ def test_a_swap_to_a_wound_up_or_untracking_controller_is_refused_with_its_reaso
             nonlocal k
             for _ in range(n):
                 feed.send(subs['hinf'], joint_bytes(k * 1_000_000, effort=[0.3]), 'hinf')
-                feed.send(subs['switched'], joint_bytes(k * 1_000_000, effort=[switched_tau]),
-                          'switched')
+                feed.send(
+                    subs['switched'], joint_bytes(k * 1_000_000, effort=[switched_tau]), 'switched'
+                )
                 k += 1
 
         def swap():
             (r,) = sel.set_parameters([Parameter('active_controller', value='switched')])
             return r
-        for tau, why in ((369.9, 'its newest command was refused'),
-                         (-3.4, 'beyond what the motors give'),
-                         (0.3 + 0.12, 'is not tracking')):
+
+        for tau, why in (
+            (369.9, 'its newest command was refused'),
+            (-3.4, 'beyond what the motors give'),
+            (0.3 + 0.12, 'is not tracking'),
+        ):
             commands(tau)
             r = swap()
             assert not r.successful and why in r.reason and '\n' not in r.reason, r.reason
             assert sel.active == 'hinf'
-        commands(0.3 + 0.1)                        # within 0.11 N m: a bump it accepts
+        commands(0.3 + 0.1)  # within 0.11 N m: a bump it accepts
         r = swap()
         assert r.successful, r.reason
         assert sel.active == 'switched'
         (r,) = sel.set_parameters([Parameter('active_controller', value='hinf')])
-        assert r.successful, r.reason              # hinf forwarded 0.3, switched 0.4
+        assert r.successful, r.reason  # hinf forwarded 0.3, switched 0.4
         commands(1.0)
         assert not swap().successful
         (r,) = sel.set_parameters([Parameter('bumpless', value=False)])
@@ -300,7 +335,7 @@ def test_a_swap_to_a_wound_up_or_untracking_controller_is_refused_with_its_reaso
         assert r.successful, r.reason
         commands(1.0)
         assert not swap().successful
-        for _ in range(60):   # 60 ms of switched alone
+        for _ in range(60):  # 60 ms of switched alone
             feed.send(subs['switched'], joint_bytes(k * 1_000_000, effort=[1.0]), 'switched')
             k += 1
         r = swap()

@@ -18,10 +18,12 @@ def test_corners_are_the_64_vertices_of_the_parameter_box():
     # k_g = (m1 L1 - m2 L2) g spans its extremes at two of the corners.
     kg = sorted(c.k_g for c in corners)
     p = rig.params
-    assert kg[0] == pytest.approx((p['m1_range'][0] * p['L1_range'][0]
-                                   - p['m2_range'][1] * p['L2_range'][1]) * p['g'])
-    assert kg[-1] == pytest.approx((p['m1_range'][1] * p['L1_range'][1]
-                                    - p['m2_range'][0] * p['L2_range'][0]) * p['g'])
+    assert kg[0] == pytest.approx(
+        (p['m1_range'][0] * p['L1_range'][0] - p['m2_range'][1] * p['L2_range'][1]) * p['g']
+    )
+    assert kg[-1] == pytest.approx(
+        (p['m1_range'][1] * p['L1_range'][1] - p['m2_range'][0] * p['L2_range'][0]) * p['g']
+    )
 
 
 def test_random_draws_lie_inside_the_box_and_repeat_with_the_seed():
@@ -36,13 +38,16 @@ def test_random_draws_lie_inside_the_box_and_repeat_with_the_seed():
 
 def test_sweep_reports_worst_cases_per_controller_and_u0():
     rig = load_rig('yamanaka2024')
-    cases = sweep.sweep(rig, n_random=2, duration=14.0, corners=False, workers=1,
-                        names=('switched-published',))
-    assert len(cases) == 2 * 3      # 2 draws x 3 u0 values
+    cases = sweep.sweep(
+        rig, n_random=2, duration=14.0, corners=False, workers=1, names=('switched-published',)
+    )
+    assert len(cases) == 2 * 3  # 2 draws x 3 u0 values
     rows = sweep.worst_cases(cases)
     assert [(r['controller'], r['u0']) for r in rows] == [
-        ('switched-published', 'nominal'), ('switched-published', 'u0max'),
-        ('switched-published', 'u0min')]
+        ('switched-published', 'nominal'),
+        ('switched-published', 'u0max'),
+        ('switched-published', 'u0min'),
+    ]
     for r in rows:
         assert r['runs'] == 2
         # Inside the box the published gains still track the 0.1745 rad step: the

@@ -21,16 +21,38 @@ from aeropend_control import switched as sw
 from aeropend_plant.rig import load_rig
 
 # Table 1 and the intervals above eq. 7, typed in here independently of the rig file.
-L1, L2, M1, M2, I_TAB, B_TAB, G, TH0 = 0.20185, 0.08548, 0.11827, 0.10859, 0.0065, 0.0098, \
-    9.81, 0.5236
-BOX = {'L1': (0.1817, 0.2220), 'L2': (0.0769, 0.0940), 'm1': (0.1065, 0.1301),
-       'm2': (0.0977, 0.1194), 'I': (0.0058, 0.0071), 'b': (0.0088, 0.0108)}
-K_EQ15 = np.array([[0.2865, 0.0534, 0.5174], [0.3278, 0.0640, 0.6242],
-                   [0.2874, 0.0499, 0.5187], [0.3223, 0.0596, 0.6169],
-                   [0.1466, 0.0518, 0.5010], [0.1968, 0.0648, 0.6332],
-                   [0.1439, 0.0473, 0.4943], [0.1829, 0.0587, 0.6109]])
+L1, L2, M1, M2, I_TAB, B_TAB, G, TH0 = (
+    0.20185,
+    0.08548,
+    0.11827,
+    0.10859,
+    0.0065,
+    0.0098,
+    9.81,
+    0.5236,
+)
+BOX = {
+    'L1': (0.1817, 0.2220),
+    'L2': (0.0769, 0.0940),
+    'm1': (0.1065, 0.1301),
+    'm2': (0.0977, 0.1194),
+    'I': (0.0058, 0.0071),
+    'b': (0.0088, 0.0108),
+}
+K_EQ15 = np.array(
+    [
+        [0.2865, 0.0534, 0.5174],
+        [0.3278, 0.0640, 0.6242],
+        [0.2874, 0.0499, 0.5187],
+        [0.3223, 0.0596, 0.6169],
+        [0.1466, 0.0518, 0.5010],
+        [0.1968, 0.0648, 0.6332],
+        [0.1439, 0.0473, 0.4943],
+        [0.1829, 0.0587, 0.6109],
+    ]
+)
 SEGMENTS = [0.0, 10.0, 20.0, 30.0, 40.0, 50.0]
-U0_NOMINAL = G * (M1 * L1 - M2 * L2) * math.sin(TH0)   # eq. 16
+U0_NOMINAL = G * (M1 * L1 - M2 * L2) * math.sin(TH0)  # eq. 16
 
 
 @pytest.fixture(scope='module')
@@ -69,29 +91,33 @@ def eq17_runs(yam, published):
 
 # ----------------------------------------------------------------- module hygiene
 def test_module_is_ros_free():
-    code = ('import sys; import aeropend_control.switched; '
-            'sys.exit(1 if "rclpy" in sys.modules else 0)')
+    code = (
+        'import sys; import aeropend_control.switched; '
+        'sys.exit(1 if "rclpy" in sys.modules else 0)'
+    )
     assert subprocess.run([sys.executable, '-c', code], env=os.environ).returncode == 0
 
 
 # ----------------------------------------------------------------- model (eq. 1-6)
 def test_augmented_matrices_eq6(yam):
     A, B = sw.augmented_matrices(yam.k_g, yam.J, yam.b, TH0)
-    a21 = (G / I_TAB) * (-M1 * L1 + M2 * L2) * math.cos(TH0)     # eq. 3 as printed
+    a21 = (G / I_TAB) * (-M1 * L1 + M2 * L2) * math.cos(TH0)  # eq. 3 as printed
     assert A[1, 0] == pytest.approx(a21, rel=1e-12)
     assert A[1, 1] == pytest.approx(-B_TAB / I_TAB)
     assert B[1, 0] == pytest.approx(1 / I_TAB)
     np.testing.assert_array_equal(A[0], [0, 1, 0])
-    np.testing.assert_array_equal(A[2], [1, 0, 0])       # ξ' = x1 (− r0)
+    np.testing.assert_array_equal(A[2], [1, 0, 0])  # ξ' = x1 (− r0)
     np.testing.assert_array_equal(B[[0, 2], 0], [0, 0])
 
 
 def test_u0_eq16(yam):
     assert sw.u0_nominal(yam.k_g, TH0) == pytest.approx(U0_NOMINAL, rel=1e-12)
-    assert round(U0_NOMINAL, 4) == 0.0716                     # Sec. 4
+    assert round(U0_NOMINAL, 4) == 0.0716  # Sec. 4
     # box extremes, computed here by brute force over the printed intervals
-    vals = [G * (m1 * l1 - m2 * l2) * math.sin(TH0) for l1, l2, m1, m2 in
-            itertools.product(BOX['L1'], BOX['L2'], BOX['m1'], BOX['m2'])]
+    vals = [
+        G * (m1 * l1 - m2 * l2) * math.sin(TH0)
+        for l1, l2, m1, m2 in itertools.product(BOX['L1'], BOX['L2'], BOX['m1'], BOX['m2'])
+    ]
     assert sw.u0_range(yam, 'intervals') == pytest.approx((min(vals), max(vals)))
     lo, hi = sw.u0_range(yam, 'paper', g=9.8)
     assert (round(lo, 4), round(hi, 4)) == (sw.U0_MIN, sw.U0_MAX)
@@ -101,14 +127,14 @@ def test_u0_eq16(yam):
 def test_paper_reading_reproduces_eq8(yam):
     Iu, disagreement = sw.unrounded_inertia_from_print()
     assert Iu == pytest.approx(0.006494, abs=5e-7)
-    assert disagreement < 1e-6            # both printed b2 values imply the same I
+    assert disagreement < 1e-6  # both printed b2 values imply the same I
     poly = sw.vertices_paper_reading(yam)
     assert len(poly) == 8
     b2 = poly.B[:, 1, 0]
-    np.testing.assert_allclose(b2[0::2], 139.9890, atol=5e-5)   # B1 = B3 = B5 = B7
-    np.testing.assert_allclose(b2[1::2], 171.0977, atol=5e-5)   # B2 = B4 = B6 = B8
+    np.testing.assert_allclose(b2[0::2], 139.9890, atol=5e-5)  # B1 = B3 = B5 = B7
+    np.testing.assert_allclose(b2[1::2], 171.0977, atol=5e-5)  # B2 = B4 = B6 = B8
     a21, a22 = poly.A[:, 1, 0], poly.A[:, 1, 1]
-    for i in range(0, 8, 2):                                    # A1 = A2, A3 = A4, ...
+    for i in range(0, 8, 2):  # A1 = A2, A3 = A4, ...
         np.testing.assert_array_equal(poly.A[i], poly.A[i + 1])
     np.testing.assert_allclose(a22[[0, 1, 4, 5]], -1.2347, atol=5e-5)
     np.testing.assert_allclose(a22[[2, 3, 6, 7]], -1.8444, atol=5e-5)
@@ -117,8 +143,10 @@ def test_paper_reading_reproduces_eq8(yam):
     np.testing.assert_allclose(a21[4:], -31.0361, rtol=5e-4)
     # independent: ±10 % box on Table 1 values, rounded I
     box = [(v * 0.9, v * 1.1) for v in (L1, L2, M1, M2, I_TAB)]
-    vals = [(G / i) * (-m1 * l1 + m2 * l2) * math.cos(TH0)
-            for l1, l2, m1, m2, i in itertools.product(*box)]
+    vals = [
+        (G / i) * (-m1 * l1 + m2 * l2) * math.cos(TH0)
+        for l1, l2, m1, m2, i in itertools.product(*box)
+    ]
     assert a21[0] == pytest.approx(max(vals), rel=1e-12)
     assert a21[4] == pytest.approx(min(vals), rel=1e-12)
     printed = sw.printed_vertices()
@@ -129,12 +157,16 @@ def test_paper_reading_reproduces_eq8(yam):
 def test_interval_reading_is_not_eq8(yam):
     poly = sw.vertices_from_intervals(yam)
     b2 = poly.B[:, 1, 0]
-    np.testing.assert_allclose(b2[0::2], 1 / 0.0071)     # 140.85, not 139.99
-    np.testing.assert_allclose(b2[1::2], 1 / 0.0058)     # 172.41, not 171.10
-    vals = [(G / i) * (-m1 * l1 + m2 * l2) * math.cos(TH0) for l1, l2, m1, m2, i in
-            itertools.product(BOX['L1'], BOX['L2'], BOX['m1'], BOX['m2'], BOX['I'])]
-    assert poly.A[0, 1, 0] == pytest.approx(max(vals))   # -9.7251
-    assert poly.A[7, 1, 0] == pytest.approx(min(vals))   # -31.3009
+    np.testing.assert_allclose(b2[0::2], 1 / 0.0071)  # 140.85, not 139.99
+    np.testing.assert_allclose(b2[1::2], 1 / 0.0058)  # 172.41, not 171.10
+    vals = [
+        (G / i) * (-m1 * l1 + m2 * l2) * math.cos(TH0)
+        for l1, l2, m1, m2, i in itertools.product(
+            BOX['L1'], BOX['L2'], BOX['m1'], BOX['m2'], BOX['I']
+        )
+    ]
+    assert poly.A[0, 1, 0] == pytest.approx(max(vals))  # -9.7251
+    assert poly.A[7, 1, 0] == pytest.approx(min(vals))  # -31.3009
     assert poly.A[0, 1, 1] == pytest.approx(-0.0088 / 0.0071)
     assert poly.A[2, 1, 1] == pytest.approx(-0.0108 / 0.0058)
     rep = sw.explain_printed_vertices(yam)['readings']
@@ -152,15 +184,15 @@ def test_lmi_feasible_at_beta_2_and_certified(designed):
     assert (d.beta, d.eta, d.eta_x) == (2.0, 11.0, 13.0)
     np.testing.assert_allclose(d.P, d.P.T)
     eig_p = np.linalg.eigvalsh(d.P)
-    assert eig_p.min() > 0 and eig_p.max() < 13.0          # X > I/η_x  ⇔  P < η_x I
-    M = d.gains @ d.X                                        # M_i = K_i X
-    assert np.max(np.sum(M ** 2, axis=1)) < 11.0             # M_i M_iᵀ < η
-    assert np.max(np.sum(d.gains ** 2, axis=1)) <= 11.0 * 13.0 ** 2
+    assert eig_p.min() > 0 and eig_p.max() < 13.0  # X > I/η_x  ⇔  P < η_x I
+    M = d.gains @ d.X  # M_i = K_i X
+    assert np.max(np.sum(M**2, axis=1)) < 11.0  # M_i M_iᵀ < η
+    assert np.max(np.sum(d.gains**2, axis=1)) <= 11.0 * 13.0**2
     # every vertex, its own gain: eigenvalues left of -β (necessary for eq. 10 (i))
     eig = sw.closed_loop_eigenvalues(d.vertices, d.gains)
     assert eig.shape == (8, 8, 3)
     for i in range(8):
-        direct = np.linalg.eigvals(d.vertices.A[i] - d.vertices.B[i] @ d.gains[i:i + 1])
+        direct = np.linalg.eigvals(d.vertices.A[i] - d.vertices.B[i] @ d.gains[i : i + 1])
         assert direct.real.max() < -2.0
         np.testing.assert_allclose(np.sort_complex(eig[i, i]), np.sort_complex(direct))
     # LMI certificates: with the design's own P, and with X free
@@ -174,10 +206,10 @@ def test_lmi_certificate_against_lyapunov_inequality(designed):
     A, B, K, P = d.vertices.A, d.vertices.B, d.gains, d.P
     worst = -np.inf
     for i in range(8):
-        G_ = A[i] - B[i] @ K[i:i + 1]
+        G_ = A[i] - B[i] @ K[i : i + 1]
         worst = max(worst, np.linalg.eigvalsh(G_.T @ P + P @ G_ + 2 * (beta - 1e-6) * P).max())
         for j in range(i + 1, 8):
-            H = A[i] - B[i] @ K[j:j + 1] + A[j] - B[j] @ K[i:i + 1]
+            H = A[i] - B[i] @ K[j : j + 1] + A[j] - B[j] @ K[i : i + 1]
             worst = max(worst, np.linalg.eigvalsh(H.T @ P + P @ H + 4 * (beta - 1e-6) * P).max())
     assert worst < 0
 
@@ -228,7 +260,7 @@ def test_published_gains_check_printed_order(report):
     for i in range(8):
         A = np.array([[0, 1, 0], [a21[i >> 2 & 1], a22[i >> 1 & 1], 0], [1, 0, 0]])
         B = np.array([[0], [b2[i & 1]], [0]])
-        abscissa.append(np.linalg.eigvals(A - B @ K_EQ15[i:i + 1]).real.max())
+        abscissa.append(np.linalg.eigvals(A - B @ K_EQ15[i : i + 1]).real.max())
     np.testing.assert_allclose(rep['diag_abscissa'], abscissa, atol=1e-9)
     assert rep['slow_vertices'] == [1, 5, 7]
     assert rep['diag_abscissa'][0] == pytest.approx(-1.99, abs=0.005)
@@ -291,7 +323,7 @@ def test_fast_law_equals_the_numpy_reference(published):
 
 
 def test_tie_rule_smallest_index(published):
-    assert sw.switching_index(np.array([1.0, -2.0, 0.0, -2.0, -2.0])) == 1   # 0-based
+    assert sw.switching_index(np.array([1.0, -2.0, 0.0, -2.0, -2.0])) == 1  # 0-based
     # x̂ = 0 (θ = θ0, r = θ0): every f_i = 0, σ = 1
     c = sw.SwitchedController(published)
     u, sigma = c.step(TH0, 0.0, TH0)
@@ -300,7 +332,7 @@ def test_tie_rule_smallest_index(published):
     K = K_EQ15.copy()
     K[2] = K[4] = K[6] = K.max(axis=0) + 0.1
     c = sw.SwitchedController(gains=K, P=np.eye(3), u0=0.0, theta0=0.0)
-    _, sigma = c.step(0.1, 0.5, 0.1)          # s = B0ᵀ P x̂ = 0.5 > 0 → argmax K x̂
+    _, sigma = c.step(0.1, 0.5, 0.1)  # s = B0ᵀ P x̂ = 0.5 > 0 → argmax K x̂
     assert sigma == 3
     # with hysteresis the current index is kept on ties too
     c = sw.SwitchedController(gains=K, P=np.eye(3), u0=0.0, theta0=0.0, hysteresis=0.1)
@@ -314,7 +346,7 @@ def test_controller_reference_and_integrator(published):
     u, s = c.step(0.40, 0.0, 0.30)
     x = np.array([0.40 - TH0, 0.0, 0.0])
     assert u == pytest.approx(published.u0 - K_EQ15[s - 1] @ x)
-    assert c.xi == pytest.approx(dt * (0.40 - 0.30))      # θ − r, not θ − θ0 − r
+    assert c.xi == pytest.approx(dt * (0.40 - 0.30))  # θ − r, not θ − θ0 − r
     u2, s2 = c.step(0.40, 0.0, 0.30)
     x2 = np.array([0.40 - TH0, 0.0, dt * 0.10])
     assert u2 == pytest.approx(published.u0 - K_EQ15[s2 - 1] @ x2)
@@ -335,8 +367,8 @@ def test_velocity_estimators(published):
     c = sw.SwitchedController(published, dt=dt)
     c.step(0.3, None, 0.3)
     c.step(0.3 + 1e-4, None, 0.3)
-    assert c.omega_hat == pytest.approx(1e-4 / dt)        # plain backward difference
-    c.step(0.3, 5.0, 0.3)                                 # a measured θ' overrides
+    assert c.omega_hat == pytest.approx(1e-4 / dt)  # plain backward difference
+    c.step(0.3, 5.0, 0.3)  # a measured θ' overrides
     assert c.last_state[1] == 5.0
 
 
@@ -376,11 +408,15 @@ def test_eq17_tracking_published_gains(eq17_runs, yam, case, limit):
 
 def test_eq17_overshoot_ordering(eq17_runs):
     """u0 errors: u0max overshoots most, the first step grows with u0."""
-    first = {k: sw.segment_metrics(r, SEGMENTS, theta_init=0.0)[0]['overshoot_pct']
-             for k, r in eq17_runs.items()}
+    first = {
+        k: sw.segment_metrics(r, SEGMENTS, theta_init=0.0)[0]['overshoot_pct']
+        for k, r in eq17_runs.items()
+    }
     assert first['min'] < first['nominal'] < first['max']
-    later = {k: max(s['overshoot_pct'] for s in sw.segment_metrics(r, SEGMENTS, 0.0)[1:])
-             for k, r in eq17_runs.items()}
+    later = {
+        k: max(s['overshoot_pct'] for s in sw.segment_metrics(r, SEGMENTS, 0.0)[1:])
+        for k, r in eq17_runs.items()
+    }
     assert later['max'] > 2.0 > later['nominal'] and later['max'] > later['min']
 
 
@@ -392,8 +428,12 @@ def _hold(t):
 @pytest.fixture(scope='module')
 def chatter_runs(yam, published):
     out = {}
-    for label, band, mv in (('h0_meas', 0.0, True), ('h0_est', 0.0, False),
-                            ('h1e-3', 1e-3, False), ('h1e-2', 1e-2, False)):
+    for label, band, mv in (
+        ('h0_meas', 0.0, True),
+        ('h0_est', 0.0, False),
+        ('h1e-3', 1e-3, False),
+        ('h1e-2', 1e-2, False),
+    ):
         c = sw.SwitchedController(published, hysteresis=band)
         out[label] = sw.simulate(yam, c, _hold, 10.0, 1e-3, measure_velocity=mv)
     return out
@@ -402,10 +442,10 @@ def chatter_runs(yam, published):
 def test_chattering_without_hysteresis(chatter_runs):
     meas = sw.chattering(chatter_runs['h0_meas'], 5.0, 10.0)
     est = sw.chattering(chatter_runs['h0_est'], 5.0, 10.0)
-    assert 900.0 < meas['switches_per_s'] <= 1000.0        # nearly every sample
-    assert 400.0 < est['switches_per_s'] < 600.0           # backward difference: every 2nd
+    assert 900.0 < meas['switches_per_s'] <= 1000.0  # nearly every sample
+    assert 400.0 < est['switches_per_s'] < 600.0  # backward difference: every 2nd
     for ch in (meas, est):
-        assert 0.02 < ch['ripple_pp'] < 0.04                # N m
+        assert 0.02 < ch['ripple_pp'] < 0.04  # N m
         assert len(ch['sigmas']) == 2
 
 
@@ -442,7 +482,7 @@ def test_bad_inputs(yam, breg, published):
     with pytest.raises(ValueError):
         sw.closed_loop_eigenvalues(poly, np.full((8, 3), np.nan))
     with pytest.raises(ValueError):
-        sw.vertices_from_intervals(breg)              # no intervals on that rig
+        sw.vertices_from_intervals(breg)  # no intervals on that rig
     with pytest.raises(ValueError):
         sw.vertices_paper_reading(yam, rel=1.5)
     with pytest.raises(ValueError):
@@ -454,13 +494,13 @@ def test_bad_inputs(yam, breg, published):
     with pytest.raises(ValueError):
         sw.SwitchedController(published, hysteresis=-0.1)
     with pytest.raises(ValueError):
-        sw.SwitchedController(published, velocity_method='tustin')   # needs τ > 0
+        sw.SwitchedController(published, velocity_method='tustin')  # needs τ > 0
     with pytest.raises(ValueError):
         sw.SwitchedController(published, dt=0.0)
     with pytest.raises(ValueError):
-        sw.SwitchedController(gains=K_EQ15)                            # no P
+        sw.SwitchedController(gains=K_EQ15)  # no P
     with pytest.raises(ValueError):
-        sw.SwitchedController(gains=K_EQ15, P=np.eye(3), theta0=0.5)   # no u0
+        sw.SwitchedController(gains=K_EQ15, P=np.eye(3), theta0=0.5)  # no u0
     with pytest.raises(ValueError):
         sw.SwitchedController(published, gains=K_EQ15)
     c = sw.SwitchedController(published)
@@ -469,7 +509,7 @@ def test_bad_inputs(yam, breg, published):
     with pytest.raises(ValueError):
         c.step(0.3, None, float('inf'))
     with pytest.raises(ValueError):
-        sw.simulate(yam, c, _hold, 1.0, dt=2e-3)                       # dt mismatch
+        sw.simulate(yam, c, _hold, 1.0, dt=2e-3)  # dt mismatch
     with pytest.raises(ValueError):
         sw.simulate(yam, c, _hold, 1.0, actuator='magic')
     with pytest.raises(ValueError):
@@ -477,13 +517,15 @@ def test_bad_inputs(yam, breg, published):
 
 
 # ----------------------------------------------------------------- anti-windup (ours)
-def _outage_run(yam, published, anti_windup: bool, r=0.5235, off=(10.0, 11.0), t_end=30.0,
-                dt=1e-3):
+def _outage_run(
+    yam, published, anti_windup: bool, r=0.5235, off=(10.0, 11.0), t_end=30.0, dt=1e-3
+):
     """At rest at r, the motors off for a second, then back: the loop of the switched
     node with its anti-windup rule (the applied torque short of the command by more than
     0.01 N m for 3 samples in a row: ``controller_node``), written out independently."""
     from aeropend_control.simulation.closed_loop import actuator_for
     from aeropend_plant.model import Pendulum
+
     c = sw.SwitchedController(published, dt=dt)
     apply = actuator_for(yam)
     plant = Pendulum(yam, r, 0.0, 10)
@@ -514,11 +556,16 @@ def test_output_bounds_never_act_on_the_papers_profile(yam, published):
     """u_limits of ±τ_max (what the node uses: the most the motors give) change nothing
     in the eq. 17 runs, bit for bit: their commands stay within -0.0015..0.277 N m."""
     for u0 in (None, sw.U0_MIN, sw.U0_MAX):
-        free = sw.simulate(yam, sw.SwitchedController(published, u0=u0), sw.reference_eq17,
-                           50.0, 1e-3)
-        bounded = sw.simulate(yam, sw.SwitchedController(
-            published, u0=u0, u_limits=(-yam.tau_max, yam.tau_max)), sw.reference_eq17,
-            50.0, 1e-3)
+        free = sw.simulate(
+            yam, sw.SwitchedController(published, u0=u0), sw.reference_eq17, 50.0, 1e-3
+        )
+        bounded = sw.simulate(
+            yam,
+            sw.SwitchedController(published, u0=u0, u_limits=(-yam.tau_max, yam.tau_max)),
+            sw.reference_eq17,
+            50.0,
+            1e-3,
+        )
         np.testing.assert_array_equal(free.u_cmd, bounded.u_cmd)
         np.testing.assert_array_equal(free.theta, bounded.theta)
 
@@ -532,12 +579,12 @@ def test_a_controller_left_with_a_large_error_stays_within_its_bounds(published,
     lo, hi = -0.3, 0.3
     free = sw.SwitchedController(published, integrator=integrator)
     bounded = sw.SwitchedController(published, u_limits=(lo, hi), integrator=integrator)
-    for _ in range(100_000):   # 100 s at 0.5 rad below the reference
+    for _ in range(100_000):  # 100 s at 0.5 rad below the reference
         u_free, _ = free.step(0.0235, None, 0.5235)
         u, _ = bounded.step(0.0235, None, 0.5235)
         assert lo <= u <= hi
     assert u == hi and u_free > 10.0 and free.xi < -45.0
-    assert -1.0 < bounded.xi < 0.0   # (where the output reached 0.3 N m)
+    assert -1.0 < bounded.xi < 0.0  # (where the output reached 0.3 N m)
     back = [bounded.step(0.5235, None, 0.5235)[0] for _ in range(200)]
     still = [free.step(0.5235, None, 0.5235)[0] for _ in range(200)]
-    assert lo < back[-1] < hi - 0.1 and still[-1] > 10.0   # (it unwinds for 100 s)
+    assert lo < back[-1] < hi - 0.1 and still[-1] > 10.0  # (it unwinds for 100 s)

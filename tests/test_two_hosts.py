@@ -37,8 +37,19 @@ def two_hosts(ros_domain):
         pytest.skip(f'network namespaces are not permitted here: {made.stderr.strip()}')
     try:
         _ip('netns', 'add', b)
-        _ip('link', 'add', f'veth{tag}a', 'netns', a, 'type', 'veth', 'peer', f'veth{tag}b',
-            'netns', b)
+        _ip(
+            'link',
+            'add',
+            f'veth{tag}a',
+            'netns',
+            a,
+            'type',
+            'veth',
+            'peer',
+            f'veth{tag}b',
+            'netns',
+            b,
+        )
         for ns, dev, addr in ((a, f'veth{tag}a', 1), (b, f'veth{tag}b', 2)):
             _ip('-n', ns, 'addr', 'add', f'10.231.{tag}.{addr}/24', 'dev', dev)
             _ip('-n', ns, 'link', 'set', 'lo', 'up')
@@ -67,20 +78,41 @@ def test_the_pi_step_across_two_hosts_is_the_one_on_one_host(tmp_path, two_hosts
     monkeypatch.setenv('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
     scenario = _short_pi_step(tmp_path)
     runner = subprocess.Popen(
-        ['ip', 'netns', 'exec', a, sys.executable, '-m', 'aeropend_control.tools.cli', 'scenario',
-         str(scenario), '--out', str(tmp_path / 'split'), '--remote', *REMOTE],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        [
+            'ip',
+            'netns',
+            'exec',
+            a,
+            sys.executable,
+            '-m',
+            'aeropend_control.tools.cli',
+            'scenario',
+            str(scenario),
+            '--out',
+            str(tmp_path / 'split'),
+            '--remote',
+            *REMOTE,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
     remote, lines = [], []
     try:
-        for line in runner.stdout:   # the runner says how to start what it does not
+        for line in runner.stdout:  # the runner says how to start what it does not
             lines.append(line)
             m = re.match(r'\s*remote: (.*)$', line)
             if m:
                 # (`VAR=value ... command`, as a shell takes it: env does the same)
-                remote.append(subprocess.Popen(
-                    ['ip', 'netns', 'exec', b, 'env', *shlex.split(m.group(1))],
-                    stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
-                    start_new_session=True))
+                remote.append(
+                    subprocess.Popen(
+                        ['ip', 'netns', 'exec', b, 'env', *shlex.split(m.group(1))],
+                        stdout=subprocess.DEVNULL,
+                        stderr=subprocess.STDOUT,
+                        start_new_session=True,
+                    )
+                )
             if len(remote) == len(REMOTE):
                 break
         out, _ = runner.communicate(timeout=240)

@@ -11,8 +11,11 @@ from aeropend_control.tools.analysis import bag_metrics, load_series
 from aeropend_control.tools.scenario import load_scenario, run
 
 # (scenario, overshoot limit after the first step [%], the independent reproduction)
-CASES = [('yamanaka-profile-nominal', 1.0), ('yamanaka-profile-u0min', 1.0),
-         ('yamanaka-profile-u0max', 3.5)]
+CASES = [
+    ('yamanaka-profile-nominal', 1.0),
+    ('yamanaka-profile-u0min', 1.0),
+    ('yamanaka-profile-u0max', 3.5),
+]
 
 
 @pytest.mark.parametrize('name,limit', CASES)

@@ -13,11 +13,11 @@ from aeropend_msgs_util.spin import node_main
 
 
 class FlippedHinfNode(HinfNode):
-
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        a, b, c, d = hinf.discretize(self.design, self.dt,
-                                     self.get_parameter('discretization').value)
+        a, b, c, d = hinf.discretize(
+            self.design, self.dt, self.get_parameter('discretization').value
+        )
         self.controller.K = hinf.DiscreteController(a, b, -c, -d)
         self.get_logger().warning('TEST ONLY: the sign of K is flipped')
 

@@ -78,29 +78,29 @@ from aeropend_msgs_util.checks import non_negative as _non_negative
 from aeropend_msgs_util.checks import positive as _positive
 
 __all__ = [
-    "HinfDesign",
-    "DiscreteController",
-    "weights",
-    "nominal_plant",
-    "augmented_plant",
-    "published_design",
-    "synthesize",
-    "design",
-    "mixed_sensitivity_norm",
-    "discretize",
-    "linear_step",
-    "ReferencePrefilter",
-    "FeedbackLinearizedHinf",
-    "disturbance_augmented_plant",
-    "integral_design",
-    "four_block_norm",
-    "loop_figures",
-    "DESIGN_NAMES",
-    "SYNTHESIS_METHODS",
-    "DISCRETIZATION_METHODS",
+    'HinfDesign',
+    'DiscreteController',
+    'weights',
+    'nominal_plant',
+    'augmented_plant',
+    'published_design',
+    'synthesize',
+    'design',
+    'mixed_sensitivity_norm',
+    'discretize',
+    'linear_step',
+    'ReferencePrefilter',
+    'FeedbackLinearizedHinf',
+    'disturbance_augmented_plant',
+    'integral_design',
+    'four_block_norm',
+    'loop_figures',
+    'DESIGN_NAMES',
+    'SYNTHESIS_METHODS',
+    'DISCRETIZATION_METHODS',
 ]
 
-DESIGN_NAMES = ("published", "central", "optimal", "integral")
+DESIGN_NAMES = ('published', 'central', 'optimal', 'integral')
 #: integral design: weight of the input disturbance against the reference [N m per rad]:
 #: a fifth of a newton metre (22 % of k_g) weighs as much as a radian of reference (0.1:
 #: 10 s to settle within 1 mrad under the gravity mismatch; 0.3: 3° less phase margin)
@@ -113,8 +113,8 @@ INTEGRAL_BACKOFF = 1.1
 #: gamma and the norm keep the digits printed (0.04717), the gain margin drops 0.04 dB.
 #: Matlab's hinfsyn default (RelTol 1e-2) would cost 1 % of gamma and 3 dB of gain margin.
 OPTIMAL_GAMMA_RTOL = 1e-4
-SYNTHESIS_METHODS = ("central", "optimal")
-DISCRETIZATION_METHODS = ("tustin", "bilinear", "zoh", "foh", "euler", "backward_diff")
+SYNTHESIS_METHODS = ('central', 'optimal')
+DISCRETIZATION_METHODS = ('tustin', 'bilinear', 'zoh', 'foh', 'euler', 'backward_diff')
 
 # Eq. 3.18 (Breganon et al. 2021): the controller printed in the paper.
 _AC_318 = [
@@ -131,15 +131,16 @@ _DC_318 = [[0.0]]
 # --------------------------------------------------------------------------- checks
 def _slycot_message(exc: Exception) -> str:
     """One-line text of a slycot exception (its docstring-derived message is multi-line)."""
-    text = " ".join(str(exc).split())
-    info = getattr(exc, "info", None)
-    return f"info={info}: {text}" if info is not None else text
+    text = ' '.join(str(exc).split())
+    info = getattr(exc, 'info', None)
+    return f'info={info}: {text}' if info is not None else text
 
 
 # --------------------------------------------------------------------------- model
 def weights() -> tuple[control.TransferFunction, control.TransferFunction]:
     """Weighting functions of eq. 3.16: W1 = 0.1125/(s+0.0025), W2 = (0.27 s+5.4)/(s+50)."""
     import control
+
     w1 = control.tf([0.1125], [1.0, 0.0025])
     w2 = control.tf([0.27, 5.4], [1.0, 50.0])
     return w1, w2
@@ -152,9 +153,10 @@ def nominal_plant(J: float, b: float, eps: float = 0.0) -> control.TransferFunct
     regularized synthesis plant, with 1/s replaced by 1/(s + eps).
     """
     import control
-    J = _positive("J", J)
-    b = _positive("b", b)
-    eps = _non_negative("eps", eps)
+
+    J = _positive('J', J)
+    b = _positive('b', b)
+    eps = _non_negative('eps', eps)
     a = b / J
     return control.tf([1.0 / J], [1.0, a + eps, a * eps])
 
@@ -167,11 +169,12 @@ def augmented_plant(J: float, b: float, eps: float) -> control.StateSpace:
     to the ``augtf`` realization printed as eq. 3.17 when ``eps = 0``.
     """
     import control
+
     w1, w2 = weights()
     g = nominal_plant(J, b, eps)
     with warnings.catch_warnings():
         # python-control 0.10 augw() still calls the deprecated connect().
-        warnings.simplefilter("ignore", FutureWarning)
+        warnings.simplefilter('ignore', FutureWarning)
         p = control.augw(g, w1, w2)
     return control.ss(p)
 
@@ -195,7 +198,7 @@ class HinfDesign:
     C: np.ndarray
     D: np.ndarray
     gamma: float | None
-    prefilter: "HinfDesign | None" = None
+    prefilter: 'HinfDesign | None' = None
 
     def __post_init__(self) -> None:
         a = np.array(self.A, dtype=np.float64, ndmin=2)
@@ -205,36 +208,38 @@ class HinfDesign:
         n = a.shape[0]
         if a.shape != (n, n) or b.shape != (n, 1) or c.shape != (1, n) or d.shape != (1, 1):
             raise ValueError(
-                "HinfDesign must be SISO: A (n,n), B (n,1), C (1,n), D (1,1); got "
-                f"{a.shape}, {b.shape}, {c.shape}, {d.shape}"
+                'HinfDesign must be SISO: A (n,n), B (n,1), C (1,n), D (1,1); got '
+                f'{a.shape}, {b.shape}, {c.shape}, {d.shape}'
             )
-        for label, m in (("A", a), ("B", b), ("C", c), ("D", d)):
+        for label, m in (('A', a), ('B', b), ('C', c), ('D', d)):
             if not np.all(np.isfinite(m)):
-                raise ValueError(f"HinfDesign.{label} has non-finite entries")
-        object.__setattr__(self, "A", a)
-        object.__setattr__(self, "B", b)
-        object.__setattr__(self, "C", c)
-        object.__setattr__(self, "D", d)
+                raise ValueError(f'HinfDesign.{label} has non-finite entries')
+        object.__setattr__(self, 'A', a)
+        object.__setattr__(self, 'B', b)
+        object.__setattr__(self, 'C', c)
+        object.__setattr__(self, 'D', d)
         if self.gamma is not None:
-            object.__setattr__(self, "gamma", float(self.gamma))
+            object.__setattr__(self, 'gamma', float(self.gamma))
 
     def ss(self) -> control.StateSpace:
         """The controller as a continuous-time ``control.StateSpace``."""
         import control
+
         return control.ss(self.A, self.B, self.C, self.D)
 
 
 def published_design() -> HinfDesign:
     """The controller printed in the paper, eq. 3.18 (gamma = None: not given there)."""
-    return HinfDesign("published", _AC_318, _BC_318, _CC_318, _DC_318, None)
+    return HinfDesign('published', _AC_318, _BC_318, _CC_318, _DC_318, None)
 
 
 def _closed_loop(k: control.StateSpace, g: control.StateSpace) -> control.StateSpace:
     """Unity-feedback loop r -> [theta, u] for u = K (r - theta), strictly proper g."""
     import control
+
     ag, bg, cg = g.A, g.B, g.C
     if np.any(g.D != 0.0):
-        raise ValueError("plant must be strictly proper")
+        raise ValueError('plant must be strictly proper')
     ak, bk, ck, dk = k.A, k.B, k.C, k.D
     nk = ak.shape[0]
     a = np.block([[ag - bg @ dk @ cg, bg @ ck], [-bk @ cg, ak]])
@@ -244,8 +249,9 @@ def _closed_loop(k: control.StateSpace, g: control.StateSpace) -> control.StateS
     return control.ss(a, b, c, d, dt=g.dt)
 
 
-def _check_stabilizing(p: control.StateSpace, k: control.StateSpace, eps: float,
-                       what: str) -> None:
+def _check_stabilizing(
+    p: control.StateSpace, k: control.StateSpace, eps: float, what: str
+) -> None:
     """Raise RuntimeError unless every eigenvalue of the loop of the regularized plant
     ``p`` closed by ``k`` has a real part below -eps / 2.
 
@@ -258,10 +264,11 @@ def _check_stabilizing(p: control.StateSpace, k: control.StateSpace, eps: float,
     slowest = float(np.max(np.linalg.eigvals(p.lft(k).A).real))
     if slowest >= -0.5 * eps:
         raise RuntimeError(
-            f"{what} returned a controller that does not stabilize the loop with the margin "
-            f"the regularization leaves (slowest closed-loop eigenvalue {slowest:.3g}, not "
-            f"below -eps/2 = {-0.5 * eps:.3g}); gamma is probably below gamma_opt, or too "
-            f"close to it")
+            f'{what} returned a controller that does not stabilize the loop with the margin '
+            f'the regularization leaves (slowest closed-loop eigenvalue {slowest:.3g}, not '
+            f'below -eps/2 = {-0.5 * eps:.3g}); gamma is probably below gamma_opt, or too '
+            f'close to it'
+        )
 
 
 def _central_above_optimum(p: control.StateSpace, factor: float) -> tuple[float, tuple]:
@@ -273,15 +280,16 @@ def _central_above_optimum(p: control.StateSpace, factor: float) -> tuple[float,
 
     _k, _cl, gamma_opt, _rcond = control.hinfsyn(p, 1, 1)
     gamma = factor * float(gamma_opt)
-    ak, bk, ck, dk, _rcond = slycot.sb10fd(p.nstates, p.ninputs, p.noutputs, 1, 1, gamma,
-                                           p.A, p.B, p.C, p.D)
+    ak, bk, ck, dk, _rcond = slycot.sb10fd(
+        p.nstates, p.ninputs, p.noutputs, 1, 1, gamma, p.A, p.B, p.C, p.D
+    )
     return gamma, (ak, bk, ck, dk)
 
 
 def synthesize(
     J: float,
     b: float,
-    method: str = "central",
+    method: str = 'central',
     gamma: float = 1.0,
     eps: float = 1e-4,
     rtol: float = OPTIMAL_GAMMA_RTOL,
@@ -304,71 +312,82 @@ def synthesize(
     import control
     import slycot
     from slycot.exceptions import SlycotError
+
     if method not in SYNTHESIS_METHODS:
-        raise ValueError(f"unknown synthesis method {method!r}; expected one of {SYNTHESIS_METHODS}")
-    J = _positive("J", J)
-    b = _positive("b", b)
-    gamma = _positive("gamma", gamma)
-    eps = _positive("eps (regularization of the plant integrator; SLICOT rejects eps = 0)", eps)
-    rtol = _positive("rtol", rtol)
+        raise ValueError(
+            f'unknown synthesis method {method!r}; expected one of {SYNTHESIS_METHODS}'
+        )
+    J = _positive('J', J)
+    b = _positive('b', b)
+    gamma = _positive('gamma', gamma)
+    eps = _positive('eps (regularization of the plant integrator; SLICOT rejects eps = 0)', eps)
+    rtol = _positive('rtol', rtol)
     p = augmented_plant(J, b, eps)
     n, m, np_ = p.nstates, p.ninputs, p.noutputs
-    if method == "central":
+    if method == 'central':
         try:
             ak, bk, ck, dk, _rcond = slycot.sb10fd(n, m, np_, 1, 1, gamma, p.A, p.B, p.C, p.D)
         except SlycotError as exc:
             raise RuntimeError(
-                f"slycot sb10fd failed at gamma={gamma:g} (eps={eps:g}): {_slycot_message(exc)}"
+                f'slycot sb10fd failed at gamma={gamma:g} (eps={eps:g}): {_slycot_message(exc)}'
             ) from exc
-        result = HinfDesign("central", ak, bk, ck, dk, gamma)
+        result = HinfDesign('central', ak, bk, ck, dk, gamma)
     else:
         try:
             gamma, k = _central_above_optimum(p, 1.0 + rtol)
         except SlycotError as exc:
             raise RuntimeError(
-                f"optimal synthesis (hinfsyn, then sb10fd at (1 + {rtol:g}) gamma_opt) failed "
-                f"(eps={eps:g}): {_slycot_message(exc)}"
+                f'optimal synthesis (hinfsyn, then sb10fd at (1 + {rtol:g}) gamma_opt) failed '
+                f'(eps={eps:g}): {_slycot_message(exc)}'
             ) from exc
-        result = HinfDesign("optimal", *k, gamma)
-    _check_stabilizing(p, result.ss(), eps, f"{method} synthesis (gamma={gamma:g}, eps={eps:g})")
+        result = HinfDesign('optimal', *k, gamma)
+    _check_stabilizing(p, result.ss(), eps, f'{method} synthesis (gamma={gamma:g}, eps={eps:g})')
     return result
 
 
-def disturbance_augmented_plant(J: float, b: float, eps: float,
-                                wd: float = DISTURBANCE_WEIGHT) -> control.StateSpace:
+def disturbance_augmented_plant(
+    J: float, b: float, eps: float, wd: float = DISTURBANCE_WEIGHT
+) -> control.StateSpace:
     """The plant of eq. 3.13 with a second exogenous input: inputs [r, d, u], outputs
     [z1, z2, e], where θ = G (u + wd d), e = r - θ, z1 = W1 e, z2 = W2 u (W1, W2 of eq.
     3.16, G = :func:`nominal_plant` (J, b, eps)). From d: z1 = -wd W1 G S d and
     z2 = -wd W2 T d, the blocks that price an input disturbance."""
     import control
-    wd = _positive("wd", wd)
+
+    wd = _positive('wd', wd)
     w1, w2 = weights()
-    g = control.ss(nominal_plant(J, b, eps), inputs="p", outputs="theta", name="G")
+    g = control.ss(nominal_plant(J, b, eps), inputs='p', outputs='theta', name='G')
     blocks = [
         g,
-        control.ss(w1, inputs="e", outputs="z1", name="W1"),
-        control.ss(w2, inputs="u", outputs="z2", name="W2"),
-        control.summing_junction(["u", "dw"], "p"),
-        control.summing_junction(["r", "-theta"], "e"),
-        control.ss([], [], [], [[wd]], inputs="d", outputs="dw", name="Wd"),
+        control.ss(w1, inputs='e', outputs='z1', name='W1'),
+        control.ss(w2, inputs='u', outputs='z2', name='W2'),
+        control.summing_junction(['u', 'dw'], 'p'),
+        control.summing_junction(['r', '-theta'], 'e'),
+        control.ss([], [], [], [[wd]], inputs='d', outputs='dw', name='Wd'),
     ]
-    return control.interconnect(blocks, inplist=["r", "d", "u"], outlist=["z1", "z2", "e"])
+    return control.interconnect(blocks, inplist=['r', 'd', 'u'], outlist=['z1', 'z2', 'e'])
 
 
 def _zero_prefilter(k: control.StateSpace, crossover: float) -> HinfDesign | None:
     """F(s) with K's zeros below the crossover (in the left half-plane) as its poles and
     unit gain at s = 0, or None if K has none there."""
     import control
+
     slow = [z for z in k.zeros() if z.real < 0.0 and abs(z) < crossover]
     if not slow:
         return None
     den = np.real(np.poly(slow))
     f = control.ss(control.tf([den[-1]], den))
-    return HinfDesign("prefilter", f.A, f.B, f.C, f.D, None)
+    return HinfDesign('prefilter', f.A, f.B, f.C, f.D, None)
 
 
-def integral_design(J: float, b: float, wd: float = DISTURBANCE_WEIGHT,
-                    backoff: float = INTEGRAL_BACKOFF, eps: float = 1e-4) -> HinfDesign:
+def integral_design(
+    J: float,
+    b: float,
+    wd: float = DISTURBANCE_WEIGHT,
+    backoff: float = INTEGRAL_BACKOFF,
+    eps: float = 1e-4,
+) -> HinfDesign:
     """H∞ with integral action for the feedback-linearized rig (see the module notes).
 
     γ_opt of :func:`disturbance_augmented_plant` by ``control.hinfsyn``, then slycot
@@ -378,23 +397,27 @@ def integral_design(J: float, b: float, wd: float = DISTURBANCE_WEIGHT,
     import control
     import slycot
     from slycot.exceptions import SlycotError
-    J = _positive("J", J)
-    b = _positive("b", b)
-    backoff = _positive("backoff", backoff)
+
+    J = _positive('J', J)
+    b = _positive('b', b)
+    backoff = _positive('backoff', backoff)
     if backoff <= 1.0:
-        raise ValueError(f"backoff must exceed 1 (the central controller above gamma_opt), "
-                         f"got {backoff}")
-    eps = _positive("eps", eps)
+        raise ValueError(
+            f'backoff must exceed 1 (the central controller above gamma_opt), got {backoff}'
+        )
+    eps = _positive('eps', eps)
     p = disturbance_augmented_plant(J, b, eps, wd)
     try:
         gamma, (ak, bk, ck, dk) = _central_above_optimum(p, backoff)
     except SlycotError as exc:
-        raise RuntimeError(f"integral H-infinity synthesis failed (wd={wd:g}, eps={eps:g}): "
-                           f"{_slycot_message(exc)}") from exc
+        raise RuntimeError(
+            f'integral H-infinity synthesis failed (wd={wd:g}, eps={eps:g}): '
+            f'{_slycot_message(exc)}'
+        ) from exc
     k = control.ss(ak, bk, ck, dk)
-    _check_stabilizing(p, k, eps, f"integral synthesis (gamma={gamma:g}, eps={eps:g})")
+    _check_stabilizing(p, k, eps, f'integral synthesis (gamma={gamma:g}, eps={eps:g})')
     crossover = float(control.margin(control.ss(nominal_plant(J, b)) * k)[3])
-    return HinfDesign("integral", ak, bk, ck, dk, gamma, _zero_prefilter(k, crossover))
+    return HinfDesign('integral', ak, bk, ck, dk, gamma, _zero_prefilter(k, crossover))
 
 
 def design(name: str, J: float, b: float) -> HinfDesign:
@@ -402,16 +425,16 @@ def design(name: str, J: float, b: float) -> HinfDesign:
     (sb10fd at gamma = 1, eps = 1e-4), 'optimal' (sb10fd at (1 + OPTIMAL_GAMMA_RTOL)
     gamma_opt from hinfsyn, eps = 1e-4) or 'integral' (:func:`integral_design`)."""
     if name not in DESIGN_NAMES:
-        raise ValueError(f"unknown design {name!r}; expected one of {DESIGN_NAMES}")
-    _positive("J", J)
-    _positive("b", b)
-    if name == "published":
+        raise ValueError(f'unknown design {name!r}; expected one of {DESIGN_NAMES}')
+    _positive('J', J)
+    _positive('b', b)
+    if name == 'published':
         return published_design()
-    if name == "central":
-        return synthesize(J, b, "central", gamma=1.0)
-    if name == "integral":
+    if name == 'central':
+        return synthesize(J, b, 'central', gamma=1.0)
+    if name == 'integral':
         return integral_design(J, b)
-    return synthesize(J, b, "optimal")
+    return synthesize(J, b, 'optimal')
 
 
 def mixed_sensitivity_norm(design: HinfDesign, J: float, b: float) -> float:
@@ -421,6 +444,7 @@ def mixed_sensitivity_norm(design: HinfDesign, J: float, b: float) -> float:
     slycot's ab13dd (``control.linfnorm``). Returns ``inf`` if K does not stabilize.
     """
     import control
+
     p0 = augmented_plant(J, b, 0.0)
     t = p0.lft(design.ss())
     if np.max(np.linalg.eigvals(t.A).real) >= 0.0:
@@ -428,11 +452,13 @@ def mixed_sensitivity_norm(design: HinfDesign, J: float, b: float) -> float:
     return float(control.linfnorm(t, tol=1e-10)[0])
 
 
-def four_block_norm(design: HinfDesign, J: float, b: float,
-                    wd: float = DISTURBANCE_WEIGHT) -> float:
+def four_block_norm(
+    design: HinfDesign, J: float, b: float, wd: float = DISTURBANCE_WEIGHT
+) -> float:
     """||T_zw||_inf of :func:`disturbance_augmented_plant` closed by K, on the TRUE Gn
     (the bound the integral design was synthesized for); ``inf`` if K does not stabilize."""
     import control
+
     t = disturbance_augmented_plant(J, b, 0.0, wd).lft(design.ss())
     if np.max(np.linalg.eigvals(t.A).real) >= 0.0:
         return math.inf
@@ -449,28 +475,29 @@ def loop_figures(design: HinfDesign, J: float, b: float) -> dict:
     angle error per newton metre of constant input disturbance (0 for a K with a pole at 0).
     """
     import control
+
     g = control.ss(nominal_plant(J, b))
     k = design.ss()
     loop = g * k
     s = control.feedback(control.ss([], [], [], [[1.0]]), loop)
     if np.max(s.poles().real) >= 0.0:
-        raise ValueError(f"design {design.name!r} does not stabilize the loop")
+        raise ValueError(f'design {design.name!r} does not stabilize the loop')
     gm, pm, _wg, wc = control.margin(loop)
     k0 = complex(k(0.0)).real if np.all(np.abs(np.linalg.eigvals(k.A)) > 0) else math.inf
     return {
-        "gain_margin_db": float(20.0 * np.log10(gm)) if np.isfinite(gm) else math.inf,
-        "phase_margin_deg": float(pm),
-        "crossover_rad_s": float(wc),
-        "S_inf": float(control.linfnorm(s, tol=1e-10)[0]),
-        "KS_inf": float(control.linfnorm(control.feedback(k, g), tol=1e-10)[0]),
-        "K0": abs(k0),
-        "GS0": 0.0 if math.isinf(k0) else 1.0 / abs(k0),
+        'gain_margin_db': float(20.0 * np.log10(gm)) if np.isfinite(gm) else math.inf,
+        'phase_margin_deg': float(pm),
+        'crossover_rad_s': float(wc),
+        'S_inf': float(control.linfnorm(s, tol=1e-10)[0]),
+        'KS_inf': float(control.linfnorm(control.feedback(k, g), tol=1e-10)[0]),
+        'K0': abs(k0),
+        'GS0': 0.0 if math.isinf(k0) else 1.0 / abs(k0),
     }
 
 
 # --------------------------------------------------------------------------- discrete
 def discretize(
-    design: HinfDesign, dt: float, method: str = "tustin"
+    design: HinfDesign, dt: float, method: str = 'tustin'
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Discretize K at sample time ``dt``: exactly what ``control.sample_system`` returns
     (it calls ``scipy.signal.cont2discrete``), bit for bit (``tests/test_hinf.py``).
@@ -487,34 +514,39 @@ def discretize(
     was most of the node's start-up, 5-24 s before a restarted hinf's first command on a
     loaded machine, for a published K that needs neither (issue 26).
     """
-    dt = _positive("dt", dt)
+    dt = _positive('dt', dt)
     if method not in DISCRETIZATION_METHODS:
-        raise ValueError(f"unknown discretization method {method!r}; expected one of {DISCRETIZATION_METHODS}")
+        raise ValueError(
+            f'unknown discretization method {method!r}; expected one of {DISCRETIZATION_METHODS}'
+        )
     a, b, c, d = design.A, design.B, design.C, design.D
     n = a.shape[0]
     alpha = _GBT_ALPHA.get(method)
     if alpha is not None:
         from scipy import linalg
+
         ima = np.eye(n) - alpha * dt * a
         ad = linalg.solve(ima, np.eye(n) + (1.0 - alpha) * dt * a)
         bd = linalg.solve(ima, dt * b)
         cd = linalg.solve(ima.transpose(), c.transpose()).transpose()
         dd = d + alpha * np.dot(c, bd)
-    elif method == "zoh":
+    elif method == 'zoh':
         from scipy import linalg
+
         m = b.shape[1]
         em = np.vstack((np.hstack((a, b)), np.zeros((m, n + m))))
         ms = linalg.expm(dt * em)[:n, :]
         ad, bd, cd, dd = ms[:, :n], ms[:, n:], c, d
     else:
         import control
+
         kd = control.sample_system(design.ss(), dt, method=method)
         ad, bd, cd, dd = kd.A, kd.B, kd.C, kd.D
     return tuple(np.array(m, dtype=np.float64, copy=True) for m in (ad, bd, cd, dd))  # type: ignore[return-value]
 
 
 #: the generalized bilinear transform's α of each method that is one
-_GBT_ALPHA = {"tustin": 0.5, "bilinear": 0.5, "euler": 0.0, "backward_diff": 1.0}
+_GBT_ALPHA = {'tustin': 0.5, 'bilinear': 0.5, 'euler': 0.0, 'backward_diff': 1.0}
 
 
 class DiscreteController:
@@ -533,16 +565,16 @@ class DiscreteController:
             b = b.T
         if a.shape != (n, n) or b.shape != (n, 1) or c.shape != (1, n) or d.shape != (1, 1):
             raise ValueError(
-                "DiscreteController is SISO: Ad (n,n), Bd (n,1), Cd (1,n), Dd (1,1); got "
-                f"{a.shape}, {b.shape}, {c.shape}, {d.shape}"
+                'DiscreteController is SISO: Ad (n,n), Bd (n,1), Cd (1,n), Dd (1,1); got '
+                f'{a.shape}, {b.shape}, {c.shape}, {d.shape}'
             )
-        for label, m in (("Ad", a), ("Bd", b), ("Cd", c), ("Dd", d)):
+        for label, m in (('Ad', a), ('Bd', b), ('Cd', c), ('Dd', d)):
             if not np.all(np.isfinite(m)):
-                raise ValueError(f"{label} has non-finite entries")
+                raise ValueError(f'{label} has non-finite entries')
         self._a, self._b = a, b[:, 0].copy()
         self._c, self._d = c[0, :].copy(), float(d[0, 0])
         self._x = np.zeros(n, dtype=np.float64)
-        self._last: tuple[float, float] | None = None   # (e, u) of the last step
+        self._last: tuple[float, float] | None = None  # (e, u) of the last step
 
     def track(self, u_applied: float) -> None:
         """Bumpless transfer: the minimum change of the state, already advanced to the next
@@ -595,7 +627,7 @@ class DiscreteController:
         slow, near-integrating mode, and nothing changes while the motors deliver."""
         ek = float(e)
         if not math.isfinite(ek):
-            raise ValueError(f"controller input must be finite, got {e!r}")
+            raise ValueError(f'controller input must be finite, got {e!r}')
         cx = float(self._c @ self._x)
         u = cx + self._d * ek
         x_next = self._a @ self._x + self._b * ek
@@ -610,9 +642,12 @@ class ReferencePrefilter:
     reference it gets (so a run, a restart or a new timeline starts without a jump), or
     the reference unchanged for a design without one."""
 
-    def __init__(self, design: HinfDesign, dt: float, method: str = "tustin") -> None:
-        self._f = (DiscreteController(*discretize(design.prefilter, dt, method))
-                   if design.prefilter is not None else None)
+    def __init__(self, design: HinfDesign, dt: float, method: str = 'tustin') -> None:
+        self._f = (
+            DiscreteController(*discretize(design.prefilter, dt, method))
+            if design.prefilter is not None
+            else None
+        )
         self._settled = False
 
     def reset(self) -> None:
@@ -642,8 +677,8 @@ class FeedbackLinearizedHinf:
     error, the linear loop of Fig. 8.
     """
 
-    def __init__(self, design: HinfDesign, k_g: float, dt: float, method: str = "tustin") -> None:
-        self.k_g, self.dt = _finite("k_g", k_g), _positive("dt", dt)
+    def __init__(self, design: HinfDesign, k_g: float, dt: float, method: str = 'tustin') -> None:
+        self.k_g, self.dt = _finite('k_g', k_g), _positive('dt', dt)
         self.K = DiscreteController(*discretize(design, dt, method))
         self.F = ReferencePrefilter(design, dt, method)
 
@@ -678,7 +713,7 @@ def linear_step(
     amplitude: float = np.pi,
     t_final: float = 10.0,
     dt: float | None = None,
-    method: str = "tustin",
+    method: str = 'tustin',
 ) -> dict:
     """Step r = amplitude (at t = 0) into the LINEAR loop u = K (r - theta), theta = Gn u.
 
@@ -697,12 +732,13 @@ def linear_step(
     ``theta``, ``u``.
     """
     import control
-    J = _positive("J", J)
-    b = _positive("b", b)
-    t_final = _positive("t_final", t_final)
+
+    J = _positive('J', J)
+    b = _positive('b', b)
+    t_final = _positive('t_final', t_final)
     amp = float(amplitude)
     if not math.isfinite(amp) or amp == 0.0:
-        raise ValueError(f"amplitude must be finite and non-zero, got {amplitude!r}")
+        raise ValueError(f'amplitude must be finite and non-zero, got {amplitude!r}')
     g = control.ss(nominal_plant(J, b, 0.0))
     if dt is None:
         t = np.linspace(0.0, t_final, 20001)
@@ -712,23 +748,29 @@ def linear_step(
         out = np.asarray(control.forced_response(cl, t, amp * np.ones_like(t)).outputs)
         theta, u = out[0], out[1]
     else:
-        dt = _positive("dt", dt)
+        dt = _positive('dt', dt)
         if dt > t_final:
-            raise ValueError(f"dt={dt} exceeds t_final={t_final}")
+            raise ValueError(f'dt={dt} exceeds t_final={t_final}')
         from .simulation import closed_loop
-        gd = control.sample_system(g, dt, method="zoh")
+
+        gd = control.sample_system(g, dt, method='zoh')
         loop = FeedbackLinearizedHinf(design, 0.0, dt, method)
-        loop.F.start_at(0.0)   # the step comes from rest at 0, at t = 0
-        res = closed_loop.run(closed_loop.LinearPlant(gd.A, gd.B, gd.C, dt), loop,
-                              lambda t: amp, int(round(t_final / dt)) + 1, dt)
+        loop.F.start_at(0.0)  # the step comes from rest at 0, at t = 0
+        res = closed_loop.run(
+            closed_loop.LinearPlant(gd.A, gd.B, gd.C, dt),
+            loop,
+            lambda t: amp,
+            int(round(t_final / dt)) + 1,
+            dt,
+        )
         t, theta, u = res.t, res.theta, res.u
     rel = theta / amp
     peak = amp * float(np.max(rel))
     return {
-        "peak": peak,
-        "overshoot_percent": 100.0 * (float(np.max(rel)) - 1.0),
-        "u_peak": float(np.max(np.abs(u))),
-        "t": t,
-        "theta": theta,
-        "u": u,
+        'peak': peak,
+        'overshoot_percent': 100.0 * (float(np.max(rel)) - 1.0),
+        'u_peak': float(np.max(np.abs(u))),
+        't': t,
+        'theta': theta,
+        'u': u,
     }

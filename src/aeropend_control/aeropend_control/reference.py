@@ -29,8 +29,7 @@ class PiecewiseProfile:
 
     def describe(self) -> str:
         """The profile in words: ``r = 0 rad, then 3.14159 rad from t = 1 s``."""
-        steps = ', '.join(f'{v:g} rad from t = {t:g} s' for t, v in zip(self.times,
-                                                                       self.values))
+        steps = ', '.join(f'{v:g} rad from t = {t:g} s' for t, v in zip(self.times, self.values))
         ramp = f' (ramps of {self.ramp_time:g} s)' if self.ramp_time > 0.0 else ''
         return f'r = {self.initial:g} rad' + (f', then {steps}{ramp}' if steps else '')
 
@@ -47,20 +46,31 @@ class PiecewiseProfile:
         return target
 
 
-def make_profile(times: Sequence[float], values: Sequence[float], initial: float = 0.0,
-                 *, ramp_time: float = 0.0, min_value: float = -math.pi,
-                 max_value: float = math.pi) -> PiecewiseProfile:
+def make_profile(
+    times: Sequence[float],
+    values: Sequence[float],
+    initial: float = 0.0,
+    *,
+    ramp_time: float = 0.0,
+    min_value: float = -math.pi,
+    max_value: float = math.pi,
+) -> PiecewiseProfile:
     """Validate and build a profile; every value must be finite and in [min, max]."""
     times, values = list(times), list(values)
     if len(times) != len(values):
-        raise ReferenceError(f'times ({len(times)}) and values ({len(values)}) '
-                             f'must have the same length')
+        raise ReferenceError(
+            f'times ({len(times)}) and values ({len(values)}) must have the same length'
+        )
     for name, seq in (('times', times), ('values', values)):
         for i, v in enumerate(seq):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ReferenceError(f'{name}[{i}] must be a finite number, got {v!r}')
-    for name, v in (('initial', initial), ('ramp_time', ramp_time),
-                    ('min_value', min_value), ('max_value', max_value)):
+    for name, v in (
+        ('initial', initial),
+        ('ramp_time', ramp_time),
+        ('min_value', min_value),
+        ('max_value', max_value),
+    ):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise ReferenceError(f'{name} must be a finite number, got {v!r}')
     if not min_value < max_value:
@@ -76,8 +86,12 @@ def make_profile(times: Sequence[float], values: Sequence[float], initial: float
     for name, v in [('initial', initial)] + [(f'values[{i}]', v) for i, v in enumerate(values)]:
         if not min_value <= v <= max_value:
             raise ReferenceError(f'{name} = {v} is outside [{min_value}, {max_value}]')
-    return PiecewiseProfile(tuple(float(t) for t in times), tuple(float(v) for v in values),
-                            float(initial), float(ramp_time))
+    return PiecewiseProfile(
+        tuple(float(t) for t in times),
+        tuple(float(v) for v in values),
+        float(initial),
+        float(ramp_time),
+    )
 
 
 #: Eq. 17 as a profile (times, values, initial): what the sweep follows. A profile takes a

@@ -72,10 +72,25 @@ MCAP_MAGIC = b'\x89MCAP0\r\n'
 DEFINITION_SEPARATOR = '=' * 80
 PathLike = Union[str, 'os.PathLike[str]']
 
-_PRIMITIVE_TYPES = frozenset({
-    'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16',
-    'uint16', 'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring',
-})
+_PRIMITIVE_TYPES = frozenset(
+    {
+        'bool',
+        'byte',
+        'char',
+        'float32',
+        'float64',
+        'int8',
+        'uint8',
+        'int16',
+        'uint16',
+        'int32',
+        'uint32',
+        'int64',
+        'uint64',
+        'string',
+        'wstring',
+    }
+)
 _NAME_RE = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 
 
@@ -90,6 +105,7 @@ class MessageDefinitionNotFound(LookupError):
 # --------------------------------------------------------------------------------------
 # Message definitions
 # --------------------------------------------------------------------------------------
+
 
 def _share_dirs() -> list[Path]:
     """Share directories to search: AMENT_PREFIX_PATH entries, then this interpreter's prefix."""
@@ -112,7 +128,8 @@ def _split_type(type_name: str) -> tuple[str, str]:
         pkg, name = parts
     else:
         raise ValueError(
-            f'message type {type_name!r} is not of the form "pkg/msg/Type" or "pkg/Type"')
+            f'message type {type_name!r} is not of the form "pkg/msg/Type" or "pkg/Type"'
+        )
     if not (_NAME_RE.match(pkg) and _NAME_RE.match(name)):
         raise ValueError(f'message type {type_name!r} has an invalid package or type name')
     return pkg, name
@@ -127,7 +144,8 @@ def _msg_text(pkg: str, name: str) -> str:
         if candidate.is_file():
             return candidate.read_text(encoding='utf-8')
     raise MessageDefinitionNotFound(
-        f'no .msg file for {pkg}/msg/{name}; looked in: ' + ', '.join(searched))
+        f'no .msg file for {pkg}/msg/{name}; looked in: ' + ', '.join(searched)
+    )
 
 
 def _base_field_type(token: str) -> str:
@@ -192,9 +210,11 @@ def message_definition(type_name: str) -> str:
 
     return expand(pkg, name, 50)
 
+
 # --------------------------------------------------------------------------------------
 # Errors of the file system, in one line
 # --------------------------------------------------------------------------------------
+
 
 def os_error_reason(exc: OSError) -> str:
     """Why an OSError happened, in a few words.
@@ -209,8 +229,11 @@ def os_error_reason(exc: OSError) -> str:
             try:
                 if candidate.exists():
                     if not candidate.is_dir():
-                        return ('exists and is not a folder' if candidate == path
-                                else f'{candidate} is a file, not a folder')
+                        return (
+                            'exists and is not a folder'
+                            if candidate == path
+                            else f'{candidate} is a file, not a folder'
+                        )
                     break
             except OSError:
                 break
@@ -240,8 +263,17 @@ MESSAGES_LOST_KEY = 'messages_lost'
 
 
 class _TopicInfo:
-    __slots__ = ('name', 'type_name', 'channel_id', 'qos_yaml', 'qos_list', 'type_hash',
-                 'count', 'sequence', 'lost')
+    __slots__ = (
+        'name',
+        'type_name',
+        'channel_id',
+        'qos_yaml',
+        'qos_list',
+        'type_hash',
+        'count',
+        'sequence',
+        'lost',
+    )
 
     def __init__(self, name, type_name, channel_id, qos_yaml, qos_list, type_hash):
         self.name = name
@@ -261,13 +293,15 @@ def _parse_qos_yaml(topic: str, qos_profiles_yaml: str) -> list:
     try:
         value = yaml.safe_load(qos_profiles_yaml)
     except yaml.YAMLError as exc:
-        raise ValueError(f'offered QoS profiles of {topic} are not valid YAML: '
-                         f'{_yaml_problem(exc)}') from None
+        raise ValueError(
+            f'offered QoS profiles of {topic} are not valid YAML: {_yaml_problem(exc)}'
+        ) from None
     if value is None:
         return []
     if not isinstance(value, list) or not all(isinstance(x, dict) for x in value):
         raise ValueError(
-            f'offered QoS profiles of {topic} must be a YAML list of mappings, got {value!r}')
+            f'offered QoS profiles of {topic} must be a YAML list of mappings, got {value!r}'
+        )
     return value
 
 
@@ -298,19 +332,28 @@ class BagWriter:
         A bad option (compression, file name, the reserved ``messages_lost`` label).
     """
 
-    def __init__(self, bag_dir: PathLike, *, storage_filename: Optional[str] = None,
-                 chunk_compression: str = 'none', chunk_size: int = 1024 * 1024,
-                 custom_data: Optional[dict[str, str]] = None) -> None:
-        self._closed = True   # until the file is open: close() and __del__ do nothing
+    def __init__(
+        self,
+        bag_dir: PathLike,
+        *,
+        storage_filename: Optional[str] = None,
+        chunk_compression: str = 'none',
+        chunk_size: int = 1024 * 1024,
+        custom_data: Optional[dict[str, str]] = None,
+    ) -> None:
+        self._closed = True  # until the file is open: close() and __del__ do nothing
         self.path = Path(bag_dir)
         labels = {str(k): str(v) for k, v in (custom_data or {}).items()}
         if MESSAGES_LOST_KEY in labels:
-            raise ValueError(f'custom_data key {MESSAGES_LOST_KEY!r} is reserved: the bag '
-                             'writes it from set_lost()')
+            raise ValueError(
+                f'custom_data key {MESSAGES_LOST_KEY!r} is reserved: the bag '
+                'writes it from set_lost()'
+            )
         self.custom_data = labels or None
         if chunk_compression not in _COMPRESSION:
             raise ValueError(
-                f'chunk_compression must be one of none, zstd, lz4; got {chunk_compression!r}')
+                f'chunk_compression must be one of none, zstd, lz4; got {chunk_compression!r}'
+            )
         name = storage_filename or f'{self.path.name}_0.mcap'
         if not name.endswith('.mcap'):
             name += '.mcap'
@@ -323,11 +366,13 @@ class BagWriter:
             if self.path.exists():
                 if not self.path.is_dir():
                     raise BagError(
-                        f'{self.path}: cannot create bag: path exists and is not a folder')
+                        f'{self.path}: cannot create bag: path exists and is not a folder'
+                    )
                 if any(self.path.iterdir()):
                     raise BagError(
                         f'{self.path}: cannot create bag: folder already exists and is not '
-                        'empty (choose a new bag_dir or remove the old bag)')
+                        'empty (choose a new bag_dir or remove the old bag)'
+                    )
             self.path.mkdir(parents=True, exist_ok=True)
             self._stream = open(self.mcap_path, 'wb')
         except OSError as exc:
@@ -346,12 +391,11 @@ class BagWriter:
                 enable_crcs=True,
             )
             self._writer.start(profile='ros2', library='aeropend_msgs_util.bag (mcap-python)')
-            self._stream.flush()   # the magic and header on disk: a readable (empty) MCAP
+            self._stream.flush()  # the magic and header on disk: a readable (empty) MCAP
         except BaseException as exc:
             self._stream.close()
             if isinstance(exc, OSError):
-                raise BagError(f'{self.mcap_path}: cannot write: {os_error_reason(exc)}') \
-                    from None
+                raise BagError(f'{self.mcap_path}: cannot write: {os_error_reason(exc)}') from None
             raise
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _TopicInfo] = {}
@@ -385,8 +429,14 @@ class BagWriter:
         return {t.name: t.count for t in self._topics.values()}
 
     # -- API ----------------------------------------------------------------------------
-    def add_topic(self, name: str, type_name: str, qos_profiles_yaml: str = '',
-                  type_description_hash: str = '', definition: Optional[str] = None) -> None:
+    def add_topic(
+        self,
+        name: str,
+        type_name: str,
+        qos_profiles_yaml: str = '',
+        type_description_hash: str = '',
+        definition: Optional[str] = None,
+    ) -> None:
         """Declare a topic (absolute name) with its message type (``pkg/msg/Type``).
 
         Parameters
@@ -412,7 +462,8 @@ class BagWriter:
             if existing.type_name != type_name:
                 raise BagError(
                     f'{self.mcap_path}: topic {name} already recorded as {existing.type_name}, '
-                    f'cannot add it again as {type_name}')
+                    f'cannot add it again as {type_name}'
+                )
             return
         _split_type(type_name)
         qos_list = _parse_qos_yaml(name, qos_profiles_yaml)
@@ -420,17 +471,35 @@ class BagWriter:
         if schema_id is None:
             text = message_definition(type_name) if definition is None else definition
             schema_id = self._writer.register_schema(
-                name=type_name, encoding='ros2msg', data=text.encode('utf-8'))
+                name=type_name, encoding='ros2msg', data=text.encode('utf-8')
+            )
             self._schemas[type_name] = schema_id
         channel_id = self._writer.register_channel(
-            topic=name, message_encoding='cdr', schema_id=schema_id,
-            metadata={'offered_qos_profiles': qos_profiles_yaml or '',
-                      'topic_type_hash': type_description_hash or ''})
-        self._topics[name] = _TopicInfo(name, type_name, channel_id, qos_profiles_yaml or '',
-                                        qos_list, type_description_hash or '')
+            topic=name,
+            message_encoding='cdr',
+            schema_id=schema_id,
+            metadata={
+                'offered_qos_profiles': qos_profiles_yaml or '',
+                'topic_type_hash': type_description_hash or '',
+            },
+        )
+        self._topics[name] = _TopicInfo(
+            name,
+            type_name,
+            channel_id,
+            qos_profiles_yaml or '',
+            qos_list,
+            type_description_hash or '',
+        )
 
-    def write(self, topic: str, data: bytes, log_time_ns: int,
-              publish_time_ns: Optional[int] = None, sequence: Optional[int] = None) -> None:
+    def write(
+        self,
+        topic: str,
+        data: bytes,
+        log_time_ns: int,
+        publish_time_ns: Optional[int] = None,
+        sequence: Optional[int] = None,
+    ) -> None:
         """Append one serialized (CDR) message received at ``log_time_ns``.
 
         ``sequence`` defaults to a per-topic counter from 1; reindexing keeps the old one.
@@ -445,9 +514,13 @@ class BagWriter:
         publish = log_time_ns if publish_time_ns is None else int(publish_time_ns)
         info.sequence += 1
         seq = info.sequence if sequence is None else int(sequence)
-        self._writer.add_message(channel_id=info.channel_id, log_time=log_time_ns,
-                                 data=bytes(data), publish_time=max(publish, 0),
-                                 sequence=seq & 0xFFFFFFFF)
+        self._writer.add_message(
+            channel_id=info.channel_id,
+            log_time=log_time_ns,
+            data=bytes(data),
+            publish_time=max(publish, 0),
+            sequence=seq & 0xFFFFFFFF,
+        )
         info.count += 1
         self._count += 1
         if self._min_time is None or log_time_ns < self._min_time:
@@ -473,11 +546,13 @@ class BagWriter:
         self._check_open()
         info = self._topics.get(topic)
         if info is None:
-            raise BagError(f'{self.mcap_path}: cannot set lost messages of {topic}: '
-                           'topic was not added')
+            raise BagError(
+                f'{self.mcap_path}: cannot set lost messages of {topic}: topic was not added'
+            )
         if isinstance(count, bool) or not isinstance(count, numbers.Integral) or count < 0:
-            raise ValueError(f'lost message count of {topic} must be an integer >= 0, '
-                             f'got {count!r}')
+            raise ValueError(
+                f'lost message count of {topic} must be an integer >= 0, got {count!r}'
+            )
         info.lost = int(count)
 
     def metadata(self) -> dict[str, Any]:
@@ -551,7 +626,8 @@ class BagWriter:
         try:
             try:
                 self._writer.add_metadata(
-                    'rosbag2', {'serialized_metadata': yaml.safe_dump(info, sort_keys=False)})
+                    'rosbag2', {'serialized_metadata': yaml.safe_dump(info, sort_keys=False)}
+                )
                 self._writer.finish()
             finally:
                 self._stream.close()
@@ -570,15 +646,17 @@ class BagWriter:
         if interim:
             text = json.dumps(document, indent=1) + '\n'
         else:
-            text = yaml.dump(document, Dumper=_SAFE_DUMPER, sort_keys=False,
-                             default_flow_style=False)
+            text = yaml.dump(
+                document, Dumper=_SAFE_DUMPER, sort_keys=False, default_flow_style=False
+            )
         tmp = self.path / 'metadata.yaml.tmp'
         try:
             tmp.write_text(text, encoding='utf-8')
             os.replace(tmp, self.path / 'metadata.yaml')
         except OSError as exc:
-            raise BagError(f'{self.path / "metadata.yaml"}: cannot write: '
-                           f'{os_error_reason(exc)}') from None
+            raise BagError(
+                f'{self.path / "metadata.yaml"}: cannot write: {os_error_reason(exc)}'
+            ) from None
 
     def _check_open(self) -> None:
         if self._closed:
@@ -602,6 +680,7 @@ class BagWriter:
 # Reader
 # --------------------------------------------------------------------------------------
 
+
 class BagMessage(NamedTuple):
     topic: str
     type_name: str
@@ -617,9 +696,9 @@ class TopicPayloads(NamedTuple):
     times do not keep when sim time went back)."""
 
     type_name: str
-    log_time_ns: np.ndarray   # int64, non-decreasing
+    log_time_ns: np.ndarray  # int64, non-decreasing
     data: list[bytes]
-    position: Optional[np.ndarray] = None   # int64
+    position: Optional[np.ndarray] = None  # int64
 
 
 class _Raw(NamedTuple):
@@ -652,15 +731,16 @@ class _McapFile:
         if head != MCAP_MAGIC:
             raise BagError(
                 f'{path}: not an MCAP file (bad magic: first bytes are {head!r}, '
-                f'expected {MCAP_MAGIC!r})')
+                f'expected {MCAP_MAGIC!r})'
+            )
         self.indexed = False
         self.unfinished = False
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
         self.counts: dict[int, int] = {}
         self.start_time: Optional[int] = None
-        self.problem = ''   # why the summary was not used
-        self.tail = ''      # unfinished: what was left unread at the end, and why
+        self.problem = ''  # why the summary was not used
+        self.tail = ''  # unfinished: what was left unread at the end, and why
         summary = header = None
         try:
             with open(path, 'rb') as f:
@@ -677,8 +757,7 @@ class _McapFile:
             self.schemas = dict(summary.schemas)
             self.channels = dict(summary.channels)
             stats = summary.statistics
-            self.counts = {cid: stats.channel_message_counts.get(cid, 0)
-                           for cid in self.channels}
+            self.counts = {cid: stats.channel_message_counts.get(cid, 0) for cid in self.channels}
             self.start_time = stats.message_start_time if stats.message_count else None
         else:
             if not self.problem:
@@ -708,26 +787,32 @@ class _McapFile:
     def walk(self, channel_ids: Optional[set[int]]) -> Iterator[_Raw]:
         """Messages (of ``channel_ids``, None = all) in file order; schemas and channels
         found on the way are added to :attr:`schemas` and :attr:`channels`."""
-        good_end = len(MCAP_MAGIC)   # where the last completely read record ends
+        good_end = len(MCAP_MAGIC)  # where the last completely read record ends
         try:
             with open(self.path, 'rb') as f:
                 for record in StreamReader(f, validate_crcs=True).records:
                     if isinstance(record, Message):
                         if channel_ids is None or record.channel_id in channel_ids:
-                            yield _Raw(record.channel_id, record.sequence, record.log_time,
-                                       record.publish_time, record.data)
+                            yield _Raw(
+                                record.channel_id,
+                                record.sequence,
+                                record.log_time,
+                                record.publish_time,
+                                record.data,
+                            )
                     elif isinstance(record, Channel):
                         self.channels.setdefault(record.id, record)
                     elif isinstance(record, Schema):
                         self.schemas.setdefault(record.id, record)
                     elif isinstance(record, DataEnd):
-                        return   # the summary section after it holds no messages
+                        return  # the summary section after it holds no messages
                     good_end = f.tell()
         except Exception as exc:
             if not self.unfinished:
                 raise BagError(
                     f'{self.path}: truncated or corrupt MCAP file ({self.problem}; reading '
-                    f'failed at byte {good_end}: {_describe(exc)})') from None
+                    f'failed at byte {good_end}: {_describe(exc)})'
+                ) from None
             self.tail = self._describe_tail(exc, good_end)
 
     def _describe_tail(self, exc: Exception, good_end: int) -> str:
@@ -745,14 +830,18 @@ class _McapFile:
         what = 'chunk' if opcode == bytes([Opcode.CHUNK]) else 'record'
         if isinstance(exc, (EndOfFile, struct.error)):
             return f'a truncated {what} at the end ({left} bytes)'
-        return f'a corrupt {what} at byte {good_end} and the {left} bytes from there ' \
-               f'({_describe(exc)})'
+        return (
+            f'a corrupt {what} at byte {good_end} and the {left} bytes from there '
+            f'({_describe(exc)})'
+        )
 
     def unfinished_warning(self, bag: Path) -> str:
         tail = f', skipped {self.tail}' if self.tail else ''
-        return (f'{self.path}: unfinished bag (no summary: recorder killed?): read '
-                f'{self.message_count} messages from its complete chunks{tail}; '
-                f'`aeropend reindex {bag}` repairs it')
+        return (
+            f'{self.path}: unfinished bag (no summary: recorder killed?): read '
+            f'{self.message_count} messages from its complete chunks{tail}; '
+            f'`aeropend reindex {bag}` repairs it'
+        )
 
     def rosbag2_metadata(self) -> Optional[dict]:
         """The serialized bag metadata a finished file carries (rosbag2 metadata record)."""
@@ -765,8 +854,9 @@ class _McapFile:
                         info = yaml.safe_load(record.metadata.get('serialized_metadata', ''))
                         return info if isinstance(info, dict) else None
         except Exception as exc:
-            raise BagError(f'{self.path}: cannot read its rosbag2 metadata record: '
-                           f'{_describe(exc)}') from None
+            raise BagError(
+                f'{self.path}: cannot read its rosbag2 metadata record: {_describe(exc)}'
+            ) from None
         return None
 
 
@@ -793,8 +883,7 @@ def _load_metadata(path: Path) -> dict:
     except UnicodeDecodeError as exc:
         raise BagError(f'{path}: bag metadata is not UTF-8 text (byte {exc.start})') from None
     except yaml.YAMLError as exc:
-        raise BagError(f'{path}: bag metadata is not valid YAML ({_yaml_problem(exc)})') \
-            from None
+        raise BagError(f'{path}: bag metadata is not valid YAML ({_yaml_problem(exc)})') from None
     if not isinstance(doc, dict) or not isinstance(doc.get('rosbag2_bagfile_information'), dict):
         raise BagError(f'{path}: not rosbag2 metadata (no rosbag2_bagfile_information mapping)')
     return doc['rosbag2_bagfile_information']
@@ -807,13 +896,17 @@ def _parse_lost(where: str, value: Any) -> dict[str, int]:
     try:
         lost = json.loads(value) if isinstance(value, str) else value
     except json.JSONDecodeError as exc:
-        raise BagError(f'{where}: custom_data {MESSAGES_LOST_KEY} is not JSON ({exc.msg})') \
-            from None
+        raise BagError(
+            f'{where}: custom_data {MESSAGES_LOST_KEY} is not JSON ({exc.msg})'
+        ) from None
     if not isinstance(lost, dict) or not all(
-            isinstance(k, str) and isinstance(v, int) and not isinstance(v, bool) and v >= 0
-            for k, v in lost.items()):
-        raise BagError(f'{where}: custom_data {MESSAGES_LOST_KEY} must map topics to counts '
-                       f'>= 0, got {value!r}')
+        isinstance(k, str) and isinstance(v, int) and not isinstance(v, bool) and v >= 0
+        for k, v in lost.items()
+    ):
+        raise BagError(
+            f'{where}: custom_data {MESSAGES_LOST_KEY} must map topics to counts '
+            f'>= 0, got {value!r}'
+        )
     return dict(lost)
 
 
@@ -851,7 +944,8 @@ class BagReader:
             storage = meta.get('storage_identifier')
             if storage != 'mcap':
                 raise BagError(
-                    f'{meta_path}: storage_identifier is {storage!r}; only "mcap" is supported')
+                    f'{meta_path}: storage_identifier is {storage!r}; only "mcap" is supported'
+                )
             rel = meta.get('relative_file_paths') or []
             if not isinstance(rel, list) or not rel:
                 raise BagError(f'{meta_path}: relative_file_paths is empty or not a list')
@@ -859,12 +953,14 @@ class BagReader:
             missing = [str(p) for p in files if not p.is_file()]
             if missing:
                 raise BagError(
-                    f'{meta_path}: bag file(s) listed but missing: {", ".join(missing)}')
+                    f'{meta_path}: bag file(s) listed but missing: {", ".join(missing)}'
+                )
             return files
         files = sorted(p for p in self.path.glob('*.mcap') if p.is_file())
         if not files:
             raise BagError(
-                f'{self.path}: not a rosbag2 bag folder (no metadata.yaml and no .mcap file)')
+                f'{self.path}: not a rosbag2 bag folder (no metadata.yaml and no .mcap file)'
+            )
         return files
 
     # -- queries ------------------------------------------------------------------------
@@ -944,7 +1040,8 @@ class BagReader:
         if missing:
             raise BagError(
                 f'{self.path}: bag lacks required topic(s) {", ".join(missing)} '
-                f'(it has: {", ".join(sorted(have)) or "none"})')
+                f'(it has: {", ".join(sorted(have)) or "none"})'
+            )
 
     def require_ros2(self, topics: Optional[Iterable[str]] = None) -> None:
         """Raise BagError unless every topic (of ``topics``, default all) carries CDR
@@ -960,10 +1057,13 @@ class BagReader:
                     raise BagError(
                         f'{f.path}: topic {ch.topic} is not ROS 2 data (message encoding '
                         f'{ch.message_encoding!r}, schema encoding {encoding!r}; expected '
-                        f'cdr messages with a ros2msg schema)')
+                        f'cdr messages with a ros2msg schema)'
+                    )
                 if len(schema.name.split('/')) != 3 or schema.name.split('/')[1] != 'msg':
-                    raise BagError(f'{f.path}: topic {ch.topic} has schema {schema.name!r}, '
-                                   'not a ROS 2 message type name (pkg/msg/Type)')
+                    raise BagError(
+                        f'{f.path}: topic {ch.topic} has schema {schema.name!r}, '
+                        'not a ROS 2 message type name (pkg/msg/Type)'
+                    )
 
     def start_time_ns(self) -> Optional[int]:
         """Log time of the bag's first message on any topic (rosbag2's ``starting_time``),
@@ -989,9 +1089,16 @@ class BagReader:
         for f, raw in self._raw(topics):
             channel = f.channels[raw.channel_id]
             schema = f.schemas.get(channel.schema_id)
-            items.append(BagMessage(channel.topic, schema.name if schema is not None else '',
-                                    raw.log_time, raw.publish_time, raw.data))
-        items.sort(key=lambda m: m.log_time_ns)   # stable: ties keep the written order
+            items.append(
+                BagMessage(
+                    channel.topic,
+                    schema.name if schema is not None else '',
+                    raw.log_time,
+                    raw.publish_time,
+                    raw.data,
+                )
+            )
+        items.sort(key=lambda m: m.log_time_ns)  # stable: ties keep the written order
         yield from items
 
     def payloads(self, topics: Optional[Iterable[str]] = None) -> dict[str, TopicPayloads]:
@@ -1001,8 +1108,7 @@ class BagReader:
         datas: dict[str, list[bytes]] = {}
         places: dict[str, list[int]] = {}
         types = self.topics()
-        for name in (types if topics is None else [topics] if isinstance(topics, str)
-                     else topics):
+        for name in types if topics is None else [topics] if isinstance(topics, str) else topics:
             if name in types:
                 times[name], datas[name], places[name] = [], [], []
         n = 0
@@ -1045,7 +1151,8 @@ class BagReader:
             except Exception as exc:
                 raise BagError(
                     f'{f.path}: cannot build a decoder for {topic} '
-                    f'({schema.name if schema else "no schema"}): {exc}') from None
+                    f'({schema.name if schema else "no schema"}): {exc}'
+                ) from None
             self._decoder_cache[topic] = decoder
             return decoder
         raise BagError(f'{self.path}: no topic {topic}')
@@ -1060,7 +1167,8 @@ class BagReader:
             except Exception as exc:
                 raise BagError(
                     f'{self.path}: cannot decode a message on {message.topic} at '
-                    f'{message.log_time_ns} ns: {type(exc).__name__}: {exc}') from None
+                    f'{message.log_time_ns} ns: {type(exc).__name__}: {exc}'
+                ) from None
             yield message.topic, message.log_time_ns, value
 
     def close(self) -> None:
@@ -1080,22 +1188,25 @@ class BagReader:
 # Reindex
 # --------------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class ReindexReport:
     """What :func:`reindex` did to a bag."""
 
     path: Path
     already_indexed: bool
-    kept: dict[str, int]    # messages per topic in the rebuilt file
-    dropped: str            # what was not kept ('' when nothing)
+    kept: dict[str, int]  # messages per topic in the rebuilt file
+    dropped: str  # what was not kept ('' when nothing)
 
     def __str__(self) -> str:
         if self.already_indexed:
             return f'{self.path}: already indexed, left as it is'
         per_topic = ', '.join(f'{t} {n}' for t, n in self.kept.items()) or 'no topics'
         dropped = self.dropped or 'nothing'
-        return (f'{self.path}: reindexed: kept {sum(self.kept.values())} messages '
-                f'({per_topic}); dropped {dropped}')
+        return (
+            f'{self.path}: reindexed: kept {sum(self.kept.values())} messages '
+            f'({per_topic}); dropped {dropped}'
+        )
 
 
 def reindex(bag: PathLike) -> ReindexReport:
@@ -1137,45 +1248,61 @@ def reindex(bag: PathLike) -> ReindexReport:
                 meta = _load_metadata(meta_path)
             except BagError as exc:
                 dropped.append(f'the unreadable metadata.yaml ({exc})')
-        listed = [folder / Path(str(p)).name
-                  for p in (meta or {}).get('relative_file_paths') or []]
+        listed = [
+            folder / Path(str(p)).name for p in (meta or {}).get('relative_file_paths') or []
+        ]
         files = [p for p in listed if p.is_file()] or sorted(
-            p for p in folder.glob('*.mcap') if p.is_file())
+            p for p in folder.glob('*.mcap') if p.is_file()
+        )
         if len(files) != 1:
-            raise BagError(f'{folder}: reindex needs exactly one .mcap file in the bag, '
-                           f'found {len(files)}')
+            raise BagError(
+                f'{folder}: reindex needs exactly one .mcap file in the bag, found {len(files)}'
+            )
     else:
         raise BagError(f'{path}: no such bag folder or .mcap file')
     source = _McapFile(files[0])
     if not source.unfinished:
         return ReindexReport(path, True, {}, '')
-    messages = list(source.walk(None))   # fills source.channels/schemas on the way
+    messages = list(source.walk(None))  # fills source.channels/schemas on the way
     if source.tail:
         dropped.append(source.tail)
     custom = dict((meta or {}).get('custom_data') or {})
     lost = _parse_lost(str(meta_path), custom.pop(MESSAGES_LOST_KEY, None))
     # in the bag's folder, so the replacement below is a rename on one file system
     tmp_dir = folder / f'.{files[0].name}.reindex.tmp'
-    shutil.rmtree(tmp_dir, ignore_errors=True)   # left over from a reindex that was killed
+    shutil.rmtree(tmp_dir, ignore_errors=True)  # left over from a reindex that was killed
     try:
         writer = BagWriter(tmp_dir, storage_filename=files[0].name, custom_data=custom)
         try:
             topic_of = {}
             for cid, channel in sorted(source.channels.items()):
                 schema = source.schemas.get(channel.schema_id)
-                if channel.message_encoding != 'cdr' or schema is None \
-                        or schema.encoding != 'ros2msg':
-                    raise BagError(f'{files[0]}: topic {channel.topic} is not cdr/ros2msg '
-                                   'data; reindex handles ROS 2 bags only')
-                writer.add_topic(channel.topic, schema.name,
-                                 channel.metadata.get('offered_qos_profiles', ''),
-                                 channel.metadata.get('topic_type_hash', ''),
-                                 definition=schema.data.decode('utf-8'))
+                if (
+                    channel.message_encoding != 'cdr'
+                    or schema is None
+                    or schema.encoding != 'ros2msg'
+                ):
+                    raise BagError(
+                        f'{files[0]}: topic {channel.topic} is not cdr/ros2msg '
+                        'data; reindex handles ROS 2 bags only'
+                    )
+                writer.add_topic(
+                    channel.topic,
+                    schema.name,
+                    channel.metadata.get('offered_qos_profiles', ''),
+                    channel.metadata.get('topic_type_hash', ''),
+                    definition=schema.data.decode('utf-8'),
+                )
                 topic_of[cid] = channel.topic
             _add_listed_empty_topics(writer, meta, dropped)
             for raw in messages:
-                writer.write(topic_of[raw.channel_id], raw.data, raw.log_time,
-                             raw.publish_time, sequence=raw.sequence)
+                writer.write(
+                    topic_of[raw.channel_id],
+                    raw.data,
+                    raw.log_time,
+                    raw.publish_time,
+                    sequence=raw.sequence,
+                )
             for topic, count in lost.items():
                 if topic in writer.topics:
                     writer.set_lost(topic, count)
@@ -1204,8 +1331,11 @@ def _add_listed_empty_topics(writer: BagWriter, meta: Optional[dict], dropped: l
         name, type_name = topic_meta.get('name'), topic_meta.get('type')
         qos = topic_meta.get('offered_qos_profiles') or []
         try:
-            writer.add_topic(str(name), str(type_name),
-                             yaml.safe_dump(qos, sort_keys=False) if qos else '',
-                             str(topic_meta.get('type_description_hash') or ''))
+            writer.add_topic(
+                str(name),
+                str(type_name),
+                yaml.safe_dump(qos, sort_keys=False) if qos else '',
+                str(topic_meta.get('type_description_hash') or ''),
+            )
         except (ValueError, MessageDefinitionNotFound) as exc:
             dropped.append(f'topic {name} of metadata.yaml ({exc})')

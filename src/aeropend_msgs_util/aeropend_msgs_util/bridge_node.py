@@ -61,11 +61,14 @@ TIME_PERIOD_NS = 20_000_000
 
 def _qos(offers) -> QoSProfile:
     latched = bool(offers) and all(
-        o.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
+        o.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers
+    )
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=DEPTH,
         reliability=ReliabilityPolicy.RELIABLE if latched else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
 
 
 class _Subscriptions:
@@ -90,19 +93,36 @@ class _Subscriptions:
 
 
 class BridgeNode(ValidatedParameters, Node):
-
     def __init__(self, **kwargs):
         sanitize_overrides(kwargs)
         super().__init__('bridge', **kwargs)
-        p = self.declare_validated([
-            Spec('host', '127.0.0.1', 'address to serve on (127.0.0.1: this host only)',
-                 read_only=True, check=lambda v: None if v.strip() else
-                 "'host' must not be empty"),
-            Spec('port', 8765, 'TCP port to serve on; 0: any free port (logged)', min=0,
-                 max=65535, read_only=True),
-            Spec('backlog', 1024, 'messages kept per client before the oldest is dropped',
-                 min=1, max=1_000_000, read_only=True),
-        ])
+        p = self.declare_validated(
+            [
+                Spec(
+                    'host',
+                    '127.0.0.1',
+                    'address to serve on (127.0.0.1: this host only)',
+                    read_only=True,
+                    check=lambda v: None if v.strip() else "'host' must not be empty",
+                ),
+                Spec(
+                    'port',
+                    8765,
+                    'TCP port to serve on; 0: any free port (logged)',
+                    min=0,
+                    max=65535,
+                    read_only=True,
+                ),
+                Spec(
+                    'backlog',
+                    1024,
+                    'messages kept per client before the oldest is dropped',
+                    min=1,
+                    max=1_000_000,
+                    read_only=True,
+                ),
+            ]
+        )
         self.topics = TopicSelection(self, 'serve')
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
         self.set_sim_time = follow_sim_time(self)
@@ -110,21 +130,26 @@ class BridgeNode(ValidatedParameters, Node):
         self.listener = _Subscriptions()
         try:
             self.server = foxglove.start_server(
-                name=f'aeropend {self.get_namespace()}', host=p['host'], port=p['port'],
+                name=f'aeropend {self.get_namespace()}',
+                host=p['host'],
+                port=p['port'],
                 capabilities=[Capability.Time] if self.sim_time else [],
-                server_listener=self.listener, supported_encodings=['cdr'],
-                context=self.foxglove, message_backlog_size=p['backlog'])
-        except Exception as exc:   # the SDK says why (address in use, not an address)
+                server_listener=self.listener,
+                supported_encodings=['cdr'],
+                context=self.foxglove,
+                message_backlog_size=p['backlog'],
+            )
+        except Exception as exc:  # the SDK says why (address in use, not an address)
             super().destroy_node()
-            raise ParameterError(f"cannot serve on {p['host']}:{p['port']}: {exc}") from None
+            raise ParameterError(f'cannot serve on {p["host"]}:{p["port"]}: {exc}') from None
         try:
             self._start(p)
         except BaseException:
-            self.destroy_node()   # (the server too)
+            self.destroy_node()  # (the server too)
             raise
 
     def _start(self, p) -> None:
-        self.url = f"ws://{p['host']}:{self.server.port}"
+        self.url = f'ws://{p["host"]}:{self.server.port}'
         self.channels: dict[str, foxglove.Channel] = {}
         self._subs: dict = {}
         self.forwarded: dict[str, int] = {}
@@ -135,17 +160,25 @@ class BridgeNode(ValidatedParameters, Node):
         self._time_sent = -TIME_PERIOD_NS
         self._log = Throttle(self.get_logger())
         self._discover()
-        self._timer = self.create_timer(DISCOVERY_PERIOD_S, self._discover,
-                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.diagnostics = Diagnostics(self, lambda: {
-            'url': self.url, 'channels': len(self.channels),
-            'subscriptions': self.client_subscriptions,
-            **{f'{t} forwarded': n for t, n in sorted(self.forwarded.items())},
-            **{f'{t} lost before the bridge': n for t, n in sorted(self.lost.items()) if n},
-            **({'clock samples not read': self.bad_clock} if self.bad_clock else {})})
-        self.get_logger().info(f'serving {self.topics} on {self.url} (Foxglove WebSocket '
-                               f'protocol, {SUBPROTOCOL}); in Foxglove: Open connection > '
-                               f'Foxglove WebSocket > {self.url}')
+        self._timer = self.create_timer(
+            DISCOVERY_PERIOD_S, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
+        self.diagnostics = Diagnostics(
+            self,
+            lambda: {
+                'url': self.url,
+                'channels': len(self.channels),
+                'subscriptions': self.client_subscriptions,
+                **{f'{t} forwarded': n for t, n in sorted(self.forwarded.items())},
+                **{f'{t} lost before the bridge': n for t, n in sorted(self.lost.items()) if n},
+                **({'clock samples not read': self.bad_clock} if self.bad_clock else {}),
+            },
+        )
+        self.get_logger().info(
+            f'serving {self.topics} on {self.url} (Foxglove WebSocket '
+            f'protocol, {SUBPROTOCOL}); in Foxglove: Open connection > '
+            f'Foxglove WebSocket > {self.url}'
+        )
 
     @property
     def client_subscriptions(self) -> int:
@@ -155,8 +188,7 @@ class BridgeNode(ValidatedParameters, Node):
     def watched(self, topic: str) -> bool:
         """Whether a client is subscribed to ``topic``'s channel."""
         channel = self.channels.get(self.resolve_topic_name(topic))
-        return channel is not None and any(c == channel.id()
-                                           for _, c in self.listener.pairs())
+        return channel is not None and any(c == channel.id() for _, c in self.listener.pairs())
 
     def not_served(self, topics) -> Optional[str]:
         """The first of ``topics`` the bridge does not serve yet (no channel, or its
@@ -171,37 +203,52 @@ class BridgeNode(ValidatedParameters, Node):
         for name, type_name in self.topics.new_topics():
             try:
                 msg_type = import_message(type_name)
-                schema = foxglove.Schema(name=type_name, encoding='ros2msg',
-                                         data=message_definition(type_name).encode())
-            except Exception as exc:   # a type not installed here, a .msg file missing
+                schema = foxglove.Schema(
+                    name=type_name, encoding='ros2msg', data=message_definition(type_name).encode()
+                )
+            except Exception as exc:  # a type not installed here, a .msg file missing
                 self.get_logger().error(f'cannot serve {name} ({type_name}): {exc}')
                 continue
-            self.channels[name] = foxglove.Channel(name, schema=schema,
-                                                   message_encoding='cdr',
-                                                   context=self.foxglove)
+            self.channels[name] = foxglove.Channel(
+                name, schema=schema, message_encoding='cdr', context=self.foxglove
+            )
             self.forwarded[name] = self.lost[name] = 0
             is_clock = name == self.topics.clock_topic
             self._subs[name] = self.create_subscription(
-                msg_type, name, with_message_info(
-                    lambda data, info, n=name, c=is_clock: self._forward(n, data, info, c)),
-                _qos(self.get_publishers_info_by_topic(name)), raw=True)
+                msg_type,
+                name,
+                with_message_info(
+                    lambda data, info, n=name, c=is_clock: self._forward(n, data, info, c)
+                ),
+                _qos(self.get_publishers_info_by_topic(name)),
+                raw=True,
+            )
             self.get_logger().info(f'serving {name} [{type_name}]')
-        if self.sim_time and self._sim_now is None and \
-                self.topics.clock_topic not in self._subs and \
-                not self.topics.wanted(self.topics.clock_topic):
+        if (
+            self.sim_time
+            and self._sim_now is None
+            and self.topics.clock_topic not in self._subs
+            and not self.topics.wanted(self.topics.clock_topic)
+        ):
             # log times need the clock even when it is not served
             from rosgraph_msgs.msg import Clock as ClockMsg
+
             self._subs[self.topics.clock_topic] = self.create_subscription(
-                ClockMsg, self.topics.clock_topic, with_message_info(
-                    lambda data, info: self._tick(data)), _qos([]), raw=True)
+                ClockMsg,
+                self.topics.clock_topic,
+                with_message_info(lambda data, info: self._tick(data)),
+                _qos([]),
+                raw=True,
+            )
 
     def _tick(self, data: bytes) -> None:
         try:
             ns = decode_clock(data)
-        except CdrError as exc:   # forwarded as it is; the time is not taken from it
+        except CdrError as exc:  # forwarded as it is; the time is not taken from it
             self.bad_clock += 1
-            self._log.warn('clock', f'{self.topics.clock_topic}: not a Clock ({exc}); '
-                           f'{self.bad_clock} so far')
+            self._log.warn(
+                'clock', f'{self.topics.clock_topic}: not a Clock ({exc}); {self.bad_clock} so far'
+            )
             return
         self._sim_now = ns
         self.set_sim_time(ns)
@@ -214,11 +261,17 @@ class BridgeNode(ValidatedParameters, Node):
         last = self._sequences.get(topic)
         if seq is not None:
             self._sequences[topic] = seq
-            if last is not None and seq > last + 1 and \
-                    self._subs[topic].get_publisher_count() == 1:
+            if (
+                last is not None
+                and seq > last + 1
+                and self._subs[topic].get_publisher_count() == 1
+            ):
                 self.lost[topic] += seq - last - 1
-                self._log.warn(f'lost:{topic}', f'{topic}: {seq - last - 1} message(s) lost '
-                               f'before reaching the bridge; {self.lost[topic]} so far')
+                self._log.warn(
+                    f'lost:{topic}',
+                    f'{topic}: {seq - last - 1} message(s) lost '
+                    f'before reaching the bridge; {self.lost[topic]} so far',
+                )
         if is_clock and self.sim_time:
             self._tick(data)
         # (with sim time, what comes before the first /clock goes out at time 0)

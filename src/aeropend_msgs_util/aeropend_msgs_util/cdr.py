@@ -55,7 +55,7 @@ JOINT_STATE_ARRAYS = ('position', 'velocity', 'effort')
 
 #: Representation identifier of little-endian CDR (the first two header bytes).
 CDR_LE = b'\x00\x01'
-_HEADER = 4                  # encapsulation header; alignment counts from its end
+_HEADER = 4  # encapsulation header; alignment counts from its end
 _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
 _I32 = struct.Struct('<i')
@@ -84,29 +84,31 @@ class JointStateColumn(NamedTuple):
     ``complete[i]`` (the message had at least ``width``); NaN elsewhere.
     """
 
-    sec: np.ndarray        # int64
-    nanosec: np.ndarray    # int64
-    values: np.ndarray     # (n, width) float64
-    complete: np.ndarray   # (n,) bool
+    sec: np.ndarray  # int64
+    nanosec: np.ndarray  # int64
+    values: np.ndarray  # (n, width) float64
+    complete: np.ndarray  # (n,) bool
 
 
 class _Layout(NamedTuple):
     """Where things are in one serialized JointState."""
 
-    structure: list[tuple[int, int]]      # byte ranges of header id, lengths, string bytes
-    arrays: dict[str, tuple[int, int]]    # field -> (offset of the first float64, count)
+    structure: list[tuple[int, int]]  # byte ranges of header id, lengths, string bytes
+    arrays: dict[str, tuple[int, int]]  # field -> (offset of the first float64, count)
 
 
 # --------------------------------------------------------------------------------------
 # Decoding one message
 # --------------------------------------------------------------------------------------
 
+
 def _check_header(data: bytes, type_name: str) -> None:
     if len(data) < _HEADER:
         raise CdrError(f'{type_name}: {len(data)} bytes, shorter than the CDR header')
     if data[:2] != CDR_LE:
-        raise CdrError(f'{type_name}: encapsulation {data[:2].hex()} is not little-endian '
-                       f'CDR (0001)')
+        raise CdrError(
+            f'{type_name}: encapsulation {data[:2].hex()} is not little-endian CDR (0001)'
+        )
 
 
 def _aligned(pos: int, size: int) -> int:
@@ -126,11 +128,12 @@ def _string(data: bytes, pos: int, structure: list, what: str) -> tuple[str, int
     length = _u32(data, pos, what)
     end = pos + 4 + length
     if end > len(data):
-        raise CdrError(f'truncated at byte {len(data)}: {what} of {length} bytes '
-                       f'starts at byte {pos + 4}')
+        raise CdrError(
+            f'truncated at byte {len(data)}: {what} of {length} bytes starts at byte {pos + 4}'
+        )
     structure.append((pos, end))
     # length counts the NUL; a zero length (no NUL at all) is an empty string too
-    raw = data[pos + 4:end - 1] if length else b''
+    raw = data[pos + 4 : end - 1] if length else b''
     try:
         return raw.decode('utf-8'), end
     except UnicodeDecodeError as exc:
@@ -158,17 +161,19 @@ def _parse_joint_state(data: bytes) -> tuple[JointStateFields, _Layout]:
         count = _u32(data, pos, f'{field} length')
         structure.append((pos, pos + 4))
         pos += 4
-        if count:   # an empty sequence is not followed by alignment padding
+        if count:  # an empty sequence is not followed by alignment padding
             pos = _aligned(pos, 8)
         end = pos + 8 * count
         if end > len(data):
-            raise CdrError(f'truncated at byte {len(data)}: {field} of {count} float64 '
-                           f'starts at byte {pos}')
+            raise CdrError(
+                f'truncated at byte {len(data)}: {field} of {count} float64 starts at byte {pos}'
+            )
         arrays[field] = np.frombuffer(data, '<f8', count, pos).astype(np.float64)
         offsets[field] = (pos, count)
         pos = end
-    fields = JointStateFields(sec, nanosec, frame_id, names, arrays['position'],
-                              arrays['velocity'], arrays['effort'])
+    fields = JointStateFields(
+        sec, nanosec, frame_id, names, arrays['position'], arrays['velocity'], arrays['effort']
+    )
     return fields, _Layout(structure, offsets)
 
 
@@ -213,19 +218,26 @@ def joint_value(data: bytes, joint: str, field: str) -> tuple[int, float | None,
     exception.
     """
     try:
-        if data[:2] == CDR_LE and data[12:17] == _EMPTY_FRAME and \
-                data[20:34] == _PIVOT_ONLY and joint == PIVOT:
+        if (
+            data[:2] == CDR_LE
+            and data[12:17] == _EMPTY_FRAME
+            and data[20:34] == _PIVOT_ONLY
+            and joint == PIVOT
+        ):
             sec, nanosec = _STAMP.unpack_from(data, _HEADER)
             pos, index = 36, _FIELD_INDEX[field]
-            for i in range(3):          # position, velocity, effort, each from a 4-aligned pos
+            for i in range(3):  # position, velocity, effort, each from a 4-aligned pos
                 count = _U32.unpack_from(data, pos)[0]
                 pos += 4
                 if count:
                     pos += (-(pos - _HEADER)) % 8
                 if i == index:
                     if count < 1:
-                        return sec * 1_000_000_000 + nanosec, None, f'no {field} for ' \
-                            f'joint {joint!r}'
+                        return (
+                            sec * 1_000_000_000 + nanosec,
+                            None,
+                            f'no {field} for joint {joint!r}',
+                        )
                     return sec * 1_000_000_000 + nanosec, _F64.unpack_from(data, pos)[0], None
                 pos += 8 * count
                 pos += (-(pos - _HEADER)) % 4
@@ -268,6 +280,7 @@ def decode_string(data: bytes) -> str:
 # --------------------------------------------------------------------------------------
 # Decoding a topic at once
 # --------------------------------------------------------------------------------------
+
 
 def _same_length_rows(payloads: Sequence[bytes], indexes: np.ndarray, length: int) -> np.ndarray:
     """The messages at ``indexes`` (all ``length`` bytes long) as an (n, length) uint8 array."""
@@ -325,7 +338,7 @@ def joint_state_column(payloads: Sequence[bytes], field: str, width: int) -> Joi
     nanosec[batch] = np.ascontiguousarray(rows[:, 8:12]).view('<u4')[:, 0]
     offset, count = layout.arrays[field]
     if count >= width:
-        values[batch] = np.ascontiguousarray(rows[:, offset:offset + 8 * width]).view('<f8')
+        values[batch] = np.ascontiguousarray(rows[:, offset : offset + 8 * width]).view('<f8')
         complete[batch] = True
     others = np.ones(n, bool)
     others[batch] = False
@@ -359,6 +372,7 @@ def string_column(payloads: Iterable[bytes]) -> list[str]:
 # Encoding (test and benchmark bags)
 # --------------------------------------------------------------------------------------
 
+
 class _Encoder:
     """Appends CDR fields, aligned from the end of the header, zero padded."""
 
@@ -385,9 +399,16 @@ class _Encoder:
             self.buf += values.tobytes()
 
 
-def encode_joint_state(sec: int, nanosec: int, *, frame_id: str = '',
-                       name: Sequence[str] = (), position=(), velocity=(),
-                       effort=()) -> bytes:
+def encode_joint_state(
+    sec: int,
+    nanosec: int,
+    *,
+    frame_id: str = '',
+    name: Sequence[str] = (),
+    position=(),
+    velocity=(),
+    effort=(),
+) -> bytes:
     """CDR of one ``sensor_msgs/msg/JointState``, byte for byte what mcap_ros2 writes."""
     enc = _Encoder()
     enc.buf += _STAMP.pack(sec, nanosec)

@@ -38,9 +38,12 @@ from .streams import DUPLICATE, HELD, NEW_TIMELINE, StampTimeline, Tally, Writer
 LAG_BOUNDS_MS = (50, 100, 200, 500)
 _LAG_MIN_NS = LAG_BOUNDS_MS[0] * 1_000_000
 
-_TWO_ARGUMENTS = inspect.Signature([
-    inspect.Parameter('msg', inspect.Parameter.POSITIONAL_ONLY),
-    inspect.Parameter('info', inspect.Parameter.POSITIONAL_ONLY)])
+_TWO_ARGUMENTS = inspect.Signature(
+    [
+        inspect.Parameter('msg', inspect.Parameter.POSITIONAL_ONLY),
+        inspect.Parameter('info', inspect.Parameter.POSITIONAL_ONLY),
+    ]
+)
 
 
 def count_lag(tally: Tally, lag_ns: int, reason: str) -> None:
@@ -97,14 +100,23 @@ class GuardedInput:
         How the stream is named in logs and counters (default: the topic).
     """
 
-    def __init__(self, node, msg_type, topic: str, qos, *,
-                 read: Callable[[bytes], tuple[int, Any, Optional[str]]],
-                 on_sample: Callable[[int, Any], None],
-                 on_new_timeline: Callable[[int], None] = lambda stamp: None,
-                 clock_ns: Optional[Callable[[], Optional[int]]] = None,
-                 ordered: bool = True, deadline_s: Optional[float] = None,
-                 name: Optional[str] = None, writer_handover_s: float = 0.1,
-                 confirm: int = 3) -> None:
+    def __init__(
+        self,
+        node,
+        msg_type,
+        topic: str,
+        qos,
+        *,
+        read: Callable[[bytes], tuple[int, Any, Optional[str]]],
+        on_sample: Callable[[int, Any], None],
+        on_new_timeline: Callable[[int], None] = lambda stamp: None,
+        clock_ns: Optional[Callable[[], Optional[int]]] = None,
+        ordered: bool = True,
+        deadline_s: Optional[float] = None,
+        name: Optional[str] = None,
+        writer_handover_s: float = 0.1,
+        confirm: int = 3,
+    ) -> None:
         self.node, self.msg_type = node, msg_type
         self.read, self.on_sample, self.on_new_timeline = read, on_sample, on_new_timeline
         self.clock_ns, self.ordered = clock_ns, ordered
@@ -112,14 +124,15 @@ class GuardedInput:
         self.timeline = StampTimeline(confirm=confirm)
         self.writer = WriterTracker(handover_s=writer_handover_s)
         self.tally = Tally()
-        self.lags = Tally()   # samples that arrived late, by bound (not refusals)
+        self.lags = Tally()  # samples that arrived late, by bound (not refusals)
         self.admitted = 0
-        self.newest_seen: Optional[int] = None   # newest plausible stamp, held or admitted
+        self.newest_seen: Optional[int] = None  # newest plausible stamp, held or admitted
         self.peers: list[GuardedInput] = []
         self._started_over = False
         self.log = Throttle(node.get_logger())
-        self.sub = node.create_subscription(msg_type, topic, with_message_info(self._on_message),
-                                            qos, raw=True)
+        self.sub = node.create_subscription(
+            msg_type, topic, with_message_info(self._on_message), qos, raw=True
+        )
         self.name = name or self.sub.topic_name
 
     # -- counters -------------------------------------------------------------------------
@@ -139,9 +152,10 @@ class GuardedInput:
     def refuse(self, reason: str, detail: str, n: int = 1) -> None:
         """Count ``n`` refused samples under ``reason`` and say so (throttled)."""
         self.tally.add(reason, n)
-        self.log.warn(f'{self.name}:{reason}',
-                      f'{self.name}: sample refused ({reason}): {detail}; '
-                      f'{self.tally[reason]} so far')
+        self.log.warn(
+            f'{self.name}:{reason}',
+            f'{self.name}: sample refused ({reason}): {detail}; {self.tally[reason]} so far',
+        )
 
     # -- the stream -----------------------------------------------------------------------
     def _on_message(self, data: bytes, info: dict) -> None:
@@ -167,7 +181,7 @@ class GuardedInput:
         for d, i in batch:
             self._started_over = False
             samples = self._admit(d, i, deliver=False)
-            if self._started_over:   # the node started over: what came before is the past
+            if self._started_over:  # the node started over: what came before is the past
                 self.tally.add('dropped (late)', len(admitted))
                 admitted.clear()
             for sample in samples:
@@ -187,8 +201,11 @@ class GuardedInput:
             count_lag(self.lags, lag, 'arrived over {} ms late')
         seq = info.get('publication_sequence_number') if info else None
         if not self.writer.admit(seq, time.monotonic(), self.sub.get_publisher_count):
-            self.refuse('second writer', f'{self.sub.get_publisher_count()} writers on '
-                        f'{self.sub.topic_name}; following the first one')
+            self.refuse(
+                'second writer',
+                f'{self.sub.get_publisher_count()} writers on '
+                f'{self.sub.topic_name}; following the first one',
+            )
             return []
         stamp, value, reason = self.read(data)
         if reason is not None:
@@ -218,23 +235,30 @@ class GuardedInput:
 
     def _judge(self, admission, this: list, before: Optional[int], deliver: bool) -> list:
         if admission.refused:
-            self.refuse('stamp out of line', f'{admission.refused} held sample(s) of a '
-                        f'false jump refused: the timeline goes on', admission.refused)
+            self.refuse(
+                'stamp out of line',
+                f'{admission.refused} held sample(s) of a '
+                f'false jump refused: the timeline goes on',
+                admission.refused,
+            )
         if admission.verdict == DUPLICATE:
             self.tally.add('duplicate')
             return []
         if admission.verdict == HELD:
             held = self.timeline.held[-1][0]
-            self.log.warn(f'{self.name}:held',
-                          f'{self.name}: stamp {held / 1e9:.9g} s is out of line with '
-                          f'{before / 1e9:.9g} s: held until the clock or '
-                          f'{self.timeline.confirm} samples confirm it')
+            self.log.warn(
+                f'{self.name}:held',
+                f'{self.name}: stamp {held / 1e9:.9g} s is out of line with '
+                f'{before / 1e9:.9g} s: held until the clock or '
+                f'{self.timeline.confirm} samples confirm it',
+            )
             return []
         samples = admission.released or this
         if admission.verdict == NEW_TIMELINE:
             self.node.get_logger().warning(
                 f'{self.name}: new timeline from t = {samples[0][0] / 1e9:.9g} s (the '
-                f'stream was at {before / 1e9:.9g} s): starting over')
+                f'stream was at {before / 1e9:.9g} s): starting over'
+            )
             self._started_over = True
             self.on_new_timeline(samples[0][0])
         self.admitted += len(samples)
@@ -274,7 +298,7 @@ class SimTime:
         self.resolution_ns = resolution_ns
         self.applied: Optional[int] = None
         if self.active:
-            node._time_source.detach_node()   # (rclpy has no public switch for it)
+            node._time_source.detach_node()  # (rclpy has no public switch for it)
             self.clock = node.get_clock()
 
     def __call__(self, ns: int) -> None:
@@ -283,6 +307,7 @@ class SimTime:
             return
         from rclpy.clock_type import ClockType
         from rclpy.time import Time
+
         self.applied = ns
         self.clock.set_ros_time_override(Time(nanoseconds=ns, clock_type=ClockType.ROS_TIME))
 

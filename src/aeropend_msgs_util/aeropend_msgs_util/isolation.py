@@ -20,7 +20,7 @@ from pathlib import Path
 DOMAINS = range(10, 100)
 LOCK_DIR = Path(tempfile.gettempdir()) / 'aeropend-domains'
 
-_held: dict[int, int] = {}   # domain id -> open lock file descriptor
+_held: dict[int, int] = {}  # domain id -> open lock file descriptor
 
 
 def claim_domain(start: int | None = None) -> int:
@@ -40,8 +40,10 @@ def claim_domain(start: int | None = None) -> int:
             continue
         _held[domain] = fd
         return domain
-    raise RuntimeError(f'no free ROS domain id in {DOMAINS.start}..{DOMAINS.stop - 1}: '
-                       f'{len(DOMAINS)} aeropend runs at once on this host?')
+    raise RuntimeError(
+        f'no free ROS domain id in {DOMAINS.start}..{DOMAINS.stop - 1}: '
+        f'{len(DOMAINS)} aeropend runs at once on this host?'
+    )
 
 
 def release_domain(domain: int) -> None:

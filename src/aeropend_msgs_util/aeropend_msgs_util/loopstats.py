@@ -39,20 +39,19 @@ def _bin(latency_ns: int) -> int:
 
 def _edge_us(i: int) -> float:
     """Upper edge of bin ``i`` [µs] (a percentile is reported as its bin's upper edge)."""
-    return _LOW_NS * _RATIO ** i / 1e3
+    return _LOW_NS * _RATIO**i / 1e3
 
 
 class LoopStats:
-
     def __init__(self, window: int = 1 << 16) -> None:
         self.window = int(window)
-        self.sent = np.zeros(self.window, dtype=np.int64)      # publish time by k % window
+        self.sent = np.zeros(self.window, dtype=np.int64)  # publish time by k % window
         self.sent_k = np.full(self.window, -1, dtype=np.int64)  # which k that slot holds
         self.hist = np.zeros(BINS, dtype=np.int64)
         self.published = 0
         self.on_time = 0
         self.max_ns = 0
-        self._answered_k = -1   # newest k answered (each k counted once)
+        self._answered_k = -1  # newest k answered (each k counted once)
 
     def published_sample(self, k: int, wall_ns: int) -> None:
         i = k % self.window
@@ -64,7 +63,7 @@ class LoopStats:
         ``current_k`` (late if it had already moved on)."""
         i = k % self.window
         if self.sent_k[i] != k or k <= self._answered_k:
-            return   # a sample older than the window, or one already answered
+            return  # a sample older than the window, or one already answered
         self._answered_k = k
         latency = int(wall_ns - self.sent[i])
         self.hist[_bin(latency)] += 1
@@ -75,13 +74,18 @@ class LoopStats:
 
     def snapshot(self) -> dict:
         """The cumulative counts, as ``diagnostics`` carries them (all plain numbers)."""
-        return {'published': self.published, 'on_time': self.on_time,
-                'max_us': self.max_ns / 1e3, 'hist': ' '.join(map(str, self.hist.tolist()))}
+        return {
+            'published': self.published,
+            'on_time': self.on_time,
+            'max_us': self.max_ns / 1e3,
+            'hist': ' '.join(map(str, self.hist.tolist())),
+        }
 
     @staticmethod
     def _counts(now: dict, since: Optional[dict]) -> np.ndarray:
         def hist(s):
             return np.array([int(x) for x in str(s['hist']).split()], dtype=np.int64)
+
         return hist(now) - (hist(since) if since else 0)
 
     @staticmethod
@@ -92,9 +96,11 @@ class LoopStats:
         published = int(now['published']) - (int(since['published']) if since else 0)
         on_time = int(now['on_time']) - (int(since['on_time']) if since else 0)
         counts = LoopStats._counts(now, since)
-        out = {'samples': published,
-               'late_fraction': 1.0 - on_time / published if published > 0 else None,
-               'max_us': float(now['max_us'])}
+        out = {
+            'samples': published,
+            'late_fraction': 1.0 - on_time / published if published > 0 else None,
+            'max_us': float(now['max_us']),
+        }
         total = int(counts.sum())
         if total:
             cumulative = np.cumsum(counts)
@@ -170,22 +176,26 @@ class LoopHeadroom:
     @classmethod
     def between(cls, since: Optional[Mapping], now: Mapping) -> 'LoopHeadroom':
         """The stretch from ``since`` (None: from the start of the run) to ``now``."""
+
         def loop(values):
-            return {k[len('loop '):]: v for k, v in values.items() if k.startswith('loop ')}
+            return {k[len('loop ') :]: v for k, v in values.items() if k.startswith('loop ')}
+
         a, b = loop(now), loop(since) if since is not None else None
         f = LoopStats.figures(a, b)
         before = since if since is not None else {}
         p50, p99, longest = f.get('p50_us'), f.get('p99_us'), f.get('longest_us')
-        return cls(rate_hz=_number(now, 'rate', math.nan),
-                   sim_s=_number(now, 't') - _number(before, 't'),
-                   samples=f['samples'], late_fraction=f['late_fraction'],
-                   p50_ms=None if p50 is None else p50 / 1e3,
-                   p99_ms=None if p99 is None else p99 / 1e3,
-                   longest_ms=None if longest is None else longest / 1e3,
-                   fail_safe_fraction=LoopStats.fraction_later(a, b, FAIL_SAFE_S * 1e6),
-                   late_ticks=int(_number(now, 'late ticks') - _number(before, 'late ticks')),
-                   skipped_s=_number(now, 'sim time skipped')
-                   - _number(before, 'sim time skipped'))
+        return cls(
+            rate_hz=_number(now, 'rate', math.nan),
+            sim_s=_number(now, 't') - _number(before, 't'),
+            samples=f['samples'],
+            late_fraction=f['late_fraction'],
+            p50_ms=None if p50 is None else p50 / 1e3,
+            p99_ms=None if p99 is None else p99 / 1e3,
+            longest_ms=None if longest is None else longest / 1e3,
+            fail_safe_fraction=LoopStats.fraction_later(a, b, FAIL_SAFE_S * 1e6),
+            late_ticks=int(_number(now, 'late ticks') - _number(before, 'late ticks')),
+            skipped_s=_number(now, 'sim time skipped') - _number(before, 'sim time skipped'),
+        )
 
     def shortfall(self, stalls: bool = True, tail: bool = True) -> list[str]:
         """Why the machine did not hold the loop's rate over this stretch (empty: it
@@ -200,28 +210,40 @@ class LoopHeadroom:
         if stalls and self.skipped_s > 0:
             out.append(f'the plant stalled and skipped {self.skipped_s:.3f} s of sim time')
         if self.p50_ms is not None and self.p50_ms * 1e-3 * self.rate_hz > MAX_P50_PERIODS:
-            out.append(f'the median torque came {self.p50_ms:.1f} ms after its sample '
-                       f'({self.p50_ms * 1e-3 * self.rate_hz:.1f} periods; bound '
-                       f'{MAX_P50_PERIODS:g})')
+            out.append(
+                f'the median torque came {self.p50_ms:.1f} ms after its sample '
+                f'({self.p50_ms * 1e-3 * self.rate_hz:.1f} periods; bound '
+                f'{MAX_P50_PERIODS:g})'
+            )
         if tail and self.longest_ms is not None and self.longest_ms > MAX_ANSWER_S * 1e3:
-            out.append(f'a torque came {self.longest_ms:.0f} ms after its sample (bound '
-                       f'{MAX_ANSWER_S * 1e3:g} ms)')
-        if tail and self.fail_safe_fraction is not None and \
-                self.fail_safe_fraction > MAX_FAIL_SAFE_FRACTION:
-            out.append(f'{self.fail_safe_fraction:.1%} of the torques came over '
-                       f'{FAIL_SAFE_S * 1e3:g} ms after their sample (bound '
-                       f'{MAX_FAIL_SAFE_FRACTION:.0%})')
+            out.append(
+                f'a torque came {self.longest_ms:.0f} ms after its sample (bound '
+                f'{MAX_ANSWER_S * 1e3:g} ms)'
+            )
+        if (
+            tail
+            and self.fail_safe_fraction is not None
+            and self.fail_safe_fraction > MAX_FAIL_SAFE_FRACTION
+        ):
+            out.append(
+                f'{self.fail_safe_fraction:.1%} of the torques came over '
+                f'{FAIL_SAFE_S * 1e3:g} ms after their sample (bound '
+                f'{MAX_FAIL_SAFE_FRACTION:.0%})'
+            )
         return out
 
     def describe(self) -> str:
         """The figures in one line."""
+
         def ms(x):
             return 'none' if x is None else f'{x:.1f} ms'
+
         late = 'none' if self.late_fraction is None else f'{self.late_fraction:.0%}'
-        over = ('none' if self.fail_safe_fraction is None
-                else f'{self.fail_safe_fraction:.1%}')
-        return (f'{self.samples} samples at {self.rate_hz:g} Hz over {self.sim_s:.1f} s: '
-                f'{late} of periods late, sensor to actuator p50 {ms(self.p50_ms)}, p99 '
-                f'{ms(self.p99_ms)}, slowest {ms(self.longest_ms)}, {over} over '
-                f'{FAIL_SAFE_S * 1e3:g} ms; {self.late_ticks} late ticks; '
-                f'{self.skipped_s:.3f} s skipped')
+        over = 'none' if self.fail_safe_fraction is None else f'{self.fail_safe_fraction:.1%}'
+        return (
+            f'{self.samples} samples at {self.rate_hz:g} Hz over {self.sim_s:.1f} s: '
+            f'{late} of periods late, sensor to actuator p50 {ms(self.p50_ms)}, p99 '
+            f'{ms(self.p99_ms)}, slowest {ms(self.longest_ms)}, {over} over '
+            f'{FAIL_SAFE_S * 1e3:g} ms; {self.late_ticks} late ticks; '
+            f'{self.skipped_s:.3f} s skipped'
+        )

@@ -20,7 +20,7 @@ from std_msgs.msg import String
 
 from .qos import LATCHED_QOS
 
-MATCHED_TOPIC = '_matched'   # under the node's name: <ns>/<node>/_matched
+MATCHED_TOPIC = '_matched'  # under the node's name: <ns>/<node>/_matched
 
 
 def compatible(writer_qos, reader_qos) -> bool:
@@ -32,8 +32,9 @@ def matched_counts(node, skip=()) -> dict[str, dict[str, int]]:
     """The fewest matched peers per topic over the node's publishers and subscriptions."""
     out: dict[str, dict[str, int]] = {'pub': {}, 'sub': {}}
     for kind, endpoints, count in (
-            ('pub', node.publishers, lambda e: e.get_subscription_count()),
-            ('sub', node.subscriptions, lambda e: e.get_publisher_count())):
+        ('pub', node.publishers, lambda e: e.get_subscription_count()),
+        ('sub', node.subscriptions, lambda e: e.get_publisher_count()),
+    ):
         for e in endpoints:
             if e in skip:
                 continue
@@ -48,15 +49,17 @@ class MatchReporter:
     for the first ``fast_for`` seconds, when a supervisor waits on it, then every
     ``slow_period`` (a restarted peer; and the check costs the loop a few hundred µs)."""
 
-    def __init__(self, node, period: float = 0.05, fast_for: float = 10.0,
-                 slow_period: float = 0.5) -> None:
+    def __init__(
+        self, node, period: float = 0.05, fast_for: float = 10.0, slow_period: float = 0.5
+    ) -> None:
         self.node = node
         self.pub = node.create_publisher(String, f'~/{MATCHED_TOPIC}', LATCHED_QOS)
         self.last = None
         self.slow_period = slow_period
         self.fast_left = int(fast_for / period)
-        self.timer = node.create_timer(period, self.report,
-                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.timer = node.create_timer(
+            period, self.report, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
 
     def report(self) -> None:
         text = json.dumps(matched_counts(self.node, skip=(self.pub,)), sort_keys=True)
@@ -68,4 +71,5 @@ class MatchReporter:
             if self.fast_left == 0:
                 self.node.destroy_timer(self.timer)
                 self.timer = self.node.create_timer(
-                    self.slow_period, self.report, clock=Clock(clock_type=ClockType.STEADY_TIME))
+                    self.slow_period, self.report, clock=Clock(clock_type=ClockType.STEADY_TIME)
+                )

@@ -14,6 +14,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from .cdr import PIVOT  # noqa: F401  (re-exported: the joint every node names)
+
 NS_PER_S = 1_000_000_000
 
 
@@ -34,8 +35,9 @@ def clock(ns: int) -> Clock:
     return Clock(clock=ns_to_time(ns))
 
 
-def joint_state(ns: int, names=(PIVOT,), *, position=(), velocity=(), effort=(),
-                frame_id: str = '') -> JointState:
+def joint_state(
+    ns: int, names=(PIVOT,), *, position=(), velocity=(), effort=(), frame_id: str = ''
+) -> JointState:
     msg = JointState()
     msg.header.stamp = ns_to_time(ns)
     msg.header.frame_id = frame_id
@@ -59,7 +61,7 @@ class JointSample:
     def __init__(self, names=(PIVOT,), field: str = 'position') -> None:
         self.msg = joint_state(0, names, **{field: [0.0] * len(names)})
         self.stamp = self.msg.header.stamp
-        self.values = getattr(self.msg, field)   # an array.array: item writes are cheap
+        self.values = getattr(self.msg, field)  # an array.array: item writes are cheap
 
     def fill(self, ns: int, *values: float) -> JointState:
         self.stamp.sec, self.stamp.nanosec = divmod(ns, NS_PER_S)

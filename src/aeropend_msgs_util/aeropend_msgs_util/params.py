@@ -12,8 +12,12 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -36,17 +40,21 @@ class Spec:
     def descriptor(self) -> ParameterDescriptor:
         text = self.description
         if self.choices:
-            text += f" (one of: {', '.join(self.choices)})"
+            text += f' (one of: {", ".join(self.choices)})'
         d = ParameterDescriptor(description=text, read_only=self.read_only)
         if self.min is not None and self.max is not None:
             if isinstance(self.default, bool):
                 pass
             elif isinstance(self.default, int):
-                d.integer_range = [IntegerRange(from_value=int(self.min), to_value=int(self.max),
-                                                step=0)]
+                d.integer_range = [
+                    IntegerRange(from_value=int(self.min), to_value=int(self.max), step=0)
+                ]
             elif isinstance(self.default, float):
-                d.floating_point_range = [FloatingPointRange(from_value=float(self.min),
-                                                             to_value=float(self.max), step=0.0)]
+                d.floating_point_range = [
+                    FloatingPointRange(
+                        from_value=float(self.min), to_value=float(self.max), step=0.0
+                    )
+                ]
         return d
 
     def reason(self, value: Any) -> str | None:
@@ -54,7 +62,8 @@ class Spec:
         if isinstance(value, float) and not math.isfinite(value):
             return f"'{self.name}' must be finite, got {value}"
         if isinstance(value, (list, tuple)) and any(
-                isinstance(v, float) and not math.isfinite(v) for v in value):
+            isinstance(v, float) and not math.isfinite(v) for v in value
+        ):
             return f"'{self.name}' must hold finite numbers, got {list(value)}"
         if self.choices is not None and value not in self.choices:
             return f"'{self.name}' must be one of {list(self.choices)}, got {value!r}"
@@ -71,8 +80,12 @@ def as_double(param: Parameter, default: Any) -> Parameter:
     500.0 for ``rate_hz``, not a type error."""
     if isinstance(default, float) and param.type_ == Parameter.Type.INTEGER:
         return Parameter(param.name, value=float(param.value))
-    if (isinstance(default, list) and default and isinstance(default[0], float)
-            and param.type_ == Parameter.Type.INTEGER_ARRAY):
+    if (
+        isinstance(default, list)
+        and default
+        and isinstance(default[0], float)
+        and param.type_ == Parameter.Type.INTEGER_ARRAY
+    ):
         return Parameter(param.name, value=[float(v) for v in param.value])
     return param
 
@@ -114,8 +127,11 @@ class ValidatedParameters:
         return values
 
     def parameter_values(self: Node) -> dict[str, Any]:
-        return {name: self.get_parameter(name).value
-                for name in self._specs if self.has_parameter(name)}
+        return {
+            name: self.get_parameter(name).value
+            for name in self._specs
+            if self.has_parameter(name)
+        }
 
     def validate(self, values: dict[str, Any]) -> str | None:
         """Cross-parameter check on the would-be values; override in nodes."""
@@ -126,8 +142,10 @@ class ValidatedParameters:
 
     def _coerce_integers(self, params: list[Parameter]) -> list[Parameter]:
         """``ros2 param set /plant torque_timeout 1`` means 1.0, as ``-p`` does at start."""
-        return [as_double(p, self._specs[p.name].default) if p.name in self._specs else p
-                for p in params]
+        return [
+            as_double(p, self._specs[p.name].default) if p.name in self._specs else p
+            for p in params
+        ]
 
     def _on_set_parameters(self: Node, params: list[Parameter]) -> SetParametersResult:
         proposed = self.parameter_values()
@@ -136,8 +154,9 @@ class ValidatedParameters:
             if spec is None:
                 continue
             if p.type_ == Parameter.Type.NOT_SET:
-                return SetParametersResult(successful=False,
-                                           reason=f"'{p.name}' cannot be undeclared")
+                return SetParametersResult(
+                    successful=False, reason=f"'{p.name}' cannot be undeclared"
+                )
             why = spec.reason(p.value)
             if why:
                 return SetParametersResult(successful=False, reason=why)
@@ -170,10 +189,12 @@ def undeclared_overrides(nodes: list[Node]) -> str:
     bad_rig = [p for p in unknown if p.startswith('rig.')] if has_rig else []
     if bad_rig:
         rig_keys = sorted(p for p in declared if p.startswith('rig.'))
-        return (f'unknown rig parameter(s) {", ".join(bad_rig)}; this rig has: '
-                f'{", ".join(rig_keys)}')
+        return (
+            f'unknown rig parameter(s) {", ".join(bad_rig)}; this rig has: {", ".join(rig_keys)}'
+        )
     unknown = [p for p in unknown if not p.startswith('rig.')]
     if unknown and nodes:
         nodes[0].get_logger().warning(
-            f'ignoring parameter(s) no node here has: {", ".join(unknown)}')
+            f'ignoring parameter(s) no node here has: {", ".join(unknown)}'
+        )
     return ''

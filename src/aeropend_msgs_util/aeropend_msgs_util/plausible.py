@@ -10,8 +10,9 @@ from typing import Optional
 from .cdr import PIVOT, CdrError, decode_clock, joint_value
 
 
-def pivot_sample(data: bytes, field: str, limit: float
-                 ) -> tuple[int, Optional[float], Optional[str]]:
+def pivot_sample(
+    data: bytes, field: str, limit: float
+) -> tuple[int, Optional[float], Optional[str]]:
     """``(stamp_ns, value, None)`` of a serialized JointState: the ``field`` value of joint
     ``pivot``, finite and within +/-``limit`` (beyond it, e.g. 1e300, it is not a
     measurement or a command of this rig); or ``(stamp_ns, None, reason)``."""
@@ -52,8 +53,10 @@ class SpeedCheck:
             dt = (stamp_ns - self.last[0]) * 1e-9
             speed = abs(angle - self.last[1]) / dt
             if speed > self.max_speed:
-                return (f'angle jumped from {self.last[1]:.6g} to {angle:.6g} rad in '
-                        f'{dt:.3g} s ({speed:.3g} rad/s, beyond {self.max_speed:g} rad/s)')
+                return (
+                    f'angle jumped from {self.last[1]:.6g} to {angle:.6g} rad in '
+                    f'{dt:.3g} s ({speed:.3g} rad/s, beyond {self.max_speed:g} rad/s)'
+                )
         return None
 
     def accept(self, stamp_ns: int, angle: float) -> None:

@@ -56,8 +56,7 @@ from aeropend_msgs_util.messages import NS_PER_S
 from aeropend_msgs_util.qos import CLOCK_QOS
 from aeropend_msgs_util.spin import node_main
 from aeropend_msgs_util.status import Diagnostics, Throttle
-from aeropend_msgs_util.topic_selection import TopicSelection, import_message, \
-    sanitize_overrides
+from aeropend_msgs_util.topic_selection import TopicSelection, import_message, sanitize_overrides
 
 DISCOVERY_PERIOD_S = 0.2
 #: wall seconds between completed chunks (ending one costs about 1 µs per message in it:
@@ -68,7 +67,7 @@ DISCOVERY_PERIOD_S = 0.2
 FLUSH_PERIOD_S = 0.1
 METADATA_PERIOD_S = 1.0
 RECORD_DEPTH = 1000
-EARLY_LIMIT = 100_000   # messages held before the first /clock (then counted as lost)
+EARLY_LIMIT = 100_000  # messages held before the first /clock (then counted as lost)
 
 
 def _duration_yaml(duration) -> dict:
@@ -115,30 +114,37 @@ class Recorder(Node):
         self._subs: dict = {}
         self._types: dict[str, str] = {}
         self._message_count = 0
-        self._sequences: dict[str, int] = {}     # topic -> last publication sequence number
+        self._sequences: dict[str, int] = {}  # topic -> last publication sequence number
         self._several_writers: set[str] = set()  # topics whose losses cannot be counted
-        self.lost: dict[str, int] = {}           # topic -> messages known lost
+        self.lost: dict[str, int] = {}  # topic -> messages known lost
         #: topic -> messages its writers published before reaching us (not losses: a
         #: volatile reader gets what is published once it is matched; said, not counted)
         self.before_match: dict[str, int] = {}
-        self._early: list[tuple[str, bytes, int]] = []   # (topic, data, received) before /clock
-        self._sim_now: Optional[int] = None      # sim time of the newest /clock received
+        self._early: list[tuple[str, bytes, int]] = []  # (topic, data, received) before /clock
+        self._sim_now: Optional[int] = None  # sim time of the newest /clock received
         self._log = Throttle(self.get_logger())
         self._metadata_written = 0.0
         try:
             bag_dir = self.declare_parameter(
-                'bag_dir', '',
+                'bag_dir',
+                '',
                 ParameterDescriptor(
-                    type=ParameterType.PARAMETER_STRING, read_only=True,
-                    description='Bag folder to create (must not exist or be empty). Required.'),
+                    type=ParameterType.PARAMETER_STRING,
+                    read_only=True,
+                    description='Bag folder to create (must not exist or be empty). Required.',
+                ),
             ).value
             self.topics = TopicSelection(self, 'record')
             custom = self.declare_parameter(
-                'custom_data', [''],
+                'custom_data',
+                [''],
                 ParameterDescriptor(
-                    type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+                    type=ParameterType.PARAMETER_STRING_ARRAY,
+                    read_only=True,
                     description='key=value labels written to metadata.yaml custom_data '
-                                '(e.g. open_loop=true)')).value
+                    '(e.g. open_loop=true)',
+                ),
+            ).value
             custom_data = dict(item.split('=', 1) for item in custom if '=' in item)
             if not bag_dir or not str(bag_dir).strip():
                 raise ValueError("parameter 'bag_dir' is required and must be a non-empty path")
@@ -147,26 +153,35 @@ class Recorder(Node):
             super().destroy_node()
             raise
         self.bag_path = self._bag.path
-        self.clock_topic = self.topics.clock_topic   # remaps apply
+        self.clock_topic = self.topics.clock_topic  # remaps apply
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
-        self.set_sim_time = follow_sim_time(self)   # from the clock it records or times by
+        self.set_sim_time = follow_sim_time(self)  # from the clock it records or times by
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         if self.sim_time and not self.topics.wanted(self.clock_topic):
             # log times need the clock even when it is not recorded
             self._timing = self.create_subscription(
-                ClockMsg, self.clock_topic, with_message_info(
-                    lambda data, info: self._on_tick(_clock_ns(data))), CLOCK_QOS, raw=True)
+                ClockMsg,
+                self.clock_topic,
+                with_message_info(lambda data, info: self._on_tick(_clock_ns(data))),
+                CLOCK_QOS,
+                raw=True,
+            )
         self._discover()
         self._timer = self.create_timer(DISCOVERY_PERIOD_S, self._discover, clock=wall)
         self._flush_timer = self.create_timer(FLUSH_PERIOD_S, self.flush, clock=wall)
-        self.diagnostics = Diagnostics(self, lambda: {
-            'messages': self._message_count, 'topics': len(self._types),
-            **{f'{t} lost': n for t, n in sorted(self.lost.items())},
-            **{f'{t} published before it reached us': n
-               for t, n in sorted(self.before_match.items())}})
-        self.get_logger().info(
-            f'recording {self.topics} '
-            f'to {self._bag.mcap_path}')
+        self.diagnostics = Diagnostics(
+            self,
+            lambda: {
+                'messages': self._message_count,
+                'topics': len(self._types),
+                **{f'{t} lost': n for t, n in sorted(self.lost.items())},
+                **{
+                    f'{t} published before it reached us': n
+                    for t, n in sorted(self.before_match.items())
+                },
+            },
+        )
+        self.get_logger().info(f'recording {self.topics} to {self._bag.mcap_path}')
 
     # -- public API ---------------------------------------------------------------------
     @property
@@ -208,10 +223,11 @@ class Recorder(Node):
     def close_bag(self) -> None:
         """Finalize the bag (summary, metadata.yaml). Idempotent; later messages are dropped."""
         with self._lock:
-            if self._early:   # no /clock ever came: log them at their reception instead
+            if self._early:  # no /clock ever came: log them at their reception instead
                 self.get_logger().warning(
                     f'no {self.clock_topic} came: {len(self._early)} messages logged at their '
-                    f'wall time of reception')
+                    f'wall time of reception'
+                )
                 for topic, data, received in self._early:
                     self._write(topic, data, received)
                 self._early.clear()
@@ -224,8 +240,14 @@ class Recorder(Node):
             lost = sum(self.lost.values())
             self.get_logger().info(
                 f'bag closed: {bag.path} ({bag.message_count} messages; '
-                + (f'lost {lost}: ' + ', '.join(f'{t} {n}' for t, n in sorted(self.lost.items())
-                                                if n) if lost else 'none lost') + ')')
+                + (
+                    f'lost {lost}: '
+                    + ', '.join(f'{t} {n}' for t, n in sorted(self.lost.items()) if n)
+                    if lost
+                    else 'none lost'
+                )
+                + ')'
+            )
 
     def destroy_node(self) -> None:
         try:
@@ -241,17 +263,23 @@ class Recorder(Node):
     def _qos_for(self, name: str, offers) -> QoSProfile:
         profiles = [o.qos_profile for o in offers]
         reliable = bool(profiles) and all(
-            p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+            p.reliability == ReliabilityPolicy.RELIABLE for p in profiles
+        )
         latched = bool(profiles) and all(
-            p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+            p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles
+        )
         if not reliable and any(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles):
             self.get_logger().warning(
-                f'publishers on {name} mix reliable and best-effort QoS; subscribing best-effort')
+                f'publishers on {name} mix reliable and best-effort QoS; subscribing best-effort'
+            )
         return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
+            history=HistoryPolicy.KEEP_LAST,
+            depth=RECORD_DEPTH,
             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-            durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
-                        else DurabilityPolicy.VOLATILE))
+            durability=(
+                DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE
+            ),
+        )
 
     def _subscribe(self, name: str, type_name: str) -> None:
         try:
@@ -270,9 +298,9 @@ class Recorder(Node):
             with self._lock:
                 if self._bag is None:
                     return
-                self._bag.add_topic(name, type_name,
-                                    qos_profiles_yaml([o.qos_profile for o in offers]),
-                                    type_hash)
+                self._bag.add_topic(
+                    name, type_name, qos_profiles_yaml([o.qos_profile for o in offers]), type_hash
+                )
         except Exception as exc:  # e.g. .msg file not installed
             self.get_logger().error(f'cannot record {name} ({type_name}): {exc}')
             return
@@ -283,12 +311,14 @@ class Recorder(Node):
             self._on_message(_topic, data, info, is_clock)
 
         self.lost.setdefault(name, 0)
-        self._subs[name] = self.create_subscription(msg_type, name,
-                                                    with_message_info(on_message), qos, raw=True)
+        self._subs[name] = self.create_subscription(
+            msg_type, name, with_message_info(on_message), qos, raw=True
+        )
         self._types[name] = type_name
         self.get_logger().info(
             f'recording {name} [{type_name}] ({qos.reliability.name.lower()}, '
-            f'{qos.durability.name.lower()}, depth {qos.depth})')
+            f'{qos.durability.name.lower()}, depth {qos.depth})'
+        )
 
     def _count_gap(self, topic: str, seq: Optional[int]) -> None:
         """Messages of the topic's writer that never reached us: a gap in its numbers.
@@ -303,11 +333,14 @@ class Recorder(Node):
         if last is None or seq <= last + 1 or topic in self._several_writers:
             return
         if self._subs[topic].get_publisher_count() > 1:
-            self._several_writers.add(topic)   # (e.g. diagnostics: every node writes it)
+            self._several_writers.add(topic)  # (e.g. diagnostics: every node writes it)
             return
         self.lost[topic] += seq - last - 1
-        self._log.warn(f'lost:{topic}', f'{topic}: {seq - last - 1} message(s) lost before '
-                       f'reaching the recorder; {self.lost[topic]} so far')
+        self._log.warn(
+            f'lost:{topic}',
+            f'{topic}: {seq - last - 1} message(s) lost before '
+            f'reaching the recorder; {self.lost[topic]} so far',
+        )
 
     def _first_from_writer(self, topic: str, seq: int, new: bool) -> None:
         """The first sample from a writer (the topic's first, or a new one: numbers went
@@ -316,11 +349,13 @@ class Recorder(Node):
         matches a restarted node's writer with this reader a second or two after the
         writer itself reports the match: said, so a gap in the bag is never silent."""
         if self._subs[topic].get_publisher_count() > 1:
-            return   # (several writers: numbers interleave, nothing to tell)
+            return  # (several writers: numbers interleave, nothing to tell)
         self.before_match[topic] = self.before_match.get(topic, 0) + seq - 1
-        text = (f'{topic}: the first sample from {"a new" if new else "its"} publisher was '
-                f'its number {seq}: the {seq - 1} it published before they reached this '
-                f'recorder are not in the bag')
+        text = (
+            f'{topic}: the first sample from {"a new" if new else "its"} publisher was '
+            f'its number {seq}: the {seq - 1} it published before they reached this '
+            f'recorder are not in the bag'
+        )
         if new:
             self.get_logger().warning(text)
         else:
@@ -377,8 +412,9 @@ def drain(executor, node: Recorder, quiet: float = 0.2, limit: float = 1.5) -> N
     published does not lose it."""
     t_end = time.monotonic() + limit
     count, t_count = node.message_count, time.monotonic()
-    while executor.context.ok() and time.monotonic() < t_end \
-            and time.monotonic() - t_count < quiet:
+    while (
+        executor.context.ok() and time.monotonic() < t_end and time.monotonic() - t_count < quiet
+    ):
         executor.spin_once(timeout_sec=0.02)
         if node.message_count != count:
             count, t_count = node.message_count, time.monotonic()

@@ -18,12 +18,21 @@ from .isolation import isolate_environment
 MAX_BACKLOG = 50
 
 
-def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
-           topics: Iterable[str] = (), start_offset: float = 0.0,
-           record: str | Path | None = None, record_topics: Iterable[str] | None = None,
-           custom_data: dict[str, str] | None = None,
-           extra_nodes: Callable | None = None, timeout: float | None = None,
-           backlog: Callable | None = None, log=print) -> dict:
+def replay(
+    bag: str | Path,
+    *,
+    rate: float = 1.0,
+    loop: bool = False,
+    topics: Iterable[str] = (),
+    start_offset: float = 0.0,
+    record: str | Path | None = None,
+    record_topics: Iterable[str] | None = None,
+    custom_data: dict[str, str] | None = None,
+    extra_nodes: Callable | None = None,
+    timeout: float | None = None,
+    backlog: Callable | None = None,
+    log=print,
+) -> dict:
     """Replay ``bag``; with ``record``, record into that folder: the replayed topics, or
     ``record_topics``. ``extra_nodes(context)`` returns more nodes to spin alongside.
     Returns counts. ``loop`` needs a ``timeout`` (wall seconds) to end.
@@ -49,26 +58,39 @@ def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
     nodes = []
     try:
         selection = list(topics) or ['']
-        replayer = Replayer(context=context, parameter_overrides=[
-            Parameter('bag', value=str(bag)), Parameter('rate', value=float(rate)),
-            Parameter('loop', value=bool(loop)), Parameter('topics', value=selection),
-            Parameter('start_offset', value=float(start_offset))])
+        replayer = Replayer(
+            context=context,
+            parameter_overrides=[
+                Parameter('bag', value=str(bag)),
+                Parameter('rate', value=float(rate)),
+                Parameter('loop', value=bool(loop)),
+                Parameter('topics', value=selection),
+                Parameter('start_offset', value=float(start_offset)),
+            ],
+        )
         replayer.hold = True
         nodes.append(replayer)
         recorder = None
         if record is not None:
-            wanted = list(record_topics) if record_topics is not None else \
-                sorted(replayer.types) + (['/clock'] if replayer.generate_clock else [])
+            wanted = (
+                list(record_topics)
+                if record_topics is not None
+                else sorted(replayer.types) + (['/clock'] if replayer.generate_clock else [])
+            )
             labels = [f'{k}={v}' for k, v in (custom_data or {}).items()] or ['']
             # log times from the bag's own clock (a scenario's lives in its namespace)
             clocks = clock_topics(replayer.types)[:1]
-            recorder = Recorder(context=context, cli_args=(
-                ['--ros-args', '-r', f'/clock:={clocks[0]}'] if clocks else None),
+            recorder = Recorder(
+                context=context,
+                cli_args=(['--ros-args', '-r', f'/clock:={clocks[0]}'] if clocks else None),
                 parameter_overrides=[
-                Parameter('bag_dir', value=str(record)), Parameter('topics', value=wanted),
-                # (without a clock in the replay, log times are the wall times of reception)
-                Parameter('use_sim_time', value=bool(clocks) or replayer.generate_clock),
-                Parameter('custom_data', value=labels)])
+                    Parameter('bag_dir', value=str(record)),
+                    Parameter('topics', value=wanted),
+                    # (without a clock in the replay, log times are the wall times of reception)
+                    Parameter('use_sim_time', value=bool(clocks) or replayer.generate_clock),
+                    Parameter('custom_data', value=labels),
+                ],
+            )
             nodes.append(recorder)
         if extra_nodes is not None:
             nodes.extend(extra_nodes(context))
@@ -76,13 +98,16 @@ def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
         for n in nodes:
             executor.add_node(n)
         deadline = time.monotonic() + 30.0
-        while (recorder is not None and not recorder.matched(wanted)) or \
-                (extra_nodes is not None and not replayer.wait_for_subscribers()):
+        while (recorder is not None and not recorder.matched(wanted)) or (
+            extra_nodes is not None and not replayer.wait_for_subscribers()
+        ):
             executor.spin_once(timeout_sec=0.01)
             if time.monotonic() > deadline:
-                raise BagError(f'{bag}: replay: nothing connected to {sorted(replayer.types)}'
-                               f'{" / recorder to " + str(wanted) if recorder else ""}')
-        if extra_nodes is not None:   # let the extra nodes' subscriptions match too
+                raise BagError(
+                    f'{bag}: replay: nothing connected to {sorted(replayer.types)}'
+                    f'{" / recorder to " + str(wanted) if recorder else ""}'
+                )
+        if extra_nodes is not None:  # let the extra nodes' subscriptions match too
             t_settle = time.monotonic() + 0.5
             while time.monotonic() < t_settle:
                 executor.spin_once(timeout_sec=0.01)
@@ -91,8 +116,10 @@ def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
             # a batch plus the backlog allowed stays under the depth-100 control queues
             replayer.max_batch = 25
             if backlog is None and record_topics is None:
+
                 def backlog(rep, rec):
                     return rep.published + rep.clock_published - rec.message_count
+
         t0 = time.monotonic()
         end = None if timeout is None else t0 + timeout
         pacer = _Pacer(recorder, backlog) if recorder is not None and backlog else None
@@ -114,8 +141,10 @@ def replay(bag: str | Path, *, rate: float = 1.0, loop: bool = False,
         while context.ok() and time.monotonic() < t_drain:
             executor.spin_once(timeout_sec=0.01)
         log(f'  replayed {replayer.published} messages in {time.monotonic() - t0:.1f} s')
-        return {'published': replayer.published,
-                'recorded': recorder.message_count if recorder is not None else None}
+        return {
+            'published': replayer.published,
+            'recorded': recorder.message_count if recorder is not None else None,
+        }
     finally:
         for n in nodes:
             n.destroy_node()
@@ -148,8 +177,10 @@ class _Pacer:
             return owed > limit
         if now - self.since < self.STALL_S:
             return True
-        log(f'  warning: nothing recorded for {self.STALL_S:g} s with {owed} messages owed; '
-            f'taking them as lost and replaying on')
+        log(
+            f'  warning: nothing recorded for {self.STALL_S:g} s with {owed} messages owed; '
+            f'taking them as lost and replaying on'
+        )
         self.written_off += owed
         self.since = now
         return False

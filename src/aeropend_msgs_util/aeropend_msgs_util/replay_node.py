@@ -47,11 +47,12 @@ def _qos(offers: list) -> QoSProfile:
     """Reliable unless the recording says best-effort; latched if it was latched."""
     reliable = all(o.get('reliability', 'reliable') != 'best_effort' for o in offers)
     latched = bool(offers) and all(o.get('durability') == 'transient_local' for o in offers)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                      reliability=(ReliabilityPolicy.RELIABLE if reliable
-                                   else ReliabilityPolicy.BEST_EFFORT),
-                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
-                                  else DurabilityPolicy.VOLATILE))
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1000,
+        reliability=(ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT),
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE),
+    )
 
 
 def load_messages(bag: str, topics: list[str], start_offset: float, warn=None):
@@ -73,8 +74,9 @@ def load_messages(bag: str, topics: list[str], start_offset: float, warn=None):
             try:
                 message_class(type_name)
             except (ImportError, AttributeError) as exc:
-                raise BagError(f'{bag}: cannot replay {topic}: type {type_name} is not '
-                               f'installed ({exc})') from None
+                raise BagError(
+                    f'{bag}: cannot replay {topic}: type {type_name} is not installed ({exc})'
+                ) from None
         qos = {}
         for entry in (reader.metadata or {}).get('topics_with_message_count', []):
             meta = entry.get('topic_metadata', {})
@@ -94,56 +96,92 @@ def load_messages(bag: str, topics: list[str], start_offset: float, warn=None):
 
 
 class Replayer(ValidatedParameters, Node):
-
     exit_when_finished = True
 
     def __init__(self, **kwargs):
         super().__init__('replay', **kwargs)
-        p = self.declare_validated([
-            Spec('bag', '', 'bag folder or .mcap file to replay', read_only=True,
-                 check=lambda v: None if v else "'bag' is required"),
-            Spec('rate', 1.0, 'time factor (2 = twice as fast)', min=1e-3, max=1e4,
-                 read_only=True),
-            Spec('loop', False, 'start over at the end', read_only=True),
-            Spec('topics', [''], 'topics to replay; [""] = all', read_only=True),
-            Spec('start_offset', 0.0, 'seconds into the bag to start at', min=0.0, max=1e7,
-                 read_only=True),
-            Spec('publish_clock', True, 'generate /clock from log times when the bag has '
-                 'none (and /clock is not excluded by topics)', read_only=True),
-            Spec('wait_for_subscribers', 0.0, 'wait up to this many wall seconds for a '
-                 'subscriber on every topic before starting; 0 = start at once',
-                 min=0.0, max=3600.0, read_only=True),
-        ])
+        p = self.declare_validated(
+            [
+                Spec(
+                    'bag',
+                    '',
+                    'bag folder or .mcap file to replay',
+                    read_only=True,
+                    check=lambda v: None if v else "'bag' is required",
+                ),
+                Spec(
+                    'rate',
+                    1.0,
+                    'time factor (2 = twice as fast)',
+                    min=1e-3,
+                    max=1e4,
+                    read_only=True,
+                ),
+                Spec('loop', False, 'start over at the end', read_only=True),
+                Spec('topics', [''], 'topics to replay; [""] = all', read_only=True),
+                Spec(
+                    'start_offset',
+                    0.0,
+                    'seconds into the bag to start at',
+                    min=0.0,
+                    max=1e7,
+                    read_only=True,
+                ),
+                Spec(
+                    'publish_clock',
+                    True,
+                    'generate /clock from log times when the bag has '
+                    'none (and /clock is not excluded by topics)',
+                    read_only=True,
+                ),
+                Spec(
+                    'wait_for_subscribers',
+                    0.0,
+                    'wait up to this many wall seconds for a '
+                    'subscriber on every topic before starting; 0 = start at once',
+                    min=0.0,
+                    max=3600.0,
+                    read_only=True,
+                ),
+            ]
+        )
         selection = [t for t in p['topics'] if t]
         try:
             self.types, qos, self.messages, self.bag_t0 = load_messages(
-                p['bag'], selection, p['start_offset'], warn=self.get_logger().warning)
+                p['bag'], selection, p['start_offset'], warn=self.get_logger().warning
+            )
         except BagError as exc:
             raise ParameterError(str(exc)) from None
         self.rate, self.loop = p['rate'], p['loop']
-        self.publishers_ = {t: self.create_publisher(message_class(ty), t, _qos(qos.get(t, [])))
-                            for t, ty in self.types.items()}
-        self.generate_clock = (p['publish_clock'] and not clock_topics(self.types)
-                               and (not selection or CLOCK_TOPIC in selection))
+        self.publishers_ = {
+            t: self.create_publisher(message_class(ty), t, _qos(qos.get(t, [])))
+            for t, ty in self.types.items()
+        }
+        self.generate_clock = (
+            p['publish_clock']
+            and not clock_topics(self.types)
+            and (not selection or CLOCK_TOPIC in selection)
+        )
         if self.generate_clock:
             self.clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, 10)
         self.index = 0
         self.published = 0
         self.published_on = {t: 0 for t in self.types}
-        self.max_batch = 1 << 30   # messages per tick; an embedding recorder may lower it
+        self.max_batch = 1 << 30  # messages per tick; an embedding recorder may lower it
         self.finished = False
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.t_start = None
         self.t_created = time.monotonic()
         self.t_end = None
         self.wait = p['wait_for_subscribers']
-        self.hold = False   # an embedding program may hold the replay (for its recorder)
+        self.hold = False  # an embedding program may hold the replay (for its recorder)
         self._held_since = None
         self.clock_published = 0
         self.create_timer(0.001, self._tick, clock=self.wall)
         self.get_logger().info(
-            f"replaying {len(self.messages)} messages on {sorted(self.types)} from "
-            f"{p['bag']} at rate {self.rate:g}{' (loop)' if self.loop else ''}")
+            f'replaying {len(self.messages)} messages on {sorted(self.types)} from '
+            f'{p["bag"]} at rate {self.rate:g}{" (loop)" if self.loop else ""}'
+        )
 
     def wait_for_subscribers(self, count: int = 1) -> bool:
         """Whether every replayed topic has ``count`` matched subscriptions."""
@@ -169,14 +207,20 @@ class Replayer(ValidatedParameters, Node):
             self.t_start += now - self._held_since
             self._held_since = None
         if self.t_start is None:
-            if self.wait and not self.wait_for_subscribers() \
-                    and time.monotonic() - self.t_created < self.wait:
+            if (
+                self.wait
+                and not self.wait_for_subscribers()
+                and time.monotonic() - self.t_created < self.wait
+            ):
                 return
             self.t_start = now
         due = (now - self.t_start) * self.rate
         batch = 0
-        while self.index < len(self.messages) and self.messages[self.index][0] <= due \
-                and batch < self.max_batch:
+        while (
+            self.index < len(self.messages)
+            and self.messages[self.index][0] <= due
+            and batch < self.max_batch
+        ):
             batch += 1
             t_rel, topic, data = self.messages[self.index]
             if self.generate_clock:

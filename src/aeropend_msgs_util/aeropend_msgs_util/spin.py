@@ -51,18 +51,25 @@ def _end_if_stuck(name: str, deadline: float) -> threading.Timer:
     main thread is (one line) and exit with code 1. Should the main thread hold the
     interpreter while it hangs, faulthandler dumps every thread's stack 2 s later and
     exits (what it says is where to look)."""
+
     def end() -> None:
         frame = sys._current_frames().get(threading.main_thread().ident)
         where = 'unknown'
         while frame is not None:
-            where = f'{os.path.basename(frame.f_code.co_filename)}:{frame.f_lineno} ' \
-                    f'{frame.f_code.co_name}'
+            where = (
+                f'{os.path.basename(frame.f_code.co_filename)}:{frame.f_lineno} '
+                f'{frame.f_code.co_name}'
+            )
             if 'aeropend' in frame.f_code.co_filename:
                 break
             frame = frame.f_back
-        print(f'[ERROR] {name}: tearing down took over {deadline:g} s (stuck in {where}): '
-              f'exiting', file=sys.stderr, flush=True)
+        print(
+            f'[ERROR] {name}: tearing down took over {deadline:g} s (stuck in {where}): exiting',
+            file=sys.stderr,
+            flush=True,
+        )
         os._exit(1)
+
     timer = threading.Timer(deadline, end)
     timer.daemon = True
     timer.start()
@@ -85,8 +92,9 @@ class StopOnSignal:
 
     def __enter__(self) -> 'StopOnSignal':
         if threading.current_thread() is threading.main_thread():
-            self._previous = {s: signal.signal(s, self._on_signal)
-                              for s in (signal.SIGINT, signal.SIGTERM)}
+            self._previous = {
+                s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)
+            }
         return self
 
     def __exit__(self, *exc) -> None:
@@ -98,6 +106,7 @@ def check_arguments(args: Optional[list[str]]) -> None:
     """Refuse, in one line, ``--params-file`` paths that do not exist or are not YAML
     (rcl would print a parser trace for them)."""
     import yaml
+
     argv = list(sys.argv if args is None else args)
     for i, a in enumerate(argv):
         path = argv[i + 1] if a == '--params-file' and i + 1 < len(argv) else None
@@ -111,18 +120,22 @@ def check_arguments(args: Optional[list[str]]) -> None:
         except yaml.YAMLError as exc:
             where = getattr(exc, 'problem_mark', None)
             at = f' (line {where.line + 1})' if where is not None else ''
-            raise StartError(f'--params-file {path}: not valid YAML{at}: '
-                             f'{getattr(exc, "problem", exc)}') from None
+            raise StartError(
+                f'--params-file {path}: not valid YAML{at}: {getattr(exc, "problem", exc)}'
+            ) from None
 
 
 def _rcl_reason(exc: Exception) -> str:
     """The first sentence of an rcl error, without its source locations."""
-    return re.split(r', at /', str(exc), maxsplit=1)[0].removeprefix(
-        'failed to initialize rcl: ')
+    return re.split(r', at /', str(exc), maxsplit=1)[0].removeprefix('failed to initialize rcl: ')
 
 
-def spin_until_stopped(executor, context, should_stop: Callable[[], bool] = lambda: False,
-                       period: float = SPIN_PERIOD_S) -> None:
+def spin_until_stopped(
+    executor,
+    context,
+    should_stop: Callable[[], bool] = lambda: False,
+    period: float = SPIN_PERIOD_S,
+) -> None:
     """Spin until ``should_stop()`` (checked every ``period`` wall seconds) or shutdown.
 
     ``spin_until_future_complete`` on a future that never completes runs the
@@ -146,7 +159,7 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '
         except StartError as exc:
             print(f'[ERROR] {name}: {exc}', file=sys.stderr)
             return 2
-        except RuntimeError as exc:   # rcl's argument parser
+        except RuntimeError as exc:  # rcl's argument parser
             print(f'[ERROR] {name}: {_rcl_reason(exc)}', file=sys.stderr)
             return 2
         nodes: list[Node] = []
@@ -164,7 +177,7 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '
                 return 2
             executor = EventsExecutor()
             for node in nodes:
-                MatchReporter(node)   # lets a supervisor start the loop once all matched
+                MatchReporter(node)  # lets a supervisor start the loop once all matched
                 executor.add_node(node)
             # What start-up made (numpy, scipy, control, cvxpy: 100+ MB of objects) is never
             # garbage: out of the collector's sight, a full collection no longer walks it
@@ -177,9 +190,13 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '
             threadpool_limits(limits=1)
             finishing = [n for n in nodes if getattr(n, 'exit_when_finished', False)]
             spin_until_stopped(
-                executor, nodes[0].context if nodes else rclpy.get_default_context(),
-                should_stop=lambda: signals.stopped.is_set() or (
-                    bool(finishing) and all(getattr(n, 'finished', False) for n in finishing)))
+                executor,
+                nodes[0].context if nodes else rclpy.get_default_context(),
+                should_stop=lambda: (
+                    signals.stopped.is_set()
+                    or (bool(finishing) and all(getattr(n, 'finished', False) for n in finishing))
+                ),
+            )
             for node in nodes:
                 finish = getattr(node, 'finish', None)
                 if finish is not None:
@@ -188,7 +205,7 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:
-            if executor is not None:   # it ran: its teardown must end
+            if executor is not None:  # it ran: its teardown must end
                 _end_if_stuck(name, STOP_DEADLINE_S)
                 # The executor lets go of the nodes' entities first, then they are
                 # destroyed, as ros2/examples' executors do. Either way round, one stop

@@ -41,8 +41,9 @@ class Throttle:
             self._last[key] = (last, held + 1)
             return
         self._last[key] = (now, 0)
-        self.logger.warning(text + (f' ({held} more like it since the last report)'
-                                    if held else ''))
+        self.logger.warning(
+            text + (f' ({held} more like it since the last report)' if held else '')
+        )
 
 
 class StateLog:
@@ -65,19 +66,29 @@ class StateLog:
     does not come. ``clock`` (monotonic seconds) is for tests.
     """
 
-    def __init__(self, logger, initial: str, warn_states: tuple[str, ...] = (), *,
-                 window_s: float = 10.0, burst: int = 4, quiet_s: float = 5.0,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        logger,
+        initial: str,
+        warn_states: tuple[str, ...] = (),
+        *,
+        window_s: float = 10.0,
+        burst: int = 4,
+        quiet_s: float = 5.0,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         if window_s <= 0 or burst < 1 or quiet_s <= 0:
-            raise ValueError(f'need window_s > 0, burst >= 1 and quiet_s > 0, got '
-                             f'{window_s}, {burst}, {quiet_s}')
+            raise ValueError(
+                f'need window_s > 0, burst >= 1 and quiet_s > 0, got '
+                f'{window_s}, {burst}, {quiet_s}'
+            )
         self.logger, self.state, self.warn_states = logger, initial, warn_states
         self.window_s, self.burst, self.quiet_s = float(window_s), int(burst), float(quiet_s)
         self.clock = clock
-        self.changes = 0                    # every change, logged or summed up
-        self._entered = clock()             # when the current state was entered
-        self._logged: deque[float] = deque()   # times of the changes logged in a window
-        self._window: _FlapWindow | None = None   # while summing up
+        self.changes = 0  # every change, logged or summed up
+        self._entered = clock()  # when the current state was entered
+        self._logged: deque[float] = deque()  # times of the changes logged in a window
+        self._window: _FlapWindow | None = None  # while summing up
 
     @classmethod
     def of(cls, node, initial: str, warn_states: tuple[str, ...] = (), **kwargs) -> StateLog:
@@ -95,7 +106,7 @@ class StateLog:
         self.changes += 1
         text = state + (f': {detail}' if detail else '')
         if self._window is not None and now - entered >= self.quiet_s:
-            self._close(now)          # after a quiet spell: this change is news
+            self._close(now)  # after a quiet spell: this change is news
             self._end_summing()
         self.state, self._entered = state, now
         if self._window is not None:
@@ -108,8 +119,10 @@ class StateLog:
             self._logged.popleft()
         if len(self._logged) >= self.burst:
             self._window = _FlapWindow(now)
-            text += (f' ({len(self._logged) + 1} changes within {self.window_s:g} s: further '
-                     f'changes are summed up every {self.window_s:g} s)')
+            text += (
+                f' ({len(self._logged) + 1} changes within {self.window_s:g} s: further '
+                f'changes are summed up every {self.window_s:g} s)'
+            )
         else:
             self._logged.append(now)
         self._say(text, state in self.warn_states)
@@ -137,8 +150,11 @@ class StateLog:
             return
         w.left(self.state, self._entered, now)
         spent = ', '.join(f'{s} {t:.1f} s' for s, t in w.spent.items())
-        self._say(f'{w.changes} state changes in the last {now - w.start:.1f} s ({spent}); '
-                  f'now {w.newest}', any(s in self.warn_states for s in w.spent))
+        self._say(
+            f'{w.changes} state changes in the last {now - w.start:.1f} s ({spent}); '
+            f'now {w.newest}',
+            any(s in self.warn_states for s in w.spent),
+        )
 
     def _end_summing(self) -> None:
         self._window = None
@@ -159,7 +175,7 @@ class _FlapWindow:
         self.start = start
         self.changes = 0
         self.newest = ''
-        self.spent: dict[str, float] = {}   # state -> seconds in it within the window
+        self.spent: dict[str, float] = {}  # state -> seconds in it within the window
 
     def left(self, state: str, entered: float, now: float) -> None:
         """``state``, entered at ``entered``, lasted until ``now``."""
@@ -171,21 +187,30 @@ class Diagnostics:
     (OK, WARN or ERROR) as this node's DiagnosticStatus on ``diagnostics`` every
     ``period`` wall seconds."""
 
-    def __init__(self, node, values: Callable[[], dict], level: Callable[[], bytes] = lambda: OK,
-                 message: Callable[[], str] = lambda: '', period: float = 1.0) -> None:
+    def __init__(
+        self,
+        node,
+        values: Callable[[], dict],
+        level: Callable[[], bytes] = lambda: OK,
+        message: Callable[[], str] = lambda: '',
+        period: float = 1.0,
+    ) -> None:
         self.node, self.values, self.level, self.message = node, values, level, message
         self.pub = node.create_publisher(DiagnosticArray, 'diagnostics', CONTROL_QOS)
-        self.timer = node.create_timer(period, self.publish,
-                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.timer = node.create_timer(
+            period, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
 
     def status(self) -> DiagnosticStatus:
         return DiagnosticStatus(
-            level=self.level(), name=self.node.get_fully_qualified_name(),
-            message=self.message(), hardware_id='aeropend',
-            values=[KeyValue(key=str(k), value=str(v)) for k, v in self.values().items()])
+            level=self.level(),
+            name=self.node.get_fully_qualified_name(),
+            message=self.message(),
+            hardware_id='aeropend',
+            values=[KeyValue(key=str(k), value=str(v)) for k, v in self.values().items()],
+        )
 
     def publish(self) -> None:
         msg = DiagnosticArray(status=[self.status()])
         msg.header.stamp = self.node.get_clock().now().to_msg()
         self.pub.publish(msg)
-

@@ -26,21 +26,21 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Optional
 
 #: verdicts of :meth:`StampTimeline.admit`
-ACCEPT = 'accept'            # the next sample of the current timeline
-DUPLICATE = 'duplicate'      # the same stamp again
-HELD = 'held'                # out of line: held until it is confirmed or refused
-GAP = 'gap'                  # a jump ahead, confirmed: the same timeline goes on
-NEW_TIMELINE = 'new'         # a jump back, confirmed: start over, then take ``released``
+ACCEPT = 'accept'  # the next sample of the current timeline
+DUPLICATE = 'duplicate'  # the same stamp again
+HELD = 'held'  # out of line: held until it is confirmed or refused
+GAP = 'gap'  # a jump ahead, confirmed: the same timeline goes on
+NEW_TIMELINE = 'new'  # a jump back, confirmed: start over, then take ``released``
 
 
 @dataclass
 class Admission:
     verdict: str
-    released: list = field(default_factory=list)   # (stamp, payload) to take now, in order
-    refused: int = 0          # held samples of a false jump, refused by this sample
+    released: list = field(default_factory=list)  # (stamp, payload) to take now, in order
+    refused: int = 0  # held samples of a false jump, refused by this sample
 
 
-_ACCEPTED = Admission(ACCEPT)      # the common case, shared (never modified)
+_ACCEPTED = Admission(ACCEPT)  # the common case, shared (never modified)
 _DUPLICATE = Admission(DUPLICATE)
 
 
@@ -67,11 +67,18 @@ class StampTimeline:
         clock corroborates it.
     """
 
-    def __init__(self, min_tolerance_ns: int = 10_000_000, steps: int = 20, confirm: int = 3,
-                 first_step_ns: int = 10_000_000_000) -> None:
+    def __init__(
+        self,
+        min_tolerance_ns: int = 10_000_000,
+        steps: int = 20,
+        confirm: int = 3,
+        first_step_ns: int = 10_000_000_000,
+    ) -> None:
         if min_tolerance_ns <= 0 or confirm < 1 or steps < 1:
-            raise ValueError(f'need min_tolerance_ns > 0, steps >= 1 and confirm >= 1, got '
-                             f'{min_tolerance_ns}, {steps}, {confirm}')
+            raise ValueError(
+                f'need min_tolerance_ns > 0, steps >= 1 and confirm >= 1, got '
+                f'{min_tolerance_ns}, {steps}, {confirm}'
+            )
         self.min_tolerance_ns, self.steps = int(min_tolerance_ns), int(steps)
         self.confirm, self.first_step_ns = int(confirm), int(first_step_ns)
         self.last: Optional[int] = None
@@ -86,8 +93,11 @@ class StampTimeline:
 
     def _set_period(self, period: Optional[int]) -> None:
         self.period = period
-        self.tolerance = (self.first_step_ns if period is None
-                          else max(self.min_tolerance_ns, self.steps * period))
+        self.tolerance = (
+            self.first_step_ns
+            if period is None
+            else max(self.min_tolerance_ns, self.steps * period)
+        )
 
     def _corroborated(self, stamp: int, clock_ns) -> bool:
         """A clock is at the held stamp (within the tolerance, or the minimum one when the
@@ -126,7 +136,7 @@ class StampTimeline:
         # (held samples continue each other by any step ahead up to first_step_ns: the
         # stream's rate may have changed with its timeline, a plant restarted at another)
         if self.held and not 0 < stamp - self.held[-1][0] <= self.first_step_ns:
-            refused, self.held = len(self.held), []   # not one jump with this one
+            refused, self.held = len(self.held), []  # not one jump with this one
         self.held.append((stamp, payload))
         if len(self.held) >= self.confirm or self._corroborated(stamp, clock_ns):
             return self._release(refused)
@@ -148,7 +158,7 @@ class StampTimeline:
             # step shrinks the period back)
             steps.append(released[0][0] - self.last)
         self.last = released[-1][0]
-        if steps:   # (else the old period: a restarted plant keeps its rate)
+        if steps:  # (else the old period: a restarted plant keeps its rate)
             self._set_period(min(steps))
         return Admission(NEW_TIMELINE if back else GAP, released=released, refused=refused)
 
@@ -173,10 +183,11 @@ class WriterTracker:
         self.seq: Optional[int] = None
         self.last_s = 0.0
         self.lost = 0
-        self.changes = 0   # times the stream took a new writer
+        self.changes = 0  # times the stream took a new writer
 
-    def admit(self, seq: Optional[int], now_s: float,
-              writer_count: Callable[[], int] = lambda: 1) -> bool:
+    def admit(
+        self, seq: Optional[int], now_s: float, writer_count: Callable[[], int] = lambda: 1
+    ) -> bool:
         """Whether a sample numbered ``seq`` (None: the middleware does not number them)
         comes from the followed writer; ``writer_count()`` is only asked when it may not."""
         if seq is None:

@@ -38,7 +38,8 @@ def sanitize_overrides(kwargs: dict) -> None:
     overrides = kwargs.get('parameter_overrides')
     if overrides:
         kwargs['parameter_overrides'] = [
-            p for p in overrides if not (p.name == 'topics' and not p.value)]
+            p for p in overrides if not (p.name == 'topics' and not p.value)
+        ]
 
 
 class TopicSelection:
@@ -47,23 +48,28 @@ class TopicSelection:
     def __init__(self, node, what: str) -> None:
         self.node = node
         descriptor = ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+            type=ParameterType.PARAMETER_STRING_ARRAY,
+            read_only=True,
             description=f"Topics to {what}; unset/empty: every topic in the node's "
-                        f'namespace and /clock.')
+            f'namespace and /clock.',
+        )
         try:
-            topics = node.declare_parameter('topics', Parameter.Type.STRING_ARRAY,
-                                            descriptor).value
+            topics = node.declare_parameter(
+                'topics', Parameter.Type.STRING_ARRAY, descriptor
+            ).value
         except InvalidParameterTypeException:
             # e.g. `-p topics:=[]` from the command line: an empty list of unknown type
             override = getattr(node, '_parameter_overrides', {}).get('topics')
             if override is None or override.value:
                 raise
-            topics = node.declare_parameter('topics', Parameter.Type.STRING_ARRAY, descriptor,
-                                            ignore_override=True).value
+            topics = node.declare_parameter(
+                'topics', Parameter.Type.STRING_ARRAY, descriptor, ignore_override=True
+            ).value
         self.requested: Optional[set[str]] = (
-            {node.resolve_topic_name(t) for t in topics} if topics else None)
+            {node.resolve_topic_name(t) for t in topics} if topics else None
+        )
         self.clock_topic = node.resolve_topic_name(CLOCK_TOPIC)
-        self.taken: set[str] = set()   # topics the node took or gave up on
+        self.taken: set[str] = set()  # topics the node took or gave up on
 
     def __str__(self) -> str:
         return str(sorted(self.requested)) if self.requested else 'all topics'
@@ -88,6 +94,7 @@ class TopicSelection:
                 continue
             if len(types) > 1:
                 node.get_logger().warning(
-                    f'topic {name} has several types {types}; taking {types[0]}')
+                    f'topic {name} has several types {types}; taking {types[0]}'
+                )
             self.taken.add(name)
             yield name, types[0]

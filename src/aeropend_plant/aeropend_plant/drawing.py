@@ -24,9 +24,9 @@ from typing import Optional, Sequence
 
 from .rig import Rig
 
-PROPELLER_DIAMETER = 0.127     # 5 in: not in either paper
+PROPELLER_DIAMETER = 0.127  # 5 in: not in either paper
 ROD_DIAMETER = 0.012
-STEEL_DENSITY = 7850.0         # kg/m^3: the counterweight's size from its mass
+STEEL_DENSITY = 7850.0  # kg/m^3: the counterweight's size from its mass
 GHOST_ALPHA = 0.3
 #: thrust arrow lengths: per motor volt (16 V, the pi step's peak, is 0.32 m, about the rod),
 #: and per N m of applied torque on a rig without a voltage model (0.3 N m is 0.3 m)
@@ -36,8 +36,8 @@ ARROW_PER_NEWTON_METRE = 1.0
 CYLINDER, SPHERE, BOX, ARROW, TEXT = 'cylinder', 'sphere', 'box', 'arrow', 'text'
 
 Vector = tuple[float, float, float]
-Quaternion = tuple[float, float, float, float]   # x, y, z, w
-Color = tuple[float, float, float, float]        # r, g, b, a
+Quaternion = tuple[float, float, float, float]  # x, y, z, w
+Color = tuple[float, float, float, float]  # r, g, b, a
 
 GREY: Color = (0.6, 0.6, 0.62, 1.0)
 DARK: Color = (0.25, 0.25, 0.28, 1.0)
@@ -80,17 +80,21 @@ def rotate(q: Quaternion, v: Vector) -> Vector:
     x, y, z, w = q
     # v + 2 w (u × v) + 2 u × (u × v), u = (x, y, z)
     cx, cy, cz = y * v[2] - z * v[1], z * v[0] - x * v[2], x * v[1] - y * v[0]
-    return (v[0] + 2.0 * (w * cx + y * cz - z * cy),
-            v[1] + 2.0 * (w * cy + z * cx - x * cz),
-            v[2] + 2.0 * (w * cz + x * cy - y * cx))
+    return (
+        v[0] + 2.0 * (w * cx + y * cz - z * cy),
+        v[1] + 2.0 * (w * cy + z * cx - x * cz),
+        v[2] + 2.0 * (w * cz + x * cy - y * cx),
+    )
 
 
 def axis_endpoints(part: Part) -> tuple[Vector, Vector]:
     """The two ends of a cylinder's (or box's) local z axis, in the world."""
     half = rotate(part.orientation, (0.0, 0.0, 0.5 * part.scale[2]))
     p = part.position
-    return ((p[0] - half[0], p[1] - half[1], p[2] - half[2]),
-            (p[0] + half[0], p[1] + half[1], p[2] + half[2]))
+    return (
+        (p[0] - half[0], p[1] - half[1], p[2] - half[2]),
+        (p[0] + half[0], p[1] + half[1], p[2] + half[2]),
+    )
 
 
 def _along(theta: float, r: float, offset: float = 0.0) -> Vector:
@@ -103,8 +107,8 @@ def _along(theta: float, r: float, offset: float = 0.0) -> Vector:
 @dataclass(frozen=True)
 class _Propeller:
     name: str
-    r: float            # along the rod [m]
-    side: float         # +1: its thrust gives a positive torque; -1: a negative one
+    r: float  # along the rod [m]
+    side: float  # +1: its thrust gives a positive torque; -1: a negative one
     color: Color
 
 
@@ -126,8 +130,10 @@ class RigDrawing:
         p = rig.params
         if rig.model == 'two_propeller':
             self.rod = (0.0, max(2.0 * p['l1'], p['l2']))
-            self.propellers = (_Propeller('left_propeller', p['l2'], 1.0, BLUE),
-                               _Propeller('right_propeller', p['l2'], -1.0, ORANGE))
+            self.propellers = (
+                _Propeller('left_propeller', p['l2'], 1.0, BLUE),
+                _Propeller('right_propeller', p['l2'], -1.0, ORANGE),
+            )
             self.counterweight: Optional[tuple[float, float]] = None
         else:
             radius = (3.0 * p['m2'] / (4.0 * math.pi * STEEL_DENSITY)) ** (1.0 / 3.0)
@@ -138,46 +144,97 @@ class RigDrawing:
 
     def _rod(self, name: str, theta: float, color: Color) -> Part:
         start, end = self.rod
-        return Part(name, CYLINDER, _along(theta, 0.5 * (start + end)), rotation_y(theta),
-                    (ROD_DIAMETER, ROD_DIAMETER, end - start), color)
+        return Part(
+            name,
+            CYLINDER,
+            _along(theta, 0.5 * (start + end)),
+            rotation_y(theta),
+            (ROD_DIAMETER, ROD_DIAMETER, end - start),
+            color,
+        )
 
-    def parts(self, theta: float, reference: Optional[float] = None,
-              thrusts: Sequence[float] = (), label: str = '') -> list[Part]:
+    def parts(
+        self,
+        theta: float,
+        reference: Optional[float] = None,
+        thrusts: Sequence[float] = (),
+        label: str = '',
+    ) -> list[Part]:
         """Every part at angle ``theta`` [rad]: stand, pivot, rod, propellers,
         counterweight, one thrust arrow per propeller (``thrusts[i]``: its length [m]; a
         propeller's thrust never pulls, so a negative one draws nothing), the ghost rod at
         ``reference`` (if given), and ``label`` above the pivot (if given). The list is the
         same length and order for every angle, so part ``i`` is always the same thing."""
         q = rotation_y(theta)
-        disc = rotation_y(theta + 0.5 * math.pi)   # a disc's axis along the thrust
+        disc = rotation_y(theta + 0.5 * math.pi)  # a disc's axis along the thrust
         parts = [
-            Part('stand', BOX, (0.0, -0.05, -0.5 * self.reach), (0.0, 0.0, 0.0, 1.0),
-                 (0.03, 0.02, self.reach), DARK),
-            Part('pivot', CYLINDER, (0.0, 0.0, 0.0), (-math.sqrt(0.5), 0.0, 0.0,
-                                                      math.sqrt(0.5)),
-                 (0.025, 0.025, 0.1), DARK),
+            Part(
+                'stand',
+                BOX,
+                (0.0, -0.05, -0.5 * self.reach),
+                (0.0, 0.0, 0.0, 1.0),
+                (0.03, 0.02, self.reach),
+                DARK,
+            ),
+            Part(
+                'pivot',
+                CYLINDER,
+                (0.0, 0.0, 0.0),
+                (-math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5)),
+                (0.025, 0.025, 0.1),
+                DARK,
+            ),
             self._rod('rod', theta, GREY),
         ]
         # back to back on a two-propeller rig, each on the side it pushes towards
         offset = 0.03 if len(self.propellers) > 1 else 0.0
         for i, prop in enumerate(self.propellers):
             centre = _along(theta, prop.r, prop.side * offset)
-            parts.append(Part(prop.name, CYLINDER, centre, disc,
-                              (PROPELLER_DIAMETER, PROPELLER_DIAMETER, 0.008), prop.color))
+            parts.append(
+                Part(
+                    prop.name,
+                    CYLINDER,
+                    centre,
+                    disc,
+                    (PROPELLER_DIAMETER, PROPELLER_DIAMETER, 0.008),
+                    prop.color,
+                )
+            )
             length = max(thrusts[i], 0.0) if i < len(thrusts) else 0.0
             tip = _along(theta, prop.r, prop.side * (offset + length))
-            parts.append(Part(f'{prop.name}_thrust', ARROW, scale=(0.012, 0.025, 0.03),
-                              color=RED if length > 0.0 else (0.9, 0.15, 0.15, 0.0),
-                              points=(centre, tip)))
+            parts.append(
+                Part(
+                    f'{prop.name}_thrust',
+                    ARROW,
+                    scale=(0.012, 0.025, 0.03),
+                    color=RED if length > 0.0 else (0.9, 0.15, 0.15, 0.0),
+                    points=(centre, tip),
+                )
+            )
         if self.counterweight is not None:
             r, radius = self.counterweight
-            parts.append(Part('counterweight', SPHERE, _along(theta, -r), q,
-                              (2.0 * radius,) * 3, DARK))
+            parts.append(
+                Part('counterweight', SPHERE, _along(theta, -r), q, (2.0 * radius,) * 3, DARK)
+            )
         ghost = self._rod('reference', theta if reference is None else reference, GREEN)
         if reference is None:
-            ghost = Part(ghost.name, ghost.shape, ghost.position, ghost.orientation,
-                         ghost.scale, (0.0, 0.0, 0.0, 0.0))
+            ghost = Part(
+                ghost.name,
+                ghost.shape,
+                ghost.position,
+                ghost.orientation,
+                ghost.scale,
+                (0.0, 0.0, 0.0, 0.0),
+            )
         parts.append(ghost)
-        parts.append(Part('label', TEXT, (0.0, 0.0, self.reach + 0.05), scale=(0.0, 0.0, 0.04),
-                          color=WHITE, text=label))
+        parts.append(
+            Part(
+                'label',
+                TEXT,
+                (0.0, 0.0, self.reach + 0.05),
+                scale=(0.0, 0.0, 0.04),
+                color=WHITE,
+                text=label,
+            )
+        )
         return parts

@@ -159,15 +159,23 @@ def from_peaks(t0, y0, t1, y1, t2, y2, J, *, method: str = 'two_period') -> Iden
     if method not in METHODS:
         raise ValueError(f'method must be one of {METHODS}, got {method!r}')
     vals = {}
-    for name, v in (('t0', t0), ('y0', y0), ('t1', t1), ('y1', y1), ('t2', t2), ('y2', y2), ('J', J)):
+    for name, v in (
+        ('t0', t0),
+        ('y0', y0),
+        ('t1', t1),
+        ('y1', y1),
+        ('t2', t2),
+        ('y2', y2),
+        ('J', J),
+    ):
         vals[name] = _finite_scalar(name, v)
     for name in ('y0', 'y1', 'y2', 'J'):
         if vals[name] <= 0.0:
             raise ValueError(f'{name} must be positive, got {vals[name]!r}')
     if not vals['t1'] > vals['t0']:
-        raise ValueError(f"t1 must be greater than t0 (t0={vals['t0']}, t1={vals['t1']})")
+        raise ValueError(f't1 must be greater than t0 (t0={vals["t0"]}, t1={vals["t1"]})')
     if not vals['t2'] > vals['t1']:
-        raise ValueError(f"t2 must be greater than t1 (t1={vals['t1']}, t2={vals['t2']})")
+        raise ValueError(f't2 must be greater than t1 (t1={vals["t1"]}, t2={vals["t2"]})')
     t0, y0, t1, y1, t2, y2, J = (vals[k] for k in ('t0', 'y0', 't1', 'y1', 't2', 'y2', 'J'))
 
     if method == 'two_period':
@@ -180,8 +188,8 @@ def from_peaks(t0, y0, t1, y1, t2, y2, J, *, method: str = 'two_period') -> Iden
             raise ValueError(f'y2 must not exceed y1 for a decaying free swing (y1={y1}, y2={y2})')
         alpha = math.log(y1 / y2) / (t1 - t2)
         beta = 2.0 * math.pi / (t2 - t1)
-    a1 = -2.0 * alpha                                  # eq. 2.13
-    a2 = ((2.0 * beta) ** 2 + a1 ** 2) / 4.0           # eq. 2.14
+    a1 = -2.0 * alpha  # eq. 2.13
+    a2 = ((2.0 * beta) ** 2 + a1**2) / 4.0  # eq. 2.14
     return Identification(alpha=alpha, beta=beta, a1=a1, a2=a2, b=a1 * J, method=method)
 
 
@@ -214,8 +222,16 @@ def free_response(a1: float, a2: float, theta0: float, omega0: float, tau) -> np
     return np.exp(-s * tau) * (theta0 * c + (omega0 + s * theta0) * sn)
 
 
-def simulate_free_swing(a1: float, a2: float, theta0: float, t, noise_std: float = 0.0,
-                        seed=None, *, omega0: float = 0.0) -> np.ndarray:
+def simulate_free_swing(
+    a1: float,
+    a2: float,
+    theta0: float,
+    t,
+    noise_std: float = 0.0,
+    seed=None,
+    *,
+    omega0: float = 0.0,
+) -> np.ndarray:
     """Free-swing trace of eq. 2.7 (analytic solution) sampled at t, for tests.
 
     The rod is released at t[0] from theta0 with velocity omega0 (default 0, at rest).
@@ -227,8 +243,13 @@ def simulate_free_swing(a1: float, a2: float, theta0: float, t, noise_std: float
         raise ValueError('t must be a non-empty 1-D array')
     if not np.all(np.isfinite(t)):
         raise ValueError('t must be finite')
-    for name, v in (('a1', a1), ('a2', a2), ('theta0', theta0), ('omega0', omega0),
-                    ('noise_std', noise_std)):
+    for name, v in (
+        ('a1', a1),
+        ('a2', a2),
+        ('theta0', theta0),
+        ('omega0', omega0),
+        ('noise_std', noise_std),
+    ):
         _finite_scalar(name, v)
     if noise_std < 0:
         raise ValueError(f'noise_std must be >= 0, got {noise_std!r}')
@@ -294,8 +315,9 @@ def _decay_guess(tau, y, w):
     return best
 
 
-def fit_free_swing(t, theta, J=None, *, fit_offset: bool = False, loss: str = 'linear',
-                   f_scale: float = 1.0) -> FreeSwingFit:
+def fit_free_swing(
+    t, theta, J=None, *, fit_offset: bool = False, loss: str = 'linear', f_scale: float = 1.0
+) -> FreeSwingFit:
     """Least-squares fit of eq. 2.7, theta'' + a1 theta' + a2 theta = 0, to a sampled swing.
 
     The model is the analytic null-input response (eq. 2.9 in the underdamped case,
@@ -341,7 +363,7 @@ def fit_free_swing(t, theta, J=None, *, fit_offset: bool = False, loss: str = 'l
     s0 = _decay_guess(tau, theta, w0)
     m = min(tau.size, 7)
     pc = np.polyfit(tau[:m], theta[:m], 2)
-    off0 = float(np.mean(theta[-max(tau.size // 10, 1):])) if fit_offset else 0.0
+    off0 = float(np.mean(theta[-max(tau.size // 10, 1) :])) if fit_offset else 0.0
     th00 = float(pc[2]) - off0
     om00 = float(pc[1])
 
@@ -354,28 +376,45 @@ def fit_free_swing(t, theta, J=None, *, fit_offset: bool = False, loss: str = 'l
     best = None
     for x0 in starts:
         x0 = np.clip(np.array(x0, dtype=float), np.array(lb) + 1e-12, None)
-        res = least_squares(resid, x0, bounds=(lb, ub), method='trf', x_scale='jac',
-                            loss=loss, f_scale=f_scale, xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                            max_nfev=2000)
+        res = least_squares(
+            resid,
+            x0,
+            bounds=(lb, ub),
+            method='trf',
+            x_scale='jac',
+            loss=loss,
+            f_scale=f_scale,
+            xtol=1e-12,
+            ftol=1e-12,
+            gtol=1e-12,
+            max_nfev=2000,
+        )
         if best is None or res.cost < best.cost:
             best = res
     p = best.x
     r = resid(p)
-    rms = float(np.sqrt(np.mean(r ** 2)))
+    rms = float(np.sqrt(np.mean(r**2)))
     dof = max(tau.size - p.size, 1)
     try:
         Jac = best.jac
-        cov = np.linalg.inv(Jac.T @ Jac) * float(np.sum(r ** 2)) / dof
+        cov = np.linalg.inv(Jac.T @ Jac) * float(np.sum(r**2)) / dof
         a1_std, a2_std = float(np.sqrt(cov[0, 0])), float(np.sqrt(cov[1, 1]))
     except np.linalg.LinAlgError:
         a1_std = a2_std = float('nan')
     a1, a2 = float(p[0]), float(p[1])
     d = a2 - a1 * a1 / 4.0
     return FreeSwingFit(
-        a1=a1, a2=a2, theta0=float(p[2]), omega0=float(p[3]),
+        a1=a1,
+        a2=a2,
+        theta0=float(p[2]),
+        omega0=float(p[3]),
         offset=float(p[4]) if fit_offset else 0.0,
         b=a1 * J if J is not None else None,
-        alpha=-a1 / 2.0, beta=math.sqrt(d) if d > 0 else float('nan'),
-        rms=rms, a1_std=a1_std, a2_std=a2_std,
-        success=bool(best.success), nfev=int(best.nfev),
+        alpha=-a1 / 2.0,
+        beta=math.sqrt(d) if d > 0 else float('nan'),
+        rms=rms,
+        a1_std=a1_std,
+        a2_std=a2_std,
+        success=bool(best.success),
+        nfev=int(best.nfev),
     )

@@ -25,8 +25,9 @@ def acceleration(rig: Rig, theta: float, omega: float, tau: float, sin=math.sin)
     return (-rig.k_g * sin(theta) - rig.b * omega + tau) / rig.J
 
 
-def rk4_step(rig: Rig, theta: float, omega: float, tau: float, dt: float,
-             sin=math.sin) -> tuple[float, float]:
+def rk4_step(
+    rig: Rig, theta: float, omega: float, tau: float, dt: float, sin=math.sin
+) -> tuple[float, float]:
     """One classical Runge–Kutta step of length dt with τ held constant (on arrays too, as
     :func:`acceleration`)."""
     k1t, k1w = omega, acceleration(rig, theta, omega, tau, sin)
@@ -37,8 +38,10 @@ def rk4_step(rig: Rig, theta: float, omega: float, tau: float, dt: float,
     k4t = omega + dt * k3w
     k4w = acceleration(rig, theta + dt * k3t, k4t, tau, sin)
     # (new values, not +=: on arrays that would change the caller's)
-    return (theta + dt / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t),
-            omega + dt / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w))
+    return (
+        theta + dt / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t),
+        omega + dt / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w),
+    )
 
 
 @dataclass
@@ -53,8 +56,11 @@ class Pendulum:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.theta) and math.isfinite(self.omega)):
             raise ValueError(f'initial state must be finite, got ({self.theta}, {self.omega})')
-        if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) \
-                or self.substeps < 1:
+        if (
+            isinstance(self.substeps, bool)
+            or not isinstance(self.substeps, int)
+            or self.substeps < 1
+        ):
             raise ValueError(f'substeps must be a positive integer, got {self.substeps!r}')
 
     def advance(self, tau: float, dt: float) -> tuple[float, float]:
@@ -85,11 +91,12 @@ class TorqueDisturbance:
         times = tuple(float(t) for t in self.times)
         values = tuple(float(v) for v in self.values)
         if len(times) != len(values) or not times:
-            raise ValueError(f'disturbance needs as many times as values (at least one), got '
-                             f'{len(times)} and {len(values)}')
+            raise ValueError(
+                f'disturbance needs as many times as values (at least one), got '
+                f'{len(times)} and {len(values)}'
+            )
         if not all(math.isfinite(x) for x in times + values):
-            raise ValueError(f'disturbance times and values must be finite, got {times}, '
-                             f'{values}')
+            raise ValueError(f'disturbance times and values must be finite, got {times}, {values}')
         if any(t < 0.0 for t in times) or any(b <= a for a, b in zip(times, times[1:])):
             raise ValueError(f'disturbance times must be >= 0 and increasing, got {times}')
         object.__setattr__(self, 'times', times)
@@ -108,8 +115,11 @@ class Encoder:
     """Quantized, optionally noisy angle measurement (seeded, so runs repeat)."""
 
     def __init__(self, counts_per_rev: int = 0, noise_std: float = 0.0, seed: int = 0):
-        if isinstance(counts_per_rev, bool) or not isinstance(counts_per_rev, int) \
-                or counts_per_rev < 0:
+        if (
+            isinstance(counts_per_rev, bool)
+            or not isinstance(counts_per_rev, int)
+            or counts_per_rev < 0
+        ):
             raise ValueError(f'counts_per_rev must be >= 0, got {counts_per_rev}')
         if not (math.isfinite(noise_std) and noise_std >= 0.0):
             raise ValueError(f'noise_std must be finite and >= 0, got {noise_std}')

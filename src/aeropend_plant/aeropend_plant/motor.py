@@ -77,7 +77,7 @@ class CubicFit:
 
 @dataclass(frozen=True)
 class MotorOutput:
-    v_left: float   # NaN in passthrough mode: no voltage model
+    v_left: float  # NaN in passthrough mode: no voltage model
     v_right: float
     tau_applied: float
     saturated: bool
@@ -86,11 +86,20 @@ class MotorOutput:
 class MotorAllocator:
     """Maps a torque command to clamped voltages and the torque they really produce."""
 
-    def __init__(self, mode: str, *, left_fit=None, right_fit=None,
-                 v_min: float = 0.0, v_max: float = 24.0, tau_max: float | None = None,
-                 gains: tuple[float, float] = (1.0, 1.0), idle_torque: float = 0.0):
+    def __init__(
+        self,
+        mode: str,
+        *,
+        left_fit=None,
+        right_fit=None,
+        v_min: float = 0.0,
+        v_max: float = 24.0,
+        tau_max: float | None = None,
+        gains: tuple[float, float] = (1.0, 1.0),
+        idle_torque: float = 0.0,
+    ):
         if mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+            raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
         self.mode = mode
         if mode == 'passthrough':
             if tau_max is None or not (math.isfinite(tau_max) and tau_max > 0):
@@ -98,8 +107,9 @@ class MotorAllocator:
             self.tau_max = float(tau_max)
             return
         if left_fit is None or right_fit is None:
-            raise ValueError(f"mode '{mode}' needs both motor fits; this rig has none "
-                             f"(use 'passthrough')")
+            raise ValueError(
+                f"mode '{mode}' needs both motor fits; this rig has none (use 'passthrough')"
+            )
         if not (math.isfinite(v_min) and math.isfinite(v_max) and v_min < v_max):
             raise ValueError(f'need finite v_min < v_max, got [{v_min}, {v_max}]')
         self.left, self.right = CubicFit(left_fit), CubicFit(right_fit)
@@ -116,8 +126,9 @@ class MotorAllocator:
         return clamped, clamped != volts
 
     @staticmethod
-    def _thrust(fit: CubicFit, volts: float, clamped: bool, asked: float,
-                reversible: bool) -> float:
+    def _thrust(
+        fit: CubicFit, volts: float, clamped: bool, asked: float, reversible: bool
+    ) -> float:
         """The torque a motor at ``volts`` gives; unclamped, that is the ``asked`` torque
         the voltage was computed for (no need to invert the fit)."""
         if volts == 0.0:
@@ -136,18 +147,21 @@ class MotorAllocator:
             half = 0.5 * tau
             v_l, sat_l = self._clamp(self.left.voltage(half))
             v_r, sat_r = self._clamp(self.right.voltage(half))
-            applied = (self.gain_left * self._thrust(self.left, v_l, sat_l, half, True)
-                       + self.gain_right * self._thrust(self.right, v_r, sat_r, half, True))
+            applied = self.gain_left * self._thrust(
+                self.left, v_l, sat_l, half, True
+            ) + self.gain_right * self._thrust(self.right, v_r, sat_r, half, True)
             return MotorOutput(v_l, v_r, applied, sat_l or sat_r)
         if self.idle_torque:
             return self._idling(tau)
         if tau >= 0.0:
             v_l, sat = self._clamp(self.left.voltage(tau))
-            return MotorOutput(v_l, 0.0, self.gain_left * self._thrust(
-                self.left, v_l, sat, tau, False), sat)
+            return MotorOutput(
+                v_l, 0.0, self.gain_left * self._thrust(self.left, v_l, sat, tau, False), sat
+            )
         v_r, sat = self._clamp(self.right.voltage(-tau))
-        return MotorOutput(0.0, v_r, -self.gain_right * self._thrust(
-            self.right, v_r, sat, -tau, False), sat)
+        return MotorOutput(
+            0.0, v_r, -self.gain_right * self._thrust(self.right, v_r, sat, -tau, False), sat
+        )
 
     def _idling(self, tau: float) -> MotorOutput:
         """``differential`` with both propellers at ``idle_torque`` or more: τ_L − τ_R = τ."""
@@ -155,8 +169,9 @@ class MotorAllocator:
         ask_r = self.idle_torque + max(-tau, 0.0)
         v_l, sat_l = self._clamp(self.left.voltage(ask_l))
         v_r, sat_r = self._clamp(self.right.voltage(ask_r))
-        applied = (self.gain_left * self._thrust(self.left, v_l, sat_l, ask_l, False)
-                   - self.gain_right * self._thrust(self.right, v_r, sat_r, ask_r, False))
+        applied = self.gain_left * self._thrust(
+            self.left, v_l, sat_l, ask_l, False
+        ) - self.gain_right * self._thrust(self.right, v_r, sat_r, ask_r, False)
         return MotorOutput(v_l, v_r, applied, sat_l or sat_r)
 
     def off(self) -> MotorOutput:

@@ -34,25 +34,40 @@ from .rig_params import declare_rig
 
 MOTOR_JOINTS = ('left_motor', 'right_motor')
 
-class MotorNode(ValidatedParameters, Node):
 
+class MotorNode(ValidatedParameters, Node):
     def __init__(self, **kwargs):
         super().__init__('motor', **kwargs)
         self.rig = declare_rig(self)
         default_mode = 'differential' if self.rig.has_voltage_model else 'passthrough'
-        p = self.declare_validated([
-            Spec('allocation', default_mode, 'torque allocation to the motors',
-                 choices=MODES),
-            Spec('v_min', 0.0, 'lowest motor voltage [V]', min=-100.0, max=100.0),
-            Spec('v_max', 24.0, 'highest motor voltage [V]', min=-100.0, max=100.0),
-            Spec('idle_torque', 0.0, 'differential: torque both motors give at least, the net '
-                 'being the command (keeps a propeller out of its dead band) [N m]',
-                 min=0.0, max=1.0),
-            Spec('gains', [1.0, 1.0], 'torque each motor really gives over its fit\'s '
-                 '[left, right] (a gain error the controllers do not know of)'),
-            Spec('watchdog_timeout', 0.05, 'sim seconds without a command before the '
-                 'motors are switched off', min=1e-4, max=60.0),
-        ])
+        p = self.declare_validated(
+            [
+                Spec('allocation', default_mode, 'torque allocation to the motors', choices=MODES),
+                Spec('v_min', 0.0, 'lowest motor voltage [V]', min=-100.0, max=100.0),
+                Spec('v_max', 24.0, 'highest motor voltage [V]', min=-100.0, max=100.0),
+                Spec(
+                    'idle_torque',
+                    0.0,
+                    'differential: torque both motors give at least, the net '
+                    'being the command (keeps a propeller out of its dead band) [N m]',
+                    min=0.0,
+                    max=1.0,
+                ),
+                Spec(
+                    'gains',
+                    [1.0, 1.0],
+                    "torque each motor really gives over its fit's "
+                    '[left, right] (a gain error the controllers do not know of)',
+                ),
+                Spec(
+                    'watchdog_timeout',
+                    0.05,
+                    'sim seconds without a command before the motors are switched off',
+                    min=1e-4,
+                    max=60.0,
+                ),
+            ]
+        )
         self._configure(p)
         self.last_command_ns: int | None = None
         self.previous_tick: int | None = None
@@ -65,29 +80,49 @@ class MotorNode(ValidatedParameters, Node):
         if self.allocator.mode == 'passthrough':
             self.get_logger().info(
                 f'{self.rig.name} has no voltage model: torque passes through, clamped to '
-                f'[0, {self.rig.tau_max}] N m; motor_voltages is not published')
+                f'[0, {self.rig.tau_max}] N m; motor_voltages is not published'
+            )
         else:
-            self.voltage_pub = self.create_publisher(JointState, 'motor_voltages',
-                                                     CONTROL_QOS)
+            self.voltage_pub = self.create_publisher(JointState, 'motor_voltages', CONTROL_QOS)
             self._voltage_msg = JointSample(MOTOR_JOINTS, field='effort')
         self.set_sim_time = follow_sim_time(self)
         self.command_in = GuardedInput(
-            self, JointState, 'torque_command', CONTROL_QOS,
+            self,
+            JointState,
+            'torque_command',
+            CONTROL_QOS,
             read=lambda d: pivot_sample(d, 'effort', self.torque_limit),
-            on_sample=self._on_command, on_new_timeline=self._new_command_timeline,
-            clock_ns=lambda: self.previous_tick)
+            on_sample=self._on_command,
+            on_new_timeline=self._new_command_timeline,
+            clock_ns=lambda: self.previous_tick,
+        )
         # Every tick is taken (the plant is /clock's one writer; a second one is refused):
         # the watchdog follows time wherever it goes, and a command held for a jump is
         # judged again on each tick.
-        self.clock_in = GuardedInput(self, ClockMsg, '/clock', CLOCK_QOS, read=clock_sample,
-                                     on_sample=self._on_tick, ordered=False)
+        self.clock_in = GuardedInput(
+            self,
+            ClockMsg,
+            '/clock',
+            CLOCK_QOS,
+            read=clock_sample,
+            on_sample=self._on_tick,
+            ordered=False,
+        )
         self.clock_in.peers = [self.command_in]
-        self.state = StateLog.of(self, 'waiting for commands',
-                                 warn_states=('watchdog tripped: motors off',))
+        self.state = StateLog.of(
+            self, 'waiting for commands', warn_states=('watchdog tripped: motors off',)
+        )
         self.diagnostics = Diagnostics(
-            self, lambda: {'commands': self.commands, 'watchdog trips': self.trips,
-                           **self.command_in.counters(), **self.clock_in.counters()},
-            level=lambda: WARN if self.tripped else OK, message=lambda: self.state.state)
+            self,
+            lambda: {
+                'commands': self.commands,
+                'watchdog trips': self.trips,
+                **self.command_in.counters(),
+                **self.clock_in.counters(),
+            },
+            level=lambda: WARN if self.tripped else OK,
+            message=lambda: self.state.state,
+        )
 
     def _configure(self, p) -> None:
         self.allocator = self._make_allocator(p)
@@ -95,10 +130,16 @@ class MotorNode(ValidatedParameters, Node):
         self.torque_limit = plausible_torque_limit(self.rig, p['v_max'])
 
     def _make_allocator(self, p) -> MotorAllocator:
-        return MotorAllocator(p['allocation'], left_fit=self.rig.left_fit,
-                              right_fit=self.rig.right_fit, v_min=p['v_min'],
-                              v_max=p['v_max'], tau_max=self.rig.tau_max,
-                              gains=tuple(p['gains']), idle_torque=p['idle_torque'])
+        return MotorAllocator(
+            p['allocation'],
+            left_fit=self.rig.left_fit,
+            right_fit=self.rig.right_fit,
+            v_min=p['v_min'],
+            v_max=p['v_max'],
+            tau_max=self.rig.tau_max,
+            gains=tuple(p['gains']),
+            idle_torque=p['idle_torque'],
+        )
 
     def validate(self, values):
         try:
@@ -123,8 +164,9 @@ class MotorNode(ValidatedParameters, Node):
         self.commands += 1
         if self.tripped:
             self.tripped = False
-            self.state.set('commanding', f'commands are back at t = {ns / NS_PER_S:g} s: '
-                           f'watchdog cleared')
+            self.state.set(
+                'commanding', f'commands are back at t = {ns / NS_PER_S:g} s: watchdog cleared'
+            )
         elif self.commands == 1:
             self.state.set('commanding')
         self._publish(ns, self.allocator.allocate(tau))
@@ -136,7 +178,8 @@ class MotorNode(ValidatedParameters, Node):
             # old timeline must neither block new ones nor keep the watchdog quiet.
             self.get_logger().warning(
                 f'sim time jumped back from {self.previous_tick / NS_PER_S:g} s to '
-                f'{now / NS_PER_S:g} s: command history cleared')
+                f'{now / NS_PER_S:g} s: command history cleared'
+            )
             self.last_command_ns = None
             self.previous_tick = None
         # At tick k the newest command is normally the one for tick k-1: allow one clock
@@ -151,10 +194,13 @@ class MotorNode(ValidatedParameters, Node):
         if not self.tripped:
             self.tripped = True
             self.trips += 1
-            self.state.set('watchdog tripped: motors off',
-                           f'no torque command for {(now - last) / NS_PER_S:.3f} s of sim time'
-                           if now > last else f'the newest torque command is '
-                           f'{(last - now) / NS_PER_S:.3f} s ahead of the clock')
+            self.state.set(
+                'watchdog tripped: motors off',
+                f'no torque command for {(now - last) / NS_PER_S:.3f} s of sim time'
+                if now > last
+                else f'the newest torque command is '
+                f'{(last - now) / NS_PER_S:.3f} s ahead of the clock',
+            )
         self._publish(now, self.allocator.off())
 
 

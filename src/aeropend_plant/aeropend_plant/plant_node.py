@@ -73,101 +73,190 @@ SMALL_MACHINE_RATE_HZ = 250.0
 
 
 class PlantNode(ValidatedParameters, Node):
-
     exit_when_finished = True
 
     def __init__(self, **kwargs):
         super().__init__('plant', **kwargs)
         self.rig = declare_rig(self)
-        p = self.declare_validated([
-            Spec('mode', 'realtime', 'realtime: paced by the wall clock; lockstep: wait '
-                 'for each applied torque', choices=('realtime', 'lockstep'),
-                 read_only=True),
-            Spec('rate_hz', 1000.0, 'encoder and /clock rate [Hz]', min=1.0, max=10000.0,
-                 read_only=True),
-            Spec('substeps', 10, 'RK4 substeps per sample', min=1, max=1000),
-            Spec('duration', 0.0, 'stop after this much sim time [s]; 0 runs forever',
-                 min=0.0, max=1e6),
-            Spec('initial_angle', 0.0, 'theta(0) [rad]', min=-math.pi, max=math.pi,
-                 read_only=True),
-            Spec('initial_velocity', 0.0, "theta'(0) [rad/s]", min=-100.0, max=100.0,
-                 read_only=True),
-            Spec('encoder_counts', 0, 'encoder counts per revolution; 0 = ideal',
-                 min=0, max=1 << 30, read_only=True),
-            Spec('noise_std', 0.0, 'encoder noise standard deviation [rad]', min=0.0,
-                 max=1.0, read_only=True),
-            Spec('noise_seed', 0, 'seed of the encoder noise', min=0, max=2**31 - 1,
-                 read_only=True),
-            Spec('disturbance_times', [0.0], 'instants a disturbance torque takes each of '
-                 'disturbance_values [s]', read_only=True),
-            Spec('disturbance_values', [0.0], 'torque on the rod besides the motors\' from '
-                 'each instant on [N m] (a constant bias: times [0], values [d])',
-                 read_only=True),
-            Spec('paused', False, 'hold the simulation before step 0 (scenario runners '
-                 'unpause once everything listens)'),
-            Spec('lockstep_timeout', 1.0, 'lockstep: wall seconds to wait for an applied '
-                 'torque before advancing with zero torque', min=0.001, max=3600.0),
-            Spec('torque_timeout', 0.1, 'realtime: sim seconds an applied torque is held '
-                 'before the rod is taken as unpowered', min=0.001, max=3600.0),
-        ])
+        p = self.declare_validated(
+            [
+                Spec(
+                    'mode',
+                    'realtime',
+                    'realtime: paced by the wall clock; lockstep: wait for each applied torque',
+                    choices=('realtime', 'lockstep'),
+                    read_only=True,
+                ),
+                Spec(
+                    'rate_hz',
+                    1000.0,
+                    'encoder and /clock rate [Hz]',
+                    min=1.0,
+                    max=10000.0,
+                    read_only=True,
+                ),
+                Spec('substeps', 10, 'RK4 substeps per sample', min=1, max=1000),
+                Spec(
+                    'duration',
+                    0.0,
+                    'stop after this much sim time [s]; 0 runs forever',
+                    min=0.0,
+                    max=1e6,
+                ),
+                Spec(
+                    'initial_angle',
+                    0.0,
+                    'theta(0) [rad]',
+                    min=-math.pi,
+                    max=math.pi,
+                    read_only=True,
+                ),
+                Spec(
+                    'initial_velocity',
+                    0.0,
+                    "theta'(0) [rad/s]",
+                    min=-100.0,
+                    max=100.0,
+                    read_only=True,
+                ),
+                Spec(
+                    'encoder_counts',
+                    0,
+                    'encoder counts per revolution; 0 = ideal',
+                    min=0,
+                    max=1 << 30,
+                    read_only=True,
+                ),
+                Spec(
+                    'noise_std',
+                    0.0,
+                    'encoder noise standard deviation [rad]',
+                    min=0.0,
+                    max=1.0,
+                    read_only=True,
+                ),
+                Spec(
+                    'noise_seed',
+                    0,
+                    'seed of the encoder noise',
+                    min=0,
+                    max=2**31 - 1,
+                    read_only=True,
+                ),
+                Spec(
+                    'disturbance_times',
+                    [0.0],
+                    'instants a disturbance torque takes each of disturbance_values [s]',
+                    read_only=True,
+                ),
+                Spec(
+                    'disturbance_values',
+                    [0.0],
+                    "torque on the rod besides the motors' from "
+                    'each instant on [N m] (a constant bias: times [0], values [d])',
+                    read_only=True,
+                ),
+                Spec(
+                    'paused',
+                    False,
+                    'hold the simulation before step 0 (scenario runners '
+                    'unpause once everything listens)',
+                ),
+                Spec(
+                    'lockstep_timeout',
+                    1.0,
+                    'lockstep: wall seconds to wait for an applied '
+                    'torque before advancing with zero torque',
+                    min=0.001,
+                    max=3600.0,
+                ),
+                Spec(
+                    'torque_timeout',
+                    0.1,
+                    'realtime: sim seconds an applied torque is held '
+                    'before the rod is taken as unpowered',
+                    min=0.001,
+                    max=3600.0,
+                ),
+            ]
+        )
         self.mode = p['mode']
         self.dt_ns = int(round(NS_PER_S / p['rate_hz']))
         self.dt = self.dt_ns / NS_PER_S
-        self.pendulum = Pendulum(self.rig, p['initial_angle'], p['initial_velocity'],
-                                 p['substeps'])
+        self.pendulum = Pendulum(
+            self.rig, p['initial_angle'], p['initial_velocity'], p['substeps']
+        )
         self.encoder = Encoder(p['encoder_counts'], p['noise_std'], p['noise_seed'])
         try:
-            self.disturbance = TorqueDisturbance(p['disturbance_times'],
-                                                 p['disturbance_values'])
+            self.disturbance = TorqueDisturbance(p['disturbance_times'], p['disturbance_values'])
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
         self._read_parameters(p)
         self.k = 0
         self.started = False
         self.finished = False
-        self.failed = False     # the executable exits non-zero
-        self.tau = 0.0          # torque held over the current sample (realtime)
-        self.tau_stamp = 0      # realtime: stamp of the torque held
-        self._torque_seen = False   # realtime: an applied torque has come
-        self._lost_torque = False   # realtime: it came, then stopped (unpowered since)
+        self.failed = False  # the executable exits non-zero
+        self.tau = 0.0  # torque held over the current sample (realtime)
+        self.tau_stamp = 0  # realtime: stamp of the torque held
+        self._torque_seen = False  # realtime: an applied torque has come
+        self._lost_torque = False  # realtime: it came, then stopped (unpowered since)
         self._last_progress = None
-        self.stalled = False    # lockstep: torques stopped coming; stepping on zero torque
+        self.stalled = False  # lockstep: torques stopped coming; stepping on zero torque
         self._match_wait_since = None
-        self._t0_wall_ns = 0    # realtime: wall time of sample 0 (moved on a skip)
-        self.skipped_ns = 0     # realtime: sim time skipped after stalls
-        self.late_ticks = 0     # realtime: ticks that found more than one sample due
-        self.catch_ups = Tally()   # realtime: those late by over 50, 100, 200, 500 ms
+        self._t0_wall_ns = 0  # realtime: wall time of sample 0 (moved on a skip)
+        self.skipped_ns = 0  # realtime: sim time skipped after stalls
+        self.late_ticks = 0  # realtime: ticks that found more than one sample due
+        self.catch_ups = Tally()  # realtime: those late by over 50, 100, 200, 500 ms
         self.torque_limit = plausible_torque_limit(self.rig)
-        self.set_sim_time = follow_sim_time(self)   # the plant is the clock
+        self.set_sim_time = follow_sim_time(self)  # the plant is the clock
         self.loop = LoopStats() if self.mode == 'realtime' else None
         self.rate_hz = p['rate_hz']
-        self.keeping_up: list[str] | None = None   # realtime: shortfall of the last window
-        self._rate_marks: deque[tuple[int, dict]] = deque()   # (wall ns, figures) a second
+        self.keeping_up: list[str] | None = None  # realtime: shortfall of the last window
+        self._rate_marks: deque[tuple[int, dict]] = deque()  # (wall ns, figures) a second
         self._said_behind = False
 
         self.encoder_pub = self.create_publisher(JointState, 'encoder', CONTROL_QOS)
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
         self._encoder_msg, self._clock_msg = JointSample(), ClockSample()
         self.torque_in = GuardedInput(
-            self, JointState, 'applied_torque', CONTROL_QOS, read=self._read_torque,
-            on_sample=self._on_torque, ordered=False)
+            self,
+            JointState,
+            'applied_torque',
+            CONTROL_QOS,
+            read=self._read_torque,
+            on_sample=self._on_torque,
+            ordered=False,
+        )
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.state = StateLog.of(self, 'waiting to start',
-                                 warn_states=('unpowered: no applied torque',
-                                              'stalled: stepping on zero torque'))
+        self.state = StateLog.of(
+            self,
+            'waiting to start',
+            warn_states=('unpowered: no applied torque', 'stalled: stepping on zero torque'),
+        )
         self._log = Throttle(self.get_logger(), period=5.0)
         if self.mode == 'realtime':
             self.create_timer(self.dt, self._realtime_tick, clock=self.wall)
         self.create_timer(0.01, self._supervise, clock=self.wall)
-        self.diagnostics = Diagnostics(self, self._diagnostic_values,
-                                       level=lambda: WARN if self.keeping_up or
-                                       self.state.state.startswith(('unpowered', 'stalled'))
-                                       else OK, message=self._diagnostic_message)
+        self.diagnostics = Diagnostics(
+            self,
+            self._diagnostic_values,
+            level=lambda: (
+                WARN
+                if self.keeping_up or self.state.state.startswith(('unpowered', 'stalled'))
+                else OK
+            ),
+            message=self._diagnostic_message,
+        )
         self.get_logger().info(
             f'{self.rig.name}: J={self.rig.J:.6g} kg m^2, k_g={self.rig.k_g:.6g} N m, '
             f'b={self.rig.b:.6g} N m s/rad; {self.mode} at {p["rate_hz"]:g} Hz'
-            + (f'; disturbance torque {list(self.disturbance.values)} N m from t = '
-               f'{list(self.disturbance.times)} s' if self.disturbance else ''))
+            + (
+                f'; disturbance torque {list(self.disturbance.values)} N m from t = '
+                f'{list(self.disturbance.times)} s'
+                if self.disturbance
+                else ''
+            )
+        )
 
     def _read_parameters(self, p) -> None:
         self.end_ns = int(round(p['duration'] * NS_PER_S)) if p['duration'] > 0 else None
@@ -182,22 +271,44 @@ class PlantNode(ValidatedParameters, Node):
 
     def _loop_values(self) -> dict:
         """What ``LoopHeadroom.between`` reads (of diagnostics' values)."""
-        loop = {} if self.loop is None else {
-            f'loop {k}': v for k, v in self.loop.snapshot().items()}
-        return {'t': self.t_ns / NS_PER_S, 'rate': self.rate_hz, 'late ticks': self.late_ticks,
-                **self.catch_ups.as_dict(), 'sim time skipped': self.skipped_ns / NS_PER_S,
-                **loop}
+        loop = (
+            {} if self.loop is None else {f'loop {k}': v for k, v in self.loop.snapshot().items()}
+        )
+        return {
+            't': self.t_ns / NS_PER_S,
+            'rate': self.rate_hz,
+            'late ticks': self.late_ticks,
+            **self.catch_ups.as_dict(),
+            'sim time skipped': self.skipped_ns / NS_PER_S,
+            **loop,
+        }
 
     def _diagnostic_values(self) -> dict:
-        keeping_up = {} if self.loop is None else {'keeping up': (
-            'not judged yet' if self.keeping_up is None else
-            'no: ' + '; '.join(self.keeping_up) if self.keeping_up else 'yes')}
-        return {'theta': self.pendulum.theta, 'mode': self.mode, **self._loop_values(),
-                **keeping_up, **self.torque_in.counters()}
+        keeping_up = (
+            {}
+            if self.loop is None
+            else {
+                'keeping up': (
+                    'not judged yet'
+                    if self.keeping_up is None
+                    else 'no: ' + '; '.join(self.keeping_up)
+                    if self.keeping_up
+                    else 'yes'
+                )
+            }
+        )
+        return {
+            'theta': self.pendulum.theta,
+            'mode': self.mode,
+            **self._loop_values(),
+            **keeping_up,
+            **self.torque_in.counters(),
+        }
 
     def _diagnostic_message(self) -> str:
-        return self.state.state + (f'; not keeping up at {self.rate_hz:g} Hz'
-                                   if self.keeping_up else '')
+        return self.state.state + (
+            f'; not keeping up at {self.rate_hz:g} Hz' if self.keeping_up else ''
+        )
 
     def _wall_ns(self) -> int:
         # (the pacing clock, for the loop's figures too: one clock, which a test can drive)
@@ -219,7 +330,7 @@ class PlantNode(ValidatedParameters, Node):
         if now - marks[0][0] < window_ns:
             return
         headroom = LoopHeadroom.between(marks[0][1], marks[-1][1])
-        if headroom.p50_ms is None:   # no torque came: a missing motor, not a slow machine
+        if headroom.p50_ms is None:  # no torque came: a missing motor, not a slow machine
             self.keeping_up = None
             return
         self.keeping_up = headroom.shortfall(stalls=False, tail=False)
@@ -228,22 +339,30 @@ class PlantNode(ValidatedParameters, Node):
             self.get_logger().warning(
                 f'this machine is not keeping up with this graph at {self.rate_hz:g} Hz: '
                 f'over the last {KEEP_UP_WINDOW_S:g} s, {"; ".join(self.keeping_up)}, '
-                f'{headroom.late_fraction:.0%} of periods late. {self._advice()}')
+                f'{headroom.late_fraction:.0%} of periods late. {self._advice()}'
+            )
 
     def _advice(self) -> str:
         """What to try, from what the plant can know: the nodes it sees in the graph,
         and those sharing its own process (its executor)."""
         nodes = len([n for n in self.get_node_names() if not n.startswith('_')])
         here = len(self.executor.get_nodes()) if self.executor is not None else 1
-        lower = (f'rate_hz:={SMALL_MACHINE_RATE_HZ:g}' if self.rate_hz > SMALL_MACHINE_RATE_HZ
-                 else 'a lower rate_hz')
+        lower = (
+            f'rate_hz:={SMALL_MACHINE_RATE_HZ:g}'
+            if self.rate_hz > SMALL_MACHINE_RATE_HZ
+            else 'a lower rate_hz'
+        )
         if here > 1:
-            return (f'{here} nodes share this process already: try {lower} for the plant '
-                    f'and the controller.')
-        return (f'{nodes} node{"s" if nodes != 1 else ""} in the graph, this plant in a '
-                f'process of its own: each period wakes up every process of the loop. Try '
-                f'{lower} for the plant and the controller, or the one-process graph '
-                f'executable (ros2 run aeropend_control graph).')
+            return (
+                f'{here} nodes share this process already: try {lower} for the plant '
+                f'and the controller.'
+            )
+        return (
+            f'{nodes} node{"s" if nodes != 1 else ""} in the graph, this plant in a '
+            f'process of its own: each period wakes up every process of the loop. Try '
+            f'{lower} for the plant and the controller, or the one-process graph '
+            f'executable (ros2 run aeropend_control graph).'
+        )
 
     @property
     def t_ns(self) -> int:
@@ -254,14 +373,15 @@ class PlantNode(ValidatedParameters, Node):
         self.set_sim_time(ns)
         self.clock_pub.publish(self._clock_msg.fill(ns))
         self.encoder_pub.publish(
-            self._encoder_msg.fill(ns, self.encoder.measure(self.pendulum.theta)))
+            self._encoder_msg.fill(ns, self.encoder.measure(self.pendulum.theta))
+        )
         if self.loop is not None:
             self.loop.published_sample(self.k, self._wall_ns())
         else:
             self._last_progress = time.monotonic()
 
     def _advance(self, tau: float) -> None:
-        if self.disturbance:   # (tau + 0.0 would turn -0.0 into 0.0: only when there is one)
+        if self.disturbance:  # (tau + 0.0 would turn -0.0 into 0.0: only when there is one)
             tau += self.disturbance.at(self.t_ns / NS_PER_S)
         self.pendulum.advance(tau, self.dt)
         if not math.isfinite(self.pendulum.theta):
@@ -271,15 +391,16 @@ class PlantNode(ValidatedParameters, Node):
         self.k += 1
         self._publish()
         if self.end_ns is not None and self.t_ns >= self.end_ns:
-            self.get_logger().info(f'reached duration at t = {self.t_ns / NS_PER_S:g} s: '
-                                   f'stopping')
+            self.get_logger().info(f'reached duration at t = {self.t_ns / NS_PER_S:g} s: stopping')
             self.finished = True
 
     def _read_torque(self, data: bytes):
         stamp, tau, why = pivot_sample(data, 'effort', self.torque_limit)
         if why is None and stamp > self.t_ns:
-            why = (f'stamped t = {stamp / NS_PER_S:.9g} s, ahead of the plant at '
-                   f't = {self.t_ns / NS_PER_S:.9g} s')
+            why = (
+                f'stamped t = {stamp / NS_PER_S:.9g} s, ahead of the plant at '
+                f't = {self.t_ns / NS_PER_S:.9g} s'
+            )
         return stamp, tau, why
 
     def _on_torque(self, stamp: int, tau: float) -> None:
@@ -289,7 +410,7 @@ class PlantNode(ValidatedParameters, Node):
             self.loop.answered(stamp // self.dt_ns, self.k, self._wall_ns())
             if self.t_ns - stamp > self.torque_timeout_ns:
                 self.torque_in.tally.add('stale')
-            elif stamp >= self.tau_stamp:   # the motor's answers and trips may interleave
+            elif stamp >= self.tau_stamp:  # the motor's answers and trips may interleave
                 self.tau, self.tau_stamp = tau, stamp
                 self._torque_seen = True
             return
@@ -310,13 +431,15 @@ class PlantNode(ValidatedParameters, Node):
             self.tau = 0.0
             if self.state.state == 'running':
                 self._lost_torque = self._torque_seen
-                self.state.set('unpowered: no applied torque',
-                               f'none since t = {self.tau_stamp / NS_PER_S:g} s'
-                               if self._torque_seen else 'none yet')
+                self.state.set(
+                    'unpowered: no applied torque',
+                    f'none since t = {self.tau_stamp / NS_PER_S:g} s'
+                    if self._torque_seen
+                    else 'none yet',
+                )
         elif self.state.state != 'running':
             how = 'again at' if self._lost_torque else 'from'
-            self.state.set('running', f'applied torque {how} t = '
-                           f'{self.tau_stamp / NS_PER_S:g} s')
+            self.state.set('running', f'applied torque {how} t = {self.tau_stamp / NS_PER_S:g} s')
 
     def _realtime_tick(self) -> None:
         if not self.started or self.finished:
@@ -334,8 +457,11 @@ class PlantNode(ValidatedParameters, Node):
             skip = behind - 1
             self._t0_wall_ns += skip * self.dt_ns
             self.skipped_ns += skip * self.dt_ns
-            self._log.warn('skip', f'{skip * self.dt:.3f} s behind the wall clock: sim time '
-                           f'skips ahead ({self.skipped_ns / NS_PER_S:.3f} s in all)')
+            self._log.warn(
+                'skip',
+                f'{skip * self.dt:.3f} s behind the wall clock: sim time '
+                f'skips ahead ({self.skipped_ns / NS_PER_S:.3f} s in all)',
+            )
             behind = 1
         for _ in range(min(behind, MAX_BURST)):
             self._follow_torque()
@@ -350,14 +476,19 @@ class PlantNode(ValidatedParameters, Node):
         most ``MATCH_WAIT_S`` (a reader the graph shows may never match), then starts
         anyway with a warning naming what did not match."""
         unmatched = []
-        for pub, type_name in ((self.encoder_pub, 'sensor_msgs/msg/JointState'),
-                               (self.clock_pub, 'rosgraph_msgs/msg/Clock')):
-            readers = [i for i in self.get_subscriptions_info_by_topic(pub.topic_name)
-                       if i.topic_type == type_name and compatible(pub.qos_profile,
-                                                                   i.qos_profile)]
+        for pub, type_name in (
+            (self.encoder_pub, 'sensor_msgs/msg/JointState'),
+            (self.clock_pub, 'rosgraph_msgs/msg/Clock'),
+        ):
+            readers = [
+                i
+                for i in self.get_subscriptions_info_by_topic(pub.topic_name)
+                if i.topic_type == type_name and compatible(pub.qos_profile, i.qos_profile)
+            ]
             if pub.get_subscription_count() < len(readers):
-                unmatched.append(f'{pub.topic_name} ({pub.get_subscription_count()} of '
-                                 f'{len(readers)} readers)')
+                unmatched.append(
+                    f'{pub.topic_name} ({pub.get_subscription_count()} of {len(readers)} readers)'
+                )
         if not unmatched:
             return True
         if self._match_wait_since is None:
@@ -367,7 +498,8 @@ class PlantNode(ValidatedParameters, Node):
             return False
         self.get_logger().warning(
             f'starting although not every reader matched within {MATCH_WAIT_S:g} s: '
-            f'{", ".join(unmatched)}; their first samples may be lost')
+            f'{", ".join(unmatched)}; their first samples may be lost'
+        )
         return True
 
     def _start(self) -> None:
@@ -382,8 +514,9 @@ class PlantNode(ValidatedParameters, Node):
         if not self.started:
             if self.paused:
                 return
-            if self.mode == 'lockstep' and (self.count_publishers('applied_torque') == 0
-                                            or not self._readers_matched()):
+            if self.mode == 'lockstep' and (
+                self.count_publishers('applied_torque') == 0 or not self._readers_matched()
+            ):
                 return
             self._start()
             return
@@ -393,9 +526,11 @@ class PlantNode(ValidatedParameters, Node):
         waited = time.monotonic() - self._last_progress
         if not self.stalled and waited > self.lockstep_timeout:
             self.stalled = True
-            self.state.set('stalled: stepping on zero torque',
-                           f'no applied torque for t = {self.t_ns / NS_PER_S:g} s within '
-                           f'{waited:.2f} s (fail-safe) until one comes')
+            self.state.set(
+                'stalled: stepping on zero torque',
+                f'no applied torque for t = {self.t_ns / NS_PER_S:g} s within '
+                f'{waited:.2f} s (fail-safe) until one comes',
+            )
         if self.stalled:
             # One step per supervision tick: sim time keeps moving, so the motor's
             # watchdog trips and the loop can run on its zero-torque answers.
@@ -404,14 +539,15 @@ class PlantNode(ValidatedParameters, Node):
     def finish(self, executor) -> None:
         """Before exiting: say how the realtime loop went, and let the readers acknowledge
         the last samples (a reliable writer destroyed at once may take them with it)."""
-        self.finished = True   # no more steps while the others drain
+        self.finished = True  # no more steps while the others drain
         if self.loop is not None and self.loop.published:
             f = LoopStats.figures(self.loop.snapshot())
-            self.diagnostics.publish()   # the final figures, for whoever measures
+            self.diagnostics.publish()  # the final figures, for whoever measures
             self.get_logger().info(
-                f"realtime loop: {f['samples']} samples, {100 * f['late_fraction']:.1f} % "
-                f"late; sensor to actuator p50 {f.get('p50_us', math.nan):.0f} us, p99 "
-                f"{f.get('p99_us', math.nan):.0f} us, max {f.get('max_us', math.nan):.0f} us")
+                f'realtime loop: {f["samples"]} samples, {100 * f["late_fraction"]:.1f} % '
+                f'late; sensor to actuator p50 {f.get("p50_us", math.nan):.0f} us, p99 '
+                f'{f.get("p99_us", math.nan):.0f} us, max {f.get("max_us", math.nan):.0f} us'
+            )
         for pub in (self.encoder_pub, self.clock_pub):
             pub.wait_for_all_acked(Duration(seconds=1.0))
 

@@ -33,22 +33,35 @@ MODELS = ('two_propeller', 'counterweight')
 # key -> (kind, constraint). kind 'float' or 'fit' (4 coefficients) or 'range' ([min, max]).
 _SCHEMA: dict[str, dict[str, tuple[str, str]]] = {
     'two_propeller': {
-        'm1': ('float', 'positive'), 'm2': ('float', 'positive'),
-        'l1': ('float', 'positive'), 'l2': ('float', 'positive'),
-        'mc': ('float', 'nonnegative'), 'r1': ('float', 'nonnegative'),
-        'r2': ('float', 'nonnegative'), 'b': ('float', 'nonnegative'),
-        'g': ('float', 'positive'), 'k_g': ('float', 'nonnegative'),
-        'left_fit': ('fit', 'increasing'), 'right_fit': ('fit', 'increasing'),
+        'm1': ('float', 'positive'),
+        'm2': ('float', 'positive'),
+        'l1': ('float', 'positive'),
+        'l2': ('float', 'positive'),
+        'mc': ('float', 'nonnegative'),
+        'r1': ('float', 'nonnegative'),
+        'r2': ('float', 'nonnegative'),
+        'b': ('float', 'nonnegative'),
+        'g': ('float', 'positive'),
+        'k_g': ('float', 'nonnegative'),
+        'left_fit': ('fit', 'increasing'),
+        'right_fit': ('fit', 'increasing'),
     },
     'counterweight': {
-        'L1': ('float', 'positive'), 'L2': ('float', 'nonnegative'),
-        'm1': ('float', 'positive'), 'm2': ('float', 'nonnegative'),
-        'I': ('float', 'positive'), 'b': ('float', 'nonnegative'),
-        'g': ('float', 'positive'), 'theta0': ('float', 'angle'),
+        'L1': ('float', 'positive'),
+        'L2': ('float', 'nonnegative'),
+        'm1': ('float', 'positive'),
+        'm2': ('float', 'nonnegative'),
+        'I': ('float', 'positive'),
+        'b': ('float', 'nonnegative'),
+        'g': ('float', 'positive'),
+        'theta0': ('float', 'angle'),
         'tau_max': ('float', 'positive'),
-        'L1_range': ('range', 'positive'), 'L2_range': ('range', 'nonnegative'),
-        'm1_range': ('range', 'positive'), 'm2_range': ('range', 'nonnegative'),
-        'I_range': ('range', 'positive'), 'b_range': ('range', 'nonnegative'),
+        'L1_range': ('range', 'positive'),
+        'L2_range': ('range', 'nonnegative'),
+        'm1_range': ('range', 'positive'),
+        'm2_range': ('range', 'nonnegative'),
+        'I_range': ('range', 'positive'),
+        'b_range': ('range', 'nonnegative'),
     },
 }
 
@@ -57,10 +70,11 @@ class RigError(ValueError):
     """A rig file or parameter set is missing a key or holds a bad value."""
 
 
-def inertia_two_propeller(m1: float, m2: float, l1: float, l2: float,
-                          mc: float, r1: float, r2: float) -> float:
+def inertia_two_propeller(
+    m1: float, m2: float, l1: float, l2: float, mc: float, r1: float, r2: float
+) -> float:
     """Breganon 2021 eq. 2.5: rod about its end, point mass at l2, coupling cylinder."""
-    return (1.0 / 3.0) * m1 * (2.0 * l1) ** 2 + m2 * l2 ** 2 + 0.5 * mc * (r1 ** 2 + r2 ** 2)
+    return (1.0 / 3.0) * m1 * (2.0 * l1) ** 2 + m2 * l2**2 + 0.5 * mc * (r1**2 + r2**2)
 
 
 @dataclass(frozen=True)
@@ -120,13 +134,17 @@ def _check(key: str, value: float, constraint: str) -> None:
 
 def _fit(key: str, value: Any) -> tuple[float, ...]:
     if not isinstance(value, (list, tuple)) or len(value) != 4:
-        raise RigError(f"rig parameter '{key}' must be 4 cubic coefficients "
-                       f"(highest power first), got {value!r}")
+        raise RigError(
+            f"rig parameter '{key}' must be 4 cubic coefficients "
+            f'(highest power first), got {value!r}'
+        )
     c3, c2, c1, c0 = (_number(f'{key}[{i}]', v) for i, v in enumerate(value))
     # V'(τ) = 3c3 τ² + 2c2 τ + c1 > 0 for every τ: the inverse (voltage→torque) is unique.
     if not (c3 > 0.0 and c1 > 0.0 and (2.0 * c2) ** 2 - 12.0 * c3 * c1 < 0.0):
-        raise RigError(f"rig parameter '{key}' must be a strictly increasing cubic "
-                       f"(c3 > 0, c2^2 < 3 c3 c1), got {value!r}")
+        raise RigError(
+            f"rig parameter '{key}' must be a strictly increasing cubic "
+            f'(c3 > 0, c2^2 < 3 c3 c1), got {value!r}'
+        )
     return (c3, c2, c1, c0)
 
 
@@ -165,18 +183,28 @@ def rig_from_params(params: Mapping[str, Any]) -> Rig:
         raise RigError(f"rig '{name}' has unknown parameters {sorted(unknown)}")
 
     if model == 'two_propeller':
-        J = inertia_two_propeller(values['m1'], values['m2'], values['l1'], values['l2'],
-                                  values['mc'], values['r1'], values['r2'])
+        J = inertia_two_propeller(
+            values['m1'],
+            values['m2'],
+            values['l1'],
+            values['l2'],
+            values['mc'],
+            values['r1'],
+            values['r2'],
+        )
         k_g = values['k_g'] or (
-            (values['m1'] * values['l1'] + values['m2'] * values['l2']) * values['g'])
+            (values['m1'] * values['l1'] + values['m2'] * values['l2']) * values['g']
+        )
     else:
         J = values['I']
         k_g = (values['m1'] * values['L1'] - values['m2'] * values['L2']) * values['g']
         for key in ('L1', 'L2', 'm1', 'm2', 'I', 'b'):
             lo, hi = values[f'{key}_range']
             if not lo <= values[key] <= hi:
-                raise RigError(f"rig parameter '{key}' = {values[key]} lies outside "
-                               f"'{key}_range' [{lo}, {hi}]")
+                raise RigError(
+                    f"rig parameter '{key}' = {values[key]} lies outside "
+                    f"'{key}_range' [{lo}, {hi}]"
+                )
     if not J > 0.0:
         raise RigError(f"rig '{name}' has zero inertia J = {J!r}")
     return Rig(name=name, model=model, params=values, J=J, k_g=k_g, b=values['b'])

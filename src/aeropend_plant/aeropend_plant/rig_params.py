@@ -18,13 +18,18 @@ DEFAULT_RIG = 'breganon2021'
 def declare_rig(node: Node, default: str = DEFAULT_RIG) -> Rig:
     """Declare ``rig.*`` on ``node`` and return the validated rig, or raise ParameterError."""
     name = node.declare_parameter(
-        'rig.name', default,
-        ParameterDescriptor(description=f'rig to simulate or control; shipped: '
-                                        f'{", ".join(builtin_rig_names())}',
-                            read_only=True)).value
+        'rig.name',
+        default,
+        ParameterDescriptor(
+            description=f'rig to simulate or control; shipped: {", ".join(builtin_rig_names())}',
+            read_only=True,
+        ),
+    ).value
     if name not in builtin_rig_names():
-        raise ParameterError(f"unknown rig '{name}'; shipped rigs: {builtin_rig_names()} "
-                             f"(a custom rig is a copy of one with other values)")
+        raise ParameterError(
+            f"unknown rig '{name}'; shipped rigs: {builtin_rig_names()} "
+            f'(a custom rig is a copy of one with other values)'
+        )
     defaults = rig_defaults(name)
     values = {'name': name}
     for key, default_value in defaults.items():
@@ -32,9 +37,12 @@ def declare_rig(node: Node, default: str = DEFAULT_RIG) -> Rig:
             continue
         accept_integers(node, f'rig.{key}', default_value)
         values[key] = node.declare_parameter(
-            f'rig.{key}', default_value,
-            ParameterDescriptor(description=f'{name} rig parameter {key} (SI units)',
-                                read_only=True)).value
+            f'rig.{key}',
+            default_value,
+            ParameterDescriptor(
+                description=f'{name} rig parameter {key} (SI units)', read_only=True
+            ),
+        ).value
     try:
         return rig_from_params(values)
     except RigError as exc:

@@ -31,8 +31,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from aeropend_msgs_util.cdr import PIVOT, CdrError, decode_joint_state, joint_value
-from aeropend_msgs_util.inputs import GuardedInput, corroborate, follow_sim_time, \
-    with_message_info
+from aeropend_msgs_util.inputs import GuardedInput, corroborate, follow_sim_time, with_message_info
 from aeropend_msgs_util.messages import NS_PER_S
 from aeropend_msgs_util.params import Spec, ValidatedParameters
 from aeropend_msgs_util.plausible import pivot_sample
@@ -40,36 +39,64 @@ from aeropend_msgs_util.qos import CONTROL_QOS
 from aeropend_msgs_util.spin import node_main
 from aeropend_msgs_util.status import Diagnostics
 
-from .drawing import ARROW, ARROW_PER_NEWTON_METRE, ARROW_PER_VOLT, BOX, CYLINDER, SPHERE, \
-    TEXT, RigDrawing
+from .drawing import (
+    ARROW,
+    ARROW_PER_NEWTON_METRE,
+    ARROW_PER_VOLT,
+    BOX,
+    CYLINDER,
+    SPHERE,
+    TEXT,
+    RigDrawing,
+)
 from .rig_params import declare_rig
 
-ANGLE_LIMIT = 4.0 * math.pi   # as the controllers: beyond it a value is no angle of the rod
-MARKER_TYPES = {CYLINDER: Marker.CYLINDER, SPHERE: Marker.SPHERE, BOX: Marker.CUBE,
-                ARROW: Marker.ARROW, TEXT: Marker.TEXT_VIEW_FACING}
+ANGLE_LIMIT = 4.0 * math.pi  # as the controllers: beyond it a value is no angle of the rod
+MARKER_TYPES = {
+    CYLINDER: Marker.CYLINDER,
+    SPHERE: Marker.SPHERE,
+    BOX: Marker.CUBE,
+    ARROW: Marker.ARROW,
+    TEXT: Marker.TEXT_VIEW_FACING,
+}
 MARKER_NS = 'aeropend'
 VOLTAGE_JOINTS = ('left_motor', 'right_motor')
 
 
 class VizNode(ValidatedParameters, Node):
-
     def __init__(self, **kwargs):
         super().__init__('viz', **kwargs)
         self.rig = declare_rig(self)
-        p = self.declare_validated([
-            Spec('rate_hz', 50.0, 'marker arrays per second of sim time', min=0.1,
-                 max=1000.0),
-            Spec('frame_id', 'world', 'fixed frame the markers are drawn in',
-                 check=lambda v: None if v.strip() else "'frame_id' must not be empty"),
-            Spec('arrow_per_volt', ARROW_PER_VOLT, 'thrust arrow length per motor volt [m/V]',
-                 min=0.0, max=1.0),
-            Spec('arrow_per_newton_metre', ARROW_PER_NEWTON_METRE, 'thrust arrow length per N m of applied '
-                 'torque, on a rig without a voltage model [m/(N m)]', min=0.0, max=100.0),
-        ])
+        p = self.declare_validated(
+            [
+                Spec('rate_hz', 50.0, 'marker arrays per second of sim time', min=0.1, max=1000.0),
+                Spec(
+                    'frame_id',
+                    'world',
+                    'fixed frame the markers are drawn in',
+                    check=lambda v: None if v.strip() else "'frame_id' must not be empty",
+                ),
+                Spec(
+                    'arrow_per_volt',
+                    ARROW_PER_VOLT,
+                    'thrust arrow length per motor volt [m/V]',
+                    min=0.0,
+                    max=1.0,
+                ),
+                Spec(
+                    'arrow_per_newton_metre',
+                    ARROW_PER_NEWTON_METRE,
+                    'thrust arrow length per N m of applied '
+                    'torque, on a rig without a voltage model [m/(N m)]',
+                    min=0.0,
+                    max=100.0,
+                ),
+            ]
+        )
         self.drawing = RigDrawing(self.rig)
         self._configure(p)
         self.voltages = self.rig.has_voltage_model
-        self.slot: int | None = None          # the sim-time period last drawn
+        self.slot: int | None = None  # the sim-time period last drawn
         self.reference: float | None = None
         self.arrow_data: bytes | None = None  # newest voltages (or applied torque), raw
         self.drawn = self.arrows_missed = 0
@@ -77,22 +104,42 @@ class VizNode(ValidatedParameters, Node):
         self.array = self._markers()
         self.set_sim_time = follow_sim_time(self)
         self.encoder_in = GuardedInput(
-            self, JointState, 'encoder', CONTROL_QOS,
+            self,
+            JointState,
+            'encoder',
+            CONTROL_QOS,
             read=lambda d: pivot_sample(d, 'position', ANGLE_LIMIT),
-            on_sample=self._on_encoder, on_new_timeline=self._start_over)
+            on_sample=self._on_encoder,
+            on_new_timeline=self._start_over,
+        )
         self.reference_in = GuardedInput(
-            self, JointState, 'reference', CONTROL_QOS,
+            self,
+            JointState,
+            'reference',
+            CONTROL_QOS,
             read=lambda d: pivot_sample(d, 'position', ANGLE_LIMIT),
-            on_sample=self._on_reference, on_new_timeline=lambda ns: self._forget_reference())
+            on_sample=self._on_reference,
+            on_new_timeline=lambda ns: self._forget_reference(),
+        )
         corroborate(self.encoder_in, self.reference_in)
         # Only the newest arrow sample matters, and only at 50 Hz: kept as bytes, read
         # when drawn (not 1000 times a second).
         self.arrow_sub = self.create_subscription(
-            JointState, 'motor_voltages' if self.voltages else 'applied_torque',
-            with_message_info(self._on_arrow), CONTROL_QOS, raw=True)
-        self.diagnostics = Diagnostics(self, lambda: {
-            'drawn': self.drawn, 'arrows not drawn': self.arrows_missed,
-            **self.encoder_in.counters(), **self.reference_in.counters()})
+            JointState,
+            'motor_voltages' if self.voltages else 'applied_torque',
+            with_message_info(self._on_arrow),
+            CONTROL_QOS,
+            raw=True,
+        )
+        self.diagnostics = Diagnostics(
+            self,
+            lambda: {
+                'drawn': self.drawn,
+                'arrows not drawn': self.arrows_missed,
+                **self.encoder_in.counters(),
+                **self.reference_in.counters(),
+            },
+        )
 
     def _configure(self, p) -> None:
         self.period_ns = max(1, int(round(NS_PER_S / p['rate_hz'])))
@@ -102,7 +149,7 @@ class VizNode(ValidatedParameters, Node):
 
     def on_change(self, changed):
         self._configure(self.parameter_values())
-        self.slot = None   # (a slot of the old period: the next sample is drawn)
+        self.slot = None  # (a slot of the old period: the next sample is drawn)
         for m in self.array.markers:
             m.header.frame_id = self.frame_id
 
@@ -110,8 +157,14 @@ class VizNode(ValidatedParameters, Node):
         """One Marker per part, built once (refilled for every array)."""
         array = MarkerArray()
         for i, part in enumerate(self.drawing.parts(0.0)):
-            m = Marker(ns=MARKER_NS, id=i, type=MARKER_TYPES[part.shape], action=Marker.ADD,
-                       lifetime=Duration(sec=0, nanosec=0), frame_locked=False)
+            m = Marker(
+                ns=MARKER_NS,
+                id=i,
+                type=MARKER_TYPES[part.shape],
+                action=Marker.ADD,
+                lifetime=Duration(sec=0, nanosec=0),
+                frame_locked=False,
+            )
             m.header.frame_id = self.frame_id
             array.markers.append(m)
         return array
@@ -166,10 +219,12 @@ class VizNode(ValidatedParameters, Node):
         """The array for the encoder sample (``ns``, ``theta``)."""
         r = self.reference
         label = f't = {ns / NS_PER_S:.2f} s   θ = {theta:.3f} rad' + (
-            f'   r = {r:.3f} rad' if r is not None else '')
+            f'   r = {r:.3f} rad' if r is not None else ''
+        )
         sec, nanosec = divmod(ns, NS_PER_S)
-        for m, part in zip(self.array.markers, self.drawing.parts(
-                theta, r, self._thrusts(), label)):
+        for m, part in zip(
+            self.array.markers, self.drawing.parts(theta, r, self._thrusts(), label)
+        ):
             m.header.stamp.sec, m.header.stamp.nanosec = sec, nanosec
             pose = m.pose
             pose.position.x, pose.position.y, pose.position.z = part.position

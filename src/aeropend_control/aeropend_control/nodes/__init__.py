@@ -14,14 +14,25 @@
 NODES = {
     'plant': ('aeropend_plant', 'plant', 'aeropend_plant.plant_node', 'PlantNode'),
     'motor': ('aeropend_plant', 'motor', 'aeropend_plant.motor_node', 'MotorNode'),
-    'reference': ('aeropend_control', 'reference', 'aeropend_control.nodes.reference_node',
-                  'ReferenceNode'),
+    'reference': (
+        'aeropend_control',
+        'reference',
+        'aeropend_control.nodes.reference_node',
+        'ReferenceNode',
+    ),
     'hinf': ('aeropend_control', 'hinf', 'aeropend_control.nodes.hinf_node', 'HinfNode'),
-    'switched': ('aeropend_control', 'switched', 'aeropend_control.nodes.switched_node',
-                 'SwitchedNode'),
-    'selector': ('aeropend_control', 'selector', 'aeropend_control.nodes.selector_node',
-                 'SelectorNode'),
+    'switched': (
+        'aeropend_control',
+        'switched',
+        'aeropend_control.nodes.switched_node',
+        'SwitchedNode',
+    ),
+    'selector': (
+        'aeropend_control',
+        'selector',
+        'aeropend_control.nodes.selector_node',
+        'SelectorNode',
+    ),
     'viz': ('aeropend_plant', 'viz', 'aeropend_plant.viz_node', 'VizNode'),
-    'recorder': ('aeropend_msgs_util', 'recorder', 'aeropend_msgs_util.recorder_node',
-                 'Recorder'),
+    'recorder': ('aeropend_msgs_util', 'recorder', 'aeropend_msgs_util.recorder_node', 'Recorder'),
 }

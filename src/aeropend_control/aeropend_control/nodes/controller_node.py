@@ -56,8 +56,7 @@ from collections import deque
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.inputs import GuardedInput, corroborate, follow_sim_time, \
-    newest_stamps
+from aeropend_msgs_util.inputs import GuardedInput, corroborate, follow_sim_time, newest_stamps
 from aeropend_msgs_util.messages import NS_PER_S, JointSample
 from aeropend_msgs_util.params import Spec, ValidatedParameters
 from aeropend_msgs_util.plausible import SpeedCheck, pivot_sample
@@ -94,32 +93,74 @@ class ControllerNode(ValidatedParameters, Node):
     def __init__(self, node_name: str, **kwargs):
         super().__init__(node_name, **kwargs)
         self.rig = declare_rig(self)
-        p = self.declare_validated([
-            Spec('mode', 'realtime', 'realtime: answer each encoder sample at once with '
-                 'the newest reference; lockstep: pair encoder and reference by stamp',
-                 choices=('realtime', 'lockstep'), read_only=True),
-            Spec('rate_hz', 1000.0, 'controller sample rate [Hz]', min=1.0, max=10000.0,
-                 read_only=True),
-            Spec('output_topic', 'torque_command', 'where the command goes; '
-                 '<name>/torque_command when a selector forwards it', read_only=True),
-            Spec('bumpless', True, 'while another controller drives the plant, track the '
-                 'forwarded torque_command so that a switch causes no jump'),
-            Spec('anti_windup', self.ANTI_WINDUP, 'do not integrate further into the limit '
-                 'while the applied torque falls short of the command (saturation, motors '
-                 'off, a stall)',
-                 read_only=True),
-            Spec('windup_tolerance', 0.01, 'shortfall of the applied torque [N m] above '
-                 'which anti-windup acts (above the motors\' dead band near 0 V)',
-                 min=0.0, max=100.0),
-            Spec('max_speed', 100.0, 'fastest plausible rod [rad/s]: an encoder sample '
-                 'implying more is refused', min=0.1, max=1e5),
-            Spec('deadline', 0.01, 'realtime: an encoder sample older than this [s] on '
-                 'arrival is dropped if a newer one is already waiting', min=1e-4,
-                 max=10.0, read_only=True),
-        ])
+        p = self.declare_validated(
+            [
+                Spec(
+                    'mode',
+                    'realtime',
+                    'realtime: answer each encoder sample at once with '
+                    'the newest reference; lockstep: pair encoder and reference by stamp',
+                    choices=('realtime', 'lockstep'),
+                    read_only=True,
+                ),
+                Spec(
+                    'rate_hz',
+                    1000.0,
+                    'controller sample rate [Hz]',
+                    min=1.0,
+                    max=10000.0,
+                    read_only=True,
+                ),
+                Spec(
+                    'output_topic',
+                    'torque_command',
+                    'where the command goes; <name>/torque_command when a selector forwards it',
+                    read_only=True,
+                ),
+                Spec(
+                    'bumpless',
+                    True,
+                    'while another controller drives the plant, track the '
+                    'forwarded torque_command so that a switch causes no jump',
+                ),
+                Spec(
+                    'anti_windup',
+                    self.ANTI_WINDUP,
+                    'do not integrate further into the limit '
+                    'while the applied torque falls short of the command (saturation, motors '
+                    'off, a stall)',
+                    read_only=True,
+                ),
+                Spec(
+                    'windup_tolerance',
+                    0.01,
+                    'shortfall of the applied torque [N m] above '
+                    "which anti-windup acts (above the motors' dead band near 0 V)",
+                    min=0.0,
+                    max=100.0,
+                ),
+                Spec(
+                    'max_speed',
+                    100.0,
+                    'fastest plausible rod [rad/s]: an encoder sample implying more is refused',
+                    min=0.1,
+                    max=1e5,
+                ),
+                Spec(
+                    'deadline',
+                    0.01,
+                    'realtime: an encoder sample older than this [s] on '
+                    'arrival is dropped if a newer one is already waiting',
+                    min=1e-4,
+                    max=10.0,
+                    read_only=True,
+                ),
+            ]
+        )
         self.realtime = p['mode'] == 'realtime'
-        self.swappable = (self.resolve_topic_name(p['output_topic'])
-                          != self.resolve_topic_name('torque_command'))
+        self.swappable = self.resolve_topic_name(p['output_topic']) != self.resolve_topic_name(
+            'torque_command'
+        )
         self.dt_ns = int(round(NS_PER_S / p['rate_hz']))
         self.dt = self.dt_ns / NS_PER_S
         self._read_parameters(p)
@@ -128,25 +169,28 @@ class ControllerNode(ValidatedParameters, Node):
         self.next_sample_ns = 0
         self.last_encoder_ns = -1
         self.pending: deque[tuple[int, float]] = deque()  # encoder samples awaiting inputs
-        self.references: dict[int, float] = {}            # reference samples by stamp
+        self.references: dict[int, float] = {}  # reference samples by stamp
         self.reference_stamps: list[int] = []
         self.tau = 0.0
         self.torque_pub = None
         self.last_compute_ns: int | None = None
-        self.first_compute_ns: int | None = None   # of this timeline
+        self.first_compute_ns: int | None = None  # of this timeline
         self.last_theta = 0.0
-        self.forwarded: dict[int, float] = {}   # stamp -> torque the selector forwarded
-        self.applied: dict[int, float] = {}     # stamp -> torque the rod got (anti-windup)
-        self.commanded: dict[int, float] = {}   # stamp -> our command (computed or held)
+        self.forwarded: dict[int, float] = {}  # stamp -> torque the selector forwarded
+        self.applied: dict[int, float] = {}  # stamp -> torque the rod got (anti-windup)
+        self.commanded: dict[int, float] = {}  # stamp -> our command (computed or held)
         self.answered = 0
-        self.conditioned = 0                    # samples anti-windup acted on
-        self.limited = 0   # +1/-1: the rod got less/more than our last command (anti-windup)
-        self.unpowered = False   # realtime: no applied torque at all for STALL_S
-        self._short_dir, self._short_run = 0, 0   # its direction, and for how many samples
+        self.conditioned = 0  # samples anti-windup acted on
+        self.limited = 0  # +1/-1: the rod got less/more than our last command (anti-windup)
+        self.unpowered = False  # realtime: no applied torque at all for STALL_S
+        self._short_dir, self._short_run = 0, 0  # its direction, and for how many samples
         self.overflow = 0
         self._waiting_since: float | None = None
-        self.state = StateLog.of(self, 'waiting for the first encoder sample',
-                                 warn_states=('waiting for the first reference', HOLDING))
+        self.state = StateLog.of(
+            self,
+            'waiting for the first encoder sample',
+            warn_states=('waiting for the first reference', HOLDING),
+        )
         self._log = Throttle(self.get_logger())
 
     def _read_parameters(self, p) -> None:
@@ -162,48 +206,79 @@ class ControllerNode(ValidatedParameters, Node):
     def start(self) -> None:
         """Create the publisher and the inputs (after the subclass has its controller)."""
         self.torque_pub = self.create_publisher(
-            JointState, self.get_parameter('output_topic').value, CONTROL_QOS)
+            JointState, self.get_parameter('output_topic').value, CONTROL_QOS
+        )
         self._command = JointSample(field='effort')
         # The controller's sim time is its newest encoder sample: it needs no /clock.
         self.set_sim_time = follow_sim_time(self)
         self.encoder_in = GuardedInput(
-            self, JointState, 'encoder', CONTROL_QOS, read=self._read_encoder,
-            on_sample=self._on_encoder, on_new_timeline=self._start_over,
-            deadline_s=self.get_parameter('deadline').value if self.realtime else None)
+            self,
+            JointState,
+            'encoder',
+            CONTROL_QOS,
+            read=self._read_encoder,
+            on_sample=self._on_encoder,
+            on_new_timeline=self._start_over,
+            deadline_s=self.get_parameter('deadline').value if self.realtime else None,
+        )
         self.reference_in = GuardedInput(
-            self, JointState, 'reference', CONTROL_QOS,
+            self,
+            JointState,
+            'reference',
+            CONTROL_QOS,
             read=lambda d: pivot_sample(d, 'position', ANGLE_LIMIT),
-            on_sample=self._on_reference, on_new_timeline=self._new_reference_timeline)
+            on_sample=self._on_reference,
+            on_new_timeline=self._new_reference_timeline,
+        )
         # Encoder and reference follow the plant's clock: each corroborates the other's
         # jumps; the torques (answers to the encoder) are judged against the encoder.
         corroborate(self.encoder_in, self.reference_in)
         self.inputs = [self.encoder_in, self.reference_in]
         self.forwarded_in = self.applied_in = None
         # (before the first encoder sample a torque jump is held: nothing corroborates it)
-        torque = dict(read=lambda d: pivot_sample(d, 'effort', self.torque_limit),
-                      clock_ns=newest_stamps(self.encoder_in))
+        torque = dict(
+            read=lambda d: pivot_sample(d, 'effort', self.torque_limit),
+            clock_ns=newest_stamps(self.encoder_in),
+        )
         if self.swappable:
             self.forwarded_in = GuardedInput(
-                self, JointState, 'torque_command', CONTROL_QOS,
+                self,
+                JointState,
+                'torque_command',
+                CONTROL_QOS,
                 on_sample=lambda ns, tau: self._on_torque(self.forwarded, ns, tau),
-                on_new_timeline=lambda ns: self.forwarded.clear(), name='forwarded command',
-                **torque)
+                on_new_timeline=lambda ns: self.forwarded.clear(),
+                name='forwarded command',
+                **torque,
+            )
             self.inputs.append(self.forwarded_in)
         if self.get_parameter('anti_windup').value:
             self.applied_in = GuardedInput(
-                self, JointState, 'applied_torque', CONTROL_QOS,
+                self,
+                JointState,
+                'applied_torque',
+                CONTROL_QOS,
                 on_sample=lambda ns, tau: self._on_torque(self.applied, ns, tau),
-                ordered=False, **torque)
+                ordered=False,
+                **torque,
+            )
             self.inputs.append(self.applied_in)
-        self.encoder_in.peers = self.encoder_in.peers + self.inputs[2:]   # (rechecked only)
-        self.diagnostics = Diagnostics(self, self._diagnostic_values,
-                                       level=lambda: OK if self.answered else WARN,
-                                       message=lambda: self.state.state)
+        self.encoder_in.peers = self.encoder_in.peers + self.inputs[2:]  # (rechecked only)
+        self.diagnostics = Diagnostics(
+            self,
+            self._diagnostic_values,
+            level=lambda: OK if self.answered else WARN,
+            message=lambda: self.state.state,
+        )
 
     def _diagnostic_values(self) -> dict:
-        out = {'mode': 'realtime' if self.realtime else 'lockstep',
-               'answered': self.answered, 'anti-windup acted': self.conditioned,
-               'queue overflow': self.overflow, 'pending': len(self.pending)}
+        out = {
+            'mode': 'realtime' if self.realtime else 'lockstep',
+            'answered': self.answered,
+            'anti-windup acted': self.conditioned,
+            'queue overflow': self.overflow,
+            'pending': len(self.pending),
+        }
         for i in self.inputs:
             out.update(i.counters())
         return out
@@ -244,8 +319,11 @@ class ControllerNode(ValidatedParameters, Node):
         if len(self.pending) >= MAX_QUEUE:
             self.pending.popleft()
             self.overflow += 1
-            self._log.warn('overflow', f'{MAX_QUEUE} encoder samples waiting for their '
-                           f'inputs: dropping the oldest ({self.overflow} so far)')
+            self._log.warn(
+                'overflow',
+                f'{MAX_QUEUE} encoder samples waiting for their '
+                f'inputs: dropping the oldest ({self.overflow} so far)',
+            )
         self.pending.append((ns, theta))
         self._drain()
 
@@ -261,7 +339,7 @@ class ControllerNode(ValidatedParameters, Node):
             self.state.set('commanding', f'references are back at t = {ns / NS_PER_S:g} s')
 
     def _new_reference_timeline(self, ns: int) -> None:
-        self.references.clear()   # the old timeline's
+        self.references.clear()  # the old timeline's
         self.reference_stamps.clear()
 
     def _start_over(self, ns: int) -> None:
@@ -328,10 +406,11 @@ class ControllerNode(ValidatedParameters, Node):
         if value is not None:
             return value
         # (Stamps beyond our newest encoder sample may be an old timeline's: no proof.)
-        if (len(self.pending) > STALE_SAMPLES
-                or self.last_encoder_ns - self.last_compute_ns > STALE_SAMPLES * self.dt_ns
-                or any(self.last_compute_ns < s <= self.last_encoder_ns
-                       for s in self.forwarded)):
+        if (
+            len(self.pending) > STALE_SAMPLES
+            or self.last_encoder_ns - self.last_compute_ns > STALE_SAMPLES * self.dt_ns
+            or any(self.last_compute_ns < s <= self.last_encoder_ns for s in self.forwarded)
+        ):
             return None
         return False
 
@@ -345,7 +424,8 @@ class ControllerNode(ValidatedParameters, Node):
         if self.applied_in.sub.get_publisher_count() == 0:
             return 0.0 if self.applied_in.admitted else None
         if len(self.pending) > 1 or any(
-                self.last_compute_ns < s <= self.last_encoder_ns for s in self.applied):
+            self.last_compute_ns < s <= self.last_encoder_ns for s in self.applied
+        ):
             return 0.0
         return False
 
@@ -356,7 +436,7 @@ class ControllerNode(ValidatedParameters, Node):
         all: under load each controller drops other late encoder samples, and waiting
         for a stamp both answered left a standby untracked while the rod was 2 rad off,
         winding the switched law up to 369.9 N m (issue 26)."""
-        if not self.forwarded:   # (not swappable: nothing to walk through)
+        if not self.forwarded:  # (not swappable: nothing to walk through)
             return None
         return self._newest_at_or_before(self.forwarded, self.last_compute_ns)
 
@@ -371,23 +451,27 @@ class ControllerNode(ValidatedParameters, Node):
         self.unpowered = since is not None and self.last_compute_ns - since > STALL_NS
         if self.unpowered:
             if newest is None and not self.applied_in.admitted:
-                self._log.warn('no applied', 'no applied_torque has come yet: not '
-                               'integrating further into the limit (anti_windup:=false '
-                               'where the actuator publishes none)')
+                self._log.warn(
+                    'no applied',
+                    'no applied_torque has come yet: not '
+                    'integrating further into the limit (anti_windup:=false '
+                    'where the actuator publishes none)',
+                )
             return self.last_compute_ns, 0.0
         return newest
 
-    def _condition(self, forwarded: tuple[int, float] | None,
-                   applied: tuple[int, float] | None) -> None:
+    def _condition(
+        self, forwarded: tuple[int, float] | None, applied: tuple[int, float] | None
+    ) -> None:
         """Bumpless transfer, then anti-windup, before a new sample (see the module).
         Each argument is (stamp, torque) for one of our samples: what the selector
         forwarded, what the rod got."""
         self.limited = 0
         if forwarded is not None:
             if forwarded[1] != self.commanded.get(forwarded[0]):
-                if self.bumpless:   # another controller drove the plant
-                    self.track(forwarded[1])   # (the selector forwards floats exactly)
-                return              # and its windup is not ours
+                if self.bumpless:  # another controller drove the plant
+                    self.track(forwarded[1])  # (the selector forwards floats exactly)
+                return  # and its windup is not ours
         elif self.swappable and not self.unpowered:
             # Who drove the plant is not known; but with no torque at all reaching the
             # rod for STALL_S (realtime), nobody did: a hinf started behind a selector
@@ -399,10 +483,12 @@ class ControllerNode(ValidatedParameters, Node):
         shortfall = self.commanded[applied[0]] - applied[1]
         # a shortfall that persists (saturation, a stall), not one answer: the motor's
         # fail-safe zeros share their stamps with the commands around a restart
-        direction = 0 if abs(shortfall) <= self.windup_tolerance else (1 if shortfall > 0
-                                                                      else -1)
-        self._short_run = self._short_run + 1 if direction and direction == self._short_dir \
+        direction = 0 if abs(shortfall) <= self.windup_tolerance else (1 if shortfall > 0 else -1)
+        self._short_run = (
+            self._short_run + 1
+            if direction and direction == self._short_dir
             else (1 if direction else 0)
+        )
         self._short_dir = direction
         if self._short_run >= WINDUP_SAMPLES:
             self.conditioned += 1
@@ -418,8 +504,12 @@ class ControllerNode(ValidatedParameters, Node):
                 self._hold(ns)
                 continue
             r = self._reference_at(ns)
-            if (r is None and self.reference_stamps and self.reference_stamps[0] > ns
-                    and not self.reference_in.timeline.held):
+            if (
+                r is None
+                and self.reference_stamps
+                and self.reference_stamps[0] > ns
+                and not self.reference_in.timeline.held
+            ):
                 # The references (one writer, in order) are past this sample and none is
                 # at or before it: it has none and never will (a stray encoder sample
                 # stamped before the graph's stream): left unanswered, not waited for.
@@ -459,11 +549,14 @@ class ControllerNode(ValidatedParameters, Node):
             self._waiting_for_reference()
             return
         if ns - self.reference_stamps[-1] > REFERENCE_SILENT_NS and self.answered:
-            self.state.set(HOLDING, f'r = {r:g} rad: none since t = '
-                           f'{self.reference_stamps[-1] / NS_PER_S:g} s')
+            self.state.set(
+                HOLDING,
+                f'r = {r:g} rad: none since t = {self.reference_stamps[-1] / NS_PER_S:g} s',
+            )
         if self.last_compute_ns is not None:
-            self._condition(self._forwarded_realtime(),
-                            self._applied_realtime() if self.anti_windup else None)
+            self._condition(
+                self._forwarded_realtime(), self._applied_realtime() if self.anti_windup else None
+            )
         self._compute(ns, theta, r)
         self._prune(ns)
 
@@ -475,37 +568,42 @@ class ControllerNode(ValidatedParameters, Node):
         if self._waiting_since is None:
             self._waiting_since = now
         elif now - self._waiting_since > 0.5:
-            self.state.set('waiting for the first reference',
-                           f'encoder samples are coming but no reference on '
-                           f'{self.reference_in.name}: no command until one does')
+            self.state.set(
+                'waiting for the first reference',
+                f'encoder samples are coming but no reference on '
+                f'{self.reference_in.name}: no command until one does',
+            )
 
     def _prune(self, ns: int) -> None:
         # keep what the newest sample may still be compared with (realtime: a few back)
         keep = ns - (STALL_NS if self.realtime else 0)
         for store in (self.forwarded, self.applied, self.commanded):
-            while store:   # oldest first: dicts keep the (stamp) order they were filled in
+            while store:  # oldest first: dicts keep the (stamp) order they were filled in
                 oldest = next(iter(store))
                 if oldest >= keep:
                     break
                 del store[oldest]
         # keep the newest reference at or before ns: it may stand in for a lost one
         i = bisect.bisect_right(self.reference_stamps, ns) - 1
-        for stamp in self.reference_stamps[:max(i, 0)]:
+        for stamp in self.reference_stamps[: max(i, 0)]:
             del self.references[stamp]
-        del self.reference_stamps[:max(i, 0)]
+        del self.reference_stamps[: max(i, 0)]
 
     def _compute(self, ns: int, theta: float, r: float) -> None:
         tau = self.compute(ns, theta, r)
         if not math.isfinite(tau):
-            self._log.warn('nonfinite', f'controller produced {tau} at t = '
-                           f'{ns / NS_PER_S:g} s: no command sent (the motor watchdog takes '
-                           f'over)')
+            self._log.warn(
+                'nonfinite',
+                f'controller produced {tau} at t = '
+                f'{ns / NS_PER_S:g} s: no command sent (the motor watchdog takes '
+                f'over)',
+            )
             return
         self.last_compute_ns, self.last_theta = ns, theta
         if self.first_compute_ns is None:
             self.first_compute_ns = ns
         self.tau = self.commanded[ns] = tau
-        if self.next_sample_ns <= ns:   # the next instant of the controller's own grid
+        if self.next_sample_ns <= ns:  # the next instant of the controller's own grid
             self.next_sample_ns = (ns // self.dt_ns + 1) * self.dt_ns
         self._publish(ns)
         if not self.answered:

@@ -38,12 +38,17 @@ class GraphNode(Node):
         super().__init__('graph', **kwargs)
         follow_sim_time(self)
         names = self.declare_parameter(
-            'nodes', DEFAULT_NODES, ParameterDescriptor(
-                description=f'nodes to host, of: {", ".join(NODES)}', read_only=True)).value
+            'nodes',
+            DEFAULT_NODES,
+            ParameterDescriptor(
+                description=f'nodes to host, of: {", ".join(NODES)}', read_only=True
+            ),
+        ).value
         unknown = [n for n in names if n not in NODES]
         if unknown or not names or len(set(names)) != len(names):
-            raise ParameterError(f"'nodes' must be distinct names of {list(NODES)}, got "
-                                 f'{list(names)}')
+            raise ParameterError(
+                f"'nodes' must be distinct names of {list(NODES)}, got {list(names)}"
+            )
         self.hosted = list(names)
 
 

@@ -35,28 +35,42 @@ from .controller_node import ControllerNode
 
 
 class HinfNode(ControllerNode):
-
-    ANTI_WINDUP = True   # (compute passes self.limited on)
+    ANTI_WINDUP = True  # (compute passes self.limited on)
 
     def __init__(self, **kwargs):
         super().__init__('hinf', **kwargs)
-        p = self.declare_validated([
-            Spec('design', 'published', 'H-infinity controller: published (eq. 3.18), '
-                 'central (synthesized, gamma = 1), optimal (just above gamma_opt) or integral '
-                 '(integral action, reference prefilter)',
-                 choices=hinf.DESIGN_NAMES, read_only=True),
-            Spec('discretization', 'tustin', 'continuous-to-discrete method',
-                 choices=('tustin', 'zoh'), read_only=True),
-            Spec('feedback_linearization', True, 'add k_g sin(theta) to the output '
-                 '(eq. 2.2)'),
-        ])
+        p = self.declare_validated(
+            [
+                Spec(
+                    'design',
+                    'published',
+                    'H-infinity controller: published (eq. 3.18), '
+                    'central (synthesized, gamma = 1), optimal (just above gamma_opt) or integral '
+                    '(integral action, reference prefilter)',
+                    choices=hinf.DESIGN_NAMES,
+                    read_only=True,
+                ),
+                Spec(
+                    'discretization',
+                    'tustin',
+                    'continuous-to-discrete method',
+                    choices=('tustin', 'zoh'),
+                    read_only=True,
+                ),
+                Spec('feedback_linearization', True, 'add k_g sin(theta) to the output (eq. 2.2)'),
+            ]
+        )
         self.design = hinf.design(p['design'], self.rig.J, self.rig.b)
         self.controller = hinf.FeedbackLinearizedHinf(
-            self.design, self.rig.k_g if p['feedback_linearization'] else 0.0, self.dt,
-            p['discretization'])
+            self.design,
+            self.rig.k_g if p['feedback_linearization'] else 0.0,
+            self.dt,
+            p['discretization'],
+        )
         self.get_logger().info(
             f"H-infinity '{self.design.name}' (gamma = {self.design.gamma}) for "
-            f'{self.rig.name}, {p["discretization"]} at {1.0 / self.dt:g} Hz')
+            f'{self.rig.name}, {p["discretization"]} at {1.0 / self.dt:g} Hz'
+        )
         self.start()
 
     def on_change(self, changed):

@@ -32,37 +32,57 @@ from ..reference import ReferenceError, make_profile
 
 
 class ReferenceNode(ValidatedParameters, Node):
-
     def __init__(self, **kwargs):
         super().__init__('reference', **kwargs)
-        self.declare_validated([
-            Spec('times', [1.0], 'instants of the reference changes [s]'),
-            Spec('values', [math.pi], 'reference from each instant on [rad]'),
-            Spec('initial', 0.0, 'reference before the first instant [rad]'),
-            Spec('ramp_time', 0.0, 'length of a linear ramp at each change [s]; 0 = steps',
-                 min=0.0, max=1e4),
-            Spec('min_value', -math.pi, 'lowest accepted reference [rad]'),
-            Spec('max_value', math.pi, 'highest accepted reference [rad]'),
-        ])
+        self.declare_validated(
+            [
+                Spec('times', [1.0], 'instants of the reference changes [s]'),
+                Spec('values', [math.pi], 'reference from each instant on [rad]'),
+                Spec('initial', 0.0, 'reference before the first instant [rad]'),
+                Spec(
+                    'ramp_time',
+                    0.0,
+                    'length of a linear ramp at each change [s]; 0 = steps',
+                    min=0.0,
+                    max=1e4,
+                ),
+                Spec('min_value', -math.pi, 'lowest accepted reference [rad]'),
+                Spec('max_value', math.pi, 'highest accepted reference [rad]'),
+            ]
+        )
         self.profile = self._profile(self.parameter_values())
         self.pub = self.create_publisher(JointState, 'reference', CONTROL_QOS)
         self._msg = JointSample()
         self.set_sim_time = follow_sim_time(self)
         # Every tick of the one /clock writer is answered, wherever time goes: the
         # controller judges the reference stream itself.
-        self.clock_in = GuardedInput(self, ClockMsg, '/clock', CLOCK_QOS, read=clock_sample,
-                                     on_sample=self._on_tick, ordered=False)
+        self.clock_in = GuardedInput(
+            self,
+            ClockMsg,
+            '/clock',
+            CLOCK_QOS,
+            read=clock_sample,
+            on_sample=self._on_tick,
+            ordered=False,
+        )
         self.diagnostics = Diagnostics(self, self.clock_in.counters)
         self.published = 0
         # (a by-hand user sees what it will publish, and then that it does)
         self.get_logger().info(
             f'publishing {self.profile.describe()} on {self.pub.topic_name}, one sample '
-            f'per {self.clock_in.sub.topic_name} tick: waiting for the first tick')
+            f'per {self.clock_in.sub.topic_name} tick: waiting for the first tick'
+        )
 
     @staticmethod
     def _profile(v):
-        return make_profile(v['times'], v['values'], v['initial'], ramp_time=v['ramp_time'],
-                            min_value=v['min_value'], max_value=v['max_value'])
+        return make_profile(
+            v['times'],
+            v['values'],
+            v['initial'],
+            ramp_time=v['ramp_time'],
+            min_value=v['min_value'],
+            max_value=v['max_value'],
+        )
 
     def validate(self, values):
         try:
@@ -80,8 +100,9 @@ class ReferenceNode(ValidatedParameters, Node):
         r = self.profile.value(ns / NS_PER_S)
         self.pub.publish(self._msg.fill(ns, r))
         if not self.published:
-            self.get_logger().info(f'publishing: first reference at t = {ns / NS_PER_S:g} s, '
-                                   f'r = {r:g} rad')
+            self.get_logger().info(
+                f'publishing: first reference at t = {ns / NS_PER_S:g} s, r = {r:g} rad'
+            )
         self.published += 1
 
 

@@ -55,52 +55,93 @@ from aeropend_plant.rig_params import declare_rig
 
 
 class SelectorNode(ValidatedParameters, Node):
-
     def __init__(self, **kwargs):
         super().__init__('selector', **kwargs)
         self.rig = declare_rig(self)
         self.torque_limit = plausible_torque_limit(self.rig)
-        p = self.declare_validated([
-            Spec('controllers', ['hinf', 'switched'], 'controller node names; each '
-                 'publishes <name>/torque_command', read_only=True),
-            Spec('active_controller', 'hinf', 'the controller whose command drives the motor'),
-            Spec('switch_times', [0.0], 'sim times of scheduled switches [s] (empty-like '
-                 '[0.0] with switch_to [""] means none)', read_only=True),
-            Spec('switch_to', [''], 'controller to switch to at each switch time',
-                 read_only=True),
-            Spec('ready_timeout', 0.05, 'a controller is ready if it commanded within this '
-                 'much sim time of the newest sample [s]', min=1e-4, max=60.0),
-            Spec('bumpless', True, 'the controllers track the forwarded command: refuse a '
-                 'swap to one whose newest command differs from it by more than '
-                 'bump_tolerance (false for naive swaps)'),
-            Spec('bump_tolerance', 0.05, 'with bumpless: the largest difference from the '
-                 'forwarded command a swap accepts, as a fraction of the most torque the '
-                 'motors give', min=0.0, max=10.0),
-        ])
+        p = self.declare_validated(
+            [
+                Spec(
+                    'controllers',
+                    ['hinf', 'switched'],
+                    'controller node names; each publishes <name>/torque_command',
+                    read_only=True,
+                ),
+                Spec('active_controller', 'hinf', 'the controller whose command drives the motor'),
+                Spec(
+                    'switch_times',
+                    [0.0],
+                    'sim times of scheduled switches [s] (empty-like '
+                    '[0.0] with switch_to [""] means none)',
+                    read_only=True,
+                ),
+                Spec(
+                    'switch_to',
+                    [''],
+                    'controller to switch to at each switch time',
+                    read_only=True,
+                ),
+                Spec(
+                    'ready_timeout',
+                    0.05,
+                    'a controller is ready if it commanded within this '
+                    'much sim time of the newest sample [s]',
+                    min=1e-4,
+                    max=60.0,
+                ),
+                Spec(
+                    'bumpless',
+                    True,
+                    'the controllers track the forwarded command: refuse a '
+                    'swap to one whose newest command differs from it by more than '
+                    'bump_tolerance (false for naive swaps)',
+                ),
+                Spec(
+                    'bump_tolerance',
+                    0.05,
+                    'with bumpless: the largest difference from the '
+                    'forwarded command a swap accepts, as a fraction of the most torque the '
+                    'motors give',
+                    min=0.0,
+                    max=10.0,
+                ),
+            ]
+        )
         self.most_torque = most_torque(self.rig)
         self.names = list(p['controllers'])
-        self.schedule = [(seconds_to_ns(t), c) for t, c in zip(p['switch_times'],
-                                                                 p['switch_to']) if c]
+        self.schedule = [
+            (seconds_to_ns(t), c) for t, c in zip(p['switch_times'], p['switch_to']) if c
+        ]
         self.active = p['active_controller']
         self.latest: dict[str, tuple[int, float]] = {}
-        self.refused: dict[str, tuple[int, str]] = {}   # newest implausible command: why
+        self.refused: dict[str, tuple[int, str]] = {}  # newest implausible command: why
         self.last_forwarded = -1
-        self.recent: deque[tuple[int, float]] = deque()   # forwarded, ready_timeout back
+        self.recent: deque[tuple[int, float]] = deque()  # forwarded, ready_timeout back
         self.out = self.create_publisher(JointState, 'torque_command', CONTROL_QOS)
         self._msg = JointSample(field='effort')
         self.active_pub = self.create_publisher(String, 'active_controller', LATCHED_QOS)
-        self.set_sim_time = follow_sim_time(self)   # from the commands it forwards
-        self.inputs = [GuardedInput(
-            self, JointState, f'{name}/torque_command', CONTROL_QOS,
-            read=lambda d, n=name: self._read_command(n, d),
-            on_sample=lambda ns, tau, n=name: self._on_command(n, ns, tau),
-            on_new_timeline=lambda ns, n=name: self._new_timeline(n, ns))
-            for name in self.names]
-        corroborate(*self.inputs)   # the controllers answer the same encoder samples
+        self.set_sim_time = follow_sim_time(self)  # from the commands it forwards
+        self.inputs = [
+            GuardedInput(
+                self,
+                JointState,
+                f'{name}/torque_command',
+                CONTROL_QOS,
+                read=lambda d, n=name: self._read_command(n, d),
+                on_sample=lambda ns, tau, n=name: self._on_command(n, ns, tau),
+                on_new_timeline=lambda ns, n=name: self._new_timeline(n, ns),
+            )
+            for name in self.names
+        ]
+        corroborate(*self.inputs)  # the controllers answer the same encoder samples
         self.diagnostics = Diagnostics(
-            self, lambda: {'active': self.active, **{k: v for i in self.inputs
-                                                     for k, v in i.counters().items()}},
-            message=lambda: f'forwarding {self.active}')
+            self,
+            lambda: {
+                'active': self.active,
+                **{k: v for i in self.inputs for k, v in i.counters().items()},
+            },
+            message=lambda: f'forwarding {self.active}',
+        )
         self._announce()
 
     def validate(self, values):
@@ -108,8 +149,7 @@ class SelectorNode(ValidatedParameters, Node):
         if len(set(names)) != len(names) or not names:
             return f"'controllers' must be distinct names, got {names}"
         if values['active_controller'] not in names:
-            return (f"unknown controller {values['active_controller']!r}; "
-                    f'controllers are {names}')
+            return f'unknown controller {values["active_controller"]!r}; controllers are {names}'
         if len(values['switch_times']) != len(values['switch_to']):
             return "'switch_times' and 'switch_to' must have the same length"
         for c in values['switch_to']:
@@ -138,30 +178,38 @@ class SelectorNode(ValidatedParameters, Node):
         stamp, tau = self.latest.get(name, (None, None))
         refused = self.refused.get(name)
         if refused is not None and (stamp is None or refused[0] >= stamp):
-            return (f'controller {name!r} is not ready: its newest command was refused '
-                    f'at t = {refused[0] / 1e9:g} s ({refused[1]})')
+            return (
+                f'controller {name!r} is not ready: its newest command was refused '
+                f'at t = {refused[0] / 1e9:g} s ({refused[1]})'
+            )
         if self.last_forwarded < 0:
             return None  # nothing has run yet: any controller may start
         timeout = seconds_to_ns(self.get_parameter('ready_timeout').value)
         if stamp is None or stamp < self.last_forwarded - timeout:
-            return (f'controller {name!r} is not ready: no command within '
-                    f'{timeout / 1e9:g} s of t = {self.last_forwarded / 1e9:g} s')
+            return (
+                f'controller {name!r} is not ready: no command within '
+                f'{timeout / 1e9:g} s of t = {self.last_forwarded / 1e9:g} s'
+            )
         if abs(tau) > self.most_torque:
-            return (f'controller {name!r} is not ready: its command {tau:.6g} N m at t = '
-                    f'{stamp / 1e9:g} s is beyond what the motors give '
-                    f'(+/-{self.most_torque:.4g} N m): it has wound up')
+            return (
+                f'controller {name!r} is not ready: its command {tau:.6g} N m at t = '
+                f'{stamp / 1e9:g} s is beyond what the motors give '
+                f'(+/-{self.most_torque:.4g} N m): it has wound up'
+            )
         if not self.get_parameter('bumpless').value:
             return None
         if self.last_forwarded < stamp - timeout:
-            return None   # the active one is silent (dead?): a bump beats the motors off
+            return None  # the active one is silent (dead?): a bump beats the motors off
         tolerance = self.get_parameter('bump_tolerance').value * self.most_torque
         at, forwarded = self._forwarded_at(stamp)
         if abs(tau - forwarded) > tolerance:
-            return (f'controller {name!r} is not tracking: its command {tau:.6g} N m at '
-                    f't = {stamp / 1e9:g} s differs from the forwarded {forwarded:.6g} N m '
-                    f'(t = {at / 1e9:g} s) by more than {tolerance:.4g} N m (bump_tolerance '
-                    f'{self.get_parameter("bump_tolerance").value:g} of '
-                    f'{self.most_torque:.4g} N m); try again, or set bumpless:=false')
+            return (
+                f'controller {name!r} is not tracking: its command {tau:.6g} N m at '
+                f't = {stamp / 1e9:g} s differs from the forwarded {forwarded:.6g} N m '
+                f'(t = {at / 1e9:g} s) by more than {tolerance:.4g} N m (bump_tolerance '
+                f'{self.get_parameter("bump_tolerance").value:g} of '
+                f'{self.most_torque:.4g} N m); try again, or set bumpless:=false'
+            )
         return None
 
     def _forwarded_at(self, ns: int) -> tuple[int, float]:
@@ -173,8 +221,10 @@ class SelectorNode(ValidatedParameters, Node):
         return self.recent[0]
 
     def _switch(self, name: str, why: str) -> None:
-        self.get_logger().info(f'active controller: {self.active} -> {name} ({why}, at '
-                               f't = {max(self.last_forwarded, 0) / 1e9:g} s)')
+        self.get_logger().info(
+            f'active controller: {self.active} -> {name} ({why}, at '
+            f't = {max(self.last_forwarded, 0) / 1e9:g} s)'
+        )
         self.active = name
         self._announce()
         # If the new one already answered a sample not yet forwarded (the old one died

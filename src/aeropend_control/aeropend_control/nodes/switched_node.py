@@ -33,61 +33,122 @@ from .controller_node import ControllerNode
 
 
 class SwitchedNode(ControllerNode):
-
-    ANTI_WINDUP = True   # (compute passes self.limited on)
+    ANTI_WINDUP = True  # (compute passes self.limited on)
 
     def __init__(self, **kwargs):
         super().__init__('switched', **kwargs)
         rig_theta0 = self.rig.theta0 if self.rig.theta0 is not None else math.pi / 4
-        p = self.declare_validated([
-            Spec('gains', 'designed', 'designed: solve the LMIs at start-up; published: '
-                 'eq. 15 (yamanaka2024 only)', choices=('designed', 'published'),
-                 read_only=True),
-            Spec('beta', 2.0, 'decay rate of Theorem 1 [1/s]', min=1e-6, max=1e3,
-                 read_only=True),
-            Spec('eta', 0.0, 'gain-norm bound eta of Theorem 2; 0 = the rig default '
-                 '(11 for yamanaka2024)', min=0.0, max=1e6, read_only=True),
-            Spec('eta_x', 0.0, 'bound eta_x of Theorem 2; 0 = the rig default (13)',
-                 min=0.0, max=1e6, read_only=True),
-            Spec('theta0', rig_theta0, 'operating point of the linearization [rad]',
-                 min=-math.pi, max=math.pi, read_only=True),
-            Spec('u0_source', 'nominal', 'feed-forward torque: nominal (eq. 16, '
-                 'k_g sin theta0) or given (the u0 parameter)',
-                 choices=('nominal', 'given'), read_only=True),
-            Spec('u0', 0.0, 'feed-forward torque when u0_source is given [N m]',
-                 min=-10.0, max=10.0, read_only=True),
-            Spec('hysteresis', 0.0, 'switching hysteresis band (relative to x^T P x); '
-                 '0 = the paper\'s law', min=0.0, max=10.0),
-            Spec('velocity_tau', 0.0, "time constant of the theta' estimate [s]; 0 = "
-                 'backward difference', min=0.0, max=1.0, read_only=True),
-        ])
+        p = self.declare_validated(
+            [
+                Spec(
+                    'gains',
+                    'designed',
+                    'designed: solve the LMIs at start-up; published: eq. 15 (yamanaka2024 only)',
+                    choices=('designed', 'published'),
+                    read_only=True,
+                ),
+                Spec(
+                    'beta', 2.0, 'decay rate of Theorem 1 [1/s]', min=1e-6, max=1e3, read_only=True
+                ),
+                Spec(
+                    'eta',
+                    0.0,
+                    'gain-norm bound eta of Theorem 2; 0 = the rig default (11 for yamanaka2024)',
+                    min=0.0,
+                    max=1e6,
+                    read_only=True,
+                ),
+                Spec(
+                    'eta_x',
+                    0.0,
+                    'bound eta_x of Theorem 2; 0 = the rig default (13)',
+                    min=0.0,
+                    max=1e6,
+                    read_only=True,
+                ),
+                Spec(
+                    'theta0',
+                    rig_theta0,
+                    'operating point of the linearization [rad]',
+                    min=-math.pi,
+                    max=math.pi,
+                    read_only=True,
+                ),
+                Spec(
+                    'u0_source',
+                    'nominal',
+                    'feed-forward torque: nominal (eq. 16, '
+                    'k_g sin theta0) or given (the u0 parameter)',
+                    choices=('nominal', 'given'),
+                    read_only=True,
+                ),
+                Spec(
+                    'u0',
+                    0.0,
+                    'feed-forward torque when u0_source is given [N m]',
+                    min=-10.0,
+                    max=10.0,
+                    read_only=True,
+                ),
+                Spec(
+                    'hysteresis',
+                    0.0,
+                    "switching hysteresis band (relative to x^T P x); 0 = the paper's law",
+                    min=0.0,
+                    max=10.0,
+                ),
+                Spec(
+                    'velocity_tau',
+                    0.0,
+                    "time constant of the theta' estimate [s]; 0 = backward difference",
+                    min=0.0,
+                    max=1.0,
+                    read_only=True,
+                ),
+            ]
+        )
         if p['gains'] == 'published' and self.rig.model != 'counterweight':
-            raise ParameterError("gains:=published holds eq. 15, designed for yamanaka2024; "
-                                 f"rig '{self.rig.name}' needs gains:=designed")
+            raise ParameterError(
+                'gains:=published holds eq. 15, designed for yamanaka2024; '
+                f"rig '{self.rig.name}' needs gains:=designed"
+            )
         if p['gains'] == 'published' and abs(p['theta0'] - rig_theta0) > 1e-9:
-            raise ParameterError(f"gains:=published were designed at theta0 = {rig_theta0}; "
-                                 f"theta0 = {p['theta0']} needs gains:=designed")
+            raise ParameterError(
+                f'gains:=published were designed at theta0 = {rig_theta0}; '
+                f'theta0 = {p["theta0"]} needs gains:=designed'
+            )
         self.index_pub = None
         self.controller = None
         try:
             design = self._design(p)
         except switched.DesignError as exc:
-            self.get_logger().error(f'switched design failed, not publishing: {exc} '
-                                    f'(status {exc.status!r})')
+            self.get_logger().error(
+                f'switched design failed, not publishing: {exc} (status {exc.status!r})'
+            )
             return
         # eq. 16 with this node's rig parameters (a params file may override them)
-        u0 = p['u0'] if p['u0_source'] == 'given' else switched.u0_nominal(self.rig.k_g,
-                                                                            p['theta0'])
+        u0 = (
+            p['u0']
+            if p['u0_source'] == 'given'
+            else switched.u0_nominal(self.rig.k_g, p['theta0'])
+        )
         # Its output bounded by what the motors can give at all (never reached on the
         # paper's profile): on standby, untracked, it once wound up to 369.9 N m.
         most = most_torque(self.rig)
         self.controller = switched.SwitchedController(
-            design, u0=u0, theta0=p['theta0'], hysteresis=p['hysteresis'], dt=self.dt,
-            velocity_tau=p['velocity_tau'], u_limits=(-most, most))
+            design,
+            u0=u0,
+            theta0=p['theta0'],
+            hysteresis=p['hysteresis'],
+            dt=self.dt,
+            velocity_tau=p['velocity_tau'],
+            u_limits=(-most, most),
+        )
         self.get_logger().info(
             f"switched '{p['gains']}' gains for {self.rig.name}: {len(design.gains)} "
-            f"vertices, beta = {design.beta:g}, theta0 = {p['theta0']:.4f} rad, "
-            f"u0 = {u0:.4f} N m, solver {design.solver}")
+            f'vertices, beta = {design.beta:g}, theta0 = {p["theta0"]:.4f} rad, '
+            f'u0 = {u0:.4f} N m, solver {design.solver}'
+        )
         self.index_pub = self.create_publisher(Int32, 'switching_index', CONTROL_QOS)
         self._index = Int32()
         self.start()
@@ -100,8 +161,9 @@ class SwitchedNode(ControllerNode):
             if eta_x is not None:
                 kw['eta_x'] = eta_x
             return switched.published_design(beta=p['beta'], theta0=p['theta0'], **kw)
-        return switched.design_for_rig(self.rig, theta0=p['theta0'], beta=p['beta'],
-                                       eta=eta, eta_x=eta_x)
+        return switched.design_for_rig(
+            self.rig, theta0=p['theta0'], beta=p['beta'], eta=eta, eta_x=eta_x
+        )
 
     def on_change(self, changed):
         super().on_change(changed)

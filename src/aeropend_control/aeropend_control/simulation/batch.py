@@ -50,8 +50,13 @@ class RigArrays:
         if not rigs:
             raise ValueError('a batch needs at least one rig')
         tau = [r.tau_max if r.tau_max is not None else math.inf for r in rigs]
-        return cls(*(np.array([getattr(r, k) for r in rigs], dtype=np.float64)
-                     for k in ('k_g', 'b', 'J')), np.array(tau, dtype=np.float64))
+        return cls(
+            *(
+                np.array([getattr(r, k) for r in rigs], dtype=np.float64)
+                for k in ('k_g', 'b', 'J')
+            ),
+            np.array(tau, dtype=np.float64),
+        )
 
     def __len__(self) -> int:
         return self.k_g.size
@@ -68,7 +73,7 @@ class BatchSwitched:
         self.velocity_method, self.integrator = c.velocity_method, c.integrator
         self.xi = np.zeros(n)
         self.omega_hat = np.zeros(n)
-        self.sigma: np.ndarray | None = None      # 0-based
+        self.sigma: np.ndarray | None = None  # 0-based
         self.theta_prev: np.ndarray | None = None
         self.e_prev: np.ndarray | None = None
         self._rows = np.arange(n)
@@ -77,8 +82,9 @@ class BatchSwitched:
         if self.theta_prev is None:
             self.theta_prev = theta
             return self.omega_hat
-        w = filtered_derivative(self.omega_hat, theta - self.theta_prev, self.tau, self.dt,
-                                self.velocity_method)
+        w = filtered_derivative(
+            self.omega_hat, theta - self.theta_prev, self.tau, self.dt, self.velocity_method
+        )
         self.theta_prev = theta
         self.omega_hat = w
         return w
@@ -96,7 +102,7 @@ class BatchSwitched:
         s = c[0] * x1 + c[1] * w + c[2] * xi
         kx = np.stack([k[0] * x1 + k[1] * w + k[2] * xi for k in self.K], axis=1)
         f = -s[:, None] * kx
-        i_min = np.argmin(f, axis=1)          # the smallest index among equal minima
+        i_min = np.argmin(f, axis=1)  # the smallest index among equal minima
         if self.hysteresis > 0.0 and self.sigma is not None:
             x = (x1, w, xi)
             V = 0.0
@@ -171,16 +177,26 @@ class BatchResult:
     r: np.ndarray
 
 
-def simulate(rigs: RigArrays, controller, reference_fn: Callable[[float], float],
-             t_final: float, dt: float, theta_init: float = 0.0, *, substeps: int = 10,
-             actuator: str = 'motor') -> BatchResult:
+def simulate(
+    rigs: RigArrays,
+    controller,
+    reference_fn: Callable[[float], float],
+    t_final: float,
+    dt: float,
+    theta_init: float = 0.0,
+    *,
+    substeps: int = 10,
+    actuator: str = 'motor',
+) -> BatchResult:
     """Every case of ``rigs`` in closed loop with its own copy of ``controller`` (a batch
     controller from :func:`batch_controller`), as :func:`.closed_loop.simulate` runs one."""
     if actuator not in ('motor', 'ideal'):
         raise ValueError(f"actuator must be 'motor' or 'ideal', got {actuator!r}")
     if actuator == 'motor' and not np.all(np.isfinite(rigs.tau_max)):
-        raise ValueError('the batch has the passthrough motor only (one propeller, clamped '
-                         'to [0, tau_max]): rigs with a voltage model need actuator=ideal')
+        raise ValueError(
+            'the batch has the passthrough motor only (one propeller, clamped '
+            'to [0, tau_max]): rigs with a voltage model need actuator=ideal'
+        )
     if not (math.isfinite(dt) and dt > 0 and math.isfinite(t_final) and t_final > 0):
         raise ValueError(f'dt and t_final must be > 0, got {dt!r}, {t_final!r}')
     if abs(dt - controller.dt) > 1e-12 * dt:

@@ -35,8 +35,8 @@ class SimulationResult:
     t: np.ndarray
     theta: np.ndarray
     omega: np.ndarray
-    u: np.ndarray          # torque applied to the rod (after the actuator clamp)
-    u_cmd: np.ndarray      # torque the controller asked for
+    u: np.ndarray  # torque applied to the rod (after the actuator clamp)
+    u_cmd: np.ndarray  # torque the controller asked for
     sigma: np.ndarray
     r: np.ndarray
 
@@ -75,6 +75,7 @@ def actuator_for(rig, actuator: str = 'motor') -> Callable[[float], float]:
     if actuator != 'motor':
         raise ValueError(f"actuator must be 'motor' or 'ideal', got {actuator!r}")
     from aeropend_plant.motor import MotorAllocator
+
     if rig.has_voltage_model:
         alloc = MotorAllocator('differential', left_fit=rig.left_fit, right_fit=rig.right_fit)
     else:
@@ -82,9 +83,17 @@ def actuator_for(rig, actuator: str = 'motor') -> Callable[[float], float]:
     return lambda u: alloc.allocate(u).tau_applied
 
 
-def run(plant, controller, reference_fn: Callable[[float], float], n: int, dt: float, *,
-        apply: Callable[[float], float] = lambda u: u, encoder=None,
-        measure_velocity: bool = False) -> SimulationResult:
+def run(
+    plant,
+    controller,
+    reference_fn: Callable[[float], float],
+    n: int,
+    dt: float,
+    *,
+    apply: Callable[[float], float] = lambda u: u,
+    encoder=None,
+    measure_velocity: bool = False,
+) -> SimulationResult:
     """``n`` samples of the loop: at t_k = k dt the controller gets θ_k (through
     ``encoder.measure`` if given; θ'_k only if ``measure_velocity``) and r(t_k), its
     command goes through ``apply`` to the plant, which advances by dt under it."""
@@ -102,10 +111,20 @@ def run(plant, controller, reference_fn: Callable[[float], float], n: int, dt: f
     return SimulationResult(t, th, om, ua, uc, sg, rr)
 
 
-def simulate(rig, controller, reference_fn: Callable[[float], float], t_final: float,
-             dt: Optional[float] = None, theta_init: float = 0.0, *, omega_init: float = 0.0,
-             encoder=None, measure_velocity: bool = False, substeps: int = 10,
-             actuator: str = 'motor') -> SimulationResult:
+def simulate(
+    rig,
+    controller,
+    reference_fn: Callable[[float], float],
+    t_final: float,
+    dt: Optional[float] = None,
+    theta_init: float = 0.0,
+    *,
+    omega_init: float = 0.0,
+    encoder=None,
+    measure_velocity: bool = False,
+    substeps: int = 10,
+    actuator: str = 'motor',
+) -> SimulationResult:
     """Closed loop on the nonlinear model (eq. 1 of Yamanaka 2024, eq. 2.1 of Breganon
     2021: ``aeropend_plant.model.Pendulum``, RK4 in ``substeps``) for ``t_final`` s,
     starting at rest at ``theta_init`` (or moving at ``omega_init``); ``actuator`` as in
@@ -117,7 +136,19 @@ def simulate(rig, controller, reference_fn: Callable[[float], float], t_final: f
         raise ValueError(f'dt {dt} differs from the controller dt {controller.dt}')
     t_final = _positive('t_final', t_final)
     apply = actuator_for(rig, actuator)
-    plant = Pendulum(rig, theta=_finite('theta_init', theta_init),
-                     omega=_finite('omega_init', omega_init), substeps=substeps)
-    return run(plant, controller, reference_fn, int(round(t_final / dt)), dt, apply=apply,
-               encoder=encoder, measure_velocity=measure_velocity)
+    plant = Pendulum(
+        rig,
+        theta=_finite('theta_init', theta_init),
+        omega=_finite('omega_init', omega_init),
+        substeps=substeps,
+    )
+    return run(
+        plant,
+        controller,
+        reference_fn,
+        int(round(t_final / dt)),
+        dt,
+        apply=apply,
+        encoder=encoder,
+        measure_velocity=measure_velocity,
+    )

@@ -47,15 +47,16 @@ def switching_functions(x, P, gains, b0=None) -> np.ndarray:
     return -s * (np.asarray(gains, dtype=float) @ x)
 
 
-def switching_index(f: np.ndarray, current: int | None = None, band: float = 0.0,
-                    V: float = 0.0) -> int:
+def switching_index(
+    f: np.ndarray, current: int | None = None, band: float = 0.0, V: float = 0.0
+) -> int:
     """0-based σ from the switching functions ``f``.
 
     band = 0: argmin with the smallest index among ties (eq. 12's argmin*). band > 0:
     keep ``current`` unless some index beats it by more than band·V (V = x̂ᵀPx̂); then
     move to the smallest-index minimizer.
     """
-    i_min = int(np.argmin(f))          # numpy returns the first (smallest) minimizer
+    i_min = int(np.argmin(f))  # numpy returns the first (smallest) minimizer
     if band <= 0.0 or current is None:
         return i_min
     return i_min if f[current] - f[i_min] > band * V else current
@@ -104,11 +105,22 @@ class SwitchedController:
       (r0 = 0) drops to β − g_max·band, ``lmi.hysteresis_decay_bound``.
     """
 
-    def __init__(self, design: SwitchedDesign | None = None, *, gains=None, P=None,
-                 B0=None, u0: float | None = None, theta0: float | None = None,
-                 hysteresis: float = 0.0, dt: float = 1e-3, velocity_tau: float = 0.0,
-                 velocity_method: str = 'backward', integrator: str = 'forward',
-                 u_limits: tuple[float, float] | None = None):
+    def __init__(
+        self,
+        design: SwitchedDesign | None = None,
+        *,
+        gains=None,
+        P=None,
+        B0=None,
+        u0: float | None = None,
+        theta0: float | None = None,
+        hysteresis: float = 0.0,
+        dt: float = 1e-3,
+        velocity_tau: float = 0.0,
+        velocity_method: str = 'backward',
+        integrator: str = 'forward',
+        u_limits: tuple[float, float] | None = None,
+    ):
         if design is not None:
             if gains is not None or P is not None:
                 raise ValueError('give a design or gains + P, not both')
@@ -141,11 +153,13 @@ class SwitchedController:
         if self.velocity_tau < 0.0:
             raise ValueError(f'velocity_tau must be >= 0, got {velocity_tau}')
         if velocity_method not in ('backward', 'tustin'):
-            raise ValueError(f"velocity_method must be 'backward' or 'tustin', got "
-                             f"{velocity_method!r}")
+            raise ValueError(
+                f"velocity_method must be 'backward' or 'tustin', got {velocity_method!r}"
+            )
         if velocity_method == 'tustin' and self.velocity_tau <= 0.0:
-            raise ValueError('the Tustin derivative needs velocity_tau > 0 (its pole is at '
-                             '-1 for tau = 0)')
+            raise ValueError(
+                'the Tustin derivative needs velocity_tau > 0 (its pole is at -1 for tau = 0)'
+            )
         if integrator not in ('forward', 'trapezoid'):
             raise ValueError(f"integrator must be 'forward' or 'trapezoid', got {integrator!r}")
         self.velocity_method, self.integrator = velocity_method, integrator
@@ -157,20 +171,20 @@ class SwitchedController:
         self.u_limits = u_limits
         # plain-float copies for the 1 kHz loop
         self._K = [tuple(float(v) for v in row) for row in K]
-        self._c = tuple(float(v) for v in self.P @ Bv)      # P B0, so s = x̂ᵀ P B0
+        self._c = tuple(float(v) for v in self.P @ Bv)  # P B0, so s = x̂ᵀ P B0
         self._P = [tuple(float(v) for v in row) for row in self.P]
         self.reset()
 
     def reset(self) -> None:
         self.xi = 0.0
         self.omega_hat = 0.0
-        self.sigma: int | None = None          # 0-based internally
+        self.sigma: int | None = None  # 0-based internally
         self._theta_prev: float | None = None
         self._e_prev: float | None = None
         self.last_state = (0.0, 0.0, 0.0)
         self.last_f: tuple[float, ...] = ()
         self._last_u = 0.0
-        self._at_bound = 0   # +1/-1: the last output was at the upper/lower u_limit
+        self._at_bound = 0  # +1/-1: the last output was at the upper/lower u_limit
 
     def _law(self, x, current: int | None):
         """Eq. 12/14 at x̂ = x: (σ, f, K x̂), σ 0-based. The smallest index among the
@@ -181,7 +195,7 @@ class SwitchedController:
         kx = [k[0] * x1 + k[1] * x2 + k[2] * xi for k in self._K]
         f = [-s * v for v in kx]
         i_min = 0
-        for i in range(1, len(f)):   # strict < keeps the first of equal minimizers
+        for i in range(1, len(f)):  # strict < keeps the first of equal minimizers
             if f[i] < f[i_min]:
                 i_min = i
         if self.hysteresis > 0.0 and current is not None:
@@ -209,7 +223,7 @@ class SwitchedController:
         if u_applied == self._last_u:
             return
         x1, x2, xi_last = self.last_state
-        increment = self.xi - xi_last      # the integration done after the last output
+        increment = self.xi - xi_last  # the integration done after the last output
         best = None
         for i, (k1, k2, k3) in enumerate(self._K):
             if k3 == 0.0:
@@ -232,8 +246,13 @@ class SwitchedController:
         if self._theta_prev is None:
             self._theta_prev = theta
             return self.omega_hat
-        w = filtered_derivative(self.omega_hat, theta - self._theta_prev, self.velocity_tau,
-                                self.dt, self.velocity_method)
+        w = filtered_derivative(
+            self.omega_hat,
+            theta - self._theta_prev,
+            self.velocity_tau,
+            self.dt,
+            self.velocity_method,
+        )
         self._theta_prev = theta
         self.omega_hat = w
         return w
@@ -249,21 +268,21 @@ class SwitchedController:
         if not limited or -k3 * increment * limited <= 0.0:
             self.xi += increment
 
-    def step(self, theta: float, omega: float | None, r: float,
-             limited: int = 0) -> tuple[float, int]:
+    def step(
+        self, theta: float, omega: float | None, r: float, limited: int = 0
+    ) -> tuple[float, int]:
         """One sample: (u, σ) with σ 1-based. ``limited`` (+1, −1, 0): anti-windup, see
         the class docstring."""
         theta, r = _finite('theta', theta), _finite('r', r)
         w_est = self._velocity(theta)
         w = w_est if omega is None else _finite('omega', omega)
         x1 = theta - self.theta0
-        e = x1 - (r - self.theta0)                       # ξ' = x1 − r0 = θ − r
+        e = x1 - (r - self.theta0)  # ξ' = x1 − r0 = θ − r
         if self.integrator == 'trapezoid':
             if self._e_prev is not None:
                 # (σ and bound of the last sample: this one's follow from the new ξ)
                 k3 = self._K[self.sigma][2] if self.sigma is not None else 0.0
-                self._integrate(0.5 * self.dt * (e + self._e_prev), k3,
-                                limited or self._at_bound)
+                self._integrate(0.5 * self.dt * (e + self._e_prev), k3, limited or self._at_bound)
             self._e_prev = e
         x = (x1, w, self.xi)
         sigma, f, kx = self._law(x, self.sigma)

@@ -29,8 +29,14 @@ from aeropend_msgs_util.checks import finite as _finite
 from aeropend_msgs_util.checks import positive as _positive
 
 from ._checks import _as_gains, _as_P
-from .polytope import (Polytope, _as_vertices, u0_nominal, vertices_from_intervals,
-                       vertices_paper_reading, vertices_relative)
+from .polytope import (
+    Polytope,
+    _as_vertices,
+    u0_nominal,
+    vertices_from_intervals,
+    vertices_paper_reading,
+    vertices_relative,
+)
 
 
 _OK = ('optimal', 'optimal_inaccurate')
@@ -49,15 +55,22 @@ def closed_loop_eigenvalues(vertices, gains) -> np.ndarray:
     """eig(A_i − B_i K_j) for every vertex i and gain j: complex array (N, N, n)."""
     A, B = _as_vertices(vertices)
     K = _as_gains(gains, len(A), A.shape[1])
-    return np.array([[np.linalg.eigvals(A[i] - B[i] @ K[j:j + 1]) for j in range(len(K))]
-                     for i in range(len(A))])
+    return np.array(
+        [
+            [np.linalg.eigvals(A[i] - B[i] @ K[j : j + 1]) for j in range(len(K))]
+            for i in range(len(A))
+        ]
+    )
 
 
 def _closed_loops(A, B, K):
     N = len(A)
-    diag = [A[i] - B[i] @ K[i:i + 1] for i in range(N)]
-    cross = {(i, j): A[i] - B[i] @ K[j:j + 1] + A[j] - B[j] @ K[i:i + 1]
-             for i in range(N) for j in range(i + 1, N)}
+    diag = [A[i] - B[i] @ K[i : i + 1] for i in range(N)]
+    cross = {
+        (i, j): A[i] - B[i] @ K[j : j + 1] + A[j] - B[j] @ K[i : i + 1]
+        for i in range(N)
+        for j in range(i + 1, N)
+    }
     return diag, cross
 
 
@@ -71,13 +84,16 @@ def spectral_decay_bound(vertices, gains) -> dict:
     d = np.array([np.linalg.eigvals(G).real.max() for G in diag])
     c = {k: float(np.linalg.eigvals(H / 2).real.max()) for k, H in cross.items()}
     worst_c = max(c.values()) if c else -math.inf
-    return {'diag_abscissa': d, 'cross_abscissa': c, 'cross_abscissa_max': worst_c,
-            'bound': float(-max(d.max(), worst_c))}
+    return {
+        'diag_abscissa': d,
+        'cross_abscissa': c,
+        'cross_abscissa_max': worst_c,
+        'bound': float(-max(d.max(), worst_c)),
+    }
 
 
 # ----------------------------------------------------------------- LMI solving
-def _solve(problem: cp.Problem, solver: str, fallback: str | None
-           ) -> tuple[str, str, float, str]:
+def _solve(problem: cp.Problem, solver: str, fallback: str | None) -> tuple[str, str, float, str]:
     """Solve with ``solver``, then ``fallback`` if it errors or is not conclusive
     (status other than optimal / infeasible / unbounded).
 
@@ -95,8 +111,11 @@ def _solve(problem: cp.Problem, solver: str, fallback: str | None
             continue
         status = problem.status
         stats = problem.solver_stats
-        t = float(stats.solve_time) if stats is not None and stats.solve_time is not None \
+        t = (
+            float(stats.solve_time)
+            if stats is not None and stats.solve_time is not None
             else math.nan
+        )
         if status in ('optimal', 'infeasible', 'unbounded'):
             return status, name, t, ''
         tried.append((name, str(status), ''))
@@ -132,10 +151,18 @@ class SwitchedDesign:
     X: np.ndarray | None = field(default=None, repr=False)
 
 
-def design_switched(vertices, beta: float = 2.0, eta: float | None = 11.0,
-                    eta_x: float | None = 13.0, *, margin: float = 1e-6,
-                    solver: str = 'CLARABEL', fallback: str | None = 'SCS',
-                    theta0: float | None = None, u0: float | None = None) -> SwitchedDesign:
+def design_switched(
+    vertices,
+    beta: float = 2.0,
+    eta: float | None = 11.0,
+    eta_x: float | None = 13.0,
+    *,
+    margin: float = 1e-6,
+    solver: str = 'CLARABEL',
+    fallback: str | None = 'SCS',
+    theta0: float | None = None,
+    u0: float | None = None,
+) -> SwitchedDesign:
     """Solve the LMIs of Theorem 1 (eq. 10, i and i < j) and Theorem 2 (eq. 11).
 
     ``eta = eta_x = None`` drops Theorem 2; the problem is then homogeneous in (X, M) and
@@ -160,18 +187,24 @@ def design_switched(vertices, beta: float = 2.0, eta: float | None = 11.0,
 
     X = cp.Variable((n, n), symmetric=True)
     M = [cp.Variable((m, n)) for _ in range(N)]
-    problem = cp.Problem(cp.Minimize(0),
-                         _theorem_constraints(A, B, X, M, beta, eta, eta_x, margin))
+    problem = cp.Problem(
+        cp.Minimize(0), _theorem_constraints(A, B, X, M, beta, eta, eta_x, margin)
+    )
     status, used, t_solve, detail = _solve(problem, solver, fallback)
     total = time.perf_counter() - t_start
     if status not in _OK:
-        raise DesignError(f'Theorem 1-2 LMIs not solved at beta={beta}, eta={eta}, '
-                          f'eta_x={eta_x}' + (f' [{detail}]' if detail else ''), status, used)
+        raise DesignError(
+            f'Theorem 1-2 LMIs not solved at beta={beta}, eta={eta}, '
+            f'eta_x={eta_x}' + (f' [{detail}]' if detail else ''),
+            status,
+            used,
+        )
     Xv = _sym(np.asarray(X.value))
     Mv = np.array([np.asarray(Mi.value).reshape(m, n) for Mi in M])
     if np.linalg.eigvalsh(Xv).min() <= 0.0:
-        raise DesignError('solver returned X that is not positive definite',
-                          'verification_failed', used)
+        raise DesignError(
+            'solver returned X that is not positive definite', 'verification_failed', used
+        )
     P = np.linalg.inv(Xv)
     P = 0.5 * (P + P.T)
     K = np.array([Mv[i] @ P for i in range(N)]).reshape(N, n)
@@ -180,19 +213,35 @@ def design_switched(vertices, beta: float = 2.0, eta: float | None = 11.0,
     for i in range(N):
         L = A[i] @ Xv - B[i] @ Mv[i]
         if np.linalg.eigvalsh(L + L.T + 2 * beta * Xv).max() >= tol:
-            raise DesignError(f'eq. 10 (i={i + 1}) violated by the returned solution',
-                              'verification_failed', used)
+            raise DesignError(
+                f'eq. 10 (i={i + 1}) violated by the returned solution',
+                'verification_failed',
+                used,
+            )
     for i in range(N):
         for j in range(i + 1, N):
             L = (A[i] + A[j]) @ Xv - B[i] @ Mv[j] - B[j] @ Mv[i]
             if np.linalg.eigvalsh(L + L.T + 4 * beta * Xv).max() > tol:
-                raise DesignError(f'eq. 10 (i={i + 1}<j={j + 1}) violated by the returned '
-                                  f'solution', 'verification_failed', used)
-    return SwitchedDesign(vertices=vertices, gains=K, P=P, beta=beta, eta=eta, eta_x=eta_x,
-                          solver=used, solve_time_s=t_solve,
-                          setup_time_s=total - (t_solve if math.isfinite(t_solve) else 0.0),
-                          status=status, theta0=theta0 if theta0 is not None
-                          else vertices.theta0, u0=u0, X=Xv)
+                raise DesignError(
+                    f'eq. 10 (i={i + 1}<j={j + 1}) violated by the returned solution',
+                    'verification_failed',
+                    used,
+                )
+    return SwitchedDesign(
+        vertices=vertices,
+        gains=K,
+        P=P,
+        beta=beta,
+        eta=eta,
+        eta_x=eta_x,
+        solver=used,
+        solve_time_s=t_solve,
+        setup_time_s=total - (t_solve if math.isfinite(t_solve) else 0.0),
+        status=status,
+        theta0=theta0 if theta0 is not None else vertices.theta0,
+        u0=u0,
+        X=Xv,
+    )
 
 
 #: Theorem 2 defaults per rig model: the paper's (η, η_x) for the counterweight rig. For
@@ -202,10 +251,18 @@ def design_switched(vertices, beta: float = 2.0, eta: float | None = 11.0,
 RIG_THEOREM2_DEFAULTS = {'counterweight': (11.0, 13.0), 'two_propeller': (50.0, 13.0)}
 
 
-def design_for_rig(rig, theta0: float | None = None, beta: float = 2.0,
-                   eta: float | None = None, eta_x: float | None = None, *,
-                   theorem2: bool = True, rel: float = 0.10, reading: str = 'intervals',
-                   **kwargs) -> SwitchedDesign:
+def design_for_rig(
+    rig,
+    theta0: float | None = None,
+    beta: float = 2.0,
+    eta: float | None = None,
+    eta_x: float | None = None,
+    *,
+    theorem2: bool = True,
+    rel: float = 0.10,
+    reading: str = 'intervals',
+    **kwargs,
+) -> SwitchedDesign:
     """The same design for either rig.
 
     * counterweight (yamanaka2024): θ0 defaults to the rig's θ0 (0.5236 rad); vertices
@@ -235,8 +292,9 @@ def design_for_rig(rig, theta0: float | None = None, beta: float = 2.0,
         eta_x = d_eta_x if eta_x is None else eta_x
     else:
         eta = eta_x = None
-    return design_switched(poly, beta, eta, eta_x, theta0=theta0,
-                           u0=u0_nominal(rig.k_g, theta0), **kwargs)
+    return design_switched(
+        poly, beta, eta, eta_x, theta0=theta0, u0=u0_nominal(rig.k_g, theta0), **kwargs
+    )
 
 
 # ----------------------------------------------------------------- certification
@@ -258,8 +316,9 @@ def _theorem_constraints(A, B, X, M, beta, eta, eta_x, margin) -> list:
     else:
         cons.append(_sym(cp.bmat([[eta_x * In, In], [In, X]])) >> margin * np.eye(2 * n))
         for i in range(N):
-            cons.append(_sym(cp.bmat([[eta * In, M[i].T], [M[i], np.eye(m)]]))
-                        >> margin * np.eye(n + m))
+            cons.append(
+                _sym(cp.bmat([[eta * In, M[i].T], [M[i], np.eye(m)]])) >> margin * np.eye(n + m)
+            )
     return cons
 
 
@@ -267,15 +326,25 @@ def _fixed_gain_problem(A, B, K, eta, eta_x, margin):
     n = A.shape[1]
     beta = cp.Parameter(nonneg=False)
     X = cp.Variable((n, n), symmetric=True)
-    M = [K[i:i + 1] @ X for i in range(A.shape[0])]
-    return (cp.Problem(cp.Minimize(0), _theorem_constraints(A, B, X, M, beta, eta, eta_x,
-                                                              margin)), beta, X)
+    M = [K[i : i + 1] @ X for i in range(A.shape[0])]
+    return (
+        cp.Problem(cp.Minimize(0), _theorem_constraints(A, B, X, M, beta, eta, eta_x, margin)),
+        beta,
+        X,
+    )
 
 
-def fixed_gain_feasible(vertices, gains, beta: float, eta: float | None = None,
-                        eta_x: float | None = None, *, margin: float = 1e-6,
-                        solver: str = 'CLARABEL', fallback: str | None = 'SCS'
-                        ) -> tuple[bool, str, np.ndarray | None]:
+def fixed_gain_feasible(
+    vertices,
+    gains,
+    beta: float,
+    eta: float | None = None,
+    eta_x: float | None = None,
+    *,
+    margin: float = 1e-6,
+    solver: str = 'CLARABEL',
+    fallback: str | None = 'SCS',
+) -> tuple[bool, str, np.ndarray | None]:
     """Do eq. 10 (and eq. 11 if η, η_x given) hold for the given K_i with M_i = K_i X,
     X the variable? Returns (feasible, solver status, X or None)."""
     A, B = _as_vertices(vertices)
@@ -289,9 +358,16 @@ def fixed_gain_feasible(vertices, gains, beta: float, eta: float | None = None,
     return ok, status, (np.asarray(X.value) if ok else None)
 
 
-def certified_decay_rate(vertices, gains, P=None, *, tol: float = 1e-4,
-                         margin: float = 1e-9, solver: str = 'CLARABEL',
-                         fallback: str | None = 'SCS') -> float:
+def certified_decay_rate(
+    vertices,
+    gains,
+    P=None,
+    *,
+    tol: float = 1e-4,
+    margin: float = 1e-9,
+    solver: str = 'CLARABEL',
+    fallback: str | None = 'SCS',
+) -> float:
     """The largest β for which Theorem 1's LMIs (eq. 10, i and i < j) hold with M_i = K_i X.
 
     * ``P is None``: X is the variable; bisection on β (to ``tol``) between a lower bound
@@ -312,8 +388,10 @@ def certified_decay_rate(vertices, gains, P=None, *, tol: float = 1e-4,
         P = _as_P(P, A.shape[1])
         Linv = np.linalg.inv(np.linalg.cholesky(P))
         vals = [-np.linalg.eigvalsh(Linv @ (G.T @ P + P @ G) @ Linv.T).max() / 2 for G in diag]
-        vals += [-np.linalg.eigvalsh(Linv @ (H.T @ P + P @ H) @ Linv.T).max() / 4
-                 for H in cross.values()]
+        vals += [
+            -np.linalg.eigvalsh(Linv @ (H.T @ P + P @ H) @ Linv.T).max() / 4
+            for H in cross.values()
+        ]
         return float(min(vals))
     tol = _positive('tol', tol)
     hi = spectral_decay_bound(list(zip(A, B)), K)['bound']

@@ -77,8 +77,9 @@ def _interval(name: str, lo: float, hi: float) -> tuple[float, float]:
 
 
 # ----------------------------------------------------------------- model (eq. 3, 6)
-def augmented_matrices(k_g: float, J: float, b: float, theta0: float
-                       ) -> tuple[np.ndarray, np.ndarray]:
+def augmented_matrices(
+    k_g: float, J: float, b: float, theta0: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 6: (Ā, B̄) of the integral-augmented linearization at θ0.
 
     x̂ = [θ − θ0, θ', ξ], ξ' = x1 − r0 (r0 = r − θ0, see the module docstring);
@@ -87,9 +88,7 @@ def augmented_matrices(k_g: float, J: float, b: float, theta0: float
     """
     k_g, b, theta0 = _finite('k_g', k_g), _finite('b', b), _finite('theta0', theta0)
     J = _positive('J', J)
-    A = np.array([[0.0, 1.0, 0.0],
-                  [-(k_g / J) * math.cos(theta0), -b / J, 0.0],
-                  [1.0, 0.0, 0.0]])
+    A = np.array([[0.0, 1.0, 0.0], [-(k_g / J) * math.cos(theta0), -b / J, 0.0], [1.0, 0.0, 0.0]])
     B = np.array([[0.0], [1.0 / J], [0.0]])
     return A, B
 
@@ -122,9 +121,14 @@ class Polytope:
         return float(np.max(self.B[:, 1, 0]))
 
 
-def polytope_vertices(a21: tuple[float, float], a22: tuple[float, float],
-                      b2: tuple[float, float], *, reading: str = '',
-                      theta0: float | None = None) -> Polytope:
+def polytope_vertices(
+    a21: tuple[float, float],
+    a22: tuple[float, float],
+    b2: tuple[float, float],
+    *,
+    reading: str = '',
+    theta0: float | None = None,
+) -> Polytope:
     """The 2^3 vertices from the three (lower, upper) element ranges, eq. 8 order.
 
     i − 1 = 4 s21 + 2 s22 + sb; s21 = 0 takes a21's upper end, s22 = 0 a22's upper end,
@@ -143,16 +147,20 @@ def polytope_vertices(a21: tuple[float, float], a22: tuple[float, float],
 
 def _counterweight(rig) -> dict:
     if rig.model != 'counterweight':
-        raise ValueError(f"rig '{rig.name}' is a {rig.model} rig; this needs the "
-                         f"counterweight model (Yamanaka 2024)")
+        raise ValueError(
+            f"rig '{rig.name}' is a {rig.model} rig; this needs the "
+            f'counterweight model (Yamanaka 2024)'
+        )
     return rig.params
 
 
 def _a21_box(L1, L2, m1, m2, I, g, theta0) -> tuple[float, float]:
     """Extremes of (g/I)(−m1 L1 + m2 L2) cos θ0 over a box: monotone in each parameter,
     so the 2^5 corners suffice."""
-    vals = [(g / i) * (-a * c + d * bb) * math.cos(theta0)
-            for c, bb, a, d, i in itertools.product(L1, L2, m1, m2, I)]
+    vals = [
+        (g / i) * (-a * c + d * bb) * math.cos(theta0)
+        for c, bb, a, d, i in itertools.product(L1, L2, m1, m2, I)
+    ]
     return min(vals), max(vals)
 
 
@@ -166,8 +174,7 @@ def vertices_from_intervals(rig, theta0: float | None = None) -> Polytope:
     p = _counterweight(rig)
     theta0 = _finite('theta0', p['theta0'] if theta0 is None else theta0)
     I, bint = p['I_range'], p['b_range']
-    a21 = _a21_box(p['L1_range'], p['L2_range'], p['m1_range'], p['m2_range'], I, p['g'],
-                   theta0)
+    a21 = _a21_box(p['L1_range'], p['L2_range'], p['m1_range'], p['m2_range'], I, p['g'], theta0)
     a22 = (-bint[1] / I[0], -bint[0] / I[1])
     b2 = (1.0 / I[1], 1.0 / I[0])
     return polytope_vertices(a21, a22, b2, reading='intervals', theta0=theta0)
@@ -188,9 +195,14 @@ def unrounded_inertia_from_print(rel: float = 0.10) -> tuple[float, float]:
     return 0.5 * (i_lo + i_hi), abs(i_lo - i_hi) / (0.5 * (i_lo + i_hi))
 
 
-def vertices_paper_reading(rig, rel: float = 0.10, I_unrounded: float | None = None, *,
-                           a21_inertia: str = 'nominal',
-                           theta0: float | None = None) -> Polytope:
+def vertices_paper_reading(
+    rig,
+    rel: float = 0.10,
+    I_unrounded: float | None = None,
+    *,
+    a21_inertia: str = 'nominal',
+    theta0: float | None = None,
+) -> Polytope:
     """Eq. 8 as the paper computed it: every parameter ±rel around its nominal value.
 
     ``I_unrounded`` defaults to :func:`unrounded_inertia_from_print` (≈ 0.006494). a22 and
@@ -213,17 +225,20 @@ def vertices_paper_reading(rig, rel: float = 0.10, I_unrounded: float | None = N
         return (v * (1.0 - rel), v * (1.0 + rel))
 
     I_a21 = p['I'] if a21_inertia == 'nominal' else Iu
-    a21 = _a21_box(box(p['L1']), box(p['L2']), box(p['m1']), box(p['m2']), box(I_a21),
-                   p['g'], theta0)
+    a21 = _a21_box(
+        box(p['L1']), box(p['L2']), box(p['m1']), box(p['m2']), box(I_a21), p['g'], theta0
+    )
     b = p['b']
     a22 = (-(1.0 + rel) * b / ((1.0 - rel) * Iu), -(1.0 - rel) * b / ((1.0 + rel) * Iu))
     b2 = (1.0 / ((1.0 + rel) * Iu), 1.0 / ((1.0 - rel) * Iu))
-    return polytope_vertices(a21, a22, b2, reading=f'paper(rel={rel}, a21 I={a21_inertia})',
-                             theta0=theta0)
+    return polytope_vertices(
+        a21, a22, b2, reading=f'paper(rel={rel}, a21 I={a21_inertia})', theta0=theta0
+    )
 
 
-def vertices_relative(k_g: float, J: float, b: float, theta0: float,
-                      rel: float = 0.10) -> Polytope:
+def vertices_relative(
+    k_g: float, J: float, b: float, theta0: float, rel: float = 0.10
+) -> Polytope:
     """Eq. 8 for a generic rig: J, k_g, b each ±rel around nominal, linearized at θ0."""
     k_g, b, theta0 = _finite('k_g', k_g), _finite('b', b), _finite('theta0', theta0)
     J, rel = _positive('J', J), _positive('rel', rel)
@@ -234,21 +249,34 @@ def vertices_relative(k_g: float, J: float, b: float, theta0: float,
     bs = (b * (1 - rel), b * (1 + rel))
     a22 = (-bs[1] / Js[0], -bs[0] / Js[1])
     b2 = (1.0 / Js[1], 1.0 / Js[0])
-    return polytope_vertices((min(vals), max(vals)), a22, b2,
-                             reading=f'relative(rel={rel})', theta0=theta0)
+    return polytope_vertices(
+        (min(vals), max(vals)), a22, b2, reading=f'relative(rel={rel})', theta0=theta0
+    )
 
 
 def printed_vertices() -> Polytope:
     """Eq. 8 exactly as printed (4 decimals)."""
-    return polytope_vertices((PRINTED_A21[1], PRINTED_A21[0]), (PRINTED_A22[1], PRINTED_A22[0]),
-                             PRINTED_B2, reading='printed', theta0=0.5236)
+    return polytope_vertices(
+        (PRINTED_A21[1], PRINTED_A21[0]),
+        (PRINTED_A22[1], PRINTED_A22[0]),
+        PRINTED_B2,
+        reading='printed',
+        theta0=0.5236,
+    )
 
 
 def swap_b(vertices: Polytope) -> Polytope:
     """The same polytope with the B̄ of odd and even vertices exchanged (B1 ↔ B2, …)."""
     B = vertices.B.reshape(-1, 2, 3, 1)[:, ::-1].reshape(vertices.B.shape)
-    return Polytope(vertices.A.copy(), B.copy(), vertices.a21, vertices.a22,
-                    vertices.b2[::-1], vertices.reading + '+b_swapped', vertices.theta0)
+    return Polytope(
+        vertices.A.copy(),
+        B.copy(),
+        vertices.a21,
+        vertices.a22,
+        vertices.b2[::-1],
+        vertices.reading + '+b_swapped',
+        vertices.theta0,
+    )
 
 
 def u0_nominal(k_g: float, theta0: float) -> float:
@@ -256,8 +284,9 @@ def u0_nominal(k_g: float, theta0: float) -> float:
     return _finite('k_g', k_g) * math.sin(_finite('theta0', theta0))
 
 
-def u0_range(rig, reading: str = 'intervals', rel: float = 0.10,
-             g: float | None = None) -> tuple[float, float]:
+def u0_range(
+    rig, reading: str = 'intervals', rel: float = 0.10, g: float | None = None
+) -> tuple[float, float]:
     """Extremes of eq. 16 over the uncertain L1, L2, m1, m2 (I does not enter).
 
     ``reading='intervals'``: the printed box → (0.03987, 0.10482); ``'paper'``: ±rel →
@@ -299,9 +328,12 @@ def explain_printed_vertices(rig) -> dict:
             entry[f'{key}_abs_err'] = float(np.max(np.abs(got - ref)))
             entry[f'{key}_rel_err'] = float(np.max(np.abs(got - ref) / np.abs(ref)))
         out['readings'][name] = entry
-    out['u0_range'] = {'intervals': u0_range(rig, 'intervals'), 'paper': u0_range(rig, 'paper'),
-                       'paper_g9.8': u0_range(rig, 'paper', g=9.8),
-                       'printed': (U0_MIN, U0_MAX)}
+    out['u0_range'] = {
+        'intervals': u0_range(rig, 'intervals'),
+        'paper': u0_range(rig, 'paper'),
+        'paper_g9.8': u0_range(rig, 'paper', g=9.8),
+        'printed': (U0_MIN, U0_MAX),
+    }
     return out
 
 
@@ -317,8 +349,9 @@ def _as_vertices(vertices) -> tuple[np.ndarray, np.ndarray]:
         B = np.array([np.asarray(b, dtype=float).reshape(-1, 1) for _, b in pairs])
     A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
     if A.ndim != 3 or A.shape[1] != A.shape[2] or B.ndim != 3 or B.shape[:2] != A.shape[:2]:
-        raise ValueError(f'vertices must be N square A_i and N column B_i, got A {A.shape}, '
-                         f'B {B.shape}')
+        raise ValueError(
+            f'vertices must be N square A_i and N column B_i, got A {A.shape}, B {B.shape}'
+        )
     if B.shape[2] != 1:
         raise ValueError('only single-input vertices (B_i is n x 1) are supported')
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):

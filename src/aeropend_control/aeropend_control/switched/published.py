@@ -20,17 +20,28 @@ import time
 
 import numpy as np
 
-from .lmi import (DesignError, SwitchedDesign, _sym, certified_decay_rate,
-                  closed_loop_eigenvalues, fixed_gain_feasible, spectral_decay_bound)
+from .lmi import (
+    DesignError,
+    SwitchedDesign,
+    _sym,
+    certified_decay_rate,
+    closed_loop_eigenvalues,
+    fixed_gain_feasible,
+    spectral_decay_bound,
+)
 from .polytope import Polytope, printed_vertices, swap_b, u0_nominal
 
 
 # Eq. 15.
 _K_EQ15 = (
-    (0.2865, 0.0534, 0.5174), (0.3278, 0.0640, 0.6242),
-    (0.2874, 0.0499, 0.5187), (0.3223, 0.0596, 0.6169),
-    (0.1466, 0.0518, 0.5010), (0.1968, 0.0648, 0.6332),
-    (0.1439, 0.0473, 0.4943), (0.1829, 0.0587, 0.6109),
+    (0.2865, 0.0534, 0.5174),
+    (0.3278, 0.0640, 0.6242),
+    (0.2874, 0.0499, 0.5187),
+    (0.3223, 0.0596, 0.6169),
+    (0.1466, 0.0518, 0.5010),
+    (0.1968, 0.0648, 0.6332),
+    (0.1439, 0.0473, 0.4943),
+    (0.1829, 0.0587, 0.6109),
 )
 
 
@@ -40,8 +51,9 @@ def published_gains() -> np.ndarray:
     return np.array(_K_EQ15, dtype=float)
 
 
-def check_published_gains(beta: float = 2.0, eta: float = 11.0, eta_x: float = 13.0,
-                          vertices: Polytope | None = None) -> dict:
+def check_published_gains(
+    beta: float = 2.0, eta: float = 11.0, eta_x: float = 13.0, vertices: Polytope | None = None
+) -> dict:
     """Check eq. 15 against eq. 10 on the printed eq. 8 vertices, with the printed B order
     and with B odd/even swapped. Report dict, per ordering:
 
@@ -69,15 +81,19 @@ def check_published_gains(beta: float = 2.0, eta: float = 11.0, eta_x: float = 1
             'slow_vertices': [i + 1 for i, v in enumerate(spec['diag_abscissa']) if v > -beta],
             'cross_abscissa_max': spec['cross_abscissa_max'],
             'spectral_bound': spec['bound'],
-            'feasible_at_beta': ok, 'status_at_beta': status,
-            'feasible_theorem2': ok2, 'status_theorem2': status2,
+            'feasible_at_beta': ok,
+            'status_at_beta': status,
+            'feasible_theorem2': ok2,
+            'status_theorem2': status2,
             'certified_beta': certified_decay_rate(poly, K),
             'min_diag_eig': lead,
         }
     rel = {}
     for flips in itertools.product((0, 1), repeat=3):
-        perm = [((i >> 2 & 1) ^ flips[0]) * 4 + ((i >> 1 & 1) ^ flips[1]) * 2
-                + ((i & 1) ^ flips[2]) for i in range(len(base))]
+        perm = [
+            ((i >> 2 & 1) ^ flips[0]) * 4 + ((i >> 1 & 1) ^ flips[1]) * 2 + ((i & 1) ^ flips[2])
+            for i in range(len(base))
+        ]
         poly = Polytope(base.A[perm], base.B[perm], base.a21, base.a22, base.b2, 'relabeled')
         rel[flips] = spectral_decay_bound(poly, K)['bound']
     out['relabelings'] = rel
@@ -85,10 +101,16 @@ def check_published_gains(beta: float = 2.0, eta: float = 11.0, eta_x: float = 1
     return out
 
 
-def published_design(ordering: str = 'b_swapped', beta: float = 2.0,
-                     eta: float | None = 11.0, eta_x: float | None = 13.0, *,
-                     theta0: float = 0.5236, u0: float | None = None,
-                     vertices: Polytope | None = None) -> SwitchedDesign:
+def published_design(
+    ordering: str = 'b_swapped',
+    beta: float = 2.0,
+    eta: float | None = 11.0,
+    eta_x: float | None = 13.0,
+    *,
+    theta0: float = 0.5236,
+    u0: float | None = None,
+    vertices: Polytope | None = None,
+) -> SwitchedDesign:
     """Eq. 15 gains with a P for the switching law.
 
     The paper prints K_i but not P, and eq. 14 needs P. Any X satisfying eq. 10 (and 11)
@@ -110,14 +132,30 @@ def published_design(ordering: str = 'b_swapped', beta: float = 2.0,
     ok, status, X = fixed_gain_feasible(poly, K, beta, eta, eta_x)
     total = time.perf_counter() - t0
     if not ok:
-        raise DesignError(f'eq. 15 gains are not certified at beta={beta} with the '
-                          f'{ordering} vertex ordering', status, 'CLARABEL')
+        raise DesignError(
+            f'eq. 15 gains are not certified at beta={beta} with the {ordering} vertex ordering',
+            status,
+            'CLARABEL',
+        )
     X = _sym(np.asarray(X))
     P = np.linalg.inv(X)
     if u0 is None:
         from aeropend_plant.rig import load_rig
+
         rig = load_rig('yamanaka2024')
         u0 = u0_nominal(rig.k_g, theta0)
-    return SwitchedDesign(vertices=poly, gains=K, P=_sym(P), beta=beta, eta=eta, eta_x=eta_x,
-                          solver='CLARABEL', solve_time_s=math.nan, setup_time_s=total,
-                          status=status, theta0=theta0, u0=u0, X=X)
+    return SwitchedDesign(
+        vertices=poly,
+        gains=K,
+        P=_sym(P),
+        beta=beta,
+        eta=eta,
+        eta_x=eta_x,
+        solver='CLARABEL',
+        solve_time_s=math.nan,
+        setup_time_s=total,
+        status=status,
+        theta0=theta0,
+        u0=u0,
+        X=X,
+    )

@@ -10,8 +10,12 @@ import numpy as np
 from ..simulation.closed_loop import SimulationResult
 
 
-def segment_metrics(result: SimulationResult, boundaries: Sequence[float],
-                    theta_init: float | None = None, sse_window: float = 1.0) -> list[dict]:
+def segment_metrics(
+    result: SimulationResult,
+    boundaries: Sequence[float],
+    theta_init: float | None = None,
+    sse_window: float = 1.0,
+) -> list[dict]:
     """Per segment [b_k, b_{k+1}) of a piecewise-constant reference: the step from the
     previous segment's reference (or ``theta_init``/θ(0) for the first) to this one.
 
@@ -28,12 +32,21 @@ def segment_metrics(result: SimulationResult, boundaries: Sequence[float],
         seg_r = r[idx[len(idx) // 2]]
         step = seg_r - prev
         err = th[idx] - seg_r
-        over = 100.0 * max(0.0, float(np.max(err * np.sign(step)))) / abs(step) \
-            if step != 0 else 0.0
+        over = (
+            100.0 * max(0.0, float(np.max(err * np.sign(step)))) / abs(step) if step != 0 else 0.0
+        )
         tail = idx[t[idx] >= t[idx[-1]] - sse_window]
-        out.append({'t0': a, 't1': b, 'r_from': float(prev), 'r_to': float(seg_r),
-                    'overshoot_pct': over, 'sse': float(abs(err[-1])),
-                    'sse_max': float(np.max(np.abs(th[tail] - seg_r)))})
+        out.append(
+            {
+                't0': a,
+                't1': b,
+                'r_from': float(prev),
+                'r_to': float(seg_r),
+                'overshoot_pct': over,
+                'sse': float(abs(err[-1])),
+                'sse_max': float(np.max(np.abs(th[tail] - seg_r))),
+            }
+        )
         prev = seg_r
     return out
 
@@ -52,7 +65,9 @@ def chattering(result: SimulationResult, t_from: float, t_to: float) -> dict:
         raise ValueError(f'window [{t_from}, {t_to}) has fewer than two samples')
     s = result.sigma[m]
     dur = m.sum() * (result.t[1] - result.t[0])
-    return {'switches_per_s': float(np.count_nonzero(np.diff(s))) / dur,
-            'ripple_pp': float(np.ptp(result.u[m])),
-            'ripple_cmd_pp': float(np.ptp(result.u_cmd[m])),
-            'sigmas': sorted(set(int(v) for v in s))}
+    return {
+        'switches_per_s': float(np.count_nonzero(np.diff(s))) / dur,
+        'ripple_pp': float(np.ptp(result.u[m])),
+        'ripple_cmd_pp': float(np.ptp(result.u_cmd[m])),
+        'sigmas': sorted(set(int(v) for v in s)),
+    }

@@ -29,7 +29,7 @@ SERIES = {
     'torque_command': ('effort', 1),
     'applied_torque': ('effort', 1),
     'motor_voltages': ('effort', 2),
-    'switching_index': ('data', 0),   # std_msgs/Int32: no header, timed by log time
+    'switching_index': ('data', 0),  # std_msgs/Int32: no header, timed by log time
     'active_controller': ('data', 0),  # std_msgs/String, latched, on each change
 }
 
@@ -38,8 +38,8 @@ Bag = Union[str, Path, BagReader]
 
 @dataclass
 class Series:
-    t: np.ndarray   # seconds (header stamps)
-    v: np.ndarray   # (n,) or (n, k)
+    t: np.ndarray  # seconds (header stamps)
+    v: np.ndarray  # (n,) or (n, k)
 
 
 def open_bag(bag: Bag) -> BagReader:
@@ -74,16 +74,19 @@ def load_series(bag: Bag, namespace: str | None = None) -> dict[str, Series]:
     if namespace is None:
         encoders = [t for t in topics if t.rsplit('/', 1)[-1] == 'encoder']
         if len(encoders) != 1:
-            raise BagError(f'{reader.path}: expected one encoder topic, found {encoders}; '
-                           f'topics are {sorted(topics)}')
+            raise BagError(
+                f'{reader.path}: expected one encoder topic, found {encoders}; '
+                f'topics are {sorted(topics)}'
+            )
         namespace = encoders[0].rsplit('/', 1)[0]
     ns = namespace.rstrip('/')
     by_short = {}
     for topic in topics:
         if topic.rsplit('/', 1)[-1] in SERIES:
             # keys are relative to the graph's namespace: 'encoder', 'hinf/torque_command'
-            by_short[topic[len(ns) + 1:] if topic.startswith(ns + '/')
-                     else topic.lstrip('/')] = topic
+            by_short[topic[len(ns) + 1 :] if topic.startswith(ns + '/') else topic.lstrip('/')] = (
+                topic
+            )
     payloads = reader.payloads(list(by_short.values()))
     raw = {}
     for short, topic in by_short.items():
@@ -91,7 +94,7 @@ def load_series(bag: Bag, namespace: str | None = None) -> dict[str, Series]:
         try:
             got = _fast_series(payloads[topic], field, width)
         except cdr.CdrError:
-            got = None   # e.g. big-endian CDR from another middleware
+            got = None  # e.g. big-endian CDR from another middleware
         if got is None:
             got = _generic_series(reader, topic, payloads[topic], field, width)
         raw[short] = got
@@ -116,11 +119,19 @@ def _fast_series(p: TopicPayloads, field: str, width: int):
     None."""
     if width == 0:
         if p.type_name == cdr.INT32:
-            return (p.log_time_ns * 1e-9, cdr.int32_column(p.data).astype(float), p.position,
-                    p.log_time_ns)
+            return (
+                p.log_time_ns * 1e-9,
+                cdr.int32_column(p.data).astype(float),
+                p.position,
+                p.log_time_ns,
+            )
         if p.type_name == cdr.STRING:
-            return (p.log_time_ns * 1e-9, np.array(cdr.string_column(p.data), dtype=object),
-                    p.position, p.log_time_ns)
+            return (
+                p.log_time_ns * 1e-9,
+                np.array(cdr.string_column(p.data), dtype=object),
+                p.position,
+                p.log_time_ns,
+            )
         return None
     if p.type_name != cdr.JOINT_STATE:
         return None
@@ -150,11 +161,15 @@ def _generic_series(reader: BagReader, topic: str, p: TopicPayloads, field: str,
             values = list(getattr(msg, field))
             stamp = msg.header.stamp
         except AttributeError as exc:
-            raise BagError(f'{reader.path}: topic {topic} ({p.type_name}) cannot be read '
-                           f'as a series of {field}: {exc}') from None
+            raise BagError(
+                f'{reader.path}: topic {topic} ({p.type_name}) cannot be read '
+                f'as a series of {field}: {exc}'
+            ) from None
         except Exception as exc:
-            raise BagError(f'{reader.path}: cannot decode a message on {topic} at '
-                           f'{log_ns} ns: {type(exc).__name__}: {exc}') from None
+            raise BagError(
+                f'{reader.path}: cannot decode a message on {topic} at '
+                f'{log_ns} ns: {type(exc).__name__}: {exc}'
+            ) from None
         if len(values) < width:
             continue
         t.append(stamp.sec + stamp.nanosec * 1e-9)
@@ -164,8 +179,12 @@ def _generic_series(reader: BagReader, topic: str, p: TopicPayloads, field: str,
     v_arr = np.asarray(v, dtype=object if v and isinstance(v[0], str) else float)
     if width > 1:
         v_arr = v_arr.reshape(-1, width)
-    return (np.asarray(t, dtype=float), v_arr, np.asarray(position, dtype=np.int64),
-            np.asarray(ns, dtype=np.int64))
+    return (
+        np.asarray(t, dtype=float),
+        v_arr,
+        np.asarray(position, dtype=np.int64),
+        np.asarray(ns, dtype=np.int64),
+    )
 
 
 def _what_to_analyse(raw: dict, left_out: list[str]) -> dict:
@@ -186,37 +205,44 @@ def _what_to_analyse(raw: dict, left_out: list[str]) -> dict:
         if v.dtype != object and len(v):
             bad = ~(np.isfinite(v) if v.ndim == 1 else np.all(np.isfinite(v), axis=1))
             if bad.any():
-                kinds = sorted({str(x) for x in np.asarray(v[bad]).ravel()
-                                if not np.isfinite(x)})
-                left_out.append(f'{short}: {int(bad.sum())} sample(s) not finite '
-                                f'({", ".join(kinds)}) left out, the first stamped t = '
-                                f'{t[bad][0]:.6g} s')
+                kinds = sorted({str(x) for x in np.asarray(v[bad]).ravel() if not np.isfinite(x)})
+                left_out.append(
+                    f'{short}: {int(bad.sum())} sample(s) not finite '
+                    f'({", ".join(kinds)}) left out, the first stamped t = '
+                    f'{t[bad][0]:.6g} s'
+                )
                 t, v, position, ns = t[~bad], v[~bad], position[~bad], ns[~bad]
         out[short] = (t, v, position, ns)
     if 'encoder' not in out or len(out['encoder'][0]) < 2:
         return out
     t, v, position, ns = out['encoder']
     timeline = _timelines(ns, position)
-    if timeline is None:   # one timeline, every sample in line: the common case
+    if timeline is None:  # one timeline, every sample in line: the common case
         return out
     keep = timeline == timeline.max()
     stray = int(np.sum(timeline == -1))
     if stray:
-        left_out.append(f'encoder: {stray} sample(s) out of line with the stream, or of a '
-                        f'stamp already seen, left out (another writer\'s: the recorder '
-                        f'records every writer)')
+        left_out.append(
+            f'encoder: {stray} sample(s) out of line with the stream, or of a '
+            f"stamp already seen, left out (another writer's: the recorder "
+            f'records every writer)'
+        )
     earlier = sorted(set(timeline[(timeline >= 0) & ~keep].tolist()))
     if not earlier:
         out['encoder'] = (t[keep], v[keep], position[keep], ns[keep])
         return out
-    spans = [f't = {t[timeline == k].min():.6g}..{t[timeline == k].max():.6g} s '
-             f'({int(np.sum(timeline == k))} encoder samples)' for k in earlier]
+    spans = [
+        f't = {t[timeline == k].min():.6g}..{t[timeline == k].max():.6g} s '
+        f'({int(np.sum(timeline == k))} encoder samples)'
+        for k in earlier
+    ]
     lo, hi = t[keep].min(), t[keep].max()
-    left_out.append(f'the bag holds {len(earlier) + 1} timelines (the stamps went back: a '
-                    f'plant restarted, a replay looped): analysed the last, t = {lo:.6g}..'
-                    f'{hi:.6g} s ({int(keep.sum())} encoder samples); left out '
-                    + ', '.join(spans))
-    start = int(position[(timeline >= 0) & ~keep].max()) + 1   # after the earlier ones
+    left_out.append(
+        f'the bag holds {len(earlier) + 1} timelines (the stamps went back: a '
+        f'plant restarted, a replay looped): analysed the last, t = {lo:.6g}..'
+        f'{hi:.6g} s ({int(keep.sum())} encoder samples); left out ' + ', '.join(spans)
+    )
+    start = int(position[(timeline >= 0) & ~keep].max()) + 1  # after the earlier ones
     margin = 20 * float(np.median(np.diff(np.sort(t[keep])))) if keep.sum() > 1 else 0.0
     for short, (ts, vs, ps, nss) in out.items():
         if short == 'encoder':
@@ -224,7 +250,7 @@ def _what_to_analyse(raw: dict, left_out: list[str]) -> dict:
             continue
         mine = ps >= start
         if SERIES[short.rsplit('/', 1)[-1]][1] == 0:
-            before = np.flatnonzero(~mine)   # a latched state carries over
+            before = np.flatnonzero(~mine)  # a latched state carries over
             if len(before):
                 mine[before[np.argmax(ps[before])]] = True
         else:
@@ -242,6 +268,7 @@ def _timelines(ns: np.ndarray, position: np.ndarray) -> np.ndarray | None:
     if np.all(steps > 0) and steps.max() <= max(10_000_000, 20 * int(steps.min())):
         return None
     from aeropend_msgs_util.streams import DUPLICATE, GAP, HELD, NEW_TIMELINE, StampTimeline
+
     policy = StampTimeline()
     timeline = np.full(len(stamps), -1)
     current = 0
@@ -251,8 +278,9 @@ def _timelines(ns: np.ndarray, position: np.ndarray) -> np.ndarray | None:
             continue
         if admission.verdict == NEW_TIMELINE:
             current += 1
-        for _, j in (admission.released if admission.verdict in (GAP, NEW_TIMELINE)
-                     else [(stamp, i)]):
+        for _, j in (
+            admission.released if admission.verdict in (GAP, NEW_TIMELINE) else [(stamp, i)]
+        ):
             timeline[j] = current
     out = np.empty_like(timeline)
     out[order] = timeline
@@ -288,6 +316,7 @@ def bag_metrics(bag: Bag, spec: dict | None = None) -> dict:
     if reader.custom_data().get('open_loop') == 'true':
         # a re-evaluation: commands the plant never felt, compared with the run's
         from .reevaluate import open_loop_comparison
+
         result = open_loop_comparison(bag_path)
         if reader.warning:
             result['warnings'].insert(0, reader.warning)
@@ -307,15 +336,24 @@ def bag_metrics(bag: Bag, spec: dict | None = None) -> dict:
     kind = spec.get('kind')
     if kind is None:
         ac = series.get('active_controller')
-        kind = ('swap' if ac is not None and len(ac.t) > 1
-                else 'step' if len(changes) == 1 else 'profile')
+        kind = (
+            'swap'
+            if ac is not None and len(ac.t) > 1
+            else 'step'
+            if len(changes) == 1
+            else 'profile'
+        )
     band = spec.get('band', 0.02)
     counts = {k: int(len(v.t)) for k, v in series.items()}
-    result = {'kind': kind, 'samples': counts, 't_end': float(t[-1]),
-              'final_error': float(r[-1] - y[-1])}
+    result = {
+        'kind': kind,
+        'samples': counts,
+        't_end': float(t[-1]),
+        'final_error': float(r[-1] - y[-1]),
+    }
     mismatch = reader.custom_data().get('mismatch')
     if mismatch:
-        result['mismatch'] = mismatch   # what the plant had that the controllers did not
+        result['mismatch'] = mismatch  # what the plant had that the controllers did not
     if u is not None:
         result['peak_torque'] = float(np.max(np.abs(u)))
     if volts is not None:
@@ -327,23 +365,24 @@ def bag_metrics(bag: Bag, spec: dict | None = None) -> dict:
         result['switches'] = [swap_metrics(t, y, r, u, float(ts)) for ts in times]
         peak = result.get('peak_torque')
         for sw in result['switches']:
-            sw['jump_percent_of_peak'] = (100.0 * abs(sw['torque_jump']) / peak
-                                          if peak else None)
+            sw['jump_percent_of_peak'] = 100.0 * abs(sw['torque_jump']) / peak if peak else None
         warnings += swap_warnings(series, result['switches'])
     elif kind == 'step':
         if len(changes) == 0:
             raise BagError(f'{bag_path}: the reference never changes: no step to measure')
         t_step = float(spec.get('t_step', t[changes[0]]))
-        result['step'] = m.step_metrics(t, y, float(r[-1]), t_step=t_step, band=band,
-                                        u=u, volts=volts)
+        result['step'] = m.step_metrics(
+            t, y, float(r[-1]), t_step=t_step, band=band, u=u, volts=volts
+        )
     else:
         result['steps'] = m.profile_metrics(t, y, r, band=band, u=u, volts=volts)
         first = changes[0] if len(changes) else len(t)
         if first > 1 and r[0] != y[0]:
             # The run starts away from its first reference (e.g. the switched controller
             # from theta(0) = 0): that initial transient is a step too.
-            result['initial_step'] = m.step_metrics(t[:first], y[:first], float(r[0]),
-                                                    t_step=float(t[0]), band=band)
+            result['initial_step'] = m.step_metrics(
+                t[:first], y[:first], float(r[0]), t_step=float(t[0]), band=band
+            )
     if 'switching_index' in series:
         result['switching'] = switching_summary(series['switching_index'])
     result['warnings'] = warnings
@@ -381,16 +420,21 @@ def comparison_row(bag: Bag, spec: dict | None = None) -> dict:
     settle = [s['settling_time'] for s in steps]
     dt = float(np.median(np.diff(t)))
     end = t >= t[-1] - END_WINDOW_S
-    return _jsonable({
-        'peak': max(s['peak'] for s in steps),
-        'overshoot_percent': max(s['overshoot_percent'] for s in steps),
-        'settling_s': None if any(x is None for x in settle) else max(settle),
-        'end_error': float(np.max(np.abs(r[end] - y[end]))),
-        'peak_torque': float(np.max(np.abs(u))) if u is not None else None,
-        'peak_volts': float(np.max(volts)) if volts is not None else None,
-        'undelivered_s': (float(np.sum(np.abs(cmd - u) > UNDELIVERED_TOLERANCE)) * dt
-                          if u is not None and cmd is not None else None),
-    })
+    return _jsonable(
+        {
+            'peak': max(s['peak'] for s in steps),
+            'overshoot_percent': max(s['overshoot_percent'] for s in steps),
+            'settling_s': None if any(x is None for x in settle) else max(settle),
+            'end_error': float(np.max(np.abs(r[end] - y[end]))),
+            'peak_torque': float(np.max(np.abs(u))) if u is not None else None,
+            'peak_volts': float(np.max(volts)) if volts is not None else None,
+            'undelivered_s': (
+                float(np.sum(np.abs(cmd - u) > UNDELIVERED_TOLERANCE)) * dt
+                if u is not None and cmd is not None
+                else None
+            ),
+        }
+    )
 
 
 def bag_warnings(reader: BagReader, series: dict[str, Series]) -> list[str]:
@@ -413,26 +457,34 @@ def bag_warnings(reader: BagReader, series: dict[str, Series]) -> list[str]:
     for topic, count in reader.message_counts().items():
         if count == 0:
             warnings.append(f'{topic}: no messages (the topic was recorded but is empty)')
-    torque_name = next((k for k in ('applied_torque', 'torque_command')
-                        if k in series and len(series[k].t)), None)
+    torque_name = next(
+        (k for k in ('applied_torque', 'torque_command') if k in series and len(series[k].t)), None
+    )
     reference = series.get('reference')
     moves = reference is not None and bool(np.any(np.diff(reference.v) != 0))
     if torque_name is None:
-        warnings.append('no torque_command or applied_torque messages: the loop never '
-                        'drove the rod (these metrics are of an unpowered run)')
+        warnings.append(
+            'no torque_command or applied_torque messages: the loop never '
+            'drove the rod (these metrics are of an unpowered run)'
+        )
     elif moves and not np.any(series[torque_name].v != 0):
-        warnings.append(f'{torque_name}: all {len(series[torque_name].t)} torques are '
-                        'exactly 0 while the reference changes: the loop never moved')
+        warnings.append(
+            f'{torque_name}: all {len(series[torque_name].t)} torques are '
+            'exactly 0 while the reference changes: the loop never moved'
+        )
     gaps = m.sample_gaps(series['encoder'].t) if 'encoder' in series else None
     if gaps is not None and gaps.missing:
         warnings.append(
             f'encoder: {gaps.missing} samples missing in {gaps.gaps} gaps (spacings over '
             f'{m.GAP_FACTOR:g} x the median period of {gaps.period * 1e3:.4g} ms); largest '
-            f'gap {gaps.largest * 1e3:.4g} ms, ending at t = {gaps.largest_at:.4f} s')
+            f'gap {gaps.largest * 1e3:.4g} ms, ending at t = {gaps.largest_at:.4f} s'
+        )
     lost = {t: n for t, n in reader.lost_counts().items() if n}
     if lost:
-        warnings.append(f'the recorder lost {sum(lost.values())} messages: '
-                        + ', '.join(f'{t} {n}' for t, n in lost.items()))
+        warnings.append(
+            f'the recorder lost {sum(lost.values())} messages: '
+            + ', '.join(f'{t} {n}' for t, n in lost.items())
+        )
     return warnings
 
 
@@ -441,8 +493,11 @@ def switch_stamps(series: dict[str, Series]) -> list[float]:
     bag itself: the selector forwards a controller's float exactly, so the driver of each
     sample is the controller whose own command equals it (exact, unlike log times)."""
     forwarded = series.get('torque_command')
-    own = {k.split('/')[0]: dict(zip(v.t, v.v)) for k, v in series.items()
-           if k.endswith('/torque_command')}
+    own = {
+        k.split('/')[0]: dict(zip(v.t, v.v))
+        for k, v in series.items()
+        if k.endswith('/torque_command')
+    }
     if forwarded is None or len(own) < 2:
         return []
     stamps, driver = [], None
@@ -464,9 +519,14 @@ def swap_metrics(t, y, r, u, t_switch: float, window: float = 2.0) -> dict:
         raise BagError(f'no applied torque around the switch at t = {t_switch:g} s')
     after = (t >= t[k]) & (t < t[k] + window)
     err = np.abs(r - y)
-    return {'t': float(t[k]), 'torque_before': float(u[k - 1]), 'torque_after': float(u[k]),
-            'torque_jump': float(u[k] - u[k - 1]), 'error_before': float(err[k - 1]),
-            'max_error_after': float(err[after].max())}
+    return {
+        't': float(t[k]),
+        'torque_before': float(u[k - 1]),
+        'torque_after': float(u[k]),
+        'torque_jump': float(u[k] - u[k - 1]),
+        'error_before': float(err[k - 1]),
+        'max_error_after': float(err[after].max()),
+    }
 
 
 #: a switch's torque jump measures bumpless transfer only if the loop was settled before
@@ -495,19 +555,23 @@ def swap_warnings(series: dict[str, Series], switches: list[dict]) -> list[str]:
         worst = float(np.max(np.abs(r[before] - enc.v[before]))) if before.any() else math.inf
         sw['settled_before'] = worst <= SETTLED_BAND
         if not sw['settled_before']:
-            out.append(f"switch at t = {ts:g} s: the loop was not settled before it (|r - θ| "
-                       f"up to {worst:.3g} rad in the {SETTLED_WINDOW_S:g} s before, over "
-                       f"{SETTLED_BAND:g}): its torque jump of {sw['torque_jump']:.3g} N m "
-                       f"says nothing of bumpless transfer")
+            out.append(
+                f'switch at t = {ts:g} s: the loop was not settled before it (|r - θ| '
+                f'up to {worst:.3g} rad in the {SETTLED_WINDOW_S:g} s before, over '
+                f'{SETTLED_BAND:g}): its torque jump of {sw["torque_jump"]:.3g} N m '
+                f'says nothing of bumpless transfer'
+            )
         after = (enc.t >= ts) & (enc.t < ts + 1.0)
         n = int(after.sum())
         # (the same stamps make the same floats: both are sec + nanosec * 1e-9)
         got = int(np.isin(enc.t[after], cmd.t).sum()) if cmd is not None else 0
         sw['forwarded_after'] = got / n if n else None
         if n and got / n < FORWARDED_SHARE:
-            out.append(f'switch at t = {ts:g} s: only {got} of the {n} encoder samples in '
-                       f'the second after it got a forwarded torque_command (the motors '
-                       f'were off): its torque jump says nothing of bumpless transfer')
+            out.append(
+                f'switch at t = {ts:g} s: only {got} of the {n} encoder samples in '
+                f'the second after it got a forwarded torque_command (the motors '
+                f'were off): its torque jump says nothing of bumpless transfer'
+            )
     return out
 
 
@@ -517,8 +581,11 @@ def switching_summary(s: Series) -> dict:
     values, counts = np.unique(sigma, return_counts=True)
     span = float(s.t[-1] - s.t[0]) if len(s.t) > 1 else 0.0
     switches = int(np.count_nonzero(np.diff(sigma)))
-    return {'fractions': {str(int(v)): float(c) / len(sigma) for v, c in zip(values, counts)},
-            'switches': switches, 'switches_per_s': switches / span if span else None}
+    return {
+        'fractions': {str(int(v)): float(c) / len(sigma) for v, c in zip(values, counts)},
+        'switches': switches,
+        'switches_per_s': switches / span if span else None,
+    }
 
 
 def _jsonable(x):
@@ -543,11 +610,12 @@ def plot_bag(bag: Bag, png: str | Path, title: str = '', warn=None) -> Path:
     the figure's title says so.
     """
     import matplotlib
+
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
     png = Path(png)
-    if not png.suffix:   # matplotlib would add it: return the file that is really written
+    if not png.suffix:  # matplotlib would add it: return the file that is really written
         png = png.with_name(png.name + '.png')
     png.parent.mkdir(parents=True, exist_ok=True)
     series = load_series(bag)
@@ -556,9 +624,10 @@ def plot_bag(bag: Bag, png: str | Path, title: str = '', warn=None) -> Path:
             warn(line)
     if series.left_out:
         title = (title + '\n' if title else '') + (
-            'the last of several timelines only' if any('timelines' in x for x in
-                                                       series.left_out)
-            else 'samples left out: see the warnings')
+            'the last of several timelines only'
+            if any('timelines' in x for x in series.left_out)
+            else 'samples left out: see the warnings'
+        )
     t, y = series['encoder'].t, series['encoder'].v
     r = on_encoder_grid(series, 'reference')
     extra = [k for k in ('motor_voltages', 'switching_index') if k in series]
@@ -577,9 +646,15 @@ def plot_bag(bag: Bag, png: str | Path, title: str = '', warn=None) -> Path:
     ax[2].set_ylabel('torque [N·m]')
     if ax[2].lines:
         ax[2].legend(loc='upper right')
-    else:   # e.g. a bag of only encoder and reference
-        ax[2].text(0.5, 0.5, 'no torque topic in this bag', ha='center', va='center',
-                   transform=ax[2].transAxes)
+    else:  # e.g. a bag of only encoder and reference
+        ax[2].text(
+            0.5,
+            0.5,
+            'no torque topic in this bag',
+            ha='center',
+            va='center',
+            transform=ax[2].transAxes,
+        )
     for a, name in zip(ax[3:], extra):
         v = series[name]
         if name == 'motor_voltages':

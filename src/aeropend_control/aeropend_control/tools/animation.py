@@ -18,8 +18,17 @@ from pathlib import Path
 import numpy as np
 
 from aeropend_msgs_util.bag import BagError, BagReader
-from aeropend_plant.drawing import ARROW, ARROW_PER_NEWTON_METRE, ARROW_PER_VOLT, BOX, \
-    CYLINDER, SPHERE, TEXT, RigDrawing, axis_endpoints
+from aeropend_plant.drawing import (
+    ARROW,
+    ARROW_PER_NEWTON_METRE,
+    ARROW_PER_VOLT,
+    BOX,
+    CYLINDER,
+    SPHERE,
+    TEXT,
+    RigDrawing,
+    axis_endpoints,
+)
 from aeropend_plant.rig import load_rig
 
 from .analysis import load_series, on_encoder_grid
@@ -73,10 +82,12 @@ def frames(bag, fps: float = 20.0):
     return drawing, out
 
 
-def animate(bag, gif: str | Path, fps: float = 20.0, size_in: float = 4.0,
-            dpi: int = 80, title: str = '') -> Path:
+def animate(
+    bag, gif: str | Path, fps: float = 20.0, size_in: float = 4.0, dpi: int = 80, title: str = ''
+) -> Path:
     """Write the bag's animation to ``gif``; returns the file written."""
     import matplotlib
+
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation, PillowWriter
@@ -102,13 +113,14 @@ def animate(bag, gif: str | Path, fps: float = 20.0, size_in: float = 4.0,
     artists = []
     for part in drawing.parts(0.0, 0.0, (0.0,) * len(drawing.propellers)):
         if part.shape == ARROW:
-            artist = FancyArrowPatch((0, 0), (0, 0), arrowstyle='-|>', mutation_scale=14,
-                                     linewidth=3)
+            artist = FancyArrowPatch(
+                (0, 0), (0, 0), arrowstyle='-|>', mutation_scale=14, linewidth=3
+            )
         elif part.shape in (BOX, CYLINDER) and _outline(part) is not None:
             artist = Polygon(_outline(part), closed=True)
         elif part.shape in (SPHERE, CYLINDER, BOX):
             artist = Circle((0, 0), 0.5 * part.scale[0])
-        else:   # the label: the title shows it
+        else:  # the label: the title shows it
             artists.append(None)
             continue
         ax.add_patch(artist)
@@ -116,8 +128,9 @@ def animate(bag, gif: str | Path, fps: float = 20.0, size_in: float = 4.0,
 
     def update(k):
         t, theta, r, thrusts = shown[k]
-        text = f't = {t:.2f} s   θ = {theta:.3f} rad' + (f'   r = {r:.3f}' if r is not None
-                                                         else '')
+        text = f't = {t:.2f} s   θ = {theta:.3f} rad' + (
+            f'   r = {r:.3f}' if r is not None else ''
+        )
         label.set_text(f'{title}\n{text}' if title else text)
         for artist, part in zip(artists, drawing.parts(theta, r, thrusts)):
             if artist is None or part.shape == TEXT:
@@ -134,6 +147,7 @@ def animate(bag, gif: str | Path, fps: float = 20.0, size_in: float = 4.0,
         return [a for a in artists if a is not None]
 
     FuncAnimation(fig, update, frames=len(shown), blit=False).save(
-        gif, writer=PillowWriter(fps=fps))
+        gif, writer=PillowWriter(fps=fps)
+    )
     plt.close(fig)
     return gif

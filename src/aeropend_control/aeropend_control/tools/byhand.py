@@ -64,15 +64,20 @@ class ByHandGraph:
         for a test's deliberately wrong controller: nothing a user can switch on.
     """
 
-    def __init__(self, log_dir: Path, params: dict[str, dict], env: dict[str, str],
-                 programs: Optional[dict[str, list[str]]] = None):
+    def __init__(
+        self,
+        log_dir: Path,
+        params: dict[str, dict],
+        env: dict[str, str],
+        programs: Optional[dict[str, list[str]]] = None,
+    ):
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.params, self.env = params, {**os.environ, **env}
         self.programs = dict(programs or {})
         self.procs: dict[str, Process] = {}
         self.starts: dict[str, int] = {}
-        self.exits: list[tuple[str, int, float]] = []   # (name, code, seconds to stop)
+        self.exits: list[tuple[str, int, float]] = []  # (name, code, seconds to stop)
 
     def command(self, name: str) -> list[str]:
         args = ['--ros-args', '-p', 'use_sim_time:=true']
@@ -88,8 +93,13 @@ class ByHandGraph:
             log = self.log_dir / (f'{name}.log' if n == 0 else f'{name}.{n}.log')
             command = self.command(name)
             with open(log, 'w') as f:
-                popen = subprocess.Popen(command, stdout=f, stderr=subprocess.STDOUT,
-                                         stdin=subprocess.DEVNULL, env=self.env)
+                popen = subprocess.Popen(
+                    command,
+                    stdout=f,
+                    stderr=subprocess.STDOUT,
+                    stdin=subprocess.DEVNULL,
+                    env=self.env,
+                )
             self.procs[name] = Process(name, command, log, popen)
 
     def kill(self, name: str) -> None:
@@ -102,8 +112,9 @@ class ByHandGraph:
         return name in self.procs and self.procs[name].popen.poll() is None
 
     def dead(self) -> list[tuple[str, int]]:
-        return [(n, p.popen.returncode) for n, p in self.procs.items()
-                if p.popen.poll() is not None]
+        return [
+            (n, p.popen.returncode) for n, p in self.procs.items() if p.popen.poll() is not None
+        ]
 
     def interrupt(self, names=None, timeout: float = 10.0) -> list[tuple[str, int, float]]:
         """SIGINT (Ctrl-C) to each, all at once, as closing every shell's process; returns
@@ -134,8 +145,7 @@ class ByHandGraph:
 
     def logs(self) -> dict[str, str]:
         """Every log written so far, by file stem (``hinf``, ``hinf.1`` after a restart)."""
-        return {f.stem: f.read_text(errors='replace')
-                for f in sorted(self.log_dir.glob('*.log'))}
+        return {f.stem: f.read_text(errors='replace') for f in sorted(self.log_dir.glob('*.log'))}
 
     def close(self) -> None:
         for p in self.procs.values():
@@ -206,8 +216,8 @@ class RunHeadroom:
     dropped_late: int
     recorder_lost: int
     watchdog_trips: int
-    stalled_ms: int = 0     # the largest bound of LAG_BOUNDS_MS a node was held up over
-    held_up: int = 0        # samples taken over 50 ms late, and plant catch-ups as long
+    stalled_ms: int = 0  # the largest bound of LAG_BOUNDS_MS a node was held up over
+    held_up: int = 0  # samples taken over 50 ms late, and plant catch-ups as long
 
     @property
     def sim_per_wall(self) -> float:
@@ -219,15 +229,17 @@ class RunHeadroom:
         (then a check's verdict stands)."""
         out = self.loop.shortfall()
         if self.sim_per_wall < MIN_SIM_PER_WALL:
-            out.append(f'sim time kept {self.sim_per_wall:.3f} of wall time (bound '
-                       f'{MIN_SIM_PER_WALL:g})')
+            out.append(
+                f'sim time kept {self.sim_per_wall:.3f} of wall time (bound {MIN_SIM_PER_WALL:g})'
+            )
         samples = max(self.loop.samples, 1)
         if self.dropped_late / samples > MAX_DROPPED_LATE:
-            out.append(f'the controller dropped {self.dropped_late / samples:.1%} of the '
-                       f'encoder samples as late (bound {MAX_DROPPED_LATE:.0%})')
+            out.append(
+                f'the controller dropped {self.dropped_late / samples:.1%} of the '
+                f'encoder samples as late (bound {MAX_DROPPED_LATE:.0%})'
+            )
         if self.stalled_ms >= MAX_STALL_MS:
-            out.append(f'a node was held up over {self.stalled_ms} ms (bound '
-                       f'{MAX_STALL_MS} ms)')
+            out.append(f'a node was held up over {self.stalled_ms} ms (bound {MAX_STALL_MS} ms)')
         return out
 
     def miss_reason(self, error: float, band: float) -> Optional[str]:
@@ -238,20 +250,27 @@ class RunHeadroom:
         allowed = STALL_MISS_RAD.get(self.stalled_ms, 0.0)
         if error <= band or error >= allowed:
             return None
-        return (f'the rod ends {error:.3f} rad from its target (band {band:g}), and the '
-                f'machine held a node up over {self.stalled_ms} ms ({self.held_up} samples '
-                f'taken over 50 ms late): a stall that long can leave it up to '
-                f'{allowed:g} rad off, so this miss is not the loop\'s to judge '
-                f'({self.describe()})')
+        return (
+            f'the rod ends {error:.3f} rad from its target (band {band:g}), and the '
+            f'machine held a node up over {self.stalled_ms} ms ({self.held_up} samples '
+            f'taken over 50 ms late): a stall that long can leave it up to '
+            f"{allowed:g} rad off, so this miss is not the loop's to judge "
+            f'({self.describe()})'
+        )
 
     def describe(self) -> str:
         """Every figure, in one line."""
-        held = (f'held up over {self.stalled_ms} ms ({self.held_up} samples taken over '
-                f'50 ms late)' if self.stalled_ms else 'no node held up over 50 ms')
-        return (f'{self.loop.describe()}; sim/wall {self.sim_per_wall:.3f}; {held}; '
-                f'{self.dropped_late} encoder samples dropped as late, '
-                f'{self.recorder_lost} lost by the recorder; '
-                f'{self.watchdog_trips} watchdog trips')
+        held = (
+            f'held up over {self.stalled_ms} ms ({self.held_up} samples taken over 50 ms late)'
+            if self.stalled_ms
+            else 'no node held up over 50 ms'
+        )
+        return (
+            f'{self.loop.describe()}; sim/wall {self.sim_per_wall:.3f}; {held}; '
+            f'{self.dropped_late} encoder samples dropped as late, '
+            f'{self.recorder_lost} lost by the recorder; '
+            f'{self.watchdog_trips} watchdog trips'
+        )
 
     def skip_reason(self) -> Optional[str]:
         """None where the machine held the rate; else why not, with the figures: what a
@@ -259,8 +278,10 @@ class RunHeadroom:
         reasons = self.shortfall()
         if not reasons:
             return None
-        return (f'the machine could not hold {self.loop.rate_hz:g} Hz: '
-                f'{"; ".join(reasons)} ({self.describe()})')
+        return (
+            f'the machine could not hold {self.loop.rate_hz:g} Hz: '
+            f'{"; ".join(reasons)} ({self.describe()})'
+        )
 
 
 class HeadroomMonitor:
@@ -287,15 +308,17 @@ class HeadroomMonitor:
     def __init__(self, node, topic: str = '/diagnostics', clock=time.monotonic) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from aeropend_msgs_util.qos import CONTROL_QOS
-        self.clock = clock   # (monotonic seconds; a test's own)
-        self.reports: dict[str, list[tuple[float, dict]]] = {}   # name -> [(wall, values)]
+
+        self.clock = clock  # (monotonic seconds; a test's own)
+        self.reports: dict[str, list[tuple[float, dict]]] = {}  # name -> [(wall, values)]
         self.sub = node.create_subscription(DiagnosticArray, topic, self._on, CONTROL_QOS)
 
     def _on(self, msg) -> None:
         now = self.clock()
         for status in msg.status:
             self.reports.setdefault(status.name, []).append(
-                (now, {kv.key: kv.value for kv in status.values}))
+                (now, {kv.key: kv.value for kv in status.values})
+            )
 
     def mark(self) -> float:
         """The wall time (monotonic) a stretch begins or ends at."""
@@ -321,18 +344,28 @@ class HeadroomMonitor:
         (w0, v0), (w1, v1) = (before[-1] if before else (math.nan, None)), after[-1]
         loop = LoopHeadroom.between(v0, v1)
         wall = w1 - w0 if v0 is not None else math.nan
-        held = {ms: self._increase(lambda k, ms=ms: k.endswith(f'arrived over {ms} ms late')
-                                   or k == f'caught up over {ms} ms', start, end)
-                for ms in LAG_BOUNDS_MS}
+        held = {
+            ms: self._increase(
+                lambda k, ms=ms: (
+                    k.endswith(f'arrived over {ms} ms late') or k == f'caught up over {ms} ms'
+                ),
+                start,
+                end,
+            )
+            for ms in LAG_BOUNDS_MS
+        }
         return RunHeadroom(
-            loop=loop, wall_s=wall,
+            loop=loop,
+            wall_s=wall,
             # (each controller answers every sample: two beside a selector are not twice late)
-            dropped_late=self._increase(lambda k: k.endswith(' dropped (late)'), start, end,
-                                        most=True),
+            dropped_late=self._increase(
+                lambda k: k.endswith(' dropped (late)'), start, end, most=True
+            ),
             recorder_lost=self._increase(lambda k: k.endswith('encoder lost'), start, end),
             watchdog_trips=self._increase(lambda k: k == 'watchdog trips', start, end),
             stalled_ms=max([ms for ms, n in held.items() if n > 0], default=0),
-            held_up=held[LAG_BOUNDS_MS[0]])
+            held_up=held[LAG_BOUNDS_MS[0]],
+        )
 
     def _increase(self, keys, start: float, end: float, most: bool = False) -> int:
         """How much the counters named by ``keys`` grew from ``start`` to ``end``, over
@@ -353,7 +386,7 @@ class HeadroomMonitor:
                             total += int(float(value)) - last
                 previous = values
             grew.append(total)
-        return (max(grew, default=0) if most else sum(grew))
+        return max(grew, default=0) if most else sum(grew)
 
 
 #: counts that only grow while a process lives: one that went back is a new process
@@ -393,7 +426,7 @@ def remove_orphaned_shm(folder: str = '/dev/shm') -> int:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            continue   # a live participant holds it
+            continue  # a live participant holds it
         else:
             for path in (lock[:-3], lock):
                 try:

@@ -40,8 +40,14 @@ from typing import List, NamedTuple
 
 import numpy as np
 
-__all__ = ['step_metrics', 'profile_metrics', 'sample_gaps', 'SampleGaps', 'SSE_FRACTION',
-           'GAP_FACTOR']
+__all__ = [
+    'step_metrics',
+    'profile_metrics',
+    'sample_gaps',
+    'SampleGaps',
+    'SSE_FRACTION',
+    'GAP_FACTOR',
+]
 
 #: fraction of the window duration averaged for the steady-state error
 SSE_FRACTION = 0.05
@@ -52,11 +58,11 @@ GAP_FACTOR = 1.5
 class SampleGaps(NamedTuple):
     """Gaps of a sampled stream; see :func:`sample_gaps`."""
 
-    period: float        # median spacing [s]
-    gaps: int            # how many spacings exceed GAP_FACTOR periods
-    missing: int         # samples missing in them (a gap of k periods misses k - 1)
-    largest: float       # the largest spacing [s]
-    largest_at: float    # the time of the sample that ends it [s]
+    period: float  # median spacing [s]
+    gaps: int  # how many spacings exceed GAP_FACTOR periods
+    missing: int  # samples missing in them (a gap of k periods misses k - 1)
+    largest: float  # the largest spacing [s]
+    largest_at: float  # the time of the sample that ends it [s]
 
 
 def sample_gaps(t, factor: float = GAP_FACTOR) -> SampleGaps:
@@ -169,12 +175,16 @@ def _window(t, arrays, t_a, t_b):
 
     if tw.size == 0 or tw[0] > t_a:
         tw = np.concatenate([[t_a], tw])
-        out = [np.concatenate([interp(a, t_a), w]) if a is not None else None
-               for a, w in zip(arrays, out)]
+        out = [
+            np.concatenate([interp(a, t_a), w]) if a is not None else None
+            for a, w in zip(arrays, out)
+        ]
     if tw[-1] < t_b:
         tw = np.concatenate([tw, [t_b]])
-        out = [np.concatenate([w, interp(a, t_b)]) if a is not None else None
-               for a, w in zip(arrays, out)]
+        out = [
+            np.concatenate([w, interp(a, t_b)]) if a is not None else None
+            for a, w in zip(arrays, out)
+        ]
     return tw, out
 
 
@@ -191,8 +201,9 @@ def _first_crossing(tw, p, level):
     return float(tw[i - 1] + frac * (tw[i] - tw[i - 1]))
 
 
-def step_metrics(t, y, r_final, *, t_step, y_initial=None, band=0.02, u=None, volts=None,
-                 t_end=None, hold=0.0) -> dict:
+def step_metrics(
+    t, y, r_final, *, t_step, y_initial=None, band=0.02, u=None, volts=None, t_end=None, hold=0.0
+) -> dict:
     """Metrics of one step response from sampled data.
 
     Parameters
@@ -307,8 +318,9 @@ def step_metrics(t, y, r_final, *, t_step, y_initial=None, band=0.02, u=None, vo
     }
 
 
-def profile_metrics(t, y, r, *, band=0.02, u=None, volts=None, atol=None,
-                    include_initial=False, hold=0.0) -> List[dict]:
+def profile_metrics(
+    t, y, r, *, band=0.02, u=None, volts=None, atol=None, include_initial=False, hold=0.0
+) -> List[dict]:
     """Split a piecewise-constant reference r into its steps and measure each one.
 
     A step starts at the first sample t[i] where |r[i] - r[i-1]| > atol. Its window
@@ -346,14 +358,26 @@ def profile_metrics(t, y, r, *, band=0.02, u=None, volts=None, atol=None,
     out = []
     for n, (i, j) in enumerate(zip(starts, ends)):
         if j - i < 2:
-            raise ValueError(f'r is not piecewise constant enough: the step at t={t[i]} '
-                             f'lasts fewer than 2 samples')
+            raise ValueError(
+                f'r is not piecewise constant enough: the step at t={t[i]} '
+                f'lasts fewer than 2 samples'
+            )
         # each step measured against the commanded one (from the previous reference), not
         # from wherever θ happened to be: a rod drifting towards the next reference read
         # as a 33 181 % overshoot of the few mrad left to go
         base = float(r[i - 1]) if i > 0 else float(y[i])
-        m = step_metrics(t, y, float(r[i]), t_step=float(t[i]), t_end=float(t[j - 1]),
-                         y_initial=base, band=band, u=u, volts=volts, hold=hold)
+        m = step_metrics(
+            t,
+            y,
+            float(r[i]),
+            t_step=float(t[i]),
+            t_end=float(t[j - 1]),
+            y_initial=base,
+            band=band,
+            u=u,
+            volts=volts,
+            hold=hold,
+        )
         m['index'] = n
         m['i_start'] = i
         m['r_initial'] = float(r[i - 1]) if i > 0 else None

@@ -28,48 +28,83 @@ def bag_graph(bag: str | Path) -> tuple[str, dict[str, str]]:
         encoders = [t for t in reader.topics() if t.rsplit('/', 1)[-1] == 'encoder']
         refs = [t for t in reader.topics() if t.rsplit('/', 1)[-1] == 'reference']
         if len(encoders) != 1 or len(refs) != 1:
-            raise BagError(f'{bag}: re-evaluation needs one encoder and one reference topic; '
-                           f'topics are {sorted(reader.topics())}')
+            raise BagError(
+                f'{bag}: re-evaluation needs one encoder and one reference topic; '
+                f'topics are {sorted(reader.topics())}'
+            )
         labels = (reader.metadata or {}).get('custom_data') or {}
     return encoders[0].rsplit('/', 1)[0], dict(labels)
 
 
-def reevaluate(bag: str | Path, controller: str, out_dir: str | Path, *,
-               rig: str | None = None, parameters: dict | None = None, rate: float = 1.0,
-               log=print) -> Path:
+def reevaluate(
+    bag: str | Path,
+    controller: str,
+    out_dir: str | Path,
+    *,
+    rig: str | None = None,
+    parameters: dict | None = None,
+    rate: float = 1.0,
+    log=print,
+) -> Path:
     """Replay encoder + reference of ``bag`` into ``controller``; return the new bag."""
     import importlib
 
     from rclpy.parameter import Parameter
+
     if controller not in ('hinf', 'switched'):
         raise ValueError(f"controller must be 'hinf' or 'switched', got {controller!r}")
     ns, labels = bag_graph(bag)
     rig = rig or labels.get('rig')
     if not rig:
-        raise BagError(f'{bag}: the bag does not say which rig it is (no custom_data rig=); '
-                       f'give one')
+        raise BagError(
+            f'{bag}: the bag does not say which rig it is (no custom_data rig=); give one'
+        )
     out = Path(out_dir) / 'bag'
     _, _, module, cls = NODES[controller]
     node_cls = getattr(importlib.import_module(module), cls)
     # lockstep: pair each recorded sample with its reference by stamp, as recorded; open
     # loop, nothing was applied: no bumpless tracking, no anti-windup
-    overrides = {'rig.name': rig, 'use_sim_time': True, 'output_topic': OUTPUT,
-                 'mode': 'lockstep', 'bumpless': False, 'anti_windup': False,
-                 **(parameters or {})}
+    overrides = {
+        'rig.name': rig,
+        'use_sim_time': True,
+        'output_topic': OUTPUT,
+        'mode': 'lockstep',
+        'bumpless': False,
+        'anti_windup': False,
+        **(parameters or {}),
+    }
     with BagReader(bag) as reader:
         clocks = clock_topics(reader.topics())[:1]
     remap = ['--ros-args', '-r', f'/clock:={clocks[0]}'] if clocks else []
 
     def make(context):
-        return [node_cls(context=context, namespace=ns, cli_args=remap, parameter_overrides=[
-            Parameter(k, value=v) for k, v in overrides.items()])]
+        return [
+            node_cls(
+                context=context,
+                namespace=ns,
+                cli_args=remap,
+                parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
+            )
+        ]
+
     topics = [f'{ns}/encoder', f'{ns}/reference'] + clocks
-    replay(bag, rate=rate, topics=topics, record=out, record_topics=[f'{ns}/{OUTPUT}'],
-           custom_data={'open_loop': 'true', 'source_bag': str(bag), 'controller': controller,
-                        'rig': rig}, extra_nodes=make,
-           # one answer per encoder sample: pace on the encoder samples not yet answered
-           backlog=lambda rep, rec: rep.published_on[f'{ns}/encoder'] - rec.message_count,
-           log=log)
+    replay(
+        bag,
+        rate=rate,
+        topics=topics,
+        record=out,
+        record_topics=[f'{ns}/{OUTPUT}'],
+        custom_data={
+            'open_loop': 'true',
+            'source_bag': str(bag),
+            'controller': controller,
+            'rig': rig,
+        },
+        extra_nodes=make,
+        # one answer per encoder sample: pace on the encoder samples not yet answered
+        backlog=lambda rep, rec: rep.published_on[f'{ns}/encoder'] - rec.message_count,
+        log=log,
+    )
     return out
 
 
@@ -85,25 +120,33 @@ def open_loop_comparison(reevaluated: str | Path, source: str | Path | None = No
     ``reevaluated_commands``, ``peak_torque`` are the re-evaluation's own.
     """
     from .analysis import load_series
+
     with BagReader(reevaluated) as reader:
         labels = reader.custom_data()
         topics = [t for t in reader.topics() if t.endswith('/' + OUTPUT)]
     if labels.get('open_loop') != 'true' or len(topics) != 1:
-        raise BagError(f'{reevaluated}: not a re-evaluation (no open_loop label and one '
-                       f'{OUTPUT} topic)')
-    ns = topics[0][:-len(OUTPUT) - 1]
+        raise BagError(
+            f'{reevaluated}: not a re-evaluation (no open_loop label and one {OUTPUT} topic)'
+        )
+    ns = topics[0][: -len(OUTPUT) - 1]
     new = load_series(reevaluated, namespace=ns or '/')[OUTPUT]
-    out = {'kind': 'open_loop', 'controller': labels.get('controller'),
-           'source_bag': str(source or labels.get('source_bag')),
-           'reevaluated_commands': int(len(new.t)),
-           'peak_torque': float(np.max(np.abs(new.v))) if len(new.t) else None,
-           'warnings': ['open loop: the plant never felt these torques, so there is no '
-                        'response to measure, only commands to compare with the run '
-                        '(`aeropend metrics` on the source bag measures the run itself)']}
+    out = {
+        'kind': 'open_loop',
+        'controller': labels.get('controller'),
+        'source_bag': str(source or labels.get('source_bag')),
+        'reevaluated_commands': int(len(new.t)),
+        'peak_torque': float(np.max(np.abs(new.v))) if len(new.t) else None,
+        'warnings': [
+            'open loop: the plant never felt these torques, so there is no '
+            'response to measure, only commands to compare with the run '
+            '(`aeropend metrics` on the source bag measures the run itself)'
+        ],
+    }
     source = source or labels.get('source_bag')
     if not source or not Path(source).exists():
-        out['warnings'].append(f'the source bag {source!r} is not there: no comparison '
-                               f'with the recorded commands')
+        out['warnings'].append(
+            f'the source bag {source!r} is not there: no comparison with the recorded commands'
+        )
         return out
     src = load_series(source)
     out['warnings'] += src.left_out
@@ -113,17 +156,25 @@ def open_loop_comparison(reevaluated: str | Path, source: str | Path | None = No
         return out
     _, i, j = np.intersect1d(recorded.t, new.t, assume_unique=False, return_indices=True)
     diff = new.v[j] - recorded.v[i]
-    out.update(compared=int(len(i)),
-               max_abs_difference=float(np.max(np.abs(diff))) if len(i) else None,
-               rms_difference=float(np.sqrt(np.mean(diff ** 2))) if len(i) else None)
+    out.update(
+        compared=int(len(i)),
+        max_abs_difference=float(np.max(np.abs(diff))) if len(i) else None,
+        rms_difference=float(np.sqrt(np.mean(diff**2))) if len(i) else None,
+    )
     unanswered = int(len(src['encoder'].t) - np.isin(src['encoder'].t, new.t).sum())
     if unanswered:
-        out['warnings'].append(f'{unanswered} of the {len(src["encoder"].t)} encoder '
-                               f'samples got no re-evaluated command (left out)')
+        out['warnings'].append(
+            f'{unanswered} of the {len(src["encoder"].t)} encoder '
+            f'samples got no re-evaluated command (left out)'
+        )
     if len(recorded.t) - len(i):
-        out['warnings'].append(f'{len(recorded.t) - len(i)} recorded commands have no '
-                               f're-evaluated one at their stamp (left out of the comparison)')
+        out['warnings'].append(
+            f'{len(recorded.t) - len(i)} recorded commands have no '
+            f're-evaluated one at their stamp (left out of the comparison)'
+        )
     if len(new.t) - len(j):
-        out['warnings'].append(f'{len(new.t) - len(j)} re-evaluated commands have no '
-                               f'recorded one at their stamp (left out of the comparison)')
+        out['warnings'].append(
+            f'{len(new.t) - len(j)} re-evaluated commands have no '
+            f'recorded one at their stamp (left out of the comparison)'
+        )
     return out

@@ -61,6 +61,7 @@ def random_rigs(rig: Rig, n: int, seed: int = 0, sampling: str = 'uniform') -> l
         raise ValueError(f'sampling must be one of {SAMPLINGS}, got {sampling!r}')
     if sampling == 'lhs':
         from scipy.stats import qmc
+
         unit = qmc.LatinHypercube(d=len(UNCERTAIN), seed=seed).random(n) if n else []
     else:
         rng = np.random.default_rng(seed)
@@ -69,55 +70,68 @@ def random_rigs(rig: Rig, n: int, seed: int = 0, sampling: str = 'uniform') -> l
         params = dict(rig.params, name=f'{rig.name}-draw', model=rig.model)
         for j, key in enumerate(UNCERTAIN):
             lo, hi = params[f'{key}_range']
-            params[key] = float(lo + unit[i][j] * (hi - lo)) if sampling == 'lhs' \
+            params[key] = (
+                float(lo + unit[i][j] * (hi - lo))
+                if sampling == 'lhs'
                 else float(rng.uniform(lo, hi))
+            )
         out.append(rig_from_params(params))
     return out
 
 
-def cases(rig: Rig, n_random: int = 0, seed: int = 0, corners: bool = True,
-          sampling: str = 'uniform') -> list[tuple[str, Rig]]:
+def cases(
+    rig: Rig, n_random: int = 0, seed: int = 0, corners: bool = True, sampling: str = 'uniform'
+) -> list[tuple[str, Rig]]:
     """The study's plants, labelled: ``corner i`` (the 64 corners), then ``draw i``."""
     if rig.model != 'counterweight':
-        raise ValueError(f"the sweep needs a rig with parameter intervals "
-                         f"(yamanaka2024), got '{rig.name}'")
+        raise ValueError(
+            f"the sweep needs a rig with parameter intervals (yamanaka2024), got '{rig.name}'"
+        )
     plants = [(f'corner {i}', r) for i, r in enumerate(corner_rigs(rig))] if corners else []
-    return plants + [(f'draw {i}', r)
-                     for i, r in enumerate(random_rigs(rig, n_random, seed, sampling))]
+    return plants + [
+        (f'draw {i}', r) for i, r in enumerate(random_rigs(rig, n_random, seed, sampling))
+    ]
 
 
 U0S = (('nominal', None), ('u0min', switched.U0_MIN), ('u0max', switched.U0_MAX))
 CONTROLLERS = ('switched-published', 'switched-designed', 'hinf', 'hinf-integral')
 _HINF = {'hinf': 'central', 'hinf-integral': 'integral'}
-_designs: dict = {}   # filled by sweep() before the pool forks; workers inherit it
+_designs: dict = {}  # filled by sweep() before the pool forks; workers inherit it
 
 
 def make_controller(name: str, u0: float | None, nominal: Rig, dt: float):
-    if name in _HINF:   # feedback linearization with the nominal k_g
-        return hinf.FeedbackLinearizedHinf(hinf.design(_HINF[name], nominal.J, nominal.b),
-                                           nominal.k_g, dt)
+    if name in _HINF:  # feedback linearization with the nominal k_g
+        return hinf.FeedbackLinearizedHinf(
+            hinf.design(_HINF[name], nominal.J, nominal.b), nominal.k_g, dt
+        )
     if name not in _designs:
-        _designs[name] = (switched.published_design() if name == 'switched-published'
-                          else switched.design_for_rig(nominal))
+        _designs[name] = (
+            switched.published_design()
+            if name == 'switched-published'
+            else switched.design_for_rig(nominal)
+        )
     return switched.SwitchedController(_designs[name], u0=u0, dt=dt)
 
 
 def setups(names: tuple[str, ...] = CONTROLLERS) -> list[tuple[str, str, float | None]]:
     """``(controller, u0 label, u0)`` of each controller set-up: the switched ones with
     each of the three u0 values, the H-infinity ones once."""
-    return [(name, lab, u0) for name in names
-            for lab, u0 in (U0S if name not in _HINF else (('-', None),))]
+    return [
+        (name, lab, u0)
+        for name in names
+        for lab, u0 in (U0S if name not in _HINF else (('-', None),))
+    ]
 
 
 @dataclass(frozen=True)
 class Case:
     controller: str
     u0: str
-    corner: str          # the case's label: 'corner i' or 'draw i'
+    corner: str  # the case's label: 'corner i' or 'draw i'
     overshoot: float | None
     settling: float | None
     final_error: float
-    parameters: tuple[float, ...] = ()   # the plant's UNCERTAIN values, in that order
+    parameters: tuple[float, ...] = ()  # the plant's UNCERTAIN values, in that order
 
 
 def eq17_profile(duration: float):
@@ -133,11 +147,12 @@ def case_metrics(t, theta, r) -> tuple[float | None, float | None, float]:
     steps = profile_metrics(t, theta, r, band=0.02)
     over = [s['overshoot_percent'] for s in steps]
     settle = [s['settling_time'] for s in steps]
-    ends = [abs(r[i - 1] - theta[i - 1])
-            for i in list(np.flatnonzero(np.diff(r)) + 1) + [len(t)]]
-    return (max(over) if over else None,
-            None if any(s is None for s in settle) else (max(settle) if settle else None),
-            float(max(ends)))
+    ends = [abs(r[i - 1] - theta[i - 1]) for i in list(np.flatnonzero(np.diff(r)) + 1) + [len(t)]]
+    return (
+        max(over) if over else None,
+        None if any(s is None for s in settle) else (max(settle) if settle else None),
+        float(max(ends)),
+    )
 
 
 def _parameters(rig: Rig) -> tuple[float, ...]:
@@ -150,8 +165,9 @@ def _run(job) -> Case:
     profile, initial = eq17_profile(duration)
     controller = make_controller(name, u0, nominal, dt)
     res = simulate(rig, controller, profile.value, duration, dt, theta_init=initial)
-    return Case(name, u0_label, label, *case_metrics(res.t, res.theta, res.r),
-                parameters=_parameters(rig))
+    return Case(
+        name, u0_label, label, *case_metrics(res.t, res.theta, res.r), parameters=_parameters(rig)
+    )
 
 
 def run_chunk(job) -> list[Case]:
@@ -160,16 +176,35 @@ def run_chunk(job) -> list[Case]:
     gets its own copy of its state."""
     controller, name, u0_label, plants, duration, dt = job
     profile, initial = eq17_profile(duration)
-    res = batch.simulate(batch.RigArrays.of([r for _, r in plants]),
-                         batch.batch_controller(controller, len(plants)), profile.value,
-                         duration, dt, theta_init=initial)
-    return [Case(name, u0_label, label, *case_metrics(res.t, res.theta[i], res.r),
-                 parameters=_parameters(rig)) for i, (label, rig) in enumerate(plants)]
+    res = batch.simulate(
+        batch.RigArrays.of([r for _, r in plants]),
+        batch.batch_controller(controller, len(plants)),
+        profile.value,
+        duration,
+        dt,
+        theta_init=initial,
+    )
+    return [
+        Case(
+            name,
+            u0_label,
+            label,
+            *case_metrics(res.t, res.theta[i], res.r),
+            parameters=_parameters(rig),
+        )
+        for i, (label, rig) in enumerate(plants)
+    ]
 
 
-def chunk_jobs(rig: Rig, plants: list[tuple[str, Rig]], duration: float, dt: float,
-               names: tuple[str, ...] = CONTROLLERS, chunk: int = 2000,
-               done: set[tuple[str, str, str]] = frozenset()) -> list[tuple]:
+def chunk_jobs(
+    rig: Rig,
+    plants: list[tuple[str, Rig]],
+    duration: float,
+    dt: float,
+    names: tuple[str, ...] = CONTROLLERS,
+    chunk: int = 2000,
+    done: set[tuple[str, str, str]] = frozenset(),
+) -> list[tuple]:
     """The study as ``run_chunk`` jobs: every set-up × chunks of at most ``chunk`` of the
     plants not ``done`` yet (``(controller, u0, label)``). The controllers are designed
     here, once; a job carries its own (a Dask worker on another machine has no designs)."""
@@ -182,42 +217,59 @@ def chunk_jobs(rig: Rig, plants: list[tuple[str, Rig]], duration: float, dt: flo
             continue
         controller = make_controller(name, u0, rig, dt)
         for i in range(0, len(todo), chunk):
-            jobs.append((controller, name, u0_label, todo[i:i + chunk], duration, dt))
+            jobs.append((controller, name, u0_label, todo[i : i + chunk], duration, dt))
     return jobs
 
 
-def sweep(rig: Rig, n_random: int = 0, duration: float = 20.0, dt: float = 1e-3,
-          seed: int = 0, workers: int = 2, corners: bool = True,
-          names: tuple[str, ...] = CONTROLLERS, sampling: str = 'uniform',
-          engine: str = 'batch', chunk: int = 2000) -> list[Case]:
+def sweep(
+    rig: Rig,
+    n_random: int = 0,
+    duration: float = 20.0,
+    dt: float = 1e-3,
+    seed: int = 0,
+    workers: int = 2,
+    corners: bool = True,
+    names: tuple[str, ...] = CONTROLLERS,
+    sampling: str = 'uniform',
+    engine: str = 'batch',
+    chunk: int = 2000,
+) -> list[Case]:
     """Every controller × u0 × (64 corners + n_random draws), in ``workers`` local
     processes: ``engine='batch'`` a chunk of cases at a time (``run_chunk``), or
     ``'per-case'`` one at a time (``_run``, the reference). For a table, a cluster and
     ``--resume``, see :func:`run_study`."""
     plants = cases(rig, n_random, seed, corners, sampling)
     if engine == 'per-case':
-        for name in names:   # design once, here, so forked workers inherit the designs
+        for name in names:  # design once, here, so forked workers inherit the designs
             if name not in _HINF:
                 make_controller(name, None, rig, dt)
-        jobs = [(name, lab, u0, rig, plant, duration, dt, label)
-                for name, lab, u0 in setups(names) for label, plant in plants]
+        jobs = [
+            (name, lab, u0, rig, plant, duration, dt, label)
+            for name, lab, u0 in setups(names)
+            for label, plant in plants
+        ]
         if workers > 1 and len(jobs) > 1:
             import multiprocessing
-            with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context('fork')
-                                     ) as pool:
+
+            with ProcessPoolExecutor(
+                workers, mp_context=multiprocessing.get_context('fork')
+            ) as pool:
                 return list(pool.map(_run, jobs, chunksize=4))
         return [_run(j) for j in jobs]
     if engine != 'batch':
         raise ValueError(f"engine must be 'batch' or 'per-case', got {engine!r}")
-    return sorted_cases(c for cs in _map(run_chunk, chunk_jobs(
-        rig, plants, duration, dt, names, chunk), workers) for c in cs)
+    return sorted_cases(
+        c
+        for cs in _map(run_chunk, chunk_jobs(rig, plants, duration, dt, names, chunk), workers)
+        for c in cs
+    )
 
 
 def _map(fn, jobs, workers: int):
     if workers > 1 and len(jobs) > 1:
         import multiprocessing
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context('fork')
-                                 ) as pool:
+
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context('fork')) as pool:
             return list(pool.map(fn, jobs))
     return [fn(j) for j in jobs]
 
@@ -226,8 +278,12 @@ def _order(case: Case) -> tuple:
     setup = [(n, lab) for n, lab, _ in setups()]
     kind, _, index = case.corner.partition(' ')
     key = (case.controller, case.u0)
-    return (setup.index(key) if key in setup else len(setup), key, kind != 'corner',
-            int(index) if index.isdigit() else index)
+    return (
+        setup.index(key) if key in setup else len(setup),
+        key,
+        kind != 'corner',
+        int(index) if index.isdigit() else index,
+    )
 
 
 def sorted_cases(items) -> list[Case]:
@@ -245,11 +301,19 @@ def worst_cases(cases: list[Case]) -> list[dict]:
         unsettled = [c for c in group if c.settling is None]
         worst_st = unsettled[0] if unsettled else max(group, key=lambda c: c.settling)
         worst_err = max(group, key=lambda c: c.final_error)
-        rows.append(dict(controller=key[0], u0=key[1], runs=len(group),
-                         worst_overshoot_percent=worst_os.overshoot,
-                         worst_overshoot_at=worst_os.corner,
-                         worst_settling_s=worst_st.settling, worst_settling_at=worst_st.corner,
-                         unsettled=len(unsettled), worst_final_error=worst_err.final_error))
+        rows.append(
+            dict(
+                controller=key[0],
+                u0=key[1],
+                runs=len(group),
+                worst_overshoot_percent=worst_os.overshoot,
+                worst_overshoot_at=worst_os.corner,
+                worst_settling_s=worst_st.settling,
+                worst_settling_at=worst_st.corner,
+                unsettled=len(unsettled),
+                worst_final_error=worst_err.final_error,
+            )
+        )
     return rows
 
 
@@ -258,8 +322,15 @@ def worst_cases(cases: list[Case]) -> list[dict]:
 TABLE = 'sweep.csv'
 STUDY = 'study.json'
 FIGURE = 'sweep.png'
-COLUMNS = ('case', *UNCERTAIN, 'controller', 'u0', 'overshoot_percent', 'settling_s',
-           'final_error')
+COLUMNS = (
+    'case',
+    *UNCERTAIN,
+    'controller',
+    'u0',
+    'overshoot_percent',
+    'settling_s',
+    'final_error',
+)
 
 
 class StudyError(ValueError):
@@ -271,8 +342,15 @@ def _cell(v) -> str:
 
 
 def _row(case: Case) -> list[str]:
-    return [case.corner, *map(_cell, case.parameters), case.controller, case.u0,
-            _cell(case.overshoot), _cell(case.settling), _cell(case.final_error)]
+    return [
+        case.corner,
+        *map(_cell, case.parameters),
+        case.controller,
+        case.u0,
+        _cell(case.overshoot),
+        _cell(case.settling),
+        _cell(case.final_error),
+    ]
 
 
 def read_table(path) -> list[Case]:
@@ -281,14 +359,16 @@ def read_table(path) -> list[Case]:
     kill is dropped, its case run again)."""
     import csv
     from pathlib import Path
+
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as exc:
         raise StudyError(f'{path}: cannot read the table: {exc.strerror}') from None
-    if text and not text.endswith('\n'):   # a write cut short: its last line is not whole
-        text = text[:text.rfind('\n') + 1]
+    if text and not text.endswith('\n'):  # a write cut short: its last line is not whole
+        text = text[: text.rfind('\n') + 1]
     import io
+
     rows = list(csv.reader(io.StringIO(text, newline='')))
     if not rows or tuple(rows[0]) != COLUMNS:
         raise StudyError(f'{path}: not a sweep table (its header is not {",".join(COLUMNS)})')
@@ -298,9 +378,18 @@ def read_table(path) -> list[Case]:
         if len(row) != len(COLUMNS):
             raise StudyError(f'{path}: line {i} has {len(row)} cells, not {len(COLUMNS)}')
         try:
-            num = [None if c == '' else float(c) for c in row[n + 3:]]
-            out.append(Case(row[n + 1], row[n + 2], row[0], num[0], num[1], num[2],
-                            tuple(float(c) for c in row[1:n + 1])))
+            num = [None if c == '' else float(c) for c in row[n + 3 :]]
+            out.append(
+                Case(
+                    row[n + 1],
+                    row[n + 2],
+                    row[0],
+                    num[0],
+                    num[1],
+                    num[2],
+                    tuple(float(c) for c in row[1 : n + 1]),
+                )
+            )
         except ValueError:
             raise StudyError(f'{path}: line {i} holds a cell that is not a number') from None
     return out
@@ -308,6 +397,7 @@ def read_table(path) -> list[Case]:
 
 def _write_table(path, cases: list[Case]) -> None:
     import csv
+
     tmp = path.with_suffix('.tmp')
     with tmp.open('w', newline='') as f:
         w = csv.writer(f)
@@ -322,16 +412,18 @@ def _executor(workers: int, scheduler: str | None):
     if scheduler:
         try:
             from distributed import Client
+
             client = Client(scheduler, timeout='30s')
         except (OSError, TimeoutError, ValueError) as exc:
-            raise StudyError(f'--scheduler {scheduler}: cannot reach the Dask scheduler: '
-                             f'{exc}') from None
+            raise StudyError(
+                f'--scheduler {scheduler}: cannot reach the Dask scheduler: {exc}'
+            ) from None
         return client.get_executor(pure=False), client
     if workers > 1:
         # fork: a spawned worker would run the `aeropend` script (it has no main guard)
         import multiprocessing
-        return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(
-            'fork')), None
+
+        return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context('fork')), None
     return None, None
 
 
@@ -341,17 +433,30 @@ def _close(executor, client) -> None:
     if executor is not None:
         try:
             executor.shutdown(wait=False, cancel_futures=True)
-        except TypeError:   # Dask's executor has no cancel_futures
+        except TypeError:  # Dask's executor has no cancel_futures
             executor.shutdown(wait=False)
     if client is not None:
         client.close()
 
 
-def run_study(rig: Rig, out_dir, *, n_random: int = 0, seed: int = 0,
-              sampling: str = 'uniform', corners: bool = True, duration: float = 20.0,
-              dt: float = 1e-3, names: tuple[str, ...] = CONTROLLERS, chunk: int = 2000,
-              workers: int = 2, scheduler: str | None = None, resume: bool = False,
-              progress: bool = True, figure: bool = True) -> list[Case]:
+def run_study(
+    rig: Rig,
+    out_dir,
+    *,
+    n_random: int = 0,
+    seed: int = 0,
+    sampling: str = 'uniform',
+    corners: bool = True,
+    duration: float = 20.0,
+    dt: float = 1e-3,
+    names: tuple[str, ...] = CONTROLLERS,
+    chunk: int = 2000,
+    workers: int = 2,
+    scheduler: str | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    figure: bool = True,
+) -> list[Case]:
     """The sweep as a study in ``out_dir``: ``sweep.csv`` (a row per case and set-up: its
     parameters and metrics), ``study.json`` (what was asked, so ``resume`` continues the
     same study) and ``sweep.png`` (:func:`plot_study`). Chunks of cases run on a Dask
@@ -361,9 +466,18 @@ def run_study(rig: Rig, out_dir, *, n_random: int = 0, seed: int = 0,
     import json
     from concurrent.futures import as_completed
     from pathlib import Path
+
     out = Path(out_dir)
-    study = dict(rig=rig.name, n_random=n_random, seed=seed, sampling=sampling,
-                 corners=corners, duration=duration, dt=dt, controllers=list(names))
+    study = dict(
+        rig=rig.name,
+        n_random=n_random,
+        seed=seed,
+        sampling=sampling,
+        corners=corners,
+        duration=duration,
+        dt=dt,
+        controllers=list(names),
+    )
     table, meta = out / TABLE, out / STUDY
     # (the cluster first: a scheduler that cannot be reached leaves no study behind)
     executor, client = _executor(workers, scheduler)
@@ -372,16 +486,19 @@ def run_study(rig: Rig, out_dir, *, n_random: int = 0, seed: int = 0,
         done: list[Case] = []
         if table.exists() or meta.exists():
             if not resume:
-                raise StudyError(f'{out}: holds a study already; --resume continues it, or '
-                                 f'give another --out')
+                raise StudyError(
+                    f'{out}: holds a study already; --resume continues it, or give another --out'
+                )
             try:
                 previous = json.loads(meta.read_text())
             except (OSError, ValueError):
-                raise StudyError(f'{meta}: missing or not JSON: cannot tell which study '
-                                 f'{table} belongs to') from None
+                raise StudyError(
+                    f'{meta}: missing or not JSON: cannot tell which study {table} belongs to'
+                ) from None
             if previous != study:
-                raise StudyError(f'{out}: holds another study ({previous}); --resume runs '
-                                 f'the same one')
+                raise StudyError(
+                    f'{out}: holds another study ({previous}); --resume runs the same one'
+                )
             done = read_table(table) if table.exists() else []
         meta.write_text(json.dumps(study, indent=1) + '\n')
         if not table.exists():
@@ -394,29 +511,46 @@ def run_study(rig: Rig, out_dir, *, n_random: int = 0, seed: int = 0,
     plants = cases(rig, n_random, seed, corners, sampling)
     keys = {(n, lab) for n, lab, _ in setups(names)}
     done = [c for c in done if (c.controller, c.u0) in keys]
-    jobs = chunk_jobs(rig, plants, duration, dt, names, chunk,
-                      done={(c.controller, c.u0, c.corner) for c in done})
+    jobs = chunk_jobs(
+        rig,
+        plants,
+        duration,
+        dt,
+        names,
+        chunk,
+        done={(c.controller, c.u0, c.corner) for c in done},
+    )
     total = len(plants) * len(keys)
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=total, initial=len(done), unit='case', desc='sweep',
-                   file=sys.stderr, smoothing=0.05)
+
+        bar = tqdm(
+            total=total,
+            initial=len(done),
+            unit='case',
+            desc='sweep',
+            file=sys.stderr,
+            smoothing=0.05,
+        )
     results = list(done)
     try:
         import csv
         import io
-        if done:   # (a cut last line dropped: the table holds whole rows only)
+
+        if done:  # (a cut last line dropped: the table holds whole rows only)
             _write_table(table, done)
         with table.open('a', newline='') as f:
+
             def take(chunk_cases):
                 rows = io.StringIO(newline='')
                 csv.writer(rows).writerows(_row(c) for c in chunk_cases)
-                f.write(rows.getvalue())   # one write per chunk
+                f.write(rows.getvalue())  # one write per chunk
                 f.flush()
                 results.extend(chunk_cases)
                 if bar is not None:
                     bar.update(len(chunk_cases))
+
             if executor is None or not jobs:
                 for job in jobs:
                     take(run_chunk(job))
@@ -431,8 +565,11 @@ def run_study(rig: Rig, out_dir, *, n_random: int = 0, seed: int = 0,
     results = sorted_cases(results)
     _write_table(table, results)
     if figure:
-        plot_study(results, out / FIGURE, title=f'{rig.name}: {len(plants)} plants, '
-                   f'{duration:g} s of eq. 17')
+        plot_study(
+            results,
+            out / FIGURE,
+            title=f'{rig.name}: {len(plants)} plants, {duration:g} s of eq. 17',
+        )
     return results
 
 
@@ -440,31 +577,55 @@ def plot_study(cases_: list[Case], png, title: str = '') -> None:
     """Distributions of worst overshoot, settling time and final error per controller set-up,
     the worst case of each marked and named; cases that never settle are counted."""
     import matplotlib
+
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+
     order = [k for k in dict.fromkeys((c.controller, c.u0) for c in cases_)]
     labels = [f'{n}\n{u}' if u != '-' else n for n, u in order]
     fig, axes = plt.subplots(3, 1, figsize=(11, 10), sharex=True)
-    metrics = (('overshoot', 'worst overshoot [%]', False),
-               ('settling', 'worst 2 % settling [s]', False),
-               ('final_error', 'worst error at a segment end [rad]', True))
+    metrics = (
+        ('overshoot', 'worst overshoot [%]', False),
+        ('settling', 'worst 2 % settling [s]', False),
+        ('final_error', 'worst error at a segment end [rad]', True),
+    )
     for ax, (field, ylabel, log) in zip(axes, metrics):
         for x, key in enumerate(order, start=1):
             group = [c for c in cases_ if (c.controller, c.u0) == key]
             values = [getattr(c, field) for c in group if getattr(c, field) is not None]
             if values:
-                ax.boxplot([values], positions=[x], widths=0.6, showfliers=True,
-                           flierprops=dict(markersize=2, alpha=0.4))
-                worst = max(group, key=lambda c: -math.inf if getattr(c, field) is None
-                            else getattr(c, field))
+                ax.boxplot(
+                    [values],
+                    positions=[x],
+                    widths=0.6,
+                    showfliers=True,
+                    flierprops=dict(markersize=2, alpha=0.4),
+                )
+                worst = max(
+                    group,
+                    key=lambda c: -math.inf if getattr(c, field) is None else getattr(c, field),
+                )
                 ax.plot([x], [getattr(worst, field)], 'rx', markersize=8)
-                ax.annotate(worst.corner, (x, getattr(worst, field)), fontsize=7,
-                            xytext=(4, 2), textcoords='offset points', color='r')
+                ax.annotate(
+                    worst.corner,
+                    (x, getattr(worst, field)),
+                    fontsize=7,
+                    xytext=(4, 2),
+                    textcoords='offset points',
+                    color='r',
+                )
             missing = len(group) - len(values)
             if missing and field == 'settling':
-                ax.annotate(f'{missing} never settle', (x, 0), fontsize=7, ha='center',
-                            xytext=(0, -12), textcoords='offset points', color='purple',
-                            xycoords=('data', 'axes fraction'))
+                ax.annotate(
+                    f'{missing} never settle',
+                    (x, 0),
+                    fontsize=7,
+                    ha='center',
+                    xytext=(0, -12),
+                    textcoords='offset points',
+                    color='purple',
+                    xycoords=('data', 'axes fraction'),
+                )
         ax.set_ylabel(ylabel)
         if log:
             ax.set_yscale('log')
