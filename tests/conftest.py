@@ -35,11 +35,3 @@ def context(ros_domain):
     rclpy.init(context=ctx, domain_id=ros_domain)
     yield ctx
     rclpy.try_shutdown(context=ctx)
-
-
-def pytest_configure(config):
-    config.addinivalue_line(
-        'markers',
-        'realtime: the by-hand graph as separate processes in realtime (about a '
-        'minute and a half; deselect with -m "not realtime")',
-    )
