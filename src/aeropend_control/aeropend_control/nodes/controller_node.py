@@ -38,11 +38,13 @@ by stamp, so this stays deterministic; in realtime the newest one at or before i
 used.
 
 Inputs are guarded (``aeropend_msgs_util.inputs``): one writer each; the encoder's
-``pivot`` position finite, within ``ANGLE_LIMIT`` and moving at most ``max_speed``; a
-reference within ``ANGLE_LIMIT``; torques within ten times what the motors give; stamps in
-line (a new timeline, a restarted plant or a looping replay, is followed once the clock or
-a few samples confirm it, and then the controller starts over from its initial state, as
-tf2 clears its buffer on a jump back in time). Every queue is bounded; what overflows is
+``pivot`` position finite, a count of the rod (``turns.ENCODER_LIMIT``) and moving at
+most ``max_speed``, read in whole turns from the reference (``turns``: a rod that spun
+past two turns is followed, not locked out); a reference within ``ANGLE_LIMIT``;
+torques within ten times what the motors give; stamps in line (a new timeline, a
+restarted plant or a looping replay, is followed once the clock or a few samples confirm
+it, and then the controller starts over from its initial state, as tf2 clears its buffer
+on a jump back in time). Every queue is bounded; what overflows is
 counted and said.
 """
 
@@ -66,13 +68,15 @@ from aeropend_msgs_util.status import OK, WARN, Diagnostics, StateLog, Throttle
 from aeropend_plant.motor import plausible_torque_limit
 from aeropend_plant.rig_params import declare_rig
 
+from ..turns import ANGLE_LIMIT, ENCODER_LIMIT, TurnFrame
+
 #: encoder samples (or controller periods of sim time) ahead of an awaited forwarded or
 #: applied torque after which it is given up
 STALE_SAMPLES = 100
 #: encoder samples waiting for their inputs at most (lockstep), and stored stamps per input
 MAX_QUEUE = 1000
-#: |angle| beyond two turns either way is not this rod (a glitch, a unit error, 1e300)
-ANGLE_LIMIT = 4.0 * math.pi
+#: (ANGLE_LIMIT: a reference beyond two turns either way is no setpoint of this rod; the
+#: encoder's multi-turn angle is read in a frame of whole turns, see ``turns``)
 #: realtime: sim seconds without an applied torque after which the rod is taken as
 #: unpowered (the plant's default torque_timeout)
 STALL_S = 0.1
@@ -166,6 +170,7 @@ class ControllerNode(ValidatedParameters, Node):
         self._read_parameters(p)
         self.torque_limit = plausible_torque_limit(self.rig)
         self.speed = SpeedCheck(p['max_speed'])
+        self.frame = TurnFrame()
         self.next_sample_ns = 0
         self.last_encoder_ns = -1
         self.pending: deque[tuple[int, float]] = deque()  # encoder samples awaiting inputs
@@ -279,6 +284,8 @@ class ControllerNode(ValidatedParameters, Node):
             'queue overflow': self.overflow,
             'pending': len(self.pending),
         }
+        if self.frame.moves:
+            out['turns followed'] = self.frame.moves
         for i in self.inputs:
             out.update(i.counters())
         return out
@@ -304,7 +311,7 @@ class ControllerNode(ValidatedParameters, Node):
             self._drain()
 
     def _read_encoder(self, data: bytes):
-        stamp, theta, why = pivot_sample(data, 'position', ANGLE_LIMIT)
+        stamp, theta, why = pivot_sample(data, 'position', ENCODER_LIMIT)
         if why is None:
             why = self.speed.reason(stamp, theta)
         return stamp, theta, why
@@ -360,6 +367,7 @@ class ControllerNode(ValidatedParameters, Node):
         self.limited = self._short_dir = self._short_run = 0
         self.last_theta = 0.0
         self.speed.reset()
+        self.frame.reset()
         self.reset()
 
     # -- pairing --------------------------------------------------------------------------
@@ -590,6 +598,7 @@ class ControllerNode(ValidatedParameters, Node):
         del self.reference_stamps[: max(i, 0)]
 
     def _compute(self, ns: int, theta: float, r: float) -> None:
+        theta = self._in_frame(ns, theta, r)
         tau = self.compute(ns, theta, r)
         if not math.isfinite(tau):
             self._log.warn(
@@ -609,6 +618,21 @@ class ControllerNode(ValidatedParameters, Node):
         if not self.answered:
             self.state.set('commanding', f'first command at t = {ns / NS_PER_S:g} s')
         self.answered += 1
+
+    def _in_frame(self, ns: int, theta: float, r: float) -> float:
+        """The encoder angle in whole turns from the reference (``turns``); where the
+        frame moves, the controller starts over: its state held the old frame's error."""
+        local, moved = self.frame.local(theta, r)
+        if moved:
+            self.get_logger().warning(
+                f'the rod is at {theta:.6g} rad, more than {ANGLE_LIMIT:.4g} rad from the '
+                f'reference {r:g} at t = {ns / NS_PER_S:g} s: following it '
+                f'{self.frame.turns:+d} turns over (it reads {local:.6g} rad), starting over '
+                f'({self.frame.moves} times so far)'
+            )
+            self.limited = self._short_dir = self._short_run = 0
+            self.reset()
+        return local
 
     def _hold(self, ns: int) -> None:
         """Between samples: the last output again (a command of ours too, so that its
