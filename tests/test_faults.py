@@ -97,6 +97,10 @@ FAULTS = {
     'stamp 0': joint_state(0, position=[0.31]),
     'stamp 1 s back': joint_state(AT - 1_000_000_000, position=[0.31]),
     'stamp far ahead': joint_state(AT + 3_600_000 * MS, position=[0.31]),
+    # a lone sample from the future: the real one then reads as a (small) jump back
+    'stamp 1 ns ahead': joint_state(AT + 1, position=[0.31]),
+    # and one from the past, 1 ns behind the last real sample
+    'stamp 1 ns back': joint_state(AT - MS - 1, position=[0.31]),
 }
 
 

@@ -10,6 +10,7 @@ from aeropend_msgs_util.streams import (
     GAP,
     HELD,
     NEW_TIMELINE,
+    RETRACT,
     StampTimeline,
     WriterTracker,
 )
@@ -173,3 +174,29 @@ def test_speed_check_refuses_a_jump_and_heals_with_time():
     assert take(40 * MS, 3.0) is None  # 76 rad/s over 37 ms: possible
     with pytest.raises(ValueError):
         StampTimeline(min_tolerance_ns=0)
+
+
+def test_a_lone_early_sample_is_retracted_when_the_stream_comes_behind_it():
+    # (issue 25: stamped 1 ns ahead of the next real sample, it made that one a jump back
+    # the reference's clock corroborated, and the controller started over)
+    tl = StampTimeline()
+    for k in range(5):
+        assert tl.admit(k * MS).verdict == ACCEPT
+    assert tl.admit(5 * MS + 1).verdict == ACCEPT  # nothing can tell it yet
+    back = tl.admit(5 * MS, 'real', clock_ns=5 * MS)
+    assert (back.verdict, back.released, back.retracted) == (
+        RETRACT,
+        [(5 * MS, 'real')],
+        5 * MS + 1,
+    )
+    assert [tl.admit(k * MS).verdict for k in (6, 7)] == [ACCEPT, ACCEPT]
+    assert tl.period == MS
+
+
+def test_a_sample_a_hair_behind_the_newest_is_no_timeline_a_clock_confirms():
+    tl = StampTimeline()
+    for k in range(5):
+        tl.admit(k * MS)
+    assert tl.admit(4 * MS - 1, clock_ns=4 * MS).verdict == HELD  # the clock is near it
+    after = tl.admit(5 * MS, clock_ns=5 * MS)
+    assert (after.verdict, after.refused) == (ACCEPT, 1)

@@ -31,7 +31,7 @@ import time
 from typing import Any, Callable, Optional
 
 from .status import Throttle
-from .streams import DUPLICATE, HELD, NEW_TIMELINE, StampTimeline, Tally, WriterTracker
+from .streams import DUPLICATE, HELD, NEW_TIMELINE, RETRACT, StampTimeline, Tally, WriterTracker
 
 #: arrival lags counted per input [ms], each lag in every bound it is over: from the
 #: motor's watchdog (50 ms: a controller held up longer leaves the motors off) up
@@ -85,6 +85,10 @@ class GuardedInput:
     on_new_timeline : callable, optional
         Called before the first sample of a confirmed new timeline (time went back): the
         node starts over.
+    on_retract : callable, optional
+        ``on_retract(stamp_ns)``: the admitted sample of that stamp was a lone early one
+        (the stream's next sample came behind it, on its grid): the node drops it if it
+        still can (a lockstep controller's pending sample).
     clock_ns : callable, optional
         Times to corroborate a jump with (a list: the newest stamps of streams that follow
         the same clock, or the node's clock), or None.
@@ -110,6 +114,7 @@ class GuardedInput:
         read: Callable[[bytes], tuple[int, Any, Optional[str]]],
         on_sample: Callable[[int, Any], None],
         on_new_timeline: Callable[[int], None] = lambda stamp: None,
+        on_retract: Callable[[int], None] = lambda stamp: None,
         clock_ns: Optional[Callable[[], Optional[int]]] = None,
         ordered: bool = True,
         deadline_s: Optional[float] = None,
@@ -119,6 +124,7 @@ class GuardedInput:
     ) -> None:
         self.node, self.msg_type = node, msg_type
         self.read, self.on_sample, self.on_new_timeline = read, on_sample, on_new_timeline
+        self.on_retract = on_retract
         self.clock_ns, self.ordered = clock_ns, ordered
         self.deadline_ns = None if deadline_s is None else int(deadline_s * 1e9)
         self.timeline = StampTimeline(confirm=confirm)
@@ -241,6 +247,14 @@ class GuardedInput:
                 f'false jump refused: the timeline goes on',
                 admission.refused,
             )
+        if admission.verdict == RETRACT:
+            self.refuse(
+                'stamp out of line',
+                f'sample at {admission.retracted / 1e9:.9g} s was ahead of the stream, whose '
+                f'next sample came behind it at {this[0][0] / 1e9:.9g} s: the stream goes on',
+            )
+            self.admitted -= 1
+            self.on_retract(admission.retracted)
         if admission.verdict == DUPLICATE:
             self.tally.add('duplicate')
             return []

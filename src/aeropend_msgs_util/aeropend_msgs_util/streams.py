@@ -16,7 +16,14 @@ break that, and neither may change a node's state on its own:
   ahead a gap (a realtime plant that skipped time), only if the clock says so too, or if
   ``confirm`` consecutive samples continue it; until then it is held, and an in-line
   sample refuses what was held (:class:`StampTimeline`). "In line" scales with the
-  stream's own rate: at most ``steps`` sample periods ahead.
+  stream's own rate: at most ``steps`` sample periods ahead. A jump back by less than one
+  period is no restart a clock can confirm (a restarted plant goes back further): it is
+  two samples out of order, and the stream wins over a lone one (issue 25: one sample
+  stamped 1 ns ahead of the next real one made the real one a jump back, and the
+  controller started over). Where the sample back is one period after the one before the
+  newest and the newest is not, the newest was the lone early one and is retracted;
+  otherwise only ``confirm`` samples confirm it (one stamped 1 ns behind the newest is
+  refused when the stream goes on).
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ DUPLICATE = 'duplicate'  # the same stamp again
 HELD = 'held'  # out of line: held until it is confirmed or refused
 GAP = 'gap'  # a jump ahead, confirmed: the same timeline goes on
 NEW_TIMELINE = 'new'  # a jump back, confirmed: start over, then take ``released``
+RETRACT = 'retract'  # the newest was a lone early sample: retract it, take ``released``
 
 
 @dataclass
@@ -38,6 +46,7 @@ class Admission:
     verdict: str
     released: list = field(default_factory=list)  # (stamp, payload) to take now, in order
     refused: int = 0  # held samples of a false jump, refused by this sample
+    retracted: Optional[int] = None  # RETRACT: the stamp of the lone early sample
 
 
 _ACCEPTED = Admission(ACCEPT)  # the common case, shared (never modified)
@@ -82,12 +91,14 @@ class StampTimeline:
         self.min_tolerance_ns, self.steps = int(min_tolerance_ns), int(steps)
         self.confirm, self.first_step_ns = int(confirm), int(first_step_ns)
         self.last: Optional[int] = None
+        self.before: Optional[int] = None  # the stamp taken before ``last`` on its timeline
+        self.period_before: Optional[int] = None  # the period before ``last`` came
         self.period: Optional[int] = None
         self.tolerance = self.first_step_ns
         self.held: list[tuple[int, Any]] = []
 
     def reset(self) -> None:
-        self.last = None
+        self.last = self.before = self.period_before = None
         self._set_period(None)
         self.held.clear()
 
@@ -123,7 +134,7 @@ class StampTimeline:
             return _ACCEPTED
         step = stamp - last
         if 0 < step <= self.tolerance:
-            self.last = stamp
+            self.before, self.last, self.period_before = last, stamp, self.period
             if self.period is None or step < self.period:
                 self._set_period(step)
             if not self.held:
@@ -132,21 +143,50 @@ class StampTimeline:
             return Admission(ACCEPT, refused=refused)
         if step == 0:
             return _DUPLICATE
+        if self._lone_early(stamp):
+            refused, self.held = len(self.held), []
+            self.last = stamp  # (``before`` stays: the stream's step from it was this one)
+            self._set_period(self.period_before)
+            return Admission(RETRACT, [(stamp, payload)], refused=refused, retracted=last)
         refused = 0
         # (held samples continue each other by any step ahead up to first_step_ns: the
         # stream's rate may have changed with its timeline, a plant restarted at another)
         if self.held and not 0 < stamp - self.held[-1][0] <= self.first_step_ns:
             refused, self.held = len(self.held), []  # not one jump with this one
         self.held.append((stamp, payload))
-        if len(self.held) >= self.confirm or self._corroborated(stamp, clock_ns):
+        if len(self.held) >= self.confirm or (
+            not self._within_a_period_back(stamp) and self._corroborated(stamp, clock_ns)
+        ):
             return self._release(refused)
         return Admission(HELD, refused=refused)
 
     def recheck(self, clock_ns: int) -> Optional[Admission]:
         """On a jump of the clock: the held jump, if the clock now corroborates it."""
-        if self.held and self._corroborated(self.held[-1][0], clock_ns):
+        if (
+            self.held
+            and not self._within_a_period_back(self.held[0][0])
+            and self._corroborated(self.held[-1][0], clock_ns)
+        ):
             return self._release(0)
         return None
+
+    def _within_a_period_back(self, stamp: int) -> bool:
+        """Behind the newest by less than one period: two samples out of order, no restart
+        a clock can confirm (a restarted plant goes back further); only samples can."""
+        return self.period is not None and 0 < self.last - stamp < self.period
+
+    def _lone_early(self, stamp: int) -> bool:
+        """``stamp``, behind the newest, is the stream's next sample and the newest is not:
+        it lies one period after the sample before the newest, which the newest does
+        not (the stream's grid decides, where its stamps keep one)."""
+        before, period = self.before, self.period_before
+        return (
+            before is not None
+            and period is not None
+            and before < stamp < self.last
+            and stamp - before == period
+            and self.last - before != period
+        )
 
     def _release(self, refused: int) -> Admission:
         released, self.held = self.held, []
@@ -157,6 +197,8 @@ class StampTimeline:
             # stream's rate dropped, its steps are in line again; if it was a gap, the next
             # step shrinks the period back)
             steps.append(released[0][0] - self.last)
+        self.before = released[-2][0] if len(released) > 1 else None
+        self.period_before = None
         self.last = released[-1][0]
         if steps:  # (else the old period: a restarted plant keeps its rate)
             self._set_period(min(steps))

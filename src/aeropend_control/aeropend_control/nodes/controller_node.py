@@ -224,6 +224,7 @@ class ControllerNode(ValidatedParameters, Node):
             read=self._read_encoder,
             on_sample=self._on_encoder,
             on_new_timeline=self._start_over,
+            on_retract=self._retract,
             deadline_s=self.get_parameter('deadline').value if self.realtime else None,
         )
         self.reference_in = GuardedInput(
@@ -344,6 +345,14 @@ class ControllerNode(ValidatedParameters, Node):
             self._drain()
         elif self.state.state == HOLDING:
             self.state.set('commanding', f'references are back at t = {ns / NS_PER_S:g} s')
+
+    def _retract(self, ns: int) -> None:
+        # a lone early encoder sample: unanswered yet (lockstep), it is dropped; answered
+        # (realtime), the next real sample falls within its period and is held over
+        for i, (stamp, _) in enumerate(self.pending):
+            if stamp == ns:
+                del self.pending[i]
+                break
 
     def _new_reference_timeline(self, ns: int) -> None:
         self.references.clear()  # the old timeline's
