@@ -123,11 +123,14 @@ def test_writer_tracker_follows_one_writer_counts_gaps_and_hands_over_after_sile
     assert not w.admit(2, 0.052, writer_count=lambda: 2)
     assert w.admit(54, 0.053)
     # the followed writer dies (SIGKILL: still in the graph for a while); a restarted one
-    # takes over after the hand-over time, with no loss counted for the new numbering
+    # takes over after the hand-over time, once three consecutive samples confirm it,
+    # with no loss counted for the new numbering
     assert not w.admit(1, 0.1, writer_count=lambda: 2)
-    assert w.admit(2, 0.2, writer_count=lambda: 2)
+    assert not w.admit(2, 0.2, writer_count=lambda: 2)
+    assert not w.admit(3, 0.201, writer_count=lambda: 2)
+    assert w.admit(4, 0.202, writer_count=lambda: 2)
     assert w.changes == 1 and w.lost == 3
-    assert w.admit(3, 0.201) and w.admit(None, 0.202)  # no numbers: no judgement
+    assert w.admit(5, 0.203) and w.admit(None, 0.204)  # no numbers: no judgement
 
 
 def test_with_two_writers_only_the_very_next_number_is_the_followed_writers():
@@ -200,3 +203,17 @@ def test_a_sample_a_hair_behind_the_newest_is_no_timeline_a_clock_confirms():
     assert tl.admit(4 * MS - 1, clock_ns=4 * MS).verdict == HELD  # the clock is near it
     after = tl.admit(5 * MS, clock_ns=5 * MS)
     assert (after.verdict, after.refused) == (ACCEPT, 1)
+
+
+def test_a_stranger_does_not_take_over_from_a_slow_writer_that_paused():
+    # (issue 25: a slow lockstep run's writer, 20 samples a second, paused 0.15 s; a
+    # stranger with in-line stamps took over at once and reset hinf)
+    w, two = WriterTracker(handover_s=0.1), lambda: 2
+    assert all(w.admit(s, 0.05 * s) for s in range(1, 40))
+    t = 39 * 0.05 + 0.15
+    assert not any(w.admit(100 + k, t + 0.001 * k, two) for k in range(5))
+    assert w.admit(40, t + 0.01, two) and w.changes == 0  # the real writer goes on
+    # silent for ten of its gaps, the newcomer is taken on its third sample in a row
+    t += 0.8
+    assert [w.admit(200 + k, t + 0.001 * k, two) for k in range(3)] == [False, False, True]
+    assert w.changes == 1

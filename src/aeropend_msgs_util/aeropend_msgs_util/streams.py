@@ -10,7 +10,11 @@ break that, and neither may change a node's state on its own:
   message info): the writer a stream follows numbers its samples 1, 2, 3..., so a sample
   whose number does not continue that count comes from another writer and is refused
   (:class:`WriterTracker`), unless the followed writer has gone silent (it died, and a
-  restarted one takes over: a SIGKILLed writer stays in the graph for seconds).
+  restarted one takes over: a SIGKILLed writer stays in the graph for seconds). Silent
+  means for ``handover_s`` and ten of its own usual gaps (a slow lockstep run's writer
+  pauses longer), and the newcomer takes over once ``confirm`` consecutively numbered
+  samples of it confirm it, as a jump of the stamps is confirmed (issue 25: a stranger
+  with in-line stamps took over after a slow run's writer paused 0.1 s, and reset hinf).
 - **A stamp out of line**: one sample stamped 0, or far ahead. A stamp older than the
   stream's newest is a new timeline (a restarted plant, a looping replay), and one far
   ahead a gap (a realtime plant that skipped time), only if the clock says so too, or if
@@ -214,11 +218,18 @@ class WriterTracker:
         A sample numbered at most this far past the followed writer's last is its (the
         numbers in between were lost: counted in ``lost``).
     handover_s : float
-        After this much silence (wall seconds) of the followed writer, a sample of another
-        writer is taken as its successor (a restarted node).
+        After this much silence (wall seconds) of the followed writer, and ``GAPS`` of its
+        usual gaps between samples, another writer may be its successor (a restarted
+        node) ...
+    confirm : int
+        ... once this many consecutively numbered samples of it have come (while the
+        followed writer is still in the graph; gone, the next writer is taken at once).
     """
 
-    def __init__(self, window: int = 1000, handover_s: float = 0.1) -> None:
+    #: silence of the followed writer, in its own usual gaps, before a hand-over
+    GAPS = 10
+
+    def __init__(self, window: int = 1000, handover_s: float = 0.1, confirm: int = 3) -> None:
         # (with several writers in the graph, only the very next number is the followed
         # writer's: another one may number near it)
         self.window, self.handover_s = int(window), float(handover_s)
@@ -226,6 +237,9 @@ class WriterTracker:
         self.last_s = 0.0
         self.lost = 0
         self.changes = 0  # times the stream took a new writer
+        self.confirm = int(confirm)
+        self.gap_s = 0.0  # the followed writer's usual gap (a moving average) [wall s]
+        self._candidate: Optional[tuple[int, int]] = None  # (its last number, samples seen)
 
     def admit(
         self, seq: Optional[int], now_s: float, writer_count: Callable[[], int] = lambda: 1
@@ -238,12 +252,25 @@ class WriterTracker:
             ahead = seq - self.seq
             if ahead == 1 or (0 < ahead <= self.window and writer_count() <= 1):
                 self.lost += ahead - 1
-            elif now_s - self.last_s <= self.handover_s and writer_count() > 1:
+                self.gap_s += 0.1 * (now_s - self.last_s - self.gap_s)
+                self._candidate = None
+            elif writer_count() > 1 and not self._succeeds(seq, now_s):
                 return False
             else:
                 self.changes += 1
+                self.gap_s, self._candidate = 0.0, None
         self.seq, self.last_s = seq, now_s
         return True
+
+    def _succeeds(self, seq: int, now_s: float) -> bool:
+        """Another writer's sample while the followed one is in the graph: whether it now
+        takes over (the followed one silent long enough, and this the ``confirm``-th
+        consecutively numbered sample of the newcomer)."""
+        silent = now_s - self.last_s > max(self.handover_s, self.GAPS * self.gap_s)
+        last = self._candidate
+        run = last[1] + 1 if last is not None and seq == last[0] + 1 else 1
+        self._candidate = (seq, run) if silent else None
+        return silent and run >= self.confirm
 
 
 class Tally:
