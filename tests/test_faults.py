@@ -214,6 +214,10 @@ class _Motor:
         (joint_state(3 * MS, effort=[1e300]), 'implausible'),
         (joint_state(3 * MS, effort=[-1e300]), 'implausible'),
         (joint_state(3 * MS, ('wrist',), effort=[0.5]), 'implausible'),
+        # names and efforts of different lengths: whose effort is whose is unknown
+        (joint_state(3 * MS, effort=[0.5, 0.5]), 'implausible'),
+        (joint_state(3 * MS, ('pivot', 'wrist'), effort=[0.5]), 'implausible'),
+        (joint_state(3 * MS, ('wrist', 'pivot'), effort=[0.5, 0.5, 0.5]), 'implausible'),
     ],
 )
 def test_a_command_fault_never_drives_the_motor(context, fault, reason):

@@ -215,7 +215,9 @@ def joint_value(data: bytes, joint: str, field: str) -> tuple[int, float | None,
     frame_id, the one joint ``pivot``) is read straight at its offsets (about 1 µs where
     rclpy's deserialization into a message object takes 14), anything else through
     :func:`decode_joint_state`. Bytes that are not a JointState give a reason, never an
-    exception.
+    exception, and so does one whose position, velocity or effort is neither empty nor
+    as long as its names (sensor_msgs/JointState's rule: which value is whose is then
+    unknown; issue 25 saw a motor take such an effort for the pivot's torque).
     """
     try:
         if (
@@ -225,26 +227,30 @@ def joint_value(data: bytes, joint: str, field: str) -> tuple[int, float | None,
             and joint == PIVOT
         ):
             sec, nanosec = _STAMP.unpack_from(data, _HEADER)
-            pos, index = 36, _FIELD_INDEX[field]
+            stamp = sec * 1_000_000_000 + nanosec
+            pos, index, value = 36, _FIELD_INDEX[field], None
             for i in range(3):  # position, velocity, effort, each from a 4-aligned pos
                 count = _U32.unpack_from(data, pos)[0]
                 pos += 4
+                if count > 1:
+                    return stamp, None, f'{JOINT_STATE_ARRAYS[i]} has {count} values for 1 name'
                 if count:
                     pos += (-(pos - _HEADER)) % 8
-                if i == index:
-                    if count < 1:
-                        return (
-                            sec * 1_000_000_000 + nanosec,
-                            None,
-                            f'no {field} for joint {joint!r}',
-                        )
-                    return sec * 1_000_000_000 + nanosec, _F64.unpack_from(data, pos)[0], None
+                    if i == index:
+                        value = _F64.unpack_from(data, pos)[0]
                 pos += 8 * count
                 pos += (-(pos - _HEADER)) % 4
+            if value is None:
+                return stamp, None, f'no {field} for joint {joint!r}'
+            return stamp, value, None
         fields = decode_joint_state(data)
     except (CdrError, struct.error, KeyError) as exc:
         return 0, None, f'not a JointState: {exc}'
     stamp = fields.sec * 1_000_000_000 + fields.nanosec
+    for name in JOINT_STATE_ARRAYS:
+        n = len(getattr(fields, name))
+        if n and n != len(fields.name):
+            return stamp, None, f'{name} has {n} values for {len(fields.name)} names'
     if joint not in fields.name:
         return stamp, None, f'no joint {joint!r} (joints: {fields.name})'
     i = fields.name.index(joint)
