@@ -329,3 +329,25 @@ def test_a_truncated_bag_is_read_with_one_warning(
 def test_replay_of_a_bag_without_the_topic_names_it(tmp_path, ros_domain, source_bag):
     with pytest.raises(ValueError, match='/no/such/topic'):
         replay(source_bag, topics=['/no/such/topic'], log=lambda *_: None)
+
+
+@pytest.mark.parametrize(
+    'setting, said',
+    [
+        ('nosuch=1', 'nosuch: no such parameter of the hinf node'),
+        ('garbage', 'garbage: not NAME=VALUE'),
+        ('=1', 'not NAME=VALUE'),
+        ('rate_hz=-5', 'rate_hz'),
+    ],
+)
+def test_reevaluate_refuses_a_setting_it_cannot_make_in_one_line(
+    tmp_path, ros_domain, source_bag, capfd, setting, said
+):
+    """Issue 25: `--set nosuch=1` and `--set garbage` were ignored (exit 0, the output
+    looking like a re-evaluation with the change); they fail as `rate_hz=-5` does."""
+    args = ['reevaluate', str(source_bag), '--controller', 'hinf', '--out', str(tmp_path)]
+    assert main(args + ['--set', setting]) == 2
+    err = capfd.readouterr().err
+    errors = [line for line in err.splitlines() if line.startswith('aeropend: error:')]
+    assert len(errors) == 1 and said in errors[0] and 'Traceback' not in err, err
+    assert not (tmp_path / 'bag').exists()  # refused before anything ran

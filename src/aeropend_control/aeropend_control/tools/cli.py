@@ -535,8 +535,13 @@ def cmd_reevaluate(args) -> int:
 
     params = {}
     for item in args.set or ():
-        key, _, value = item.partition('=')
-        params[key] = yaml.safe_load(value)
+        key, eq, value = item.partition('=')
+        if not eq or not key.strip():
+            raise ValueError(f'--set {item}: not NAME=VALUE (e.g. --set design=optimal)')
+        try:
+            params[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError as exc:
+            raise ValueError(f'--set {item}: the value is not YAML: {exc}') from None
     from .reevaluate import open_loop_comparison
 
     out = reevaluate(args.bag, args.controller, args.out, rig=args.rig, parameters=params)

@@ -36,6 +36,39 @@ def bag_graph(bag: str | Path) -> tuple[str, dict[str, str]]:
     return encoders[0].rsplit('/', 1)[0], dict(labels)
 
 
+def check_settings(make, parameters: dict, controller: str) -> None:
+    """Raise ValueError, before anything runs, if ``parameters`` name a parameter the node
+    ``make(context)`` builds does not declare (rclpy ignores such an override: a typo
+    re-evaluated the recorded controller as if changed, issue 25), or one it refuses."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        (node,) = make(context)  # (a value the node refuses raises here, named)
+        try:
+            unknown = sorted(k for k in parameters if not node.has_parameter(k))
+            known = sorted(
+                n
+                for n in node.list_parameters([], 0).names
+                if not n.startswith('rig.') and n not in _NOT_SETTINGS
+            )
+        finally:
+            node.destroy_node()
+    finally:
+        context.try_shutdown()
+    if unknown:
+        raise ValueError(
+            f'--set {", ".join(unknown)}: no such parameter of the {controller} node '
+            f'(it has {", ".join(known)} and rig.*)'
+        )
+
+
+#: parameters every node has that are no setting of the controller
+_NOT_SETTINGS = ('use_sim_time', 'start_type_description_service')
+
+
 def reevaluate(
     bag: str | Path,
     controller: str,
@@ -86,6 +119,9 @@ def reevaluate(
                 parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
             )
         ]
+
+    if parameters:
+        check_settings(make, parameters, controller)
 
     topics = [f'{ns}/encoder', f'{ns}/reference'] + clocks
     replay(
