@@ -31,7 +31,7 @@ ros2_ws/install/.built: $(VENV)/.installed $(SOURCES)
 	  summary+ > /dev/null
 	for p in $(PACKAGES); do echo "$(CURDIR)/ros2_ws/install/$$p/lib/python3.11/site-packages"; \
 	  done > $(SITE)/aeropend_workspace.pth
-	printf '#!%s\nimport os, sys\nos.environ.setdefault("AEROPEND_ROOT", "%s")\nfrom aeropend_control.tools.cli import main\nsys.exit(main())\n' \
+	printf '#!%s\nimport os, sys\nos.environ.setdefault("AEROPEND_ROOT", "%s")\nfrom aeropend_control.executables import aeropend\nsys.exit(aeropend())\n' \
 	  "$(CURDIR)/$(PY)" "$(CURDIR)" > $(VENV)/bin/aeropend
 	chmod +x $(VENV)/bin/aeropend
 	touch $@

@@ -137,3 +137,40 @@ def test_an_integer_for_a_double_parameter_is_taken_at_runtime_too(context):
         assert plant.torque_timeout_ns == 1_000_000_000
     finally:
         plant.destroy_node()
+
+
+def _mapped(pid: int, what: str) -> bool:
+    try:
+        with open(f'/proc/{pid}/maps') as maps:
+            return what in maps.read()
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize(
+    'package, name', [('aeropend_control', 'hinf'), ('aeropend_plant', 'motor')]
+)
+def test_ctrl_c_while_a_node_imports_is_one_line_and_exit_0(ros_domain, package, name):
+    """Issue 25: SIGINT while a node was still importing (rclpy, numpy, python-control)
+    gave a KeyboardInterrupt traceback and exit -2. Each round interrupts it once rclpy's
+    extension is loaded (its imports under way, its main() not yet running: the process
+    has logged nothing)."""
+    hit = 0
+    for _ in range(3):
+        p = subprocess.Popen(
+            [str(executable(package, name))],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        deadline = time.monotonic() + 30
+        while not _mapped(p.pid, '_rclpy_pybind11') and p.poll() is None:
+            assert time.monotonic() < deadline, 'rclpy never loaded'
+            time.sleep(0.002)
+        p.send_signal(signal.SIGINT)
+        output, _ = p.communicate(timeout=30)
+        assert p.returncode == 0 and 'Traceback' not in output, output
+        if 'interrupted while starting: stopped' in output:
+            hit += 1
+            assert len(output.strip().splitlines()) == 1, output
+    assert hit, 'never interrupted during the imports: the test did not test it'

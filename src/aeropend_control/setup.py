@@ -22,12 +22,12 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'hinf = aeropend_control.nodes.hinf_node:main',
-            'switched = aeropend_control.nodes.switched_node:main',
-            'selector = aeropend_control.nodes.selector_node:main',
-            'reference = aeropend_control.nodes.reference_node:main',
-            'graph = aeropend_control.nodes.graph_node:main',
-            'aeropend = aeropend_control.tools.cli:main',
+            'hinf = aeropend_control.executables:hinf',
+            'switched = aeropend_control.executables:switched',
+            'selector = aeropend_control.executables:selector',
+            'reference = aeropend_control.executables:reference',
+            'graph = aeropend_control.executables:graph',
+            'aeropend = aeropend_control.executables:aeropend',
         ],
     },
 )

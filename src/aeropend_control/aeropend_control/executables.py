@@ -1,0 +1,11 @@
+"""The executables of this package (see ``aeropend_msgs_util.entry``: Ctrl-C during their
+imports stops them in one line)."""
+
+from aeropend_msgs_util.entry import main_of
+
+hinf = main_of('aeropend_control.nodes.hinf_node')
+switched = main_of('aeropend_control.nodes.switched_node')
+selector = main_of('aeropend_control.nodes.selector_node')
+reference = main_of('aeropend_control.nodes.reference_node')
+graph = main_of('aeropend_control.nodes.graph_node')
+aeropend = main_of('aeropend_control.tools.cli', interrupted=130)
