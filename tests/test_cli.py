@@ -259,3 +259,52 @@ def test_bad_numbers_are_refused_before_running(argv, expected, capsys):
     assert (
         one_error_line(capsys) == f'aeropend: error: {expected} (see `aeropend {argv[0]} --help`)'
     )
+
+
+@pytest.mark.parametrize(
+    'argv, says',
+    [
+        (['sweep', '--duration', '1e9'], 'one run longer than a day is no study'),
+        (['sweep', '--random', '1000000000000'], 'refused beyond a day anyway'),
+        (['sweep', '--random', '100000000'], 'days and'),  # the estimate, up front
+        (['sweep', '--chunk', '0'], 'a batch holds every sample'),
+        (['sweep', '--seed', '-1'], 'non-negative'),
+        (['animate', 'BAG', '--out', 'x.gif', '--fps', '1e9'], 'hundredths of a second'),
+        (['bench', '--duration', '0'], 'measures start-up'),
+        (['replay', 'BAG', '--rate', 'inf'], 'under 1 us apart'),
+        (['design', 'switched', '--theta0', 'nan'], 'one place of the rod'),
+        (['design', 'hinf', '--amplitude', '1e300'], 'no setpoint'),
+    ],
+)
+def test_absurd_numbers_are_refused_in_one_line_with_the_reason(argv, says, capsys):
+    """Issue 25: these hung, printed a remote traceback, or (bench) ran the default."""
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's usage error
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.startswith('aeropend: error:') and says in err, err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_work_beyond_a_day_or_the_memory_is_refused_with_an_estimate():
+    from aeropend_control.tools.limits import TooMuchWork, check_animation, check_sweep
+
+    check_sweep(64 + 16, 20.0, 1e-3, 2000, 2)  # the README's study: minutes
+    check_animation(10.0, 20.0, 4 * 320 * 320)
+    with pytest.raises(TooMuchWork, match=r'about .* days and .* GiB'):
+        check_sweep(64, 1e6, 1e-3, 2000, 2)
+    with pytest.raises(TooMuchWork, match='360001 frames'):  # an hour's bag at 100 fps
+        check_animation(3600.0, 100.0, 4 * 320 * 320)
+
+
+def test_an_unreachable_dask_scheduler_is_one_line_at_once(tmp_path, capsys):
+    import time
+
+    t0 = time.monotonic()
+    argv = ['sweep', '--scheduler', 'tcp://127.0.0.1:1', '--out', str(tmp_path), '--random', '0']
+    assert main(argv + ['--duration', '1']) == 2
+    err = capsys.readouterr().err
+    assert 'cannot reach the Dask scheduler' in err and len(err.strip().splitlines()) == 1, err
+    assert time.monotonic() - t0 < 25  # the client alone waited its 30 s timeout

@@ -32,6 +32,7 @@ from aeropend_plant.drawing import (
 from aeropend_plant.rig import load_rig
 
 from .analysis import load_series, on_encoder_grid
+from .limits import check_animation
 
 
 def _outline(part) -> np.ndarray | None:
@@ -49,7 +50,7 @@ def _outline(part) -> np.ndarray | None:
     return np.array([c - h - n, c + h - n, c + h + n, c - h + n])
 
 
-def frames(bag, fps: float = 20.0):
+def frames(bag, fps: float = 20.0, frame_bytes: int = 4 * 320 * 320):
     """``(drawing, [(t, theta, r, thrusts)...])``: the drawing of the bag's rig and what
     each frame shows."""
     reader = bag if isinstance(bag, BagReader) else BagReader(bag)
@@ -65,6 +66,7 @@ def frames(bag, fps: float = 20.0):
     voltages = series.get('motor_voltages')
     applied = series.get('applied_torque')
     t0, t1 = float(encoder.t[0]), float(encoder.t[-1])
+    check_animation(t1 - t0, fps, frame_bytes)  # (before building what it asks for)
     count = int(math.floor((t1 - t0) * fps)) + 1
     out = []
     for k in range(count):
@@ -99,7 +101,7 @@ def animate(
     if gif.suffix.lower() != '.gif':
         raise ValueError(f'{gif}: the animation is a GIF: give a file name ending in .gif')
     gif.parent.mkdir(parents=True, exist_ok=True)
-    drawing, shown = frames(bag, fps)
+    drawing, shown = frames(bag, fps, frame_bytes=4 * round(size_in * dpi) ** 2)
 
     fig, ax = plt.subplots(figsize=(size_in, size_in), dpi=dpi)
     reach = drawing.reach + 0.1

@@ -45,6 +45,7 @@ from aeropend_msgs_util.bag import BagError, BagReader, os_error_text, reindex
 
 from . import analysis
 from .analysis import _jsonable
+from .limits import check_sweep, ranged
 from .scenario import (
     MODES,
     Live,
@@ -441,6 +442,13 @@ def cmd_sweep(args) -> int:
     from . import sweep
 
     rig = load_rig(args.rig)
+    check_sweep(
+        (0 if args.no_corners else 64) + args.random,
+        args.duration,
+        1e-3,
+        args.chunk,
+        1 if args.scheduler else args.workers,
+    )
     if args.resume and not args.out:
         raise sweep.StudyError('--resume continues the study in --out DIR: give --out')
     study = dict(
@@ -619,7 +627,7 @@ def cmd_bench(args) -> int:
     return module.main(
         (['--quick'] if args.quick else [])
         + (['--json'] if args.json else [])
-        + ([f'--duration={args.duration}'] if args.duration else [])
+        + ([f'--duration={args.duration}'] if args.duration is not None else [])
     )
 
 
@@ -709,7 +717,12 @@ def main(argv=None) -> int:
     p.add_argument('bag')
     p.add_argument('--out', required=True, help='the GIF to write (FILE.gif)')
     p.add_argument(
-        '--fps', type=positive_seconds, default=20.0, help='frames per second of sim time (20)'
+        '--fps',
+        type=ranged(
+            float, 0, 100, "a GIF's frame delay is in hundredths of a second", lo_open=True
+        ),
+        default=20.0,
+        help='frames per second of sim time (20)',
     )
     p.set_defaults(func=cmd_animate)
     p = sub.add_parser(
@@ -735,12 +748,27 @@ def main(argv=None) -> int:
         default='central',
         help='the design --json prints (the table shows all)',
     )
-    p.add_argument('--amplitude', type=float, default=3.141592653589793)
+    p.add_argument(
+        '--amplitude',
+        type=ranged(float, 0, 4 * math.pi, 'a step beyond two turns is no setpoint', lo_open=True),
+        default=3.141592653589793,
+    )
     p.add_argument('--json', action='store_true', help='the design as one JSON line')
-    p.add_argument('--beta', type=float, default=2.0, help='switched: decay rate (Theorem 1)')
-    p.add_argument('--eta', type=float, default=None, help='switched: eta (Theorem 2)')
-    p.add_argument('--eta-x', type=float, default=None, help='switched: eta_x (Theorem 2)')
-    p.add_argument('--theta0', type=float, default=None, help='switched: operating point')
+    p.add_argument(
+        '--beta',
+        type=ranged(float, 1e-6, 1e3, "the switched node's range", lo_open=False),
+        default=2.0,
+        help='switched: decay rate (Theorem 1)',
+    )
+    bound = ranged(float, 0, 1e6, "the switched node's range", lo_open=True)
+    p.add_argument('--eta', type=bound, default=None, help='switched: eta (Theorem 2)')
+    p.add_argument('--eta-x', type=bound, default=None, help='switched: eta_x (Theorem 2)')
+    p.add_argument(
+        '--theta0',
+        type=ranged(float, -math.pi, math.pi, 'an operating point is one place of the rod'),
+        default=None,
+        help='switched: operating point',
+    )
     p.add_argument(
         '--published',
         action='store_true',
@@ -749,25 +777,40 @@ def main(argv=None) -> int:
     p.set_defaults(func=cmd_design)
     p = sub.add_parser('sweep', help='robustness sweep over the parameter box (ROS-free)')
     p.add_argument('--rig', default='yamanaka2024')
-    p.add_argument('--random', type=count, default=16, help='random draws inside the box')
+    p.add_argument(
+        '--random',
+        type=ranged(int, 0, 10**9, 'the work is estimated and refused beyond a day anyway'),
+        default=16,
+        help='random draws inside the box',
+    )
     p.add_argument('--no-corners', action='store_true', help='skip the 64 corners')
     p.add_argument(
-        '--duration', type=positive_seconds, default=20.0, help='seconds of eq. 17 per run'
+        '--duration',
+        type=ranged(float, 0, 86400, 'one run longer than a day is no study', lo_open=True),
+        default=20.0,
+        help='seconds of eq. 17 per run',
     )
-    p.add_argument('--seed', type=int, default=0)
+    p.add_argument(
+        '--seed', type=ranged(int, 0, 2**63 - 1, "numpy's seeds are non-negative"), default=0
+    )
     p.add_argument(
         '--sampling',
         choices=('uniform', 'lhs'),
         default='uniform',
         help='random draws: independent uniform ones, or a Latin hypercube',
     )
-    p.add_argument('--workers', type=positive_count, default=2, help='local processes')
+    p.add_argument(
+        '--workers',
+        type=ranged(int, 1, 256, 'processes beyond the cores only share them'),
+        default=2,
+        help='local processes',
+    )
     p.add_argument(
         '--scheduler', metavar='ADDRESS', help='run the chunks on a Dask cluster (tcp://host:8786)'
     )
     p.add_argument(
         '--chunk',
-        type=positive_count,
+        type=ranged(int, 1, 10**6, 'a batch holds every sample of its cases'),
         default=2000,
         help='cases simulated together, per task (2000)',
     )
@@ -779,10 +822,19 @@ def main(argv=None) -> int:
     p.set_defaults(func=cmd_sweep)
     p = sub.add_parser('replay', help='publish a bag with its recorded timing')
     p.add_argument('bag')
-    p.add_argument('--rate', type=positive_seconds, default=1.0)
+    p.add_argument(
+        '--rate',
+        type=ranged(
+            float, 0, 1000, "beyond 1000 a 1 kHz bag's samples are under 1 us apart", lo_open=True
+        ),
+        default=1.0,
+    )
     p.add_argument('--loop', action='store_true')
     p.add_argument(
-        '--timeout', type=positive_seconds, default=None, help='stop after this long [s]'
+        '--timeout',
+        type=ranged(float, 0, 365 * 86400, 'a year is no timeout', lo_open=True),
+        default=None,
+        help='stop after this long [s]',
     )
     p.add_argument('--topics', nargs='+', help='replay only these topics')
     p.add_argument(
@@ -815,7 +867,11 @@ def main(argv=None) -> int:
     )
     p.add_argument('--quick', action='store_true', help='10 s realtime runs, fewer steps')
     p.add_argument('--json', action='store_true', help='only the final JSON line')
-    p.add_argument('--duration', type=float, help='seconds of each realtime run (60)')
+    p.add_argument(
+        '--duration',
+        type=ranged(float, 1, 3600, 'under a second measures start-up; an hour shows any drift'),
+        help='seconds of each realtime run (60)',
+    )
     p.set_defaults(func=cmd_bench)
     args = parser.parse_args(argv)
     try:

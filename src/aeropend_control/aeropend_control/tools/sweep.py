@@ -33,6 +33,7 @@ from aeropend_plant.rig import Rig, rig_from_params
 from .. import hinf, switched
 from ..reference import EQ17, make_profile
 from ..simulation import batch, simulate
+from .limits import check_reachable
 from .metrics import profile_metrics
 
 UNCERTAIN = ('L1', 'L2', 'm1', 'm2', 'I', 'b')
@@ -413,6 +414,7 @@ def _executor(workers: int, scheduler: str | None):
         try:
             from distributed import Client
 
+            check_reachable(scheduler)  # (refused: at once, where the client waits 30 s)
             client = Client(scheduler, timeout='30s')
         except (OSError, TimeoutError, ValueError) as exc:
             raise StudyError(
