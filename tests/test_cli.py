@@ -308,3 +308,15 @@ def test_an_unreachable_dask_scheduler_is_one_line_at_once(tmp_path, capsys):
     err = capsys.readouterr().err
     assert 'cannot reach the Dask scheduler' in err and len(err.strip().splitlines()) == 1, err
     assert time.monotonic() - t0 < 25  # the client alone waited its 30 s timeout
+
+
+def test_plot_into_a_folder_is_one_line_naming_the_file_to_give(tmp_path, capsys):
+    """Issue 25: `plot --out DIR` quietly wrote DIR.png beside the folder."""
+    bag = step_bag(tmp_path / 'bag', encode=rclpy_joint_state)
+    (tmp_path / 'figs').mkdir()
+    for out in (str(tmp_path / 'figs'), f'{tmp_path}/new/'):
+        assert main(['plot', str(bag), '--out', out]) == 2
+        assert 'is a folder: give the figure file' in one_error_line(capsys)
+    assert not (tmp_path / 'figs.png').exists() and not (tmp_path / 'new.png').exists()
+    assert main(['plot', str(bag), '--out', str(tmp_path / 'f')]) == 0  # a name: f.png
+    assert str(tmp_path / 'f.png') in capsys.readouterr().out

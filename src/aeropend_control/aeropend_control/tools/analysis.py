@@ -605,7 +605,9 @@ def plot_bag(bag: Bag, png: str | Path, title: str = '', warn=None) -> Path:
 
     The folder of ``png`` is created first, so a place that cannot hold it fails (as an
     OSError naming it) before the bag is read. Returns the file written (``.png`` is
-    added to a name without a suffix). What :func:`load_series` left out (another
+    added to a name without a suffix; a folder without one, that exists or is named
+    with a final ``/``, is refused as a ValueError naming the file to give: issue 25
+    found ``--out DIR`` writing ``DIR.png`` beside it). What :func:`load_series` left out (another
     timeline, samples not finite) is not drawn: ``warn(line)`` is called for each, and
     the figure's title says so.
     """
@@ -614,7 +616,10 @@ def plot_bag(bag: Bag, png: str | Path, title: str = '', warn=None) -> Path:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
+    folder = str(png).endswith('/') or Path(png).is_dir()
     png = Path(png)
+    if folder and not png.suffix:
+        raise ValueError(f'{png}: is a folder: give the figure file, e.g. {png / "figure.png"}')
     if not png.suffix:  # matplotlib would add it: return the file that is really written
         png = png.with_name(png.name + '.png')
     png.parent.mkdir(parents=True, exist_ok=True)
