@@ -635,6 +635,18 @@ class BagWriter:
             raise BagError(f'{self.mcap_path}: cannot write: {os_error_reason(exc)}') from None
         self._write_metadata_yaml(info)
 
+    def abandon(self) -> None:
+        """Stop without finishing (a write failed, say on a full disk: finishing would
+        fail too): the file keeps its complete chunks, an unfinished bag that every
+        reader reads as such and ``reindex`` finishes. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._stream.close()
+        except OSError:
+            pass  # (what Python still buffered: the part after the last complete chunk)
+
     def _write_metadata_yaml(self, info: dict, interim: bool = False) -> None:
         """metadata.yaml, replaced atomically: a reader never sees half of it.
 

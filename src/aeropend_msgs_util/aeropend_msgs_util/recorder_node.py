@@ -50,12 +50,12 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from aeropend_msgs_util.bag import BagWriter
+from aeropend_msgs_util.bag import BagError, BagWriter, os_error_text
 from aeropend_msgs_util.inputs import follow_sim_time, with_message_info
 from aeropend_msgs_util.messages import NS_PER_S
 from aeropend_msgs_util.qos import CLOCK_QOS
 from aeropend_msgs_util.spin import node_main
-from aeropend_msgs_util.status import Diagnostics, Throttle
+from aeropend_msgs_util.status import ERROR, OK, Diagnostics, Throttle
 from aeropend_msgs_util.topic_selection import TopicSelection, import_message, sanitize_overrides
 
 DISCOVERY_PERIOD_S = 0.2
@@ -114,6 +114,9 @@ class Recorder(Node):
         self._subs: dict = {}
         self._types: dict[str, str] = {}
         self._message_count = 0
+        self.failed = False  # a write failed (a full disk): the executable exits non-zero
+        self.write_error: Optional[str] = None
+        self.dropped = 0  # messages not written since
         self._sequences: dict[str, int] = {}  # topic -> last publication sequence number
         self._several_writers: set[str] = set()  # topics whose losses cannot be counted
         self.lost: dict[str, int] = {}  # topic -> messages known lost
@@ -173,6 +176,7 @@ class Recorder(Node):
             self,
             lambda: {
                 'messages': self._message_count,
+                **({'not written (write failed)': self.dropped} if self.failed else {}),
                 'topics': len(self._types),
                 **{f'{t} lost': n for t, n in sorted(self.lost.items())},
                 **{
@@ -180,6 +184,8 @@ class Recorder(Node):
                     for t, n in sorted(self.before_match.items())
                 },
             },
+            level=lambda: ERROR if self.failed else OK,
+            message=lambda: self.write_error or '',
         )
         self.get_logger().info(f'recording {self.topics} to {self._bag.mcap_path}')
 
@@ -213,7 +219,10 @@ class Recorder(Node):
                     self._metadata_written = now
                     for topic, n in self.lost.items():
                         self._bag.set_lost(topic, n)
-                self._bag.flush(metadata=metadata)
+                try:
+                    self._bag.flush(metadata=metadata)
+                except (OSError, BagError) as exc:
+                    self._stop_writing(exc)
 
     def finish(self, executor) -> None:
         """After a stop signal: take what is still queued, then close the bag."""
@@ -366,6 +375,7 @@ class Recorder(Node):
         received = info.get('received_timestamp') or time.time_ns()
         with self._lock:
             if self._bag is None:
+                self.dropped += self.failed
                 return
             if not self.sim_time:
                 self._write(topic, data, received)
@@ -395,8 +405,29 @@ class Recorder(Node):
             self._early.clear()
 
     def _write(self, topic: str, data: bytes, log_time: int) -> None:
-        self._bag.write(topic, data, log_time)
-        self._message_count += 1
+        if self._bag is not None:
+            try:
+                self._bag.write(topic, data, log_time)
+            except (OSError, BagError) as exc:
+                self._stop_writing(exc)
+            else:
+                self._message_count += 1
+                return
+        self.dropped += 1
+
+    def _stop_writing(self, exc: Exception) -> None:
+        """A write failed (ENOSPC: a full disk; issue 25 saw a traceback and a graph
+        running on unrecorded): keep what the bag has, say so once, ERROR on diagnostics,
+        and stop the executable non-zero so a scenario run fails. (The lock is held.)"""
+        bag, self._bag = self._bag, None
+        bag.abandon()
+        reason = str(exc) if isinstance(exc, BagError) else os_error_text(exc)
+        self.failed, self.write_error = True, f'recording stopped: {reason}'
+        self.get_logger().error(
+            f'{reason}: recording stopped; {bag.path} keeps the {bag.message_count} '
+            f'messages up to its last complete chunk (read it as it is, or finish it with '
+            f'`aeropend reindex`)'
+        )
 
 
 def _clock_ns(data: bytes) -> int:

@@ -194,6 +194,8 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '
                 nodes[0].context if nodes else rclpy.get_default_context(),
                 should_stop=lambda: (
                     signals.stopped.is_set()
+                    # (a node that failed for good, e.g. a recorder on a full disk)
+                    or any(getattr(n, 'failed', False) for n in nodes)
                     or (bool(finishing) and all(getattr(n, 'finished', False) for n in finishing))
                 ),
             )
