@@ -256,9 +256,9 @@ def test_bad_numbers_are_refused_before_running(argv, expected, capsys):
     with pytest.raises(SystemExit) as info:
         main(argv)
     assert info.value.code == 2
-    assert (
-        one_error_line(capsys) == f'aeropend: error: {expected} (see `aeropend {argv[0]} --help`)'
-    )
+    line = one_error_line(capsys)  # (then the range's upper bound and its reason: issue 25)
+    assert line.startswith(f'aeropend: error: {expected}'), line
+    assert line.endswith(f'(see `aeropend {argv[0]} --help`)'), line
 
 
 @pytest.mark.parametrize(
