@@ -465,16 +465,27 @@ def four_block_norm(
     return float(control.linfnorm(t, tol=1e-10)[0])
 
 
-def loop_figures(design: HinfDesign, J: float, b: float) -> dict:
-    """Margins and sensitivities of the loop L = Gn K on the true Gn (eq. 2.4).
+def loop_figures(design: HinfDesign, J: float, b: float, k_g: float | None = None) -> dict:
+    """Margins and sensitivities of the loop L = Gn K on the true Gn (eq. 2.4): every
+    frequency-domain row of issue 21's table (:mod:`aeropend_control.margins` says how each
+    is computed and why).
 
     ``gain_margin_db``: the smallest gain change (in dB, either way: a loop with two
-    integrators also goes unstable if its gain drops) that destabilizes; ``phase_margin_deg``
-    at the crossover ``crossover_rad_s``; ``S_inf`` = ||S||inf, ``KS_inf`` = ||K S||inf;
-    ``K0`` = K(0) [N m/rad] and ``GS0`` = |G S(j0)| = 1/|K(0)| [rad per N m], the steady
-    angle error per newton metre of constant input disturbance (0 for a K with a pole at 0).
+    integrators also goes unstable if its gain drops) that destabilizes, as
+    ``control.margin`` reports it; ``gain_margin_up_db`` / ``gain_margin_down_db``: the
+    stable range's bounds above and below (None: no gain that way destabilizes);
+    ``phase_margin_deg`` at the crossover ``crossover_rad_s``; ``disk_margin`` α (skew 0)
+    with its ``disk_gain_margin_db`` (±) and ``disk_phase_margin_deg`` (±);
+    ``delay_margin_s``; ``S_inf``, ``T_inf``, ``KS_inf`` [N m/rad]: ||S||inf, ||T||inf,
+    ||K S||inf (slycot ab13dd); ``K0`` = K(0) [N m/rad] and ``GS0`` = |G S(j0)| =
+    1/|K(0)| [rad per N m], the steady angle error per newton metre of constant input
+    disturbance (0 for a K with a pole at 0); with ``k_g`` given, ``kg_error_stable``: the
+    largest relative error of the plant's gravity term above ``k_g`` (a negative stiffness
+    at θ = π) that keeps the loop stable, up to 1.
     """
     import control
+
+    from . import margins
 
     g = control.ss(nominal_plant(J, b))
     k = design.ss()
@@ -484,15 +495,29 @@ def loop_figures(design: HinfDesign, J: float, b: float) -> dict:
         raise ValueError(f'design {design.name!r} does not stabilize the loop')
     gm, pm, _wg, wc = control.margin(loop)
     k0 = complex(k(0.0)).real if np.all(np.abs(np.linalg.eigvals(k.A)) > 0) else math.inf
-    return {
+    up, down = margins.gain_margins(g, k)
+    alpha, disk_gm, disk_pm = margins.disk_margin(s)
+    figures = {
         'gain_margin_db': float(20.0 * np.log10(gm)) if np.isfinite(gm) else math.inf,
+        'gain_margin_up_db': up,
+        'gain_margin_down_db': down,
         'phase_margin_deg': float(pm),
         'crossover_rad_s': float(wc),
+        'disk_margin': alpha,
+        'disk_gain_margin_db': disk_gm,
+        'disk_phase_margin_deg': disk_pm,
+        'delay_margin_s': margins.delay_margin(loop),
         'S_inf': float(control.linfnorm(s, tol=1e-10)[0]),
+        'T_inf': margins.peak(control.feedback(loop, 1)),
         'KS_inf': float(control.linfnorm(control.feedback(k, g), tol=1e-10)[0]),
         'K0': abs(k0),
         'GS0': 0.0 if math.isinf(k0) else 1.0 / abs(k0),
     }
+    if k_g is not None:
+        figures['kg_error_stable'] = margins.largest_stable_gravity_error(
+            k, J, b, _positive('k_g', k_g)
+        )
+    return figures
 
 
 # --------------------------------------------------------------------------- discrete

@@ -43,6 +43,7 @@ from rclpy.exceptions import ParameterException
 
 from aeropend_msgs_util.bag import BagError, BagReader, os_error_text, reindex
 
+from ..hinf import DESIGN_NAMES as DESIGN_CHOICES
 from . import analysis
 from .analysis import _jsonable
 from .scenario import (
@@ -358,7 +359,7 @@ def cmd_design(args) -> int:
                 step_peak=step['peak'],
                 step_overshoot_percent=step['overshoot_percent'],
                 step_u_peak=step['u_peak'],
-                **hinf.loop_figures(d, rig.J, rig.b),
+                **hinf.loop_figures(d, rig.J, rig.b, rig.k_g),
             )
         )
     if args.json:
@@ -726,7 +727,7 @@ def main(argv=None) -> int:
     )
     p.add_argument(
         '--design',
-        choices=('published', 'central', 'optimal', 'integral'),
+        choices=DESIGN_CHOICES,
         default='central',
         help='the design --json prints (the table shows all)',
     )
