@@ -69,7 +69,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -96,11 +96,17 @@ __all__ = [
     'four_block_norm',
     'loop_figures',
     'DESIGN_NAMES',
+    'PREFILTER_KINDS',
+    'with_prefilter',
     'SYNTHESIS_METHODS',
     'DISCRETIZATION_METHODS',
 ]
 
-DESIGN_NAMES = ('published', 'central', 'optimal', 'integral')
+DESIGN_NAMES = ('published', 'central', 'optimal', 'integral', 'robust')
+#: a design's reference prefilter: its own ('design'), the reference model F = T_d / T
+#: ('model', :func:`aeropend_control.robust.reference_model_prefilter`), the integral
+#: design's zero-cancelling one ('zeros'), or none
+PREFILTER_KINDS = ('design', 'model', 'zeros', 'none')
 #: integral design: weight of the input disturbance against the reference [N m per rad]:
 #: a fifth of a newton metre (22 % of k_g) weighs as much as a radian of reference (0.1:
 #: 10 s to settle within 1 mrad under the gravity mismatch; 0.3: 3° less phase margin)
@@ -420,21 +426,53 @@ def integral_design(
     return HinfDesign('integral', ak, bk, ck, dk, gamma, _zero_prefilter(k, crossover))
 
 
-def design(name: str, J: float, b: float) -> HinfDesign:
+def design(name: str, J: float, b: float, prefilter: str = 'design') -> HinfDesign:
     """Named design: 'published' (eq. 3.18; J, b only validated), 'central'
     (sb10fd at gamma = 1, eps = 1e-4), 'optimal' (sb10fd at (1 + OPTIMAL_GAMMA_RTOL)
-    gamma_opt from hinfsyn, eps = 1e-4) or 'integral' (:func:`integral_design`)."""
+    gamma_opt from hinfsyn, eps = 1e-4), 'integral' (:func:`integral_design`) or 'robust'
+    (:func:`aeropend_control.robust.robust_design`, issue 21), with the reference
+    ``prefilter`` of :func:`with_prefilter`."""
     if name not in DESIGN_NAMES:
         raise ValueError(f'unknown design {name!r}; expected one of {DESIGN_NAMES}')
     _positive('J', J)
     _positive('b', b)
     if name == 'published':
-        return published_design()
-    if name == 'central':
-        return synthesize(J, b, 'central', gamma=1.0)
-    if name == 'integral':
-        return integral_design(J, b)
-    return synthesize(J, b, 'optimal')
+        result = published_design()
+    elif name == 'central':
+        result = synthesize(J, b, 'central', gamma=1.0)
+    elif name == 'integral':
+        result = integral_design(J, b)
+    elif name == 'robust':
+        # (imported here: robust builds on this module's HinfDesign and plant)
+        from .robust import robust_design
+
+        result = robust_design(J, b)
+    else:
+        result = synthesize(J, b, 'optimal')
+    return with_prefilter(result, prefilter, J, b)
+
+
+def with_prefilter(design: HinfDesign, kind: str, J: float, b: float) -> HinfDesign:
+    """``design`` with the reference prefilter ``kind`` of :data:`PREFILTER_KINDS`: 'design'
+    leaves it as it is, 'none' removes it, 'zeros' is :func:`integral_design`'s (K's slow
+    zeros as poles; none if K has none below the crossover), 'model' the reference model
+    F = T_d / T (issue 21). Raises ValueError for an unknown kind or a reference model the
+    design cannot take (K not minimum phase)."""
+    if kind not in PREFILTER_KINDS:
+        raise ValueError(f'unknown prefilter {kind!r}; expected one of {PREFILTER_KINDS}')
+    if kind == 'design':
+        return design
+    if kind == 'none':
+        return replace(design, prefilter=None)
+    if kind == 'zeros':
+        import control
+
+        k = design.ss()
+        crossover = float(control.margin(control.ss(nominal_plant(J, b)) * k)[3])
+        return replace(design, prefilter=_zero_prefilter(k, crossover))
+    from .robust import reference_model_prefilter
+
+    return replace(design, prefilter=reference_model_prefilter(design, J, b))
 
 
 def mixed_sensitivity_norm(design: HinfDesign, J: float, b: float) -> float:
@@ -506,7 +544,7 @@ def loop_figures(design: HinfDesign, J: float, b: float, k_g: float | None = Non
         'disk_margin': alpha,
         'disk_gain_margin_db': disk_gm,
         'disk_phase_margin_deg': disk_pm,
-        'delay_margin_s': margins.delay_margin(loop),
+        'delay_margin_s': float(margins.delay_margin(loop)),
         'S_inf': float(control.linfnorm(s, tol=1e-10)[0]),
         'T_inf': margins.peak(control.feedback(loop, 1)),
         'KS_inf': float(control.linfnorm(control.feedback(k, g), tol=1e-10)[0]),

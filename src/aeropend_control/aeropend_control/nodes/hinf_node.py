@@ -45,8 +45,9 @@ class HinfNode(ControllerNode):
                     'design',
                     'published',
                     'H-infinity controller: published (eq. 3.18), '
-                    'central (synthesized, gamma = 1), optimal (just above gamma_opt) or integral '
-                    '(integral action, reference prefilter)',
+                    'central (synthesized, gamma = 1), optimal (just above gamma_opt), integral '
+                    '(integral action, reference prefilter) or robust (issue 21: PIDF tuned on '
+                    'the H-infinity norms and margins, reference model)',
                     choices=hinf.DESIGN_NAMES,
                     read_only=True,
                 ),
@@ -57,10 +58,18 @@ class HinfNode(ControllerNode):
                     choices=('tustin', 'zoh'),
                     read_only=True,
                 ),
+                Spec(
+                    'prefilter',
+                    'design',
+                    "reference prefilter: the design's own, model (F = T_d / T, T_d 4th "
+                    "order), zeros (cancels K's slow zeros) or none",
+                    choices=hinf.PREFILTER_KINDS,
+                    read_only=True,
+                ),
                 Spec('feedback_linearization', True, 'add k_g sin(theta) to the output (eq. 2.2)'),
             ]
         )
-        self.design = hinf.design(p['design'], self.rig.J, self.rig.b)
+        self.design = hinf.design(p['design'], self.rig.J, self.rig.b, p['prefilter'])
         self.controller = hinf.FeedbackLinearizedHinf(
             self.design,
             self.rig.k_g if p['feedback_linearization'] else 0.0,
