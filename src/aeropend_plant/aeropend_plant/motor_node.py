@@ -8,6 +8,10 @@ of sim time plus one clock period (or none has come yet by then), both motors ar
 switched off and zero torque is published for that tick, so a dead controller leaves the
 rod unpowered and a lockstep plant keeps stepping. Tripping and clearing are logged once.
 
+Outage (``outage``: [start, end] of sim time, empty by default): for commands stamped in
+[start, end) both motors are off and the rod gets nothing, as when a supply drops out; the
+``applied_torque`` says so, so a controller's anti-windup sees the shortfall (issue 21).
+
 Commands are admitted from one writer (a second publisher on ``torque_command`` is
 refused and said, until the first has been silent for ``WRITER_HANDOVER_S``: a restarted
 controller takes over), for joint ``pivot``, finite and within ten times what the motors
@@ -60,6 +64,12 @@ class MotorNode(ValidatedParameters, Node):
                     '[left, right] (a gain error the controllers do not know of)',
                 ),
                 Spec(
+                    'outage',
+                    [0.0, 0.0],
+                    '[start, end] sim seconds in which both motors are off whatever the '
+                    'command (a supply outage; start = end: none)',
+                ),
+                Spec(
                     'watchdog_timeout',
                     0.05,
                     'sim seconds without a command before the motors are switched off',
@@ -74,6 +84,7 @@ class MotorNode(ValidatedParameters, Node):
         self.tripped = False
         self.commands = 0
         self.trips = 0
+        self.outage_samples = 0
         self.applied_pub = self.create_publisher(JointState, 'applied_torque', CONTROL_QOS)
         self._applied_msg = JointSample(field='effort')
         self.voltage_pub = None
@@ -117,6 +128,7 @@ class MotorNode(ValidatedParameters, Node):
             lambda: {
                 'commands': self.commands,
                 'watchdog trips': self.trips,
+                'outage samples': self.outage_samples,
                 **self.command_in.counters(),
                 **self.clock_in.counters(),
             },
@@ -128,6 +140,7 @@ class MotorNode(ValidatedParameters, Node):
         self.allocator = self._make_allocator(p)
         self.watchdog_ns = seconds_to_ns(p['watchdog_timeout'])
         self.torque_limit = plausible_torque_limit(self.rig, p['v_max'])
+        self.outage_ns = tuple(seconds_to_ns(t) for t in p['outage'])
 
     def _make_allocator(self, p) -> MotorAllocator:
         return MotorAllocator(
@@ -142,6 +155,9 @@ class MotorNode(ValidatedParameters, Node):
         )
 
     def validate(self, values):
+        outage = list(values['outage'])
+        if len(outage) != 2 or not 0.0 <= outage[0] <= outage[1] < 1e9:
+            return f'outage must be [start, end] with 0 <= start <= end, got {outage}'
         try:
             self._make_allocator(values)
         except ValueError as exc:
@@ -169,6 +185,13 @@ class MotorNode(ValidatedParameters, Node):
             )
         elif self.commands == 1:
             self.state.set('commanding')
+        start, end = self.outage_ns
+        if start <= ns < end:
+            self.outage_samples += 1
+            if self.outage_samples == 1:
+                self.get_logger().info(f'outage: motors off from t = {ns / NS_PER_S:g} s')
+            self._publish(ns, self.allocator.off())
+            return
         self._publish(ns, self.allocator.allocate(tau))
 
     def _on_tick(self, now: int, _value) -> None:
