@@ -142,3 +142,14 @@ def test_norms_against_a_dense_grid(figures, name):
     # the balanced disk's gain and phase follow from α
     a = got['disk_margin']
     assert got['disk_phase_margin_deg'] == pytest.approx(math.degrees(2 * math.atan(a / 2)))
+
+
+def test_motor_lag_costs_the_integral_design_ten_degrees():
+    # issue 21: with a 50 ms propeller lag the integral design's PM falls to about 20°;
+    # off (the default) nothing changes
+    d = hinf.design('integral', J, B)
+    lagged = hinf.loop_figures(d, J, B, KG, motor_lag=0.05)
+    assert lagged['phase_margin_deg'] == pytest.approx(19.6, abs=0.1)
+    assert hinf.loop_figures(d, J, B, motor_lag=0.0) == hinf.loop_figures(d, J, B)
+    with pytest.raises(ValueError, match='motor_lag'):
+        hinf.loop_figures(d, J, B, motor_lag=-1.0)

@@ -503,7 +503,9 @@ def four_block_norm(
     return float(control.linfnorm(t, tol=1e-10)[0])
 
 
-def loop_figures(design: HinfDesign, J: float, b: float, k_g: float | None = None) -> dict:
+def loop_figures(
+    design: HinfDesign, J: float, b: float, k_g: float | None = None, motor_lag: float = 0.0
+) -> dict:
     """Margins and sensitivities of the loop L = Gn K on the true Gn (eq. 2.4): every
     frequency-domain row of issue 21's table (:mod:`aeropend_control.margins` says how each
     is computed and why).
@@ -519,13 +521,17 @@ def loop_figures(design: HinfDesign, J: float, b: float, k_g: float | None = Non
     1/|K(0)| [rad per N m], the steady angle error per newton metre of constant input
     disturbance (0 for a K with a pole at 0); with ``k_g`` given, ``kg_error_stable``: the
     largest relative error of the plant's gravity term above ``k_g`` (a negative stiffness
-    at θ = π) that keeps the loop stable, up to 1.
+    at θ = π) that keeps the loop stable, up to 1. ``motor_lag`` [s] > 0: the thrust follows
+    the command through 1/(motor_lag s + 1) (a propeller's spin-up, issue 21), in every
+    figure; 0 (default): the paper's instantaneous thrust.
     """
     import control
 
     from . import margins
 
     g = control.ss(nominal_plant(J, b))
+    if _non_negative('motor_lag', motor_lag) > 0.0:
+        g = g * control.ss(control.tf([1.0], [motor_lag, 1.0]))
     k = design.ss()
     loop = g * k
     s = control.feedback(control.ss([], [], [], [[1.0]]), loop)
@@ -553,7 +559,7 @@ def loop_figures(design: HinfDesign, J: float, b: float, k_g: float | None = Non
     }
     if k_g is not None:
         figures['kg_error_stable'] = margins.largest_stable_gravity_error(
-            k, J, b, _positive('k_g', k_g)
+            k, J, b, _positive('k_g', k_g), motor_lag=motor_lag
         )
     return figures
 

@@ -116,16 +116,19 @@ def largest_stable_gravity_error(
     b: float,
     k_g: float,
     *,
+    motor_lag: float = 0.0,
     limit: float = 1.0,
     step: float = 0.0025,
     tol: float = 1e-6,
 ) -> float:
     """The largest δ ≤ ``limit`` such that the loop of K with G_δ = 1/(J s² + b s − δ k_g)
     is stable for every error in [0, δ] (plant gravity above the model's by δ, linearized at
-    θ = π): a scan by ``step``, then bisection to ``tol``. 0 if the nominal loop is unstable."""
+    θ = π), the thrust through 1/(motor_lag s + 1) if motor_lag > 0: a scan by ``step``, then
+    bisection to ``tol``. 0 if the nominal loop is unstable."""
+    lag = control.tf([1.0], [motor_lag, 1.0]) if motor_lag > 0.0 else 1.0
 
     def stable(delta: float) -> bool:
-        g = control.ss(control.tf([1.0], [J, b, -delta * k_g]))
+        g = control.ss(control.tf([1.0], [J, b, -delta * k_g]) * lag)
         return closed_loop_stable(g, k)
 
     if not stable(0.0):
