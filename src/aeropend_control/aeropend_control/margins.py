@@ -104,7 +104,7 @@ def delay_margin(loop: control.StateSpace) -> float:
     _gm, pm, _sm, _wpc, wgc, _wms = control.stability_margins(loop, returnall=True)
     pairs = [
         (math.radians(p % 360.0), w)
-        for p, w in zip(np.atleast_1d(pm), np.atleast_1d(wgc))
+        for p, w in zip(np.atleast_1d(pm), np.atleast_1d(wgc), strict=True)
         if np.isfinite(p) and w > 0
     ]
     return min((p / w for p, w in pairs), default=math.inf)
