@@ -137,3 +137,21 @@ def test_pidf_rejects_bad_gains():
     for bad in ((0.0, 1.0, 1.0, 1.0), (1.0, -1.0, 1.0, 1.0), (1.0, 1.0, 1.0, math.nan)):
         with pytest.raises(ValueError, match='PIDF'):
             robust.pidf(*bad)
+
+
+def test_design_hinf_json_prints_the_robust_rows_as_strict_json(capsys):
+    import json
+
+    from aeropend_control.tools.cli import main
+
+    assert main(['design', 'hinf', '--json', '--design', 'robust']) == 0
+
+    def reject(name):
+        raise ValueError(f'not strict JSON: {name}')
+
+    row = json.loads(capsys.readouterr().out, parse_constant=reject)
+    assert row['design'] == 'robust' and row['K0'] is None and row['GS0'] == 0.0
+    assert row['gain_margin_up_db'] is None
+    assert row['phase_margin_deg'] == pytest.approx(50.56, abs=0.01)
+    assert row['kg_error_stable'] == pytest.approx(0.2075, abs=5e-4)
+    assert row['prefilter'] is not None

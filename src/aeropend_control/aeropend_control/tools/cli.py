@@ -364,7 +364,7 @@ def cmd_design(args) -> int:
         )
     if args.json:
         (row,) = [r for r in rows if r['design'] == args.design]
-        print(json.dumps(dict(rig=rig.name, **row)))
+        print(json.dumps(_jsonable(dict(rig=rig.name, **row))))  # K0 of an integrator: null
         return 0
     print(
         f'H-infinity designs for {rig.name} (W1, W2 of eq. 3.16; norm = '
