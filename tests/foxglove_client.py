@@ -32,6 +32,8 @@ class Session:
     messages: dict[str, list[tuple[int, bytes]]] = field(default_factory=dict)  # topic ->
     statuses: list[dict] = field(default_factory=list)
     subscribed: set[str] = field(default_factory=set)  # topics asked for
+    parameter_values: list[dict] = field(default_factory=list)  # parameterValues answers
+    graph_updates: list[dict] = field(default_factory=list)  # connectionGraphUpdate
     closed_by_server: bool = False
 
     def channel(self, topic: str) -> dict:
@@ -40,7 +42,14 @@ class Session:
 
 
 async def _session(
-    url: str, topics: set[str] | None, out: Session, stop: threading.Event, connect_timeout: float
+    url: str,
+    topics: set[str] | None,
+    out: Session,
+    stop: threading.Event,
+    connect_timeout: float,
+    outbox: 'asyncio.Queue | None' = None,
+    started: 'threading.Event | None' = None,
+    holder: dict | None = None,
 ) -> None:
     deadline = time.monotonic() + connect_timeout
     while True:
@@ -52,11 +61,22 @@ async def _session(
                 raise
             await asyncio.sleep(0.05)
     subscribed: dict[int, str] = {}
+    if holder is not None:
+        holder['loop'] = asyncio.get_running_loop()
+        holder['outbox'] = outbox = asyncio.Queue()
+    if started is not None:
+        started.set()
     async with ws:
         out.subprotocol = ws.subprotocol
         while not stop.is_set():
+            while outbox is not None and not outbox.empty():
+                item = outbox.get_nowait()
+                await ws.send(item if isinstance(item, bytes) else json.dumps(item))
+            if holder is not None and holder.get('paused'):
+                await asyncio.sleep(0.01)  # not reading: the server's queue for us fills
+                continue
             try:
-                frame = await asyncio.wait_for(ws.recv(), timeout=0.1)
+                frame = await asyncio.wait_for(ws.recv(), timeout=0.05)
             except asyncio.TimeoutError:
                 continue
             except websockets.ConnectionClosed:
@@ -76,6 +96,10 @@ async def _session(
                     if wanted:
                         await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': wanted}))
                         out.subscribed.update(subscribed[w['id']] for w in wanted)
+                elif doc['op'] == 'parameterValues':
+                    out.parameter_values.append(doc)
+                elif doc['op'] == 'connectionGraphUpdate':
+                    out.graph_updates.append(doc)
                 elif doc['op'] == 'status':
                     out.statuses.append(doc)
                     # foxglove-sdk 0.30.3 sends an advertisement before it records the
@@ -108,6 +132,8 @@ class Client:
         self.session = Session()
         self.error: BaseException | None = None
         self._stop = threading.Event()
+        self._started = threading.Event()
+        self._holder: dict = {}
 
         def main() -> None:
             try:
@@ -118,6 +144,8 @@ class Client:
                         self.session,
                         self._stop,
                         connect_timeout,
+                        started=self._started,
+                        holder=self._holder,
                     )
                 )
             except BaseException as exc:  # said by wait()/close()
@@ -125,6 +153,20 @@ class Client:
 
         self._thread = threading.Thread(target=main, daemon=True)
         self._thread.start()
+
+    def send(self, item) -> None:
+        """Send a JSON op (a dict) or a binary frame (bytes), once connected."""
+        if not self._started.wait(60.0):
+            raise TimeoutError('not connected')
+        self._holder['loop'].call_soon_threadsafe(self._holder['outbox'].put_nowait, item)
+
+    def publish(self, channel_id: int, payload: bytes) -> None:
+        """A client message on a channel this client advertised (opcode 1)."""
+        self.send(bytes([MESSAGE_DATA]) + struct.pack('<I', channel_id) + payload)
+
+    def pause(self, paused: bool = True) -> None:
+        """Stop (or resume) reading frames: what a slow or frozen client does."""
+        self._holder['paused'] = paused
 
     def wait(self, condition, timeout: float = 60.0) -> bool:
         deadline = time.monotonic() + timeout

@@ -27,8 +27,16 @@ slowly (the SDK does not say how many: those drops are not counted); messages th
 reached the bridge (a gap in a writer's sequence numbers) are
 counted per topic on ``diagnostics`` and said in the log.
 
+As foxglove_bridge does, the server also offers the graph's *parameters* (get and set
+every node's, through its own parameter services: :mod:`.foxglove_params`), the
+*connection graph* (:mod:`.foxglove_graph`) and, only with ``client_publish`` true,
+*client publishing* on the topics of ``publish_topics`` (default ``reference``) and no
+other (:mod:`.foxglove_publish`). What the bridge refuses a client is said to the clients
+in a status message, and counted on ``diagnostics``.
+
 Parameters: ``host`` (default 127.0.0.1: this host only), ``port`` (8765; 0 takes any
-free port and logs it), ``backlog``, ``topics``.
+free port and logs it), ``backlog``, ``topics``, ``client_publish`` (false),
+``publish_topics`` (['reference']).
 """
 
 from __future__ import annotations
@@ -38,13 +46,16 @@ import time
 from typing import Optional
 
 import foxglove
-from foxglove.websocket import Capability
+from foxglove.websocket import Capability, StatusLevel
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .bag import message_definition
 from .cdr import CdrError, decode_clock
+from .foxglove_graph import connection_graph, graph_nodes, graph_picture
+from .foxglove_params import GraphParameters
+from .foxglove_publish import ClientPublishing
 from .inputs import follow_sim_time, with_message_info
 from .params import ParameterError, Spec, ValidatedParameters
 from .spin import node_main
@@ -57,6 +68,8 @@ DISCOVERY_PERIOD_S = 0.2
 DEPTH = 100
 #: sim-time nanoseconds between the time broadcasts to clients (not on every 1 ms tick)
 TIME_PERIOD_NS = 20_000_000
+#: discovery periods between connection-graph updates, while a client watches it
+GRAPH_EVERY = 5
 
 
 def _qos(offers) -> QoSProfile:
@@ -73,11 +86,39 @@ def _qos(offers) -> QoSProfile:
 
 class _Subscriptions:
     """The SDK's server listener: which client is subscribed to which channel (called from
-    the server's threads, read from the node's: under a lock)."""
+    the server's threads, read from the node's: under a lock); parameters and client
+    messages go to ``parameters`` and ``publishing`` (set once the node has them)."""
 
     def __init__(self) -> None:
         self._pairs: set[tuple[int, int]] = set()
         self._lock = threading.Lock()
+        self.parameters: Optional[GraphParameters] = None
+        self.publishing: Optional[ClientPublishing] = None
+        self.graph_watched = False
+
+    def on_get_parameters(self, client, param_names, request_id=None):
+        return self.parameters.get(list(param_names)) if self.parameters else []
+
+    def on_set_parameters(self, client, parameters, request_id=None):
+        return self.parameters.set(list(parameters)) if self.parameters else []
+
+    def on_client_advertise(self, client, channel) -> None:
+        if self.publishing is not None:
+            self.publishing.on_client_advertise(client, channel)
+
+    def on_client_unadvertise(self, client, client_channel_id) -> None:
+        if self.publishing is not None:
+            self.publishing.on_client_unadvertise(client, client_channel_id)
+
+    def on_message_data(self, client, client_channel_id, data) -> None:
+        if self.publishing is not None:
+            self.publishing.on_message_data(client, client_channel_id, data)
+
+    def on_connection_graph_subscribe(self) -> None:
+        self.graph_watched = True
+
+    def on_connection_graph_unsubscribe(self) -> None:
+        self.graph_watched = False
 
     def on_subscribe(self, client, channel) -> None:
         with self._lock:
@@ -90,6 +131,11 @@ class _Subscriptions:
     def pairs(self) -> set[tuple[int, int]]:
         with self._lock:
             return set(self._pairs)
+
+
+def _topic_names(names) -> Optional[str]:
+    bad = [n for n in names if not n or n != n.strip() or ' ' in n or n.endswith('/')]
+    return f"'publish_topics' must hold topic names, got {bad}" if bad else None
 
 
 class BridgeNode(ValidatedParameters, Node):
@@ -121,6 +167,20 @@ class BridgeNode(ValidatedParameters, Node):
                     max=1_000_000,
                     read_only=True,
                 ),
+                Spec(
+                    'client_publish',
+                    False,
+                    'let clients publish, on the publish_topics only',
+                    read_only=True,
+                ),
+                Spec(
+                    'publish_topics',
+                    ['reference'],
+                    'the only topics clients may publish on, with client_publish '
+                    '(relative names are in the namespace)',
+                    read_only=True,
+                    check=_topic_names,
+                ),
             ]
         )
         self.topics = TopicSelection(self, 'serve')
@@ -128,12 +188,25 @@ class BridgeNode(ValidatedParameters, Node):
         self.set_sim_time = follow_sim_time(self)
         self.foxglove = foxglove.Context()
         self.listener = _Subscriptions()
+        self.said = 0
+        self._log = Throttle(self.get_logger())
+        capabilities = [Capability.Parameters, Capability.ConnectionGraph]
+        if self.sim_time:
+            capabilities.append(Capability.Time)
+        if p['client_publish']:
+            capabilities.append(Capability.ClientPublish)
+        self.server = None
+        self.listener.parameters = GraphParameters(self, lambda: graph_nodes(self), self._say)
+        if p['client_publish']:
+            self.listener.publishing = ClientPublishing(
+                self, [self.resolve_topic_name(t) for t in p['publish_topics']], self._say
+            )
         try:
             self.server = foxglove.start_server(
                 name=f'aeropend {self.get_namespace()}',
                 host=p['host'],
                 port=p['port'],
-                capabilities=[Capability.Time] if self.sim_time else [],
+                capabilities=capabilities,
                 server_listener=self.listener,
                 supported_encodings=['cdr'],
                 context=self.foxglove,
@@ -155,10 +228,11 @@ class BridgeNode(ValidatedParameters, Node):
         self.forwarded: dict[str, int] = {}
         self.lost: dict[str, int] = {}
         self.bad_clock = 0
+        self._graph_ticks = 0
+        self._graph_sent = None
         self._sequences: dict[str, int] = {}
         self._sim_now: Optional[int] = None
         self._time_sent = -TIME_PERIOD_NS
-        self._log = Throttle(self.get_logger())
         self._discover()
         self._timer = self.create_timer(
             DISCOVERY_PERIOD_S, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME)
@@ -172,6 +246,7 @@ class BridgeNode(ValidatedParameters, Node):
                 **{f'{t} forwarded': n for t, n in sorted(self.forwarded.items())},
                 **{f'{t} lost before the bridge': n for t, n in sorted(self.lost.items()) if n},
                 **({'clock samples not read': self.bad_clock} if self.bad_clock else {}),
+                **self._client_counts(),
             },
         )
         self.get_logger().info(
@@ -179,6 +254,23 @@ class BridgeNode(ValidatedParameters, Node):
             f'protocol, {SUBPROTOCOL}); in Foxglove: Open connection > '
             f'Foxglove WebSocket > {self.url}'
         )
+
+    def _say(self, text: str) -> None:
+        """A refusal, to every client (a status message) and in the log."""
+        self.said += 1
+        self._log.warn(f'said:{text[:40]}', text)
+        if self.server is not None:
+            self.server.publish_status(text, StatusLevel.Warning)
+
+    def _client_counts(self) -> dict:
+        publishing = self.listener.publishing
+        out = {'told clients (refusals)': self.said}
+        if publishing is not None:
+            out.update({f'{t} published by clients': n for t, n in publishing.published.items()})
+            out.update(
+                {f'client messages refused ({w})': n for w, n in publishing.refused.items()}
+            )
+        return out
 
     @property
     def client_subscriptions(self) -> int:
@@ -200,6 +292,15 @@ class BridgeNode(ValidatedParameters, Node):
         return None
 
     def _discover(self) -> None:
+        self.listener.parameters.refresh()
+        self._graph_ticks += 1
+        if self.listener.graph_watched and self._graph_ticks % GRAPH_EVERY == 0:
+            picture = graph_picture(self)
+            if picture != self._graph_sent:
+                self._graph_sent = picture
+                self.server.publish_connection_graph(connection_graph(picture))
+        elif not self.listener.graph_watched:
+            self._graph_sent = None  # (a client that subscribes again gets it all)
         for name, type_name in self.topics.new_topics():
             try:
                 msg_type = import_message(type_name)
@@ -284,6 +385,9 @@ class BridgeNode(ValidatedParameters, Node):
         if server is not None:
             self.server = None
             server.stop()
+        listener = getattr(self, 'listener', None)
+        if listener is not None and listener.publishing is not None:
+            listener.publishing.close()
         super().destroy_node()
 
 

@@ -328,11 +328,14 @@ class Live:
     in the runner's own process: with separate processes it stays out of the loop's).
     ``port`` 0 takes a free one. ``wait_for_client``: the loop starts only once the bridge
     serves every topic of the graph and a client has subscribed to the encoder, so the
-    run is watched from its first step."""
+    run is watched from its first step. ``client_publish``: clients may publish, on
+    ``publish_topics`` only (the bridge's parameters)."""
 
     host: str = '127.0.0.1'
     port: int = 8765
     wait_for_client: bool = False
+    client_publish: bool = False
+    publish_topics: tuple[str, ...] = ('reference',)
 
 
 class Supervisor:
@@ -765,6 +768,8 @@ def _start_bridge(scenario: Scenario, live: Live, context):
                 Parameter('use_sim_time', value=True),
                 Parameter('host', value=live.host),
                 Parameter('port', value=int(live.port)),
+                Parameter('client_publish', value=live.client_publish),
+                Parameter('publish_topics', value=list(live.publish_topics)),
             ],
             cli_args=['--ros-args'] + scenario.remaps(),
         )
