@@ -27,6 +27,7 @@ MESSAGE_DATA = 0x01
 @dataclass
 class Session:
     subprotocol: str | None = None
+    local_address: str | None = None  # host:port of this client, as the server names it
     server_info: dict | None = None
     channels: dict[int, dict] = field(default_factory=dict)  # id -> advertised channel
     messages: dict[str, list[tuple[int, bytes]]] = field(default_factory=dict)  # topic ->
@@ -68,6 +69,8 @@ async def _session(
         started.set()
     async with ws:
         out.subprotocol = ws.subprotocol
+        host, port = ws.local_address[:2]
+        out.local_address = f'{host}:{port}'
         while not stop.is_set():
             while outbox is not None and not outbox.empty():
                 item = outbox.get_nowait()

@@ -54,6 +54,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from .bag import message_definition
 from .cdr import CdrError, decode_clock
 from .foxglove_graph import connection_graph, graph_nodes, graph_picture
+from .foxglove_loss import unwatch, watch_outboxes
 from .foxglove_params import GraphParameters
 from .foxglove_publish import ClientPublishing
 from .inputs import follow_sim_time, with_message_info
@@ -196,6 +197,8 @@ class BridgeNode(ValidatedParameters, Node):
         if p['client_publish']:
             capabilities.append(Capability.ClientPublish)
         self.server = None
+        self.backlog = p['backlog']
+        self.outboxes = watch_outboxes()
         self.listener.parameters = GraphParameters(self, lambda: graph_nodes(self), self._say)
         if p['client_publish']:
             self.listener.publishing = ClientPublishing(
@@ -213,6 +216,7 @@ class BridgeNode(ValidatedParameters, Node):
                 message_backlog_size=p['backlog'],
             )
         except Exception as exc:  # the SDK says why (address in use, not an address)
+            unwatch(self.outboxes)
             super().destroy_node()
             raise ParameterError(f'cannot serve on {p["host"]}:{p["port"]}: {exc}') from None
         try:
@@ -264,7 +268,13 @@ class BridgeNode(ValidatedParameters, Node):
 
     def _client_counts(self) -> dict:
         publishing = self.listener.publishing
-        out = {'told clients (refusals)': self.said}
+        out = {'told clients (refusals, losses)': self.said}
+        out.update(
+            {
+                f'client {a}: outbox overflows (dropped)': n
+                for a, n in self.outboxes.counts().items()
+            }
+        )
         if publishing is not None:
             out.update({f'{t} published by clients': n for t, n in publishing.published.items()})
             out.update(
@@ -292,6 +302,12 @@ class BridgeNode(ValidatedParameters, Node):
         return None
 
     def _discover(self) -> None:
+        for address in self.outboxes.new():
+            self._say(
+                f'messages dropped for client {address}: it reads more slowly than the graph '
+                f'publishes (the server keeps {self.backlog} per client, then drops the oldest; '
+                f'{self.outboxes.counts()[address]} overflow(s) so far)'
+            )
         self.listener.parameters.refresh()
         self._graph_ticks += 1
         if self.listener.graph_watched and self._graph_ticks % GRAPH_EVERY == 0:
@@ -385,6 +401,8 @@ class BridgeNode(ValidatedParameters, Node):
         if server is not None:
             self.server = None
             server.stop()
+        if getattr(self, 'outboxes', None) is not None:
+            unwatch(self.outboxes)
         listener = getattr(self, 'listener', None)
         if listener is not None and listener.publishing is not None:
             listener.publishing.close()
