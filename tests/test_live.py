@@ -205,3 +205,49 @@ def test_bad_live_options_are_one_line(args, says):
         timeout=60,
     )
     assert p.returncode == 2 and says in p.stderr and len(p.stderr.splitlines()) == 1
+
+
+def test_replay_live_waits_for_a_client_and_serves_from_the_start(tmp_path, ros_domain):
+    """`aeropend replay BAG --live --wait-for-client`: the replay starts only once a client
+    has subscribed to the encoder, so the client gets the bag's first sample on."""
+    sc = dataclasses.replace(load_scenario('breganon-pi-step'), duration=1.0)
+    bag = run(sc, tmp_path / 'run', in_process=True, log=lambda *_: None)
+    recorded = _bag_by_stamp(bag, f'{sc.namespace}/encoder')
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'aeropend_control.tools.cli',
+            'replay',
+            str(bag),
+            '--live',
+            '--port',
+            '0',
+            '--wait-for-client',
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    url = None
+    for line in proc.stdout:
+        m = re.search(r'live: (ws://\S+)', line)
+        if m:
+            url = m.group(1)
+            break
+    assert url is not None, proc.stderr.read()
+    try:
+        # nothing is replayed before a client comes (the replay holds)
+        waiting = proc.stdout.readline()
+        assert 'waiting for' in waiting, waiting
+        client = Client(url, topics=[f'{sc.namespace}/encoder'])
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            _stop(proc)
+    assert proc.returncode == 0, err[-2000:]
+    session = client.close()
+    live = session.messages[f'{sc.namespace}/encoder']
+    assert min(_stamp(d) for _, d in live) == min(recorded)
+    assert len(live) > 0.95 * len(recorded)

@@ -31,6 +31,7 @@ def replay(
     extra_nodes: Callable | None = None,
     timeout: float | None = None,
     backlog: Callable | None = None,
+    start_when: Callable | None = None,
     log=print,
 ) -> dict:
     """Replay ``bag``; with ``record``, record into that folder: the replayed topics, or
@@ -41,6 +42,10 @@ def replay(
     ``MAX_BACKLOG`` messages are in flight. In flight is ``backlog(replayer, recorder)``,
     by default what was published minus what was recorded (right when the replayed
     topics are the recorded ones; a caller recording other topics says how they count).
+
+    ``start_when()``: what the start still waits for once everything is connected (a
+    live client: ``replay --live --wait-for-client``), as a line saying it, or None to
+    start; it is waited for without a deadline (Ctrl-C ends the wait).
     """
     import rclpy
     from rclpy.context import Context
@@ -111,6 +116,15 @@ def replay(
             t_settle = time.monotonic() + 0.5
             while time.monotonic() < t_settle:
                 executor.spin_once(timeout_sec=0.01)
+        said = None
+        while context.ok() and start_when is not None:
+            waiting = start_when()
+            if waiting is None:
+                break
+            if waiting != said:
+                log(f'  waiting for {waiting}')
+                said = waiting
+            executor.spin_once(timeout_sec=0.01)
         replayer.hold = False
         if recorder is not None:
             # a batch plus the backlog allowed stays under the depth-100 control queues

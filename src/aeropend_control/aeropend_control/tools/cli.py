@@ -18,7 +18,7 @@
                    [--duration S] [--workers W | --scheduler ADDRESS] [--chunk C]
                    [--out DIR [--resume]] [--json]
     aeropend replay BAG [--rate R] [--loop --timeout S] [--topics T ...] [--start-offset S]
-                        [--record OUTDIR] [--live [--host H] [--port P]]
+                        [--record OUTDIR] [--live [--host H] [--port P] [--wait-for-client]]
     aeropend reevaluate BAG --controller hinf|switched --out DIR [--set NAME=VALUE ...]
     aeropend export BAG --csv DIR
 
@@ -513,7 +513,23 @@ def cmd_replay(args) -> int:
             ],
         )
         print(f'  live: {bridge.url} (Foxglove: Open connection > Foxglove WebSocket)', flush=True)
+        bridges.append(bridge)
         return [bridge]
+
+    bridges: list = []
+    topics = sorted(_open_bag(args.bag).topics()) if args.live else []
+
+    def watched() -> str | None:
+        # (the replayed topics are the bag's; the encoder, where it has one, is what a
+        # client watches first)
+        (bridge,) = bridges
+        missing = bridge.not_served([t for t in topics if not args.topics or t in args.topics])
+        if missing is not None:
+            return f'the bridge on {missing}'
+        encoders = [t for t in topics if t.rsplit('/', 1)[-1] == 'encoder']
+        if encoders:
+            return None if bridge.watched(encoders[0]) else f'a client on {encoders[0]}'
+        return None if bridge.client_subscriptions else 'a client'
 
     counts = replay(
         args.bag,
@@ -524,6 +540,7 @@ def cmd_replay(args) -> int:
         record=args.record,
         timeout=args.timeout,
         extra_nodes=live_bridge if args.live else None,
+        start_when=watched if args.live and args.wait_for_client else None,
     )
     if args.record:
         print(f'  recorded {counts["recorded"]} messages into {args.record}')
@@ -785,6 +802,12 @@ def main(argv=None) -> int:
     )
     p.add_argument('--record', help='record what the replay publishes into this bag folder')
     _live_arguments(p)
+    p.add_argument(
+        '--wait-for-client',
+        action='store_true',
+        help='--live: start the replay only once a client has subscribed (to the encoder, '
+        'where the bag has one)',
+    )
     p.set_defaults(func=cmd_replay)
     p = sub.add_parser(
         'reevaluate',
