@@ -632,7 +632,9 @@ def plot_bag(bag: Bag, png: str | Path, title: str = '', warn=None) -> Path:
     r = on_encoder_grid(series, 'reference')
     extra = [k for k in ('motor_voltages', 'switching_index') if k in series]
     panels = 3 + len(extra)
-    fig, ax = plt.subplots(panels, 1, figsize=(8, 2.2 * panels), sharex=True)
+    # constrained layout: tight_layout left the torque label outside the figure once
+    # negative torques widened that panel's tick labels (issue 24)
+    fig, ax = plt.subplots(panels, 1, figsize=(8, 2.2 * panels), sharex=True, layout='constrained')
     ax[0].plot(t, y, label='θ (encoder)')
     if r is not None:
         ax[0].plot(t, r, '--', label='reference')
@@ -670,7 +672,7 @@ def plot_bag(bag: Bag, png: str | Path, title: str = '', warn=None) -> Path:
         a.grid(True, alpha=0.3)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.align_ylabels(ax)
     try:
         fig.savefig(png, dpi=110)
     finally:
