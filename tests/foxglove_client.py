@@ -22,6 +22,9 @@ import websockets
 #: offered as Foxglove's clients do: the protocol's first name, then the SDK's
 SUBPROTOCOLS = ['foxglove.websocket.v1', 'foxglove.sdk.v1']
 MESSAGE_DATA = 0x01
+#: client -> server: a service call request; server -> client: its response
+SERVICE_CALL_REQUEST = 0x02
+SERVICE_CALL_RESPONSE = 0x03
 
 
 @dataclass
@@ -35,6 +38,9 @@ class Session:
     subscribed: set[str] = field(default_factory=set)  # topics asked for
     parameter_values: list[dict] = field(default_factory=list)  # parameterValues answers
     graph_updates: list[dict] = field(default_factory=list)  # connectionGraphUpdate
+    services: dict[str, dict] = field(default_factory=dict)  # name -> advertised service
+    service_responses: dict[int, bytes] = field(default_factory=dict)  # call id -> payload
+    service_failures: dict[int, str] = field(default_factory=dict)  # call id -> message
     closed_by_server: bool = False
 
     def channel(self, topic: str) -> dict:
@@ -103,6 +109,10 @@ async def _session(
                     out.parameter_values.append(doc)
                 elif doc['op'] == 'connectionGraphUpdate':
                     out.graph_updates.append(doc)
+                elif doc['op'] == 'advertiseServices':
+                    out.services.update({svc['name']: svc for svc in doc['services']})
+                elif doc['op'] == 'serviceCallFailure':
+                    out.service_failures[doc['callId']] = doc['message']
                 elif doc['op'] == 'status':
                     out.statuses.append(doc)
                     # foxglove-sdk 0.30.3 sends an advertisement before it records the
@@ -121,6 +131,9 @@ async def _session(
                                 }
                             )
                         )
+            elif frame[0] == SERVICE_CALL_RESPONSE:
+                _service, call, n = struct.unpack_from('<III', frame, 1)
+                out.service_responses[call] = frame[13 + n :]
             elif frame[0] == MESSAGE_DATA:
                 sub_id, log_time = struct.unpack_from('<IQ', frame, 1)
                 out.messages.setdefault(subscribed[sub_id], []).append((log_time, frame[13:]))
@@ -166,6 +179,17 @@ class Client:
     def publish(self, channel_id: int, payload: bytes) -> None:
         """A client message on a channel this client advertised (opcode 1)."""
         self.send(bytes([MESSAGE_DATA]) + struct.pack('<I', channel_id) + payload)
+
+    def call_service(self, name: str, call_id: int, payload: bytes) -> None:
+        """A service call request (opcode 2) to an advertised service, in CDR."""
+        service = self.session.services[name]
+        encoding = b'cdr'
+        self.send(
+            bytes([SERVICE_CALL_REQUEST])
+            + struct.pack('<III', service['id'], call_id, len(encoding))
+            + encoding
+            + payload
+        )
 
     def pause(self, paused: bool = True) -> None:
         """Stop (or resume) reading frames: what a slow or frozen client does."""

@@ -28,8 +28,9 @@ reached the bridge (a gap in a writer's sequence numbers) are
 counted per topic on ``diagnostics`` and said in the log.
 
 As foxglove_bridge does, the server also offers the graph's *parameters* (get and set
-every node's, through its own parameter services: :mod:`.foxglove_params`), the
-*connection graph* (:mod:`.foxglove_graph`) and, only with ``client_publish`` true,
+every node's, through its own parameter services: :mod:`.foxglove_params`), its
+*services* (:mod:`.foxglove_services`), the *connection graph* (:mod:`.foxglove_graph`)
+and, only with ``client_publish`` true,
 *client publishing* on the topics of ``publish_topics`` (default ``reference``) and no
 other (:mod:`.foxglove_publish`). What the bridge refuses a client is said to the clients
 in a status message, and counted on ``diagnostics``.
@@ -57,6 +58,7 @@ from .foxglove_graph import connection_graph, graph_nodes, graph_picture
 from .foxglove_loss import unwatch, watch_outboxes
 from .foxglove_params import GraphParameters
 from .foxglove_publish import ClientPublishing
+from .foxglove_services import GraphServices
 from .inputs import follow_sim_time, with_message_info
 from .params import ParameterError, Spec, ValidatedParameters
 from .spin import node_main
@@ -191,7 +193,7 @@ class BridgeNode(ValidatedParameters, Node):
         self.listener = _Subscriptions()
         self.said = 0
         self._log = Throttle(self.get_logger())
-        capabilities = [Capability.Parameters, Capability.ConnectionGraph]
+        capabilities = [Capability.Parameters, Capability.ConnectionGraph, Capability.Services]
         if self.sim_time:
             capabilities.append(Capability.Time)
         if p['client_publish']:
@@ -227,6 +229,7 @@ class BridgeNode(ValidatedParameters, Node):
 
     def _start(self, p) -> None:
         self.url = f'ws://{p["host"]}:{self.server.port}'
+        self.graph_services = GraphServices(self, lambda: self.server)
         self.channels: dict[str, foxglove.Channel] = {}
         self._subs: dict = {}
         self.forwarded: dict[str, int] = {}
@@ -310,12 +313,14 @@ class BridgeNode(ValidatedParameters, Node):
             )
         self.listener.parameters.refresh()
         self._graph_ticks += 1
-        if self.listener.graph_watched and self._graph_ticks % GRAPH_EVERY == 0:
+        if self._graph_ticks % GRAPH_EVERY == 1:
             picture = graph_picture(self)
-            if picture != self._graph_sent:
+            types = {n: t[0] for n, t in self.get_service_names_and_types() if len(t) == 1}
+            self.graph_services.refresh(picture[2], types)
+            if self.listener.graph_watched and picture != self._graph_sent:
                 self._graph_sent = picture
                 self.server.publish_connection_graph(connection_graph(picture))
-        elif not self.listener.graph_watched:
+        if not self.listener.graph_watched:
             self._graph_sent = None  # (a client that subscribes again gets it all)
         for name, type_name in self.topics.new_topics():
             try:
