@@ -23,8 +23,9 @@ Clients come and go without touching the loop. The bridge takes every stream bes
 (latched ones reliably, so a late joiner still gets them): a reliable reader would have
 the graph's writers keep and resend samples for it. Between the bridge and each client the
 SDK keeps ``backlog`` messages at most and drops the oldest when a client reads too
-slowly (the SDK does not say how many: those drops are not counted); messages that never
-reached the bridge (a gap in a writer's sequence numbers) are
+slowly (the SDK does not say how many; it says which client's queue overflowed, and the
+bridge tells the clients and counts overflows per client: :mod:`.foxglove_loss`);
+messages that never reached the bridge (a gap in a writer's sequence numbers) are
 counted per topic on ``diagnostics`` and said in the log.
 
 As foxglove_bridge does, the server also offers the graph's *parameters* (get and set
@@ -71,7 +72,8 @@ DISCOVERY_PERIOD_S = 0.2
 DEPTH = 100
 #: sim-time nanoseconds between the time broadcasts to clients (not on every 1 ms tick)
 TIME_PERIOD_NS = 20_000_000
-#: discovery periods between connection-graph updates, while a client watches it
+#: discovery periods between readings of the graph (its services offered, the connection
+#: graph sent while a client watches it)
 GRAPH_EVERY = 5
 
 
