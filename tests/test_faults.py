@@ -268,7 +268,7 @@ def test_a_controller_started_into_a_long_running_graph_answers_at_once(context)
         t0 = time.monotonic()
         out = bench.run([('sample', hour + k) for k in range(3)])
         assert [s for s, _ in out] == [(hour + k) * MS for k in range(3)]
-        assert bench.node.next_sample_ns == (hour + 3) * MS
+        assert bench.node.grid.next_ns == (hour + 3) * MS
         assert time.monotonic() - t0 < 5.0
     finally:
         bench.close()

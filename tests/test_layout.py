@@ -9,12 +9,16 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / 'src'
 PACKAGES = ('aeropend_msgs_util', 'aeropend_plant', 'aeropend_control')
-#: aeropend_control's ROS-free level: the designs and the simulator
+#: aeropend_control's ROS-free level: the designs, the simulator and the controller
+#: node's cores (sampling, bumpless transfer, anti-windup)
 DESIGN = (
     'aeropend_control.hinf',
     'aeropend_control.reference',
     'aeropend_control.switched',
     'aeropend_control.simulation',
+    'aeropend_control.sampling',
+    'aeropend_control.bumpless',
+    'aeropend_control.windup',
 )
 
 
@@ -203,6 +207,7 @@ def test_the_math_imports_no_ros():
 
     reached = sorted(set(DESIGN_MODULES).union(*(_reach(m) for m in DESIGN_MODULES)))
     assert 'aeropend_plant.model' in reached  # (simulate's import inside the function)
+    assert {'aeropend_control.sampling', 'aeropend_control.windup'} <= set(reached)
     out = subprocess.run(
         [sys.executable, '-c', _ROS_FREE_IMPORT, *reached],
         capture_output=True,

@@ -28,7 +28,7 @@ controller drops its own late samples.)
 Anti-windup (``anti_windup``, on by default where ``compute`` uses it: hinf, switched):
 while this controller drives the plant, it also listens to ``applied_torque``; when the torque the
 rod really got for one of its samples fell short of the command by more than
-``windup_tolerance`` for ``WINDUP_SAMPLES`` samples in a row (the motor saturated, its
+``windup_tolerance`` for ``windup.WINDUP_SAMPLES`` samples in a row (the motor saturated, its
 watchdog held it off, or the loop stalled and the plant stepped unpowered), the next
 sample is computed ``limited`` in that direction: the controller does not integrate an
 error its actuator cannot act on (conditional integration, see
@@ -48,7 +48,6 @@ counted and said.
 
 from __future__ import annotations
 
-import bisect
 import math
 import time
 from collections import deque
@@ -66,9 +65,10 @@ from aeropend_msgs_util.status import OK, WARN, Diagnostics, StateLog, Throttle
 from aeropend_plant.motor import plausible_torque_limit
 from aeropend_plant.rig_params import declare_rig
 
-#: encoder samples (or controller periods of sim time) ahead of an awaited forwarded or
-#: applied torque after which it is given up
-STALE_SAMPLES = 100
+from ..bumpless import Driver, forwarded_lockstep, who_drove
+from ..sampling import Arrival, References, SampleGrid, forget_before, newest_at_or_before
+from ..windup import ShortfallDetector, applied_lockstep, applied_realtime
+
 #: encoder samples waiting for their inputs at most (lockstep), and stored stamps per input
 MAX_QUEUE = 1000
 #: |angle| beyond two turns either way is not this rod (a glitch, a unit error, 1e300)
@@ -77,8 +77,6 @@ ANGLE_LIMIT = 4.0 * math.pi
 #: unpowered (the plant's default torque_timeout)
 STALL_S = 0.1
 STALL_NS = int(STALL_S * NS_PER_S)
-#: anti-windup acts once the applied torque has fallen short this many samples in a row
-WINDUP_SAMPLES = 3
 #: realtime: no new reference for this long [sim s] is said (the newest one is held)
 REFERENCE_SILENT_NS = int(0.5 * NS_PER_S)
 HOLDING = 'holding the last reference'
@@ -163,14 +161,14 @@ class ControllerNode(ValidatedParameters, Node):
         )
         self.dt_ns = int(round(NS_PER_S / p['rate_hz']))
         self.dt = self.dt_ns / NS_PER_S
+        self.shortfall = ShortfallDetector(p['windup_tolerance'])  # (anti-windup)
         self._read_parameters(p)
         self.torque_limit = plausible_torque_limit(self.rig)
         self.speed = SpeedCheck(p['max_speed'])
-        self.next_sample_ns = 0
+        self.grid = SampleGrid(self.dt_ns)  # the controller's own sample instants
         self.last_encoder_ns = -1
         self.pending: deque[tuple[int, float]] = deque()  # encoder samples awaiting inputs
-        self.references: dict[int, float] = {}  # reference samples by stamp
-        self.reference_stamps: list[int] = []
+        self.references = References(MAX_QUEUE)  # reference samples by stamp
         self.tau = 0.0
         self.torque_pub = None
         self.last_compute_ns: int | None = None
@@ -183,7 +181,6 @@ class ControllerNode(ValidatedParameters, Node):
         self.conditioned = 0  # samples anti-windup acted on
         self.limited = 0  # +1/-1: the rod got less/more than our last command (anti-windup)
         self.unpowered = False  # realtime: no applied torque at all for STALL_S
-        self._short_dir, self._short_run = 0, 0  # its direction, and for how many samples
         self.overflow = 0
         self._waiting_since: float | None = None
         self.state = StateLog.of(
@@ -196,7 +193,7 @@ class ControllerNode(ValidatedParameters, Node):
     def _read_parameters(self, p) -> None:
         self.bumpless = self.swappable and p['bumpless']
         self.anti_windup = p['anti_windup']
-        self.windup_tolerance = p['windup_tolerance']
+        self.shortfall.tolerance = p['windup_tolerance']
 
     def on_change(self, changed):
         self._read_parameters(self.parameter_values())
@@ -328,11 +325,7 @@ class ControllerNode(ValidatedParameters, Node):
         self._drain()
 
     def _on_reference(self, ns: int, r: float) -> None:
-        if ns not in self.references:
-            bisect.insort(self.reference_stamps, ns)
-        self.references[ns] = r
-        if len(self.reference_stamps) > MAX_QUEUE:
-            del self.references[self.reference_stamps.pop(0)]
+        self.references.add(ns, r)
         if not self.realtime:
             self._drain()
         elif self.state.state == HOLDING:
@@ -340,7 +333,6 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _new_reference_timeline(self, ns: int) -> None:
         self.references.clear()  # the old timeline's
-        self.reference_stamps.clear()
 
     def _start_over(self, ns: int) -> None:
         self.pending.clear()
@@ -349,87 +341,36 @@ class ControllerNode(ValidatedParameters, Node):
         self.commanded.clear()
         # References stamped after the jump are the old timeline's (the new one's come
         # with or after its encoder samples); kept ones at or before it are overwritten.
-        i = bisect.bisect_right(self.reference_stamps, ns)
-        for stamp in self.reference_stamps[i:]:
-            del self.references[stamp]
-        del self.reference_stamps[i:]
-        self.next_sample_ns = 0
+        self.references.drop_after(ns)
+        self.grid.reset()
         self.last_compute_ns = self.first_compute_ns = None
         self.last_encoder_ns = -1
         self.tau = 0.0
-        self.limited = self._short_dir = self._short_run = 0
+        self.limited = 0
+        self.shortfall.reset()
         self.last_theta = 0.0
         self.speed.reset()
         self.reset()
 
-    # -- pairing --------------------------------------------------------------------------
-    def _reference_at(self, ns: int) -> float | None:
-        """Lockstep: the reference sample of stamp ``ns``; if that one is missing but a
-        later one has come (so it was lost), the newest before ``ns``, or with none before
-        (the very first was lost) the next one if it is within a controller period: one
-        lost sample must not silence the controller."""
-        if ns in self.references:
-            return self.references[ns]
-        stamps = self.reference_stamps
-        if not stamps or stamps[-1] < ns:
-            return None  # not arrived yet
-        i = bisect.bisect_right(stamps, ns)
-        if i:
-            return self.references[stamps[i - 1]]
-        return self.references[stamps[0]] if stamps[0] - ns <= self.dt_ns else None
+    # -- conditioning -------------------------------------------------------------------
+    def _warn_no_applied(self) -> None:
+        self._log.warn(
+            'no applied',
+            'no applied_torque has come yet: not '
+            'integrating further into the limit (anti_windup:=false '
+            'where the actuator publishes none)',
+        )
 
-    def _reference_now(self, ns: int) -> float | None:
-        """Realtime: the newest reference at or before ``ns`` (sample and hold), or the
-        oldest one kept if all came later; None before the first one."""
-        stamps = self.reference_stamps
-        if not stamps:
-            return None
-        i = bisect.bisect_right(stamps, ns)
-        return self.references[stamps[i - 1] if i else stamps[0]]
+    def _applied_now(self) -> tuple[int, float] | None:
+        """Realtime: (stamp, torque) the rod got at or before our last sample
+        (``windup.applied_realtime``); says so once none came yet at all."""
+        now = applied_realtime(self.applied, self.last_compute_ns, self.first_compute_ns, STALL_NS)
+        self.unpowered = now.unpowered
+        if now.unpowered and now.none_came and not self.applied_in.admitted:
+            self._warn_no_applied()
+        return now.sample
 
-    @staticmethod
-    def _newest_at_or_before(store: dict, ns: int) -> tuple[int, float] | None:
-        # stores fill in stamp order (one writer each): the newest are at the end
-        for stamp in reversed(store):
-            if stamp <= ns:
-                return stamp, store[stamp]
-        return None
-
-    def _forwarded_lockstep(self):
-        """Lockstep: the forwarded command of our last sample; None if it cannot come any
-        more (a later one came: one writer, in order; or the plant is far ahead: it
-        steps on zero torque once the active controller is dead, or its stream went on
-        after a gap, say from a stray encoder sample stamped long before it, whose
-        answer no selector forwards); False while it is on its way (a couple of encoder
-        samples ahead is only message reordering)."""
-        value = self.forwarded.get(self.last_compute_ns)
-        if value is not None:
-            return value
-        # (Stamps beyond our newest encoder sample may be an old timeline's: no proof.)
-        if (
-            len(self.pending) > STALE_SAMPLES
-            or self.last_encoder_ns - self.last_compute_ns > STALE_SAMPLES * self.dt_ns
-            or any(self.last_compute_ns < s <= self.last_encoder_ns for s in self.forwarded)
-        ):
-            return None
-        return False
-
-    def _applied_lockstep(self):
-        """Lockstep: the torque the rod got for our last sample; 0.0 if it got none (a
-        later sample of the plant came without our command: it stepped unpowered; or the
-        motor is gone), None if no motor ever answered, False while it is on its way."""
-        value = self.applied.get(self.last_compute_ns)
-        if value is not None:
-            return value
-        if self.applied_in.sub.get_publisher_count() == 0:
-            return 0.0 if self.applied_in.admitted else None
-        if len(self.pending) > 1 or any(
-            self.last_compute_ns < s <= self.last_encoder_ns for s in self.applied
-        ):
-            return 0.0
-        return False
-
-    def _forwarded_realtime(self):
+    def _forwarded_now(self) -> tuple[int, float] | None:
         """Realtime: (stamp, torque) of the newest forwarded command at or before our last
         sample. Ours if it is one of our commands (computed or held: ``commanded``);
         otherwise another controller's, though we may not have answered that sample at
@@ -438,27 +379,7 @@ class ControllerNode(ValidatedParameters, Node):
         winding the switched law up to 369.9 N m (issue 26)."""
         if not self.forwarded:  # (not swappable: nothing to walk through)
             return None
-        return self._newest_at_or_before(self.forwarded, self.last_compute_ns)
-
-    def _applied_realtime(self):
-        """Realtime: (stamp, torque) the rod got at or before our last sample, or (our last
-        sample, 0.0) once none came for ``STALL_S``: the plant then takes the rod as
-        unpowered, and a motor not yet discovered delivers nothing either (Fast DDS now
-        and then matches two by-hand nodes seconds late: commands integrated meanwhile
-        wound the published K up for over ten seconds)."""
-        newest = self._newest_at_or_before(self.applied, self.last_compute_ns)
-        since = self.first_compute_ns if newest is None else newest[0]
-        self.unpowered = since is not None and self.last_compute_ns - since > STALL_NS
-        if self.unpowered:
-            if newest is None and not self.applied_in.admitted:
-                self._log.warn(
-                    'no applied',
-                    'no applied_torque has come yet: not '
-                    'integrating further into the limit (anti_windup:=false '
-                    'where the actuator publishes none)',
-                )
-            return self.last_compute_ns, 0.0
-        return newest
+        return newest_at_or_before(self.forwarded, self.last_compute_ns)
 
     def _condition(
         self, forwarded: tuple[int, float] | None, applied: tuple[int, float] | None
@@ -467,30 +388,17 @@ class ControllerNode(ValidatedParameters, Node):
         Each argument is (stamp, torque) for one of our samples: what the selector
         forwarded, what the rod got."""
         self.limited = 0
-        if forwarded is not None:
-            if forwarded[1] != self.commanded.get(forwarded[0]):
-                if self.bumpless:  # another controller drove the plant
-                    self.track(forwarded[1])  # (the selector forwards floats exactly)
-                return  # and its windup is not ours
-        elif self.swappable and not self.unpowered:
-            # Who drove the plant is not known; but with no torque at all reaching the
-            # rod for STALL_S (realtime), nobody did: a hinf started behind a selector
-            # whose output Fast DDS matched with the motor 2.4 s late integrated that
-            # whole time, and the rod then took 14 s to rise to pi.
-            return
+        driver = who_drove(
+            forwarded, self.commanded, swappable=self.swappable, unpowered=self.unpowered
+        )
+        if driver is Driver.OTHER and self.bumpless:
+            self.track(forwarded[1])  # (the selector forwards floats exactly)
+        if not driver.windup_is_ours:
+            return  # another controller's windup, or not known whose
         if not self.anti_windup or applied is None or applied[0] not in self.commanded:
             return
-        shortfall = self.commanded[applied[0]] - applied[1]
-        # a shortfall that persists (saturation, a stall), not one answer: the motor's
-        # fail-safe zeros share their stamps with the commands around a restart
-        direction = 0 if abs(shortfall) <= self.windup_tolerance else (1 if shortfall > 0 else -1)
-        self._short_run = (
-            self._short_run + 1
-            if direction and direction == self._short_dir
-            else (1 if direction else 0)
-        )
-        self._short_dir = direction
-        if self._short_run >= WINDUP_SAMPLES:
+        direction = self.shortfall.update(self.commanded[applied[0]], applied[1])
+        if direction:
             self.conditioned += 1
             self.limited = direction
 
@@ -499,15 +407,16 @@ class ControllerNode(ValidatedParameters, Node):
         inputs are in."""
         while self.pending:
             ns, theta = self.pending[0]
-            if ns < self.next_sample_ns:
+            if not self.grid.due(ns):
                 self.pending.popleft()
                 self._hold(ns)
                 continue
-            r = self._reference_at(ns)
+            r = self.references.paired(ns, self.dt_ns)
+            oldest = self.references.oldest
             if (
                 r is None
-                and self.reference_stamps
-                and self.reference_stamps[0] > ns
+                and oldest is not None
+                and oldest > ns
                 and not self.reference_in.timeline.held
             ):
                 # The references (one writer, in order) are past this sample and none is
@@ -524,15 +433,24 @@ class ControllerNode(ValidatedParameters, Node):
             last = self.last_compute_ns
             if last is not None:
                 if self.swappable and (self.bumpless or self.anti_windup):
-                    forwarded = self._forwarded_lockstep()
-                    if forwarded is False:
+                    awaited = forwarded_lockstep(
+                        self.forwarded, last, self.last_encoder_ns, len(self.pending), self.dt_ns
+                    )
+                    if awaited.arrival is Arrival.ON_ITS_WAY:
                         return  # what drove the plant at our last sample is on its way
-                    forwarded = None if forwarded is None else (last, forwarded)
+                    forwarded = awaited.sample(last)
                 if self.anti_windup:
-                    applied = self._applied_lockstep()
-                    if applied is False:
+                    awaited = applied_lockstep(
+                        self.applied,
+                        last,
+                        self.last_encoder_ns,
+                        len(self.pending),
+                        motor_in_graph=self.applied_in.sub.get_publisher_count() > 0,
+                        motor_answered=bool(self.applied_in.admitted),
+                    )
+                    if awaited.arrival is Arrival.ON_ITS_WAY:
                         return
-                    applied = None if applied is None else (last, applied)
+                    applied = awaited.sample(last)
             self.pending.popleft()
             self._condition(forwarded, applied)
             self._compute(ns, theta, r)
@@ -540,22 +458,20 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _answer(self, ns: int, theta: float) -> None:
         """Realtime: answer this sample now, with whatever inputs are in."""
-        if ns < self.next_sample_ns:
+        if not self.grid.due(ns):
             self._hold(ns)
             return
-        r = self._reference_now(ns)
+        r = self.references.held(ns)
         if r is None:
             self.encoder_in.tally.add('unanswered (no reference yet)')
             self._waiting_for_reference()
             return
-        if ns - self.reference_stamps[-1] > REFERENCE_SILENT_NS and self.answered:
-            self.state.set(
-                HOLDING,
-                f'r = {r:g} rad: none since t = {self.reference_stamps[-1] / NS_PER_S:g} s',
-            )
+        newest = self.references.newest
+        if ns - newest > REFERENCE_SILENT_NS and self.answered:
+            self.state.set(HOLDING, f'r = {r:g} rad: none since t = {newest / NS_PER_S:g} s')
         if self.last_compute_ns is not None:
             self._condition(
-                self._forwarded_realtime(), self._applied_realtime() if self.anti_windup else None
+                self._forwarded_now(), self._applied_now() if self.anti_windup else None
             )
         self._compute(ns, theta, r)
         self._prune(ns)
@@ -577,17 +493,9 @@ class ControllerNode(ValidatedParameters, Node):
     def _prune(self, ns: int) -> None:
         # keep what the newest sample may still be compared with (realtime: a few back)
         keep = ns - (STALL_NS if self.realtime else 0)
-        for store in (self.forwarded, self.applied, self.commanded):
-            while store:  # oldest first: dicts keep the (stamp) order they were filled in
-                oldest = next(iter(store))
-                if oldest >= keep:
-                    break
-                del store[oldest]
+        forget_before((self.forwarded, self.applied, self.commanded), keep)
         # keep the newest reference at or before ns: it may stand in for a lost one
-        i = bisect.bisect_right(self.reference_stamps, ns) - 1
-        for stamp in self.reference_stamps[: max(i, 0)]:
-            del self.references[stamp]
-        del self.reference_stamps[: max(i, 0)]
+        self.references.keep_from(ns)
 
     def _compute(self, ns: int, theta: float, r: float) -> None:
         tau = self.compute(ns, theta, r)
@@ -603,8 +511,7 @@ class ControllerNode(ValidatedParameters, Node):
         if self.first_compute_ns is None:
             self.first_compute_ns = ns
         self.tau = self.commanded[ns] = tau
-        if self.next_sample_ns <= ns:  # the next instant of the controller's own grid
-            self.next_sample_ns = (ns // self.dt_ns + 1) * self.dt_ns
+        self.grid.computed(ns)  # the next instant of the controller's own grid
         self._publish(ns)
         if not self.answered:
             self.state.set('commanding', f'first command at t = {ns / NS_PER_S:g} s')
