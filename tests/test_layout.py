@@ -9,8 +9,8 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / 'src'
 PACKAGES = ('aeropend_msgs_util', 'aeropend_plant', 'aeropend_control')
-#: aeropend_control's ROS-free level: the designs, the simulator and the controller
-#: node's cores (sampling, bumpless transfer, anti-windup)
+#: the ROS-free level: the designs, the simulator, the controller node's cores (sampling,
+#: bumpless transfer, anti-windup) and the plant node's (pacing)
 DESIGN = (
     'aeropend_control.hinf',
     'aeropend_control.reference',
@@ -19,6 +19,7 @@ DESIGN = (
     'aeropend_control.sampling',
     'aeropend_control.bumpless',
     'aeropend_control.windup',
+    'aeropend_plant.pacing',
 )
 
 
@@ -190,11 +191,15 @@ DESIGN_MODULES = [m for m in sorted(MODULES) if m.startswith(DESIGN)]
 
 @pytest.mark.parametrize('name', DESIGN_MODULES)
 def test_the_math_reaches_no_node_or_tool(name):
-    """Designs and the simulator use no node and no tool, even inside a function."""
+    """Designs, the simulator and the nodes' cores use no node and no tool, even inside a
+    function."""
     wrapped = [
         d
         for d in _reach(name) | {name}
-        if d.startswith(('aeropend_control.nodes', 'aeropend_control.tools'))
+        if d.startswith(
+            ('aeropend_control.nodes', 'aeropend_control.tools', 'aeropend_plant.nodes')
+        )
+        or d.endswith(('_node', '.rig_params'))
     ]
     assert not wrapped, f'{name} uses {wrapped}'
 
@@ -207,7 +212,7 @@ def test_the_math_imports_no_ros():
 
     reached = sorted(set(DESIGN_MODULES).union(*(_reach(m) for m in DESIGN_MODULES)))
     assert 'aeropend_plant.model' in reached  # (simulate's import inside the function)
-    assert {'aeropend_control.sampling', 'aeropend_control.windup'} <= set(reached)
+    assert {'aeropend_control.sampling', 'aeropend_plant.pacing'} <= set(reached)
     out = subprocess.run(
         [sys.executable, '-c', _ROS_FREE_IMPORT, *reached],
         capture_output=True,

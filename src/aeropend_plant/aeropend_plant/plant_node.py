@@ -7,7 +7,7 @@ Modes:
 - ``realtime`` (default; runs by hand): sim time follows the wall clock. A steady 1/rate
   timer publishes every sample that is due, so a tick that comes late (a loaded machine)
   catches up with a burst of samples rather than letting sim time fall behind; only a
-  stall of more than ``MAX_BEHIND_S`` (a suspended process) skips sim time, with a
+  stall of more than ``pacing.MAX_BEHIND_S`` (a suspended process) skips sim time, with a
   warning. The newest applied torque is held, for at most ``torque_timeout`` of sim time:
   then the rod is taken as unpowered (zero torque), as a motor driver's signal-loss
   fail-safe would, so a dead motor node never leaves the rod driven by a stale torque.
@@ -57,14 +57,11 @@ from aeropend_msgs_util.streams import Tally
 
 from .model import Encoder, Pendulum, TorqueDisturbance
 from .motor import plausible_torque_limit
+from .pacing import WARN_STATES, HeldTorque, LockstepPacer, PlantState, RealtimePacer
 from .rig_params import declare_rig
 
 #: lockstep start: wall seconds to wait for the graph's readers to match before step 0
 MATCH_WAIT_S = 10.0
-#: realtime: samples published per tick at most when catching up with the wall clock
-MAX_BURST = 50
-#: realtime: wall seconds behind after which sim time skips ahead instead of catching up
-MAX_BEHIND_S = 0.5
 #: realtime: wall seconds over which the plant judges whether the machine keeps its rate
 #: (long enough for a median of thousands of samples, short enough to say it in seconds)
 KEEP_UP_WINDOW_S = 5.0
@@ -191,21 +188,15 @@ class PlantNode(ValidatedParameters, Node):
             self.disturbance = TorqueDisturbance(p['disturbance_times'], p['disturbance_values'])
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
+        self.held = HeldTorque(int(round(p['torque_timeout'] * NS_PER_S)))  # realtime
+        self.lockstep = LockstepPacer(p['lockstep_timeout'])
+        self.pacer = RealtimePacer(self.dt_ns)
         self._read_parameters(p)
         self.k = 0
         self.started = False
         self.finished = False
         self.failed = False  # the executable exits non-zero
-        self.tau = 0.0  # torque held over the current sample (realtime)
-        self.tau_stamp = 0  # realtime: stamp of the torque held
-        self._torque_seen = False  # realtime: an applied torque has come
-        self._lost_torque = False  # realtime: it came, then stopped (unpowered since)
-        self._last_progress = None
-        self.stalled = False  # lockstep: torques stopped coming; stepping on zero torque
         self._match_wait_since = None
-        self._t0_wall_ns = 0  # realtime: wall time of sample 0 (moved on a skip)
-        self.skipped_ns = 0  # realtime: sim time skipped after stalls
-        self.late_ticks = 0  # realtime: ticks that found more than one sample due
         self.catch_ups = Tally()  # realtime: those late by over 50, 100, 200, 500 ms
         self.torque_limit = plausible_torque_limit(self.rig)
         self.set_sim_time = follow_sim_time(self)  # the plant is the clock
@@ -228,11 +219,7 @@ class PlantNode(ValidatedParameters, Node):
             ordered=False,
         )
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.state = StateLog.of(
-            self,
-            'waiting to start',
-            warn_states=('unpowered: no applied torque', 'stalled: stepping on zero torque'),
-        )
+        self.state = StateLog.of(self, PlantState.WAITING, warn_states=WARN_STATES)
         self._log = Throttle(self.get_logger(), period=5.0)
         if self.mode == 'realtime':
             self.create_timer(self.dt, self._realtime_tick, clock=self.wall)
@@ -240,11 +227,7 @@ class PlantNode(ValidatedParameters, Node):
         self.diagnostics = Diagnostics(
             self,
             self._diagnostic_values,
-            level=lambda: (
-                WARN
-                if self.keeping_up or self.state.state.startswith(('unpowered', 'stalled'))
-                else OK
-            ),
+            level=lambda: WARN if self.keeping_up or self.state.state.warns else OK,
             message=self._diagnostic_message,
         )
         self.get_logger().info(
@@ -261,8 +244,8 @@ class PlantNode(ValidatedParameters, Node):
     def _read_parameters(self, p) -> None:
         self.end_ns = int(round(p['duration'] * NS_PER_S)) if p['duration'] > 0 else None
         self.paused = p['paused']
-        self.lockstep_timeout = p['lockstep_timeout']
-        self.torque_timeout_ns = int(round(p['torque_timeout'] * NS_PER_S))
+        self.lockstep.timeout_s = p['lockstep_timeout']
+        self.held.timeout_ns = int(round(p['torque_timeout'] * NS_PER_S))
 
     def on_change(self, changed):
         if 'substeps' in changed:
@@ -368,6 +351,31 @@ class PlantNode(ValidatedParameters, Node):
     def t_ns(self) -> int:
         return self.k * self.dt_ns
 
+    @property
+    def tau(self) -> float:
+        """The torque held over the current sample (realtime; lockstep: the last one)."""
+        return self.held.tau
+
+    @property
+    def tau_stamp(self) -> int:
+        """Realtime: the stamp of the torque held."""
+        return self.held.stamp
+
+    @property
+    def stalled(self) -> bool:
+        """Lockstep: torques stopped coming; stepping on zero torque."""
+        return self.state.state is PlantState.STALLED
+
+    @property
+    def late_ticks(self) -> int:
+        """Realtime: ticks that found more than one sample due."""
+        return self.pacer.late_ticks
+
+    @property
+    def skipped_ns(self) -> int:
+        """Realtime: sim time skipped after stalls [ns]."""
+        return self.pacer.skipped_ns
+
     def _publish(self) -> None:
         ns = self.t_ns
         self.set_sim_time(ns)
@@ -378,7 +386,7 @@ class PlantNode(ValidatedParameters, Node):
         if self.loop is not None:
             self.loop.published_sample(self.k, self._wall_ns())
         else:
-            self._last_progress = time.monotonic()
+            self.lockstep.published(time.monotonic())
 
     def _advance(self, tau: float) -> None:
         if self.disturbance:  # (tau + 0.0 would turn -0.0 into 0.0: only when there is one)
@@ -408,62 +416,38 @@ class PlantNode(ValidatedParameters, Node):
             return
         if self.mode == 'realtime':
             self.loop.answered(stamp // self.dt_ns, self.k, self._wall_ns())
-            if self.t_ns - stamp > self.torque_timeout_ns:
+            if not self.held.offer(stamp, tau, self.t_ns):
                 self.torque_in.tally.add('stale')
-            elif stamp >= self.tau_stamp:  # the motor's answers and trips may interleave
-                self.tau, self.tau_stamp = tau, stamp
-                self._torque_seen = True
             return
-        if stamp != self.t_ns:
+        if not self.lockstep.steps_on(stamp, self.t_ns):
             return  # a torque for a step we are not at (an older one, after a stall)
-        self.tau = tau
+        self.held.tau = tau
         if self.stalled:
-            self.stalled = False
-            self.state.set('running', 'applied torque is back: lockstep resumed')
-        self._advance(self.tau)
+            self.state.set(PlantState.RUNNING, 'applied torque is back: lockstep resumed')
+        self._advance(tau)
 
     def _follow_torque(self) -> None:
         """Realtime: a held torque older than ``torque_timeout`` is dropped to zero, and the
-        state says whether applied torque comes. By its stamp, not its value: a motor that
-        delivers 0 N m (clamped, or its motors off) is there, and a dead one whose last
-        word was 0 N m is not."""
-        if self.t_ns - self.tau_stamp > self.torque_timeout_ns:
-            self.tau = 0.0
-            if self.state.state == 'running':
-                self._lost_torque = self._torque_seen
-                self.state.set(
-                    'unpowered: no applied torque',
-                    f'none since t = {self.tau_stamp / NS_PER_S:g} s'
-                    if self._torque_seen
-                    else 'none yet',
-                )
-        elif self.state.state != 'running':
-            how = 'again at' if self._lost_torque else 'from'
-            self.state.set('running', f'applied torque {how} t = {self.tau_stamp / NS_PER_S:g} s')
+        state says whether applied torque comes (``pacing.HeldTorque.follow``)."""
+        change = self.held.follow(self.t_ns, self.state.state)
+        if change is not None:
+            self.state.set(change.state, change.detail)
 
     def _realtime_tick(self) -> None:
         if not self.started or self.finished:
             return
-        due = (self._wall_ns() - self._t0_wall_ns) // self.dt_ns
-        behind = due - self.k
-        if behind <= 0:
-            return
-        if behind > 1:
-            self.late_ticks += 1
+        tick = self.pacer.tick(self._wall_ns(), self.k)
+        if tick.catch_up_ns:
             # (the loop was open meanwhile: the rod ran on the held torque)
-            count_lag(self.catch_ups, (behind - 1) * self.dt_ns, 'caught up over {} ms')
-        if behind * self.dt > MAX_BEHIND_S:
+            count_lag(self.catch_ups, tick.catch_up_ns, 'caught up over {} ms')
+        if tick.skipped_ns:
             # A suspended process: catching up would flood the graph with old samples.
-            skip = behind - 1
-            self._t0_wall_ns += skip * self.dt_ns
-            self.skipped_ns += skip * self.dt_ns
             self._log.warn(
                 'skip',
-                f'{skip * self.dt:.3f} s behind the wall clock: sim time '
+                f'{tick.skipped_ns / NS_PER_S:.3f} s behind the wall clock: sim time '
                 f'skips ahead ({self.skipped_ns / NS_PER_S:.3f} s in all)',
             )
-            behind = 1
-        for _ in range(min(behind, MAX_BURST)):
+        for _ in range(tick.steps):
             self._follow_torque()
             self._advance(self.tau)
             if self.finished:
@@ -504,8 +488,8 @@ class PlantNode(ValidatedParameters, Node):
 
     def _start(self) -> None:
         self.started = True
-        self._t0_wall_ns = self._wall_ns()
-        self.state.set('running', f'starting the simulation ({self.mode})')
+        self.pacer.start(self._wall_ns())
+        self.state.set(PlantState.RUNNING, f'starting the simulation ({self.mode})')
         self._publish()
 
     def _supervise(self) -> None:
@@ -523,14 +507,9 @@ class PlantNode(ValidatedParameters, Node):
         if self.mode != 'lockstep':
             self._judge_rate()
             return
-        waited = time.monotonic() - self._last_progress
-        if not self.stalled and waited > self.lockstep_timeout:
-            self.stalled = True
-            self.state.set(
-                'stalled: stepping on zero torque',
-                f'no applied torque for t = {self.t_ns / NS_PER_S:g} s within '
-                f'{waited:.2f} s (fail-safe) until one comes',
-            )
+        change = self.lockstep.supervise(time.monotonic(), self.t_ns, self.state.state)
+        if change is not None:
+            self.state.set(change.state, change.detail)
         if self.stalled:
             # One step per supervision tick: sim time keeps moving, so the motor's
             # watchdog trips and the loop can run on its zero-torque answers.
