@@ -64,8 +64,7 @@ def who_drove(
         ``OTHER`` if the forwarded torque differs from ours for its stamp (the selector
         forwards floats exactly); ``US`` if it is ours or there is no selector;
         ``NOBODY`` behind a selector with nothing forwarded while the rod is unpowered
-        (a hinf behind a selector whose output matched the motor 2.4 s late integrated
-        that whole time); ``UNKNOWN`` otherwise.
+        (no torque reached it: nobody drove it); ``UNKNOWN`` otherwise.
     """
     if forwarded is not None:
         return Driver.OTHER if forwarded[1] != commanded.get(forwarded[0]) else Driver.US

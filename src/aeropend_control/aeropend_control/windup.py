@@ -144,9 +144,7 @@ def applied_realtime(
     """Realtime: the newest applied torque at or before our last sample.
 
     Once none came for ``stall_ns`` the plant takes the rod as unpowered, and a motor
-    not yet discovered delivers nothing either (Fast DDS now and then matches two
-    by-hand nodes seconds late: commands integrated meanwhile wound the published K up
-    for over ten seconds): the rod then got (our last sample, 0.0).
+    not yet discovered delivers nothing either: the rod then got (our last sample, 0.0).
 
     Parameters
     ----------

@@ -30,6 +30,9 @@ waits for its readers to have the last sample, and its executable exits.
 Applied torques are admitted from one writer only (the motor), with a finite ``effort``
 for joint ``pivot`` within ten times what the rig's motors can give, stamped at or
 before the plant's current sample; anything else is refused, counted, and said.
+
+The pacing decisions and the states (``PlantState``) are ROS-free, in
+``aeropend_plant.pacing``; this class wires them to the timers, the inputs and the log.
 """
 
 from __future__ import annotations

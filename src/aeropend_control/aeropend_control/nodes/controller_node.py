@@ -44,6 +44,10 @@ line (a new timeline, a restarted plant or a looping replay, is followed once th
 a few samples confirm it, and then the controller starts over from its initial state, as
 tf2 clears its buffer on a jump back in time). Every queue is bounded; what overflows is
 counted and said.
+
+The bookkeeping of stamps is ROS-free, in ``aeropend_control.sampling`` (pairing, sample
+and hold, the sample grid), ``bumpless`` (who drove the plant) and ``windup`` (the
+shortfall); this class wires them to the inputs, the log and the publisher.
 """
 
 from __future__ import annotations
