@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import bisect
 import enum
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 #: stored reference stamps at most (the node's bound on every queue)
@@ -47,12 +46,14 @@ class Awaited:
 
     @classmethod
     def came(cls, value: float) -> Awaited:
-        """The input is in, with ``value``."""
+        """Say the input is in, with ``value``."""
         return cls(Arrival.IN, value)
 
     def sample(self, stamp: int) -> tuple[int, float] | None:
         """``(stamp, value)`` if it is in, else None (what the conditioning takes)."""
-        return (stamp, self.value) if self.arrival is Arrival.IN else None
+        if self.arrival is not Arrival.IN or self.value is None:
+            return None
+        return stamp, self.value
 
 
 ON_ITS_WAY = Awaited(Arrival.ON_ITS_WAY)
@@ -74,9 +75,11 @@ class References:
         self._stamps: list[int] = []  # sorted
 
     def __len__(self) -> int:
+        """Return the number of stamps kept."""
         return len(self._stamps)
 
     def __contains__(self, ns: object) -> bool:
+        """Return whether a reference stamped ``ns`` is kept."""
         return ns in self._values
 
     @property
@@ -110,8 +113,10 @@ class References:
         del self._stamps[i:]
 
     def keep_from(self, ns: int) -> None:
-        """Forget all but the newest at or before ``ns`` and those after it (the newest
-        before a sample may stand in for a lost one)."""
+        """Forget all but the newest at or before ``ns`` and those after it.
+
+        The newest before a sample may stand in for a lost one.
+        """
         i = max(bisect.bisect_right(self._stamps, ns) - 1, 0)
         for stamp in self._stamps[:i]:
             del self._values[stamp]
@@ -149,8 +154,10 @@ class References:
         return self._values[stamps[0]] if stamps[0] - ns <= dt_ns else None
 
     def held(self, ns: int) -> float | None:
-        """Realtime: the newest reference at or before ``ns`` (sample and hold), or the
-        oldest one kept if all came later; None before the first one."""
+        """Realtime: the newest reference at or before ``ns`` (sample and hold).
+
+        The oldest one kept if all came later; None before the first one.
+        """
         stamps = self._stamps
         if not stamps:
             return None
@@ -179,7 +186,7 @@ class SampleGrid:
         return ns >= self.next_ns
 
     def computed(self, ns: int) -> None:
-        """A sample stamped ``ns`` was computed on: the next instant is the grid's next."""
+        """Move the next instant on past ``ns``, a sample computed on (the grid's next)."""
         if self.next_ns <= ns:
             self.next_ns = (ns // self.dt_ns + 1) * self.dt_ns
 
@@ -188,12 +195,12 @@ class SampleGrid:
         self.next_ns = 0
 
 
-def newest_at_or_before(store: Mapping[int, float], ns: int) -> tuple[int, float] | None:
+def newest_at_or_before(store: dict[int, float], ns: int) -> tuple[int, float] | None:
     """``(stamp, value)`` of the newest entry stamped at or before ``ns``, or None.
 
     Parameters
     ----------
-    store : Mapping[int, float]
+    store : dict[int, float]
         Values by stamp, filled in stamp order (one writer each): the newest are at the end.
     ns : int
         The stamp [ns].
@@ -205,8 +212,10 @@ def newest_at_or_before(store: Mapping[int, float], ns: int) -> tuple[int, float
 
 
 def forget_before(stores: tuple[dict[int, float], ...], keep_ns: int) -> None:
-    """Drop the entries stamped before ``keep_ns`` from each store (filled in stamp order,
-    as dicts keep it: the oldest first)."""
+    """Drop the entries stamped before ``keep_ns`` from each store.
+
+    The stores are filled in stamp order, as dicts keep it: the oldest first.
+    """
     for store in stores:
         while store:
             oldest = next(iter(store))

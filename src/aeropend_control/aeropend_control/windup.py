@@ -139,7 +139,7 @@ class AppliedNow:
 
 
 def applied_realtime(
-    applied: Mapping[int, float], last_ns: int, first_ns: int | None, stall_ns: int
+    applied: dict[int, float], last_ns: int, first_ns: int | None, stall_ns: int
 ) -> AppliedNow:
     """Realtime: the newest applied torque at or before our last sample.
 
@@ -148,7 +148,7 @@ def applied_realtime(
 
     Parameters
     ----------
-    applied : Mapping[int, float]
+    applied : dict[int, float]
         The applied torques by stamp, filled in stamp order.
     last_ns : int
         Our last sample's stamp [ns].

@@ -99,7 +99,7 @@ class RealtimePacer:
         self.t0_wall_ns = wall_ns
 
     def tick(self, wall_ns: int, k: int) -> Tick:
-        """A tick at wall time ``wall_ns`` with sample ``k`` the newest published.
+        """Take a tick at wall time ``wall_ns`` with sample ``k`` the newest published.
 
         Parameters
         ----------
@@ -151,7 +151,7 @@ class HeldTorque:
         self.lost = False  # it came, then stopped (unpowered since)
 
     def offer(self, stamp: int, tau: float, t_ns: int) -> bool:
-        """An applied torque came, with the plant at ``t_ns``; False if it is stale.
+        """Take an applied torque, with the plant at ``t_ns``; False if it is stale.
 
         The newest stamp is held (the motor's answers and trips may interleave).
         """
@@ -213,17 +213,21 @@ class LockstepPacer:
         self.last_progress_s: float | None = None  # wall time of the newest sample
 
     def published(self, now_s: float) -> None:
-        """A sample was published at wall time ``now_s`` (monotonic seconds)."""
+        """Note a sample published at wall time ``now_s`` (monotonic seconds)."""
         self.last_progress_s = now_s
 
     @staticmethod
     def steps_on(stamp: int, t_ns: int) -> bool:
-        """Whether a torque stamped ``stamp`` steps the plant at ``t_ns`` (one for a step
-        it is not at, an older one after a stall, does not)."""
+        """Whether a torque stamped ``stamp`` steps the plant at ``t_ns``.
+
+        One for a step it is not at (an older one, after a stall) does not.
+        """
         return stamp == t_ns
 
     def supervise(self, now_s: float, t_ns: int, state: PlantState) -> Change | None:
         """At a supervision tick: ``STALLED`` once no torque came for ``timeout_s``."""
+        if self.last_progress_s is None:  # (nothing published yet: not started)
+            return None
         waited = now_s - self.last_progress_s
         if state is not PlantState.STALLED and waited > self.timeout_s:
             return Change(
