@@ -134,6 +134,6 @@ def test_an_integer_for_a_double_parameter_is_taken_at_runtime_too(context):
         (result,) = plant.set_parameters([Parameter('torque_timeout', value=1)])
         assert result.successful, result.reason
         assert plant.get_parameter('torque_timeout').value == 1.0
-        assert plant.torque_timeout_ns == 1_000_000_000
+        assert plant.held.timeout_ns == 1_000_000_000
     finally:
         plant.destroy_node()
