@@ -1,0 +1,168 @@
+"""Reindex: rebuild an unfinished bag's summary, indexes and metadata (``ros2 bag reindex``)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from ..oserrors import os_error_text
+from .errors import BagError, MessageDefinitionNotFound
+from .metadata import MESSAGES_LOST_KEY, load_metadata, parse_lost
+from .scan import McapFile
+from .writer import BagWriter
+
+
+@dataclass(frozen=True)
+class ReindexReport:
+    """What :func:`reindex` did to a bag."""
+
+    path: Path
+    already_indexed: bool
+    kept: dict[str, int]  # messages per topic in the rebuilt file
+    dropped: str  # what was not kept ('' when nothing)
+
+    def __str__(self) -> str:
+        if self.already_indexed:
+            return f'{self.path}: already indexed, left as it is'
+        per_topic = ', '.join(f'{t} {n}' for t, n in self.kept.items()) or 'no topics'
+        dropped = self.dropped or 'nothing'
+        return (
+            f'{self.path}: reindexed: kept {sum(self.kept.values())} messages '
+            f'({per_topic}); dropped {dropped}'
+        )
+
+
+def reindex(bag: str | os.PathLike[str]) -> ReindexReport:
+    """Rebuild the summary, indexes, statistics and metadata.yaml of an unfinished bag.
+
+    As ``ros2 bag reindex``: the complete chunks of the bag's MCAP file are rewritten
+    into a temporary MCAP inside the bag folder, which then atomically replaces the
+    original (and metadata.yaml after it). Every complete message is kept with its log
+    and publish times and sequence number, every channel with its metadata
+    (``offered_qos_profiles``, ``topic_type_hash``), every schema with its text, and the
+    ``custom_data`` of the old metadata.yaml if it is readable (its ``messages_lost``
+    too). Topics the old metadata.yaml lists but the file never got to hold are kept,
+    empty, when their message definition is installed. A finished bag is left as it is.
+
+    Parameters
+    ----------
+    bag : path
+        A bag folder holding one MCAP file (what :class:`BagWriter` writes), or one
+        ``.mcap`` file (rebuilt alone: no metadata.yaml is written).
+
+    Returns
+    -------
+    ReindexReport
+        What was kept and dropped; ``str()`` of it is a one-line report.
+
+    Raises
+    ------
+    BagError
+        Not a bag, several MCAP files, not cdr/ros2msg data, or not writable.
+    """
+    path = Path(bag)
+    meta, meta_path, dropped = None, None, []
+    if path.is_file():
+        folder, files = path.parent, [path]
+    elif path.is_dir():
+        folder, meta_path = path, path / 'metadata.yaml'
+        if meta_path.is_file():
+            try:
+                meta = load_metadata(meta_path)
+            except BagError as exc:
+                dropped.append(f'the unreadable metadata.yaml ({exc})')
+        listed = [
+            folder / Path(str(p)).name for p in (meta or {}).get('relative_file_paths') or []
+        ]
+        files = [p for p in listed if p.is_file()] or sorted(
+            p for p in folder.glob('*.mcap') if p.is_file()
+        )
+        if len(files) != 1:
+            raise BagError(
+                f'{folder}: reindex needs exactly one .mcap file in the bag, found {len(files)}'
+            )
+    else:
+        raise BagError(f'{path}: no such bag folder or .mcap file')
+    source = McapFile(files[0])
+    if not source.unfinished:
+        return ReindexReport(path, True, {}, '')
+    messages = list(source.walk(None))  # fills source.channels/schemas on the way
+    if source.tail:
+        dropped.append(source.tail)
+    custom = dict((meta or {}).get('custom_data') or {})
+    lost = parse_lost(str(meta_path), custom.pop(MESSAGES_LOST_KEY, None))
+    # in the bag's folder, so the replacement below is a rename on one file system
+    tmp_dir = folder / f'.{files[0].name}.reindex.tmp'
+    shutil.rmtree(tmp_dir, ignore_errors=True)  # left over from a reindex that was killed
+    try:
+        writer = BagWriter(tmp_dir, storage_filename=files[0].name, custom_data=custom)
+        try:
+            topic_of = {}
+            for cid, channel in sorted(source.channels.items()):
+                schema = source.schemas.get(channel.schema_id)
+                if (
+                    channel.message_encoding != 'cdr'
+                    or schema is None
+                    or schema.encoding != 'ros2msg'
+                ):
+                    raise BagError(
+                        f'{files[0]}: topic {channel.topic} is not cdr/ros2msg '
+                        'data; reindex handles ROS 2 bags only'
+                    )
+                writer.add_topic(
+                    channel.topic,
+                    schema.name,
+                    channel.metadata.get('offered_qos_profiles', ''),
+                    channel.metadata.get('topic_type_hash', ''),
+                    definition=schema.data.decode('utf-8'),
+                )
+                topic_of[cid] = channel.topic
+            _add_listed_empty_topics(writer, meta, dropped)
+            for raw in messages:
+                writer.write(
+                    topic_of[raw.channel_id],
+                    raw.data,
+                    raw.log_time,
+                    raw.publish_time,
+                    sequence=raw.sequence,
+                )
+            for topic, count in lost.items():
+                if topic in writer.topics:
+                    writer.set_lost(topic, count)
+            kept = writer.message_counts
+        finally:
+            writer.close()
+        os.replace(tmp_dir / files[0].name, files[0])
+        if meta_path is not None:
+            os.replace(tmp_dir / 'metadata.yaml', meta_path)
+            # a writer killed while replacing metadata.yaml leaves its temporary file
+            (folder / 'metadata.yaml.tmp').unlink(missing_ok=True)
+    except OSError as exc:
+        raise BagError(f'{folder}: cannot reindex: {os_error_text(exc)}') from None
+    finally:
+        shutil.rmtree(tmp_dir, ignore_errors=True)
+    return ReindexReport(path, False, kept, '; '.join(dropped))
+
+
+def _add_listed_empty_topics(writer: BagWriter, meta: dict | None, dropped: list) -> None:
+    """Topics an old metadata.yaml lists that the MCAP never got a channel of (added, but
+    killed before their first message was flushed): kept, empty, if their type is known."""
+    for entry in (meta or {}).get('topics_with_message_count') or []:
+        topic_meta = entry.get('topic_metadata') if isinstance(entry, dict) else None
+        if not isinstance(topic_meta, dict) or topic_meta.get('name') in writer.topics:
+            continue
+        name, type_name = topic_meta.get('name'), topic_meta.get('type')
+        qos = topic_meta.get('offered_qos_profiles') or []
+        try:
+            writer.add_topic(
+                str(name),
+                str(type_name),
+                yaml.safe_dump(qos, sort_keys=False) if qos else '',
+                str(topic_meta.get('type_description_hash') or ''),
+            )
+        except (ValueError, MessageDefinitionNotFound) as exc:
+            dropped.append(f'topic {name} of metadata.yaml ({exc})')
