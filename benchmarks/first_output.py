@@ -78,8 +78,8 @@ class _Feeder:
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
 
-        from aeropend_msgs_util.messages import JointSample, ClockSample
-        from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
+        from aeropend_msgs_util.runtime.messages import JointSample, ClockSample
+        from aeropend_msgs_util.runtime.qos import CLOCK_QOS, CONTROL_QOS
 
         first: list[float] = []
         node = self.node
@@ -230,7 +230,7 @@ def main(argv=None) -> int:
         '--nodes', nargs='+', choices=list(NODES), default=list(NODES), help='only these nodes'
     )
     args = ap.parse_args(argv)
-    from aeropend_msgs_util.isolation import claim_domain
+    from aeropend_msgs_util.runtime.isolation import claim_domain
 
     if args.json:
         sys.stdout = open(os.devnull, 'w')

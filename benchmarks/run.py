@@ -117,7 +117,7 @@ class _Diagnostics:
         from rclpy.context import Context
         from rclpy.experimental import EventsExecutor
         from diagnostic_msgs.msg import DiagnosticArray
-        from aeropend_msgs_util.qos import CONTROL_QOS
+        from aeropend_msgs_util.runtime.qos import CONTROL_QOS
 
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
@@ -435,7 +435,7 @@ def main(argv=None) -> int:
         ap.error(f'--duration must be > 0, got {args.duration}')
     if args.json:
         sys.stdout = open(os.devnull, 'w')  # the figures' lines; the JSON goes to the real one
-    from aeropend_msgs_util.isolation import claim_domain
+    from aeropend_msgs_util.runtime.isolation import claim_domain
 
     domain = claim_domain()
     seconds = args.duration or (10.0 if args.quick else 60.0)

@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from aeropend_control.tools.byhand import README_ORDER, ByHandGraph
-from aeropend_msgs_util.isolation import claim_domain
+from aeropend_msgs_util.runtime.isolation import claim_domain
 
 
 def one_round(folder: Path, domain: int) -> list[str]:

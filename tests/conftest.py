@@ -13,7 +13,7 @@ def ros_domain(monkeypatch):
     """A ROS_DOMAIN_ID (10..99) no other aeropend run on this host holds, and LOCALHOST
     discovery, for in- and multi-process tests alike; AMENT_PREFIX_PATH set as sourcing
     a workspace would."""
-    from aeropend_msgs_util.isolation import claim_domain, release_domain
+    from aeropend_msgs_util.runtime.isolation import claim_domain, release_domain
 
     domain = claim_domain(os.getpid() + next(_domains))
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))

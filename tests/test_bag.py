@@ -223,7 +223,7 @@ def recorded_bag(tmp_path_factory):
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
-    from aeropend_msgs_util.recorder_node import Recorder
+    from aeropend_msgs_util.nodes.recorder_node import Recorder
 
     bag_dir = tmp_path_factory.mktemp('rec') / 'recorded'
     ctx = local_context()
@@ -475,7 +475,7 @@ def test_main_finalizes_bag_on_sigterm(tmp_path):
         [
             sys.executable,
             '-m',
-            'aeropend_msgs_util.recorder_node',
+            'aeropend_msgs_util.nodes.recorder_node',
             '--ros-args',
             '-p',
             f'bag_dir:={bag_dir}',
@@ -890,7 +890,7 @@ def test_a_sigkilled_recorder_loses_under_a_second_and_reindex_repairs_it(
 
     from aeropend_control.tools.cli import main as cli
     from aeropend_control.tools.scenario import executable
-    from aeropend_msgs_util.messages import clock, joint_state
+    from aeropend_msgs_util.runtime.messages import clock, joint_state
 
     bag_dir = tmp_path / 'bag'
     recorder = subprocess.Popen(
@@ -956,7 +956,7 @@ def test_the_recorder_says_what_a_writer_published_before_it_reached_it(tmp_path
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
 
-    from aeropend_msgs_util.recorder_node import Recorder
+    from aeropend_msgs_util.nodes.recorder_node import Recorder
 
     ctx = local_context()
     executor = SingleThreadedExecutor(context=ctx)

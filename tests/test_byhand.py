@@ -75,8 +75,8 @@ from aeropend_control.tools.byhand import (
 )
 from aeropend_msgs_util.bag import BagReader
 from aeropend_msgs_util.cdr import joint_value
-from aeropend_msgs_util.messages import time_to_ns
-from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS, LATCHED_QOS
+from aeropend_msgs_util.runtime.messages import time_to_ns
+from aeropend_msgs_util.runtime.qos import CLOCK_QOS, CONTROL_QOS, LATCHED_QOS
 
 pytestmark = pytest.mark.realtime
 

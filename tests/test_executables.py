@@ -9,7 +9,7 @@ import pytest
 from rclpy.parameter import Parameter
 
 from aeropend_control.tools.scenario import executable
-from aeropend_plant.plant_node import PlantNode
+from aeropend_plant.nodes.plant_node import PlantNode
 
 
 def _run(package, name, *args, timeout=60):

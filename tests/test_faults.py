@@ -16,9 +16,9 @@ from sensor_msgs.msg import JointState
 from aeropend_control import hinf
 from aeropend_control.nodes.controller_node import STALL_NS
 from aeropend_control.nodes.hinf_node import HinfNode
-from aeropend_msgs_util.messages import clock, joint_state, stamp_ns
-from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
-from aeropend_plant.motor_node import MotorNode
+from aeropend_msgs_util.runtime.messages import clock, joint_state, stamp_ns
+from aeropend_msgs_util.runtime.qos import CLOCK_QOS, CONTROL_QOS
+from aeropend_plant.nodes.motor_node import MotorNode
 
 from inprocess import params, spin_until
 

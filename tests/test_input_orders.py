@@ -29,10 +29,10 @@ from sensor_msgs.msg import JointState
 from aeropend_control.nodes.hinf_node import HinfNode
 from aeropend_control.nodes.selector_node import SelectorNode
 from aeropend_control.nodes.switched_node import SwitchedNode
-from aeropend_msgs_util.messages import joint_state
-from aeropend_msgs_util.qos import CONTROL_QOS
-from aeropend_plant.motor_node import MotorNode
-from aeropend_plant.viz_node import VizNode
+from aeropend_msgs_util.runtime.messages import joint_state
+from aeropend_msgs_util.runtime.qos import CONTROL_QOS
+from aeropend_plant.nodes.motor_node import MotorNode
+from aeropend_plant.nodes.viz_node import VizNode
 
 from inprocess import Capture, Feed, clock_bytes, joint_bytes, params, spin_until
 
@@ -330,7 +330,7 @@ def test_the_plant_survives_stray_torques_against_its_ownclock_bytes(context, wh
     """Applied torques stamped 5, 6 and 1 s, ahead of a lockstep plant at t = 0, before it
     starts or once it runs: refused, counted, and the plant steps on the motor's real
     answers."""
-    from aeropend_plant.plant_node import PlantNode
+    from aeropend_plant.nodes.plant_node import PlantNode
 
     plant = PlantNode(
         context=context,
@@ -374,10 +374,10 @@ def test_the_recorder_keeps_every_message_whichever_comes_first(context, tmp_pat
     lost, each logged at the newest /clock received before it (the first one for those
     that came before any)."""
     from aeropend_msgs_util.bag import BagReader
-    from aeropend_msgs_util.qos import CLOCK_QOS
-    from aeropend_msgs_util.recorder_node import Recorder
+    from aeropend_msgs_util.runtime.qos import CLOCK_QOS
+    from aeropend_msgs_util.nodes.recorder_node import Recorder
     from rosgraph_msgs.msg import Clock as ClockMsg
-    from aeropend_msgs_util.messages import clock
+    from aeropend_msgs_util.runtime.messages import clock
 
     probe = rclpy.create_node('probe', context=context)
     encoder = probe.create_publisher(JointState, 'encoder', CONTROL_QOS)

@@ -22,7 +22,7 @@ from aeropend_msgs_util.loopstats import (
     LoopHeadroom,
     LoopStats,
 )
-from aeropend_plant.plant_node import KEEP_UP_WINDOW_S, PlantNode
+from aeropend_plant.nodes.plant_node import KEEP_UP_WINDOW_S, PlantNode
 
 from inprocess import params
 
@@ -267,9 +267,9 @@ def test_an_input_counts_the_samples_that_reached_it_late(context):
     publication), apart from its refusals."""
     import time
     from sensor_msgs.msg import JointState
-    from aeropend_msgs_util.inputs import GuardedInput
-    from aeropend_msgs_util.messages import joint_state
-    from aeropend_msgs_util.qos import CONTROL_QOS
+    from aeropend_msgs_util.runtime.inputs import GuardedInput
+    from aeropend_msgs_util.runtime.messages import joint_state
+    from aeropend_msgs_util.runtime.qos import CONTROL_QOS
     from rclpy.serialization import serialize_message
 
     node = rclpy.create_node('lags', context=context)

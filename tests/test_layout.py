@@ -107,7 +107,7 @@ def test_the_scan_sees_the_packages():
         'aeropend_control.nodes.hinf_node',
         'aeropend_control.tools.cli',
         'aeropend_plant.model',
-        'aeropend_msgs_util.spin',
+        'aeropend_msgs_util.runtime.spin',
     } <= set(MODULES)
     assert 'aeropend_control.switched.polytope' in GRAPH['aeropend_control.switched.lmi']
     assert 'aeropend_control.hinf' in GRAPH['aeropend_control.nodes.hinf_node']
@@ -212,7 +212,7 @@ def test_the_math_imports_no_ros():
     assert out.returncode == 0, out.stderr[-2000:]
     # the same check refuses a module that does import ROS
     out = subprocess.run(
-        [sys.executable, '-c', _ROS_FREE_IMPORT, 'aeropend_msgs_util.messages'],
+        [sys.executable, '-c', _ROS_FREE_IMPORT, 'aeropend_msgs_util.runtime.messages'],
         capture_output=True,
         text=True,
         timeout=120,

@@ -12,11 +12,11 @@ from sensor_msgs.msg import JointState
 
 from aeropend_control.nodes.hinf_node import HinfNode
 from aeropend_control.nodes.reference_node import ReferenceNode
-from aeropend_msgs_util.messages import joint_state
-from aeropend_msgs_util.params import ParameterError
-from aeropend_msgs_util.qos import CONTROL_QOS
-from aeropend_plant.motor_node import MotorNode
-from aeropend_plant.plant_node import PlantNode
+from aeropend_msgs_util.runtime.messages import joint_state
+from aeropend_msgs_util.runtime.params import ParameterError
+from aeropend_msgs_util.runtime.qos import CONTROL_QOS
+from aeropend_plant.nodes.motor_node import MotorNode
+from aeropend_plant.nodes.plant_node import PlantNode
 
 
 def _params(**kw):

@@ -14,7 +14,7 @@ from aeropend_control.tools.export import export_csv
 from aeropend_control.tools.reevaluate import OUTPUT, reevaluate
 from aeropend_control.tools.scenario import load_scenario, run
 from aeropend_msgs_util.bag import BagReader
-from aeropend_msgs_util.replay import replay
+from aeropend_msgs_util.nodes.replay import replay
 from aeropend_plant.motor import most_torque
 from aeropend_plant.rig import load_rig
 
@@ -90,7 +90,7 @@ def test_replay_into_a_slow_node_is_paced_not_lossy(tmp_path, ros_domain, source
     import time
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
-    from aeropend_msgs_util.qos import CONTROL_QOS
+    from aeropend_msgs_util.runtime.qos import CONTROL_QOS
 
     ns = '/breganon_pi_step'
 
@@ -124,8 +124,8 @@ def test_samples_a_node_never_answers_are_written_off_not_waited_for(
     # (with a warning) and goes on, instead of holding for good or crawling.
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
-    from aeropend_msgs_util import replay as replay_module
-    from aeropend_msgs_util.qos import CONTROL_QOS
+    from aeropend_msgs_util.nodes import replay as replay_module
+    from aeropend_msgs_util.runtime.qos import CONTROL_QOS
 
     monkeypatch.setattr(replay_module._Pacer, 'STALL_S', 0.5)
     ns = '/breganon_pi_step'
@@ -164,7 +164,7 @@ def test_start_offset_counts_from_the_bags_start_not_the_selections(tmp_path):
     # which is how counting from the selection once dropped samples in CI.
     import struct
     from aeropend_msgs_util.bag import BagWriter
-    from aeropend_msgs_util.replay_node import load_messages
+    from aeropend_msgs_util.nodes.replay_node import load_messages
 
     def text(s):
         raw = s.encode() + b'\x00'

@@ -1,4 +1,4 @@
-"""What a node says about its state (``aeropend_msgs_util.status.StateLog``): each change
+"""What a node says about its state (``aeropend_msgs_util.runtime.status.StateLog``): each change
 logged at once, a flapping state summed up (issue 26: the plant logged unpowered/running
 1 213 times in eight minutes, the motor's watchdog tripped/cleared as often), and the
 state itself always exact. ROS-free: a fake logger and a fake clock."""
@@ -9,7 +9,7 @@ import re
 
 import pytest
 
-from aeropend_msgs_util.status import StateLog
+from aeropend_msgs_util.runtime.status import StateLog
 
 RUNNING, UNPOWERED = 'running', 'unpowered: no applied torque'
 

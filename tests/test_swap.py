@@ -17,8 +17,8 @@ from aeropend_control import hinf, switched
 from aeropend_control.tools.analysis import bag_metrics, load_series
 from aeropend_control.tools.scenario import Supervisor, _spawn, _stop, load_scenario, run
 from aeropend_control.nodes.selector_node import SelectorNode
-from aeropend_msgs_util.messages import joint_state
-from aeropend_msgs_util.qos import CONTROL_QOS, LATCHED_QOS
+from aeropend_msgs_util.runtime.messages import joint_state
+from aeropend_msgs_util.runtime.qos import CONTROL_QOS, LATCHED_QOS
 from aeropend_plant.rig import load_rig
 
 

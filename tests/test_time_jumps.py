@@ -13,10 +13,10 @@ from sensor_msgs.msg import JointState
 
 from aeropend_control.nodes.hinf_node import HinfNode
 from aeropend_control.nodes.selector_node import SelectorNode
-from aeropend_msgs_util.messages import NS_PER_S, clock, joint_state, stamp_ns
-from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
-from aeropend_plant.motor_node import MotorNode
-from aeropend_plant.plant_node import PlantNode
+from aeropend_msgs_util.runtime.messages import NS_PER_S, clock, joint_state, stamp_ns
+from aeropend_msgs_util.runtime.qos import CLOCK_QOS, CONTROL_QOS
+from aeropend_plant.nodes.motor_node import MotorNode
+from aeropend_plant.nodes.plant_node import PlantNode
 
 from inprocess import params, spin_until
 

@@ -118,7 +118,7 @@ def pi_step_bag(tmp_path_factory):
     """The π step of Breganon 2021 Fig. 9 (10 s, in-process lockstep), on its own domain."""
     import os
 
-    from aeropend_msgs_util.isolation import claim_domain, release_domain
+    from aeropend_msgs_util.runtime.isolation import claim_domain, release_domain
 
     domain = claim_domain(os.getpid() + 500)
     old = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
@@ -209,7 +209,7 @@ def test_a_scenario_without_viz_has_no_markers(tmp_path, ros_domain):
 def test_the_viz_node_draws_at_its_rate_and_starts_over_on_a_new_timeline(context):
     from rclpy.parameter import Parameter
 
-    from aeropend_plant.viz_node import VizNode
+    from aeropend_plant.nodes.viz_node import VizNode
 
     node = VizNode(
         context=context,

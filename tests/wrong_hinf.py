@@ -9,7 +9,7 @@ executable, with the same node name, parameters and topics."""
 
 from aeropend_control import hinf
 from aeropend_control.nodes.hinf_node import HinfNode
-from aeropend_msgs_util.spin import node_main
+from aeropend_msgs_util.runtime.spin import node_main
 
 
 class FlippedHinfNode(HinfNode):

@@ -18,9 +18,9 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'recorder = aeropend_msgs_util.recorder_node:main',
-            'replay = aeropend_msgs_util.replay_node:main',
-            'bridge = aeropend_msgs_util.bridge_node:main',
+            'recorder = aeropend_msgs_util.nodes.recorder_node:main',
+            'replay = aeropend_msgs_util.nodes.replay_node:main',
+            'bridge = aeropend_msgs_util.nodes.bridge_node:main',
         ],
     },
 )

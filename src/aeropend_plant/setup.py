@@ -22,9 +22,9 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'plant = aeropend_plant.plant_node:main',
-            'motor = aeropend_plant.motor_node:main',
-            'viz = aeropend_plant.viz_node:main',
+            'plant = aeropend_plant.nodes.plant_node:main',
+            'motor = aeropend_plant.nodes.motor_node:main',
+            'viz = aeropend_plant.nodes.viz_node:main',
         ],
     },
 )

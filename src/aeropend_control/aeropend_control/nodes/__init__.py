@@ -12,8 +12,8 @@
 
 #: every node of the graph: name -> (package, executable, module, class)
 NODES = {
-    'plant': ('aeropend_plant', 'plant', 'aeropend_plant.plant_node', 'PlantNode'),
-    'motor': ('aeropend_plant', 'motor', 'aeropend_plant.motor_node', 'MotorNode'),
+    'plant': ('aeropend_plant', 'plant', 'aeropend_plant.nodes.plant_node', 'PlantNode'),
+    'motor': ('aeropend_plant', 'motor', 'aeropend_plant.nodes.motor_node', 'MotorNode'),
     'reference': (
         'aeropend_control',
         'reference',
@@ -33,6 +33,11 @@ NODES = {
         'aeropend_control.nodes.selector_node',
         'SelectorNode',
     ),
-    'viz': ('aeropend_plant', 'viz', 'aeropend_plant.viz_node', 'VizNode'),
-    'recorder': ('aeropend_msgs_util', 'recorder', 'aeropend_msgs_util.recorder_node', 'Recorder'),
+    'viz': ('aeropend_plant', 'viz', 'aeropend_plant.nodes.viz_node', 'VizNode'),
+    'recorder': (
+        'aeropend_msgs_util',
+        'recorder',
+        'aeropend_msgs_util.nodes.recorder_node',
+        'Recorder',
+    ),
 }

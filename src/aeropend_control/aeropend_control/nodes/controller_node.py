@@ -37,7 +37,7 @@ In lockstep the applied torque (and the forwarded command) of the last sample is
 by stamp, so this stays deterministic; in realtime the newest one at or before it is
 used.
 
-Inputs are guarded (``aeropend_msgs_util.inputs``): one writer each; the encoder's
+Inputs are guarded (``aeropend_msgs_util.runtime.inputs``): one writer each; the encoder's
 ``pivot`` position finite, within ``ANGLE_LIMIT`` and moving at most ``max_speed``; a
 reference within ``ANGLE_LIMIT``; torques within ten times what the motors give; stamps in
 line (a new timeline, a restarted plant or a looping replay, is followed once the clock or
@@ -56,15 +56,20 @@ from collections import deque
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.inputs import GuardedInput, corroborate, follow_sim_time, newest_stamps
-from aeropend_msgs_util.messages import NS_PER_S, JointSample
-from aeropend_msgs_util.params import Spec, ValidatedParameters
+from aeropend_msgs_util.runtime.inputs import (
+    GuardedInput,
+    corroborate,
+    follow_sim_time,
+    newest_stamps,
+)
+from aeropend_msgs_util.runtime.messages import NS_PER_S, JointSample
+from aeropend_msgs_util.runtime.params import Spec, ValidatedParameters
 from aeropend_msgs_util.plausible import SpeedCheck, pivot_sample
-from aeropend_msgs_util.qos import CONTROL_QOS
-from aeropend_msgs_util.status import OK, WARN, Diagnostics, StateLog, Throttle
+from aeropend_msgs_util.runtime.qos import CONTROL_QOS
+from aeropend_msgs_util.runtime.status import OK, WARN, Diagnostics, StateLog, Throttle
 
 from aeropend_plant.motor import plausible_torque_limit
-from aeropend_plant.rig_params import declare_rig
+from aeropend_plant.nodes.rig_params import declare_rig
 
 #: encoder samples (or controller periods of sim time) ahead of an awaited forwarded or
 #: applied torque after which it is given up

@@ -20,9 +20,9 @@ import importlib
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
-from aeropend_msgs_util.inputs import follow_sim_time
-from aeropend_msgs_util.params import ParameterError
-from aeropend_msgs_util.spin import run_nodes
+from aeropend_msgs_util.runtime.inputs import follow_sim_time
+from aeropend_msgs_util.runtime.params import ParameterError
+from aeropend_msgs_util.runtime.spin import run_nodes
 
 from . import NODES
 

@@ -27,8 +27,8 @@ back.)
 
 from __future__ import annotations
 
-from aeropend_msgs_util.params import Spec
-from aeropend_msgs_util.spin import node_main
+from aeropend_msgs_util.runtime.params import Spec
+from aeropend_msgs_util.runtime.spin import node_main
 
 from .. import hinf
 from .controller_node import ControllerNode

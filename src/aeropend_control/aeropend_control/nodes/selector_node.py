@@ -42,16 +42,16 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from aeropend_msgs_util.inputs import GuardedInput, corroborate, follow_sim_time
-from aeropend_msgs_util.messages import JointSample, seconds_to_ns
-from aeropend_msgs_util.params import Spec, ValidatedParameters
+from aeropend_msgs_util.runtime.inputs import GuardedInput, corroborate, follow_sim_time
+from aeropend_msgs_util.runtime.messages import JointSample, seconds_to_ns
+from aeropend_msgs_util.runtime.params import Spec, ValidatedParameters
 from aeropend_msgs_util.plausible import pivot_sample
-from aeropend_msgs_util.qos import CONTROL_QOS, LATCHED_QOS
-from aeropend_msgs_util.spin import node_main
-from aeropend_msgs_util.status import Diagnostics
+from aeropend_msgs_util.runtime.qos import CONTROL_QOS, LATCHED_QOS
+from aeropend_msgs_util.runtime.spin import node_main
+from aeropend_msgs_util.runtime.status import Diagnostics
 
 from aeropend_plant.motor import most_torque, plausible_torque_limit
-from aeropend_plant.rig_params import declare_rig
+from aeropend_plant.nodes.rig_params import declare_rig
 
 
 class SelectorNode(ValidatedParameters, Node):

@@ -23,9 +23,9 @@ import math
 
 from std_msgs.msg import Int32
 
-from aeropend_msgs_util.params import ParameterError, Spec
-from aeropend_msgs_util.qos import CONTROL_QOS
-from aeropend_msgs_util.spin import node_main
+from aeropend_msgs_util.runtime.params import ParameterError, Spec
+from aeropend_msgs_util.runtime.qos import CONTROL_QOS
+from aeropend_msgs_util.runtime.spin import node_main
 from aeropend_plant.motor import most_torque
 
 from .. import switched

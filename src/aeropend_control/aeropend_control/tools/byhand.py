@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
-from aeropend_msgs_util.inputs import LAG_BOUNDS_MS
+from aeropend_msgs_util.runtime.inputs import LAG_BOUNDS_MS
 from aeropend_msgs_util.loopstats import LoopHeadroom
 
 from ..nodes import NODES
@@ -307,7 +307,7 @@ class HeadroomMonitor:
 
     def __init__(self, node, topic: str = '/diagnostics', clock=time.monotonic) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
-        from aeropend_msgs_util.qos import CONTROL_QOS
+        from aeropend_msgs_util.runtime.qos import CONTROL_QOS
 
         self.clock = clock  # (monotonic seconds; a test's own)
         self.reports: dict[str, list[tuple[float, dict]]] = {}  # name -> [(wall, values)]

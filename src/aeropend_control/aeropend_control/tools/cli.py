@@ -41,7 +41,8 @@ from pathlib import Path
 import yaml
 from rclpy.exceptions import ParameterException
 
-from aeropend_msgs_util.bag import BagError, BagReader, os_error_text, reindex
+from aeropend_msgs_util.bag import BagError, BagReader, reindex
+from aeropend_msgs_util.oserrors import os_error_text
 
 from . import analysis
 from .analysis import _jsonable
@@ -491,8 +492,8 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_replay(args) -> int:
-    from aeropend_msgs_util.replay import replay
-    from aeropend_msgs_util.replay_node import clock_topics
+    from aeropend_msgs_util.nodes.replay import replay
+    from aeropend_msgs_util.nodes.replay_node import clock_topics
 
     _live(args)  # (live options without --live)
     clocks = clock_topics(_open_bag(args.bag).topics()) if args.live else []
@@ -500,7 +501,7 @@ def cmd_replay(args) -> int:
     def live_bridge(context):
         from rclpy.parameter import Parameter
 
-        from aeropend_msgs_util.bridge_node import BridgeNode
+        from aeropend_msgs_util.nodes.bridge_node import BridgeNode
 
         # the bag's clock (a scenario's lives in its namespace) is the bridge's sim time
         bridge = BridgeNode(

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from aeropend_msgs_util.bag import BagError, BagReader
-from aeropend_msgs_util.replay import replay
-from aeropend_msgs_util.replay_node import clock_topics
+from aeropend_msgs_util.nodes.replay import replay
+from aeropend_msgs_util.nodes.replay_node import clock_topics
 
 from ..nodes import NODES
 

@@ -30,7 +30,7 @@ from typing import Any
 
 import yaml
 
-from aeropend_msgs_util.isolation import isolate_environment
+from aeropend_msgs_util.runtime.isolation import isolate_environment
 
 from ..nodes import NODES
 
@@ -351,7 +351,7 @@ class Supervisor:
         hold=lambda: None,
     ):
         """``match_reports``: the graph runs as executables, each reporting what its
-        endpoints matched (``aeropend_msgs_util.matching``); the loop starts only once
+        endpoints matched (``aeropend_msgs_util.runtime.matching``); the loop starts only once
         every endpoint the graph shows is matched. In one process matching is
         synchronous: without reports a short settle suffices. ``hold()``: what the start
         still waits for besides the graph (a live client), or None."""
@@ -362,11 +362,11 @@ class Supervisor:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import String
 
-        from aeropend_msgs_util.matching import MATCHED_TOPIC, compatible
-        from aeropend_msgs_util.qos import LATCHED_QOS
+        from aeropend_msgs_util.runtime.matching import MATCHED_TOPIC, compatible
+        from aeropend_msgs_util.runtime.qos import LATCHED_QOS
 
         from aeropend_msgs_util.cdr import PIVOT, decode_clock, joint_value
-        from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
+        from aeropend_msgs_util.runtime.qos import CLOCK_QOS, CONTROL_QOS
 
         self.node, self.scenario, self.mode = node, scenario, mode
         self.hold = hold
@@ -624,7 +624,7 @@ def run(
     out_dir = Path(out_dir)
     import tempfile
 
-    from aeropend_msgs_util.bag import os_error_reason
+    from aeropend_msgs_util.oserrors import os_error_reason
 
     try:  # an output folder that cannot be written fails here, before any ROS graph
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -660,7 +660,7 @@ def run(
         if in_process:
             # One executor for the whole graph, the recorder included (its raw
             # subscriptions run in the EventsExecutor once their callbacks take message
-            # info the way it passes it: aeropend_msgs_util.inputs.with_message_info).
+            # info the way it passes it: aeropend_msgs_util.runtime.inputs.with_message_info).
             nodes = _make_nodes_in_process(scenario, mode, bag_dir, context)
             for n in nodes:
                 executor.add_node(n)
@@ -754,8 +754,8 @@ def run(
 def _start_bridge(scenario: Scenario, live: Live, context):
     from rclpy.parameter import Parameter
 
-    from aeropend_msgs_util.bridge_node import BridgeNode
-    from aeropend_msgs_util.params import ParameterError
+    from aeropend_msgs_util.nodes.bridge_node import BridgeNode
+    from aeropend_msgs_util.runtime.params import ParameterError
 
     try:
         return BridgeNode(

@@ -43,13 +43,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .bag import message_definition
-from .cdr import CdrError, decode_clock
-from .inputs import follow_sim_time, with_message_info
-from .params import ParameterError, Spec, ValidatedParameters
-from .spin import node_main
-from .status import Diagnostics, Throttle
-from .topic_selection import TopicSelection, import_message, sanitize_overrides
+from ..bag import message_definition
+from ..cdr import CdrError, decode_clock
+from ..runtime.inputs import follow_sim_time, with_message_info
+from ..runtime.params import ParameterError, Spec, ValidatedParameters
+from ..runtime.spin import node_main
+from ..runtime.status import Diagnostics, Throttle
+from ..runtime.topic_selection import TopicSelection, import_message, sanitize_overrides
 
 #: what the SDK's server negotiates (the foxglove.websocket.v1 protocol, renamed)
 SUBPROTOCOL = 'foxglove.sdk.v1'

@@ -51,12 +51,16 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from aeropend_msgs_util.bag import BagWriter
-from aeropend_msgs_util.inputs import follow_sim_time, with_message_info
-from aeropend_msgs_util.messages import NS_PER_S
-from aeropend_msgs_util.qos import CLOCK_QOS
-from aeropend_msgs_util.spin import node_main
-from aeropend_msgs_util.status import Diagnostics, Throttle
-from aeropend_msgs_util.topic_selection import TopicSelection, import_message, sanitize_overrides
+from aeropend_msgs_util.runtime.inputs import follow_sim_time, with_message_info
+from aeropend_msgs_util.runtime.messages import NS_PER_S
+from aeropend_msgs_util.runtime.qos import CLOCK_QOS
+from aeropend_msgs_util.runtime.spin import node_main
+from aeropend_msgs_util.runtime.status import Diagnostics, Throttle
+from aeropend_msgs_util.runtime.topic_selection import (
+    TopicSelection,
+    import_message,
+    sanitize_overrides,
+)
 
 DISCOVERY_PERIOD_S = 0.2
 #: wall seconds between completed chunks (ending one costs about 1 µs per message in it:

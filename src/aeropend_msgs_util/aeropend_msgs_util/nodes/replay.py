@@ -11,8 +11,8 @@ import time
 from pathlib import Path
 from typing import Callable, Iterable
 
-from .bag import BagError
-from .isolation import isolate_environment
+from ..bag import BagError
+from ..runtime.isolation import isolate_environment
 
 # Messages in flight before the replay holds: well under the depth-100 control queues.
 MAX_BACKLOG = 50

@@ -24,10 +24,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from .bag import BagError, BagReader
-from .messages import clock
-from .params import ParameterError, Spec, ValidatedParameters
-from .spin import node_main
+from ..bag import BagError, BagReader
+from ..runtime.messages import clock
+from ..runtime.params import ParameterError, Spec, ValidatedParameters
+from ..runtime.spin import node_main
 
 CLOCK_TOPIC = '/clock'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'

@@ -31,7 +31,7 @@ import time
 from typing import Any, Callable, Optional
 
 from .status import Throttle
-from .streams import DUPLICATE, HELD, NEW_TIMELINE, StampTimeline, Tally, WriterTracker
+from ..streams import DUPLICATE, HELD, NEW_TIMELINE, StampTimeline, Tally, WriterTracker
 
 #: arrival lags counted per input [ms], each lag in every bound it is over: from the
 #: motor's watchdog (50 ms: a controller held up longer leaves the motors off) up

@@ -13,7 +13,7 @@ from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from .cdr import PIVOT  # noqa: F401  (re-exported: the joint every node names)
+from ..cdr import PIVOT  # noqa: F401  (re-exported: the joint every node names)
 
 NS_PER_S = 1_000_000_000
 

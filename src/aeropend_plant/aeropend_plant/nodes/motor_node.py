@@ -21,15 +21,15 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.inputs import GuardedInput, follow_sim_time
-from aeropend_msgs_util.messages import NS_PER_S, JointSample, seconds_to_ns
-from aeropend_msgs_util.params import Spec, ValidatedParameters
+from aeropend_msgs_util.runtime.inputs import GuardedInput, follow_sim_time
+from aeropend_msgs_util.runtime.messages import NS_PER_S, JointSample, seconds_to_ns
+from aeropend_msgs_util.runtime.params import Spec, ValidatedParameters
 from aeropend_msgs_util.plausible import clock_sample, pivot_sample
-from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
-from aeropend_msgs_util.spin import node_main
-from aeropend_msgs_util.status import OK, WARN, Diagnostics, StateLog
+from aeropend_msgs_util.runtime.qos import CLOCK_QOS, CONTROL_QOS
+from aeropend_msgs_util.runtime.spin import node_main
+from aeropend_msgs_util.runtime.status import OK, WARN, Diagnostics, StateLog
 
-from .motor import MODES, MotorAllocator, MotorOutput, plausible_torque_limit
+from ..motor import MODES, MotorAllocator, MotorOutput, plausible_torque_limit
 from .rig_params import declare_rig
 
 MOTOR_JOINTS = ('left_motor', 'right_motor')

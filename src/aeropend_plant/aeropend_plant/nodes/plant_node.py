@@ -44,19 +44,19 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.inputs import GuardedInput, count_lag, follow_sim_time
+from aeropend_msgs_util.runtime.inputs import GuardedInput, count_lag, follow_sim_time
 from aeropend_msgs_util.loopstats import LoopHeadroom, LoopStats
-from aeropend_msgs_util.matching import compatible
-from aeropend_msgs_util.messages import NS_PER_S, ClockSample, JointSample
-from aeropend_msgs_util.params import ParameterError, Spec, ValidatedParameters
+from aeropend_msgs_util.runtime.matching import compatible
+from aeropend_msgs_util.runtime.messages import NS_PER_S, ClockSample, JointSample
+from aeropend_msgs_util.runtime.params import ParameterError, Spec, ValidatedParameters
 from aeropend_msgs_util.plausible import pivot_sample
-from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
-from aeropend_msgs_util.spin import node_main
-from aeropend_msgs_util.status import WARN, OK, Diagnostics, StateLog, Throttle
+from aeropend_msgs_util.runtime.qos import CLOCK_QOS, CONTROL_QOS
+from aeropend_msgs_util.runtime.spin import node_main
+from aeropend_msgs_util.runtime.status import WARN, OK, Diagnostics, StateLog, Throttle
 from aeropend_msgs_util.streams import Tally
 
-from .model import Encoder, Pendulum, TorqueDisturbance
-from .motor import plausible_torque_limit
+from ..model import Encoder, Pendulum, TorqueDisturbance
+from ..motor import plausible_torque_limit
 from .rig_params import declare_rig
 
 #: lockstep start: wall seconds to wait for the graph's readers to match before step 0

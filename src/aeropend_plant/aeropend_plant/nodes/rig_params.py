@@ -8,9 +8,9 @@ from __future__ import annotations
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
-from aeropend_msgs_util.params import ParameterError, accept_integers
+from aeropend_msgs_util.runtime.params import ParameterError, accept_integers
 
-from .rig import Rig, RigError, builtin_rig_names, rig_defaults, rig_from_params
+from ..rig import Rig, RigError, builtin_rig_names, rig_defaults, rig_from_params
 
 DEFAULT_RIG = 'breganon2021'
 

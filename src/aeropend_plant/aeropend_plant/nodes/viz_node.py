@@ -31,15 +31,20 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from aeropend_msgs_util.cdr import PIVOT, CdrError, decode_joint_state, joint_value
-from aeropend_msgs_util.inputs import GuardedInput, corroborate, follow_sim_time, with_message_info
-from aeropend_msgs_util.messages import NS_PER_S
-from aeropend_msgs_util.params import Spec, ValidatedParameters
+from aeropend_msgs_util.runtime.inputs import (
+    GuardedInput,
+    corroborate,
+    follow_sim_time,
+    with_message_info,
+)
+from aeropend_msgs_util.runtime.messages import NS_PER_S
+from aeropend_msgs_util.runtime.params import Spec, ValidatedParameters
 from aeropend_msgs_util.plausible import pivot_sample
-from aeropend_msgs_util.qos import CONTROL_QOS
-from aeropend_msgs_util.spin import node_main
-from aeropend_msgs_util.status import Diagnostics
+from aeropend_msgs_util.runtime.qos import CONTROL_QOS
+from aeropend_msgs_util.runtime.spin import node_main
+from aeropend_msgs_util.runtime.status import Diagnostics
 
-from .drawing import (
+from ..drawing import (
     ARROW,
     ARROW_PER_NEWTON_METRE,
     ARROW_PER_VOLT,
