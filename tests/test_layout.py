@@ -1,6 +1,7 @@
 """The package layout holds: every module opens with a docstring, the modules import one
-another without a cycle, and the ROS-free math imports neither ROS nor the nodes and
-tools that wrap it."""
+another without a cycle, the ROS-free math imports neither ROS nor the nodes and tools
+that wrap it, and each package keeps its three levels apart: a ROS-free top level (bag
+storage included), the rclpy runtime helpers in ``runtime/``, the nodes in ``nodes/``."""
 
 import ast
 from pathlib import Path
@@ -108,6 +109,9 @@ def test_the_scan_sees_the_packages():
         'aeropend_control.tools.cli',
         'aeropend_plant.model',
         'aeropend_msgs_util.runtime.spin',
+        'aeropend_msgs_util.bag.reader',
+        'aeropend_msgs_util.nodes.recorder_node',
+        'aeropend_plant.nodes.plant_node',
     } <= set(MODULES)
     assert 'aeropend_control.switched.polytope' in GRAPH['aeropend_control.switched.lmi']
     assert 'aeropend_control.hinf' in GRAPH['aeropend_control.nodes.hinf_node']
@@ -213,6 +217,120 @@ def test_the_math_imports_no_ros():
     # the same check refuses a module that does import ROS
     out = subprocess.run(
         [sys.executable, '-c', _ROS_FREE_IMPORT, 'aeropend_msgs_util.runtime.messages'],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode != 0 and 'is ROS' in out.stderr
+
+
+# -- the three levels of aeropend_msgs_util and aeropend_plant ----------------------------
+
+#: the rclpy helpers every node shares (issue 22: one role per module, as rclpy's own)
+RUNTIME = {
+    'inputs',
+    'isolation',
+    'matching',
+    'messages',
+    'params',
+    'qos',
+    'spin',
+    'status',
+    'topic_selection',
+}
+#: the ROS-free levels: the packages' top levels and bag storage
+ROS_FREE = [
+    m
+    for m in sorted(MODULES)
+    if m.startswith(('aeropend_msgs_util', 'aeropend_plant'))
+    and not m.startswith(('aeropend_msgs_util.runtime', 'aeropend_msgs_util.nodes'))
+    and not m.startswith('aeropend_plant.nodes')
+]
+_ROS_LEVELS = ('aeropend_msgs_util.runtime', 'aeropend_msgs_util.nodes', 'aeropend_plant.nodes')
+
+
+def test_the_levels_hold_what_they_should():
+    """Storage is the bag/ package beside cdr, the runtime the rclpy helpers, ``nodes/``
+    the nodes; the ROS-free top levels hold what the math and offline tools import."""
+    msgs = {m.removeprefix('aeropend_msgs_util.') for m in MODULES if '.' in m}
+    assert {m for m in msgs if m.startswith('runtime.')} == {f'runtime.{m}' for m in RUNTIME}
+    assert {m for m in msgs if m.startswith('bag.')} == {
+        f'bag.{m}'
+        for m in ('definitions', 'metadata', 'writer', 'scan', 'reader', 'reindex', 'errors')
+    }
+    top = {m for m in msgs if '.' not in m and m not in ('bag', 'runtime', 'nodes')}
+    assert top == {'checks', 'oserrors', 'streams', 'plausible', 'loopstats', 'cdr'}
+    assert 'aeropend_msgs_util.bag' in ROS_FREE and 'aeropend_plant.model' in ROS_FREE
+
+
+def _node_classes(path: Path) -> list[str]:
+    """The classes of a module that derive from rclpy's Node (by name, or from a node
+    class of the same module, as HinfNode from ControllerNode)."""
+    tree = ast.parse(path.read_text())
+    text = path.read_text()
+    if 'rclpy.node import Node' not in text and 'ControllerNode' not in text:
+        return []
+    return [
+        n.name
+        for n in tree.body
+        if isinstance(n, ast.ClassDef)
+        and any(ast.unparse(b) in ('Node', 'rclpy.node.Node', 'ControllerNode') for b in n.bases)
+    ]
+
+
+def test_every_node_lives_in_nodes():
+    found = {m: _node_classes(p) for m, p in MODULES.items()}
+    assert found['aeropend_msgs_util.nodes.recorder_node'] == ['Recorder']
+    assert found['aeropend_plant.nodes.plant_node'] == ['PlantNode']
+    misplaced = {m: c for m, c in found.items() if c and '.nodes.' not in m}
+    assert not misplaced, f'node classes outside a nodes/ package: {misplaced}'
+
+
+@pytest.mark.parametrize('package', ['aeropend_msgs_util', 'aeropend_plant'])
+def test_the_executables_are_the_nodes(package):
+    """Every console script of the package runs the main() of a module in its nodes/."""
+    tree = ast.parse((SRC / package / 'setup.py').read_text())
+    scripts = [
+        c.value
+        for c in ast.walk(tree)
+        if isinstance(c, ast.Constant) and isinstance(c.value, str) and ' = ' in c.value
+    ]
+    assert len(scripts) == 3
+    for script in scripts:
+        module, _, func = script.split(' = ')[1].partition(':')
+        assert module.startswith(f'{package}.nodes.') and module in MODULES, script
+        assert func == 'main', script
+
+
+@pytest.mark.parametrize('name', ROS_FREE)
+def test_the_ros_free_levels_reach_no_runtime_or_node(name):
+    """The top levels and bag storage use no runtime helper, node or tool, even inside a
+    function (what would make them import ROS when a function runs)."""
+    wrapped = [
+        d
+        for d in _reach(name) | {name}
+        if d.startswith(_ROS_LEVELS) or d.startswith('aeropend_control')
+    ]
+    assert not wrapped, f'{name} uses {wrapped}'
+
+
+def test_the_ros_free_levels_import_no_ros():
+    """Every module of the ROS-free top levels and of bag/, with what it may load, imports
+    with rclpy and every message package refused; the runtime does need ROS."""
+    import subprocess
+    import sys
+
+    reached = sorted(set(ROS_FREE).union(*(_reach(m) for m in ROS_FREE)))
+    assert 'aeropend_msgs_util.bag.writer' in reached
+    out = subprocess.run(
+        [sys.executable, '-c', _ROS_FREE_IMPORT, *reached],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    out = subprocess.run(
+        [sys.executable, '-c', _ROS_FREE_IMPORT, 'aeropend_msgs_util.runtime.spin'],
         capture_output=True,
         text=True,
         timeout=120,

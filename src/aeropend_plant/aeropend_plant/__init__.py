@@ -1,1 +1,6 @@
-"""Aeropendulum rigs, nonlinear model, identification, plant, motor and viz nodes."""
+"""Aeropendulum rigs, nonlinear model, identification, plant, motor and viz nodes.
+
+The top level is ROS-free (``rig``, ``model``, ``identification``, ``motor``,
+``drawing``); ``nodes/`` holds the rclpy nodes that wrap it (plant, motor, viz) and
+``rig_params`` (a rig declared as ROS parameters).
+"""
