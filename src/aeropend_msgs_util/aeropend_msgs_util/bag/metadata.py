@@ -110,10 +110,9 @@ def write_metadata_yaml(folder: Path, info: dict, interim: bool = False) -> None
     info : dict
         The ``rosbag2_bagfile_information`` mapping.
     interim : bool
-        The rewrites while recording: JSON, which is YAML too (flow style) and which the
-        json module writes in C, 0.1 ms where PyYAML's representer takes 3 to 7, in a
-        recorder that may share its process with a 1 kHz loop. The final one, at close,
-        is block-style YAML as rosbag2 writes it.
+        The rewrites while recording: JSON, which is YAML too (flow style) and is written
+        in C, fast enough for a recorder beside a 1 kHz loop (docs/notes/bag-storage.md).
+        The final one, at close, is block-style YAML as rosbag2 writes it.
 
     Raises
     ------

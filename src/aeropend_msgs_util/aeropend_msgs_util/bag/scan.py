@@ -39,9 +39,10 @@ class McapFile:
     """One MCAP file: its schemas, channels and counts, from its summary or a front-to-back
     read; and its messages, always read front to back.
 
-    Messages are read with mcap's StreamReader (not the SeekingReader's log-time merge,
-    which costs 8 µs a message): a chunk's records come out only once the whole chunk was
-    read and its CRC checked, so what it yields before a failure is complete. A file with
+    Messages are read in file order with mcap's StreamReader (the SeekingReader's log-time
+    merge is slower: docs/notes/bag-storage.md): a chunk's records come out only once the
+    whole chunk was read and its CRC checked, so what it yields before a failure is
+    complete. A file with
     no readable footer/summary is *unfinished* (a killed writer): it is read up to the
     first record that cannot be read, and what was left (a truncated last chunk) is said
     in :attr:`tail`. In a finished file such a record is corruption: BagError.

@@ -357,10 +357,9 @@ class BagWriter:
         Ends the current MCAP chunk (so it lies complete on disk, indexes after it),
         flushes the stream to the operating system (no fsync: a killed process loses
         nothing the kernel has) and, with ``metadata``, rewrites metadata.yaml atomically
-        with the current counts. A chunk per flush costs a little space (each has its own
-        index records); ending a chunk costs about 1 µs per message in it, and rendering
-        metadata.yaml about 3 ms, so a recorder sharing its process with a 1 kHz loop ends
-        small chunks often and rewrites metadata.yaml seldom (see the recorder node).
+        with the current counts. Ending a chunk is cheap and rewriting metadata.yaml is
+        not, so a recorder beside a 1 kHz loop ends small chunks often and rewrites
+        metadata.yaml seldom (see the recorder node; figures in docs/notes/bag-storage.md).
         """
         self._check_open()
         try:
