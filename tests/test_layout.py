@@ -309,7 +309,7 @@ def test_the_ros_free_levels_reach_no_runtime_or_node(name):
     wrapped = [
         d
         for d in _reach(name) | {name}
-        if d.startswith(_ROS_LEVELS) or d.startswith('aeropend_control')
+        if d.startswith(_ROS_LEVELS) or d.split('.')[0] in ('aeropend_control', 'aeropend_bringup')
     ]
     assert not wrapped, f'{name} uses {wrapped}'
 
