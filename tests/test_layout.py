@@ -314,25 +314,25 @@ def test_the_ros_free_levels_reach_no_runtime_or_node(name):
     assert not wrapped, f'{name} uses {wrapped}'
 
 
-def test_the_ros_free_levels_import_no_ros():
-    """Every module of the ROS-free top levels and of bag/, with what it may load, imports
-    with rclpy and every message package refused; the runtime does need ROS."""
+def _import_refusing_ros(modules: list[str]):
+    """Import ``modules`` in a fresh interpreter with every ROS module refused."""
     import subprocess
     import sys
 
+    return subprocess.run(
+        [sys.executable, '-c', _ROS_FREE_IMPORT, *modules],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def test_the_ros_free_levels_import_no_ros():
+    """Every module of the ROS-free top levels and of bag/, with what it may load, imports
+    with rclpy and every message package refused; the runtime does need ROS."""
     reached = sorted(set(ROS_FREE).union(*(_reach(m) for m in ROS_FREE)))
     assert 'aeropend_msgs_util.bag.writer' in reached
-    out = subprocess.run(
-        [sys.executable, '-c', _ROS_FREE_IMPORT, *reached],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    out = _import_refusing_ros(reached)
     assert out.returncode == 0, out.stderr[-2000:]
-    out = subprocess.run(
-        [sys.executable, '-c', _ROS_FREE_IMPORT, 'aeropend_msgs_util.runtime.spin'],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    out = _import_refusing_ros(['aeropend_msgs_util.runtime.spin'])
     assert out.returncode != 0 and 'is ROS' in out.stderr
