@@ -3,7 +3,7 @@
 <package format="3">
   <name>aeropend_control</name>
   <version>0.1.0</version>
-  <description>H-infinity and switched-integral controllers, reference profiles, metrics, scenario runner and the aeropend CLI.</description>
+  <description>H-infinity and switched-integral controllers, reference profiles, offline simulation, metrics and the robustness study, and their ROS nodes.</description>
   <maintainer email="aeropend@example.org">aeropend developers</maintainer>
   <license>Apache-2.0</license>
 

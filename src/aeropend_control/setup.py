@@ -1,5 +1,3 @@
-from glob import glob
-
 from setuptools import find_packages, setup
 
 package_name = 'aeropend_control'
@@ -11,14 +9,12 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/scenarios', glob('aeropend_control/scenarios/*.yaml')),
     ],
-    package_data={package_name: ['scenarios/*.yaml']},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='aeropend developers',
     maintainer_email='aeropend@example.org',
-    description='H-infinity and switched-integral controllers, reference profiles, metrics, scenario runner and the aeropend CLI.',
+    description='H-infinity and switched-integral controllers, reference profiles, offline simulation, metrics and the robustness study, and their ROS nodes.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
@@ -27,7 +23,6 @@ setup(
             'selector = aeropend_control.nodes.selector_node:main',
             'reference = aeropend_control.nodes.reference_node:main',
             'graph = aeropend_control.nodes.graph_node:main',
-            'aeropend = aeropend_control.tools.cli:main',
         ],
     },
 )
