@@ -26,6 +26,11 @@ Bad input (a missing or corrupt bag, a bad path, an unwritable folder, a bad val
 one line on stderr, ``aeropend: error: <path or value>: <reason>``, and exit code 2; a
 run that fails (a scenario that stalls, a node that dies) exits 1. ``metrics --strict``
 exits 1 when the bag raises warnings.
+
+:func:`build_parser` is the real parser (the docs are generated from it), :func:`main`
+runs it. Each subcommand imports inside its function what only it needs (matplotlib,
+cvxpy, Dask, the replay engine, the identification), so that ``aeropend --help`` and the
+light subcommands do not load them.
 """
 
 from __future__ import annotations
@@ -633,7 +638,16 @@ def _live_arguments(p) -> None:
     )
 
 
-def main(argv=None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The ``aeropend`` argument parser, every subcommand with its options.
+
+    The documentation is generated from it; :func:`main` parses with it.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        Each subcommand's namespace has ``func``, the function that runs it.
+    """
     parser = _Parser(prog='aeropend', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
     sub.add_parser('scenarios', help='list the scenarios').set_defaults(func=cmd_scenarios)
@@ -812,7 +826,24 @@ def main(argv=None) -> int:
     p.add_argument('--json', action='store_true', help='only the final JSON line')
     p.add_argument('--duration', type=float, help='seconds of each realtime run (60)')
     p.set_defaults(func=cmd_bench)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``aeropend`` with ``argv`` (default ``sys.argv[1:]``).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program's name.
+
+    Returns
+    -------
+    int
+        The exit code: 0, 1 for a run that failed, 2 for bad input (one line on stderr),
+        130 for Ctrl-C.
+    """
+    args = build_parser().parse_args(argv)
     try:
         return args.func(args)
     except (ScenarioError, BagError, ValueError, ParameterException) as exc:
