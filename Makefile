@@ -8,7 +8,7 @@ PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
 SITE := $(VENV)/lib/python3.11/site-packages
-PACKAGES := aeropend_msgs_util aeropend_plant aeropend_control
+PACKAGES := aeropend_msgs_util aeropend_plant aeropend_control aeropend_bringup
 SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.xml' \
              -o -name '*.cfg' -o -path '*/resource/*' \) -not -path '*/__pycache__/*')
 SCENARIO ?= breganon-pi-step
@@ -31,7 +31,7 @@ ros2_ws/install/.built: $(VENV)/.installed $(SOURCES)
 	  summary+ > /dev/null
 	for p in $(PACKAGES); do echo "$(CURDIR)/ros2_ws/install/$$p/lib/python3.11/site-packages"; \
 	  done > $(SITE)/aeropend_workspace.pth
-	printf '#!%s\nimport os, sys\nos.environ.setdefault("AEROPEND_ROOT", "%s")\nfrom aeropend_control.tools.cli import main\nsys.exit(main())\n' \
+	printf '#!%s\nimport os, sys\nos.environ.setdefault("AEROPEND_ROOT", "%s")\nfrom aeropend_bringup.cli import main\nsys.exit(main())\n' \
 	  "$(CURDIR)/$(PY)" "$(CURDIR)" > $(VENV)/bin/aeropend
 	chmod +x $(VENV)/bin/aeropend
 	touch $@

@@ -176,7 +176,7 @@ def _load(on: bool) -> list[subprocess.Popen]:
 def measure(domain: int, repeats: int = 1, nodes=tuple(NODES)) -> dict:
     """``{'quiet': {node: s}, 'loaded': {node: s}}`` (medians; None: no output), with the
     load average at the start of each half."""
-    from aeropend_control.tools.byhand import ByHandGraph
+    from aeropend_bringup.byhand import ByHandGraph
 
     out: dict = {}
     feeder = _Feeder(domain)

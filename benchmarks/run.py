@@ -81,7 +81,7 @@ def _bare(mode: str, layout: str, amount: float, domain: int) -> dict:
 
 
 def lockstep(steps: int, domain: int) -> dict:
-    from aeropend_control.tools.scenario import load_scenario, run
+    from aeropend_bringup.scenario import load_scenario, run
 
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     # (without viz: the bare chain has the loop's topology, and viz is no part of the loop)
@@ -151,8 +151,8 @@ class _Diagnostics:
 
 def realtime_ours(layout: str, seconds: float, domain: int) -> dict:
     """The by-hand graph at 1 kHz, as separate processes or in one (``graph``)."""
-    from aeropend_control.tools.byhand import README_ORDER, ByHandGraph
-    from aeropend_control.tools.scenario import executable
+    from aeropend_bringup.byhand import README_ORDER, ByHandGraph
+    from aeropend_bringup.scenario import executable
     from aeropend_msgs_util.loopstats import LoopStats
 
     diagnostics = _Diagnostics(domain)
@@ -315,7 +315,7 @@ def write_synthetic_bag(bag_dir: Path, seconds: float = 60.0, rate_hz: int = 100
 
 def bag_read_msgs_per_s(seconds: float = 60.0) -> float:
     """Messages per second that ``analysis.load_series`` reads from a 60 s, 1 kHz bag."""
-    from aeropend_control.tools.analysis import load_series
+    from aeropend_bringup.bagtools.analysis import load_series
 
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / 'bag'
@@ -361,7 +361,7 @@ def batch_speed(quick: bool) -> dict:
     (``simulation.simulate``, the reference) and a batch of cases at once (``batch``), for a
     switched and an H-infinity set-up, on random rigs of the Yamanaka box."""
     from aeropend_control.simulation import batch, simulate
-    from aeropend_control.tools import sweep
+    from aeropend_control.studies import sweep
     from aeropend_plant.rig import load_rig
     from threadpoolctl import threadpool_limits
 

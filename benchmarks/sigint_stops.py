@@ -16,7 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from aeropend_control.tools.byhand import README_ORDER, ByHandGraph
+from aeropend_bringup.byhand import README_ORDER, ByHandGraph
 from aeropend_msgs_util.isolation import claim_domain
 
 

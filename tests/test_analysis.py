@@ -7,7 +7,7 @@ import struct
 import numpy as np
 import pytest
 
-from aeropend_control.tools.analysis import SERIES, bag_metrics, load_series
+from aeropend_bringup.bagtools.analysis import SERIES, bag_metrics, load_series
 from aeropend_msgs_util import cdr
 from aeropend_msgs_util.bag import BagReader, BagWriter
 from synthetic import JOINT_STATE, NS, rclpy_joint_state, step_bag
@@ -277,7 +277,7 @@ def test_a_bag_across_a_plant_restart_is_measured_on_its_last_timeline(tmp_path)
     """Issue 26: `plot` on a bag recorded across a plant restart overlaid both timelines
     (and `metrics` stopped: 't must be strictly increasing'). The last run is measured and
     drawn alone, and a warning says what was left out."""
-    from aeropend_control.tools.analysis import plot_bag
+    from aeropend_bringup.bagtools.analysis import plot_bag
 
     bag = step_bag(tmp_path / 'restart', n=2000, second_run=3001)
     series = load_series(bag)

@@ -888,8 +888,8 @@ def test_a_sigkilled_recorder_loses_under_a_second_and_reindex_repairs_it(
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
-    from aeropend_control.tools.cli import main as cli
-    from aeropend_control.tools.scenario import executable
+    from aeropend_bringup.cli import main as cli
+    from aeropend_bringup.scenario import executable
     from aeropend_msgs_util.messages import clock, joint_state
 
     bag_dir = tmp_path / 'bag'

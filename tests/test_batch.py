@@ -12,7 +12,7 @@ import pytest
 
 from aeropend_control.reference import make_profile
 from aeropend_control.simulation import batch, simulate
-from aeropend_control.tools import sweep
+from aeropend_control.studies import sweep
 from aeropend_plant.rig import load_rig
 
 RIG = load_rig('yamanaka2024')
@@ -194,7 +194,7 @@ def test_bad_sweep_options_are_one_line(args, says):
     import subprocess
 
     p = subprocess.run(
-        [sys.executable, '-m', 'aeropend_control.tools.cli', 'sweep', *args],
+        [sys.executable, '-m', 'aeropend_bringup.cli', 'sweep', *args],
         capture_output=True,
         text=True,
         timeout=120,

@@ -15,13 +15,13 @@ more after the restarted node is up). What it checks is of two kinds:
   the motor's torques, hinf for the references): the other side of each match may learn
   of it later (discovery is not simultaneous), typically a few milliseconds, but up to
   1.5 s has been seen here, for the consumer and for the recorder alike.
-- **The machine** (the run's own headroom, ``tools.byhand.HeadroomMonitor``, from every
+- **The machine** (the run's own headroom, ``aeropend_bringup.byhand.HeadroomMonitor``, from every
   node's /diagnostics over the stretch the verdict judges: from the step, or from the
   kill): no sim time skipped, the median torque within 5 periods of its sample, none
   later than 0.5 s and under 5 % later than the fail-safes' 0.1 s, sim time at least 0.9
   of wall time, under 5 % of the encoder samples dropped as late by the controller
   and no node held up over 0.5 s (bounds justified in ``loopstats`` and
-  ``tools.byhand``). Where the machine did not hold that, the test is skipped with the
+  ``aeropend_bringup.byhand``). Where the machine did not hold that, the test is skipped with the
   figures (the report shows them): it measured the machine, not the loop. Where it did,
   the verdict stands, but for a miss of the rod that a node held up longer than the
   motor's 50 ms watchdog can explain (``RunHeadroom.miss_reason``: up to 0.12, 0.35, 1
@@ -65,8 +65,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from aeropend_control.tools.analysis import load_series
-from aeropend_control.tools.byhand import (
+from aeropend_bringup.bagtools.analysis import load_series
+from aeropend_bringup.byhand import (
     MAX_RUN_QUEUE_PER_CORE,
     README_ORDER,
     ByHandGraph,

@@ -17,7 +17,7 @@ loop settled before the swap back; every process stops on SIGINT with code 0, no
 traceback.
 
 A realtime test measures the machine as much as the graph: judged as test_byhand's are
-(``tools.byhand.HeadroomMonitor`` over the stretch from the first swap request), where the
+(``aeropend_bringup.byhand.HeadroomMonitor`` over the stretch from the first swap request), where the
 machine could not hold the rate the test is skipped with the measured figures rather
 than failed or passed. Marked ``realtime``; about a minute and a half.
 """
@@ -32,8 +32,8 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from aeropend_control.tools.analysis import bag_metrics
-from aeropend_control.tools.byhand import README_ORDER, ByHandGraph
+from aeropend_bringup.bagtools.analysis import bag_metrics
+from aeropend_bringup.byhand import README_ORDER, ByHandGraph
 
 from test_byhand import RATE_HZ, Observer, _finish, _judging_timeouts
 from test_byhand import byhand  # noqa: F401  (the fixture)

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aeropend_control.tools.cli import main
+from aeropend_bringup.cli import main
 from aeropend_msgs_util.bag import BagReader
 from synthetic import rclpy_joint_state, step_bag
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from aeropend_control import hinf
-from aeropend_control.tools.analysis import bag_metrics, load_series
-from aeropend_control.tools.scenario import load_scenario, run
+from aeropend_bringup.bagtools.analysis import bag_metrics, load_series
+from aeropend_bringup.scenario import load_scenario, run
 from aeropend_plant.rig import load_rig
 
 

@@ -8,7 +8,7 @@ import time
 import pytest
 from rclpy.parameter import Parameter
 
-from aeropend_control.tools.scenario import executable
+from aeropend_bringup.scenario import executable
 from aeropend_plant.plant_node import PlantNode
 
 

@@ -1,4 +1,4 @@
-"""The by-hand run's headroom (``tools.byhand.HeadroomMonitor``, ``RunHeadroom``), from
+"""The by-hand run's headroom (``aeropend_bringup.byhand.HeadroomMonitor``, ``RunHeadroom``), from
 the reports every node publishes on /diagnostics: the stretch between two marks, the
 counters of a node restarted in it, and the skip reason a test passes on. ROS-free
 apart from the message types: reports are handed to the monitor as a subscription
@@ -12,7 +12,7 @@ import math
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from aeropend_control.tools.byhand import STALL_MISS_RAD, HeadroomMonitor
+from aeropend_bringup.byhand import STALL_MISS_RAD, HeadroomMonitor
 from aeropend_msgs_util.loopstats import LoopStats
 
 MS = 1_000_000
@@ -188,7 +188,7 @@ def test_no_plant_report_is_said():
         monitor.between(0.0, 100.0)
 
 
-# -- how far a stall can leave the rod (tools.byhand.STALL_MISS_RAD) -------------------
+# -- how far a stall can leave the rod (aeropend_bringup.byhand.STALL_MISS_RAD) -------------------
 
 
 def _stalled_pi_step(t0: float, stall_s: float, t_end: float = 9.0) -> float:

@@ -10,8 +10,8 @@ import sys
 import numpy as np
 import yaml
 
-from aeropend_control.tools.analysis import load_series
-from aeropend_control.tools.scenario import load_scenario, run
+from aeropend_bringup.bagtools.analysis import load_series
+from aeropend_bringup.scenario import load_scenario, run
 
 SCENARIOS = ('breganon-pi-step', 'yamanaka-profile-nominal')
 DURATION = 1.5
@@ -43,7 +43,7 @@ def _cli(tmp_path, scenario_file, out, domain):
         [
             sys.executable,
             '-m',
-            'aeropend_control.tools.cli',
+            'aeropend_bringup.cli',
             'scenario',
             str(scenario_file),
             '--out',

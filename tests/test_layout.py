@@ -105,7 +105,7 @@ def test_the_scan_sees_the_packages():
         'aeropend_control.switched.law',
         'aeropend_control.simulation.batch',
         'aeropend_control.nodes.hinf_node',
-        'aeropend_control.tools.cli',
+        'aeropend_bringup.cli',
         'aeropend_plant.model',
         'aeropend_msgs_util.spin',
     } <= set(MODULES)
@@ -190,7 +190,7 @@ def test_the_math_reaches_no_node_or_tool(name):
     wrapped = [
         d
         for d in _reach(name) | {name}
-        if d.startswith(('aeropend_control.nodes', 'aeropend_control.tools'))
+        if d.startswith(('aeropend_control.nodes', 'aeropend_bringup'))
     ]
     assert not wrapped, f'{name} uses {wrapped}'
 

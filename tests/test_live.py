@@ -15,8 +15,8 @@ import yaml
 from mcap_ros2.decoder import DecoderFactory
 from mcap.records import Schema
 
-from aeropend_control.tools.analysis import load_series
-from aeropend_control.tools.scenario import Live, _scenario_files, executable, load_scenario, run
+from aeropend_bringup.bagtools.analysis import load_series
+from aeropend_bringup.scenario import Live, scenario_files, executable, load_scenario, run
 from aeropend_msgs_util.bag import BagReader, message_definition
 from aeropend_msgs_util.cdr import decode_joint_state
 
@@ -32,7 +32,7 @@ TYPES = {
 
 
 def _short_pi_step(tmp_path, duration=2.0):
-    doc = yaml.safe_load(_scenario_files()['breganon-pi-step'].read_text())
+    doc = yaml.safe_load(scenario_files()['breganon-pi-step'].read_text())
     doc['duration'] = duration
     path = tmp_path / 'pi-step-short.yaml'
     path.write_text(yaml.safe_dump(doc))
@@ -63,7 +63,7 @@ def test_a_scenario_is_served_to_a_foxglove_client_as_recorded(tmp_path, ros_dom
     """`aeropend scenario --live`, the graph as separate processes: a client gets every
     channel with its ros2msg schema, and the samples it decodes are the bag's."""
     scenario = _short_pi_step(tmp_path)
-    aeropend = [sys.executable, '-m', 'aeropend_control.tools.cli']
+    aeropend = [sys.executable, '-m', 'aeropend_bringup.cli']
     proc = subprocess.Popen(
         [
             *aeropend,
@@ -192,7 +192,7 @@ def test_bad_live_options_are_one_line(args, says):
         [
             sys.executable,
             '-m',
-            'aeropend_control.tools.cli',
+            'aeropend_bringup.cli',
             'scenario',
             'breganon-pi-step',
             '--out',

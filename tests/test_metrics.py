@@ -1,4 +1,4 @@
-"""Tests for aeropend_control.tools.metrics."""
+"""Tests for aeropend_control.metrics."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from aeropend_control.tools.metrics import SSE_FRACTION, profile_metrics, sample_gaps, step_metrics
+from aeropend_control.metrics import SSE_FRACTION, profile_metrics, sample_gaps, step_metrics
 
 
 # --- analytic responses ----------------------------------------------------------

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from aeropend_control import hinf
-from aeropend_control.tools.analysis import load_series
-from aeropend_control.tools.scenario import ScenarioError, load_scenario, run, with_controller
+from aeropend_bringup.bagtools.analysis import load_series
+from aeropend_bringup.scenario import ScenarioError, load_scenario, run, with_controller
 from aeropend_plant.model import TorqueDisturbance
 from aeropend_plant.rig import load_rig, rig_from_params
 

@@ -5,8 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from aeropend_control.tools.analysis import load_series
-from aeropend_control.tools.scenario import executable, load_scenario, run
+from aeropend_bringup.bagtools.analysis import load_series
+from aeropend_bringup.scenario import executable, load_scenario, run
 
 
 def test_separate_processes_leave_a_complete_bag_equal_to_the_in_process_run(tmp_path, ros_domain):

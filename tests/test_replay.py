@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from aeropend_control import hinf, switched
-from aeropend_control.tools.analysis import load_series
-from aeropend_control.tools.cli import main
-from aeropend_control.tools.export import export_csv
-from aeropend_control.tools.reevaluate import OUTPUT, reevaluate
-from aeropend_control.tools.scenario import load_scenario, run
+from aeropend_bringup.bagtools.analysis import load_series
+from aeropend_bringup.cli import main
+from aeropend_bringup.bagtools.export import export_csv
+from aeropend_bringup.bagtools.reevaluate import OUTPUT, reevaluate
+from aeropend_bringup.scenario import load_scenario, run
 from aeropend_msgs_util.bag import BagReader
 from aeropend_msgs_util.replay import replay
 from aeropend_plant.motor import most_torque
@@ -224,7 +224,7 @@ def test_reevaluate_says_how_it_compares_and_metrics_reads_its_bag(
     the re-evaluated commands against the recorded ones (the same controller: to
     1e-12), and `metrics` on its bag gives that comparison with a warning that the
     plant never felt them."""
-    from aeropend_control.tools.reevaluate import open_loop_comparison
+    from aeropend_bringup.bagtools.reevaluate import open_loop_comparison
 
     assert (
         main(

@@ -8,8 +8,8 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
-from aeropend_control.tools import scenario as scenario_module
-from aeropend_control.tools.scenario import Supervisor, load_scenario
+from aeropend_bringup import scenario as scenario_module
+from aeropend_bringup.scenario import Supervisor, load_scenario
 from aeropend_plant.plant_node import PlantNode
 
 
@@ -54,11 +54,11 @@ def test_discovery_waits_while_the_graph_grows_and_fails_when_it_stops(context, 
 def test_the_loop_waits_for_every_endpoint_to_report_its_matches(context, tmp_path):
     # The graph in one process, each node reporting its matches as the executables do;
     # the supervisor reads the reports and names an endpoint that has not matched.
-    from aeropend_control.tools.scenario import _make_nodes_in_process
+    from aeropend_bringup.scenario import make_nodes_in_process
     from aeropend_msgs_util.matching import MatchReporter
 
     sc = load_scenario('breganon-pi-step')
-    nodes = _make_nodes_in_process(sc, 'lockstep', tmp_path / 'bag', context)
+    nodes = make_nodes_in_process(sc, 'lockstep', tmp_path / 'bag', context)
     node = rclpy.create_node('supervisor', namespace=sc.namespace, context=context)
     executor = SingleThreadedExecutor(context=context)
     for n in nodes + [node]:

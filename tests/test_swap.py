@@ -14,8 +14,14 @@ from rclpy.parameter_client import AsyncParameterClient
 from std_msgs.msg import String
 
 from aeropend_control import hinf, switched
-from aeropend_control.tools.analysis import bag_metrics, load_series
-from aeropend_control.tools.scenario import Supervisor, _spawn, _stop, load_scenario, run
+from aeropend_bringup.bagtools.analysis import bag_metrics, load_series
+from aeropend_bringup.scenario import (
+    Supervisor,
+    start_processes,
+    stop_processes,
+    load_scenario,
+    run,
+)
 from aeropend_control.nodes.selector_node import SelectorNode
 from aeropend_msgs_util.messages import joint_state
 from aeropend_msgs_util.qos import CONTROL_QOS, LATCHED_QOS
@@ -130,7 +136,7 @@ def test_param_set_swaps_a_running_graph_of_separate_processes(tmp_path, ros_dom
     call from a client, on the installed executables running as separate processes."""
     sc = _short_swap('yamanaka-swap', 600.0, ())
     sc = dataclasses.replace(sc, nodes={**sc.nodes, 'selector': {'active_controller': 'hinf'}})
-    procs = _spawn(sc, 'lockstep', tmp_path / 'bag', tmp_path, {})
+    procs = start_processes(sc, 'lockstep', tmp_path / 'bag', tmp_path, {})
     ctx = Context()
     rclpy.init(context=ctx, domain_id=ros_domain)
     node = rclpy.create_node('client', namespace=sc.namespace, context=ctx)
@@ -176,7 +182,7 @@ def test_param_set_swaps_a_running_graph_of_separate_processes(tmp_path, ros_dom
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-        _stop(procs, tmp_path)
+        stop_processes(procs, tmp_path)
         # the whole graph was started and is stopped (a 600 s run left behind would load
         # every test after it)
         assert sorted(procs) == sorted(['recorder'] + sc.graph)

@@ -4,7 +4,7 @@ import itertools
 
 import pytest
 
-from aeropend_control.tools import sweep
+from aeropend_control.studies import sweep
 from aeropend_plant.rig import load_rig
 
 

@@ -5,9 +5,9 @@ import dataclasses
 import numpy as np
 
 from aeropend_control import switched
-from aeropend_control.tools.analysis import bag_metrics, load_series
+from aeropend_bringup.bagtools.analysis import bag_metrics, load_series
 from aeropend_control.reference import make_profile
-from aeropend_control.tools.scenario import load_scenario, run
+from aeropend_bringup.scenario import load_scenario, run
 from aeropend_plant.rig import load_rig
 
 

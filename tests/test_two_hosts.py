@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 import yaml
 
-from aeropend_control.tools.analysis import load_series
-from aeropend_control.tools.scenario import _scenario_files, load_scenario, run
+from aeropend_bringup.bagtools.analysis import load_series
+from aeropend_bringup.scenario import scenario_files, load_scenario, run
 
 REMOTE = ('reference', 'hinf')
 
@@ -62,7 +62,7 @@ def two_hosts(ros_domain):
 
 
 def _short_pi_step(tmp_path):
-    doc = yaml.safe_load(_scenario_files()['breganon-pi-step'].read_text())
+    doc = yaml.safe_load(scenario_files()['breganon-pi-step'].read_text())
     doc['duration'] = 2.0
     path = tmp_path / 'pi-step-2s.yaml'
     path.write_text(yaml.safe_dump(doc))
@@ -85,7 +85,7 @@ def test_the_pi_step_across_two_hosts_is_the_one_on_one_host(tmp_path, two_hosts
             a,
             sys.executable,
             '-m',
-            'aeropend_control.tools.cli',
+            'aeropend_bringup.cli',
             'scenario',
             str(scenario),
             '--out',

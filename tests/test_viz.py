@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from mcap_ros2.reader import read_ros2_messages
 
-from aeropend_control.tools.layout import layout_json
-from aeropend_control.tools.scenario import load_scenario, run
+from aeropend_bringup.layout import layout_json
+from aeropend_bringup.scenario import load_scenario, run
 from aeropend_msgs_util.bag import BagReader
 from aeropend_plant.drawing import (
     ARROW_PER_VOLT,
@@ -259,7 +259,7 @@ def test_animate_writes_the_rig_moving_as_a_gif(pi_step_bag, tmp_path):
         [
             sys.executable,
             '-m',
-            'aeropend_control.tools.cli',
+            'aeropend_bringup.cli',
             'animate',
             str(pi_step_bag),
             '--out',
@@ -296,7 +296,7 @@ def test_animate_bad_input_is_one_line(pi_step_bag, tmp_path, args, says):
         for a in args
     ]
     p = subprocess.run(
-        [sys.executable, '-m', 'aeropend_control.tools.cli', 'animate', *args],
+        [sys.executable, '-m', 'aeropend_bringup.cli', 'animate', *args],
         capture_output=True,
         text=True,
         timeout=60,

@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from aeropend_control.tools.analysis import bag_metrics, load_series
-from aeropend_control.tools.scenario import load_scenario, run
+from aeropend_bringup.bagtools.analysis import bag_metrics, load_series
+from aeropend_bringup.scenario import load_scenario, run
 
 # (scenario, overshoot limit after the first step [%], the independent reproduction)
 CASES = [

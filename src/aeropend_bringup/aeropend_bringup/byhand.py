@@ -30,7 +30,7 @@ from typing import Optional
 from aeropend_msgs_util.inputs import LAG_BOUNDS_MS
 from aeropend_msgs_util.loopstats import LoopHeadroom
 
-from ..nodes import NODES
+from aeropend_control.nodes import NODES
 from .scenario import executable
 
 #: the README's by-hand graph, in its order

@@ -48,8 +48,8 @@ from rclpy.exceptions import ParameterException
 
 from aeropend_msgs_util.bag import BagError, BagReader, os_error_text, reindex
 
-from . import analysis
-from .analysis import _jsonable
+from .bagtools import analysis
+from .bagtools.analysis import _jsonable
 from .scenario import (
     MODES,
     Live,
@@ -290,7 +290,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_animate(args) -> int:
-    from .animation import animate
+    from .bagtools.animation import animate
 
     reader = _open_bag(args.bag)
     out = animate(reader, args.out, fps=args.fps, title=reader.custom_data().get('scenario', ''))
@@ -331,7 +331,7 @@ def cmd_identify(args) -> int:
 def cmd_design(args) -> int:
     from aeropend_plant.rig import load_rig
 
-    from .. import hinf
+    from aeropend_control import hinf
 
     published_gains = args.controller == 'switched' and args.published
     rig = load_rig(args.rig or ('yamanaka2024' if published_gains else 'breganon2021'))
@@ -395,7 +395,7 @@ def cmd_design(args) -> int:
 def _design_switched(args, rig) -> int:
     import numpy as np
 
-    from .. import switched
+    from aeropend_control import switched
 
     if args.published:
         d = switched.published_design(beta=args.beta, theta0=args.theta0 or 0.5236)
@@ -443,7 +443,7 @@ def _design_switched(args, rig) -> int:
 def cmd_sweep(args) -> int:
     from aeropend_plant.rig import load_rig
 
-    from . import sweep
+    from aeropend_control.studies import sweep
 
     rig = load_rig(args.rig)
     if args.resume and not args.out:
@@ -536,13 +536,13 @@ def cmd_replay(args) -> int:
 
 
 def cmd_reevaluate(args) -> int:
-    from .reevaluate import reevaluate
+    from .bagtools.reevaluate import reevaluate
 
     params = {}
     for item in args.set or ():
         key, _, value = item.partition('=')
         params[key] = yaml.safe_load(value)
-    from .reevaluate import open_loop_comparison
+    from .bagtools.reevaluate import open_loop_comparison
 
     out = reevaluate(args.bag, args.controller, args.out, rig=args.rig, parameters=params)
     print(
@@ -557,7 +557,7 @@ def cmd_reevaluate(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from .export import export_csv
+    from .bagtools.export import export_csv
 
     for path in export_csv(_open_bag(args.bag), args.csv):
         print(path)

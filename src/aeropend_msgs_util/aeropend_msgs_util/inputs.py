@@ -14,7 +14,7 @@ internal routine" (what looked like raw subscriptions crashing it).
 Every input also counts the samples that reached it late (``arrived over N ms late``, wall
 time from the writer's publication, for N in ``LAG_BOUNDS_MS``): a node the machine held up
 (a loaded machine, a process starting beside it) shows there, whatever it then made of the
-sample; a by-hand run's headroom reads it (``tools.byhand.RunHeadroom``).
+sample; a by-hand run's headroom reads it (``aeropend_bringup.byhand.RunHeadroom``).
 
 A jump in an input's stamps is corroborated by another stream of the node that follows
 the same clock (``clock_ns``): the controller's encoder by its reference and back, a

@@ -20,7 +20,7 @@ import numpy as np
 from aeropend_msgs_util import cdr
 from aeropend_msgs_util.bag import BagError, BagReader, TopicPayloads
 
-from . import metrics as m
+from aeropend_control import metrics as m
 
 #: topic short name -> (field, how many values per sample)
 SERIES = {

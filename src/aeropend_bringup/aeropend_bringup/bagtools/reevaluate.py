@@ -17,7 +17,7 @@ from aeropend_msgs_util.bag import BagError, BagReader
 from aeropend_msgs_util.replay import replay
 from aeropend_msgs_util.replay_node import clock_topics
 
-from ..nodes import NODES
+from aeropend_control.nodes import NODES
 
 OUTPUT = 'open_loop/torque_command'
 

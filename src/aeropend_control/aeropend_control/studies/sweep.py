@@ -33,7 +33,7 @@ from aeropend_plant.rig import Rig, rig_from_params
 from .. import hinf, switched
 from ..reference import EQ17, make_profile
 from ..simulation import batch, simulate
-from .metrics import profile_metrics
+from ..metrics import profile_metrics
 
 UNCERTAIN = ('L1', 'L2', 'm1', 'm2', 'I', 'b')
 
