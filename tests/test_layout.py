@@ -1,6 +1,7 @@
 """The package layout holds: every module opens with a docstring, the modules import one
-another without a cycle, and the ROS-free math imports neither ROS nor the nodes and
-tools that wrap it."""
+another without a cycle, the ROS-free math imports neither ROS nor the nodes and tools
+that wrap it, and aeropend_bringup (the orchestration) sits above the other three: it may
+import them all, none of them imports it."""
 
 import ast
 from pathlib import Path
@@ -8,13 +9,17 @@ from pathlib import Path
 import pytest
 
 SRC = Path(__file__).resolve().parents[1] / 'src'
-PACKAGES = ('aeropend_msgs_util', 'aeropend_plant', 'aeropend_control')
-#: aeropend_control's ROS-free level: the designs and the simulator
+PACKAGES = ('aeropend_msgs_util', 'aeropend_plant', 'aeropend_control', 'aeropend_bringup')
+#: the packages under aeropend_bringup: what it runs
+BELOW_BRINGUP = ('aeropend_msgs_util', 'aeropend_plant', 'aeropend_control')
+#: aeropend_control's ROS-free level: the designs, the simulator and the studies on them
 DESIGN = (
     'aeropend_control.hinf',
     'aeropend_control.reference',
     'aeropend_control.switched',
     'aeropend_control.simulation',
+    'aeropend_control.metrics',
+    'aeropend_control.studies',
 )
 
 
@@ -106,6 +111,9 @@ def test_the_scan_sees_the_packages():
         'aeropend_control.simulation.batch',
         'aeropend_control.nodes.hinf_node',
         'aeropend_bringup.cli',
+        'aeropend_bringup.scenario.supervisor',
+        'aeropend_bringup.bagtools.analysis',
+        'aeropend_control.studies.sweep',
         'aeropend_plant.model',
         'aeropend_msgs_util.spin',
     } <= set(MODULES)
@@ -218,3 +226,52 @@ def test_the_math_imports_no_ros():
         timeout=120,
     )
     assert out.returncode != 0 and 'is ROS' in out.stderr
+
+
+def _uses_of_bringup(uses: dict[str, set[str]]) -> list[str]:
+    return sorted(
+        f'{name} -> {dep}'
+        for name, deps in uses.items()
+        if name.startswith(BELOW_BRINGUP)
+        for dep in deps
+        if dep.split('.')[0] == 'aeropend_bringup'
+    )
+
+
+def test_nothing_below_bringup_imports_it():
+    """aeropend_msgs_util, aeropend_plant and aeropend_control never import
+    aeropend_bringup, not even inside a function: it runs them, they do not know it."""
+    assert any(n.startswith('aeropend_bringup.') for n in MODULES)
+    assert _uses_of_bringup(USES) == []
+    # the same check sees such an import
+    assert _uses_of_bringup(
+        dict(USES, **{'aeropend_control.metrics': {'aeropend_bringup.cli'}})
+    ) == ['aeropend_control.metrics -> aeropend_bringup.cli']
+
+
+def test_bringup_uses_the_three_packages():
+    """The orchestration is where the three packages meet (its package.xml says so)."""
+    used = {
+        d.split('.')[0]
+        for n, deps in USES.items()
+        if n.startswith('aeropend_bringup')
+        for d in deps
+    }
+    assert set(BELOW_BRINGUP) <= used
+
+
+def test_the_scenario_package_imports_nothing_inside_functions():
+    """The scenario runner's modules import at the top (issue 22: the old scenario.py had
+    26 imports inside functions), so that what a module needs is read in one place."""
+    assert any(n.startswith('aeropend_bringup.scenario.') for n in MODULES)
+    for name, path in MODULES.items():
+        if name.startswith('aeropend_bringup.scenario'):
+            tree = ast.parse(path.read_text())
+            inner = [
+                n.lineno
+                for f in ast.walk(tree)
+                if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+                for n in ast.walk(f)
+                if isinstance(n, (ast.Import, ast.ImportFrom))
+            ]
+            assert not inner, f'{name}: imports inside functions at lines {inner}'

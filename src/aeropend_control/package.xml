@@ -12,15 +12,13 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>aeropend_plant</exec_depend>
   <exec_depend>aeropend_msgs_util</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <!-- python-control, slycot, cvxpy, foxglove-sdk, Dask: no apt package, so no
+  <!-- python-control, slycot, cvxpy, Dask: no apt package, so no
        rosdep key here (rosdep's pip keys would install some unpinned, system-wide): pinned
        in requirements-ros.txt at the repository's root. -->
 

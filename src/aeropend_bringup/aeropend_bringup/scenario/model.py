@@ -3,7 +3,7 @@ its graph's executables start with.
 
 A scenario names the graph to run (plant, motor, reference, one controller or several
 behind a selector, viz), each node's parameters, the run's duration and what to measure.
-ROS-free: this module starts nothing (:mod:`.runner` does).
+This module starts nothing (:mod:`.runner` does) and imports no ROS module itself.
 """
 
 from __future__ import annotations

@@ -76,6 +76,9 @@ class Supervisor:
         What the start still waits for besides the graph (a live client), or None.
     clock : callable
         Monotonic seconds (a test's own).
+    plant_parameters : rclpy.parameter_client.AsyncParameterClient, optional
+        The plant's parameter client, which unpauses it (default: one on ``node``; a
+        test passes its own).
 
     Attributes
     ----------
@@ -101,6 +104,7 @@ class Supervisor:
         match_reports: bool = True,
         hold: Callable[[], str | None] = lambda: None,
         clock: Callable[[], float] = time.monotonic,
+        plant_parameters: AsyncParameterClient | None = None,
     ):
         self.node, self.scenario, self.mode = node, scenario, mode
         self.hold = hold
@@ -115,7 +119,7 @@ class Supervisor:
                     lambda msg, n=name: self.reports.__setitem__(n, json.loads(msg.data)),
                     LATCHED_QOS,
                 )
-        self.params = AsyncParameterClient(node, f'{scenario.namespace}/plant')
+        self.params = plant_parameters or AsyncParameterClient(node, f'{scenario.namespace}/plant')
         self.clock_ns = -1
         self.end_ns = int(round(scenario.duration * 1e9))
         self.discovery_timeout, self.stall_timeout = discovery_timeout, stall_timeout
