@@ -81,7 +81,7 @@ def _bare(mode: str, layout: str, amount: float, domain: int) -> dict:
 
 
 def lockstep(steps: int, domain: int) -> dict:
-    from aeropend_control.tools.scenario import load_scenario, run
+    from aeropend_bringup.scenario import load_scenario, run
 
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     # (without viz: the bare chain has the loop's topology, and viz is no part of the loop)
@@ -117,7 +117,7 @@ class _Diagnostics:
         from rclpy.context import Context
         from rclpy.experimental import EventsExecutor
         from diagnostic_msgs.msg import DiagnosticArray
-        from aeropend_msgs_util.qos import CONTROL_QOS
+        from aeropend_msgs_util.runtime.qos import CONTROL_QOS
 
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
@@ -151,8 +151,8 @@ class _Diagnostics:
 
 def realtime_ours(layout: str, seconds: float, domain: int) -> dict:
     """The by-hand graph at 1 kHz, as separate processes or in one (``graph``)."""
-    from aeropend_control.tools.byhand import README_ORDER, ByHandGraph
-    from aeropend_control.tools.scenario import executable
+    from aeropend_bringup.byhand import README_ORDER, ByHandGraph
+    from aeropend_bringup.scenario import executable
     from aeropend_msgs_util.loopstats import LoopStats
 
     diagnostics = _Diagnostics(domain)
@@ -315,7 +315,7 @@ def write_synthetic_bag(bag_dir: Path, seconds: float = 60.0, rate_hz: int = 100
 
 def bag_read_msgs_per_s(seconds: float = 60.0) -> float:
     """Messages per second that ``analysis.load_series`` reads from a 60 s, 1 kHz bag."""
-    from aeropend_control.tools.analysis import load_series
+    from aeropend_bringup.bagtools.analysis import load_series
 
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / 'bag'
@@ -361,7 +361,7 @@ def batch_speed(quick: bool) -> dict:
     (``simulation.simulate``, the reference) and a batch of cases at once (``batch``), for a
     switched and an H-infinity set-up, on random rigs of the Yamanaka box."""
     from aeropend_control.simulation import batch, simulate
-    from aeropend_control.tools import sweep
+    from aeropend_control.studies import sweep
     from aeropend_plant.rig import load_rig
     from threadpoolctl import threadpool_limits
 
@@ -435,7 +435,7 @@ def main(argv=None) -> int:
         ap.error(f'--duration must be > 0, got {args.duration}')
     if args.json:
         sys.stdout = open(os.devnull, 'w')  # the figures' lines; the JSON goes to the real one
-    from aeropend_msgs_util.isolation import claim_domain
+    from aeropend_msgs_util.runtime.isolation import claim_domain
 
     domain = claim_domain()
     seconds = args.duration or (10.0 if args.quick else 60.0)

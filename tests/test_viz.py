@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from mcap_ros2.reader import read_ros2_messages
 
-from aeropend_control.tools.layout import layout_json
-from aeropend_control.tools.scenario import load_scenario, run
+from aeropend_bringup.layout import layout_json
+from aeropend_bringup.scenario import load_scenario, run
 from aeropend_msgs_util.bag import BagReader
 from aeropend_plant.drawing import (
     ARROW_PER_VOLT,
@@ -118,7 +118,7 @@ def pi_step_bag(tmp_path_factory):
     """The π step of Breganon 2021 Fig. 9 (10 s, in-process lockstep), on its own domain."""
     import os
 
-    from aeropend_msgs_util.isolation import claim_domain, release_domain
+    from aeropend_msgs_util.runtime.isolation import claim_domain, release_domain
 
     domain = claim_domain(os.getpid() + 500)
     old = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
@@ -209,7 +209,7 @@ def test_a_scenario_without_viz_has_no_markers(tmp_path, ros_domain):
 def test_the_viz_node_draws_at_its_rate_and_starts_over_on_a_new_timeline(context):
     from rclpy.parameter import Parameter
 
-    from aeropend_plant.viz_node import VizNode
+    from aeropend_plant.nodes.viz_node import VizNode
 
     node = VizNode(
         context=context,
@@ -259,7 +259,7 @@ def test_animate_writes_the_rig_moving_as_a_gif(pi_step_bag, tmp_path):
         [
             sys.executable,
             '-m',
-            'aeropend_control.tools.cli',
+            'aeropend_bringup.cli',
             'animate',
             str(pi_step_bag),
             '--out',
@@ -296,7 +296,7 @@ def test_animate_bad_input_is_one_line(pi_step_bag, tmp_path, args, says):
         for a in args
     ]
     p = subprocess.run(
-        [sys.executable, '-m', 'aeropend_control.tools.cli', 'animate', *args],
+        [sys.executable, '-m', 'aeropend_bringup.cli', 'animate', *args],
         capture_output=True,
         text=True,
         timeout=60,

@@ -3,7 +3,7 @@
 In realtime the plant steps with the wall clock (catching up in bursts after a late
 tick, skipping sim time after a stall) on the newest applied torque, held for at most
 ``torque_timeout``; in lockstep it steps once the torque for its current sample has come,
-or on zero torque after ``lockstep_timeout``. The plant node (``plant_node.py``) runs the
+or on zero torque after ``lockstep_timeout``. The plant node (``nodes/plant_node.py``) runs the
 timers, the inputs and the log; the decisions are here without ROS
 (``tests/test_pacing.py``), and the states are a ``PlantState`` rather than free text.
 """

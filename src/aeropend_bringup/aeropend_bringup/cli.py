@@ -26,6 +26,11 @@ Bad input (a missing or corrupt bag, a bad path, an unwritable folder, a bad val
 one line on stderr, ``aeropend: error: <path or value>: <reason>``, and exit code 2; a
 run that fails (a scenario that stalls, a node that dies) exits 1. ``metrics --strict``
 exits 1 when the bag raises warnings.
+
+:func:`build_parser` is the real parser (the docs are generated from it), :func:`main`
+runs it. Each subcommand imports inside its function what only it needs (matplotlib,
+cvxpy, Dask, the replay engine, the identification), so that ``aeropend --help`` and the
+light subcommands do not load them.
 """
 
 from __future__ import annotations
@@ -41,10 +46,11 @@ from pathlib import Path
 import yaml
 from rclpy.exceptions import ParameterException
 
-from aeropend_msgs_util.bag import BagError, BagReader, os_error_text, reindex
+from aeropend_msgs_util.bag import BagError, BagReader, reindex
+from aeropend_msgs_util.oserrors import os_error_text
 
-from . import analysis
-from .analysis import _jsonable
+from .bagtools import analysis
+from .bagtools.analysis import _jsonable
 from .scenario import (
     MODES,
     Live,
@@ -285,7 +291,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_animate(args) -> int:
-    from .animation import animate
+    from .bagtools.animation import animate
 
     reader = _open_bag(args.bag)
     out = animate(reader, args.out, fps=args.fps, title=reader.custom_data().get('scenario', ''))
@@ -326,7 +332,7 @@ def cmd_identify(args) -> int:
 def cmd_design(args) -> int:
     from aeropend_plant.rig import load_rig
 
-    from .. import hinf
+    from aeropend_control import hinf
 
     published_gains = args.controller == 'switched' and args.published
     rig = load_rig(args.rig or ('yamanaka2024' if published_gains else 'breganon2021'))
@@ -390,7 +396,7 @@ def cmd_design(args) -> int:
 def _design_switched(args, rig) -> int:
     import numpy as np
 
-    from .. import switched
+    from aeropend_control import switched
 
     if args.published:
         d = switched.published_design(beta=args.beta, theta0=args.theta0 or 0.5236)
@@ -438,7 +444,7 @@ def _design_switched(args, rig) -> int:
 def cmd_sweep(args) -> int:
     from aeropend_plant.rig import load_rig
 
-    from . import sweep
+    from aeropend_control.studies import sweep
 
     rig = load_rig(args.rig)
     if args.resume and not args.out:
@@ -491,8 +497,8 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_replay(args) -> int:
-    from aeropend_msgs_util.replay import replay
-    from aeropend_msgs_util.replay_node import clock_topics
+    from aeropend_msgs_util.nodes.replay import replay
+    from aeropend_msgs_util.nodes.replay_node import clock_topics
 
     _live(args)  # (live options without --live)
     clocks = clock_topics(_open_bag(args.bag).topics()) if args.live else []
@@ -500,7 +506,7 @@ def cmd_replay(args) -> int:
     def live_bridge(context):
         from rclpy.parameter import Parameter
 
-        from aeropend_msgs_util.bridge_node import BridgeNode
+        from aeropend_msgs_util.nodes.bridge_node import BridgeNode
 
         # the bag's clock (a scenario's lives in its namespace) is the bridge's sim time
         bridge = BridgeNode(
@@ -531,13 +537,13 @@ def cmd_replay(args) -> int:
 
 
 def cmd_reevaluate(args) -> int:
-    from .reevaluate import reevaluate
+    from .bagtools.reevaluate import reevaluate
 
     params = {}
     for item in args.set or ():
         key, _, value = item.partition('=')
         params[key] = yaml.safe_load(value)
-    from .reevaluate import open_loop_comparison
+    from .bagtools.reevaluate import open_loop_comparison
 
     out = reevaluate(args.bag, args.controller, args.out, rig=args.rig, parameters=params)
     print(
@@ -552,7 +558,7 @@ def cmd_reevaluate(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from .export import export_csv
+    from .bagtools.export import export_csv
 
     for path in export_csv(_open_bag(args.bag), args.csv):
         print(path)
@@ -633,7 +639,16 @@ def _live_arguments(p) -> None:
     )
 
 
-def main(argv=None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The ``aeropend`` argument parser, every subcommand with its options.
+
+    The documentation is generated from it; :func:`main` parses with it.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        Each subcommand's namespace has ``func``, the function that runs it.
+    """
     parser = _Parser(prog='aeropend', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
     sub.add_parser('scenarios', help='list the scenarios').set_defaults(func=cmd_scenarios)
@@ -812,7 +827,24 @@ def main(argv=None) -> int:
     p.add_argument('--json', action='store_true', help='only the final JSON line')
     p.add_argument('--duration', type=float, help='seconds of each realtime run (60)')
     p.set_defaults(func=cmd_bench)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``aeropend`` with ``argv`` (default ``sys.argv[1:]``).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program's name.
+
+    Returns
+    -------
+    int
+        The exit code: 0, 1 for a run that failed, 2 for bad input (one line on stderr),
+        130 for Ctrl-C.
+    """
+    args = build_parser().parse_args(argv)
     try:
         return args.func(args)
     except (ScenarioError, BagError, ValueError, ParameterException) as exc:
