@@ -12,8 +12,8 @@ import pytest
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
-from aeropend_control.tools.analysis import bag_metrics, load_series, switch_stamps
-from aeropend_control.tools.scenario import Live, load_scenario, run
+from aeropend_bringup.bagtools.analysis import bag_metrics, load_series, switch_stamps
+from aeropend_bringup.scenario import Live, load_scenario, run
 from aeropend_msgs_util.bag import BagReader
 from aeropend_msgs_util.cdr import decode_joint_state
 

@@ -10,8 +10,8 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.bridge_node import BridgeNode
-from aeropend_msgs_util.qos import CONTROL_QOS
+from aeropend_msgs_util.nodes.bridge_node import BridgeNode
+from aeropend_msgs_util.runtime.qos import CONTROL_QOS
 
 from foxglove_client import Client
 

@@ -16,8 +16,8 @@ import pytest
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
-from aeropend_control.tools.byhand import ByHandGraph
-from aeropend_control.tools.scenario import executable
+from aeropend_bringup.byhand import ByHandGraph
+from aeropend_bringup.scenario import executable
 from aeropend_msgs_util.cdr import decode_joint_state
 
 from foxglove_client import Client

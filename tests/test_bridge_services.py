@@ -13,8 +13,8 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import deserialize_message, serialize_message
 
-from aeropend_msgs_util.bridge_node import BridgeNode
-from aeropend_msgs_util.foxglove_services import service_definitions
+from aeropend_msgs_util.nodes.bridge_node import BridgeNode
+from aeropend_msgs_util.nodes.foxglove_services import service_definitions
 
 from foxglove_client import Client
 

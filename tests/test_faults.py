@@ -16,9 +16,9 @@ from sensor_msgs.msg import JointState
 from aeropend_control import hinf
 from aeropend_control.nodes.controller_node import STALL_NS
 from aeropend_control.nodes.hinf_node import HinfNode
-from aeropend_msgs_util.messages import clock, joint_state, stamp_ns
-from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
-from aeropend_plant.motor_node import MotorNode
+from aeropend_msgs_util.runtime.messages import clock, joint_state, stamp_ns
+from aeropend_msgs_util.runtime.qos import CLOCK_QOS, CONTROL_QOS
+from aeropend_plant.nodes.motor_node import MotorNode
 
 from inprocess import params, spin_until
 
@@ -268,7 +268,7 @@ def test_a_controller_started_into_a_long_running_graph_answers_at_once(context)
         t0 = time.monotonic()
         out = bench.run([('sample', hour + k) for k in range(3)])
         assert [s for s, _ in out] == [(hour + k) * MS for k in range(3)]
-        assert bench.node.next_sample_ns == (hour + 3) * MS
+        assert bench.node.grid.next_ns == (hour + 3) * MS
         assert time.monotonic() - t0 < 5.0
     finally:
         bench.close()

@@ -9,8 +9,8 @@ import matplotlib
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
-from aeropend_control.tools import analysis  # noqa: E402
-from aeropend_control.tools.scenario import load_scenario, run  # noqa: E402
+from aeropend_bringup.bagtools import analysis  # noqa: E402
+from aeropend_bringup.scenario import load_scenario, run  # noqa: E402
 
 
 def test_no_axis_label_is_clipped(tmp_path, ros_domain, monkeypatch):

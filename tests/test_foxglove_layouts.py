@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from aeropend_control.tools.layout import layout_json
-from aeropend_control.tools.scenario import load_scenario
+from aeropend_bringup.layout import layout_json
+from aeropend_bringup.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 LAYOUTS = sorted((REPO / 'foxglove').glob('*.json'))

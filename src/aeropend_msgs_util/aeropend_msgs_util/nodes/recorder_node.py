@@ -1,0 +1,434 @@
+"""Recorder node: writes subscribed topics, as the exact CDR wire bytes, to a rosbag2 MCAP bag.
+
+Parameters (all with descriptors):
+
+* ``bag_dir`` (string, required, read-only): bag folder to create; it must not
+  exist or be empty. The MCAP file is ``<bag_dir>/<basename>_0.mcap``.
+* ``topics`` (string array, read-only): topics to record (relative names are
+  resolved against the node namespace). Unset or empty: record every topic in
+  the node's namespace plus ``/clock`` (hidden topics, ``/rosout`` and
+  ``/parameter_events`` excluded), rediscovered every 0.2 s of wall time.
+* ``use_sim_time`` (the standard one): if true, a message's log time is the sim time
+  at which it was received: the newest ``/clock`` received before it (the recorder
+  records /clock itself, and the EventsExecutor takes messages in the order they
+  arrived). Messages that arrive before the first /clock are held (up to
+  ``EARLY_LIMIT``) and logged at that first /clock, never at 0. Otherwise the log time
+  is the wall time of reception.
+
+Nothing is lost silently: each writer numbers its samples (the DDS publication sequence
+number), so a gap in one topic's numbers is messages the recorder never got (the
+middleware dropped them, or its queue overflowed). Per-topic counts go to the log
+(throttled) and to ``metadata.yaml`` (``custom_data: messages_lost``). The bag is
+flushed every ``FLUSH_PERIOD_S`` of wall time (complete chunks) and metadata.yaml
+rewritten every ``METADATA_PERIOD_S``, so a SIGKILL loses well under a second of
+messages; ``aeropend reindex BAG`` repairs the bag.
+
+QoS: a topic is subscribed once at least one publisher is seen, with
+KEEP_LAST(1000) history and reliability/durability adapted to the offers like
+rosbag2 does: RELIABLE when every publisher is reliable (so a reliable
+publisher's samples are retransmitted to us, never dropped on the wire), else
+BEST_EFFORT (the only choice that matches a best-effort publisher);
+TRANSIENT_LOCAL when every publisher offers it (latched data), else VOLATILE.
+The depth 1000 queue (rather than KEEP_ALL) bounds memory and keeps a stalled
+recorder from blocking reliable publishers (with KEEP_ALL a full reader
+history makes a reliable DDS writer wait), while absorbing more than a second
+of backlog at 500 Hz. ``/clock`` follows the same rule: the aeropend plant publishes it
+reliably, and a best-effort subscription lost samples of it at 1 kHz.
+"""
+
+from __future__ import annotations
+
+import struct
+import sys
+import threading
+import time
+from typing import Iterable, Optional
+
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from aeropend_msgs_util.bag import BagWriter
+from aeropend_msgs_util.runtime.inputs import follow_sim_time, with_message_info
+from aeropend_msgs_util.runtime.messages import NS_PER_S
+from aeropend_msgs_util.runtime.qos import CLOCK_QOS
+from aeropend_msgs_util.runtime.spin import node_main
+from aeropend_msgs_util.runtime.status import Diagnostics, Throttle
+from aeropend_msgs_util.runtime.topic_selection import (
+    TopicSelection,
+    import_message,
+    sanitize_overrides,
+)
+
+DISCOVERY_PERIOD_S = 0.2
+#: wall seconds between completed chunks (ending one costs about 1 µs per message in it:
+#: 0.7 ms at 7000 messages/s) and between rewrites of metadata.yaml: small, frequent
+#: stalls rather than large ones, for a recorder in the loop's own process. Not smaller:
+#: the MCAP writer keeps every chunk's index for the summary it writes at close (0.9 kB
+#: each): at 0.05 s the recorder grew 1.1 MB a minute, at 0.1 s half that
+FLUSH_PERIOD_S = 0.1
+METADATA_PERIOD_S = 1.0
+RECORD_DEPTH = 1000
+EARLY_LIMIT = 100_000  # messages held before the first /clock (then counted as lost)
+
+
+def _duration_yaml(duration) -> dict:
+    ns = int(getattr(duration, 'nanoseconds', duration))
+    sec, nsec = divmod(max(ns, 0), 1_000_000_000)
+    return {'sec': sec, 'nsec': nsec}
+
+
+def _policy_name(value) -> str:
+    name = getattr(value, 'name', None)
+    return name.lower() if name else 'unknown'
+
+
+def qos_profiles_yaml(profiles: Iterable[QoSProfile]) -> str:
+    """Serialize QoS profiles the way rosbag2 (metadata version 9) does: a YAML list with
+    lower-case policy names and ``{sec, nsec}`` durations; '' for no profiles."""
+    import yaml
+
+    items = [
+        {
+            'history': _policy_name(q.history),
+            'depth': int(q.depth),
+            'reliability': _policy_name(q.reliability),
+            'durability': _policy_name(q.durability),
+            'deadline': _duration_yaml(q.deadline),
+            'lifespan': _duration_yaml(q.lifespan),
+            'liveliness': _policy_name(q.liveliness),
+            'liveliness_lease_duration': _duration_yaml(q.liveliness_lease_duration),
+            'avoid_ros_namespace_conventions': bool(q.avoid_ros_namespace_conventions),
+        }
+        for q in profiles
+    ]
+    return yaml.safe_dump(items, sort_keys=False) if items else ''
+
+
+class Recorder(Node):
+    """Record topics (raw CDR) into a rosbag2 MCAP bag; see the module docstring."""
+
+    def __init__(self, **kwargs) -> None:
+        sanitize_overrides(kwargs)
+        super().__init__('recorder', **kwargs)
+        self._lock = threading.Lock()
+        self._bag: Optional[BagWriter] = None
+        self._subs: dict = {}
+        self._types: dict[str, str] = {}
+        self._message_count = 0
+        self._sequences: dict[str, int] = {}  # topic -> last publication sequence number
+        self._several_writers: set[str] = set()  # topics whose losses cannot be counted
+        self.lost: dict[str, int] = {}  # topic -> messages known lost
+        #: topic -> messages its writers published before reaching us (not losses: a
+        #: volatile reader gets what is published once it is matched; said, not counted)
+        self.before_match: dict[str, int] = {}
+        self._early: list[tuple[str, bytes, int]] = []  # (topic, data, received) before /clock
+        self._sim_now: Optional[int] = None  # sim time of the newest /clock received
+        self._log = Throttle(self.get_logger())
+        self._metadata_written = 0.0
+        try:
+            bag_dir = self.declare_parameter(
+                'bag_dir',
+                '',
+                ParameterDescriptor(
+                    type=ParameterType.PARAMETER_STRING,
+                    read_only=True,
+                    description='Bag folder to create (must not exist or be empty). Required.',
+                ),
+            ).value
+            self.topics = TopicSelection(self, 'record')
+            custom = self.declare_parameter(
+                'custom_data',
+                [''],
+                ParameterDescriptor(
+                    type=ParameterType.PARAMETER_STRING_ARRAY,
+                    read_only=True,
+                    description='key=value labels written to metadata.yaml custom_data '
+                    '(e.g. open_loop=true)',
+                ),
+            ).value
+            custom_data = dict(item.split('=', 1) for item in custom if '=' in item)
+            if not bag_dir or not str(bag_dir).strip():
+                raise ValueError("parameter 'bag_dir' is required and must be a non-empty path")
+            self._bag = BagWriter(bag_dir, custom_data=custom_data)
+        except BaseException:
+            super().destroy_node()
+            raise
+        self.bag_path = self._bag.path
+        self.clock_topic = self.topics.clock_topic  # remaps apply
+        self.sim_time = bool(self.get_parameter('use_sim_time').value)
+        self.set_sim_time = follow_sim_time(self)  # from the clock it records or times by
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.sim_time and not self.topics.wanted(self.clock_topic):
+            # log times need the clock even when it is not recorded
+            self._timing = self.create_subscription(
+                ClockMsg,
+                self.clock_topic,
+                with_message_info(lambda data, info: self._on_tick(_clock_ns(data))),
+                CLOCK_QOS,
+                raw=True,
+            )
+        self._discover()
+        self._timer = self.create_timer(DISCOVERY_PERIOD_S, self._discover, clock=wall)
+        self._flush_timer = self.create_timer(FLUSH_PERIOD_S, self.flush, clock=wall)
+        self.diagnostics = Diagnostics(
+            self,
+            lambda: {
+                'messages': self._message_count,
+                'topics': len(self._types),
+                **{f'{t} lost': n for t, n in sorted(self.lost.items())},
+                **{
+                    f'{t} published before it reached us': n
+                    for t, n in sorted(self.before_match.items())
+                },
+            },
+        )
+        self.get_logger().info(f'recording {self.topics} to {self._bag.mcap_path}')
+
+    # -- public API ---------------------------------------------------------------------
+    @property
+    def message_count(self) -> int:
+        return self._message_count
+
+    @property
+    def recorded_topics(self) -> dict[str, str]:
+        """``{topic: type}`` of the topics subscribed so far."""
+        return dict(self._types)
+
+    def matched(self, topic_names: Iterable[str]) -> bool:
+        """True if every named topic has a recorder subscription with at least one matched
+        publisher (names are resolved like the ``topics`` parameter)."""
+        for name in topic_names:
+            sub = self._subs.get(self.resolve_topic_name(name))
+            if sub is None or sub.get_publisher_count() < 1:
+                return False
+        return True
+
+    def flush(self) -> None:
+        """Complete the current chunk (a SIGKILL then loses only what came since) and, every
+        ``METADATA_PERIOD_S``, bring metadata.yaml up to date."""
+        now = time.monotonic()
+        metadata = now - self._metadata_written >= METADATA_PERIOD_S
+        with self._lock:
+            if self._bag is not None:
+                if metadata:
+                    self._metadata_written = now
+                    for topic, n in self.lost.items():
+                        self._bag.set_lost(topic, n)
+                self._bag.flush(metadata=metadata)
+
+    def finish(self, executor) -> None:
+        """After a stop signal: take what is still queued, then close the bag."""
+        drain(executor, self)
+        self.close_bag()
+
+    def close_bag(self) -> None:
+        """Finalize the bag (summary, metadata.yaml). Idempotent; later messages are dropped."""
+        with self._lock:
+            if self._early:  # no /clock ever came: log them at their reception instead
+                self.get_logger().warning(
+                    f'no {self.clock_topic} came: {len(self._early)} messages logged at their '
+                    f'wall time of reception'
+                )
+                for topic, data, received in self._early:
+                    self._write(topic, data, received)
+                self._early.clear()
+            bag, self._bag = self._bag, None
+            if bag is not None:
+                for topic, n in self.lost.items():
+                    bag.set_lost(topic, n)
+        if bag is not None:
+            bag.close()
+            lost = sum(self.lost.values())
+            self.get_logger().info(
+                f'bag closed: {bag.path} ({bag.message_count} messages; '
+                + (
+                    f'lost {lost}: '
+                    + ', '.join(f'{t} {n}' for t, n in sorted(self.lost.items()) if n)
+                    if lost
+                    else 'none lost'
+                )
+                + ')'
+            )
+
+    def destroy_node(self) -> None:
+        try:
+            self.close_bag()
+        finally:
+            super().destroy_node()
+
+    # -- internals ----------------------------------------------------------------------
+    def _discover(self) -> None:
+        for name, type_name in self.topics.new_topics():
+            self._subscribe(name, type_name)
+
+    def _qos_for(self, name: str, offers) -> QoSProfile:
+        profiles = [o.qos_profile for o in offers]
+        reliable = bool(profiles) and all(
+            p.reliability == ReliabilityPolicy.RELIABLE for p in profiles
+        )
+        latched = bool(profiles) and all(
+            p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles
+        )
+        if not reliable and any(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles):
+            self.get_logger().warning(
+                f'publishers on {name} mix reliable and best-effort QoS; subscribing best-effort'
+            )
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=RECORD_DEPTH,
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=(
+                DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE
+            ),
+        )
+
+    def _subscribe(self, name: str, type_name: str) -> None:
+        try:
+            msg_type = import_message(type_name)
+        except (ImportError, AttributeError, ValueError) as exc:
+            self.get_logger().error(f'cannot record {name}: type {type_name} unavailable ({exc})')
+            return
+        offers = self.get_publishers_info_by_topic(name)
+        type_hash = ''
+        for offer in offers:
+            h = getattr(offer, 'topic_type_hash', None)
+            if h is not None and getattr(h, 'version', -1) > 0:
+                type_hash = str(h)
+                break
+        try:
+            with self._lock:
+                if self._bag is None:
+                    return
+                self._bag.add_topic(
+                    name, type_name, qos_profiles_yaml([o.qos_profile for o in offers]), type_hash
+                )
+        except Exception as exc:  # e.g. .msg file not installed
+            self.get_logger().error(f'cannot record {name} ({type_name}): {exc}')
+            return
+        qos = self._qos_for(name, offers)
+        is_clock = name == self.clock_topic
+
+        def on_message(data: bytes, info: dict, _topic: str = name) -> None:
+            self._on_message(_topic, data, info, is_clock)
+
+        self.lost.setdefault(name, 0)
+        self._subs[name] = self.create_subscription(
+            msg_type, name, with_message_info(on_message), qos, raw=True
+        )
+        self._types[name] = type_name
+        self.get_logger().info(
+            f'recording {name} [{type_name}] ({qos.reliability.name.lower()}, '
+            f'{qos.durability.name.lower()}, depth {qos.depth})'
+        )
+
+    def _count_gap(self, topic: str, seq: Optional[int]) -> None:
+        """Messages of the topic's writer that never reached us: a gap in its numbers.
+        Numbers that go back are a new writer (a restarted node), not a loss; with
+        several writers on a topic their numbers interleave, so gaps are not counted."""
+        if seq is None:
+            return
+        last = self._sequences.get(topic)
+        self._sequences[topic] = seq
+        if (last is None or seq <= last) and seq > 1 and topic not in self._several_writers:
+            self._first_from_writer(topic, seq, new=last is not None)
+        if last is None or seq <= last + 1 or topic in self._several_writers:
+            return
+        if self._subs[topic].get_publisher_count() > 1:
+            self._several_writers.add(topic)  # (e.g. diagnostics: every node writes it)
+            return
+        self.lost[topic] += seq - last - 1
+        self._log.warn(
+            f'lost:{topic}',
+            f'{topic}: {seq - last - 1} message(s) lost before '
+            f'reaching the recorder; {self.lost[topic]} so far',
+        )
+
+    def _first_from_writer(self, topic: str, seq: int, new: bool) -> None:
+        """The first sample from a writer (the topic's first, or a new one: numbers went
+        back, a restarted node) was its number ``seq``: it published ``seq - 1`` before
+        DDS delivered to us, which the bag cannot have. By hand, Fast DDS now and then
+        matches a restarted node's writer with this reader a second or two after the
+        writer itself reports the match: said, so a gap in the bag is never silent."""
+        if self._subs[topic].get_publisher_count() > 1:
+            return  # (several writers: numbers interleave, nothing to tell)
+        self.before_match[topic] = self.before_match.get(topic, 0) + seq - 1
+        text = (
+            f'{topic}: the first sample from {"a new" if new else "its"} publisher was '
+            f'its number {seq}: the {seq - 1} it published before they reached this '
+            f'recorder are not in the bag'
+        )
+        if new:
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
+
+    def _on_message(self, topic: str, data: bytes, info: dict, is_clock: bool) -> None:
+        self._count_gap(topic, info.get('publication_sequence_number'))
+        received = info.get('received_timestamp') or time.time_ns()
+        with self._lock:
+            if self._bag is None:
+                return
+            if not self.sim_time:
+                self._write(topic, data, received)
+                return
+            if is_clock:
+                self._tick_locked(_clock_ns(data))
+            if self._sim_now is None:
+                if len(self._early) < EARLY_LIMIT:
+                    self._early.append((topic, data, received))
+                else:
+                    self.lost[topic] += 1
+                return
+            self._write(topic, data, self._sim_now)
+
+    def _on_tick(self, ns: int) -> None:
+        with self._lock:
+            if self._bag is not None:
+                self._tick_locked(ns)
+
+    def _tick_locked(self, ns: int) -> None:
+        """The sim time is now ``ns``: what waited for the first /clock is logged at it."""
+        self._sim_now = ns
+        self.set_sim_time(ns)
+        if self._early:
+            for topic, data, _ in self._early:
+                self._write(topic, data, ns)
+            self._early.clear()
+
+    def _write(self, topic: str, data: bytes, log_time: int) -> None:
+        self._bag.write(topic, data, log_time)
+        self._message_count += 1
+
+
+def _clock_ns(data: bytes) -> int:
+    """The time in a serialized rosgraph_msgs/Clock (CDR: 4-byte header, int32 sec,
+    uint32 nanosec)."""
+    sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+    return sec * NS_PER_S + nanosec
+
+
+def drain(executor, node: Recorder, quiet: float = 0.2, limit: float = 1.5) -> None:
+    """Take what is still queued after a stop signal: until nothing new came for
+    ``quiet`` seconds (at most ``limit``), so a stop right after the last sample was
+    published does not lose it."""
+    t_end = time.monotonic() + limit
+    count, t_count = node.message_count, time.monotonic()
+    while (
+        executor.context.ok() and time.monotonic() < t_end and time.monotonic() - t_count < quiet
+    ):
+        executor.spin_once(timeout_sec=0.02)
+        if node.message_count != count:
+            count, t_count = node.message_count, time.monotonic()
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Record until SIGINT/SIGTERM, then drain and finalize the bag (exit 0), or exit 2
+    with a one-line error for a bad ``bag_dir`` or parameter."""
+    return node_main(Recorder, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
