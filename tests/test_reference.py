@@ -33,7 +33,7 @@ def test_step_with_initial_value():
 def test_staircase_breganon():
     p = make_profile(STAIR_T, STAIR_V)
     assert p.value(0.0) == 0.0 and p.value(10.0 - EPS) == 0.0
-    for i, (t, v) in enumerate(zip(STAIR_T, STAIR_V)):
+    for i, (t, v) in enumerate(zip(STAIR_T, STAIR_V, strict=True)):
         before = STAIR_V[i - 1] if i else 0.0
         assert p.value(t - EPS) == before
         assert p.value(t) == v
@@ -199,3 +199,12 @@ def test_ramp_longer_than_step():
 
 def test_reference_error_is_value_error():
     assert issubclass(ReferenceError, ValueError)
+
+
+def test_describing_a_profile_with_more_times_than_values_raises():
+    """A profile built by hand (not by make_profile) with a time and no value: describe()
+    says so (zip strict) instead of leaving the time out of its sentence."""
+    ok = PiecewiseProfile((1.0,), (math.pi,))
+    assert ok.describe() == 'r = 0 rad, then 3.14159 rad from t = 1 s'
+    with pytest.raises(ValueError, match='zip'):
+        PiecewiseProfile((1.0, 2.0), (math.pi,)).describe()

@@ -588,3 +588,13 @@ def test_a_controller_left_with_a_large_error_stays_within_its_bounds(published,
     back = [bounded.step(0.5235, None, 0.5235)[0] for _ in range(200)]
     still = [free.step(0.5235, None, 0.5235)[0] for _ in range(200)]
     assert lo < back[-1] < hi - 0.1 and still[-1] > 10.0  # (it unwinds for 100 s)
+
+
+def test_iterating_a_polytope_with_fewer_inputs_than_vertices_raises():
+    """Iterating yields (A_i, B_i) pairs; a polytope built by hand with a B missing raises
+    (zip strict) rather than silently dropping a vertex from every LMI built over it."""
+    poly = sw.printed_vertices()
+    assert len(list(poly)) == 8
+    short = sw.Polytope(poly.A, poly.B[:-1], poly.a21, poly.a22, poly.b2)
+    with pytest.raises(ValueError, match='zip'):
+        list(short)

@@ -1,7 +1,7 @@
-"""Reference profiles (ROS-free): steps, staircases, piecewise-constant with optional ramps,
-and eq. 17 of Yamanaka 2024.
+"""Reference profiles (ROS-free).
 
-Breganon 2021 Sec. 4: a π step at t = 1 s, and the staircase π/6 … π at t = 10 … 60 s.
+Steps, staircases, piecewise-constant profiles with optional ramps, and eq. 17 of Yamanaka
+2024. Breganon 2021 Sec. 4: a π step at t = 1 s, and the staircase π/6 … π at t = 10 … 60 s.
 Yamanaka 2024 eq. 17: :func:`reference_eq17`.
 A profile is ``initial`` before ``times[0]``, then ``values[i]`` from ``times[i]`` on.
 With ``ramp_time`` > 0 each change is a linear ramp of that length instead of a jump
@@ -11,9 +11,10 @@ With ``ramp_time`` > 0 each change is a linear ramp of that length instead of a 
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 
 class ReferenceError(ValueError):
@@ -22,18 +23,35 @@ class ReferenceError(ValueError):
 
 @dataclass(frozen=True)
 class PiecewiseProfile:
+    """A piecewise-constant reference, optionally with ramps; built by :func:`make_profile`.
+
+    Parameters
+    ----------
+    times : tuple of float
+        The instants (s, increasing) at which the reference changes.
+    values : tuple of float
+        The value (rad) from each instant on; as many as ``times``.
+    initial : float
+        The value before ``times[0]``.
+    ramp_time : float
+        0: each change is a jump; > 0: a linear ramp of this length (s).
+    """
+
     times: tuple[float, ...]
     values: tuple[float, ...]
     initial: float = 0.0
     ramp_time: float = 0.0
 
     def describe(self) -> str:
-        """The profile in words: ``r = 0 rad, then 3.14159 rad from t = 1 s``."""
-        steps = ', '.join(f'{v:g} rad from t = {t:g} s' for t, v in zip(self.times, self.values))
+        """Say the profile in words: ``r = 0 rad, then 3.14159 rad from t = 1 s``."""
+        steps = ', '.join(
+            f'{v:g} rad from t = {t:g} s' for t, v in zip(self.times, self.values, strict=True)
+        )
         ramp = f' (ramps of {self.ramp_time:g} s)' if self.ramp_time > 0.0 else ''
         return f'r = {self.initial:g} rad' + (f', then {steps}{ramp}' if steps else '')
 
     def value(self, t: float) -> float:
+        """Return the reference (rad) at time ``t`` (s)."""
         i = bisect.bisect_right(self.times, t)
         if i == 0:
             return self.initial
@@ -55,7 +73,25 @@ def make_profile(
     min_value: float = -math.pi,
     max_value: float = math.pi,
 ) -> PiecewiseProfile:
-    """Validate and build a profile; every value must be finite and in [min, max]."""
+    """Validate and build a profile.
+
+    Parameters
+    ----------
+    times, values, initial, ramp_time
+        As in :class:`PiecewiseProfile`: finite numbers, ``times`` >= 0 and strictly
+        increasing, each step at least ``ramp_time`` long.
+    min_value, max_value : float
+        The range every value (``initial`` too) must lie in, rad.
+
+    Returns
+    -------
+    PiecewiseProfile
+
+    Raises
+    ------
+    ReferenceError
+        For any value that breaks the above, naming it.
+    """
     times, values = list(times), list(values)
     if len(times) != len(values):
         raise ReferenceError(
@@ -79,9 +115,9 @@ def make_profile(
         raise ReferenceError(f'ramp_time must be >= 0, got {ramp_time}')
     if any(t < 0.0 for t in times):
         raise ReferenceError(f'times must be >= 0, got {times}')
-    if any(b <= a for a, b in zip(times, times[1:])):
+    if any(b <= a for a, b in itertools.pairwise(times)):
         raise ReferenceError(f'times must be strictly increasing, got {times}')
-    if ramp_time > 0.0 and any(b - a < ramp_time for a, b in zip(times, times[1:])):
+    if ramp_time > 0.0 and any(b - a < ramp_time for a, b in itertools.pairwise(times)):
         raise ReferenceError(f'ramp_time {ramp_time} is longer than a step of {times}')
     for name, v in [('initial', initial)] + [(f'values[{i}]', v) for i, v in enumerate(values)]:
         if not min_value <= v <= max_value:
@@ -101,8 +137,11 @@ EQ17 = ([10.0, 20.0, 30.0, 40.0], [0.5235, 0.3490, 0.5235, 0.3490], 0.3490)
 
 
 def reference_eq17(t: float) -> float:
-    """Eq. 17: 0.3490 rad on [0, 10], 0.5235 on (10, 20), 0.3490 on [20, 30],
-    0.5235 on (30, 40], 0.3490 otherwise (t > 40)."""
+    """Return the reference of eq. 17 (Yamanaka 2024) at ``t``, with its closed intervals.
+
+    0.3490 rad on [0, 10], 0.5235 on (10, 20), 0.3490 on [20, 30], 0.5235 on (30, 40],
+    0.3490 otherwise (t > 40).
+    """
     if 0.0 <= t <= 10.0:
         return 0.3490
     if 10.0 < t < 20.0:

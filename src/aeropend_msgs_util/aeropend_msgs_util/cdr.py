@@ -22,7 +22,8 @@ bytes), which rosbags accepts: they make test and benchmark bags.
 from __future__ import annotations
 
 import struct
-from typing import Iterable, NamedTuple, Sequence
+from collections.abc import Iterable, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -123,7 +124,7 @@ def _u32(data: bytes, pos: int, what: str) -> int:
 
 
 def _string(data: bytes, pos: int, structure: list, what: str) -> tuple[str, int]:
-    """A CDR string at (4-aligned) ``pos``: its text and the position after it."""
+    """Read a CDR string at (4-aligned) ``pos``: return its text and the position after it."""
     pos = _aligned(pos, 4)
     length = _u32(data, pos, what)
     end = pos + 4 + length
@@ -208,8 +209,10 @@ _FIELD_INDEX = {f: i for i, f in enumerate(JOINT_STATE_ARRAYS)}
 
 
 def joint_value(data: bytes, joint: str, field: str) -> tuple[int, float | None, str | None]:
-    """The stamp (ns) of a serialized JointState and the ``field`` value of ``joint``, or
-    a reason why it has none: ``(stamp_ns, value, None)`` or ``(stamp_ns, None, reason)``.
+    """Read the stamp (ns) of a serialized JointState and the ``field`` value of ``joint``.
+
+    Returns ``(stamp_ns, value, None)``, or ``(stamp_ns, None, reason)`` with the reason it
+    has none.
 
     An input of a 1 kHz loop reads one number per message: the common layout (empty
     frame_id, the one joint ``pivot``) is read straight at its offsets (about 1 µs where
@@ -255,7 +258,7 @@ def joint_value(data: bytes, joint: str, field: str) -> tuple[int, float | None,
 
 
 def decode_clock(data: bytes) -> int:
-    """The time (ns) of a serialized ``rosgraph_msgs/msg/Clock``."""
+    """Return the time (ns) of a serialized ``rosgraph_msgs/msg/Clock``."""
     _check_header(data, 'rosgraph_msgs/msg/Clock')
     if len(data) < _HEADER + 8:
         raise CdrError(f'rosgraph_msgs/msg/Clock: truncated at byte {len(data)}')
@@ -283,7 +286,7 @@ def decode_string(data: bytes) -> str:
 
 
 def _same_length_rows(payloads: Sequence[bytes], indexes: np.ndarray, length: int) -> np.ndarray:
-    """The messages at ``indexes`` (all ``length`` bytes long) as an (n, length) uint8 array."""
+    """Return the messages at ``indexes`` (``length`` bytes each) as an (n, length) array."""
     if len(indexes) == len(payloads):
         joined = b''.join(payloads)
     else:
@@ -343,7 +346,7 @@ def joint_state_column(payloads: Sequence[bytes], field: str, width: int) -> Joi
     others = np.ones(n, bool)
     others[batch] = False
     for i in np.flatnonzero(others):
-        fields = decode_joint_state(payloads[i])
+        fields = decode_joint_state(payloads[int(i)])
         sec[i], nanosec[i] = fields.sec, fields.nanosec
         array = getattr(fields, field)
         if len(array) >= width:
@@ -353,7 +356,7 @@ def joint_state_column(payloads: Sequence[bytes], field: str, width: int) -> Joi
 
 
 def int32_column(payloads: Sequence[bytes]) -> np.ndarray:
-    """The ``data`` of many ``std_msgs/msg/Int32`` messages as an int64 array."""
+    """Decode the ``data`` of many ``std_msgs/msg/Int32`` messages, as an int64 array."""
     n = len(payloads)
     lengths = np.fromiter(map(len, payloads), np.int64, n)
     if n and (lengths == 8).all():
@@ -364,7 +367,7 @@ def int32_column(payloads: Sequence[bytes]) -> np.ndarray:
 
 
 def string_column(payloads: Iterable[bytes]) -> list[str]:
-    """The ``data`` of many ``std_msgs/msg/String`` messages."""
+    """Decode the ``data`` of many ``std_msgs/msg/String`` messages."""
     return [decode_string(p) for p in payloads]
 
 

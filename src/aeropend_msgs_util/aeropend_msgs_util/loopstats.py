@@ -1,5 +1,6 @@
-"""Realtime loop figures, measured where the loop closes (ROS-free): the plant notes when
-it published each sample, and when the torque answering it came back.
+"""Realtime loop figures, measured where the loop closes (ROS-free).
+
+The plant notes when it published each sample, and when the torque answering it came back.
 
 - **late**: a period whose torque did not reach the plant before the next sample was
   published (never answered counts as late too);
@@ -21,8 +22,8 @@ the machine could not run.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping, Optional
 
 import numpy as np
 
@@ -43,6 +44,15 @@ def _edge_us(i: int) -> float:
 
 
 class LoopStats:
+    """Late periods and sensor-to-actuator latency of a realtime loop, in bounded memory.
+
+    Parameters
+    ----------
+    window : int
+        How many recent samples' publish times are kept: an answer to an older one is not
+        counted (it is late anyway).
+    """
+
     def __init__(self, window: int = 1 << 16) -> None:
         self.window = int(window)
         self.sent = np.zeros(self.window, dtype=np.int64)  # publish time by k % window
@@ -54,13 +64,16 @@ class LoopStats:
         self._answered_k = -1  # newest k answered (each k counted once)
 
     def published_sample(self, k: int, wall_ns: int) -> None:
+        """Note that sample ``k`` was published at wall time ``wall_ns``."""
         i = k % self.window
         self.sent[i], self.sent_k[i] = wall_ns, k
         self.published += 1
 
     def answered(self, k: int, current_k: int, wall_ns: int) -> None:
-        """The torque for sample ``k`` arrived at ``wall_ns`` while the plant was at
-        ``current_k`` (late if it had already moved on)."""
+        """Note that the torque for sample ``k`` arrived at ``wall_ns``.
+
+        The plant was then at sample ``current_k``: late if it had already moved on.
+        """
         i = k % self.window
         if self.sent_k[i] != k or k <= self._answered_k:
             return  # a sample older than the window, or one already answered
@@ -73,7 +86,7 @@ class LoopStats:
             self.on_time += 1
 
     def snapshot(self) -> dict:
-        """The cumulative counts, as ``diagnostics`` carries them (all plain numbers)."""
+        """Return the cumulative counts, as ``diagnostics`` carries them (plain numbers)."""
         return {
             'published': self.published,
             'on_time': self.on_time,
@@ -82,17 +95,20 @@ class LoopStats:
         }
 
     @staticmethod
-    def _counts(now: dict, since: Optional[dict]) -> np.ndarray:
+    def _counts(now: dict, since: dict | None) -> np.ndarray:
         def hist(s):
             return np.array([int(x) for x in str(s['hist']).split()], dtype=np.int64)
 
         return hist(now) - (hist(since) if since else 0)
 
     @staticmethod
-    def figures(now: dict, since: Optional[dict] = None) -> dict:
-        """samples, late_fraction, p50_us, p99_us and longest_us (the stretch's slowest
-        answer; bin upper edges: 5 % resolution), and max_us (over the whole run)
-        between two snapshots."""
+    def figures(now: dict, since: dict | None = None) -> dict:
+        """Return the figures of the stretch between two snapshots.
+
+        ``samples``, ``late_fraction``, ``p50_us``, ``p99_us`` and ``longest_us`` (the
+        stretch's slowest answer; bin upper edges: 5 % resolution), and ``max_us`` (over
+        the whole run).
+        """
         published = int(now['published']) - (int(since['published']) if since else 0)
         on_time = int(now['on_time']) - (int(since['on_time']) if since else 0)
         counts = LoopStats._counts(now, since)
@@ -110,9 +126,11 @@ class LoopStats:
         return out
 
     @staticmethod
-    def fraction_later(now: dict, since: Optional[dict], latency_us: float) -> Optional[float]:
-        """The fraction of the stretch's answers that came later than ``latency_us``
-        (whole bins above it: 5 % resolution); None without answers."""
+    def fraction_later(now: dict, since: dict | None, latency_us: float) -> float | None:
+        """Return the fraction of the stretch's answers later than ``latency_us``.
+
+        Whole bins above it (5 % resolution); None without answers.
+        """
         counts = LoopStats._counts(now, since)
         total = int(counts.sum())
         if not total:
@@ -165,17 +183,17 @@ class LoopHeadroom:
     rate_hz: float
     sim_s: float
     samples: int
-    late_fraction: Optional[float]
-    p50_ms: Optional[float]
-    p99_ms: Optional[float]
-    longest_ms: Optional[float]
-    fail_safe_fraction: Optional[float]
+    late_fraction: float | None
+    p50_ms: float | None
+    p99_ms: float | None
+    longest_ms: float | None
+    fail_safe_fraction: float | None
     late_ticks: int
     skipped_s: float
 
     @classmethod
-    def between(cls, since: Optional[Mapping], now: Mapping) -> 'LoopHeadroom':
-        """The stretch from ``since`` (None: from the start of the run) to ``now``."""
+    def between(cls, since: Mapping | None, now: Mapping) -> LoopHeadroom:
+        """Read the stretch from ``since`` (None: from the start of the run) to ``now``."""
 
         def loop(values):
             return {k[len('loop ') :]: v for k, v in values.items() if k.startswith('loop ')}
@@ -198,14 +216,16 @@ class LoopHeadroom:
         )
 
     def shortfall(self, stalls: bool = True, tail: bool = True) -> list[str]:
-        """Why the machine did not hold the loop's rate over this stretch (empty: it
-        did): sim time skipped (``stalls``); the median answer over ``MAX_P50_PERIODS``
-        periods late; an answer later than ``MAX_ANSWER_S``, or over
-        ``MAX_FAIL_SAFE_FRACTION`` of them later than ``FAIL_SAFE_S`` (``tail``). The
-        median alone says the loop ran late for as long as the stretch (what the plant
-        warns of); a stall or the tail may be one moment of it (what a check of the run
-        must know). A stretch with no torque at all is not judged on latency (a missing
-        motor is not a slow machine)."""
+        """Say why the machine did not hold the loop's rate over this stretch.
+
+        Empty: it did. The reasons: sim time skipped (``stalls``); the median answer over
+        ``MAX_P50_PERIODS`` periods late; an answer later than ``MAX_ANSWER_S``, or over
+        ``MAX_FAIL_SAFE_FRACTION`` of them later than ``FAIL_SAFE_S`` (``tail``). The median
+        alone says the loop ran late for as long as the stretch (what the plant warns of); a
+        stall or the tail may be one moment of it (what a check of the run must know). A
+        stretch with no torque at all is not judged on latency (a missing motor is not a
+        slow machine).
+        """
         out = []
         if stalls and self.skipped_s > 0:
             out.append(f'the plant stalled and skipped {self.skipped_s:.3f} s of sim time')
@@ -233,7 +253,7 @@ class LoopHeadroom:
         return out
 
     def describe(self) -> str:
-        """The figures in one line."""
+        """Return the figures in one line."""
 
         def ms(x):
             return 'none' if x is None else f'{x:.1f} ms'

@@ -1,32 +1,48 @@
-"""Plausibility of joint-space samples (ROS-free): a value must be the pivot's, finite,
-and within what the rig can physically do. A refused sample comes back as the reason, so
-the node can count and say it, and its state is never touched by it."""
+"""Plausibility of joint-space samples (ROS-free).
+
+A value must be the pivot's, finite, and within what the rig can physically do. A refused
+sample comes back as the reason, so the node can count and say it, and its state is never
+touched by it.
+"""
 
 from __future__ import annotations
 
 import math
-from typing import Optional
 
 from .cdr import PIVOT, CdrError, decode_clock, joint_value
 
 
-def pivot_sample(
-    data: bytes, field: str, limit: float
-) -> tuple[int, Optional[float], Optional[str]]:
-    """``(stamp_ns, value, None)`` of a serialized JointState: the ``field`` value of joint
-    ``pivot``, finite and within +/-``limit`` (beyond it, e.g. 1e300, it is not a
-    measurement or a command of this rig); or ``(stamp_ns, None, reason)``."""
+def pivot_sample(data: bytes, field: str, limit: float) -> tuple[int, float | None, str | None]:
+    """Read the pivot's ``field`` value from a serialized JointState, if it is plausible.
+
+    Parameters
+    ----------
+    data : bytes
+        A serialized ``sensor_msgs/msg/JointState`` (CDR).
+    field : str
+        ``'position'``, ``'velocity'`` or ``'effort'``.
+    limit : float
+        The largest magnitude this rig can have: beyond it (e.g. 1e300) a value is not a
+        measurement or a command of the rig.
+
+    Returns
+    -------
+    tuple of (int, float or None, str or None)
+        ``(stamp_ns, value, None)``, or ``(stamp_ns, None, reason)`` for a sample that is
+        not a JointState, has no finite pivot value, or is beyond ``limit``.
+    """
     stamp, v, why = joint_value(data, PIVOT, field)
-    if why is None:
-        if not math.isfinite(v):
-            why = f'{field} of {PIVOT!r} is {v}'
-        elif abs(v) > limit:
-            why = f'{field} of {PIVOT!r} is {v:.6g}, beyond the +/-{limit:.6g} limit'
+    if v is None:  # (joint_value gives a value or a reason, never both)
+        return stamp, None, why
+    if not math.isfinite(v):
+        why = f'{field} of {PIVOT!r} is {v}'
+    elif abs(v) > limit:
+        why = f'{field} of {PIVOT!r} is {v:.6g}, beyond the +/-{limit:.6g} limit'
     return stamp, (v if why is None else None), why
 
 
-def clock_sample(data: bytes) -> tuple[int, None, Optional[str]]:
-    """``(time_ns, None, None)`` of a serialized Clock, or a reason it is not one."""
+def clock_sample(data: bytes) -> tuple[int, None, str | None]:
+    """Read a serialized Clock: ``(time_ns, None, None)``, or ``(0, None, reason)``."""
     try:
         return decode_clock(data), None, None
     except CdrError as exc:
@@ -34,21 +50,32 @@ def clock_sample(data: bytes) -> tuple[int, None, Optional[str]]:
 
 
 class SpeedCheck:
-    """Refuses an angle that moved faster than ``max_speed`` from the last accepted one:
-    a single wrong sample (a wrong joint's value, a glitch) is a jump no rod makes. The
+    """Refuse an angle that moved faster than ``max_speed`` from the last accepted one.
+
+    A single wrong sample (a wrong joint's value, a glitch) is a jump no rod makes. The
     bound grows with the time since the last accepted sample, so a real motion is never
-    refused for long, and a new timeline starts it afresh (``reset``)."""
+    refused for long, and a new timeline starts it afresh (:meth:`reset`).
+
+    Parameters
+    ----------
+    max_speed : float
+        The fastest the rod can turn, rad/s.
+    """
 
     def __init__(self, max_speed: float) -> None:
         self.max_speed = float(max_speed)
-        self.last: Optional[tuple[int, float]] = None
+        self.last: tuple[int, float] | None = None
 
     def reset(self) -> None:
+        """Forget the last accepted sample (a new timeline)."""
         self.last = None
 
-    def reason(self, stamp_ns: int, angle: float) -> Optional[str]:
-        """Why ``angle`` at ``stamp_ns`` is refused, or None. (Judging changes nothing:
-        the sample becomes the new reference only once the node takes it, ``accept``.)"""
+    def reason(self, stamp_ns: int, angle: float) -> str | None:
+        """Say why ``angle`` at ``stamp_ns`` is refused, or return None.
+
+        Judging changes nothing: the sample becomes the new reference only once the node
+        takes it (:meth:`accept`).
+        """
         if self.last is not None and stamp_ns > self.last[0]:
             dt = (stamp_ns - self.last[0]) * 1e-9
             speed = abs(angle - self.last[1]) / dt
@@ -60,4 +87,5 @@ class SpeedCheck:
         return None
 
     def accept(self, stamp_ns: int, angle: float) -> None:
+        """Take ``angle`` at ``stamp_ns`` as the reference for the next judgement."""
         self.last = (stamp_ns, angle)

@@ -1,5 +1,6 @@
-"""What an input stream admits: one writer, stamps in order, a new timeline only when it is
-confirmed (ROS-free).
+"""What an input stream admits (ROS-free).
+
+One writer, stamps in order, a new timeline only when it is confirmed.
 
 Every input of an aeropend node (encoder, reference, torque command, applied torque,
 /clock) is a stream of stamped samples with one writer, delivered in order. Two things can
@@ -21,9 +22,11 @@ break that, and neither may change a node's state on its own:
 
 from __future__ import annotations
 
+import itertools
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, Optional
+from typing import Any
 
 #: verdicts of :meth:`StampTimeline.admit`
 ACCEPT = 'accept'  # the next sample of the current timeline
@@ -35,6 +38,8 @@ NEW_TIMELINE = 'new'  # a jump back, confirmed: start over, then take ``released
 
 @dataclass
 class Admission:
+    """The verdict on a sample, and the held samples it releases or refuses."""
+
     verdict: str
     released: list = field(default_factory=list)  # (stamp, payload) to take now, in order
     refused: int = 0  # held samples of a false jump, refused by this sample
@@ -81,17 +86,18 @@ class StampTimeline:
             )
         self.min_tolerance_ns, self.steps = int(min_tolerance_ns), int(steps)
         self.confirm, self.first_step_ns = int(confirm), int(first_step_ns)
-        self.last: Optional[int] = None
-        self.period: Optional[int] = None
+        self.last: int | None = None
+        self.period: int | None = None
         self.tolerance = self.first_step_ns
         self.held: list[tuple[int, Any]] = []
 
     def reset(self) -> None:
+        """Forget the timeline: the next sample starts one."""
         self.last = None
         self._set_period(None)
         self.held.clear()
 
-    def _set_period(self, period: Optional[int]) -> None:
+    def _set_period(self, period: int | None) -> None:
         self.period = period
         self.tolerance = (
             self.first_step_ns
@@ -100,12 +106,15 @@ class StampTimeline:
         )
 
     def _corroborated(self, stamp: int, clock_ns) -> bool:
-        """A clock is at the held stamp (within the tolerance, or the minimum one when the
-        stream's period is not known). ``clock_ns``: a time, a list of times (any one
+        """Tell whether a clock is at the held stamp.
+
+        Within the tolerance, or the minimum one when the stream's period is not known.
+        ``clock_ns``: a time, a list of times (any one
         near is enough), a callable giving either, or None. None stands for a clock that
         has no time yet (a peer stream that has had no sample): it corroborates nothing,
         in a list as alone, so a sample that comes before the one it is judged against
-        is held, never a crash."""
+        is held, never a crash.
+        """
         if callable(clock_ns):
             clock_ns = clock_ns()
         if clock_ns is None:
@@ -115,8 +124,22 @@ class StampTimeline:
         return any(t is not None and abs(stamp - t) <= near for t in times)
 
     def admit(self, stamp: int, payload: Any = None, clock_ns=None) -> Admission:
-        """Judge a sample. ``clock_ns``: the time to corroborate a jump with (a value or a
-        callable, asked only for a sample out of line), or None."""
+        """Judge a sample.
+
+        Parameters
+        ----------
+        stamp : int
+            The sample's stamp, ns.
+        payload : object
+            What the sample carries; given back in :attr:`Admission.released`.
+        clock_ns : int, list of int, callable or None
+            The time to corroborate a jump with (a value, or a callable asked only for a
+            sample out of line), or None.
+
+        Returns
+        -------
+        Admission
+        """
         last = self.last
         if last is None:
             self.last = stamp
@@ -142,7 +165,7 @@ class StampTimeline:
             return self._release(refused)
         return Admission(HELD, refused=refused)
 
-    def recheck(self, clock_ns: int) -> Optional[Admission]:
+    def recheck(self, clock_ns: int) -> Admission | None:
         """On a jump of the clock: the held jump, if the clock now corroborates it."""
         if self.held and self._corroborated(self.held[-1][0], clock_ns):
             return self._release(0)
@@ -150,13 +173,15 @@ class StampTimeline:
 
     def _release(self, refused: int) -> Admission:
         released, self.held = self.held, []
-        back = released[0][0] < self.last
-        steps = [b[0] - a[0] for a, b in zip(released, released[1:])]
+        last = self.last
+        assert last is not None  # (a held sample came after a first, accepted one)
+        back = released[0][0] < last
+        steps = [b[0] - a[0] for a, b in itertools.pairwise(released)]
         if not back:
             # A jump ahead: taken as the period until the next step says otherwise (if the
             # stream's rate dropped, its steps are in line again; if it was a gap, the next
             # step shrinks the period back)
-            steps.append(released[0][0] - self.last)
+            steps.append(released[0][0] - last)
         self.last = released[-1][0]
         if steps:  # (else the old period: a restarted plant keeps its rate)
             self._set_period(min(steps))
@@ -180,16 +205,19 @@ class WriterTracker:
         # (with several writers in the graph, only the very next number is the followed
         # writer's: another one may number near it)
         self.window, self.handover_s = int(window), float(handover_s)
-        self.seq: Optional[int] = None
+        self.seq: int | None = None
         self.last_s = 0.0
         self.lost = 0
         self.changes = 0  # times the stream took a new writer
 
     def admit(
-        self, seq: Optional[int], now_s: float, writer_count: Callable[[], int] = lambda: 1
+        self, seq: int | None, now_s: float, writer_count: Callable[[], int] = lambda: 1
     ) -> bool:
-        """Whether a sample numbered ``seq`` (None: the middleware does not number them)
-        comes from the followed writer; ``writer_count()`` is only asked when it may not."""
+        """Tell whether a sample numbered ``seq`` comes from the followed writer.
+
+        ``seq`` None: the middleware does not number them. ``writer_count()`` is only asked
+        when it may not.
+        """
         if seq is None:
             return True
         if self.seq is not None:
@@ -211,6 +239,7 @@ class Tally:
         self.counts: Counter = Counter()
 
     def add(self, reason: str, n: int = 1) -> None:
+        """Count ``n`` more for ``reason``."""
         if n:
             self.counts[reason] += n
 
@@ -218,7 +247,9 @@ class Tally:
         return self.counts[reason]
 
     def total(self) -> int:
+        """Return the count over every reason."""
         return sum(self.counts.values())
 
     def as_dict(self) -> dict[str, int]:
+        """Return the counts by reason, sorted by reason."""
         return dict(sorted(self.counts.items()))

@@ -1,5 +1,6 @@
-"""The rig as 3-D parts at an angle (ROS-free): what the ``viz`` node publishes as
-markers and ``aeropend animate`` draws.
+"""The rig as 3-D parts at an angle (ROS-free).
+
+What the ``viz`` node publishes as markers and ``aeropend animate`` draws.
 
 Frame (``world``): x to the right, z up, the pivot at the origin and its axis along +y.
 The angle θ of eq. 2.1 (Breganon 2021; eq. 1 of Yamanaka 2024) is 0 with the rod hanging
@@ -19,8 +20,8 @@ the counterweight as a steel sphere of the rig's ``m2``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Optional, Sequence
 
 from .rig import Rig
 
@@ -50,10 +51,12 @@ WHITE: Color = (1.0, 1.0, 1.0, 1.0)
 
 @dataclass(frozen=True)
 class Part:
-    """One shape, as a ``visualization_msgs/Marker`` holds it: a pose (the shape's centre;
-    a cylinder's axis is its local z), a size (``scale``: diameters and length; a text's
-    height in z), a colour, an arrow's two ``points`` (world, with the identity pose), a
-    text's ``text``."""
+    """One shape, as a ``visualization_msgs/Marker`` holds it.
+
+    A pose (the shape's centre; a cylinder's axis is its local z), a size (``scale``:
+    diameters and length; a text's height in z), a colour, an arrow's two ``points``
+    (world, with the identity pose), a text's ``text``.
+    """
 
     name: str
     shape: str
@@ -66,12 +69,12 @@ class Part:
 
 
 def rotation_y(angle: float) -> Quaternion:
-    """The quaternion of a rotation by ``angle`` about +y."""
+    """Return the quaternion of a rotation by ``angle`` about +y."""
     return (0.0, math.sin(0.5 * angle), 0.0, math.cos(0.5 * angle))
 
 
 def angle_of(q: Quaternion) -> float:
-    """The angle of a rotation about +y (the inverse of :func:`rotation_y`, modulo 2π)."""
+    """Return the angle of a rotation about +y (the inverse of :func:`rotation_y`, mod 2π)."""
     return 2.0 * math.atan2(q[1], q[3])
 
 
@@ -88,7 +91,7 @@ def rotate(q: Quaternion, v: Vector) -> Vector:
 
 
 def axis_endpoints(part: Part) -> tuple[Vector, Vector]:
-    """The two ends of a cylinder's (or box's) local z axis, in the world."""
+    """Return the two ends of a cylinder's (or box's) local z axis, in the world."""
     half = rotate(part.orientation, (0.0, 0.0, 0.5 * part.scale[2]))
     p = part.position
     return (
@@ -98,8 +101,10 @@ def axis_endpoints(part: Part) -> tuple[Vector, Vector]:
 
 
 def _along(theta: float, r: float, offset: float = 0.0) -> Vector:
-    """The point ``r`` along the rod from the pivot, ``offset`` along the direction a
-    positive torque pushes it."""
+    """Return the point ``r`` along the rod from the pivot, ``offset`` across it.
+
+    ``offset`` is along the direction a positive torque pushes the rod.
+    """
     s, c = math.sin(theta), math.cos(theta)
     return (-r * s - offset * c, 0.0, -r * c + offset * s)
 
@@ -130,11 +135,11 @@ class RigDrawing:
         p = rig.params
         if rig.model == 'two_propeller':
             self.rod = (0.0, max(2.0 * p['l1'], p['l2']))
-            self.propellers = (
+            self.propellers: tuple[_Propeller, ...] = (
                 _Propeller('left_propeller', p['l2'], 1.0, BLUE),
                 _Propeller('right_propeller', p['l2'], -1.0, ORANGE),
             )
-            self.counterweight: Optional[tuple[float, float]] = None
+            self.counterweight: tuple[float, float] | None = None
         else:
             radius = (3.0 * p['m2'] / (4.0 * math.pi * STEEL_DENSITY)) ** (1.0 / 3.0)
             self.rod = (-p['L2'], p['L1'])
@@ -156,15 +161,18 @@ class RigDrawing:
     def parts(
         self,
         theta: float,
-        reference: Optional[float] = None,
+        reference: float | None = None,
         thrusts: Sequence[float] = (),
         label: str = '',
     ) -> list[Part]:
-        """Every part at angle ``theta`` [rad]: stand, pivot, rod, propellers,
-        counterweight, one thrust arrow per propeller (``thrusts[i]``: its length [m]; a
-        propeller's thrust never pulls, so a negative one draws nothing), the ghost rod at
-        ``reference`` (if given), and ``label`` above the pivot (if given). The list is the
-        same length and order for every angle, so part ``i`` is always the same thing."""
+        """Return every part at angle ``theta`` [rad].
+
+        Stand, pivot, rod, propellers, counterweight, one thrust arrow per propeller
+        (``thrusts[i]``: its length [m]; a propeller's thrust never pulls, so a negative one
+        draws nothing), the ghost rod at ``reference`` (if given), and ``label`` above the
+        pivot (if given). The list is the same length and order for every angle, so part
+        ``i`` is always the same thing.
+        """
         q = rotation_y(theta)
         disc = rotation_y(theta + 0.5 * math.pi)  # a disc's axis along the thrust
         parts = [

@@ -10,31 +10,17 @@ whose characteristic roots are alpha +/- j beta (eq. 2.8), with a1 = -2 alpha an
 A e^{alpha t} cos(beta t + phi) (eq. 2.9). The viscous friction follows as
 b = a1 J (J from eq. 2.5).
 
-Two ways of getting (alpha, beta) from the three peaks of Table 1
-(t0, y0) = (0, 0.4267), (t1, y1) = (1.1, 0.3691), (t2, y2) = (2.18, 0.3063):
+Two ways of getting (alpha, beta) from the three peaks of Table 1 (:func:`from_peaks`):
 
 ``method='as_printed'``
-    Eqs. 2.11-2.12 taken literally: alpha = ln(y1/y2)/(t1 - t2) and
-    beta = 2 pi/(t2 - t1). This uses the last two peaks only and gives
-    a1 = 0.34538, a2 = 33.876, b = 0.009741 N m s/rad, none of which is the printed
-    value (a1 = 0.3045, a2 = 33.257, b = 0.0086).
-
+    Eqs. 2.11-2.12 taken literally: the last two peaks only. It does not give the printed
+    a1, a2 and b.
 ``method='two_period'`` (default)
-    Uses the first and last peak, which are two periods apart:
-    alpha = ln(y2/y0)/(t2 - t0) and beta = 2 pi/T with T = (t2 - t0)/2.
-    This gives a1 = 0.30414, a2 = 33.251, b = 0.008578 N m s/rad
-    (J = 0.028204 kg m^2 from eq. 2.5). These agree with the printed
-    a1 = 0.3045 to 4e-4, a2 = 33.257 to 6e-3 and b = 0.0086 to 2.2e-5, and so
-    with the model of eq. 2.15 (b/J = 0.305). The last-two-peak reading cannot
-    give these numbers: its decay, ln(0.3691/0.3063)/1.08 = 0.1727 1/s, is 14 %
-    above the average decay over both periods, 0.1521 1/s. The one-period interval
-    t2 - t1 = 1.08 s is also 1 % shorter than the mean period 1.09 s; the two
-    intervals of Table 1 are 1.10 s and 1.08 s. The printed numbers can only come
-    from the two-period average. The small remaining differences are probably
-    rounding in Table 1. One caveat: the printed a2 = 33.257 is matched even
-    better by mixing the readings, (2 pi/1.09)^2 + 0.3454^2/4 = 33.2577. That
-    mixed reading is inconsistent with the printed a1 and b, so this module does
-    not offer it.
+    The first and last peak, two periods apart. It gives the printed a1 = 0.3045,
+    a2 = 33.257 and b = 0.0086 to within Table 1's rounding, and so the model of eq. 2.15.
+
+Why the printed numbers can only come from the two-period reading, with the figures:
+docs/notes/breganon2021-identification.md.
 
 ``fit_free_swing`` goes further: it fits eq. 2.7 to a whole sampled swing by least
 squares instead of using three samples.
@@ -46,7 +32,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -121,7 +106,7 @@ class FreeSwingFit:
     theta0: float
     omega0: float
     offset: float
-    b: Optional[float]
+    b: float | None
     alpha: float
     beta: float
     rms: float
@@ -131,6 +116,7 @@ class FreeSwingFit:
     nfev: int
 
     def as_dict(self) -> dict:
+        """Return the fields as a plain dict."""
         return dict(self.__dict__)
 
 
@@ -280,8 +266,11 @@ def _validate_trace(t, theta):
 
 
 def _frequency_guess(tau, y):
-    """Dominant angular frequency of y: peak of a zero-padded Hann-windowed FFT, after
-    resampling onto a uniform grid (np.interp), with parabolic peak interpolation."""
+    """Return the dominant angular frequency of y.
+
+    The peak of a zero-padded Hann-windowed FFT, after resampling onto a uniform grid
+    (np.interp), with parabolic peak interpolation.
+    """
     n = tau.size
     tu = np.linspace(tau[0], tau[-1], n)
     yu = np.interp(tu, tau, y)
@@ -300,8 +289,10 @@ def _frequency_guess(tau, y):
 
 
 def _decay_guess(tau, y, w):
-    """Best exponential decay s for A e^{-s tau} cos(w tau + phi) on a grid, with the
-    amplitudes (and an offset) solved linearly for every grid point."""
+    """Return the best exponential decay s for A e^{-s tau} cos(w tau + phi) on a grid.
+
+    The amplitudes (and an offset) are solved linearly for every grid point.
+    """
     T = tau[-1] - tau[0]
     grid = np.concatenate([[0.0], np.geomspace(0.01 / T, 50.0 / T, 60)])
     best, best_cost = 0.0, np.inf
@@ -391,6 +382,7 @@ def fit_free_swing(
         )
         if best is None or res.cost < best.cost:
             best = res
+    assert best is not None  # (at least one start)
     p = best.x
     r = resid(p)
     rms = float(np.sqrt(np.mean(r**2)))

@@ -10,6 +10,7 @@ what lockstep runs rely on. An adaptive solver would not.
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -19,17 +20,27 @@ from .rig import Rig
 
 
 def acceleration(rig: Rig, theta: float, omega: float, tau: float, sin=math.sin) -> float:
-    """θ'' from eq. 2.1. (``rig`` needs only ``k_g``, ``b`` and ``J``: with arrays of them
-    and ``sin=np.sin`` this is every case of a batch at once, the same operations in the
-    same order, so each case is bit for bit the one-case result.)"""
+    """Return θ'' of eq. 2.1 (Breganon 2021; eq. 1 of Yamanaka 2024).
+
+    ``rig`` needs only ``k_g``, ``b`` and ``J``: with arrays of them and ``sin=np.sin``
+    this is every case of a batch at once, the same operations in the same order, so each
+    case is bit for bit the one-case result.
+    """
     return (-rig.k_g * sin(theta) - rig.b * omega + tau) / rig.J
 
 
 def rk4_step(
     rig: Rig, theta: float, omega: float, tau: float, dt: float, sin=math.sin
 ) -> tuple[float, float]:
-    """One classical Runge–Kutta step of length dt with τ held constant (on arrays too, as
-    :func:`acceleration`)."""
+    """Take one classical Runge–Kutta step of length dt with τ held constant.
+
+    On arrays too, as :func:`acceleration`.
+
+    Returns
+    -------
+    tuple of (float, float)
+        θ and θ' after the step.
+    """
     k1t, k1w = omega, acceleration(rig, theta, omega, tau, sin)
     k2t = omega + 0.5 * dt * k1w
     k2w = acceleration(rig, theta + 0.5 * dt * k1t, k2t, tau, sin)
@@ -79,10 +90,12 @@ class Pendulum:
 
 @dataclass(frozen=True)
 class TorqueDisturbance:
-    """A torque on the rod besides the motors' [N m], piecewise constant: ``values[i]`` from
-    ``times[i]`` on, none before ``times[0]``. A constant bias is ``times=(0,),
+    """A torque on the rod besides the motors' [N m], piecewise constant.
+
+    ``values[i]`` from ``times[i]`` on, none before ``times[0]``. A constant bias is ``times=(0,),
     values=(d,)``: what an unmodelled friction offset, a cable or a miscalibrated motor
-    does to the rig (Breganon 2021 Sec. 5 asks for validation "with disturbances")."""
+    does to the rig (Breganon 2021 Sec. 5 asks for validation "with disturbances").
+    """
 
     times: tuple[float, ...] = (0.0,)
     values: tuple[float, ...] = (0.0,)
@@ -97,7 +110,7 @@ class TorqueDisturbance:
             )
         if not all(math.isfinite(x) for x in times + values):
             raise ValueError(f'disturbance times and values must be finite, got {times}, {values}')
-        if any(t < 0.0 for t in times) or any(b <= a for a, b in zip(times, times[1:])):
+        if any(t < 0.0 for t in times) or any(b <= a for a, b in itertools.pairwise(times)):
             raise ValueError(f'disturbance times must be >= 0 and increasing, got {times}')
         object.__setattr__(self, 'times', times)
         object.__setattr__(self, 'values', values)
@@ -106,7 +119,7 @@ class TorqueDisturbance:
         return any(self.values)
 
     def at(self, t: float) -> float:
-        """The disturbance torque at sim time ``t`` [s]."""
+        """Return the disturbance torque at sim time ``t`` [s]."""
         i = bisect.bisect_right(self.times, t)
         return self.values[i - 1] if i else 0.0
 
@@ -128,6 +141,7 @@ class Encoder:
         self._rng = np.random.default_rng(seed)
 
     def measure(self, theta: float) -> float:
+        """Return the measured angle: θ plus the noise, rounded to the resolution."""
         if self.noise_std:
             theta += float(self._rng.normal(0.0, self.noise_std))
         if self.resolution:

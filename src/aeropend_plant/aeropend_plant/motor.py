@@ -39,7 +39,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-
 MODES = ('differential', 'shared', 'passthrough')
 
 
@@ -56,14 +55,18 @@ class CubicFit:
             raise ValueError(f'fit {coefficients} is not strictly increasing')
 
     def voltage(self, tau: float) -> float:
+        """Return V(τ), the voltage the fit gives for torque ``tau``."""
         c3, c2, c1, c0 = self.c
         return ((c3 * tau + c2) * tau + c1) * tau + c0
 
     def torque(self, volts: float) -> float:
-        """τ(V): the cubic's single real root, in closed form (Cardano), then one Newton
-        step to machine precision (V(τ(V)) == V to ~1e-15). A strictly increasing cubic
-        has p > 0 below, so there is one real root and no complex arithmetic; about 1 µs
-        where numpy's eigenvalue-based ``roots`` took 34 µs, per motor sample at 1 kHz."""
+        """Return τ(V), the inverse of the fit, for ``volts``.
+
+        The cubic's single real root in closed form (Cardano), then one Newton step to
+        machine precision (V(τ(V)) == V to ~1e-15). A strictly increasing cubic has p > 0
+        below, so there is one real root and no complex arithmetic: about 1 µs per motor
+        sample at 1 kHz, where numpy's eigenvalue-based ``roots`` took 34 µs.
+        """
         c3, c2, c1, c0 = self.c
         a, b, c = c2 / c3, c1 / c3, (c0 - volts) / c3
         p = b - a * a / 3.0
@@ -77,6 +80,8 @@ class CubicFit:
 
 @dataclass(frozen=True)
 class MotorOutput:
+    """What the motors do for one command: their voltages, the torque, whether clamped."""
+
     v_left: float  # NaN in passthrough mode: no voltage model
     v_right: float
     tau_applied: float
@@ -84,7 +89,29 @@ class MotorOutput:
 
 
 class MotorAllocator:
-    """Maps a torque command to clamped voltages and the torque they really produce."""
+    """Map a torque command to clamped voltages and the torque they really produce.
+
+    Parameters
+    ----------
+    mode : {'differential', 'shared', 'passthrough'}
+        The allocation (see the module docstring).
+    left_fit, right_fit : tuple of 4 float, optional
+        The motors' cubic fits (c3, c2, c1, c0) of eq. 2.16; needed except in
+        ``passthrough``.
+    v_min, v_max : float
+        The supply, V.
+    tau_max : float, optional
+        ``passthrough`` only: the command is clamped to [0, τ_max].
+    gains : tuple of 2 float
+        What each motor gives against its fit (1: the fit itself).
+    idle_torque : float
+        ``differential`` only: the torque both motors give at least, N m.
+
+    Raises
+    ------
+    ValueError
+        For an unknown mode, a missing or non-increasing fit, or a bad limit or gain.
+    """
 
     def __init__(
         self,
@@ -129,15 +156,18 @@ class MotorAllocator:
     def _thrust(
         fit: CubicFit, volts: float, clamped: bool, asked: float, reversible: bool
     ) -> float:
-        """The torque a motor at ``volts`` gives; unclamped, that is the ``asked`` torque
-        the voltage was computed for (no need to invert the fit)."""
+        """Return the torque a motor at ``volts`` gives.
+
+        Unclamped, that is the ``asked`` torque the voltage was computed for (no need to
+        invert the fit).
+        """
         if volts == 0.0:
             return 0.0
         tau = fit.torque(volts) if clamped else asked
         return tau if reversible else max(tau, 0.0)
 
     def allocate(self, tau: float) -> MotorOutput:
-        """Voltages for a torque command, and the torque they produce after clamping."""
+        """Return the voltages for a torque command, and the torque they give once clamped."""
         if not math.isfinite(tau):
             raise ValueError(f'torque command must be finite, got {tau!r}')
         if self.mode == 'passthrough':
@@ -175,7 +205,7 @@ class MotorAllocator:
         return MotorOutput(v_l, v_r, applied, sat_l or sat_r)
 
     def off(self) -> MotorOutput:
-        """Both motors off: the fail-safe state."""
+        """Return both motors off: the fail-safe state."""
         if self.mode == 'passthrough':
             return MotorOutput(math.nan, math.nan, 0.0, False)
         return MotorOutput(0.0, 0.0, 0.0, False)
@@ -188,9 +218,11 @@ PLAUSIBLE_FACTOR = 10.0
 
 
 def most_torque(rig, v_max: float = 24.0) -> float:
-    """The most |torque| the rig's motors give at ``v_max`` in any allocation (both
-    propellers forward, as ``shared`` can), or its ``tau_max`` for a rig without a
-    voltage model: what a controller's output may ask for at all."""
+    """Return the most |torque| the rig's motors give at ``v_max``, in any allocation.
+
+    Both propellers forward, as ``shared`` can; or the rig's ``tau_max`` for a rig without
+    a voltage model. It is what a controller's output may ask for at all.
+    """
     if rig.has_voltage_model:
         most = CubicFit(rig.left_fit).torque(v_max) + CubicFit(rig.right_fit).torque(v_max)
     else:
@@ -199,6 +231,8 @@ def most_torque(rig, v_max: float = 24.0) -> float:
 
 
 def plausible_torque_limit(rig, v_max: float = 24.0) -> float:
-    """The largest |torque| a node accepts on its inputs: ``PLAUSIBLE_FACTOR`` times
-    :func:`most_torque`."""
+    """Return the largest |torque| a node accepts on its inputs.
+
+    ``PLAUSIBLE_FACTOR`` times :func:`most_torque`.
+    """
     return PLAUSIBLE_FACTOR * most_torque(rig, v_max)

@@ -19,10 +19,11 @@ feeds ``--ros-args --params-file`` and this module. Nodes flatten it to ``rig.<k
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 
@@ -90,22 +91,27 @@ class Rig:
 
     @property
     def left_fit(self) -> tuple[float, ...] | None:
+        """The left motor's cubic torque→voltage fit (eq. 2.16), or None."""
         return self.params.get('left_fit')
 
     @property
     def right_fit(self) -> tuple[float, ...] | None:
+        """The right motor's cubic torque→voltage fit (eq. 2.16), or None."""
         return self.params.get('right_fit')
 
     @property
     def has_voltage_model(self) -> bool:
+        """Whether both fits are given, so the motors take voltages."""
         return self.left_fit is not None and self.right_fit is not None
 
     @property
     def tau_max(self) -> float | None:
+        """The largest torque the propeller gives (counterweight rig), N m, or None."""
         return self.params.get('tau_max')
 
     @property
     def theta0(self) -> float | None:
+        """The operating point of the linearization (Yamanaka 2024 eq. 2), rad, or None."""
         return self.params.get('theta0')
 
     def as_parameters(self) -> dict[str, Any]:
@@ -239,12 +245,28 @@ def rig_file_text(name: str) -> str:
 
 
 def rig_defaults(name: str) -> dict[str, Any]:
-    """The shipped rig's parameters as a plain mapping (no ``rig.`` prefix)."""
+    """Return the shipped rig's parameters as a plain mapping (no ``rig.`` prefix)."""
     return _rig_mapping_from_yaml(rig_file_text(name), f'rig {name}')
 
 
 def load_rig(name_or_path: str | Path) -> Rig:
-    """A shipped rig by name, or a rig parameter file by path."""
+    """Load a shipped rig by name, or a rig parameter file by path.
+
+    Parameters
+    ----------
+    name_or_path : str or pathlib.Path
+        A shipped rig's name (``breganon2021``, ``yamanaka2024``: the package's ``rigs/``), or the
+        path of a rig parameter file (``/**: ros__parameters: rig: {...}``).
+
+    Returns
+    -------
+    Rig
+
+    Raises
+    ------
+    RigError
+        For an unknown name, an unreadable file, or a missing or bad parameter.
+    """
     path = Path(name_or_path)
     if path.suffix in ('.yaml', '.yml') or path.exists():
         try:

@@ -1,5 +1,6 @@
-"""Closed loops over a batch of cases at once (ROS-free): one numpy expression per step for
-every case, each case a rig of its own.
+"""Closed loops over a batch of cases at once (ROS-free).
+
+One numpy expression per step for every case, each case a rig of its own.
 
 The one-case loop (:func:`aeropend_control.simulation.simulate` with a
 ``switched.SwitchedController`` or a ``hinf.FeedbackLinearizedHinf``) stays the
@@ -25,8 +26,9 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import cast
 
 import numpy as np
 
@@ -34,6 +36,10 @@ from aeropend_plant.model import rk4_step
 
 from .. import hinf
 from ..switched.law import SwitchedController, filtered_derivative
+
+# The plant's rk4_step, typed for one case, runs unchanged on arrays of cases (the same
+# operations in the same order: aeropend_plant.model); typed here for what it gets.
+_rk4_step_batch = cast(Callable[..., tuple[np.ndarray, np.ndarray]], rk4_step)
 
 
 @dataclass(frozen=True)
@@ -46,17 +52,18 @@ class RigArrays:
     tau_max: np.ndarray
 
     @classmethod
-    def of(cls, rigs: Sequence) -> 'RigArrays':
+    def of(cls, rigs: Sequence) -> RigArrays:
+        """Collect the arrays of a sequence of rigs (``aeropend_plant.rig.Rig``).
+
+        A rig without ``tau_max`` gets infinity there. ValueError for no rig.
+        """
         if not rigs:
             raise ValueError('a batch needs at least one rig')
         tau = [r.tau_max if r.tau_max is not None else math.inf for r in rigs]
-        return cls(
-            *(
-                np.array([getattr(r, k) for r in rigs], dtype=np.float64)
-                for k in ('k_g', 'b', 'J')
-            ),
-            np.array(tau, dtype=np.float64),
+        k_g, b, J = (
+            np.array([getattr(r, k) for r in rigs], dtype=np.float64) for k in ('k_g', 'b', 'J')
         )
+        return cls(k_g, b, J, np.array(tau, dtype=np.float64))
 
     def __len__(self) -> int:
         return self.k_g.size
@@ -90,6 +97,7 @@ class BatchSwitched:
         return w
 
     def step(self, theta: np.ndarray, r: float) -> np.ndarray:
+        """Run one sample of every case: the torques u (N,) for angles θ (N,) and r."""
         w = self._velocity(theta)
         x1 = theta - self.theta0
         e = x1 - (r - self.theta0)
@@ -105,7 +113,7 @@ class BatchSwitched:
         i_min = np.argmin(f, axis=1)  # the smallest index among equal minima
         if self.hysteresis > 0.0 and self.sigma is not None:
             x = (x1, w, xi)
-            V = 0.0
+            V: float | np.ndarray = 0.0
             for a in range(3):
                 for b in range(3):
                     V = V + x[a] * self.P[a][b] * x[b]
@@ -144,8 +152,10 @@ class _StateSpace:
 
 
 class BatchHinf:
-    """:class:`hinf.FeedbackLinearizedHinf` over N cases: τ = k_g sin θ + K(z)(F(z) r − θ),
-    the nominal k_g and one design for every case."""
+    """:class:`hinf.FeedbackLinearizedHinf` over N cases.
+
+    τ = k_g sin θ + K(z)(F(z) r − θ), the nominal k_g and one design for every case.
+    """
 
     def __init__(self, loop: hinf.FeedbackLinearizedHinf, n: int) -> None:
         self.k_g, self.dt = loop.k_g, loop.dt
@@ -154,12 +164,16 @@ class BatchHinf:
         self.F = copy.deepcopy(loop.F)
 
     def step(self, theta: np.ndarray, r: float) -> np.ndarray:
+        """Run one sample of every case: the torques τ (N,) for angles θ (N,) and r."""
         return self.k_g * np.sin(theta) + self.K.step(self.F.step(r) - theta)
 
 
 def batch_controller(controller, n: int):
-    """The batch form of a one-case controller (a SwitchedController or a
-    FeedbackLinearizedHinf), fresh."""
+    """Return the batch form of a one-case controller, fresh.
+
+    The controller is a ``SwitchedController`` or a ``FeedbackLinearizedHinf``; TypeError
+    otherwise.
+    """
     if isinstance(controller, SwitchedController):
         return BatchSwitched(controller, n)
     if isinstance(controller, hinf.FeedbackLinearizedHinf):
@@ -169,8 +183,11 @@ def batch_controller(controller, n: int):
 
 @dataclass
 class BatchResult:
-    """Samples k = 0 … n−1 at t_k = k dt of every case: θ_k (shape (N, n)) as the
-    controller saw it, and the reference r_k (shape (n,), the same for every case)."""
+    """Samples k = 0 … n−1 at t_k = k dt of every case.
+
+    θ_k (shape (N, n)) as the controller saw it, and the reference r_k (shape (n,), the
+    same for every case).
+    """
 
     t: np.ndarray
     theta: np.ndarray
@@ -188,8 +205,30 @@ def simulate(
     substeps: int = 10,
     actuator: str = 'motor',
 ) -> BatchResult:
-    """Every case of ``rigs`` in closed loop with its own copy of ``controller`` (a batch
-    controller from :func:`batch_controller`), as :func:`.closed_loop.simulate` runs one."""
+    """Run every case of ``rigs`` in closed loop, as :func:`.closed_loop.simulate` runs one.
+
+    Parameters
+    ----------
+    rigs : RigArrays
+        The cases.
+    controller : BatchSwitched or BatchHinf
+        From :func:`batch_controller`: each case gets its own state.
+    reference_fn : callable
+        r(t), rad, the same for every case.
+    t_final, dt : float
+        The run's length and sample time, s.
+    theta_init : float
+        The angle every case starts at, at rest.
+    substeps : int
+        RK4 steps per sample.
+    actuator : {'motor', 'ideal'}
+        ``'motor'``: the command clamped to [0, τ_max] (needs a finite τ_max per case);
+        ``'ideal'``: unchanged.
+
+    Returns
+    -------
+    BatchResult
+    """
     if actuator not in ('motor', 'ideal'):
         raise ValueError(f"actuator must be 'motor' or 'ideal', got {actuator!r}")
     if actuator == 'motor' and not np.all(np.isfinite(rigs.tau_max)):
@@ -215,5 +254,5 @@ def simulate(
         history[:, k] = theta
         rr[k] = r
         for _ in range(substeps):
-            theta, omega = rk4_step(rigs, theta, omega, tau, h, np.sin)
+            theta, omega = _rk4_step_batch(rigs, theta, omega, tau, h, np.sin)
     return BatchResult(np.arange(n) * dt, history, rr)

@@ -1,6 +1,7 @@
-"""The closed loop offline, one case (ROS-free): a plant, a controller sampled every dt
-with its torque held over the sample (zero-order hold, as the plant node holds the last
-command), and an actuator between them.
+"""The closed loop offline, one case (ROS-free).
+
+A plant, a controller sampled every dt with its torque held over the sample (zero-order
+hold, as the plant node holds the last command), and an actuator between them.
 
 Every offline path runs this loop: the switched runs of Yamanaka 2024 on the nonlinear
 model (:func:`simulate`), the sweep's one-case reference, and the sampled linear π step
@@ -16,8 +17,9 @@ gain). A plant has ``theta``, ``omega`` and ``advance(tau, dt)``:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import cast
 
 import numpy as np
 
@@ -29,8 +31,11 @@ __all__ = ['SimulationResult', 'LinearPlant', 'run', 'simulate', 'actuator_for']
 
 @dataclass
 class SimulationResult:
-    """Samples k = 0 … n−1 at t_k = k dt: measured θ_k (as the controller saw it, before the
-    sample's torque acts), true θ'_k, commanded and applied torque, σ (1-based), r."""
+    """Samples k = 0 … n−1 at t_k = k dt of a run.
+
+    Measured θ_k (as the controller saw it, before the sample's torque acts), true θ'_k,
+    commanded and applied torque, σ (1-based), r.
+    """
 
     t: np.ndarray
     theta: np.ndarray
@@ -42,9 +47,11 @@ class SimulationResult:
 
 
 class LinearPlant:
-    """A sampled linear plant x_{k+1} = A x_k + B u_k, θ_k = C x_k, starting at x = 0
-    (the zero-order-hold sampling of a continuous one at its own dt). ``omega`` is not
-    an output of it: NaN."""
+    """A sampled linear plant x_{k+1} = A x_k + B u_k, θ_k = C x_k, starting at x = 0.
+
+    The zero-order-hold sampling of a continuous one at its own dt. ``omega`` is not an
+    output of it: NaN.
+    """
 
     omega = math.nan
 
@@ -57,19 +64,23 @@ class LinearPlant:
 
     @property
     def theta(self) -> float:
-        return self._c @ self._x
+        """θ_k = C x_k."""
+        return cast(float, self._c @ self._x)  # (a numpy float64: a float)
 
     def advance(self, tau: float, dt: float) -> None:
+        """Advance one sample under ``tau``; ``dt`` must be the plant's own (ValueError)."""
         if abs(dt - self.dt) > 1e-12 * dt:
             raise ValueError(f'a sampled plant advances by its own dt {self.dt}, not {dt}')
         self._x = self._a @ self._x + self._b * tau
 
 
 def actuator_for(rig, actuator: str = 'motor') -> Callable[[float], float]:
-    """The torque the rod gets for a command: ``'motor'`` applies the motor node's default
-    allocation (``passthrough``, clamped to [0, τ_max], for the counterweight rig;
-    ``differential`` through the voltage fits for the two-propeller rig), ``'ideal'`` the
-    command unchanged."""
+    """Return the function from a torque command to the torque the rod gets.
+
+    ``'motor'`` applies the motor node's default allocation (``passthrough``, clamped to
+    [0, τ_max], for the counterweight rig; ``differential`` through the voltage fits for
+    the two-propeller rig), ``'ideal'`` the command unchanged.
+    """
     if actuator == 'ideal':
         return lambda u: u
     if actuator != 'motor':
@@ -94,9 +105,12 @@ def run(
     encoder=None,
     measure_velocity: bool = False,
 ) -> SimulationResult:
-    """``n`` samples of the loop: at t_k = k dt the controller gets θ_k (through
-    ``encoder.measure`` if given; θ'_k only if ``measure_velocity``) and r(t_k), its
-    command goes through ``apply`` to the plant, which advances by dt under it."""
+    """Run ``n`` samples of the loop.
+
+    At t_k = k dt the controller gets θ_k (through ``encoder.measure`` if given; θ'_k only
+    if ``measure_velocity``) and r(t_k); its command goes through ``apply`` to the plant,
+    which advances by dt under it.
+    """
     t = np.arange(n) * dt
     th, om, ua, uc, rr = (np.empty(n) for _ in range(5))
     sg = np.empty(n, dtype=int)
@@ -116,7 +130,7 @@ def simulate(
     controller,
     reference_fn: Callable[[float], float],
     t_final: float,
-    dt: Optional[float] = None,
+    dt: float | None = None,
     theta_init: float = 0.0,
     *,
     omega_init: float = 0.0,
@@ -125,10 +139,39 @@ def simulate(
     substeps: int = 10,
     actuator: str = 'motor',
 ) -> SimulationResult:
-    """Closed loop on the nonlinear model (eq. 1 of Yamanaka 2024, eq. 2.1 of Breganon
-    2021: ``aeropend_plant.model.Pendulum``, RK4 in ``substeps``) for ``t_final`` s,
-    starting at rest at ``theta_init`` (or moving at ``omega_init``); ``actuator`` as in
-    :func:`actuator_for`."""
+    """Run the closed loop on the nonlinear model for ``t_final`` s.
+
+    The model is eq. 1 of Yamanaka 2024 and eq. 2.1 of Breganon 2021
+    (``aeropend_plant.model.Pendulum``, RK4 in ``substeps``).
+
+    Parameters
+    ----------
+    rig : aeropend_plant.rig.Rig
+        The plant's parameters.
+    controller
+        ``step(theta, omega, r) -> (u, sigma)`` and ``dt``: a ``SwitchedController`` or a
+        ``FeedbackLinearizedHinf``.
+    reference_fn : callable
+        r(t), rad.
+    t_final : float
+        The run's length, s.
+    dt : float, optional
+        The sample time; the controller's (and it must equal it) if None.
+    theta_init, omega_init : float
+        The initial state (rad, rad/s).
+    encoder : aeropend_plant.model.Encoder, optional
+        What the controller measures θ through.
+    measure_velocity : bool
+        Give the controller θ' (else None: it estimates it).
+    substeps : int
+        RK4 steps per sample.
+    actuator : {'motor', 'ideal'}
+        As in :func:`actuator_for`.
+
+    Returns
+    -------
+    SimulationResult
+    """
     from aeropend_plant.model import Pendulum
 
     dt = controller.dt if dt is None else _positive('dt', dt)

@@ -1,5 +1,6 @@
-"""Robust integral switched control via LMIs of Yamanaka et al. (2024), Sec. 2-4,
-ROS-free (numpy; cvxpy with Clarabel, SCS as fallback, for the LMIs).
+"""Robust integral switched control via LMIs of Yamanaka et al. (2024), Sec. 2-4.
+
+ROS-free: numpy, and cvxpy (Clarabel, SCS as fallback) for the LMIs.
 
 One concept per module; everything is re-exported here, so
 ``from aeropend_control.switched import ...`` is the public API:

@@ -1,5 +1,8 @@
-"""Checks of given gains and a given Lyapunov matrix P, shared by the LMI certificates and
-the switching law (the vertices are checked in :mod:`.polytope`)."""
+"""Checks of given gains and a given Lyapunov matrix P.
+
+Shared by the LMI certificates and the switching law; the vertices are checked in
+:mod:`.polytope`.
+"""
 
 from __future__ import annotations
 

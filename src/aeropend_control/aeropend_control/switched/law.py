@@ -1,5 +1,6 @@
-"""The state-dependent switching law of Yamanaka et al. (2024), Theorem 3 (eq. 12-14),
-and the controller that runs it at each sample: velocity estimate, integral state,
+"""The state-dependent switching law of Yamanaka et al. (2024), Theorem 3 (eq. 12-14).
+
+And the controller that runs it at each sample: velocity estimate, integral state,
 hysteresis, bumpless transfer.
 
 Switching law (Theorem 3, eq. 12-14)
@@ -63,10 +64,12 @@ def switching_index(
 
 
 def filtered_derivative(omega_hat, d, tau: float, dt: float, method: str):
-    """The next velocity estimate from the angle's increment ``d`` over one sample: s/(τ s
-    + 1) discretized by backward Euler (``'backward'``) or Tustin (``'tustin'``). Floats or
-    arrays alike (``simulation.batch`` runs it over many cases), the same operations
-    either way."""
+    """Return the next velocity estimate from the angle's increment ``d`` over one sample.
+
+    The filtered derivative s/(τ s + 1), discretized by backward Euler (``'backward'``) or
+    Tustin (``'tustin'``). Floats or arrays alike (``simulation.batch`` runs it over many
+    cases), the same operations either way.
+    """
     if method == 'backward':
         return (tau * omega_hat + d) / (tau + dt)
     return ((2 * tau - dt) * omega_hat + 2 * d) / (2 * tau + dt)
@@ -176,6 +179,7 @@ class SwitchedController:
         self.reset()
 
     def reset(self) -> None:
+        """Forget the run: integral state, velocity estimate, σ and the last samples."""
         self.xi = 0.0
         self.omega_hat = 0.0
         self.sigma: int | None = None  # 0-based internally
@@ -187,9 +191,12 @@ class SwitchedController:
         self._at_bound = 0  # +1/-1: the last output was at the upper/lower u_limit
 
     def _law(self, x, current: int | None):
-        """Eq. 12/14 at x̂ = x: (σ, f, K x̂), σ 0-based. The smallest index among the
-        minimizers of f_i = −x̂ᵀ P B0 K_i x̂; with a hysteresis band the ``current`` σ is
-        kept unless another gain lowers f by more than band·x̂ᵀPx̂."""
+        """Evaluate eq. 12/14 at x̂ = x: return (σ, f, K x̂), σ 0-based.
+
+        σ is the smallest index among the minimizers of f_i = −x̂ᵀ P B0 K_i x̂; with a
+        hysteresis band the ``current`` σ is kept unless another gain lowers f by more than
+        band·x̂ᵀPx̂.
+        """
         x1, x2, xi = x
         s = self._c[0] * x1 + self._c[1] * x2 + self._c[2] * xi
         kx = [k[0] * x1 + k[1] * x2 + k[2] * xi for k in self._K]
@@ -205,8 +212,10 @@ class SwitchedController:
         return i_min, f, kx
 
     def track(self, u_applied: float) -> None:
-        """Bumpless transfer: set ξ so that the last output u0 − K_σ x̂ would have been the
-        ``u_applied`` that really drove the plant. A no-op when it was our own output.
+        """Track the torque that really drove the plant (bumpless transfer).
+
+        Set ξ so that the last output u0 − K_σ x̂ would have been ``u_applied``: a no-op
+        when it was our own output.
 
         σ depends on ξ through the switching law, so a ξ solved for the old σ may make the
         law pick another gain, whose output is far from u_applied when x̂ is large. For
@@ -263,16 +272,31 @@ class SwitchedController:
         return min(max(u, self.u_limits[0]), self.u_limits[1])
 
     def _integrate(self, increment: float, k3: float, limited: int) -> None:
-        """ξ += increment, unless that moves the output (−k3 ξ) further the ``limited``
-        way (conditional integration)."""
+        """Add ``increment`` to ξ, unless that drives the output further into its limit.
+
+        Conditional integration (the anti-windup of the class docstring): not when it moves
+        the output (−k3 ξ) further the ``limited`` way.
+        """
         if not limited or -k3 * increment * limited <= 0.0:
             self.xi += increment
 
     def step(
         self, theta: float, omega: float | None, r: float, limited: int = 0
     ) -> tuple[float, int]:
-        """One sample: (u, σ) with σ 1-based. ``limited`` (+1, −1, 0): anti-windup, see
-        the class docstring."""
+        """Run one sample: return (u, σ), σ 1-based.
+
+        Parameters
+        ----------
+        theta : float
+            The measured angle, rad.
+        omega : float or None
+            The measured velocity, rad/s; None: the filtered-derivative estimate.
+        r : float
+            The reference (absolute angle), rad.
+        limited : int
+            +1 (−1) if the actuator fell short of the last command upwards (downwards), 0
+            otherwise: the anti-windup of the class docstring.
+        """
         theta, r = _finite('theta', theta), _finite('r', r)
         w_est = self._velocity(theta)
         w = w_est if omega is None else _finite('omega', omega)

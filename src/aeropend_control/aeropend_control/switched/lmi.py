@@ -1,5 +1,7 @@
-"""The LMI design of Yamanaka et al. (2024), Theorems 1-2 (eq. 10-11), and the
-certificates of given gains: decay rates, feasibility with K fixed, spectral bounds.
+"""The LMI design of Yamanaka et al. (2024), Theorems 1-2 (eq. 10-11).
+
+And the certificates of given gains: decay rates, feasibility with K fixed, spectral
+bounds.
 
 ROS-free: cvxpy (Clarabel, SCS as fallback) and numpy.
 
@@ -38,7 +40,6 @@ from .polytope import (
     vertices_relative,
 )
 
-
 _OK = ('optimal', 'optimal_inaccurate')
 
 
@@ -75,9 +76,16 @@ def _closed_loops(A, B, K):
 
 
 def spectral_decay_bound(vertices, gains) -> dict:
-    """Necessary conditions of eq. 10 with K fixed: eq. 10 (i) needs every eigenvalue of
-    A_i − B_i K_i left of −β, eq. 10 (i<j) those of (G_ij + G_ji)/2. Returns the
-    per-vertex spectral abscissas and ``bound`` = the largest β these allow."""
+    """Bound the decay rate of given gains by the necessary conditions of eq. 10.
+
+    With K fixed, eq. 10 (i) needs every eigenvalue of A_i − B_i K_i left of −β, and
+    eq. 10 (i<j) those of (G_ij + G_ji)/2.
+
+    Returns
+    -------
+    dict
+        The per-vertex spectral abscissas, and ``bound``: the largest β these allow.
+    """
     A, B = _as_vertices(vertices)
     K = _as_gains(gains, len(A), A.shape[1])
     diag, cross = _closed_loops(A, B, K)
@@ -94,11 +102,13 @@ def spectral_decay_bound(vertices, gains) -> dict:
 
 # ----------------------------------------------------------------- LMI solving
 def _solve(problem: cp.Problem, solver: str, fallback: str | None) -> tuple[str, str, float, str]:
-    """Solve with ``solver``, then ``fallback`` if it errors or is not conclusive
-    (status other than optimal / infeasible / unbounded).
+    """Solve with ``solver``, then with ``fallback`` if it errors or is not conclusive.
+
+    Not conclusive: a status other than optimal / infeasible / unbounded.
 
     Returns (status, solver used, solver time in s, detail); status 'solver_error' when
-    the solver raised (detail holds its message)."""
+    the solver raised (detail holds its message).
+    """
     tried: list[tuple[str, str, str]] = []
     for name in [solver] + ([fallback] if fallback and fallback != solver else []):
         try:
@@ -263,7 +273,7 @@ def design_for_rig(
     reading: str = 'intervals',
     **kwargs,
 ) -> SwitchedDesign:
-    """The same design for either rig.
+    """Design the switched controller for either rig (Theorems 1-2 on its polytope).
 
     * counterweight (yamanaka2024): θ0 defaults to the rig's θ0 (0.5236 rad); vertices
       from the printed intervals (``reading='intervals'``) or the paper's ±10 % reading
@@ -299,8 +309,10 @@ def design_for_rig(
 
 # ----------------------------------------------------------------- certification
 def _theorem_constraints(A, B, X, M, beta, eta, eta_x, margin) -> list:
-    """Eq. 10 (every i, and i < j) and, with η, eq. 11, for M_i given as cvxpy expressions
-    (variables in a design; K_i X when the gains are fixed)."""
+    """Build the constraints of eq. 10 (every i, and i < j) and, with η, of eq. 11.
+
+    The M_i are cvxpy expressions: variables in a design, K_i X when the gains are fixed.
+    """
     N, n, m = A.shape[0], A.shape[1], B.shape[2]
     In = np.eye(n)
     cons = []
@@ -345,8 +357,15 @@ def fixed_gain_feasible(
     solver: str = 'CLARABEL',
     fallback: str | None = 'SCS',
 ) -> tuple[bool, str, np.ndarray | None]:
-    """Do eq. 10 (and eq. 11 if η, η_x given) hold for the given K_i with M_i = K_i X,
-    X the variable? Returns (feasible, solver status, X or None)."""
+    """Check whether eq. 10 (and eq. 11, given η and η_x) hold for the given gains.
+
+    With M_i = K_i X and X the variable.
+
+    Returns
+    -------
+    tuple of (bool, str, numpy.ndarray or None)
+        Feasible, the solver's status, and X (None if infeasible).
+    """
     A, B = _as_vertices(vertices)
     K = _as_gains(gains, len(A), A.shape[1])
     if (eta is None) != (eta_x is None):
@@ -368,7 +387,9 @@ def certified_decay_rate(
     solver: str = 'CLARABEL',
     fallback: str | None = 'SCS',
 ) -> float:
-    """The largest β for which Theorem 1's LMIs (eq. 10, i and i < j) hold with M_i = K_i X.
+    """Find the largest β for which Theorem 1's LMIs (eq. 10, i and i < j) hold for given K.
+
+    M_i = K_i X.
 
     * ``P is None``: X is the variable; bisection on β (to ``tol``) between a lower bound
       found by stepping down and the spectral upper bound of :func:`spectral_decay_bound`
@@ -394,7 +415,7 @@ def certified_decay_rate(
         ]
         return float(min(vals))
     tol = _positive('tol', tol)
-    hi = spectral_decay_bound(list(zip(A, B)), K)['bound']
+    hi = spectral_decay_bound(list(zip(A, B, strict=True)), K)['bound']
     problem, bpar, _ = _fixed_gain_problem(A, B, K, None, None, margin)
 
     def feasible(b):
@@ -419,7 +440,9 @@ def certified_decay_rate(
 
 
 def hysteresis_decay_bound(beta: float, band: float, g_max: float) -> float:
-    """Decay rate still guaranteed (for r0 = 0) with the hysteresis band of
-    ``law.SwitchedController``: σ is kept while f_σ ≤ f_min + band·V, so
-    V' ≤ −2βV + 2 g(α) band V and the rate drops to β − g_max·band (g_max = max 1/J)."""
+    """Return the decay rate still guaranteed (for r0 = 0) with a hysteresis band.
+
+    With the band of ``law.SwitchedController`` σ is kept while f_σ ≤ f_min + band·V, so
+    V' ≤ −2βV + 2 g(α) band V and the rate drops to β − g_max·band (g_max = max 1/J).
+    """
     return _finite('beta', beta) - _finite('g_max', g_max) * _finite('band', band)

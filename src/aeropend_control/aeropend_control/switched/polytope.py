@@ -1,6 +1,8 @@
-"""The uncertain model of Yamanaka et al. (2024) as a polytope: the integral-augmented
-linearization (eq. 1-6), its 8 vertices (eq. 7-8) under the paper's readings of the
-parameter uncertainty, u0 (eq. 16), and the check of vertices given by hand.
+"""The uncertain model of Yamanaka et al. (2024) as a polytope.
+
+The integral-augmented linearization (eq. 1-6), its 8 vertices (eq. 7-8) under the
+paper's readings of the parameter uncertainty, u0 (eq. 16), and the check of vertices
+given by hand.
 
 Model (eq. 1-6)
 ---------------
@@ -9,7 +11,8 @@ Eq. 1 is ``I θ'' = g(−m1 L1 + m2 L2) sin θ − b θ' + τ``, i.e. the rig mo
 (θ, θ', τ) = (θ0, 0, u0) (eq. 2-3), with x1 = θ − θ0, x2 = θ', u = τ − u0, and augmented
 with the integral state ξ (eq. 5-6)::
 
-    d/dt [x1, x2, ξ] = [[0, 1, 0], [a21, a22, 0], [1, 0, 0]] [x1, x2, ξ] + [0, b2, 0] u − [0, 0, r0]
+    d/dt [x1, x2, ξ] = [[0, 1, 0], [a21, a22, 0], [1, 0, 0]] [x1, x2, ξ]
+                       + [0, b2, 0] u − [0, 0, r0]
 
     a21 = (g/I)(−m1 L1 + m2 L2) cos θ0 = −(k_g/J) cos θ0,  a22 = −b/J,  b2 = 1/J.
 
@@ -29,35 +32,29 @@ i = 1 … 8 with i − 1 = 4 s21 + 2 s22 + sb:
 * s22 = 0: a22 upper end (−1.2347), 1: lower end (−1.8444)
 * sb  = 0: b2 lower end (139.9890, odd vertices), 1: upper end (171.0977, even vertices)
 
-Two readings of the parameter uncertainty (see :func:`explain_printed_vertices`):
+Two readings of the parameter uncertainty (:func:`explain_printed_vertices` compares
+them with the print; the numbers are in docs/notes/yamanaka2024.md):
 
-* :func:`vertices_from_intervals` — the intervals printed above eq. 7 (the rig file's
-  ``*_range``). 1/I ∈ [1/0.0071, 1/0.0058] = [140.845, 172.414]: *not* what eq. 8 prints.
-* :func:`vertices_paper_reading` — ±10 % around every parameter, with an unrounded
-  inertia I ≈ 0.006494 kg m² (Table 1 rounds it to 0.0065). I is *derived* from the
-  printed b2 values: 1/(1.1 I) = 139.9890 and 1/(0.9 I) = 171.0977 give the same I to
-  2e-7 relative, which confirms the ±10 % reading; with it a22 = −0.9 b/(1.1 I) = −1.2347
-  and −1.1 b/(0.9 I) = −1.8444 are reproduced to all printed digits. This is the reading
-  the paper used. The printed a21 extremes are reproduced by no reading exactly: ±10 % on
-  L1, L2, m1, m2 and on the *rounded* I = 0.0065 gives −31.0310 / −9.6309 (0.016 % /
-  0.033 % off), the unrounded I gives −31.0596 / −9.6398, the interval box gives
-  −31.3009 / −9.7251 (0.9 % off). So the paper's a21 comes from the ±10 % reading with
-  inputs we do not have to full precision; ``vertices_paper_reading`` uses the rounded I
-  for a21 (the closer one; ``a21_inertia='unrounded'`` switches).
+* :func:`vertices_from_intervals`: the intervals printed above eq. 7 (the rig file's
+  ``*_range``). They do *not* give the b2 of eq. 8.
+* :func:`vertices_paper_reading`: ±10 % around every parameter, with the inertia I derived
+  from the printed b2 (:func:`unrounded_inertia_from_print`). It reproduces the printed a22
+  and b2 to all digits, so it is the reading the paper used; no reading reproduces its a21
+  exactly, and the rounded I = 0.0065 comes closest (``a21_inertia='unrounded'``
+  switches).
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Iterator
 
 import numpy as np
 
 from aeropend_msgs_util.checks import finite as _finite
 from aeropend_msgs_util.checks import positive as _positive
-
 
 # ----------------------------------------------------------------- printed numbers
 #: Eq. 8 as printed: a21 (A1..A4, A5..A8), a22 (A1,A2,A5,A6 / A3,A4,A7,A8), b2 (odd / even).
@@ -113,7 +110,7 @@ class Polytope:
         return len(self.A)
 
     def __iter__(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        return iter(zip(self.A, self.B))
+        return iter(zip(self.A, self.B, strict=True))
 
     @property
     def g_max(self) -> float:
@@ -129,7 +126,7 @@ def polytope_vertices(
     reading: str = '',
     theta0: float | None = None,
 ) -> Polytope:
-    """The 2^3 vertices from the three (lower, upper) element ranges, eq. 8 order.
+    """Build the 2^3 vertices from the three (lower, upper) element ranges, in eq. 8's order.
 
     i − 1 = 4 s21 + 2 s22 + sb; s21 = 0 takes a21's upper end, s22 = 0 a22's upper end,
     sb = 0 b2's *lower* end — that is how eq. 8 prints them (A1 = A2 has −9.6341 and
@@ -154,12 +151,14 @@ def _counterweight(rig) -> dict:
     return rig.params
 
 
-def _a21_box(L1, L2, m1, m2, I, g, theta0) -> tuple[float, float]:
-    """Extremes of (g/I)(−m1 L1 + m2 L2) cos θ0 over a box: monotone in each parameter,
-    so the 2^5 corners suffice."""
+def _a21_box(L1, L2, m1, m2, inertia, g, theta0) -> tuple[float, float]:
+    """Return the extremes of (g/I)(−m1 L1 + m2 L2) cos θ0 over a box of the parameters.
+
+    It is monotone in each parameter, so the 2^5 corners suffice.
+    """
     vals = [
         (g / i) * (-a * c + d * bb) * math.cos(theta0)
-        for c, bb, a, d, i in itertools.product(L1, L2, m1, m2, I)
+        for c, bb, a, d, i in itertools.product(L1, L2, m1, m2, inertia)
     ]
     return min(vals), max(vals)
 
@@ -173,10 +172,12 @@ def vertices_from_intervals(rig, theta0: float | None = None) -> Polytope:
     """
     p = _counterweight(rig)
     theta0 = _finite('theta0', p['theta0'] if theta0 is None else theta0)
-    I, bint = p['I_range'], p['b_range']
-    a21 = _a21_box(p['L1_range'], p['L2_range'], p['m1_range'], p['m2_range'], I, p['g'], theta0)
-    a22 = (-bint[1] / I[0], -bint[0] / I[1])
-    b2 = (1.0 / I[1], 1.0 / I[0])
+    i_range, bint = p['I_range'], p['b_range']
+    a21 = _a21_box(
+        p['L1_range'], p['L2_range'], p['m1_range'], p['m2_range'], i_range, p['g'], theta0
+    )
+    a22 = (-bint[1] / i_range[0], -bint[0] / i_range[1])
+    b2 = (1.0 / i_range[1], 1.0 / i_range[0])
     return polytope_vertices(a21, a22, b2, reading='intervals', theta0=theta0)
 
 
@@ -266,7 +267,7 @@ def printed_vertices() -> Polytope:
 
 
 def swap_b(vertices: Polytope) -> Polytope:
-    """The same polytope with the B̄ of odd and even vertices exchanged (B1 ↔ B2, …)."""
+    """Return the same polytope with the B̄ of odd and even vertices exchanged (B1 ↔ B2, …)."""
     B = vertices.B.reshape(-1, 2, 3, 1)[:, ::-1].reshape(vertices.B.shape)
     return Polytope(
         vertices.A.copy(),
@@ -321,7 +322,7 @@ def explain_printed_vertices(rig) -> dict:
     printed = printed_vertices()
     out: dict = {'I_unrounded': Iu, 'I_unrounded_disagreement': disagreement, 'readings': {}}
     for name, poly in readings.items():
-        entry = {}
+        entry: dict[str, object] = {}
         for key in ('a21', 'a22', 'b2'):
             got, ref = np.array(getattr(poly, key)), np.array(getattr(printed, key))
             entry[key] = tuple(float(v) for v in got)

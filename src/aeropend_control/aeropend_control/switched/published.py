@@ -1,15 +1,11 @@
-"""The published design of Yamanaka et al. (2024): the gains of eq. 15, checked against
-eq. 10 on the printed vertices, and a P for the switching law (the paper prints none).
+"""The published design of Yamanaka et al. (2024).
 
-Published gains (eq. 15) — see :func:`check_published_gains`. With the B ordering printed
-in eq. 8 the diagonal closed loops A1 − B1K1, A5 − B5K5, A7 − B7K7 have eigenvalues
-slower than −β = −2, so eq. 10 cannot hold at β = 2 for any X; with the B values of odd
-and even vertices swapped they are feasible. The function computes this; nothing here
-asserts it. The paper prints no P, which eq. 14 needs: :func:`published_design` takes
-the X that Clarabel returns for eq. 10-11 with the eq. 15 gains fixed (β = 2, η = 11,
-η_x = 13, B-swapped order). Any certificate is valid, but the tracking details depend on
-it (e.g. the nominal-u0 overshoot after the first step is 0.06-1.6 % over the
-certificates tried); the u0min / u0max cases hardly change.
+The gains of eq. 15, checked against eq. 10 on the printed vertices
+(:func:`check_published_gains`), and a P for the switching law, which eq. 14 needs and the
+paper does not print: :func:`published_design` takes the X that Clarabel returns for
+eq. 10-11 with the eq. 15 gains fixed (β = 2, η = 11, η_x = 13, B values of odd and even
+vertices swapped, the order in which eq. 10 is feasible). What the check finds, and how
+much the choice of certificate matters: docs/notes/yamanaka2024.md.
 """
 
 from __future__ import annotations
@@ -30,7 +26,6 @@ from .lmi import (
     spectral_decay_bound,
 )
 from .polytope import Polytope, printed_vertices, swap_b, u0_nominal
-
 
 # Eq. 15.
 _K_EQ15 = (
@@ -54,18 +49,18 @@ def published_gains() -> np.ndarray:
 def check_published_gains(
     beta: float = 2.0, eta: float = 11.0, eta_x: float = 13.0, vertices: Polytope | None = None
 ) -> dict:
-    """Check eq. 15 against eq. 10 on the printed eq. 8 vertices, with the printed B order
-    and with B odd/even swapped. Report dict, per ordering:
+    """Check eq. 15 against eq. 10 on the printed eq. 8 vertices, in both B orders.
 
-    ``diag_abscissa`` (max Re eig(A_i − B_i K_i), i = 1..8), ``slow_vertices`` (1-based i
-    whose diagonal loop is slower than −β: eq. 10 (i) is then infeasible for every X),
-    ``cross_abscissa_max``, ``spectral_bound`` (upper bound on β), ``feasible_at_beta`` and
-    ``status_at_beta`` (eq. 10 with X free, M_i = K_i X), ``feasible_theorem2`` (also with
-    eq. 11 at η, η_x), ``certified_beta`` (``lmi.certified_decay_rate``, X free),
-    ``min_diag_eig`` (per i, the eigenvalue with the largest real part). Also
-    ``relabelings``: the spectral bound for each of the 8 ways of flipping the three
-    binary vertex digits (a21, a22, b), and ``consistent`` — the orderings for which eq. 10
-    is feasible at β.
+    The B order as printed, and with B's odd and even vertices swapped. The report is a
+    dict, per ordering: ``diag_abscissa`` (max Re eig(A_i − B_i K_i), i = 1..8),
+    ``slow_vertices`` (1-based i whose diagonal loop is slower than −β: eq. 10 (i) is then
+    infeasible for every X), ``cross_abscissa_max``, ``spectral_bound`` (upper bound on β),
+    ``feasible_at_beta`` and ``status_at_beta`` (eq. 10 with X free, M_i = K_i X),
+    ``feasible_theorem2`` (also with eq. 11 at η, η_x), ``certified_beta``
+    (``lmi.certified_decay_rate``, X free), ``min_diag_eig`` (per i, the eigenvalue with the
+    largest real part). Also ``relabelings``: the spectral bound for each of the 8 ways of
+    flipping the three binary vertex digits (a21, a22, b), and ``consistent`` — the
+    orderings for which eq. 10 is feasible at β.
     """
     base = printed_vertices() if vertices is None else vertices
     K = published_gains()

@@ -1,9 +1,13 @@
-"""What a closed-loop run of the switched controller shows, read as the paper reads its
-figures: tracking per reference segment, the time spent on each gain σ, chattering."""
+"""What a closed-loop run of the switched controller shows.
+
+Read as the paper reads its figures: tracking per reference segment, the time spent on
+each gain σ, chattering.
+"""
 
 from __future__ import annotations
 
-from typing import Sequence
+import itertools
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -16,16 +20,38 @@ def segment_metrics(
     theta_init: float | None = None,
     sse_window: float = 1.0,
 ) -> list[dict]:
-    """Per segment [b_k, b_{k+1}) of a piecewise-constant reference: the step from the
-    previous segment's reference (or ``theta_init``/θ(0) for the first) to this one.
+    """Measure each segment [b_k, b_{k+1}) of a piecewise-constant reference.
 
-    ``overshoot_pct`` = 100·max(0, max((θ − r)·sign(step)))/|step|; ``sse`` = |θ − r| at
-    the segment's last sample; ``sse_max`` = max |θ − r| over its last ``sse_window`` s.
+    Each segment is the step from the previous segment's reference (or ``theta_init``,
+    else θ(0), for the first) to this one.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    boundaries : sequence of float
+        The segments' boundaries, s (n + 1 of them for n segments).
+    theta_init : float, optional
+        Where the first step starts from; θ(0) if None.
+    sse_window : float
+        The length (s) of each segment's tail that ``sse_max`` covers.
+
+    Returns
+    -------
+    list of dict
+        Per segment: ``t0``, ``t1``, ``r_from``, ``r_to``; ``overshoot_pct`` =
+        100·max(0, max((θ − r)·sign(step)))/|step|; ``sse`` = |θ − r| at the segment's last
+        sample; ``sse_max`` = max |θ − r| over its last ``sse_window`` s.
+
+    Raises
+    ------
+    ValueError
+        If a segment has fewer than two samples.
     """
     t, th, r = result.t, result.theta, result.r
     out = []
     prev = th[0] if theta_init is None else theta_init
-    for a, b in zip(boundaries[:-1], boundaries[1:]):
+    for a, b in itertools.pairwise(boundaries):
         idx = np.nonzero((t >= a) & (t < b))[0]
         if len(idx) < 2:
             raise ValueError(f'segment [{a}, {b}) has fewer than two samples')
@@ -58,8 +84,14 @@ def sigma_fractions(sigma: np.ndarray, N: int = 8) -> np.ndarray:
 
 
 def chattering(result: SimulationResult, t_from: float, t_to: float) -> dict:
-    """Switching activity on [t_from, t_to): σ changes per second, applied/commanded torque
-    peak-to-peak, and the number of distinct σ used."""
+    """Measure the switching activity on [t_from, t_to).
+
+    Returns
+    -------
+    dict
+        ``switches_per_s`` (σ changes per second), ``ripple_pp`` and ``ripple_cmd_pp``
+        (applied and commanded torque, peak to peak, N m) and ``sigmas`` (the σ used).
+    """
     m = (result.t >= t_from) & (result.t < t_to)
     if m.sum() < 2:
         raise ValueError(f'window [{t_from}, {t_to}) has fewer than two samples')
