@@ -78,7 +78,7 @@ class _Feeder:
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
 
-        from aeropend_msgs_util.messages import JointSample, ClockSample
+        from aeropend_msgs_util.messages import ClockSample, JointSample
         from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 
         first: list[float] = []

@@ -114,9 +114,10 @@ class _Diagnostics:
 
     def __init__(self, domain: int) -> None:
         import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.context import Context
         from rclpy.experimental import EventsExecutor
-        from diagnostic_msgs.msg import DiagnosticArray
+
         from aeropend_msgs_util.qos import CONTROL_QOS
 
         self.context = Context()
@@ -360,10 +361,11 @@ def batch_speed(quick: bool) -> dict:
     """Plant steps per second of the sweep's closed loop on one core: one case at a time
     (``simulation.simulate``, the reference) and a batch of cases at once (``batch``), for a
     switched and an H-infinity set-up, on random rigs of the Yamanaka box."""
+    from threadpoolctl import threadpool_limits
+
     from aeropend_control.simulation import batch, simulate
     from aeropend_control.tools import sweep
     from aeropend_plant.rig import load_rig
-    from threadpoolctl import threadpool_limits
 
     rig, dt = load_rig('yamanaka2024'), 1e-3
     n, seconds = (500, 1.0) if quick else (2000, 2.0)

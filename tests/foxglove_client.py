@@ -57,7 +57,7 @@ async def _session(
         while not stop.is_set():
             try:
                 frame = await asyncio.wait_for(ws.recv(), timeout=0.1)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 continue
             except websockets.ConnectionClosed:
                 out.closed_by_server = True

@@ -10,6 +10,7 @@ import pytest
 from aeropend_control.tools.analysis import SERIES, bag_metrics, load_series
 from aeropend_msgs_util import cdr
 from aeropend_msgs_util.bag import BagReader, BagWriter
+
 from synthetic import JOINT_STATE, NS, rclpy_joint_state, step_bag
 
 

@@ -21,10 +21,10 @@ import pytest
 import yaml
 
 from aeropend_msgs_util.bag import (
+    DEFINITION_SEPARATOR,
     BagError,
     BagReader,
     BagWriter,
-    DEFINITION_SEPARATOR,
     message_definition,
     reindex,
 )
@@ -216,7 +216,6 @@ def recorded_bag(tmp_path_factory):
     """Publish JointState and Clock from a node, record them with Recorder in-process
     (discovery off: one Context, nothing else on the host can join the recording)."""
     import rclpy
-    from inprocess import local_context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -224,6 +223,8 @@ def recorded_bag(tmp_path_factory):
     from sensor_msgs.msg import JointState
 
     from aeropend_msgs_util.recorder_node import Recorder
+
+    from inprocess import local_context
 
     bag_dir = tmp_path_factory.mktemp('rec') / 'recorded'
     ctx = local_context()
@@ -295,7 +296,7 @@ def test_recorded_bag_opens_with_rosbags(recorded_bag):
             msg = reader.deserialize(raw, conn.msgtype)
             (got_js if conn.topic == '/joint_states' else got_clock).append(msg)
     assert len(got_js) == N_JOINT_STATES and len(got_clock) == N_CLOCKS
-    for sent, got in zip(sent_js, got_js):
+    for sent, got in zip(sent_js, got_js, strict=True):
         assert list(got.name) == list(sent.name)
         assert list(got.position) == pytest.approx(list(sent.position))
         assert list(got.velocity) == pytest.approx(list(sent.velocity))
@@ -951,12 +952,13 @@ def test_the_recorder_says_what_a_writer_published_before_it_reached_it(tmp_path
     # A volatile reader gets what is published once it is matched: what came before is
     # not a loss, but a bag that starts late (or a restarted node matched late) is said.
     import rclpy
-    from inprocess import local_context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
 
     from aeropend_msgs_util.recorder_node import Recorder
+
+    from inprocess import local_context
 
     ctx = local_context()
     executor = SingleThreadedExecutor(context=ctx)

@@ -55,7 +55,7 @@ def test_the_batch_equals_the_one_case_loop_on_every_corner():
     with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context('fork')) as pool:
         alone = list(pool.map(_one_case, jobs, chunksize=8))
     worst = {}
-    for s, (name, label, u0) in enumerate(sweep.setups()):
+    for s, (name, label, _u0) in enumerate(sweep.setups()):
         res = batch.simulate(
             batch.RigArrays.of(corners),
             batch.batch_controller(designed[s], len(corners)),
@@ -151,7 +151,7 @@ def test_the_study_table_is_the_same_from_one_two_and_a_dask_cluster(tmp_path):
     rows = list(csv.DictReader((tmp_path / 'one' / sweep.TABLE).open()))
     assert len(rows) == len(one) == 6 * 4
     assert rows[0]['case'] == 'draw 0' and rows[0]['controller'] == 'switched-published'
-    for row, case in zip(rows, one):
+    for row, case in zip(rows, one, strict=True):
         assert float(row['L1']) == case.parameters[0]
         assert float(row['final_error']) == case.final_error
     assert (tmp_path / 'one' / sweep.FIGURE).stat().st_size > 10_000

@@ -35,8 +35,13 @@ from rclpy.parameter_client import AsyncParameterClient
 from aeropend_control.tools.analysis import bag_metrics
 from aeropend_control.tools.byhand import README_ORDER, ByHandGraph
 
-from test_byhand import RATE_HZ, Observer, _finish, _judging_timeouts
-from test_byhand import byhand  # noqa: F401  (the fixture)
+from test_byhand import (
+    RATE_HZ,
+    Observer,
+    _finish,
+    _judging_timeouts,
+    byhand,  # noqa: F401  (the fixture)
+)
 
 pytestmark = pytest.mark.realtime
 

@@ -9,6 +9,7 @@ import pytest
 
 from aeropend_control.tools.cli import main
 from aeropend_msgs_util.bag import BagReader
+
 from synthetic import rclpy_joint_state, step_bag
 
 

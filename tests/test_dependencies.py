@@ -19,7 +19,6 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
-
 ROOT = Path(__file__).resolve().parents[1]
 REQUIREMENTS_ROS = 'requirements-ros.txt'
 
@@ -279,7 +278,7 @@ def test_license_file_is_the_apache_2_0_text_the_packages_name():
         assert ET.parse(xml).getroot().findtext('license') == 'Apache-2.0', xml
 
 
-# ------------------------------------------------------------------ the checker, on a tree of its own
+# -------------------------------------------------------------- the checker, on a tree of its own
 def _tree(tmp_path: Path, package_xml: str, module: str, requirements: str = '') -> Path:
     pkg = tmp_path / 'src' / 'demo_pkg'
     (pkg / 'demo_pkg').mkdir(parents=True, exist_ok=True)

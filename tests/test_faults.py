@@ -319,6 +319,7 @@ def test_the_switched_node_conditions_its_integral_state_by_default(context):
     # integrated into the limit, so the command stops growing (it grew k3 dt e, 1.6e-4
     # N m a sample, without)
     from aeropend_control.nodes.switched_node import SwitchedNode
+
     from inprocess import Capture, Feed, joint_bytes
 
     node = SwitchedNode(

@@ -1,5 +1,6 @@
 """Tests for aeropend_plant.identification (Breganon et al. 2021, Sec. 2.2)."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -133,7 +134,7 @@ def test_from_peaks_unknown_method():
 
 def test_identification_is_frozen():
     ident = from_peaks(*PEAKS, J_PAPER)
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         ident.a1 = 1.0
 
 

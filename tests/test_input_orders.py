@@ -373,11 +373,12 @@ def test_the_recorder_keeps_every_message_whichever_comes_first(context, tmp_pat
     /clock ticks (5, 6, 1 s) before any encoder sample: every message is in the bag, none
     lost, each logged at the newest /clock received before it (the first one for those
     that came before any)."""
+    from rosgraph_msgs.msg import Clock as ClockMsg
+
     from aeropend_msgs_util.bag import BagReader
+    from aeropend_msgs_util.messages import clock
     from aeropend_msgs_util.qos import CLOCK_QOS
     from aeropend_msgs_util.recorder_node import Recorder
-    from rosgraph_msgs.msg import Clock as ClockMsg
-    from aeropend_msgs_util.messages import clock
 
     probe = rclpy.create_node('probe', context=context)
     encoder = probe.create_publisher(JointState, 'encoder', CONTROL_QOS)

@@ -266,11 +266,13 @@ def test_an_input_counts_the_samples_that_reached_it_late(context):
     """Every guarded input counts samples by how late they arrived (wall time from their
     publication), apart from its refusals."""
     import time
+
+    from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
+
     from aeropend_msgs_util.inputs import GuardedInput
     from aeropend_msgs_util.messages import joint_state
     from aeropend_msgs_util.qos import CONTROL_QOS
-    from rclpy.serialization import serialize_message
 
     node = rclpy.create_node('lags', context=context)
     try:

@@ -12,8 +12,8 @@ import sys
 import numpy as np
 import pytest
 import yaml
-from mcap_ros2.decoder import DecoderFactory
 from mcap.records import Schema
+from mcap_ros2.decoder import DecoderFactory
 
 from aeropend_control.tools.analysis import load_series
 from aeropend_control.tools.scenario import Live, _scenario_files, executable, load_scenario, run

@@ -8,7 +8,6 @@ from scipy.optimize import brentq
 
 from aeropend_control.tools.metrics import SSE_FRACTION, profile_metrics, sample_gaps, step_metrics
 
-
 # --- analytic responses ----------------------------------------------------------
 
 
@@ -236,7 +235,7 @@ def staircase(tau=0.3, dt=1e-3):
     levels = [0.0, math.pi, math.pi / 2, -math.pi / 4, math.pi / 3]
     t = np.arange(0.0, 21.0, dt)
     r = np.full_like(t, levels[0])
-    for tc, lv in zip(changes, levels[1:]):
+    for tc, lv in zip(changes, levels[1:], strict=True):
         r[t >= tc - 1e-12] = lv
     # exact first-order lag tracking r, piecewise analytic
     y = np.zeros_like(t)

@@ -3,6 +3,7 @@
 J θ'' = −k_g sin θ − b θ' + τ
 """
 
+import itertools
 import math
 
 import numpy as np
@@ -194,7 +195,7 @@ def test_rk4_fourth_order_convergence():
 
     ref = final(20000)[0]
     errs = [abs(final(n)[0] - ref) for n in (100, 200, 400)]
-    for coarse, fine in zip(errs, errs[1:]):
+    for coarse, fine in itertools.pairwise(errs):
         assert 14.0 < coarse / fine < 18.0
 
 
@@ -209,7 +210,7 @@ def test_rk4_single_step_local_error_order_5():
     errs = []
     for h in (0.04, 0.02, 0.01):
         errs.append(np.max(np.abs(np.array(rk4_step(rig, 0.8, 0.5, 0.2, h)) - exact(h))))
-    for coarse, fine in zip(errs, errs[1:]):
+    for coarse, fine in itertools.pairwise(errs):
         assert 26.0 < coarse / fine < 38.0
 
 

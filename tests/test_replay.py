@@ -88,8 +88,10 @@ def test_replay_into_a_slow_node_is_paced_not_lossy(tmp_path, ros_domain, source
     # machine once made a re-evaluated controller do). Paced on the unanswered samples,
     # every sample is answered, in order.
     import time
+
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
+
     from aeropend_msgs_util.qos import CONTROL_QOS
 
     ns = '/breganon_pi_step'
@@ -124,6 +126,7 @@ def test_samples_a_node_never_answers_are_written_off_not_waited_for(
     # (with a warning) and goes on, instead of holding for good or crawling.
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
+
     from aeropend_msgs_util import replay as replay_module
     from aeropend_msgs_util.qos import CONTROL_QOS
 
@@ -163,6 +166,7 @@ def test_start_offset_counts_from_the_bags_start_not_the_selections(tmp_path):
     # as ros2 bag play's do. A loaded machine logs the first encoder sample a few ms late,
     # which is how counting from the selection once dropped samples in CI.
     import struct
+
     from aeropend_msgs_util.bag import BagWriter
     from aeropend_msgs_util.replay_node import load_messages
 
@@ -209,7 +213,7 @@ def test_reevaluation_matches_the_controllers_run_offline(tmp_path, ros_domain, 
     c = switched.SwitchedController(
         switched.design_for_rig(rig, theta0=math.pi / 4), dt=1e-3, u_limits=(-most, most)
     )
-    offline = np.array([c.step(th, None, rr)[0] for th, rr in zip(theta, r)])
+    offline = np.array([c.step(th, None, rr)[0] for th, rr in zip(theta, r, strict=True)])
     assert len(got) == len(offline)
     assert np.max(np.abs(got - offline)) < 1e-12
     assert np.max(np.abs(got - src['torque_command'].v)) > 0.01  # it is another law

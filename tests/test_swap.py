@@ -14,9 +14,9 @@ from rclpy.parameter_client import AsyncParameterClient
 from std_msgs.msg import String
 
 from aeropend_control import hinf, switched
+from aeropend_control.nodes.selector_node import SelectorNode
 from aeropend_control.tools.analysis import bag_metrics, load_series
 from aeropend_control.tools.scenario import Supervisor, _spawn, _stop, load_scenario, run
-from aeropend_control.nodes.selector_node import SelectorNode
 from aeropend_msgs_util.messages import joint_state
 from aeropend_msgs_util.qos import CONTROL_QOS, LATCHED_QOS
 from aeropend_plant.rig import load_rig
@@ -244,6 +244,7 @@ def test_a_realtime_standby_tracks_commands_of_samples_it_did_not_answer(context
     standby's output stays on the forwarded command."""
     from aeropend_control.nodes.hinf_node import HinfNode
     from aeropend_control.nodes.switched_node import SwitchedNode
+
     from inprocess import Capture, Feed, joint_bytes, params
 
     make = {

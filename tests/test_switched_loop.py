@@ -5,8 +5,8 @@ import dataclasses
 import numpy as np
 
 from aeropend_control import switched
-from aeropend_control.tools.analysis import bag_metrics, load_series
 from aeropend_control.reference import make_profile
+from aeropend_control.tools.analysis import bag_metrics, load_series
 from aeropend_control.tools.scenario import load_scenario, run
 from aeropend_plant.rig import load_rig
 

@@ -86,7 +86,7 @@ def test_controller_starts_over_when_the_encoder_time_jumps_back(context):
             # other one is published. The jump back to 0 of one stream is held until the
             # other, which follows the same clock, jumps too: that confirms it.
             start = len(out)
-            for k, (th, r) in enumerate(zip(thetas, refs)):
+            for k, (th, r) in enumerate(zip(thetas, refs, strict=True)):
                 ref, enc = joint_state(k * MS, position=[r]), joint_state(k * MS, position=[th])
                 if encoder_first:
                     bench.encoder.publish(enc)

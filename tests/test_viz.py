@@ -165,7 +165,7 @@ def test_the_pi_step_bag_shows_the_rod_at_the_encoder_angle(pi_step_bag):
     stamps = [_ns(a.markers[0].header.stamp) for a in arrays]
     assert stamps == [k * 20_000_000 for k in range(501)]
     worst = 0.0
-    for array, stamp in zip(arrays, stamps):
+    for array, stamp in zip(arrays, stamps, strict=True):
         assert len(array.markers) == len(names)
         assert all(
             _ns(m.header.stamp) == stamp and m.header.frame_id == 'world' for m in array.markers

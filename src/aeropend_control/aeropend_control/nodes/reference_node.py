@@ -22,8 +22,8 @@ from sensor_msgs.msg import JointState
 
 from aeropend_msgs_util.inputs import GuardedInput, follow_sim_time
 from aeropend_msgs_util.messages import NS_PER_S, JointSample
-from aeropend_msgs_util.plausible import clock_sample
 from aeropend_msgs_util.params import Spec, ValidatedParameters
+from aeropend_msgs_util.plausible import clock_sample
 from aeropend_msgs_util.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_msgs_util.spin import node_main
 from aeropend_msgs_util.status import Diagnostics

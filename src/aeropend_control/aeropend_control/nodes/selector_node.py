@@ -49,7 +49,6 @@ from aeropend_msgs_util.plausible import pivot_sample
 from aeropend_msgs_util.qos import CONTROL_QOS, LATCHED_QOS
 from aeropend_msgs_util.spin import node_main
 from aeropend_msgs_util.status import Diagnostics
-
 from aeropend_plant.motor import most_torque, plausible_torque_limit
 from aeropend_plant.rig_params import declare_rig
 
