@@ -1,9 +1,12 @@
 # make setup: .venv (Python 3.11) with the pinned requirements (requirements.txt, which
 #             includes requirements-ros.txt), then colcon-build ros2_ws.
 # make demo:  the main job (breganon-pi-step, lockstep, separate processes, recorded).
-# make test:  the test suite (on two workers, then the realtime tests alone), why any test
-#             skipped (a by-hand test on a machine that could not hold the rate says it
-#             with its figures), and the slowest tests.
+# make check: lint (ruff check), format (ruff format --check) and types (mypy on the
+#             ROS-free layers); configured in pyproject.toml. The pre-commit hooks run
+#             the same tools (.pre-commit-config.yaml).
+# make test:  make check, then the test suite (on two workers, then the realtime tests
+#             alone), why any test skipped (a by-hand test on a machine that could not
+#             hold the rate says it with its figures), and the slowest tests.
 PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -13,7 +16,7 @@ SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.yaml' -o -name '
              -o -name '*.cfg' -o -path '*/resource/*' \) -not -path '*/__pycache__/*')
 SCENARIO ?= breganon-pi-step
 
-.PHONY: setup demo test bench clean
+.PHONY: setup check demo test bench clean
 
 setup: ros2_ws/install/.built
 
@@ -39,10 +42,16 @@ ros2_ws/install/.built: $(VENV)/.installed $(SOURCES)
 demo: setup
 	$(VENV)/bin/aeropend scenario $(SCENARIO) --out out/$(SCENARIO)
 
+# Needs only the venv's tools: mypy reads the sources under src/, not the colcon install.
+check: $(VENV)/.installed
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
+
 # The tests that run no realtime graph run on two workers (each claims its own ROS domain;
 # lockstep runs are deterministic, so sharing the cores makes them slower, not different);
 # the by-hand realtime tests then run alone, so that they measure the graph, not the suite.
-test: setup
+test: check setup
 	$(PY) -m pytest tests -q -rs --durations=15 -m "not realtime" -n 2
 	$(PY) -m pytest tests -q -rs --durations=10 -m realtime
 
