@@ -1,6 +1,9 @@
 """The package layout holds: every module opens with a docstring, the modules import one
-another without a cycle, and the ROS-free math imports neither ROS nor the nodes and
-tools that wrap it."""
+another without a cycle, the ROS-free math imports neither ROS nor the nodes and tools
+that wrap it, each package keeps its levels apart (a ROS-free top level, bag storage
+included; the rclpy runtime helpers in ``runtime/``; the nodes in ``nodes/``), and
+aeropend_bringup (the orchestration) sits above the other three: it may import them all,
+none of them imports it."""
 
 import ast
 from pathlib import Path
@@ -8,13 +11,17 @@ from pathlib import Path
 import pytest
 
 SRC = Path(__file__).resolve().parents[1] / 'src'
-PACKAGES = ('aeropend_msgs_util', 'aeropend_plant', 'aeropend_control')
-#: aeropend_control's ROS-free level: the designs and the simulator
+PACKAGES = ('aeropend_msgs_util', 'aeropend_plant', 'aeropend_control', 'aeropend_bringup')
+#: the packages under aeropend_bringup: what it runs
+BELOW_BRINGUP = ('aeropend_msgs_util', 'aeropend_plant', 'aeropend_control')
+#: aeropend_control's ROS-free level: the designs, the simulator and the studies on them
 DESIGN = (
     'aeropend_control.hinf',
     'aeropend_control.reference',
     'aeropend_control.switched',
     'aeropend_control.simulation',
+    'aeropend_control.metrics',
+    'aeropend_control.studies',
 )
 
 
@@ -105,9 +112,15 @@ def test_the_scan_sees_the_packages():
         'aeropend_control.switched.law',
         'aeropend_control.simulation.batch',
         'aeropend_control.nodes.hinf_node',
-        'aeropend_control.tools.cli',
+        'aeropend_bringup.cli',
+        'aeropend_bringup.scenario.supervisor',
+        'aeropend_bringup.bagtools.analysis',
+        'aeropend_control.studies.sweep',
         'aeropend_plant.model',
-        'aeropend_msgs_util.spin',
+        'aeropend_msgs_util.runtime.spin',
+        'aeropend_msgs_util.bag.reader',
+        'aeropend_msgs_util.nodes.recorder_node',
+        'aeropend_plant.nodes.plant_node',
     } <= set(MODULES)
     assert 'aeropend_control.switched.polytope' in GRAPH['aeropend_control.switched.lmi']
     assert 'aeropend_control.hinf' in GRAPH['aeropend_control.nodes.hinf_node']
@@ -190,7 +203,7 @@ def test_the_math_reaches_no_node_or_tool(name):
     wrapped = [
         d
         for d in _reach(name) | {name}
-        if d.startswith(('aeropend_control.nodes', 'aeropend_control.tools'))
+        if d.startswith(('aeropend_control.nodes', 'aeropend_bringup'))
     ]
     assert not wrapped, f'{name} uses {wrapped}'
 
@@ -212,9 +225,172 @@ def test_the_math_imports_no_ros():
     assert out.returncode == 0, out.stderr[-2000:]
     # the same check refuses a module that does import ROS
     out = subprocess.run(
-        [sys.executable, '-c', _ROS_FREE_IMPORT, 'aeropend_msgs_util.messages'],
+        [sys.executable, '-c', _ROS_FREE_IMPORT, 'aeropend_msgs_util.runtime.messages'],
         capture_output=True,
         text=True,
         timeout=120,
     )
+    assert out.returncode != 0 and 'is ROS' in out.stderr
+
+
+def _uses_of_bringup(uses: dict[str, set[str]]) -> list[str]:
+    return sorted(
+        f'{name} -> {dep}'
+        for name, deps in uses.items()
+        if name.startswith(BELOW_BRINGUP)
+        for dep in deps
+        if dep.split('.')[0] == 'aeropend_bringup'
+    )
+
+
+def test_nothing_below_bringup_imports_it():
+    """aeropend_msgs_util, aeropend_plant and aeropend_control never import
+    aeropend_bringup, not even inside a function: it runs them, they do not know it."""
+    assert any(n.startswith('aeropend_bringup.') for n in MODULES)
+    assert _uses_of_bringup(USES) == []
+    # the same check sees such an import
+    assert _uses_of_bringup(
+        dict(USES, **{'aeropend_control.metrics': {'aeropend_bringup.cli'}})
+    ) == ['aeropend_control.metrics -> aeropend_bringup.cli']
+
+
+def test_bringup_uses_the_three_packages():
+    """The orchestration is where the three packages meet (its package.xml says so)."""
+    used = {
+        d.split('.')[0]
+        for n, deps in USES.items()
+        if n.startswith('aeropend_bringup')
+        for d in deps
+    }
+    assert set(BELOW_BRINGUP) <= used
+
+
+def test_the_scenario_package_imports_nothing_inside_functions():
+    """The scenario runner's modules import at the top (issue 22: the old scenario.py had
+    26 imports inside functions), so that what a module needs is read in one place."""
+    assert any(n.startswith('aeropend_bringup.scenario.') for n in MODULES)
+    for name, path in MODULES.items():
+        if name.startswith('aeropend_bringup.scenario'):
+            tree = ast.parse(path.read_text())
+            inner = [
+                n.lineno
+                for f in ast.walk(tree)
+                if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+                for n in ast.walk(f)
+                if isinstance(n, (ast.Import, ast.ImportFrom))
+            ]
+            assert not inner, f'{name}: imports inside functions at lines {inner}'
+
+
+# -- the three levels of aeropend_msgs_util and aeropend_plant ----------------------------
+
+#: the rclpy helpers every node shares (issue 22: one role per module, as rclpy's own)
+RUNTIME = {
+    'inputs',
+    'isolation',
+    'matching',
+    'messages',
+    'params',
+    'qos',
+    'spin',
+    'status',
+    'topic_selection',
+}
+#: the ROS-free levels: the packages' top levels and bag storage
+ROS_FREE = [
+    m
+    for m in sorted(MODULES)
+    if m.startswith(('aeropend_msgs_util', 'aeropend_plant'))
+    and not m.startswith(('aeropend_msgs_util.runtime', 'aeropend_msgs_util.nodes'))
+    and not m.startswith('aeropend_plant.nodes')
+]
+_ROS_LEVELS = ('aeropend_msgs_util.runtime', 'aeropend_msgs_util.nodes', 'aeropend_plant.nodes')
+
+
+def test_the_levels_hold_what_they_should():
+    """Storage is the bag/ package beside cdr, the runtime the rclpy helpers, ``nodes/``
+    the nodes; the ROS-free top levels hold what the math and offline tools import."""
+    msgs = {m.removeprefix('aeropend_msgs_util.') for m in MODULES if '.' in m}
+    assert {m for m in msgs if m.startswith('runtime.')} == {f'runtime.{m}' for m in RUNTIME}
+    assert {m for m in msgs if m.startswith('bag.')} == {
+        f'bag.{m}'
+        for m in ('definitions', 'metadata', 'writer', 'scan', 'reader', 'reindex', 'errors')
+    }
+    top = {m for m in msgs if '.' not in m and m not in ('bag', 'runtime', 'nodes')}
+    assert top == {'checks', 'oserrors', 'streams', 'plausible', 'loopstats', 'cdr'}
+    assert 'aeropend_msgs_util.bag' in ROS_FREE and 'aeropend_plant.model' in ROS_FREE
+
+
+def _node_classes(path: Path) -> list[str]:
+    """The classes of a module that derive from rclpy's Node (by name, or from a node
+    class of the same module, as HinfNode from ControllerNode)."""
+    tree = ast.parse(path.read_text())
+    text = path.read_text()
+    if 'rclpy.node import Node' not in text and 'ControllerNode' not in text:
+        return []
+    return [
+        n.name
+        for n in tree.body
+        if isinstance(n, ast.ClassDef)
+        and any(ast.unparse(b) in ('Node', 'rclpy.node.Node', 'ControllerNode') for b in n.bases)
+    ]
+
+
+def test_every_node_lives_in_nodes():
+    found = {m: _node_classes(p) for m, p in MODULES.items()}
+    assert found['aeropend_msgs_util.nodes.recorder_node'] == ['Recorder']
+    assert found['aeropend_plant.nodes.plant_node'] == ['PlantNode']
+    misplaced = {m: c for m, c in found.items() if c and '.nodes.' not in m}
+    assert not misplaced, f'node classes outside a nodes/ package: {misplaced}'
+
+
+@pytest.mark.parametrize('package', ['aeropend_msgs_util', 'aeropend_plant'])
+def test_the_executables_are_the_nodes(package):
+    """Every console script of the package runs the main() of a module in its nodes/."""
+    tree = ast.parse((SRC / package / 'setup.py').read_text())
+    scripts = [
+        c.value
+        for c in ast.walk(tree)
+        if isinstance(c, ast.Constant) and isinstance(c.value, str) and ' = ' in c.value
+    ]
+    assert len(scripts) == 3
+    for script in scripts:
+        module, _, func = script.split(' = ')[1].partition(':')
+        assert module.startswith(f'{package}.nodes.') and module in MODULES, script
+        assert func == 'main', script
+
+
+@pytest.mark.parametrize('name', ROS_FREE)
+def test_the_ros_free_levels_reach_no_runtime_or_node(name):
+    """The top levels and bag storage use no runtime helper, node or tool, even inside a
+    function (what would make them import ROS when a function runs)."""
+    wrapped = [
+        d
+        for d in _reach(name) | {name}
+        if d.startswith(_ROS_LEVELS) or d.split('.')[0] in ('aeropend_control', 'aeropend_bringup')
+    ]
+    assert not wrapped, f'{name} uses {wrapped}'
+
+
+def _import_refusing_ros(modules: list[str]):
+    """Import ``modules`` in a fresh interpreter with every ROS module refused."""
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, '-c', _ROS_FREE_IMPORT, *modules],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def test_the_ros_free_levels_import_no_ros():
+    """Every module of the ROS-free top levels and of bag/, with what it may load, imports
+    with rclpy and every message package refused; the runtime does need ROS."""
+    reached = sorted(set(ROS_FREE).union(*(_reach(m) for m in ROS_FREE)))
+    assert 'aeropend_msgs_util.bag.writer' in reached
+    out = _import_refusing_ros(reached)
+    assert out.returncode == 0, out.stderr[-2000:]
+    out = _import_refusing_ros(['aeropend_msgs_util.runtime.spin'])
     assert out.returncode != 0 and 'is ROS' in out.stderr

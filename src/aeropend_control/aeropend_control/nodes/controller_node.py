@@ -37,7 +37,7 @@ In lockstep the applied torque (and the forwarded command) of the last sample is
 by stamp, so this stays deterministic; in realtime the newest one at or before it is
 used.
 
-Inputs are guarded (``aeropend_msgs_util.inputs``): one writer each; the encoder's
+Inputs are guarded (``aeropend_msgs_util.runtime.inputs``): one writer each; the encoder's
 ``pivot`` position finite, within ``ANGLE_LIMIT`` and moving at most ``max_speed``; a
 reference within ``ANGLE_LIMIT``; torques within ten times what the motors give; stamps in
 line (a new timeline, a restarted plant or a looping replay, is followed once the clock or
@@ -56,15 +56,19 @@ from collections import deque
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.inputs import GuardedInput, corroborate, follow_sim_time, newest_stamps
-from aeropend_msgs_util.messages import NS_PER_S, JointSample
-from aeropend_msgs_util.params import Spec, ValidatedParameters
 from aeropend_msgs_util.plausible import SpeedCheck, pivot_sample
-from aeropend_msgs_util.qos import CONTROL_QOS
-from aeropend_msgs_util.status import OK, WARN, Diagnostics, StateLog, Throttle
-
+from aeropend_msgs_util.runtime.inputs import (
+    GuardedInput,
+    corroborate,
+    follow_sim_time,
+    newest_stamps,
+)
+from aeropend_msgs_util.runtime.messages import NS_PER_S, JointSample
+from aeropend_msgs_util.runtime.params import Spec, ValidatedParameters
+from aeropend_msgs_util.runtime.qos import CONTROL_QOS
+from aeropend_msgs_util.runtime.status import OK, WARN, Diagnostics, StateLog, Throttle
 from aeropend_plant.motor import plausible_torque_limit
-from aeropend_plant.rig_params import declare_rig
+from aeropend_plant.nodes.rig_params import declare_rig
 
 #: encoder samples (or controller periods of sim time) ahead of an awaited forwarded or
 #: applied torque after which it is given up
@@ -367,7 +371,8 @@ class ControllerNode(ValidatedParameters, Node):
         """Lockstep: the reference sample of stamp ``ns``; if that one is missing but a
         later one has come (so it was lost), the newest before ``ns``, or with none before
         (the very first was lost) the next one if it is within a controller period: one
-        lost sample must not silence the controller."""
+        lost sample must not silence the controller.
+        """
         if ns in self.references:
             return self.references[ns]
         stamps = self.reference_stamps
@@ -380,7 +385,8 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _reference_now(self, ns: int) -> float | None:
         """Realtime: the newest reference at or before ``ns`` (sample and hold), or the
-        oldest one kept if all came later; None before the first one."""
+        oldest one kept if all came later; None before the first one.
+        """
         stamps = self.reference_stamps
         if not stamps:
             return None
@@ -401,7 +407,8 @@ class ControllerNode(ValidatedParameters, Node):
         steps on zero torque once the active controller is dead, or its stream went on
         after a gap, say from a stray encoder sample stamped long before it, whose
         answer no selector forwards); False while it is on its way (a couple of encoder
-        samples ahead is only message reordering)."""
+        samples ahead is only message reordering).
+        """
         value = self.forwarded.get(self.last_compute_ns)
         if value is not None:
             return value
@@ -417,7 +424,8 @@ class ControllerNode(ValidatedParameters, Node):
     def _applied_lockstep(self):
         """Lockstep: the torque the rod got for our last sample; 0.0 if it got none (a
         later sample of the plant came without our command: it stepped unpowered; or the
-        motor is gone), None if no motor ever answered, False while it is on its way."""
+        motor is gone), None if no motor ever answered, False while it is on its way.
+        """
         value = self.applied.get(self.last_compute_ns)
         if value is not None:
             return value
@@ -435,7 +443,8 @@ class ControllerNode(ValidatedParameters, Node):
         otherwise another controller's, though we may not have answered that sample at
         all: under load each controller drops other late encoder samples, and waiting
         for a stamp both answered left a standby untracked while the rod was 2 rad off,
-        winding the switched law up to 369.9 N m (issue 26)."""
+        winding the switched law up to 369.9 N m (issue 26).
+        """
         if not self.forwarded:  # (not swappable: nothing to walk through)
             return None
         return self._newest_at_or_before(self.forwarded, self.last_compute_ns)
@@ -445,7 +454,8 @@ class ControllerNode(ValidatedParameters, Node):
         sample, 0.0) once none came for ``STALL_S``: the plant then takes the rod as
         unpowered, and a motor not yet discovered delivers nothing either (Fast DDS now
         and then matches two by-hand nodes seconds late: commands integrated meanwhile
-        wound the published K up for over ten seconds)."""
+        wound the published K up for over ten seconds).
+        """
         newest = self._newest_at_or_before(self.applied, self.last_compute_ns)
         since = self.first_compute_ns if newest is None else newest[0]
         self.unpowered = since is not None and self.last_compute_ns - since > STALL_NS
@@ -465,7 +475,8 @@ class ControllerNode(ValidatedParameters, Node):
     ) -> None:
         """Bumpless transfer, then anti-windup, before a new sample (see the module).
         Each argument is (stamp, torque) for one of our samples: what the selector
-        forwarded, what the rod got."""
+        forwarded, what the rod got.
+        """
         self.limited = 0
         if forwarded is not None:
             if forwarded[1] != self.commanded.get(forwarded[0]):
@@ -496,7 +507,8 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _drain(self) -> None:
         """Lockstep: handle the pending encoder samples in stamp order, as far as their
-        inputs are in."""
+        inputs are in.
+        """
         while self.pending:
             ns, theta = self.pending[0]
             if ns < self.next_sample_ns:
@@ -612,7 +624,8 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _hold(self, ns: int) -> None:
         """Between samples: the last output again (a command of ours too, so that its
-        forwarded copy is known for ours)."""
+        forwarded copy is known for ours).
+        """
         self.commanded[ns] = self.tau
         self._publish(ns)
 
