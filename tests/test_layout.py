@@ -14,7 +14,8 @@ SRC = Path(__file__).resolve().parents[1] / 'src'
 PACKAGES = ('aeropend_msgs_util', 'aeropend_plant', 'aeropend_control', 'aeropend_bringup')
 #: the packages under aeropend_bringup: what it runs
 BELOW_BRINGUP = ('aeropend_msgs_util', 'aeropend_plant', 'aeropend_control')
-#: aeropend_control's ROS-free level: the designs, the simulator and the studies on them
+#: the ROS-free level: the designs, the simulator, the studies on them, the controller
+#: node's cores (sampling, bumpless transfer, anti-windup) and the plant node's (pacing)
 DESIGN = (
     'aeropend_control.hinf',
     'aeropend_control.reference',
@@ -22,6 +23,10 @@ DESIGN = (
     'aeropend_control.simulation',
     'aeropend_control.metrics',
     'aeropend_control.studies',
+    'aeropend_control.sampling',
+    'aeropend_control.bumpless',
+    'aeropend_control.windup',
+    'aeropend_plant.pacing',
 )
 
 
@@ -199,11 +204,12 @@ DESIGN_MODULES = [m for m in sorted(MODULES) if m.startswith(DESIGN)]
 
 @pytest.mark.parametrize('name', DESIGN_MODULES)
 def test_the_math_reaches_no_node_or_tool(name):
-    """Designs and the simulator use no node and no tool, even inside a function."""
+    """Designs, the simulator and the nodes' cores use no node and no tool, even inside a
+    function."""
     wrapped = [
         d
         for d in _reach(name) | {name}
-        if d.startswith(('aeropend_control.nodes', 'aeropend_bringup'))
+        if d.startswith(('aeropend_control.nodes', 'aeropend_bringup', 'aeropend_plant.nodes'))
     ]
     assert not wrapped, f'{name} uses {wrapped}'
 
@@ -216,6 +222,7 @@ def test_the_math_imports_no_ros():
 
     reached = sorted(set(DESIGN_MODULES).union(*(_reach(m) for m in DESIGN_MODULES)))
     assert 'aeropend_plant.model' in reached  # (simulate's import inside the function)
+    assert {'aeropend_control.sampling', 'aeropend_plant.pacing'} <= set(reached)
     out = subprocess.run(
         [sys.executable, '-c', _ROS_FREE_IMPORT, *reached],
         capture_output=True,

@@ -11,7 +11,10 @@ Two kinds of thing, each in its place:
   - :mod:`aeropend_control.reference`: the papers' reference profiles;
   - :mod:`aeropend_control.simulation`: the closed loop offline, one case or a batch;
   - :mod:`aeropend_control.metrics`: step, profile and swap metrics on arrays;
-  - :mod:`aeropend_control.studies`: the robustness sweep over the parameter box.
+  - :mod:`aeropend_control.studies`: the robustness sweep over the parameter box;
+  - :mod:`aeropend_control.sampling`, :mod:`aeropend_control.bumpless`,
+    :mod:`aeropend_control.windup`: the controller node's cores (pairing and sample and
+    hold, who drove the plant, the anti-windup shortfall).
 
 - **ROS nodes**, :mod:`aeropend_control.nodes`: each a thin class over the math, one
   executable each (``hinf``, ``switched``, ``reference``, ``selector``, ``graph``).
