@@ -54,8 +54,8 @@ async def _session(
     out: Session,
     stop: threading.Event,
     connect_timeout: float,
-    outbox: 'asyncio.Queue | None' = None,
-    started: 'threading.Event | None' = None,
+    outbox: asyncio.Queue | None = None,
+    started: threading.Event | None = None,
     holder: dict | None = None,
 ) -> None:
     deadline = time.monotonic() + connect_timeout
@@ -86,7 +86,7 @@ async def _session(
                 continue
             try:
                 frame = await asyncio.wait_for(ws.recv(), timeout=0.05)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 continue
             except websockets.ConnectionClosed:
                 out.closed_by_server = True

@@ -5,7 +5,6 @@ the allow-list)."""
 
 import dataclasses
 import re
-import struct
 import threading
 
 import pytest

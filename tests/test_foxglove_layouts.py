@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from aeropend_bringup.layout import layout_json
 from aeropend_bringup.scenario import load_scenario
 

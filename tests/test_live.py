@@ -12,11 +12,11 @@ import sys
 import numpy as np
 import pytest
 import yaml
-from mcap_ros2.decoder import DecoderFactory
 from mcap.records import Schema
+from mcap_ros2.decoder import DecoderFactory
 
 from aeropend_bringup.bagtools.analysis import load_series
-from aeropend_bringup.scenario import Live, scenario_files, executable, load_scenario, run
+from aeropend_bringup.scenario import Live, executable, load_scenario, run, scenario_files
 from aeropend_msgs_util.bag import BagReader, message_definition
 from aeropend_msgs_util.cdr import decode_joint_state
 

@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from aeropend_control import hinf, switched
 from aeropend_bringup.bagtools.analysis import load_series
-from aeropend_bringup.cli import main
 from aeropend_bringup.bagtools.export import export_csv
 from aeropend_bringup.bagtools.reevaluate import OUTPUT, reevaluate
+from aeropend_bringup.cli import main
 from aeropend_bringup.scenario import load_scenario, run
+from aeropend_control import hinf, switched
 from aeropend_msgs_util.bag import BagReader
 from aeropend_msgs_util.nodes.replay import replay
 from aeropend_plant.motor import most_torque
@@ -88,8 +88,10 @@ def test_replay_into_a_slow_node_is_paced_not_lossy(tmp_path, ros_domain, source
     # machine once made a re-evaluated controller do). Paced on the unanswered samples,
     # every sample is answered, in order.
     import time
+
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
+
     from aeropend_msgs_util.runtime.qos import CONTROL_QOS
 
     ns = '/breganon_pi_step'
@@ -124,6 +126,7 @@ def test_samples_a_node_never_answers_are_written_off_not_waited_for(
     # (with a warning) and goes on, instead of holding for good or crawling.
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
+
     from aeropend_msgs_util.nodes import replay as replay_module
     from aeropend_msgs_util.runtime.qos import CONTROL_QOS
 
@@ -163,6 +166,7 @@ def test_start_offset_counts_from_the_bags_start_not_the_selections(tmp_path):
     # as ros2 bag play's do. A loaded machine logs the first encoder sample a few ms late,
     # which is how counting from the selection once dropped samples in CI.
     import struct
+
     from aeropend_msgs_util.bag import BagWriter
     from aeropend_msgs_util.nodes.replay_node import load_messages
 

@@ -13,15 +13,15 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from std_msgs.msg import String
 
-from aeropend_control import hinf, switched
 from aeropend_bringup.bagtools.analysis import bag_metrics, load_series
 from aeropend_bringup.scenario import (
     Supervisor,
-    start_processes,
-    stop_processes,
     load_scenario,
     run,
+    start_processes,
+    stop_processes,
 )
+from aeropend_control import hinf, switched
 from aeropend_control.nodes.selector_node import SelectorNode
 from aeropend_msgs_util.runtime.messages import joint_state
 from aeropend_msgs_util.runtime.qos import CONTROL_QOS, LATCHED_QOS
@@ -250,6 +250,7 @@ def test_a_realtime_standby_tracks_commands_of_samples_it_did_not_answer(context
     standby's output stays on the forwarded command."""
     from aeropend_control.nodes.hinf_node import HinfNode
     from aeropend_control.nodes.switched_node import SwitchedNode
+
     from inprocess import Capture, Feed, joint_bytes, params
 
     make = {

@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from aeropend_bringup.bagtools.analysis import load_series
-from aeropend_bringup.scenario import scenario_files, load_scenario, run
+from aeropend_bringup.scenario import load_scenario, run, scenario_files
 
 REMOTE = ('reference', 'hinf')
 

@@ -25,12 +25,11 @@ import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
-
-from aeropend_msgs_util.runtime.inputs import LAG_BOUNDS_MS
-from aeropend_msgs_util.loopstats import LoopHeadroom
 
 from aeropend_control.nodes import NODES
+from aeropend_msgs_util.loopstats import LoopHeadroom
+from aeropend_msgs_util.runtime.inputs import LAG_BOUNDS_MS
+
 from .scenario import executable
 
 #: the README's by-hand graph, in its order
@@ -69,7 +68,7 @@ class ByHandGraph:
         log_dir: Path,
         params: dict[str, dict],
         env: dict[str, str],
-        programs: Optional[dict[str, list[str]]] = None,
+        programs: dict[str, list[str]] | None = None,
     ):
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -118,7 +117,8 @@ class ByHandGraph:
 
     def interrupt(self, names=None, timeout: float = 10.0) -> list[tuple[str, int, float]]:
         """SIGINT (Ctrl-C) to each, all at once, as closing every shell's process; returns
-        (name, exit code, seconds it took), a code of None if it had to be killed."""
+        (name, exit code, seconds it took), a code of None if it had to be killed.
+        """
         names = list(self.procs) if names is None else list(names)
         t0 = time.monotonic()
         for name in names:
@@ -189,7 +189,8 @@ MAX_RUN_QUEUE_PER_CORE = 2.0
 
 def run_queue_per_core() -> float:
     """The machine's 1-minute load average per core: its headroom where the graph's own
-    figures are not there yet (the graph still starting)."""
+    figures are not there yet (the graph still starting).
+    """
     return os.getloadavg()[0] / (os.cpu_count() or 1)
 
 
@@ -226,7 +227,8 @@ class RunHeadroom:
     def shortfall(self) -> list[str]:
         """Why the machine did not hold the rate over this stretch: the loop's own reasons,
         then sim time and late drops beyond this module's bounds; empty where it held
-        (then a check's verdict stands)."""
+        (then a check's verdict stands).
+        """
         out = self.loop.shortfall()
         if self.sim_per_wall < MIN_SIM_PER_WALL:
             out.append(
@@ -242,11 +244,12 @@ class RunHeadroom:
             out.append(f'a node was held up over {self.stalled_ms} ms (bound {MAX_STALL_MS} ms)')
         return out
 
-    def miss_reason(self, error: float, band: float) -> Optional[str]:
+    def miss_reason(self, error: float, band: float) -> str | None:
         """Where the rod missed its target by ``error`` [rad] (more than ``band``): why
         the machine may have done it (a node held up longer than the motor's watchdog in
         the stretch, and a stall that long can leave the rod that far off:
-        ``STALL_MISS_RAD``), for ``pytest.skip``; None where the miss is the loop's."""
+        ``STALL_MISS_RAD``), for ``pytest.skip``; None where the miss is the loop's.
+        """
         allowed = STALL_MISS_RAD.get(self.stalled_ms, 0.0)
         if error <= band or error >= allowed:
             return None
@@ -272,9 +275,10 @@ class RunHeadroom:
             f'{self.watchdog_trips} watchdog trips'
         )
 
-    def skip_reason(self) -> Optional[str]:
+    def skip_reason(self) -> str | None:
         """None where the machine held the rate; else why not, with the figures: what a
-        test passes to ``pytest.skip``, so that the report shows it."""
+        test passes to ``pytest.skip``, so that the report shows it.
+        """
         reasons = self.shortfall()
         if not reasons:
             return None
@@ -307,6 +311,7 @@ class HeadroomMonitor:
 
     def __init__(self, node, topic: str = '/diagnostics', clock=time.monotonic) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
+
         from aeropend_msgs_util.runtime.qos import CONTROL_QOS
 
         self.clock = clock  # (monotonic seconds; a test's own)
@@ -324,7 +329,7 @@ class HeadroomMonitor:
         """The wall time (monotonic) a stretch begins or ends at."""
         return self.clock()
 
-    def plant(self) -> Optional[str]:
+    def plant(self) -> str | None:
         """The name of the node that reports the loop (the plant), once it has."""
         for name, reports in self.reports.items():
             if any('loop published' in values for _, values in reports):
@@ -333,7 +338,8 @@ class HeadroomMonitor:
 
     def between(self, start: float, end: float) -> RunHeadroom:
         """The stretch from the newest report at or before ``start`` (from the run's
-        start if none) to the newest at or before ``end``."""
+        start if none) to the newest at or before ``end``.
+        """
         plant = self.plant()
         if plant is None:
             raise RuntimeError('no plant has reported its loop on /diagnostics')
@@ -371,7 +377,8 @@ class HeadroomMonitor:
         """How much the counters named by ``keys`` grew from ``start`` to ``end``, over
         every node (``most``: in the node where they grew most); a node restarted in
         between (its running counts went back) counts from zero again. (A reason's
-        counter appears once it is not zero.)"""
+        counter appears once it is not zero.)
+        """
         grew = []
         for reports in self.reports.values():
             total, previous = 0, {}
@@ -409,7 +416,8 @@ def remove_orphaned_shm(folder: str = '/dev/shm') -> int:
     cleaning up (a SIGKILLed node leaves them), as ``fastdds shm clean`` does: a segment
     ``fastrtps_<id>`` is orphaned when no process holds the lock on its ``_el`` file.
     Returns how many were removed. (Its ports, ``fastrtps_port<N>``, Fast DDS itself
-    takes over when it finds them dead.)"""
+    takes over when it finds them dead.)
+    """
     removed = 0
     try:
         names = os.listdir(folder)

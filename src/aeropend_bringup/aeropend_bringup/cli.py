@@ -330,9 +330,8 @@ def cmd_identify(args) -> int:
 
 
 def cmd_design(args) -> int:
-    from aeropend_plant.rig import load_rig
-
     from aeropend_control import hinf
+    from aeropend_plant.rig import load_rig
 
     published_gains = args.controller == 'switched' and args.published
     rig = load_rig(args.rig or ('yamanaka2024' if published_gains else 'breganon2021'))
@@ -442,9 +441,8 @@ def _design_switched(args, rig) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from aeropend_plant.rig import load_rig
-
     from aeropend_control.studies import sweep
+    from aeropend_plant.rig import load_rig
 
     rig = load_rig(args.rig)
     if args.resume and not args.out:
@@ -614,7 +612,8 @@ class _Parser(argparse.ArgumentParser):
 
 def _benchmarks() -> Path:
     """benchmarks/ of the repository: where `make setup` built from (AEROPEND_ROOT), or
-    above the current folder."""
+    above the current folder.
+    """
     import os
 
     for base in filter(None, (os.environ.get('AEROPEND_ROOT'), os.getcwd())):

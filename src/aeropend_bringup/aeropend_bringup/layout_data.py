@@ -48,7 +48,8 @@ def _key(title: str | None, taken: set[str], panel_type: str) -> str:
 
 def _mosaic(node: dict, configs: dict[str, dict]) -> str | dict:
     """The mosaic tree of one SDK node (panel or split), its panels' configs in
-    ``configs``."""
+    ``configs``.
+    """
     if node['type'] == 'panel':
         key = _key(node.get('title'), set(configs), node['panelType'])
         config = dict(node.get('config') or {})

@@ -36,7 +36,7 @@ Conventions (for a step of size ``step = r_final - y_initial``):
 from __future__ import annotations
 
 import math
-from typing import List, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -163,7 +163,8 @@ def _validate_common(t, y, u, volts, yname='y'):
 
 def _window(t, arrays, t_a, t_b):
     """Samples of t (and of each array, 1-D or 2-D along axis 0) in [t_a, t_b], adding
-    linearly interpolated end points when t_a or t_b falls between samples."""
+    linearly interpolated end points when t_a or t_b falls between samples.
+    """
     inside = (t >= t_a) & (t <= t_b)
     tw = t[inside]
     out = [a[inside] if a is not None else None for a in arrays]
@@ -320,7 +321,7 @@ def step_metrics(
 
 def profile_metrics(
     t, y, r, *, band=0.02, u=None, volts=None, atol=None, include_initial=False, hold=0.0
-) -> List[dict]:
+) -> list[dict]:
     """Split a piecewise-constant reference r into its steps and measure each one.
 
     A step starts at the first sample t[i] where |r[i] - r[i-1]| > atol. Its window

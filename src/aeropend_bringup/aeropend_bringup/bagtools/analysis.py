@@ -17,10 +17,9 @@ from typing import Union
 
 import numpy as np
 
+from aeropend_control import metrics as m
 from aeropend_msgs_util import cdr
 from aeropend_msgs_util.bag import BagError, BagReader, TopicPayloads
-
-from aeropend_control import metrics as m
 
 #: topic short name -> (field, how many values per sample)
 SERIES = {
@@ -107,7 +106,8 @@ def load_series(bag: Bag, namespace: str | None = None) -> dict[str, Series]:
 
 class SeriesSet(dict):
     """:func:`load_series`' result: a Series per topic, and ``left_out``, one line for each
-    kind of sample it left out (not finite, out of line, another timeline)."""
+    kind of sample it left out (not finite, out of line, another timeline).
+    """
 
     def __init__(self) -> None:
         super().__init__()
@@ -116,7 +116,8 @@ class SeriesSet(dict):
 
 def _fast_series(p: TopicPayloads, field: str, width: int):
     """(t, v, position, stamp_ns) of a topic whose type the cdr module decodes, else
-    None."""
+    None.
+    """
     if width == 0:
         if p.type_name == cdr.INT32:
             return (
@@ -146,7 +147,8 @@ def _fast_series(p: TopicPayloads, field: str, width: int):
 
 def _generic_series(reader: BagReader, topic: str, p: TopicPayloads, field: str, width: int):
     """(t, v, position, stamp_ns) of a topic decoded message by message by mcap_ros2 (any
-    ROS 2 type)."""
+    ROS 2 type).
+    """
     decode = reader.decoder_for(topic)
     t, v, position, ns = [], [], [], []
     for log_ns, data, where in zip(p.log_time_ns.tolist(), p.data, p.position.tolist()):
@@ -261,7 +263,8 @@ def _what_to_analyse(raw: dict, left_out: list[str]) -> dict:
 
 def _timelines(ns: np.ndarray, position: np.ndarray) -> np.ndarray | None:
     """Each encoder sample's timeline (0, 1, ...; -1: left out), its stamps judged in the
-    order the recorder got them; None when every step is simply in line (no need to)."""
+    order the recorder got them; None when every step is simply in line (no need to).
+    """
     order = np.argsort(position, kind='stable')
     stamps = ns[order]
     steps = np.diff(stamps)
@@ -404,7 +407,8 @@ def comparison_row(bag: Bag, spec: dict | None = None) -> dict:
     settles), ``end_error`` (max |r - θ| over the last ``END_WINDOW_S``), ``peak_torque``
     [N m], ``peak_volts`` (the larger motor's), and ``undelivered_s``: how long the motors
     gave the rod something else than the command (saturation, a dead band), by more than
-    ``UNDELIVERED_TOLERANCE``."""
+    ``UNDELIVERED_TOLERANCE``.
+    """
     spec = dict(spec or {})
     series = load_series(bag)
     t, y = series['encoder'].t, series['encoder'].v
@@ -491,7 +495,8 @@ def bag_warnings(reader: BagReader, series: dict[str, Series]) -> list[str]:
 def switch_stamps(series: dict[str, Series]) -> list[float]:
     """Stamps of the samples where the forwarded command changes hands, read from the
     bag itself: the selector forwards a controller's float exactly, so the driver of each
-    sample is the controller whose own command equals it (exact, unlike log times)."""
+    sample is the controller whose own command equals it (exact, unlike log times).
+    """
     forwarded = series.get('torque_command')
     own = {
         k.split('/')[0]: dict(zip(v.t, v.v))
@@ -513,7 +518,8 @@ def switch_stamps(series: dict[str, Series]) -> list[float]:
 def swap_metrics(t, y, r, u, t_switch: float, window: float = 2.0) -> dict:
     """The bump of a controller switch at ``t_switch``: the applied torque at the first
     sample of the new controller minus the one before, and the tracking error it causes
-    over the next ``window`` seconds against the error just before."""
+    over the next ``window`` seconds against the error just before.
+    """
     k = int(np.searchsorted(t, t_switch - 1e-9))
     if u is None or not 0 < k < len(t):
         raise BagError(f'no applied torque around the switch at t = {t_switch:g} s')
@@ -544,7 +550,8 @@ def swap_warnings(series: dict[str, Series], switches: list[dict]) -> list[str]:
     was not settled before it (the rod not up: issue 26 reported a 0.064 N m jump with the
     rod 2.01 rad off), or the new controller's commands did not drive the motors after
     it (the selector refused them: the motors were off). Each switch also gets
-    ``settled_before`` (bool) and ``forwarded_after`` (share of encoder samples)."""
+    ``settled_before`` (bool) and ``forwarded_after`` (share of encoder samples).
+    """
     enc = series['encoder']
     r = on_encoder_grid(series, 'reference')
     cmd = series.get('torque_command')

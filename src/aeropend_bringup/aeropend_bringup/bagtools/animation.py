@@ -36,7 +36,8 @@ from .analysis import load_series, on_encoder_grid
 
 def _outline(part) -> np.ndarray | None:
     """A box's or cylinder's outline seen along y (4 corners in x-z), or None when its axis
-    is along y (then it shows as a circle)."""
+    is along y (then it shows as a circle).
+    """
     a, b = axis_endpoints(part)
     axis = np.array([b[0] - a[0], b[2] - a[2]])
     length = float(np.hypot(*axis))
@@ -51,7 +52,8 @@ def _outline(part) -> np.ndarray | None:
 
 def frames(bag, fps: float = 20.0):
     """``(drawing, [(t, theta, r, thrusts)...])``: the drawing of the bag's rig and what
-    each frame shows."""
+    each frame shows.
+    """
     reader = bag if isinstance(bag, BagReader) else BagReader(bag)
     rig_name = reader.custom_data().get('rig')
     if not rig_name:

@@ -13,11 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from aeropend_control.nodes import NODES
 from aeropend_msgs_util.bag import BagError, BagReader
 from aeropend_msgs_util.nodes.replay import replay
 from aeropend_msgs_util.nodes.replay_node import clock_topics
-
-from aeropend_control.nodes import NODES
 
 OUTPUT = 'open_loop/torque_command'
 

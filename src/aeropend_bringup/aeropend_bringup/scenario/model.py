@@ -103,7 +103,8 @@ class Scenario:
     @property
     def clock_topic(self) -> str:
         """The run's /clock, remapped into its namespace: two runs on one domain must not
-        share a clock."""
+        share a clock.
+        """
         return f'{self.namespace}/clock'
 
     def remaps(self) -> list[str]:
@@ -159,7 +160,8 @@ class Scenario:
     def mismatch(self) -> str:
         """What the rig does that the controllers do not know of, in one line ('none'):
         plant rig values other than the controllers', a torque disturbance, encoder
-        quantization and noise, motor gain errors."""
+        quantization and noise, motor gain errors.
+        """
         plant, motor = self.nodes.get('plant', {}), self.nodes.get('motor', {})
         parts = []
         for key, value in sorted(plant.items()):

@@ -27,8 +27,8 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 
 from aeropend_control.nodes import NODES
-from aeropend_msgs_util.oserrors import os_error_reason
 from aeropend_msgs_util.nodes.bridge_node import BridgeNode
+from aeropend_msgs_util.oserrors import os_error_reason
 from aeropend_msgs_util.runtime.isolation import isolate_environment
 from aeropend_msgs_util.runtime.params import ParameterError
 

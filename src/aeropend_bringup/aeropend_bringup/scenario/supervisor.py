@@ -157,7 +157,8 @@ class Supervisor:
     def _intruder(self) -> str | None:
         """A node or publisher on this run's names that is not this run's: another run of
         the same scenario on this domain, a stray ``ros2 topic pub``. It would silently
-        mix its samples into this run; the run stops instead."""
+        mix its samples into this run; the run stops instead.
+        """
         ns = self.scenario.namespace
         names = [(n, s) for n, s in self.node.get_node_names_and_namespaces() if s == ns]
         twice = sorted({n for n in names if names.count(n) > 1})
@@ -205,7 +206,8 @@ class Supervisor:
 
     def _unmatched(self) -> str | None:
         """An endpoint of the graph that has not matched every compatible peer the graph
-        shows, from the reports of the nodes themselves; or None."""
+        shows, from the reports of the nodes themselves; or None.
+        """
         ns = self.scenario.namespace
 
         def ours(infos):

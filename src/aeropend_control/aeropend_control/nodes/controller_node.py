@@ -59,6 +59,7 @@ from collections import deque
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from aeropend_msgs_util.plausible import SpeedCheck, pivot_sample
 from aeropend_msgs_util.runtime.inputs import (
     GuardedInput,
     corroborate,
@@ -67,10 +68,8 @@ from aeropend_msgs_util.runtime.inputs import (
 )
 from aeropend_msgs_util.runtime.messages import NS_PER_S, JointSample
 from aeropend_msgs_util.runtime.params import Spec, ValidatedParameters
-from aeropend_msgs_util.plausible import SpeedCheck, pivot_sample
 from aeropend_msgs_util.runtime.qos import CONTROL_QOS
 from aeropend_msgs_util.runtime.status import OK, WARN, Diagnostics, StateLog, Throttle
-
 from aeropend_plant.motor import plausible_torque_limit
 from aeropend_plant.nodes.rig_params import declare_rig
 
@@ -372,7 +371,8 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _applied_now(self) -> tuple[int, float] | None:
         """Realtime: (stamp, torque) the rod got at or before our last sample
-        (``windup.applied_realtime``); says so once none came yet at all."""
+        (``windup.applied_realtime``); says so once none came yet at all.
+        """
         now = applied_realtime(self.applied, self.last_compute_ns, self.first_compute_ns, STALL_NS)
         self.unpowered = now.unpowered
         if now.unpowered and now.none_came and not self.applied_in.admitted:
@@ -385,7 +385,8 @@ class ControllerNode(ValidatedParameters, Node):
         otherwise another controller's, though we may not have answered that sample at
         all: under load each controller drops other late encoder samples, and waiting
         for a stamp both answered left a standby untracked while the rod was 2 rad off,
-        winding the switched law up to 369.9 N m (issue 26)."""
+        winding the switched law up to 369.9 N m (issue 26).
+        """
         if not self.forwarded:  # (not swappable: nothing to walk through)
             return None
         return newest_at_or_before(self.forwarded, self.last_compute_ns)
@@ -395,7 +396,8 @@ class ControllerNode(ValidatedParameters, Node):
     ) -> None:
         """Bumpless transfer, then anti-windup, before a new sample (see the module).
         Each argument is (stamp, torque) for one of our samples: what the selector
-        forwarded, what the rod got."""
+        forwarded, what the rod got.
+        """
         self.limited = 0
         driver = who_drove(
             forwarded, self.commanded, swappable=self.swappable, unpowered=self.unpowered
@@ -413,7 +415,8 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _drain(self) -> None:
         """Lockstep: handle the pending encoder samples in stamp order, as far as their
-        inputs are in."""
+        inputs are in.
+        """
         while self.pending:
             ns, theta = self.pending[0]
             if not self.grid.due(ns):
@@ -528,7 +531,8 @@ class ControllerNode(ValidatedParameters, Node):
 
     def _hold(self, ns: int) -> None:
         """Between samples: the last output again (a command of ours too, so that its
-        forwarded copy is known for ours)."""
+        forwarded copy is known for ours).
+        """
         self.commanded[ns] = self.tau
         self._publish(ns)
 

@@ -42,14 +42,13 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from aeropend_msgs_util.plausible import pivot_sample
 from aeropend_msgs_util.runtime.inputs import GuardedInput, corroborate, follow_sim_time
 from aeropend_msgs_util.runtime.messages import JointSample, seconds_to_ns
 from aeropend_msgs_util.runtime.params import Spec, ValidatedParameters
-from aeropend_msgs_util.plausible import pivot_sample
 from aeropend_msgs_util.runtime.qos import CONTROL_QOS, LATCHED_QOS
 from aeropend_msgs_util.runtime.spin import node_main
 from aeropend_msgs_util.runtime.status import Diagnostics
-
 from aeropend_plant.motor import most_torque, plausible_torque_limit
 from aeropend_plant.nodes.rig_params import declare_rig
 
@@ -214,7 +213,8 @@ class SelectorNode(ValidatedParameters, Node):
 
     def _forwarded_at(self, ns: int) -> tuple[int, float]:
         """The forwarded command at the newest stamp at or before ``ns`` (the oldest kept
-        if none is): what drove the plant when that command was computed."""
+        if none is): what drove the plant when that command was computed.
+        """
         for stamp, tau in reversed(self.recent):
             if stamp <= ns:
                 return stamp, tau

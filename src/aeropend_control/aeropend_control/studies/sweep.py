@@ -21,8 +21,8 @@ steps, and the worst error at the end of a segment.
 from __future__ import annotations
 
 import itertools
-import sys
 import math
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
@@ -31,9 +31,9 @@ import numpy as np
 from aeropend_plant.rig import Rig, rig_from_params
 
 from .. import hinf, switched
+from ..metrics import profile_metrics
 from ..reference import EQ17, make_profile
 from ..simulation import batch, simulate
-from ..metrics import profile_metrics
 
 UNCERTAIN = ('L1', 'L2', 'm1', 'm2', 'I', 'b')
 
@@ -53,10 +53,11 @@ SAMPLINGS = ('uniform', 'lhs')
 
 
 def random_rigs(rig: Rig, n: int, seed: int = 0, sampling: str = 'uniform') -> list[Rig]:
-    """n rigs with parameters drawn inside the box: ``uniform`` (independent draws, numpy's
+    """N rigs with parameters drawn inside the box: ``uniform`` (independent draws, numpy's
     default generator) or ``lhs`` (a Latin hypercube, scipy.stats.qmc: each parameter's
     range cut into n equal strata, one draw in each; for large studies it covers the six
-    dimensions evenly with no clusters or holes)."""
+    dimensions evenly with no clusters or holes).
+    """
     if sampling not in SAMPLINGS:
         raise ValueError(f'sampling must be one of {SAMPLINGS}, got {sampling!r}')
     if sampling == 'lhs':
@@ -115,7 +116,8 @@ def make_controller(name: str, u0: float | None, nominal: Rig, dt: float):
 
 def setups(names: tuple[str, ...] = CONTROLLERS) -> list[tuple[str, str, float | None]]:
     """``(controller, u0 label, u0)`` of each controller set-up: the switched ones with
-    each of the three u0 values, the H-infinity ones once."""
+    each of the three u0 values, the H-infinity ones once.
+    """
     return [
         (name, lab, u0)
         for name in names
@@ -143,7 +145,8 @@ def eq17_profile(duration: float):
 
 def case_metrics(t, theta, r) -> tuple[float | None, float | None, float]:
     """Worst overshoot and 2 % settling time over the reference steps (None: a step that
-    never settles), and the worst error at the end of a segment."""
+    never settles), and the worst error at the end of a segment.
+    """
     steps = profile_metrics(t, theta, r, band=0.02)
     over = [s['overshoot_percent'] for s in steps]
     settle = [s['settling_time'] for s in steps]
@@ -173,7 +176,8 @@ def _run(job) -> Case:
 def run_chunk(job) -> list[Case]:
     """A chunk of cases under one controller set-up, as one batch (``batch.simulate``).
     ``controller`` is a fresh one-case controller designed for the nominal rig; every case
-    gets its own copy of its state."""
+    gets its own copy of its state.
+    """
     controller, name, u0_label, plants, duration, dt = job
     profile, initial = eq17_profile(duration)
     res = batch.simulate(
@@ -207,7 +211,8 @@ def chunk_jobs(
 ) -> list[tuple]:
     """The study as ``run_chunk`` jobs: every set-up × chunks of at most ``chunk`` of the
     plants not ``done`` yet (``(controller, u0, label)``). The controllers are designed
-    here, once; a job carries its own (a Dask worker on another machine has no designs)."""
+    here, once; a job carries its own (a Dask worker on another machine has no designs).
+    """
     if chunk < 1:
         raise ValueError(f'chunk must be >= 1, got {chunk}')
     jobs = []
@@ -237,7 +242,8 @@ def sweep(
     """Every controller × u0 × (64 corners + n_random draws), in ``workers`` local
     processes: ``engine='batch'`` a chunk of cases at a time (``run_chunk``), or
     ``'per-case'`` one at a time (``_run``, the reference). For a table, a cluster and
-    ``--resume``, see :func:`run_study`."""
+    ``--resume``, see :func:`run_study`.
+    """
     plants = cases(rig, n_random, seed, corners, sampling)
     if engine == 'per-case':
         for name in names:  # design once, here, so forked workers inherit the designs
@@ -356,7 +362,8 @@ def _row(case: Case) -> list[str]:
 def read_table(path) -> list[Case]:
     """The cases of a table written by :func:`run_study`, complete or partial (a study that
     was stopped: each chunk's rows go out in one write, and a last line cut short by a
-    kill is dropped, its case run again)."""
+    kill is dropped, its case run again).
+    """
     import csv
     from pathlib import Path
 
@@ -408,7 +415,8 @@ def _write_table(path, cases: list[Case]) -> None:
 
 def _executor(workers: int, scheduler: str | None):
     """What runs the chunks: a Dask cluster (``scheduler``: its address), ``workers``
-    local processes, or this process."""
+    local processes, or this process.
+    """
     if scheduler:
         try:
             from distributed import Client
@@ -429,7 +437,8 @@ def _executor(workers: int, scheduler: str | None):
 
 def _close(executor, client) -> None:
     """Pending chunks cancelled (a chunk already running in a local process finishes
-    first: the interpreter waits for its workers), the cluster's client closed."""
+    first: the interpreter waits for its workers), the cluster's client closed.
+    """
     if executor is not None:
         try:
             executor.shutdown(wait=False, cancel_futures=True)
@@ -462,7 +471,8 @@ def run_study(
     same study) and ``sweep.png`` (:func:`plot_study`). Chunks of cases run on a Dask
     cluster, local processes or here; each finished chunk's rows are appended at once, so
     a stopped study resumes from its table. The table ends sorted in the study's order:
-    the same bytes whatever the chunking, the workers or the cluster."""
+    the same bytes whatever the chunking, the workers or the cluster.
+    """
     import json
     from concurrent.futures import as_completed
     from pathlib import Path
@@ -575,7 +585,8 @@ def run_study(
 
 def plot_study(cases_: list[Case], png, title: str = '') -> None:
     """Distributions of worst overshoot, settling time and final error per controller set-up,
-    the worst case of each marked and named; cases that never settle are counted."""
+    the worst case of each marked and named; cases that never settle are counted.
+    """
     import matplotlib
 
     matplotlib.use('Agg')

@@ -16,7 +16,6 @@ from pathlib import Path
 
 from .errors import MessageDefinitionNotFound
 
-
 DEFINITION_SEPARATOR = '=' * 80
 
 _PRIMITIVE_TYPES = frozenset(
@@ -69,7 +68,7 @@ def split_type(type_name: str) -> tuple[str, str]:
     return pkg, name
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _msg_text(pkg: str, name: str) -> str:
     searched = []
     for share in share_dirs():
@@ -114,7 +113,7 @@ def definition_dependencies(text: str, package: str) -> list[str]:
     return sorted(deps)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def message_definition(type_name: str) -> str:
     """Full ``ros2msg`` text of ``type_name`` as rosbag2 stores it in an MCAP schema.
 

@@ -17,7 +17,6 @@ import yaml
 from ..oserrors import os_error_reason
 from .errors import BagError, yaml_problem
 
-
 #: rosbag2 metadata version written by Jazzy.
 BAG_VERSION = 9
 ROS_DISTRO = 'jazzy'

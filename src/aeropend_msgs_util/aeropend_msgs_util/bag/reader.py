@@ -7,8 +7,9 @@ A bag whose writer was killed (no summary) is read from its complete chunks and 
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from mcap_ros2.decoder import DecoderFactory
@@ -31,7 +32,8 @@ class TopicPayloads(NamedTuple):
     """Every message of one topic: raw CDR bytes and log times, in log-time order, and
     where each was in the bag (``position``: its index in file order among the messages
     read, every topic's counted alike: the order they reached the recorder, which log
-    times do not keep when sim time went back)."""
+    times do not keep when sim time went back).
+    """
 
     type_name: str
     log_time_ns: np.ndarray  # int64, non-decreasing
@@ -105,13 +107,15 @@ class BagReader:
     @property
     def unfinished(self) -> bool:
         """True if a file has no summary (its writer was killed): it is read from its
-        complete chunks, and ``aeropend reindex`` can repair it."""
+        complete chunks, and ``aeropend reindex`` can repair it.
+        """
         return any(f.unfinished for f in self._files)
 
     @property
     def warning(self) -> str | None:
         """One line saying what was read of an unfinished bag, and how to repair it;
-        None for a finished bag."""
+        None for a finished bag.
+        """
         parts = [f.unfinished_warning(self.path) for f in self._files if f.unfinished]
         return '; '.join(parts) or None
 
@@ -138,7 +142,8 @@ class BagReader:
 
     def custom_data(self) -> dict[str, str]:
         """The labels of metadata.yaml's ``custom_data`` (or, without it, of the MCAP's
-        rosbag2 metadata record); ``{}`` for a bag without any."""
+        rosbag2 metadata record); ``{}`` for a bag without any.
+        """
         return self._custom()[0]
 
     def _custom(self) -> tuple[dict, Any]:
@@ -158,7 +163,8 @@ class BagReader:
 
     def lost_counts(self) -> dict[str, int]:
         """``{topic: messages the recorder declared lost}``, from the ``messages_lost``
-        custom data (:meth:`custom_data`); ``{}`` for a bag that does not say."""
+        custom data (:meth:`custom_data`); ``{}`` for a bag that does not say.
+        """
         custom, where = self._custom()
         return parse_lost(str(where), custom.get(MESSAGES_LOST_KEY))
 
@@ -174,7 +180,8 @@ class BagReader:
 
     def require_ros2(self, topics: Iterable[str] | None = None) -> None:
         """Raise BagError unless every topic (of ``topics``, default all) carries CDR
-        messages with a ``ros2msg`` schema named ``pkg/msg/Type``."""
+        messages with a ``ros2msg`` schema named ``pkg/msg/Type``.
+        """
         wanted = None if topics is None else set(topics)
         for f in self._files:
             for ch in f.channels.values():
@@ -196,7 +203,8 @@ class BagReader:
 
     def start_time_ns(self) -> int | None:
         """Log time of the bag's first message on any topic (rosbag2's ``starting_time``),
-        or None for a bag without messages."""
+        or None for a bag without messages.
+        """
         starts = [f.start_time for f in self._files if f.start_time is not None]
         return min(starts) if starts else None
 
@@ -213,7 +221,8 @@ class BagReader:
 
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
         """Yield ``(topic, type_name, log_time_ns, publish_time_ns, data)`` in log-time
-        order (messages of equal log time in the order they were written)."""
+        order (messages of equal log time in the order they were written).
+        """
         items = []
         for f, raw in self._raw(topics):
             channel = f.channels[raw.channel_id]
@@ -232,7 +241,8 @@ class BagReader:
 
     def payloads(self, topics: Iterable[str] | None = None) -> dict[str, TopicPayloads]:
         """Every message of each topic (of ``topics``, default all) as raw CDR bytes with
-        log times, in log-time order: the fast path for decoding a whole topic at once."""
+        log times, in log-time order: the fast path for decoding a whole topic at once.
+        """
         times: dict[str, list[int]] = {}
         datas: dict[str, list[bytes]] = {}
         places: dict[str, list[int]] = {}
@@ -265,7 +275,8 @@ class BagReader:
 
     def decoder_for(self, topic: str) -> Callable[[bytes], Any]:
         """mcap_ros2's decoder (CDR bytes -> object with attributes) for a topic's type,
-        built from the bag's embedded ros2msg schema."""
+        built from the bag's embedded ros2msg schema.
+        """
         decoder = self._decoder_cache.get(topic)
         if decoder is not None:
             return decoder
@@ -288,7 +299,8 @@ class BagReader:
 
     def decoded(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, Any]]:
         """Yield ``(topic, log_time_ns, message)`` with messages decoded from the embedded
-        ros2msg schema by mcap_ros2 (dynamic objects with attributes)."""
+        ros2msg schema by mcap_ros2 (dynamic objects with attributes).
+        """
         for message in self.messages(topics):
             decoder = self.decoder_for(message.topic)
             try:
@@ -303,7 +315,7 @@ class BagReader:
     def close(self) -> None:
         """Nothing is held open between calls; present for symmetry."""
 
-    def __enter__(self) -> 'BagReader':
+    def __enter__(self) -> BagReader:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -8,8 +8,9 @@ front to back. The reader and reindex are built on it.
 from __future__ import annotations
 
 import struct
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator, NamedTuple
+from typing import NamedTuple
 
 import yaml
 from mcap.exceptions import EndOfFile
@@ -20,7 +21,6 @@ from mcap.stream_reader import StreamReader
 
 from ..oserrors import os_error_reason
 from .errors import BagError, describe_error
-
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 
@@ -113,7 +113,8 @@ class McapFile:
 
     def walk(self, channel_ids: set[int] | None) -> Iterator[RawMessage]:
         """Messages (of ``channel_ids``, None = all) in file order; schemas and channels
-        found on the way are added to :attr:`schemas` and :attr:`channels`."""
+        found on the way are added to :attr:`schemas` and :attr:`channels`.
+        """
         good_end = len(MCAP_MAGIC)  # where the last completely read record ends
         try:
             with open(self.path, 'rb') as f:

@@ -27,7 +27,6 @@ from .metadata import (
     write_metadata_yaml,
 )
 
-
 _COMPRESSION = {
     'none': CompressionType.NONE,
     '': CompressionType.NONE,
@@ -397,7 +396,7 @@ class BagWriter:
         if self._closed:
             raise BagError(f'{self.mcap_path}: bag is already closed')
 
-    def __enter__(self) -> 'BagWriter':
+    def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, *exc: object) -> None:

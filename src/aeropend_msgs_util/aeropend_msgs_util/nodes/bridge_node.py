@@ -45,13 +45,13 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Optional
 
-import foxglove
 from foxglove.websocket import Capability, StatusLevel
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+import foxglove
 
 from ..bag import message_definition
 from ..cdr import CdrError, decode_clock
@@ -92,13 +92,14 @@ def _qos(offers) -> QoSProfile:
 class _Subscriptions:
     """The SDK's server listener: which client is subscribed to which channel (called from
     the server's threads, read from the node's: under a lock); parameters and client
-    messages go to ``parameters`` and ``publishing`` (set once the node has them)."""
+    messages go to ``parameters`` and ``publishing`` (set once the node has them).
+    """
 
     def __init__(self) -> None:
         self._pairs: set[tuple[int, int]] = set()
         self._lock = threading.Lock()
-        self.parameters: Optional[GraphParameters] = None
-        self.publishing: Optional[ClientPublishing] = None
+        self.parameters: GraphParameters | None = None
+        self.publishing: ClientPublishing | None = None
         self.graph_watched = False
 
     def on_get_parameters(self, client, param_names, request_id=None):
@@ -138,7 +139,7 @@ class _Subscriptions:
             return set(self._pairs)
 
 
-def _topic_names(names) -> Optional[str]:
+def _topic_names(names) -> str | None:
     bad = [n for n in names if not n or n != n.strip() or ' ' in n or n.endswith('/')]
     return f"'publish_topics' must hold topic names, got {bad}" if bad else None
 
@@ -240,7 +241,7 @@ class BridgeNode(ValidatedParameters, Node):
         self._graph_ticks = 0
         self._graph_sent = None
         self._sequences: dict[str, int] = {}
-        self._sim_now: Optional[int] = None
+        self._sim_now: int | None = None
         self._time_sent = -TIME_PERIOD_NS
         self._discover()
         self._timer = self.create_timer(
@@ -297,9 +298,10 @@ class BridgeNode(ValidatedParameters, Node):
         channel = self.channels.get(self.resolve_topic_name(topic))
         return channel is not None and any(c == channel.id() for _, c in self.listener.pairs())
 
-    def not_served(self, topics) -> Optional[str]:
+    def not_served(self, topics) -> str | None:
         """The first of ``topics`` the bridge does not serve yet (no channel, or its
-        subscription has not matched a writer), or None."""
+        subscription has not matched a writer), or None.
+        """
         for topic in topics:
             sub = self._subs.get(self.resolve_topic_name(topic))
             if sub is None or sub.get_publisher_count() < 1:

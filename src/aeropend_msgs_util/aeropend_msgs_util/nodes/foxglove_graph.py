@@ -31,7 +31,8 @@ def graph_nodes(node) -> list[str]:
 
 def graph_picture(node) -> tuple[dict, dict, dict]:
     """``(published, subscribed, services)``: topic or service name -> sorted node
-    names, for the graph in ``node``'s namespace (its /clock too)."""
+    names, for the graph in ``node``'s namespace (its /clock too).
+    """
     ns = node.get_namespace()
     published: dict[str, list[str]] = {}
     subscribed: dict[str, list[str]] = {}

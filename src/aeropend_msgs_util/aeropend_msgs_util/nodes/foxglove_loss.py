@@ -31,7 +31,8 @@ _FULL = re.compile(r'outbox for client (\S+) full')
 
 class OutboxOverflows(logging.Handler):
     """Per-client overflow reports of the SDK's server (``emit`` runs in the SDK's
-    thread: it only records; :meth:`new` hands them to the node's thread)."""
+    thread: it only records; :meth:`new` hands them to the node's thread).
+    """
 
     def __init__(self) -> None:
         super().__init__(level=logging.INFO)
@@ -59,7 +60,8 @@ class OutboxOverflows(logging.Handler):
 
 def watch_outboxes() -> OutboxOverflows:
     """Turn the SDK's logging on (INFO: it must be before a server starts, and only the
-    first call in a process counts) and listen to its overflow records."""
+    first call in a process counts) and listen to its overflow records.
+    """
     handler = OutboxOverflows()
     logger = logging.getLogger(LOGGER)
     logger.addHandler(handler)

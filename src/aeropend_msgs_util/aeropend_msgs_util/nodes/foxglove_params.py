@@ -135,7 +135,8 @@ class GraphParameters:
 
     ``node``: the bridge (it makes the service clients, from its executor's thread, in
     :meth:`refresh`); ``say(text)``: tells the clients (a status message) what a node
-    refused and why."""
+    refused and why.
+    """
 
     def __init__(self, node, nodes: Callable[[], list[str]], say: Callable[[str], None]):
         self._node = node
@@ -212,7 +213,8 @@ class GraphParameters:
     def set(self, parameters: list[foxglove.Parameter]) -> list[foxglove.Parameter]:
         """Set each through its node's service; what a node refuses is said with its
         reason. Returns the parameters' values after the request (the refused keep the
-        node's value)."""
+        node's value).
+        """
         by_node: dict[str, list[tuple[str, Any]]] = {}
         for p in parameters:
             try:

@@ -34,7 +34,8 @@ DEPTH = 10
 
 def _type_name(schema_name: str) -> str:
     """``sensor_msgs/JointState`` (ROS 1 style, as some clients send) or
-    ``sensor_msgs/msg/JointState`` -> ``sensor_msgs/msg/JointState``."""
+    ``sensor_msgs/msg/JointState`` -> ``sensor_msgs/msg/JointState``.
+    """
     parts = schema_name.split('/')
     return f'{parts[0]}/msg/{parts[1]}' if len(parts) == 2 else schema_name
 
@@ -49,7 +50,8 @@ class _ClientTopic:
 class ClientPublishing:
     """The SDK listener's client-publishing half. ``node``: the bridge (publishers and
     the graph's types); ``allowed``: full topic names a client may publish on;
-    ``say(text)``: a status message to the clients."""
+    ``say(text)``: a status message to the clients.
+    """
 
     def __init__(self, node, allowed: list[str], say: Callable[[str], None]) -> None:
         self._node = node
@@ -66,7 +68,8 @@ class ClientPublishing:
 
     def _graph_type(self, topic: str) -> tuple[str | None, bool]:
         """The topic's type in the graph (None: nobody uses it) and whether a reader
-        asks for TRANSIENT_LOCAL."""
+        asks for TRANSIENT_LOCAL.
+        """
         types = {
             t for name, ts in self._node.get_topic_names_and_types() if name == topic for t in ts
         }

@@ -14,8 +14,9 @@ import importlib
 import threading
 from typing import Any
 
-import foxglove
 from rclpy.serialization import deserialize_message, serialize_message
+
+import foxglove
 
 from ..bag import DEFINITION_SEPARATOR, message_definition
 from ..bag.definitions import definition_dependencies, share_dirs
@@ -85,7 +86,8 @@ class GraphServices:
     """Advertise the graph's services to the server, and call them for clients.
 
     ``node``: the bridge (it makes the clients, in :meth:`refresh`, from its executor);
-    ``server()``: the SDK's server."""
+    ``server()``: the SDK's server.
+    """
 
     def __init__(self, node, server) -> None:
         self._node = node
@@ -96,7 +98,8 @@ class GraphServices:
 
     def refresh(self, services: dict[str, list[str]], types: dict[str, str]) -> None:
         """Offer the services of a :func:`~.foxglove_graph.graph_picture` not offered yet,
-        and withdraw those gone. ``types``: service name -> type."""
+        and withdraw those gone. ``types``: service name -> type.
+        """
         new = []
         for name in sorted(set(services) - set(self._clients) - set(self.failed)):
             type_name = types.get(name)

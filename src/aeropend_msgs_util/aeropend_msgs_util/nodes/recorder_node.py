@@ -42,7 +42,7 @@ import struct
 import sys
 import threading
 import time
-from typing import Iterable, Optional
+from collections.abc import Iterable
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
@@ -87,7 +87,8 @@ def _policy_name(value) -> str:
 
 def qos_profiles_yaml(profiles: Iterable[QoSProfile]) -> str:
     """Serialize QoS profiles the way rosbag2 (metadata version 9) does: a YAML list with
-    lower-case policy names and ``{sec, nsec}`` durations; '' for no profiles."""
+    lower-case policy names and ``{sec, nsec}`` durations; '' for no profiles.
+    """
     import yaml
 
     items = [
@@ -114,7 +115,7 @@ class Recorder(Node):
         sanitize_overrides(kwargs)
         super().__init__('recorder', **kwargs)
         self._lock = threading.Lock()
-        self._bag: Optional[BagWriter] = None
+        self._bag: BagWriter | None = None
         self._subs: dict = {}
         self._types: dict[str, str] = {}
         self._message_count = 0
@@ -125,7 +126,7 @@ class Recorder(Node):
         #: volatile reader gets what is published once it is matched; said, not counted)
         self.before_match: dict[str, int] = {}
         self._early: list[tuple[str, bytes, int]] = []  # (topic, data, received) before /clock
-        self._sim_now: Optional[int] = None  # sim time of the newest /clock received
+        self._sim_now: int | None = None  # sim time of the newest /clock received
         self._log = Throttle(self.get_logger())
         self._metadata_written = 0.0
         try:
@@ -199,7 +200,8 @@ class Recorder(Node):
 
     def matched(self, topic_names: Iterable[str]) -> bool:
         """True if every named topic has a recorder subscription with at least one matched
-        publisher (names are resolved like the ``topics`` parameter)."""
+        publisher (names are resolved like the ``topics`` parameter).
+        """
         for name in topic_names:
             sub = self._subs.get(self.resolve_topic_name(name))
             if sub is None or sub.get_publisher_count() < 1:
@@ -208,7 +210,8 @@ class Recorder(Node):
 
     def flush(self) -> None:
         """Complete the current chunk (a SIGKILL then loses only what came since) and, every
-        ``METADATA_PERIOD_S``, bring metadata.yaml up to date."""
+        ``METADATA_PERIOD_S``, bring metadata.yaml up to date.
+        """
         now = time.monotonic()
         metadata = now - self._metadata_written >= METADATA_PERIOD_S
         with self._lock:
@@ -324,10 +327,11 @@ class Recorder(Node):
             f'{qos.durability.name.lower()}, depth {qos.depth})'
         )
 
-    def _count_gap(self, topic: str, seq: Optional[int]) -> None:
+    def _count_gap(self, topic: str, seq: int | None) -> None:
         """Messages of the topic's writer that never reached us: a gap in its numbers.
         Numbers that go back are a new writer (a restarted node), not a loss; with
-        several writers on a topic their numbers interleave, so gaps are not counted."""
+        several writers on a topic their numbers interleave, so gaps are not counted.
+        """
         if seq is None:
             return
         last = self._sequences.get(topic)
@@ -351,7 +355,8 @@ class Recorder(Node):
         back, a restarted node) was its number ``seq``: it published ``seq - 1`` before
         DDS delivered to us, which the bag cannot have. By hand, Fast DDS now and then
         matches a restarted node's writer with this reader a second or two after the
-        writer itself reports the match: said, so a gap in the bag is never silent."""
+        writer itself reports the match: said, so a gap in the bag is never silent.
+        """
         if self._subs[topic].get_publisher_count() > 1:
             return  # (several writers: numbers interleave, nothing to tell)
         self.before_match[topic] = self.before_match.get(topic, 0) + seq - 1
@@ -405,7 +410,8 @@ class Recorder(Node):
 
 def _clock_ns(data: bytes) -> int:
     """The time in a serialized rosgraph_msgs/Clock (CDR: 4-byte header, int32 sec,
-    uint32 nanosec)."""
+    uint32 nanosec).
+    """
     sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
     return sec * NS_PER_S + nanosec
 
@@ -413,7 +419,8 @@ def _clock_ns(data: bytes) -> int:
 def drain(executor, node: Recorder, quiet: float = 0.2, limit: float = 1.5) -> None:
     """Take what is still queued after a stop signal: until nothing new came for
     ``quiet`` seconds (at most ``limit``), so a stop right after the last sample was
-    published does not lose it."""
+    published does not lose it.
+    """
     t_end = time.monotonic() + limit
     count, t_count = node.message_count, time.monotonic()
     while (
@@ -424,9 +431,10 @@ def drain(executor, node: Recorder, quiet: float = 0.2, limit: float = 1.5) -> N
             count, t_count = node.message_count, time.monotonic()
 
 
-def main(args: Optional[list[str]] = None) -> int:
+def main(args: list[str] | None = None) -> int:
     """Record until SIGINT/SIGTERM, then drain and finalize the bag (exit 0), or exit 2
-    with a one-line error for a bad ``bag_dir`` or parameter."""
+    with a one-line error for a bad ``bag_dir`` or parameter.
+    """
     return node_main(Recorder, args)
 
 

@@ -8,8 +8,8 @@ every replayed topic, so nothing published is missed.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Callable, Iterable
 
 from ..bag import BagError
 from ..runtime.isolation import isolate_environment
@@ -173,7 +173,8 @@ class _Pacer:
     taken as never coming (a stopped recorder, or samples a re-evaluated controller does
     not answer, such as NaN positions) and written off with a warning, so the replay
     goes on instead of hanging (samples that are never answered cost one stall per
-    ``MAX_BACKLOG`` of them)."""
+    ``MAX_BACKLOG`` of them).
+    """
 
     STALL_S = 5.0
 

@@ -28,10 +28,11 @@ from __future__ import annotations
 
 import inspect
 import time
-from typing import Any, Callable, Optional
+from collections.abc import Callable
+from typing import Any
 
-from .status import Throttle
 from ..streams import DUPLICATE, HELD, NEW_TIMELINE, StampTimeline, Tally, WriterTracker
+from .status import Throttle
 
 #: arrival lags counted per input [ms], each lag in every bound it is over: from the
 #: motor's watchdog (50 ms: a controller held up longer leaves the motors off) up
@@ -48,7 +49,8 @@ _TWO_ARGUMENTS = inspect.Signature(
 
 def count_lag(tally: Tally, lag_ns: int, reason: str) -> None:
     """Count a lag under ``reason.format(bound)`` for every bound of ``LAG_BOUNDS_MS`` it is
-    over (a plant that caught up after a stall counts its own the same way)."""
+    over (a plant that caught up after a stall counts its own the same way).
+    """
     for ms in LAG_BOUNDS_MS:
         if lag_ns > ms * 1_000_000:
             tally.add(reason.format(ms))
@@ -57,7 +59,8 @@ def count_lag(tally: Tally, lag_ns: int, reason: str) -> None:
 class with_message_info:
     """A subscription callback ``fn(msg, info)`` that every rclpy executor calls right:
     rclpy sees two required arguments (so it takes the message info), and the call
-    accepts both ``(msg, info)`` and the EventsExecutor's single ``((msg, info),)``."""
+    accepts both ``(msg, info)`` and the EventsExecutor's single ``((msg, info),)``.
+    """
 
     __signature__ = _TWO_ARGUMENTS
 
@@ -107,13 +110,13 @@ class GuardedInput:
         topic: str,
         qos,
         *,
-        read: Callable[[bytes], tuple[int, Any, Optional[str]]],
+        read: Callable[[bytes], tuple[int, Any, str | None]],
         on_sample: Callable[[int, Any], None],
         on_new_timeline: Callable[[int], None] = lambda stamp: None,
-        clock_ns: Optional[Callable[[], Optional[int]]] = None,
+        clock_ns: Callable[[], int | None] | None = None,
         ordered: bool = True,
-        deadline_s: Optional[float] = None,
-        name: Optional[str] = None,
+        deadline_s: float | None = None,
+        name: str | None = None,
         writer_handover_s: float = 0.1,
         confirm: int = 3,
     ) -> None:
@@ -126,7 +129,7 @@ class GuardedInput:
         self.tally = Tally()
         self.lags = Tally()  # samples that arrived late, by bound (not refusals)
         self.admitted = 0
-        self.newest_seen: Optional[int] = None  # newest plausible stamp, held or admitted
+        self.newest_seen: int | None = None  # newest plausible stamp, held or admitted
         self.peers: list[GuardedInput] = []
         self._started_over = False
         self.log = Throttle(node.get_logger())
@@ -169,7 +172,8 @@ class GuardedInput:
 
     def _take_queue(self, data: bytes, info: dict) -> None:
         """Realtime: everything already waiting goes through the checks (counts and
-        timeline stay right); late samples with a newer one behind them are dropped."""
+        timeline stay right); late samples with a newer one behind them are dropped.
+        """
         batch = [(data, info)]
         while True:
             taken = self.sub.handle.take_message(self.msg_type, True)
@@ -194,7 +198,8 @@ class GuardedInput:
 
     def _admit(self, data: bytes, info: dict, deliver: bool) -> list[tuple[int, Any]]:
         """Checks one message; returns the samples it admits (delivered at once unless
-        ``deliver`` is False)."""
+        ``deliver`` is False).
+        """
         sent = info.get('source_timestamp') if info else None
         lag = time.time_ns() - sent if sent else 0
         if lag > _LAG_MIN_NS:
@@ -221,7 +226,7 @@ class GuardedInput:
         admission = self.timeline.admit(stamp, value, self.clock_ns)
         return self._judge(admission, [(stamp, value)], before, deliver)
 
-    def _clock(self) -> Optional[int]:
+    def _clock(self) -> int | None:
         return self.clock_ns() if self.clock_ns is not None else None
 
     def recheck(self) -> list[tuple[int, Any]]:
@@ -233,7 +238,7 @@ class GuardedInput:
         admission = self.timeline.recheck(clock)
         return self._judge(admission, [], before, True) if admission is not None else []
 
-    def _judge(self, admission, this: list, before: Optional[int], deliver: bool) -> list:
+    def _judge(self, admission, this: list, before: int | None, deliver: bool) -> list:
         if admission.refused:
             self.refuse(
                 'stamp out of line',
@@ -271,14 +276,16 @@ class GuardedInput:
 def newest_stamps(*inputs: GuardedInput) -> Callable[[], list[int]]:
     """A ``clock_ns`` for :class:`GuardedInput`: the newest stamps seen on ``inputs``, of
     those that have had a sample (one that has had none yet, say an encoder that a stray
-    torque command came before, says nothing)."""
+    torque command came before, says nothing).
+    """
     return lambda: [i.newest_seen for i in inputs if i.newest_seen is not None]
 
 
 def corroborate(*inputs: GuardedInput) -> None:
     """Make each input's jumps corroborated by the newest stamp seen on any of the others
     (they follow the same clock: the plant's; one of them near the jump is enough, a
-    silent one must not veto it), and judged again when those move."""
+    silent one must not veto it), and judged again when those move.
+    """
     for i in inputs:
         others = [o for o in inputs if o is not i]
         i.peers = i.peers + others
@@ -291,12 +298,13 @@ class SimTime:
     every tick a second time and believe any /clock publisher). The clock moves in steps
     of ``resolution_ns`` (setting it costs about 3 µs, and only diagnostics and logs read
     it), and at once when time goes back. Without ``use_sim_time`` the clock stays wall
-    time and ``set`` does nothing."""
+    time and ``set`` does nothing.
+    """
 
     def __init__(self, node, resolution_ns: int = 10_000_000) -> None:
         self.active = bool(node.get_parameter('use_sim_time').value)
         self.resolution_ns = resolution_ns
-        self.applied: Optional[int] = None
+        self.applied: int | None = None
         if self.active:
             node._time_source.detach_node()  # (rclpy has no public switch for it)
             self.clock = node.get_clock()

@@ -25,7 +25,8 @@ _held: dict[int, int] = {}  # domain id -> open lock file descriptor
 
 def claim_domain(start: int | None = None) -> int:
     """A domain id no other aeropend run on this host holds, locked until this process
-    exits or ``release_domain`` is called. Raises RuntimeError if all are taken."""
+    exits or ``release_domain`` is called. Raises RuntimeError if all are taken.
+    """
     LOCK_DIR.mkdir(parents=True, exist_ok=True)
     first = (os.getpid() if start is None else start) % len(DOMAINS)
     for i in range(len(DOMAINS)):

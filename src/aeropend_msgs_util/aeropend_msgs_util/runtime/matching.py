@@ -47,7 +47,8 @@ class MatchReporter:
     """Publishes ``matched_counts(node)`` on ``~/_matched`` when it changes, checked every
     ``period`` wall seconds (wall time: sim time does not move before the loop starts)
     for the first ``fast_for`` seconds, when a supervisor waits on it, then every
-    ``slow_period`` (a restarted peer; and the check costs the loop a few hundred µs)."""
+    ``slow_period`` (a restarted peer; and the check costs the loop a few hundred µs).
+    """
 
     def __init__(
         self, node, period: float = 0.05, fast_for: float = 10.0, slow_period: float = 0.5

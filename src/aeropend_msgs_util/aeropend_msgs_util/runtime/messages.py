@@ -56,7 +56,8 @@ class JointSample:
     """One JointState message, built once and refilled for every sample of a stream:
     constructing a message costs about 15 times refilling one, at 1 kHz in every node.
     A publisher serializes the message when ``publish`` is called, so refilling it
-    afterwards is safe."""
+    afterwards is safe.
+    """
 
     def __init__(self, names=(PIVOT,), field: str = 'position') -> None:
         self.msg = joint_state(0, names, **{field: [0.0] * len(names)})

@@ -9,8 +9,9 @@ and changes nothing. Accepted changes reach the node through ``on_change``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -77,7 +78,8 @@ class Spec:
 
 def as_double(param: Parameter, default: Any) -> Parameter:
     """An integer (array) given for a double (array) parameter, as that double: 500 means
-    500.0 for ``rate_hz``, not a type error."""
+    500.0 for ``rate_hz``, not a type error.
+    """
     if isinstance(default, float) and param.type_ == Parameter.Type.INTEGER:
         return Parameter(param.name, value=float(param.value))
     if (
@@ -92,7 +94,8 @@ def as_double(param: Parameter, default: Any) -> Parameter:
 
 def accept_integers(node: Node, name: str, default: Any) -> None:
     """Let a double (or double-array) parameter take an integer override at start-up:
-    ``-p rate_hz:=500`` and ``rate_hz: 500`` in a params file."""
+    ``-p rate_hz:=500`` and ``rate_hz: 500`` in a params file.
+    """
     overrides = getattr(node, '_parameter_overrides', {})
     if name in overrides:
         overrides[name] = as_double(overrides[name], default)
@@ -181,7 +184,8 @@ def undeclared_overrides(nodes: list[Node]) -> str:
     declares. A wrong rig key for a node that has a rig is an error, returned as its
     text: ignored, it would silently simulate another rig (``rig.L1`` where the key is
     ``l1``). Others are only warned about (in a process of several nodes each takes the
-    parameters it has, and a rig file given to a node without a rig is harmless)."""
+    parameters it has, and a rig file given to a node without a rig is harmless).
+    """
     declared = {p for n in nodes for p in n._parameters}
     given = {p for n in nodes for p in getattr(n, '_parameter_overrides', {})}
     unknown = sorted(given - declared)

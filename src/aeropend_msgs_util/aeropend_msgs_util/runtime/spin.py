@@ -21,7 +21,7 @@ import re
 import signal
 import sys
 import threading
-from typing import Callable, Iterable, Optional
+from collections.abc import Callable, Iterable
 
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -50,7 +50,8 @@ def _end_if_stuck(name: str, deadline: float) -> threading.Timer:
     finished their work (the bag is closed): after ``deadline`` seconds, say where the
     main thread is (one line) and exit with code 1. Should the main thread hold the
     interpreter while it hangs, faulthandler dumps every thread's stack 2 s later and
-    exits (what it says is where to look)."""
+    exits (what it says is where to look).
+    """
 
     def end() -> None:
         frame = sys._current_frames().get(threading.main_thread().ident)
@@ -79,7 +80,8 @@ def _end_if_stuck(name: str, deadline: float) -> threading.Timer:
 
 class StopOnSignal:
     """SIGINT/SIGTERM set ``stopped``; a second one raises KeyboardInterrupt. Restores the
-    previous handlers on exit (a context manager)."""
+    previous handlers on exit (a context manager).
+    """
 
     def __init__(self) -> None:
         self.stopped = threading.Event()
@@ -90,7 +92,7 @@ class StopOnSignal:
             raise KeyboardInterrupt
         self.stopped.set()
 
-    def __enter__(self) -> 'StopOnSignal':
+    def __enter__(self) -> StopOnSignal:
         if threading.current_thread() is threading.main_thread():
             self._previous = {
                 s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)
@@ -102,9 +104,10 @@ class StopOnSignal:
             signal.signal(s, handler)
 
 
-def check_arguments(args: Optional[list[str]]) -> None:
+def check_arguments(args: list[str] | None) -> None:
     """Refuse, in one line, ``--params-file`` paths that do not exist or are not YAML
-    (rcl would print a parser trace for them)."""
+    (rcl would print a parser trace for them).
+    """
     import yaml
 
     argv = list(sys.argv if args is None else args)
@@ -141,7 +144,8 @@ def spin_until_stopped(
     ``spin_until_future_complete`` on a future that never completes runs the
     EventsExecutor's event loop in C++ for the whole period; ``spin_once`` would come
     back to Python after every callback (at 1 kHz, a fifth of the loop's time went to
-    checking whether to stop)."""
+    checking whether to stop).
+    """
     never = Future()
     while context.ok() and not should_stop():
         executor.spin_until_future_complete(never, timeout_sec=period)
@@ -150,7 +154,8 @@ def spin_until_stopped(
 def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '') -> int:
     """Init, build the nodes, spin them in one EventsExecutor until SIGINT/SIGTERM (or
     until every node that sets ``exit_when_finished`` reports ``finished``), finish them
-    and shut down. A start-up problem is one line on stderr and exit code 2."""
+    and shut down. A start-up problem is one line on stderr and exit code 2.
+    """
     name = name or os.path.basename(sys.argv[0]) or 'aeropend'
     with StopOnSignal() as signals:
         try:

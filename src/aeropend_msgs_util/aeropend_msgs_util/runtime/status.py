@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from typing import Callable
+from collections.abc import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
@@ -28,7 +28,8 @@ OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.E
 
 class Throttle:
     """Logs a repeating message at most once per ``period`` wall seconds per key, saying
-    how many times it happened in between."""
+    how many times it happened in between.
+    """
 
     def __init__(self, logger, period: float = 1.0) -> None:
         self.logger, self.period = logger, period
@@ -130,7 +131,8 @@ class StateLog:
 
     def flush(self) -> None:
         """Close a summing-up window that is over: say what it held, or, if nothing
-        changed in it, go back to logging each change."""
+        changed in it, go back to logging each change.
+        """
         w = self._window
         if w is None:
             return
@@ -185,7 +187,8 @@ class _FlapWindow:
 class Diagnostics:
     """Publishes ``values()`` (a mapping of names to numbers or words) and ``level()``
     (OK, WARN or ERROR) as this node's DiagnosticStatus on ``diagnostics`` every
-    ``period`` wall seconds."""
+    ``period`` wall seconds.
+    """
 
     def __init__(
         self,

@@ -9,7 +9,7 @@ found again every time the node looks (``TopicSelection.new_topics``).
 from __future__ import annotations
 
 import importlib
-from typing import Iterator, Optional
+from collections.abc import Iterator
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.exceptions import InvalidParameterTypeException
@@ -33,8 +33,9 @@ def is_hidden(name: str) -> bool:
 
 
 def sanitize_overrides(kwargs: dict) -> None:
-    """rclpy re-infers an override's type from its value, so ``topics=[]`` would arrive as an
-    empty BYTE_ARRAY and clash with the STRING_ARRAY declaration: drop it (= unset = all)."""
+    """Rclpy re-infers an override's type from its value, so ``topics=[]`` would arrive as an
+    empty BYTE_ARRAY and clash with the STRING_ARRAY declaration: drop it (= unset = all).
+    """
     overrides = kwargs.get('parameter_overrides')
     if overrides:
         kwargs['parameter_overrides'] = [
@@ -65,7 +66,7 @@ class TopicSelection:
             topics = node.declare_parameter(
                 'topics', Parameter.Type.STRING_ARRAY, descriptor, ignore_override=True
             ).value
-        self.requested: Optional[set[str]] = (
+        self.requested: set[str] | None = (
             {node.resolve_topic_name(t) for t in topics} if topics else None
         )
         self.clock_topic = node.resolve_topic_name(CLOCK_TOPIC)
@@ -87,7 +88,8 @@ class TopicSelection:
     def new_topics(self) -> Iterator[tuple[str, str]]:
         """``(name, type)`` of each wanted topic not taken yet that has a publisher (a
         subscription made once offers are known can adapt its QoS to them). The caller
-        takes it or gives up on it: either way it is not offered again."""
+        takes it or gives up on it: either way it is not offered again.
+        """
         node = self.node
         for name, types in node.get_topic_names_and_types():
             if name in self.taken or not self.wanted(name) or node.count_publishers(name) < 1:

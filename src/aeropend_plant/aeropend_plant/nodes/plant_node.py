@@ -47,15 +47,15 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.runtime.inputs import GuardedInput, count_lag, follow_sim_time
 from aeropend_msgs_util.loopstats import LoopHeadroom, LoopStats
+from aeropend_msgs_util.plausible import pivot_sample
+from aeropend_msgs_util.runtime.inputs import GuardedInput, count_lag, follow_sim_time
 from aeropend_msgs_util.runtime.matching import compatible
 from aeropend_msgs_util.runtime.messages import NS_PER_S, ClockSample, JointSample
 from aeropend_msgs_util.runtime.params import ParameterError, Spec, ValidatedParameters
-from aeropend_msgs_util.plausible import pivot_sample
 from aeropend_msgs_util.runtime.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_msgs_util.runtime.spin import node_main
-from aeropend_msgs_util.runtime.status import WARN, OK, Diagnostics, StateLog, Throttle
+from aeropend_msgs_util.runtime.status import OK, WARN, Diagnostics, StateLog, Throttle
 from aeropend_msgs_util.streams import Tally
 
 from ..model import Encoder, Pendulum, TorqueDisturbance
@@ -304,7 +304,8 @@ class PlantNode(ValidatedParameters, Node):
         """Realtime, every second of wall time: whether the machine kept the loop's rate
         over the last ``KEEP_UP_WINDOW_S``, by the median answer: the loop late for
         seconds, not one moment of it (a process starting beside it: stalls are said on
-        their own, as they come); said once, plainly, when it did not."""
+        their own, as they come); said once, plainly, when it did not.
+        """
         now = self._wall_ns()
         marks = self._rate_marks
         if marks and now - marks[-1][0] < NS_PER_S:
@@ -330,7 +331,8 @@ class PlantNode(ValidatedParameters, Node):
 
     def _advice(self) -> str:
         """What to try, from what the plant can know: the nodes it sees in the graph,
-        and those sharing its own process (its executor)."""
+        and those sharing its own process (its executor).
+        """
         nodes = len([n for n in self.get_node_names() if not n.startswith('_')])
         here = len(self.executor.get_nodes()) if self.executor is not None else 1
         lower = (
@@ -431,7 +433,8 @@ class PlantNode(ValidatedParameters, Node):
 
     def _follow_torque(self) -> None:
         """Realtime: a held torque older than ``torque_timeout`` is dropped to zero, and the
-        state says whether applied torque comes (``pacing.HeldTorque.follow``)."""
+        state says whether applied torque comes (``pacing.HeldTorque.follow``).
+        """
         change = self.held.follow(self.t_ns, self.state.state)
         if change is not None:
             self.state.set(change.state, change.detail)
@@ -461,7 +464,8 @@ class PlantNode(ValidatedParameters, Node):
         matched our writers: a sample published before a reader matched is lost for it
         (volatile), and in lockstep a lost step-0 sample would stall the loop. Waits at
         most ``MATCH_WAIT_S`` (a reader the graph shows may never match), then starts
-        anyway with a warning naming what did not match."""
+        anyway with a warning naming what did not match.
+        """
         unmatched = []
         for pub, type_name in (
             (self.encoder_pub, 'sensor_msgs/msg/JointState'),
@@ -520,7 +524,8 @@ class PlantNode(ValidatedParameters, Node):
 
     def finish(self, executor) -> None:
         """Before exiting: say how the realtime loop went, and let the readers acknowledge
-        the last samples (a reliable writer destroyed at once may take them with it)."""
+        the last samples (a reliable writer destroyed at once may take them with it).
+        """
         self.finished = True  # no more steps while the others drain
         if self.loop is not None and self.loop.published:
             f = LoopStats.figures(self.loop.snapshot())

@@ -31,6 +31,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from aeropend_msgs_util.cdr import PIVOT, CdrError, decode_joint_state, joint_value
+from aeropend_msgs_util.plausible import pivot_sample
 from aeropend_msgs_util.runtime.inputs import (
     GuardedInput,
     corroborate,
@@ -39,7 +40,6 @@ from aeropend_msgs_util.runtime.inputs import (
 )
 from aeropend_msgs_util.runtime.messages import NS_PER_S
 from aeropend_msgs_util.runtime.params import Spec, ValidatedParameters
-from aeropend_msgs_util.plausible import pivot_sample
 from aeropend_msgs_util.runtime.qos import CONTROL_QOS
 from aeropend_msgs_util.runtime.spin import node_main
 from aeropend_msgs_util.runtime.status import Diagnostics
