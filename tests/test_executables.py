@@ -1,15 +1,17 @@
 """The installed executables given bad start-up input, or stopped: one line and exit code 2
 for what they cannot run with, exit code 0 when they are done; never a traceback."""
 
+import queue
 import signal
 import subprocess
+import threading
 import time
 
 import pytest
 from rclpy.parameter import Parameter
 
-from aeropend_control.tools.scenario import executable
-from aeropend_plant.plant_node import PlantNode
+from aeropend_bringup.scenario import executable
+from aeropend_plant.nodes.plant_node import PlantNode
 
 
 def _run(package, name, *args, timeout=60):
@@ -64,8 +66,26 @@ def test_the_realtime_plant_stops_at_its_duration_and_exits(ros_domain):
     assert 'reached duration at t = 0.3 s' in output and 'Traceback' not in output
 
 
+def _lines_until(stream, wanted: str, timeout: float) -> list[str]:
+    """The lines ``stream`` gives until one holds ``wanted`` (or it closes, or ``timeout``
+    passes: the lines so far); a reader thread, so that a silent process cannot hang us."""
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(x) for x in stream], daemon=True).start()
+    said, deadline = [], time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            said.append(lines.get(timeout=max(deadline - time.monotonic(), 0.0)))
+        except queue.Empty:
+            break
+        if wanted in said[-1]:
+            break
+    return said
+
+
 def test_the_reference_says_what_it_publishes_once_it_starts(ros_domain):
-    # issue 26: it printed nothing, so a by-hand user could not tell it was up
+    # issue 26: it printed nothing, so a by-hand user could not tell it was up. The plant
+    # runs until the reference has said its first sample (not for a fixed 3 s, which a
+    # loaded machine spent before the two had discovered each other).
     p = subprocess.Popen(
         [
             str(executable('aeropend_control', 'reference')),
@@ -79,20 +99,32 @@ def test_the_reference_says_what_it_publishes_once_it_starts(ros_domain):
         stderr=subprocess.STDOUT,
         text=True,
     )
+    plant = subprocess.Popen(
+        [
+            str(executable('aeropend_plant', 'plant')),
+            '--ros-args',
+            '-p',
+            'duration:=120.0',
+            '-p',
+            'rate_hz:=100.0',
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
-        code, output = _run(
-            'aeropend_plant', 'plant', '-p', 'duration:=3.0', '-p', 'rate_hz:=100.0'
-        )
-        assert code == 0, output
+        said = _lines_until(p.stdout, 'first reference at t = ', timeout=90)
     finally:
+        plant.send_signal(signal.SIGINT)
         p.send_signal(signal.SIGINT)
-        said = p.communicate(timeout=20)[0]
+        said += p.communicate(timeout=20)[0].splitlines()
+        plant.wait(timeout=20)
+    text = '\n'.join(said)
     assert (
         'publishing r = 0 rad, then 3.14159 rad from t = 2 s on /reference, one sample '
-        'per /clock tick' in said
-    ), said
-    first = [line for line in said.splitlines() if 'first reference at t = ' in line]
-    assert len(first) == 1 and first[0].endswith(' s, r = 0 rad'), said
+        'per /clock tick' in text
+    ), text
+    first = [line for line in said if 'first reference at t = ' in line]
+    assert len(first) == 1 and first[0].rstrip().endswith(' s, r = 0 rad'), text
 
 
 def test_sigint_and_sigterm_stop_a_node_at_once_with_code_0(context):
@@ -134,6 +166,6 @@ def test_an_integer_for_a_double_parameter_is_taken_at_runtime_too(context):
         (result,) = plant.set_parameters([Parameter('torque_timeout', value=1)])
         assert result.successful, result.reason
         assert plant.get_parameter('torque_timeout').value == 1.0
-        assert plant.torque_timeout_ns == 1_000_000_000
+        assert plant.held.timeout_ns == 1_000_000_000
     finally:
         plant.destroy_node()

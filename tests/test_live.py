@@ -12,11 +12,11 @@ import sys
 import numpy as np
 import pytest
 import yaml
-from mcap_ros2.decoder import DecoderFactory
 from mcap.records import Schema
+from mcap_ros2.decoder import DecoderFactory
 
-from aeropend_control.tools.analysis import load_series
-from aeropend_control.tools.scenario import Live, _scenario_files, executable, load_scenario, run
+from aeropend_bringup.bagtools.analysis import load_series
+from aeropend_bringup.scenario import Live, executable, load_scenario, run, scenario_files
 from aeropend_msgs_util.bag import BagReader, message_definition
 from aeropend_msgs_util.cdr import decode_joint_state
 
@@ -32,7 +32,7 @@ TYPES = {
 
 
 def _short_pi_step(tmp_path, duration=2.0):
-    doc = yaml.safe_load(_scenario_files()['breganon-pi-step'].read_text())
+    doc = yaml.safe_load(scenario_files()['breganon-pi-step'].read_text())
     doc['duration'] = duration
     path = tmp_path / 'pi-step-short.yaml'
     path.write_text(yaml.safe_dump(doc))
@@ -63,7 +63,7 @@ def test_a_scenario_is_served_to_a_foxglove_client_as_recorded(tmp_path, ros_dom
     """`aeropend scenario --live`, the graph as separate processes: a client gets every
     channel with its ros2msg schema, and the samples it decodes are the bag's."""
     scenario = _short_pi_step(tmp_path)
-    aeropend = [sys.executable, '-m', 'aeropend_control.tools.cli']
+    aeropend = [sys.executable, '-m', 'aeropend_bringup.cli']
     proc = subprocess.Popen(
         [
             *aeropend,
@@ -192,7 +192,7 @@ def test_bad_live_options_are_one_line(args, says):
         [
             sys.executable,
             '-m',
-            'aeropend_control.tools.cli',
+            'aeropend_bringup.cli',
             'scenario',
             'breganon-pi-step',
             '--out',
@@ -205,3 +205,49 @@ def test_bad_live_options_are_one_line(args, says):
         timeout=60,
     )
     assert p.returncode == 2 and says in p.stderr and len(p.stderr.splitlines()) == 1
+
+
+def test_replay_live_waits_for_a_client_and_serves_from_the_start(tmp_path, ros_domain):
+    """`aeropend replay BAG --live --wait-for-client`: the replay starts only once a client
+    has subscribed to the encoder, so the client gets the bag's first sample on."""
+    sc = dataclasses.replace(load_scenario('breganon-pi-step'), duration=1.0)
+    bag = run(sc, tmp_path / 'run', in_process=True, log=lambda *_: None)
+    recorded = _bag_by_stamp(bag, f'{sc.namespace}/encoder')
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'aeropend_bringup.cli',
+            'replay',
+            str(bag),
+            '--live',
+            '--port',
+            '0',
+            '--wait-for-client',
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    url = None
+    for line in proc.stdout:
+        m = re.search(r'live: (ws://\S+)', line)
+        if m:
+            url = m.group(1)
+            break
+    assert url is not None, proc.stderr.read()
+    try:
+        # nothing is replayed before a client comes (the replay holds)
+        waiting = proc.stdout.readline()
+        assert 'waiting for' in waiting, waiting
+        client = Client(url, topics=[f'{sc.namespace}/encoder'])
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            _stop(proc)
+    assert proc.returncode == 0, err[-2000:]
+    session = client.close()
+    live = session.messages[f'{sc.namespace}/encoder']
+    assert min(_stamp(d) for _, d in live) == min(recorded)
+    assert len(live) > 0.95 * len(recorded)

@@ -142,7 +142,7 @@ def test_pidf_rejects_bad_gains():
 def test_design_hinf_json_prints_the_robust_rows_as_strict_json(capsys):
     import json
 
-    from aeropend_control.tools.cli import main
+    from aeropend_bringup.cli import main
 
     assert main(['design', 'hinf', '--json', '--design', 'robust']) == 0
 

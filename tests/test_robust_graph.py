@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from aeropend_control.tools.analysis import bag_metrics, load_series
-from aeropend_control.tools.scenario import load_scenario, run
+from aeropend_bringup.bagtools.analysis import bag_metrics, load_series
+from aeropend_bringup.scenario import load_scenario, run
 
 
 def _run(tmp_path, sc, duration=None):

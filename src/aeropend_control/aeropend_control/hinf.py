@@ -204,7 +204,7 @@ class HinfDesign:
     C: np.ndarray
     D: np.ndarray
     gamma: float | None
-    prefilter: 'HinfDesign | None' = None
+    prefilter: HinfDesign | None = None
 
     def __post_init__(self) -> None:
         a = np.array(self.A, dtype=np.float64, ndmin=2)
@@ -266,7 +266,8 @@ def _check_stabilizing(
     half of eps is the margin that mode has of its own: above it, the mode is unstable or
     its computed place is round-off (a controller at gamma_opt: +0.53 eps on one OpenBLAS
     kernel, -3.1 eps on another). A margin of eps / 2 is 2000 times the spread measured
-    across kernels at :data:`OPTIMAL_GAMMA_RTOL`."""
+    across kernels at :data:`OPTIMAL_GAMMA_RTOL`.
+    """
     slowest = float(np.max(np.linalg.eigvals(p.lft(k).A).real))
     if slowest >= -0.5 * eps:
         raise RuntimeError(
@@ -280,7 +281,8 @@ def _check_stabilizing(
 def _central_above_optimum(p: control.StateSpace, factor: float) -> tuple[float, tuple]:
     """gamma_opt of ``p`` by ``control.hinfsyn`` (slycot sb10ad), then slycot sb10fd's
     central controller at ``factor`` gamma_opt: returns (gamma, (Ak, Bk, Ck, Dk)).
-    SlycotError propagates."""
+    SlycotError propagates.
+    """
     import control
     import slycot
 
@@ -357,7 +359,8 @@ def disturbance_augmented_plant(
     """The plant of eq. 3.13 with a second exogenous input: inputs [r, d, u], outputs
     [z1, z2, e], where θ = G (u + wd d), e = r - θ, z1 = W1 e, z2 = W2 u (W1, W2 of eq.
     3.16, G = :func:`nominal_plant` (J, b, eps)). From d: z1 = -wd W1 G S d and
-    z2 = -wd W2 T d, the blocks that price an input disturbance."""
+    z2 = -wd W2 T d, the blocks that price an input disturbance.
+    """
     import control
 
     wd = _positive('wd', wd)
@@ -376,7 +379,8 @@ def disturbance_augmented_plant(
 
 def _zero_prefilter(k: control.StateSpace, crossover: float) -> HinfDesign | None:
     """F(s) with K's zeros below the crossover (in the left half-plane) as its poles and
-    unit gain at s = 0, or None if K has none there."""
+    unit gain at s = 0, or None if K has none there.
+    """
     import control
 
     slow = [z for z in k.zeros() if z.real < 0.0 and abs(z) < crossover]
@@ -399,7 +403,8 @@ def integral_design(
     γ_opt of :func:`disturbance_augmented_plant` by ``control.hinfsyn``, then slycot
     ``sb10fd``'s central controller at ``backoff`` γ_opt (``gamma`` of the result), with
     the reference prefilter of its slow zeros. Raises RuntimeError as
-    :func:`synthesize` does."""
+    :func:`synthesize` does.
+    """
     import control
     import slycot
     from slycot.exceptions import SlycotError
@@ -431,7 +436,8 @@ def design(name: str, J: float, b: float, prefilter: str = 'design') -> HinfDesi
     (sb10fd at gamma = 1, eps = 1e-4), 'optimal' (sb10fd at (1 + OPTIMAL_GAMMA_RTOL)
     gamma_opt from hinfsyn, eps = 1e-4), 'integral' (:func:`integral_design`) or 'robust'
     (:func:`aeropend_control.robust.robust_design`, issue 21), with the reference
-    ``prefilter`` of :func:`with_prefilter`."""
+    ``prefilter`` of :func:`with_prefilter`.
+    """
     if name not in DESIGN_NAMES:
         raise ValueError(f'unknown design {name!r}; expected one of {DESIGN_NAMES}')
     _positive('J', J)
@@ -457,7 +463,8 @@ def with_prefilter(design: HinfDesign, kind: str, J: float, b: float) -> HinfDes
     leaves it as it is, 'none' removes it, 'zeros' is :func:`integral_design`'s (K's slow
     zeros as poles; none if K has none below the crossover), 'model' the reference model
     F = T_d / T (issue 21). Raises ValueError for an unknown kind or a reference model the
-    design cannot take (K not minimum phase)."""
+    design cannot take (K not minimum phase).
+    """
     if kind not in PREFILTER_KINDS:
         raise ValueError(f'unknown prefilter {kind!r}; expected one of {PREFILTER_KINDS}')
     if kind == 'design':
@@ -494,7 +501,8 @@ def four_block_norm(
     design: HinfDesign, J: float, b: float, wd: float = DISTURBANCE_WEIGHT
 ) -> float:
     """||T_zw||_inf of :func:`disturbance_augmented_plant` closed by K, on the TRUE Gn
-    (the bound the integral design was synthesized for); ``inf`` if K does not stabilize."""
+    (the bound the integral design was synthesized for); ``inf`` if K does not stabilize.
+    """
     import control
 
     t = disturbance_augmented_plant(J, b, 0.0, wd).lft(design.ss())
@@ -680,7 +688,8 @@ class DiscreteController:
 
     def settle(self, e: float) -> None:
         """Put the state at rest for a constant input ``e``: x = (I - Ad)^-1 Bd e (a
-        prefilter then starts at the reference it is given, without a transient)."""
+        prefilter then starts at the reference it is given, without a transient).
+        """
         n = self._x.size
         self._x = np.linalg.solve(np.eye(n) - self._a, self._b * float(e))
         self._last = None
@@ -693,7 +702,8 @@ class DiscreteController:
         state is not advanced when advancing it would move the output further that way
         (Cd x_{k+1} - Cd x_k of that sign); a step back out of the limit is taken as
         usual. So a stalled loop or a saturated motor does not wind up the controller's
-        slow, near-integrating mode, and nothing changes while the motors deliver."""
+        slow, near-integrating mode, and nothing changes while the motors deliver.
+        """
         ek = float(e)
         if not math.isfinite(ek):
             raise ValueError(f'controller input must be finite, got {e!r}')
@@ -709,7 +719,8 @@ class DiscreteController:
 class ReferencePrefilter:
     """A design's reference prefilter F(z), discretized, starting at rest at the first
     reference it gets (so a run, a restart or a new timeline starts without a jump), or
-    the reference unchanged for a design without one."""
+    the reference unchanged for a design without one.
+    """
 
     def __init__(self, design: HinfDesign, dt: float, method: str = 'tustin') -> None:
         self._f = (
@@ -757,7 +768,8 @@ class FeedbackLinearizedHinf:
 
     def command(self, theta: float, r: float, limited: int = 0) -> float:
         """The torque for this sample (``limited``: anti-windup, as in
-        :meth:`DiscreteController.step`)."""
+        :meth:`DiscreteController.step`).
+        """
         return self.gravity(theta) + self.K.step(self.F.step(r) - theta, limited)
 
     def step(self, theta: float, omega, r: float) -> tuple[float, int]:
@@ -765,7 +777,8 @@ class FeedbackLinearizedHinf:
 
     def track(self, tau_applied: float, theta: float) -> None:
         """Bumpless transfer: the applied torque less the feedback-linearizing part at
-        ``theta`` is what K should have said."""
+        ``theta`` is what K should have said.
+        """
         self.K.track(tau_applied - self.gravity(theta))
 
     def reset(self) -> None:

@@ -59,7 +59,8 @@ def gain_margins(
 ) -> tuple[float | None, float | None]:
     """(upward, downward) gain margins in dB of the stable loop G K: the gain changes,
     above and below 1, at which the closed loop turns unstable (downward negative), or None
-    where no change that way does."""
+    where no change that way does.
+    """
     gm = np.atleast_1d(control.stability_margins(g * k, returnall=True)[0])
     candidates = np.unique(gm[np.isfinite(gm) & (gm > 0.0)])
     up = next(
@@ -87,7 +88,8 @@ def peak(sys: control.StateSpace) -> float:
 
 def disk_margin(s: control.StateSpace) -> tuple[float, float, float]:
     """(α, gain margin ± dB, phase margin ± degrees) of the balanced (skew 0) disk, from the
-    sensitivity ``s``: α = 1/‖S − 1/2‖∞."""
+    sensitivity ``s``: α = 1/‖S − 1/2‖∞.
+    """
     alpha = 1.0 / peak(s - 0.5)
     if alpha >= 2.0:  # the disk covers every gain: no finite gain margin
         return alpha, math.inf, math.degrees(2.0 * math.atan(alpha / 2.0))
@@ -100,7 +102,8 @@ def disk_margin(s: control.StateSpace) -> tuple[float, float, float]:
 
 def delay_margin(loop: control.StateSpace) -> float:
     """The smallest pure delay [s] that destabilizes the stable ``loop``: min PM_i / ω_i over
-    its gain crossovers (PM in (0, 2π)); inf without a crossover."""
+    its gain crossovers (PM in (0, 2π)); inf without a crossover.
+    """
     _gm, pm, _sm, _wpc, wgc, _wms = control.stability_margins(loop, returnall=True)
     pairs = [
         (math.radians(p % 360.0), w)
@@ -124,7 +127,8 @@ def largest_stable_gravity_error(
     """The largest δ ≤ ``limit`` such that the loop of K with G_δ = 1/(J s² + b s − δ k_g)
     is stable for every error in [0, δ] (plant gravity above the model's by δ, linearized at
     θ = π), the thrust through 1/(motor_lag s + 1) if motor_lag > 0: a scan by ``step``, then
-    bisection to ``tol``. 0 if the nominal loop is unstable."""
+    bisection to ``tol``. 0 if the nominal loop is unstable.
+    """
     lag = control.tf([1.0], [motor_lag, 1.0]) if motor_lag > 0.0 else 1.0
 
     def stable(delta: float) -> bool:

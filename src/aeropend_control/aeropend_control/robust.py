@@ -84,7 +84,8 @@ _T = np.linspace(0.0, 8.0, 8001)  # bias response grid [s]
 
 def pidf(kp: float, ki: float, kd: float, tau: float, name: str = 'robust') -> HinfDesign:
     """K(s) = kp + ki/s + kd s/(τ s + 1) as a state space: x1' = e (the integrator),
-    x2' = −x2/τ + e, u = ki x1 − (kd/τ²) x2 + (kp + kd/τ) e."""
+    x2' = −x2/τ + e, u = ki x1 − (kd/τ²) x2 + (kp + kd/τ) e.
+    """
     for label, v in (('kp', kp), ('ki', ki), ('kd', kd), ('tau', tau)):
         if not (math.isfinite(v) and v > 0.0):
             raise ValueError(f'PIDF {label} must be finite and positive, got {v!r}')
@@ -116,7 +117,8 @@ def reference_model_prefilter(
     design: HinfDesign, J: float, b: float, omega: float = REFERENCE_MODEL_BANDWIDTH
 ) -> HinfDesign:
     """F = T_d / T for the loop of ``design`` on the nominal Gn (see the module notes).
-    Raises ValueError if F would be unstable (K not minimum phase) or improper."""
+    Raises ValueError if F would be unstable (K not minimum phase) or improper.
+    """
     num_k, den_k = _coefficients(control.ss2tf(design.ss()))
     num_g, den_g = _coefficients(nominal_plant(J, b))
     num_l, den_l = np.polymul(num_g, num_k), np.polymul(den_g, den_k)
@@ -147,7 +149,8 @@ def robust_design(J: float, b: float) -> HinfDesign:
 # --------------------------------------------------------------------------- tuning
 def _grid_figures(gains: np.ndarray, J: float, b: float) -> dict:
     """The tuner's figures of the PIDF ``gains`` on the frequency grid (the peaks, the
-    margins at the grid's crossings) and the bias response from its eigenvalues."""
+    margins at the grid's crossings) and the bias response from its eigenvalues.
+    """
     kp, ki, kd, tau = gains
     s = 1j * _W
     g = (1.0 / J) / (s * (s + b / J))
@@ -200,7 +203,8 @@ def _grid_figures(gains: np.ndarray, J: float, b: float) -> dict:
 
 def tuning_cost(log_gains: np.ndarray, J: float, b: float) -> float:
     """The time into 1 mrad of the bias response, plus 1000 times the squared violation of
-    each of :data:`TUNING_BOUNDS` (scaled to the bound), or 1e6 for an unstable loop."""
+    each of :data:`TUNING_BOUNDS` (scaled to the bound), or 1e6 for an unstable loop.
+    """
     f = _grid_figures(np.exp(log_gains), J, b)
     if not f['stable']:
         return 1e6

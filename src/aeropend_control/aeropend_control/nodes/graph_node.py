@@ -20,9 +20,9 @@ import importlib
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
-from aeropend_msgs_util.inputs import follow_sim_time
-from aeropend_msgs_util.params import ParameterError
-from aeropend_msgs_util.spin import run_nodes
+from aeropend_msgs_util.runtime.inputs import follow_sim_time
+from aeropend_msgs_util.runtime.params import ParameterError
+from aeropend_msgs_util.runtime.spin import run_nodes
 
 from . import NODES
 
@@ -32,7 +32,8 @@ DEFAULT_NODES = ['plant', 'motor', 'reference', 'hinf', 'recorder']
 class GraphNode(Node):
     """The container itself: says which nodes it hosts (``nodes``, read-only). It reads no
     time, so with ``use_sim_time`` it keeps no /clock subscription of its own (rclpy's
-    TimeSource would take every tick once more, in the loop's only thread)."""
+    TimeSource would take every tick once more, in the loop's only thread).
+    """
 
     def __init__(self, **kwargs):
         super().__init__('graph', **kwargs)
@@ -54,7 +55,8 @@ class GraphNode(Node):
 
 def make_nodes():
     """The container, then each hosted node (yielded one by one, so that a node that
-    cannot start leaves the ones before it to be destroyed)."""
+    cannot start leaves the ones before it to be destroyed).
+    """
     container = GraphNode()
     yield container
     for name in container.hosted:
