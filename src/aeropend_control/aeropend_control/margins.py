@@ -1,5 +1,7 @@
-"""Robustness figures of a SISO unity-feedback loop L = G K (ROS-free): the frequency-domain
-rows of issue 21's table, each from python-control and slycot, each checked for what it is.
+"""Robustness figures of a SISO unity-feedback loop L = G K (ROS-free).
+
+The frequency-domain rows of issue 21's table, each from python-control and slycot, each
+checked for what it is.
 
 * Gain margins, upward and downward (:func:`gain_margins`). A loop with two integrators
   (the feedback-linearized plant's and an integral K's) is conditionally stable: it goes
@@ -43,7 +45,7 @@ _GAIN_PROBE = 1e-6
 
 
 def _loop_matrix(g: control.StateSpace, k: control.StateSpace, gain: float) -> np.ndarray:
-    """A of the loop u = gain K (r − y), y = G u (G strictly proper)."""
+    """Return the A matrix of the loop u = gain K (r − y), y = G u (G strictly proper)."""
     ag, bg, cg = g.A, g.B, g.C
     ak, bk, ck, dk = k.A, gain * k.B, k.C, gain * k.D
     return np.block([[ag - bg @ dk @ cg, bg @ ck], [-bk @ cg, ak]])
@@ -57,9 +59,10 @@ def closed_loop_stable(g: control.StateSpace, k: control.StateSpace, gain: float
 def gain_margins(
     g: control.StateSpace, k: control.StateSpace
 ) -> tuple[float | None, float | None]:
-    """(upward, downward) gain margins in dB of the stable loop G K: the gain changes,
-    above and below 1, at which the closed loop turns unstable (downward negative), or None
-    where no change that way does.
+    """Return the (upward, downward) gain margins in dB of the stable loop G K.
+
+    They are the gain changes, above and below 1, at which the closed loop turns unstable
+    (downward negative), or None where no change that way does.
     """
     gm = np.atleast_1d(control.stability_margins(g * k, returnall=True)[0])
     candidates = np.unique(gm[np.isfinite(gm) & (gm > 0.0)])
@@ -87,8 +90,9 @@ def peak(sys: control.StateSpace) -> float:
 
 
 def disk_margin(s: control.StateSpace) -> tuple[float, float, float]:
-    """(α, gain margin ± dB, phase margin ± degrees) of the balanced (skew 0) disk, from the
-    sensitivity ``s``: α = 1/‖S − 1/2‖∞.
+    """Return (α, gain margin ± dB, phase margin ± degrees) of the balanced (skew 0) disk.
+
+    From the sensitivity ``s``: α = 1/‖S − 1/2‖∞.
     """
     alpha = 1.0 / peak(s - 0.5)
     if alpha >= 2.0:  # the disk covers every gain: no finite gain margin
@@ -101,8 +105,9 @@ def disk_margin(s: control.StateSpace) -> tuple[float, float, float]:
 
 
 def delay_margin(loop: control.StateSpace) -> float:
-    """The smallest pure delay [s] that destabilizes the stable ``loop``: min PM_i / ω_i over
-    its gain crossovers (PM in (0, 2π)); inf without a crossover.
+    """Return the smallest pure delay [s] that destabilizes the stable ``loop``.
+
+    It is min PM_i / ω_i over its gain crossovers (PM in (0, 2π)); inf without a crossover.
     """
     _gm, pm, _sm, _wpc, wgc, _wms = control.stability_margins(loop, returnall=True)
     pairs = [
@@ -124,10 +129,12 @@ def largest_stable_gravity_error(
     step: float = 0.0025,
     tol: float = 1e-6,
 ) -> float:
-    """The largest δ ≤ ``limit`` such that the loop of K with G_δ = 1/(J s² + b s − δ k_g)
-    is stable for every error in [0, δ] (plant gravity above the model's by δ, linearized at
-    θ = π), the thrust through 1/(motor_lag s + 1) if motor_lag > 0: a scan by ``step``, then
-    bisection to ``tol``. 0 if the nominal loop is unstable.
+    """Return the largest stable gravity error δ ≤ ``limit``.
+
+    The loop of K with G_δ = 1/(J s² + b s − δ k_g) is stable for every error in [0, δ]
+    (plant gravity above the model's by δ, linearized at θ = π), the thrust through
+    1/(motor_lag s + 1) if motor_lag > 0: a scan by ``step``, then bisection to ``tol``.
+    0 if the nominal loop is unstable.
     """
     lag = control.tf([1.0], [motor_lag, 1.0]) if motor_lag > 0.0 else 1.0
 

@@ -1,5 +1,6 @@
-"""The robust design of issue 21 and the reference-model prefilter (ROS-free: numpy, scipy,
-python-control).
+"""The robust design of issue 21 and the reference-model prefilter (ROS-free).
+
+It uses numpy, scipy and python-control only.
 
 Why fixed structure, not another weight in the four-block problem. The integral design's
 loop (:func:`aeropend_control.hinf.integral_design`) is fragile because the full-order
@@ -83,8 +84,10 @@ _T = np.linspace(0.0, 8.0, 8001)  # bias response grid [s]
 
 
 def pidf(kp: float, ki: float, kd: float, tau: float, name: str = 'robust') -> HinfDesign:
-    """K(s) = kp + ki/s + kd s/(τ s + 1) as a state space: x1' = e (the integrator),
-    x2' = −x2/τ + e, u = ki x1 − (kd/τ²) x2 + (kp + kd/τ) e.
+    """Return K(s) = kp + ki/s + kd s/(τ s + 1) as a state space.
+
+    The states are x1' = e (the integrator) and x2' = −x2/τ + e; the output is
+    u = ki x1 − (kd/τ²) x2 + (kp + kd/τ) e.
     """
     for label, v in (('kp', kp), ('ki', ki), ('kd', kd), ('tau', tau)):
         if not (math.isfinite(v) and v > 0.0):
@@ -116,7 +119,8 @@ def _coefficients(tf: control.TransferFunction) -> tuple[np.ndarray, np.ndarray]
 def reference_model_prefilter(
     design: HinfDesign, J: float, b: float, omega: float = REFERENCE_MODEL_BANDWIDTH
 ) -> HinfDesign:
-    """F = T_d / T for the loop of ``design`` on the nominal Gn (see the module notes).
+    """Return F = T_d / T for the loop of ``design`` on the nominal Gn (see the module notes).
+
     Raises ValueError if F would be unstable (K not minimum phase) or improper.
     """
     num_k, den_k = _coefficients(control.ss2tf(design.ss()))
@@ -141,15 +145,17 @@ def reference_model_prefilter(
 
 
 def robust_design(J: float, b: float) -> HinfDesign:
-    """The PIDF of :data:`ROBUST_GAINS` with the reference-model prefilter."""
+    """Return the PIDF of :data:`ROBUST_GAINS` with the reference-model prefilter."""
     k = pidf(*ROBUST_GAINS)
     return HinfDesign(k.name, k.A, k.B, k.C, k.D, None, reference_model_prefilter(k, J, b))
 
 
 # --------------------------------------------------------------------------- tuning
 def _grid_figures(gains: np.ndarray, J: float, b: float) -> dict:
-    """The tuner's figures of the PIDF ``gains`` on the frequency grid (the peaks, the
-    margins at the grid's crossings) and the bias response from its eigenvalues.
+    """Return the tuner's figures of the PIDF ``gains``.
+
+    These are the peaks and the margins at the crossings on the frequency grid, and the bias
+    response from the closed loop's eigenvalues.
     """
     kp, ki, kd, tau = gains
     s = 1j * _W
@@ -202,8 +208,10 @@ def _grid_figures(gains: np.ndarray, J: float, b: float) -> dict:
 
 
 def tuning_cost(log_gains: np.ndarray, J: float, b: float) -> float:
-    """The time into 1 mrad of the bias response, plus 1000 times the squared violation of
-    each of :data:`TUNING_BOUNDS` (scaled to the bound), or 1e6 for an unstable loop.
+    """Return the tuner's cost of the log-gains: the time into 1 mrad of the bias response.
+
+    Plus 1000 times the squared violation of each of :data:`TUNING_BOUNDS` (scaled to the
+    bound), or 1e6 for an unstable loop.
     """
     f = _grid_figures(np.exp(log_gains), J, b)
     if not f['stable']:
