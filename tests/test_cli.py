@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aeropend_control.tools.cli import main
+from aeropend_bringup.cli import main
 from aeropend_msgs_util.bag import BagReader
+
 from synthetic import rclpy_joint_state, step_bag
 
 
@@ -289,7 +290,7 @@ def test_absurd_numbers_are_refused_in_one_line_with_the_reason(argv, says, caps
 
 
 def test_work_beyond_a_day_or_the_memory_is_refused_with_an_estimate():
-    from aeropend_control.tools.limits import TooMuchWork, check_animation, check_sweep
+    from aeropend_bringup.limits import TooMuchWork, check_animation, check_sweep
 
     check_sweep(64 + 16, 20.0, 1e-3, 2000, 2)  # the README's study: minutes
     check_animation(10.0, 20.0, 4 * 320 * 320)

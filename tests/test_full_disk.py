@@ -16,9 +16,9 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from aeropend_msgs_util.bag import BagReader
-from aeropend_msgs_util.messages import joint_state
-from aeropend_msgs_util.recorder_node import Recorder
-from aeropend_msgs_util.status import ERROR, OK
+from aeropend_msgs_util.nodes.recorder_node import Recorder
+from aeropend_msgs_util.runtime.messages import joint_state
+from aeropend_msgs_util.runtime.status import ERROR, OK
 
 from inprocess import local_context, spin_until
 

@@ -11,10 +11,10 @@ from sensor_msgs.msg import JointState
 
 from aeropend_control.nodes.hinf_node import HinfNode
 from aeropend_control.turns import TURN, TurnFrame
-from aeropend_msgs_util.messages import joint_state, stamp_ns
-from aeropend_msgs_util.qos import CONTROL_QOS
+from aeropend_msgs_util.runtime.messages import joint_state, stamp_ns
+from aeropend_msgs_util.runtime.qos import CONTROL_QOS
 from aeropend_plant.model import Pendulum
-from aeropend_plant.rig_params import DEFAULT_RIG
+from aeropend_plant.nodes.rig_params import DEFAULT_RIG
 from aeropend_plant.rig import load_rig
 
 from inprocess import params, spin_until

@@ -1,5 +1,6 @@
 """The executables of this package (see ``aeropend_msgs_util.entry``: Ctrl-C during their
-imports stops them in one line)."""
+imports stops them in one line).
+"""
 
 from aeropend_msgs_util.entry import main_of
 
@@ -8,4 +9,3 @@ switched = main_of('aeropend_control.nodes.switched_node')
 selector = main_of('aeropend_control.nodes.selector_node')
 reference = main_of('aeropend_control.nodes.reference_node')
 graph = main_of('aeropend_control.nodes.graph_node')
-aeropend = main_of('aeropend_control.tools.cli', interrupted=130)

@@ -69,7 +69,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -96,11 +96,17 @@ __all__ = [
     'four_block_norm',
     'loop_figures',
     'DESIGN_NAMES',
+    'PREFILTER_KINDS',
+    'with_prefilter',
     'SYNTHESIS_METHODS',
     'DISCRETIZATION_METHODS',
 ]
 
-DESIGN_NAMES = ('published', 'central', 'optimal', 'integral')
+DESIGN_NAMES = ('published', 'central', 'optimal', 'integral', 'robust')
+#: a design's reference prefilter: its own ('design'), the reference model F = T_d / T
+#: ('model', :func:`aeropend_control.robust.reference_model_prefilter`), the integral
+#: design's zero-cancelling one ('zeros'), or none
+PREFILTER_KINDS = ('design', 'model', 'zeros', 'none')
 #: integral design: weight of the input disturbance against the reference [N m per rad]:
 #: a fifth of a newton metre (22 % of k_g) weighs as much as a radian of reference (0.1:
 #: 10 s to settle within 1 mrad under the gravity mismatch; 0.3: 3° less phase margin)
@@ -198,7 +204,7 @@ class HinfDesign:
     C: np.ndarray
     D: np.ndarray
     gamma: float | None
-    prefilter: 'HinfDesign | None' = None
+    prefilter: HinfDesign | None = None
 
     def __post_init__(self) -> None:
         a = np.array(self.A, dtype=np.float64, ndmin=2)
@@ -260,7 +266,8 @@ def _check_stabilizing(
     half of eps is the margin that mode has of its own: above it, the mode is unstable or
     its computed place is round-off (a controller at gamma_opt: +0.53 eps on one OpenBLAS
     kernel, -3.1 eps on another). A margin of eps / 2 is 2000 times the spread measured
-    across kernels at :data:`OPTIMAL_GAMMA_RTOL`."""
+    across kernels at :data:`OPTIMAL_GAMMA_RTOL`.
+    """
     slowest = float(np.max(np.linalg.eigvals(p.lft(k).A).real))
     if slowest >= -0.5 * eps:
         raise RuntimeError(
@@ -274,7 +281,8 @@ def _check_stabilizing(
 def _central_above_optimum(p: control.StateSpace, factor: float) -> tuple[float, tuple]:
     """gamma_opt of ``p`` by ``control.hinfsyn`` (slycot sb10ad), then slycot sb10fd's
     central controller at ``factor`` gamma_opt: returns (gamma, (Ak, Bk, Ck, Dk)).
-    SlycotError propagates."""
+    SlycotError propagates.
+    """
     import control
     import slycot
 
@@ -351,7 +359,8 @@ def disturbance_augmented_plant(
     """The plant of eq. 3.13 with a second exogenous input: inputs [r, d, u], outputs
     [z1, z2, e], where θ = G (u + wd d), e = r - θ, z1 = W1 e, z2 = W2 u (W1, W2 of eq.
     3.16, G = :func:`nominal_plant` (J, b, eps)). From d: z1 = -wd W1 G S d and
-    z2 = -wd W2 T d, the blocks that price an input disturbance."""
+    z2 = -wd W2 T d, the blocks that price an input disturbance.
+    """
     import control
 
     wd = _positive('wd', wd)
@@ -370,7 +379,8 @@ def disturbance_augmented_plant(
 
 def _zero_prefilter(k: control.StateSpace, crossover: float) -> HinfDesign | None:
     """F(s) with K's zeros below the crossover (in the left half-plane) as its poles and
-    unit gain at s = 0, or None if K has none there."""
+    unit gain at s = 0, or None if K has none there.
+    """
     import control
 
     slow = [z for z in k.zeros() if z.real < 0.0 and abs(z) < crossover]
@@ -393,7 +403,8 @@ def integral_design(
     γ_opt of :func:`disturbance_augmented_plant` by ``control.hinfsyn``, then slycot
     ``sb10fd``'s central controller at ``backoff`` γ_opt (``gamma`` of the result), with
     the reference prefilter of its slow zeros. Raises RuntimeError as
-    :func:`synthesize` does."""
+    :func:`synthesize` does.
+    """
     import control
     import slycot
     from slycot.exceptions import SlycotError
@@ -420,21 +431,55 @@ def integral_design(
     return HinfDesign('integral', ak, bk, ck, dk, gamma, _zero_prefilter(k, crossover))
 
 
-def design(name: str, J: float, b: float) -> HinfDesign:
+def design(name: str, J: float, b: float, prefilter: str = 'design') -> HinfDesign:
     """Named design: 'published' (eq. 3.18; J, b only validated), 'central'
     (sb10fd at gamma = 1, eps = 1e-4), 'optimal' (sb10fd at (1 + OPTIMAL_GAMMA_RTOL)
-    gamma_opt from hinfsyn, eps = 1e-4) or 'integral' (:func:`integral_design`)."""
+    gamma_opt from hinfsyn, eps = 1e-4), 'integral' (:func:`integral_design`) or 'robust'
+    (:func:`aeropend_control.robust.robust_design`, issue 21), with the reference
+    ``prefilter`` of :func:`with_prefilter`.
+    """
     if name not in DESIGN_NAMES:
         raise ValueError(f'unknown design {name!r}; expected one of {DESIGN_NAMES}')
     _positive('J', J)
     _positive('b', b)
     if name == 'published':
-        return published_design()
-    if name == 'central':
-        return synthesize(J, b, 'central', gamma=1.0)
-    if name == 'integral':
-        return integral_design(J, b)
-    return synthesize(J, b, 'optimal')
+        result = published_design()
+    elif name == 'central':
+        result = synthesize(J, b, 'central', gamma=1.0)
+    elif name == 'integral':
+        result = integral_design(J, b)
+    elif name == 'robust':
+        # (imported here: robust builds on this module's HinfDesign and plant)
+        from .robust import robust_design
+
+        result = robust_design(J, b)
+    else:
+        result = synthesize(J, b, 'optimal')
+    return with_prefilter(result, prefilter, J, b)
+
+
+def with_prefilter(design: HinfDesign, kind: str, J: float, b: float) -> HinfDesign:
+    """``design`` with the reference prefilter ``kind`` of :data:`PREFILTER_KINDS`: 'design'
+    leaves it as it is, 'none' removes it, 'zeros' is :func:`integral_design`'s (K's slow
+    zeros as poles; none if K has none below the crossover), 'model' the reference model
+    F = T_d / T (issue 21). Raises ValueError for an unknown kind or a reference model the
+    design cannot take (K not minimum phase).
+    """
+    if kind not in PREFILTER_KINDS:
+        raise ValueError(f'unknown prefilter {kind!r}; expected one of {PREFILTER_KINDS}')
+    if kind == 'design':
+        return design
+    if kind == 'none':
+        return replace(design, prefilter=None)
+    if kind == 'zeros':
+        import control
+
+        k = design.ss()
+        crossover = float(control.margin(control.ss(nominal_plant(J, b)) * k)[3])
+        return replace(design, prefilter=_zero_prefilter(k, crossover))
+    from .robust import reference_model_prefilter
+
+    return replace(design, prefilter=reference_model_prefilter(design, J, b))
 
 
 def mixed_sensitivity_norm(design: HinfDesign, J: float, b: float) -> float:
@@ -456,7 +501,8 @@ def four_block_norm(
     design: HinfDesign, J: float, b: float, wd: float = DISTURBANCE_WEIGHT
 ) -> float:
     """||T_zw||_inf of :func:`disturbance_augmented_plant` closed by K, on the TRUE Gn
-    (the bound the integral design was synthesized for); ``inf`` if K does not stabilize."""
+    (the bound the integral design was synthesized for); ``inf`` if K does not stabilize.
+    """
     import control
 
     t = disturbance_augmented_plant(J, b, 0.0, wd).lft(design.ss())
@@ -465,18 +511,35 @@ def four_block_norm(
     return float(control.linfnorm(t, tol=1e-10)[0])
 
 
-def loop_figures(design: HinfDesign, J: float, b: float) -> dict:
-    """Margins and sensitivities of the loop L = Gn K on the true Gn (eq. 2.4).
+def loop_figures(
+    design: HinfDesign, J: float, b: float, k_g: float | None = None, motor_lag: float = 0.0
+) -> dict:
+    """Margins and sensitivities of the loop L = Gn K on the true Gn (eq. 2.4): every
+    frequency-domain row of issue 21's table (:mod:`aeropend_control.margins` says how each
+    is computed and why).
 
     ``gain_margin_db``: the smallest gain change (in dB, either way: a loop with two
-    integrators also goes unstable if its gain drops) that destabilizes; ``phase_margin_deg``
-    at the crossover ``crossover_rad_s``; ``S_inf`` = ||S||inf, ``KS_inf`` = ||K S||inf;
-    ``K0`` = K(0) [N m/rad] and ``GS0`` = |G S(j0)| = 1/|K(0)| [rad per N m], the steady
-    angle error per newton metre of constant input disturbance (0 for a K with a pole at 0).
+    integrators also goes unstable if its gain drops) that destabilizes, as
+    ``control.margin`` reports it; ``gain_margin_up_db`` / ``gain_margin_down_db``: the
+    stable range's bounds above and below (None: no gain that way destabilizes);
+    ``phase_margin_deg`` at the crossover ``crossover_rad_s``; ``disk_margin`` α (skew 0)
+    with its ``disk_gain_margin_db`` (±) and ``disk_phase_margin_deg`` (±);
+    ``delay_margin_s``; ``S_inf``, ``T_inf``, ``KS_inf`` [N m/rad]: ||S||inf, ||T||inf,
+    ||K S||inf (slycot ab13dd); ``K0`` = K(0) [N m/rad] and ``GS0`` = |G S(j0)| =
+    1/|K(0)| [rad per N m], the steady angle error per newton metre of constant input
+    disturbance (0 for a K with a pole at 0); with ``k_g`` given, ``kg_error_stable``: the
+    largest relative error of the plant's gravity term above ``k_g`` (a negative stiffness
+    at θ = π) that keeps the loop stable, up to 1. ``motor_lag`` [s] > 0: the thrust follows
+    the command through 1/(motor_lag s + 1) (a propeller's spin-up, issue 21), in every
+    figure; 0 (default): the paper's instantaneous thrust.
     """
     import control
 
+    from . import margins
+
     g = control.ss(nominal_plant(J, b))
+    if _non_negative('motor_lag', motor_lag) > 0.0:
+        g = g * control.ss(control.tf([1.0], [motor_lag, 1.0]))
     k = design.ss()
     loop = g * k
     s = control.feedback(control.ss([], [], [], [[1.0]]), loop)
@@ -484,15 +547,29 @@ def loop_figures(design: HinfDesign, J: float, b: float) -> dict:
         raise ValueError(f'design {design.name!r} does not stabilize the loop')
     gm, pm, _wg, wc = control.margin(loop)
     k0 = complex(k(0.0)).real if np.all(np.abs(np.linalg.eigvals(k.A)) > 0) else math.inf
-    return {
+    up, down = margins.gain_margins(g, k)
+    alpha, disk_gm, disk_pm = margins.disk_margin(s)
+    figures = {
         'gain_margin_db': float(20.0 * np.log10(gm)) if np.isfinite(gm) else math.inf,
+        'gain_margin_up_db': up,
+        'gain_margin_down_db': down,
         'phase_margin_deg': float(pm),
         'crossover_rad_s': float(wc),
+        'disk_margin': alpha,
+        'disk_gain_margin_db': disk_gm,
+        'disk_phase_margin_deg': disk_pm,
+        'delay_margin_s': float(margins.delay_margin(loop)),
         'S_inf': float(control.linfnorm(s, tol=1e-10)[0]),
+        'T_inf': margins.peak(control.feedback(loop, 1)),
         'KS_inf': float(control.linfnorm(control.feedback(k, g), tol=1e-10)[0]),
         'K0': abs(k0),
         'GS0': 0.0 if math.isinf(k0) else 1.0 / abs(k0),
     }
+    if k_g is not None:
+        figures['kg_error_stable'] = margins.largest_stable_gravity_error(
+            k, J, b, _positive('k_g', k_g), motor_lag=motor_lag
+        )
+    return figures
 
 
 # --------------------------------------------------------------------------- discrete
@@ -611,7 +688,8 @@ class DiscreteController:
 
     def settle(self, e: float) -> None:
         """Put the state at rest for a constant input ``e``: x = (I - Ad)^-1 Bd e (a
-        prefilter then starts at the reference it is given, without a transient)."""
+        prefilter then starts at the reference it is given, without a transient).
+        """
         n = self._x.size
         self._x = np.linalg.solve(np.eye(n) - self._a, self._b * float(e))
         self._last = None
@@ -624,7 +702,8 @@ class DiscreteController:
         state is not advanced when advancing it would move the output further that way
         (Cd x_{k+1} - Cd x_k of that sign); a step back out of the limit is taken as
         usual. So a stalled loop or a saturated motor does not wind up the controller's
-        slow, near-integrating mode, and nothing changes while the motors deliver."""
+        slow, near-integrating mode, and nothing changes while the motors deliver.
+        """
         ek = float(e)
         if not math.isfinite(ek):
             raise ValueError(f'controller input must be finite, got {e!r}')
@@ -640,7 +719,8 @@ class DiscreteController:
 class ReferencePrefilter:
     """A design's reference prefilter F(z), discretized, starting at rest at the first
     reference it gets (so a run, a restart or a new timeline starts without a jump), or
-    the reference unchanged for a design without one."""
+    the reference unchanged for a design without one.
+    """
 
     def __init__(self, design: HinfDesign, dt: float, method: str = 'tustin') -> None:
         self._f = (
@@ -688,7 +768,8 @@ class FeedbackLinearizedHinf:
 
     def command(self, theta: float, r: float, limited: int = 0) -> float:
         """The torque for this sample (``limited``: anti-windup, as in
-        :meth:`DiscreteController.step`)."""
+        :meth:`DiscreteController.step`).
+        """
         return self.gravity(theta) + self.K.step(self.F.step(r) - theta, limited)
 
     def step(self, theta: float, omega, r: float) -> tuple[float, int]:
@@ -696,7 +777,8 @@ class FeedbackLinearizedHinf:
 
     def track(self, tau_applied: float, theta: float) -> None:
         """Bumpless transfer: the applied torque less the feedback-linearizing part at
-        ``theta`` is what K should have said."""
+        ``theta`` is what K should have said.
+        """
         self.K.track(tau_applied - self.gravity(theta))
 
     def reset(self) -> None:

@@ -48,7 +48,8 @@ class TurnFrame:
 
     def local(self, theta: float, reference: float) -> tuple[float, bool]:
         """``theta`` in the frame, and whether the frame moved to take it (the controller
-        then starts over)."""
+        then starts over).
+        """
         here = theta - TURN * self.turns if self.turns else theta
         if abs(here - reference) <= self.limit:
             return here, False

@@ -15,13 +15,14 @@ from __future__ import annotations
 import importlib
 import os
 import sys
-from typing import Callable
+from collections.abc import Callable
 
 
 def main_of(module: str, interrupted: int = 0) -> Callable[[], int]:
     """The ``main`` of ``module``, imported on call; a Ctrl-C while it imports or runs
     is one line on stderr and exit ``interrupted`` (0: the nodes stop on Ctrl-C with 0,
-    as they do once running; 130 for a command line tool, as a shell's)."""
+    as they do once running; 130 for a command line tool, as a shell's).
+    """
 
     def main() -> int:
         try:

@@ -1,5 +1,6 @@
-"""What an input stream admits: one writer, stamps in order, a new timeline only when it is
-confirmed (ROS-free).
+"""What an input stream admits (ROS-free).
+
+One writer, stamps in order, a new timeline only when it is confirmed.
 
 Every input of an aeropend node (encoder, reference, torque command, applied torque,
 /clock) is a stream of stamped samples with one writer, delivered in order. Two things can
@@ -32,9 +33,11 @@ break that, and neither may change a node's state on its own:
 
 from __future__ import annotations
 
+import itertools
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, Optional
+from typing import Any
 
 #: verdicts of :meth:`StampTimeline.admit`
 ACCEPT = 'accept'  # the next sample of the current timeline
@@ -47,10 +50,12 @@ RETRACT = 'retract'  # the newest was a lone early sample: retract it, take ``re
 
 @dataclass
 class Admission:
+    """The verdict on a sample, and the held samples it releases or refuses."""
+
     verdict: str
     released: list = field(default_factory=list)  # (stamp, payload) to take now, in order
     refused: int = 0  # held samples of a false jump, refused by this sample
-    retracted: Optional[int] = None  # RETRACT: the stamp of the lone early sample
+    retracted: int | None = None  # RETRACT: the stamp of the lone early sample
 
 
 _ACCEPTED = Admission(ACCEPT)  # the common case, shared (never modified)
@@ -94,19 +99,20 @@ class StampTimeline:
             )
         self.min_tolerance_ns, self.steps = int(min_tolerance_ns), int(steps)
         self.confirm, self.first_step_ns = int(confirm), int(first_step_ns)
-        self.last: Optional[int] = None
-        self.before: Optional[int] = None  # the stamp taken before ``last`` on its timeline
-        self.period_before: Optional[int] = None  # the period before ``last`` came
-        self.period: Optional[int] = None
+        self.last: int | None = None
+        self.before: int | None = None  # the stamp taken before ``last`` on its timeline
+        self.period_before: int | None = None  # the period before ``last`` came
+        self.period: int | None = None
         self.tolerance = self.first_step_ns
         self.held: list[tuple[int, Any]] = []
 
     def reset(self) -> None:
+        """Forget the timeline: the next sample starts one."""
         self.last = self.before = self.period_before = None
         self._set_period(None)
         self.held.clear()
 
-    def _set_period(self, period: Optional[int]) -> None:
+    def _set_period(self, period: int | None) -> None:
         self.period = period
         self.tolerance = (
             self.first_step_ns
@@ -115,12 +121,15 @@ class StampTimeline:
         )
 
     def _corroborated(self, stamp: int, clock_ns) -> bool:
-        """A clock is at the held stamp (within the tolerance, or the minimum one when the
-        stream's period is not known). ``clock_ns``: a time, a list of times (any one
+        """Tell whether a clock is at the held stamp.
+
+        Within the tolerance, or the minimum one when the stream's period is not known.
+        ``clock_ns``: a time, a list of times (any one
         near is enough), a callable giving either, or None. None stands for a clock that
         has no time yet (a peer stream that has had no sample): it corroborates nothing,
         in a list as alone, so a sample that comes before the one it is judged against
-        is held, never a crash."""
+        is held, never a crash.
+        """
         if callable(clock_ns):
             clock_ns = clock_ns()
         if clock_ns is None:
@@ -130,8 +139,22 @@ class StampTimeline:
         return any(t is not None and abs(stamp - t) <= near for t in times)
 
     def admit(self, stamp: int, payload: Any = None, clock_ns=None) -> Admission:
-        """Judge a sample. ``clock_ns``: the time to corroborate a jump with (a value or a
-        callable, asked only for a sample out of line), or None."""
+        """Judge a sample.
+
+        Parameters
+        ----------
+        stamp : int
+            The sample's stamp, ns.
+        payload : object
+            What the sample carries; given back in :attr:`Admission.released`.
+        clock_ns : int, list of int, callable or None
+            The time to corroborate a jump with (a value, or a callable asked only for a
+            sample out of line), or None.
+
+        Returns
+        -------
+        Admission
+        """
         last = self.last
         if last is None:
             self.last = stamp
@@ -164,7 +187,7 @@ class StampTimeline:
             return self._release(refused)
         return Admission(HELD, refused=refused)
 
-    def recheck(self, clock_ns: int) -> Optional[Admission]:
+    def recheck(self, clock_ns: int) -> Admission | None:
         """On a jump of the clock: the held jump, if the clock now corroborates it."""
         if (
             self.held
@@ -175,32 +198,42 @@ class StampTimeline:
         return None
 
     def _within_a_period_back(self, stamp: int) -> bool:
-        """Behind the newest by less than one period: two samples out of order, no restart
-        a clock can confirm (a restarted plant goes back further); only samples can."""
-        return self.period is not None and 0 < self.last - stamp < self.period
+        """Tell whether ``stamp`` is behind the newest by less than one period.
+
+        Two samples out of order, no restart a clock can confirm (a restarted plant goes
+        back further); only samples can.
+        """
+        last, period = self.last, self.period
+        return last is not None and period is not None and 0 < last - stamp < period
 
     def _lone_early(self, stamp: int) -> bool:
-        """``stamp``, behind the newest, is the stream's next sample and the newest is not:
-        it lies one period after the sample before the newest, which the newest does
-        not (the stream's grid decides, where its stamps keep one)."""
-        before, period = self.before, self.period_before
+        """Tell whether ``stamp``, behind the newest, is the stream's next sample.
+
+        It is, and the newest is not, when it lies one period after the sample before the
+        newest and the newest does not (the stream's grid decides, where its stamps keep
+        one).
+        """
+        before, period, last = self.before, self.period_before, self.last
         return (
             before is not None
             and period is not None
-            and before < stamp < self.last
+            and last is not None
+            and before < stamp < last
             and stamp - before == period
-            and self.last - before != period
+            and last - before != period
         )
 
     def _release(self, refused: int) -> Admission:
         released, self.held = self.held, []
-        back = released[0][0] < self.last
-        steps = [b[0] - a[0] for a, b in zip(released, released[1:])]
+        last = self.last
+        assert last is not None  # (a held sample came after a first, accepted one)
+        back = released[0][0] < last
+        steps = [b[0] - a[0] for a, b in itertools.pairwise(released)]
         if not back:
             # A jump ahead: taken as the period until the next step says otherwise (if the
             # stream's rate dropped, its steps are in line again; if it was a gap, the next
             # step shrinks the period back)
-            steps.append(released[0][0] - self.last)
+            steps.append(released[0][0] - last)
         self.before = released[-2][0] if len(released) > 1 else None
         self.period_before = None
         self.last = released[-1][0]
@@ -233,19 +266,22 @@ class WriterTracker:
         # (with several writers in the graph, only the very next number is the followed
         # writer's: another one may number near it)
         self.window, self.handover_s = int(window), float(handover_s)
-        self.seq: Optional[int] = None
+        self.seq: int | None = None
         self.last_s = 0.0
         self.lost = 0
         self.changes = 0  # times the stream took a new writer
         self.confirm = int(confirm)
         self.gap_s = 0.0  # the followed writer's usual gap (a moving average) [wall s]
-        self._candidate: Optional[tuple[int, int]] = None  # (its last number, samples seen)
+        self._candidate: tuple[int, int] | None = None  # (its last number, samples seen)
 
     def admit(
-        self, seq: Optional[int], now_s: float, writer_count: Callable[[], int] = lambda: 1
+        self, seq: int | None, now_s: float, writer_count: Callable[[], int] = lambda: 1
     ) -> bool:
-        """Whether a sample numbered ``seq`` (None: the middleware does not number them)
-        comes from the followed writer; ``writer_count()`` is only asked when it may not."""
+        """Tell whether a sample numbered ``seq`` comes from the followed writer.
+
+        ``seq`` None: the middleware does not number them. ``writer_count()`` is only asked
+        when it may not.
+        """
         if seq is None:
             return True
         if self.seq is not None:
@@ -265,7 +301,8 @@ class WriterTracker:
     def _succeeds(self, seq: int, now_s: float) -> bool:
         """Another writer's sample while the followed one is in the graph: whether it now
         takes over (the followed one silent long enough, and this the ``confirm``-th
-        consecutively numbered sample of the newcomer)."""
+        consecutively numbered sample of the newcomer).
+        """
         silent = now_s - self.last_s > max(self.handover_s, self.GAPS * self.gap_s)
         last = self._candidate
         run = last[1] + 1 if last is not None and seq == last[0] + 1 else 1
@@ -280,6 +317,7 @@ class Tally:
         self.counts: Counter = Counter()
 
     def add(self, reason: str, n: int = 1) -> None:
+        """Count ``n`` more for ``reason``."""
         if n:
             self.counts[reason] += n
 
@@ -287,7 +325,9 @@ class Tally:
         return self.counts[reason]
 
     def total(self) -> int:
+        """Return the count over every reason."""
         return sum(self.counts.values())
 
     def as_dict(self) -> dict[str, int]:
+        """Return the counts by reason, sorted by reason."""
         return dict(sorted(self.counts.items()))
