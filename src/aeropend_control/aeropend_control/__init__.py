@@ -1,4 +1,5 @@
 """aeropend_control: the two papers' controllers, ROS-free, and the ROS nodes around them.
+
 Two kinds of thing, each in its place:
 
 - **Control design, simulation and studies (ROS-free, this level).** Start here to read

@@ -14,6 +14,20 @@ from .analysis import Bag, open_bag
 
 
 def flatten(value, prefix: str = '') -> dict:
+    """Flatten a message into one column per leaf field.
+
+    Parameters
+    ----------
+    value
+        A deserialized message, a sequence or a scalar.
+    prefix
+        The column name of value itself ('' at the top).
+
+    Returns
+    -------
+    dict
+        Column name to value: nested names joined with ., array elements numbered.
+    """
     slots = getattr(value, '__slots__', None)
     if slots:
         out = {}

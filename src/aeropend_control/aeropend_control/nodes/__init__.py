@@ -1,5 +1,6 @@
-"""The ROS nodes of aeropend_control, each a thin wrapper of the ROS-free math one level up
-(one class per node, its own executable, ``ros2 run aeropend_control <name>``):
+"""The ROS nodes of aeropend_control, each a thin wrapper of the ROS-free math one level up.
+
+One class per node, its own executable, ``ros2 run aeropend_control <name>``:
 
 - :mod:`.controller_node`: what both controllers share (inputs, lockstep and realtime
   timing, bumpless transfer, anti-windup, watchdogs, diagnostics);

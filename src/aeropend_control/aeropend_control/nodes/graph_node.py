@@ -1,16 +1,16 @@
-"""graph: several aeropend nodes in one process and one executor, as a ROS 2 component
-container hosts components.
+r"""graph: several aeropend nodes in one process and one executor, as a component container.
 
-    ros2 run aeropend_control graph --ros-args -p use_sim_time:=true \\
+::
+
+    ros2 run aeropend_control graph --ros-args -p use_sim_time:=true \
         -p nodes:="[plant, motor, reference, hinf, recorder]" -p bag_dir:=my_bag
 
 Each hosted node is the same class as its own executable, with the same name, topics and
 parameters: a ``-p`` applies to every node that has that parameter (``rate_hz`` to the
 plant and the controllers, ``design`` to hinf), and a ``--params-file`` section named
-after a node (``/plant:``) to that node alone. On this 2-core machine five Python
-processes cannot all hold 1 kHz in realtime (each hop between processes costs a wakeup
-of another process); in one process the loop is a chain of calls in one executor, which
-is how a small machine keeps 1 kHz. The separate executables stay.
+after a node (``/plant:``) to that node alone. In one process the loop is a chain of
+calls in one executor, which is how a small machine keeps 1 kHz (see
+docs/notes/nodes.md); the separate executables stay.
 """
 
 from __future__ import annotations
@@ -30,9 +30,10 @@ DEFAULT_NODES = ['plant', 'motor', 'reference', 'hinf', 'recorder']
 
 
 class GraphNode(Node):
-    """The container itself: says which nodes it hosts (``nodes``, read-only). It reads no
-    time, so with ``use_sim_time`` it keeps no /clock subscription of its own (rclpy's
-    TimeSource would take every tick once more, in the loop's only thread).
+    """The container itself: says which nodes it hosts (``nodes``, read-only).
+
+    It reads no time, so with ``use_sim_time`` it keeps no /clock subscription of its own
+    (rclpy's TimeSource would take every tick once more, in the loop's only thread).
     """
 
     def __init__(self, **kwargs):
@@ -54,8 +55,9 @@ class GraphNode(Node):
 
 
 def make_nodes():
-    """The container, then each hosted node (yielded one by one, so that a node that
-    cannot start leaves the ones before it to be destroyed).
+    """Yield the container, then each hosted node.
+
+    One by one, so that a node that cannot start leaves the ones before it to be destroyed.
     """
     container = GraphNode()
     yield container
@@ -66,6 +68,7 @@ def make_nodes():
 
 
 def main(args=None):
+    """Run the container and its hosted nodes until shutdown."""
     return run_nodes(make_nodes, args, name='graph')
 
 

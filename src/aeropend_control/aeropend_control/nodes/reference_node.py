@@ -32,6 +32,8 @@ from ..reference import ReferenceError, make_profile
 
 
 class ReferenceNode(ValidatedParameters, Node):
+    """The reference node: one reference sample per /clock tick, stamped with the tick."""
+
     def __init__(self, **kwargs):
         super().__init__('reference', **kwargs)
         self.declare_validated(
@@ -85,6 +87,7 @@ class ReferenceNode(ValidatedParameters, Node):
         )
 
     def validate(self, values):
+        """Refuse a profile that ``make_profile`` refuses, with its reason."""
         try:
             self._profile(values)
         except ReferenceError as exc:
@@ -92,6 +95,7 @@ class ReferenceNode(ValidatedParameters, Node):
         return None
 
     def on_change(self, changed):
+        """Rebuild the profile from the accepted parameters and log it."""
         self.profile = self._profile(self.parameter_values())
         self.get_logger().info(f'new reference profile: {self.profile.describe()}')
 
@@ -107,6 +111,7 @@ class ReferenceNode(ValidatedParameters, Node):
 
 
 def main(args=None):
+    """Run the reference node until shutdown."""
     return node_main(ReferenceNode, args)
 
 

@@ -13,16 +13,11 @@ reason in one line (the parameter's refusal, which ``ros2 param set`` prints) an
 changes. Not ready: no command within ``ready_timeout`` of sim time before the newest
 sample (e.g. a switched node whose LMI design failed); or its output is implausible: its
 newest command was refused (not finite, beyond ten times what the motors give) or is
-beyond what the motors give at all (``motor.most_torque``: issue 26 saw a standby wound
-up to 369.9 N m accepted, then every command of it refused and the rod spin down); or,
-with ``bumpless`` on and the active controller not silent for ``ready_timeout`` (a swap
-away from a dead one is what brings the motors back), it is not tracking: its newest
-command differs from the forwarded one by more than ``bump_tolerance`` of what the
-motors give. (Why 5 %: held for the
-0.1 s a loop needs to act, such a bump moves the rod about a degree, 0.11 N m on
-breganon2021 (J = 0.028 kg m^2), 0.015 N m on yamanaka2024; a tracking standby differs
-by far less (0.00085 N m in the breganon-swap scenario, a millinewton metre or so at the
-top in realtime) and a naive one by far more (21 % and 27 % in the naive scenarios).)
+beyond what the motors give at all (``motor.most_torque``); or, with ``bumpless`` on and
+the active controller not silent for ``ready_timeout`` (a swap away from a dead one is
+what brings the motors back), it is not tracking: its newest command differs from the
+forwarded one by more than ``bump_tolerance`` (5 %) of what the motors give. Why these
+checks and that tolerance: docs/notes/nodes.md.
 
 Each controller's commands are admitted from one writer, for joint ``pivot``, finite and
 within ten times what the motors give, and in line with that controller's timeline. A
@@ -54,6 +49,8 @@ from aeropend_plant.nodes.rig_params import declare_rig
 
 
 class SelectorNode(ValidatedParameters, Node):
+    """The selector node: forwards the active controller's torque command to the motor."""
+
     def __init__(self, **kwargs):
         super().__init__('selector', **kwargs)
         self.rig = declare_rig(self)
@@ -109,7 +106,9 @@ class SelectorNode(ValidatedParameters, Node):
         self.most_torque = most_torque(self.rig)
         self.names = list(p['controllers'])
         self.schedule = [
-            (seconds_to_ns(t), c) for t, c in zip(p['switch_times'], p['switch_to']) if c
+            (seconds_to_ns(t), c)
+            for t, c in zip(p['switch_times'], p['switch_to'], strict=True)
+            if c
         ]
         self.active = p['active_controller']
         self.latest: dict[str, tuple[int, float]] = {}
@@ -144,6 +143,7 @@ class SelectorNode(ValidatedParameters, Node):
         self._announce()
 
     def validate(self, values):
+        """Refuse a bad controller list or schedule, or a swap to one not ready, with why."""
         names = values['controllers']
         if len(set(names)) != len(names) or not names:
             return f"'controllers' must be distinct names, got {names}"
@@ -163,6 +163,7 @@ class SelectorNode(ValidatedParameters, Node):
         return None
 
     def on_change(self, changed):
+        """Swap to a newly accepted ``active_controller``."""
         if 'active_controller' in changed and changed['active_controller'] != self.active:
             self._switch(changed['active_controller'], 'parameter')
 
@@ -212,8 +213,9 @@ class SelectorNode(ValidatedParameters, Node):
         return None
 
     def _forwarded_at(self, ns: int) -> tuple[int, float]:
-        """The forwarded command at the newest stamp at or before ``ns`` (the oldest kept
-        if none is): what drove the plant when that command was computed.
+        """Return the forwarded command at the newest stamp at or before ``ns``.
+
+        The oldest kept if none is: what drove the plant when that command was computed.
         """
         for stamp, tau in reversed(self.recent):
             if stamp <= ns:
@@ -276,6 +278,7 @@ class SelectorNode(ValidatedParameters, Node):
 
 
 def main(args=None):
+    """Run the selector node until shutdown."""
     return node_main(SelectorNode, args)
 
 

@@ -13,8 +13,7 @@ Anti-windup (``anti_windup``, on by default, as hinf's; see ``controller_node``)
 the applied torque falls short of the command, ξ is not integrated further into the
 limit (conditional integration, ``switched.SwitchedController``); and the output stays
 within ± what the motors give at all (``motor.most_torque``), with ξ conditioned the same
-way at that bound. Neither acts on the paper's profile (its commands stay within
--0.0015..0.277 N m, the motor's clamp is [0, 0.3]).
+way at that bound. Neither acts on the paper's profile (docs/notes/nodes.md).
 """
 
 from __future__ import annotations
@@ -33,6 +32,8 @@ from .controller_node import ControllerNode
 
 
 class SwitchedNode(ControllerNode):
+    """The switched controller node: Yamanaka 2024's design and switching law (eq. 14)."""
+
     ANTI_WINDUP = True  # (compute passes self.limited on)
 
     def __init__(self, **kwargs):
@@ -166,14 +167,17 @@ class SwitchedNode(ControllerNode):
         )
 
     def on_change(self, changed):
+        """Apply accepted changes; a new ``hysteresis`` goes to the running controller."""
         super().on_change(changed)
         if 'hysteresis' in changed and self.controller is not None:
             self.controller.hysteresis = float(changed['hysteresis'])
 
     def track(self, tau_applied: float) -> None:
+        """Make the last output equal ``tau_applied`` (bumpless transfer, anti-windup)."""
         self.controller.track(tau_applied)
 
     def compute(self, t_ns: int, theta: float, r: float) -> float:
+        """Return the torque command at a sample and publish the switching index σ."""
         u, sigma = self.controller.step(theta, None, r, self.limited)
         self._index.data = sigma
         self.index_pub.publish(self._index)
@@ -181,6 +185,7 @@ class SwitchedNode(ControllerNode):
 
 
 def main(args=None):
+    """Run the switched controller node until shutdown."""
     return node_main(SwitchedNode, args)
 
 

@@ -1,6 +1,8 @@
-"""Rig parameters on a ROS node: ``rig.name`` picks a shipped rig whose values are the
-defaults of ``rig.<key>``; a ``--params-file`` (for instance a shipped rig file, or a copy
-with measured values) overrides any of them. Read-only: physics does not change mid-run.
+"""Rig parameters on a ROS node, read-only (physics does not change mid-run).
+
+``rig.name`` picks a shipped rig whose values are the defaults of ``rig.<key>``; a
+``--params-file`` (for instance a shipped rig file, or a copy with measured values)
+overrides any of them.
 """
 
 from __future__ import annotations
