@@ -73,6 +73,8 @@ SMALL_MACHINE_RATE_HZ = 250.0
 
 
 class PlantNode(ValidatedParameters, Node):
+    """The plant node: the rig's nonlinear model, stepped in realtime or lockstep."""
+
     exit_when_finished = True
 
     def __init__(self, **kwargs):
@@ -251,12 +253,13 @@ class PlantNode(ValidatedParameters, Node):
         self.held.timeout_ns = int(round(p['torque_timeout'] * NS_PER_S))
 
     def on_change(self, changed):
+        """Apply accepted changes (``substeps`` to the integrator at once)."""
         if 'substeps' in changed:
             self.pendulum.substeps = changed['substeps']
         self._read_parameters(self.parameter_values())
 
     def _loop_values(self) -> dict:
-        """What ``LoopHeadroom.between`` reads (of diagnostics' values)."""
+        """Return what ``LoopHeadroom.between`` reads (of diagnostics' values)."""
         loop = (
             {} if self.loop is None else {f'loop {k}': v for k, v in self.loop.snapshot().items()}
         )
@@ -301,8 +304,9 @@ class PlantNode(ValidatedParameters, Node):
         return self.wall.now().nanoseconds
 
     def _judge_rate(self) -> None:
-        """Realtime, every second of wall time: whether the machine kept the loop's rate
-        over the last ``KEEP_UP_WINDOW_S``, by the median answer: the loop late for
+        """Judge whether the machine kept the loop's rate (realtime, every second of wall time).
+
+        Over the last ``KEEP_UP_WINDOW_S``, by the median answer: the loop late for
         seconds, not one moment of it (a process starting beside it: stalls are said on
         their own, as they come); said once, plainly, when it did not.
         """
@@ -330,8 +334,10 @@ class PlantNode(ValidatedParameters, Node):
             )
 
     def _advice(self) -> str:
-        """What to try, from what the plant can know: the nodes it sees in the graph,
-        and those sharing its own process (its executor).
+        """Return what to try when the machine does not keep up.
+
+        From what the plant can know: the nodes it sees in the graph, and those sharing its
+        own process (its executor).
         """
         nodes = len([n for n in self.get_node_names() if not n.startswith('_')])
         here = len(self.executor.get_nodes()) if self.executor is not None else 1
@@ -354,6 +360,7 @@ class PlantNode(ValidatedParameters, Node):
 
     @property
     def t_ns(self) -> int:
+        """The sim time of the current sample [ns]."""
         return self.k * self.dt_ns
 
     @property
@@ -432,8 +439,9 @@ class PlantNode(ValidatedParameters, Node):
         self._advance(tau)
 
     def _follow_torque(self) -> None:
-        """Realtime: a held torque older than ``torque_timeout`` is dropped to zero, and the
-        state says whether applied torque comes (``pacing.HeldTorque.follow``).
+        """Drop a held torque older than ``torque_timeout`` to zero (realtime).
+
+        The state then says whether applied torque comes (``pacing.HeldTorque.follow``).
         """
         change = self.held.follow(self.t_ns, self.state.state)
         if change is not None:
@@ -460,11 +468,12 @@ class PlantNode(ValidatedParameters, Node):
                 return
 
     def _readers_matched(self) -> bool:
-        """Whether every compatible subscriber the graph shows on encoder and /clock has
-        matched our writers: a sample published before a reader matched is lost for it
-        (volatile), and in lockstep a lost step-0 sample would stall the loop. Waits at
-        most ``MATCH_WAIT_S`` (a reader the graph shows may never match), then starts
-        anyway with a warning naming what did not match.
+        """Tell whether every compatible subscriber on encoder and /clock has matched.
+
+        Every one the graph shows: a sample published before a reader matched is lost
+        for it (volatile), and in lockstep a lost step-0 sample would stall the loop.
+        Waits at most ``MATCH_WAIT_S`` (a reader the graph shows may never match), then
+        starts anyway with a warning naming what did not match.
         """
         unmatched = []
         for pub, type_name in (
@@ -523,8 +532,10 @@ class PlantNode(ValidatedParameters, Node):
             self._advance(0.0)
 
     def finish(self, executor) -> None:
-        """Before exiting: say how the realtime loop went, and let the readers acknowledge
-        the last samples (a reliable writer destroyed at once may take them with it).
+        """Say how the realtime loop went, and let the readers acknowledge the last samples.
+
+        Called before exiting (a reliable writer destroyed at once may take the last
+        samples with it).
         """
         self.finished = True  # no more steps while the others drain
         if self.loop is not None and self.loop.published:
@@ -540,6 +551,7 @@ class PlantNode(ValidatedParameters, Node):
 
 
 def main(args=None):
+    """Run the plant node until shutdown (or its ``duration``)."""
     return node_main(PlantNode, args)
 
 

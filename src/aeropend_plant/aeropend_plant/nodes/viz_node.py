@@ -1,5 +1,6 @@
-"""viz: draws the rig as ``visualization_msgs/MarkerArray`` on ``markers``, for Foxglove's
-3-D panel and RViz (fixed frame ``world``).
+"""viz: draws the rig as a ``visualization_msgs/MarkerArray`` on ``markers``.
+
+For Foxglove's 3-D panel and RViz (fixed frame ``world``).
 
 The parts come from ``drawing.RigDrawing``: stand, pivot, the rod at the encoder angle,
 the rig's own parts (two propellers for breganon2021; propeller and counterweight for
@@ -69,6 +70,8 @@ VOLTAGE_JOINTS = ('left_motor', 'right_motor')
 
 
 class VizNode(ValidatedParameters, Node):
+    """The viz node: one marker array of the rig per period of sim time."""
+
     def __init__(self, **kwargs):
         super().__init__('viz', **kwargs)
         self.rig = declare_rig(self)
@@ -153,6 +156,7 @@ class VizNode(ValidatedParameters, Node):
         self.arrow_per_newton_metre = p['arrow_per_newton_metre']
 
     def on_change(self, changed):
+        """Apply accepted changes; the next sample is drawn in the new period and frame."""
         self._configure(self.parameter_values())
         self.slot = None  # (a slot of the old period: the next sample is drawn)
         for m in self.array.markers:
@@ -221,14 +225,18 @@ class VizNode(ValidatedParameters, Node):
         return values
 
     def draw(self, ns: int, theta: float) -> MarkerArray:
-        """The array for the encoder sample (``ns``, ``theta``)."""
+        """Return the array for the encoder sample (``ns``, ``theta``)."""
         r = self.reference
         label = f't = {ns / NS_PER_S:.2f} s   θ = {theta:.3f} rad' + (
             f'   r = {r:.3f} rad' if r is not None else ''
         )
         sec, nanosec = divmod(ns, NS_PER_S)
+        # strict: the markers were built from parts(), whose list has the same length for
+        # every angle, reference, thrusts and label (RigDrawing.parts)
         for m, part in zip(
-            self.array.markers, self.drawing.parts(theta, r, self._thrusts(), label)
+            self.array.markers,
+            self.drawing.parts(theta, r, self._thrusts(), label),
+            strict=True,
         ):
             m.header.stamp.sec, m.header.stamp.nanosec = sec, nanosec
             pose = m.pose
@@ -244,6 +252,7 @@ class VizNode(ValidatedParameters, Node):
 
 
 def main(args=None):
+    """Run the viz node until shutdown."""
     return node_main(VizNode, args)
 
 
