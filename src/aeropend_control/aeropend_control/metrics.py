@@ -162,8 +162,10 @@ def _validate_common(t, y, u, volts, yname='y'):
 
 
 def _window(t, arrays, t_a, t_b):
-    """Samples of t (and of each array, 1-D or 2-D along axis 0) in [t_a, t_b], adding
-    linearly interpolated end points when t_a or t_b falls between samples.
+    """Return the samples of t (and of each array, along axis 0) in [t_a, t_b].
+
+    The arrays are 1-D or 2-D. Linearly interpolated end points are added when t_a or t_b
+    falls between samples.
     """
     inside = (t >= t_a) & (t <= t_b)
     tw = t[inside]
@@ -178,13 +180,13 @@ def _window(t, arrays, t_a, t_b):
         tw = np.concatenate([[t_a], tw])
         out = [
             np.concatenate([interp(a, t_a), w]) if a is not None else None
-            for a, w in zip(arrays, out)
+            for a, w in zip(arrays, out, strict=True)
         ]
     if tw[-1] < t_b:
         tw = np.concatenate([tw, [t_b]])
         out = [
             np.concatenate([w, interp(a, t_b)]) if a is not None else None
-            for a, w in zip(arrays, out)
+            for a, w in zip(arrays, out, strict=True)
         ]
     return tw, out
 
@@ -357,7 +359,8 @@ def profile_metrics(
     else:
         ends = bounds[1:]
     out = []
-    for n, (i, j) in enumerate(zip(starts, ends)):
+    # starts and ends have one entry per step either way (len(changes) + include_initial)
+    for n, (i, j) in enumerate(zip(starts, ends, strict=True)):
         if j - i < 2:
             raise ValueError(
                 f'r is not piecewise constant enough: the step at t={t[i]} '
