@@ -1,5 +1,7 @@
-"""The by-hand graph: the installed executables as separate processes, started the way the
-README's ``ros2 run`` lines start them, in any order, killed and restarted at will.
+"""The by-hand graph: the installed executables as separate processes, as a user runs them.
+
+Started the way the README's ``ros2 run`` lines start them, in any order, killed and
+restarted at will.
 
 Tests and ``aeropend bench`` use it to walk the path a user walks: realtime, separate
 processes, no launch file, no supervisor pairing anything by stamp. Each process gets the
@@ -38,6 +40,8 @@ README_ORDER = ('plant', 'motor', 'reference', 'hinf', 'recorder')
 
 @dataclass
 class Process:
+    """A started executable: its name, command line, log file and process."""
+
     name: str
     command: list[str]
     log: Path
@@ -79,6 +83,7 @@ class ByHandGraph:
         self.exits: list[tuple[str, int, float]] = []  # (name, code, seconds to stop)
 
     def command(self, name: str) -> list[str]:
+        """Return the command line that starts node ``name`` (installed, or ``programs``)."""
         args = ['--ros-args', '-p', 'use_sim_time:=true']
         for key, value in self.params.get(name, {}).items():
             args += ['-p', f'{key}:={_ros_value(value)}']
@@ -86,6 +91,7 @@ class ByHandGraph:
         return list(program) + args
 
     def start(self, *names: str) -> None:
+        """Start each node, its output to a new ``<log_dir>/<name>[.<n>].log``."""
         for name in names:
             n = self.starts.get(name, 0)
             self.starts[name] = n + 1
@@ -102,22 +108,29 @@ class ByHandGraph:
             self.procs[name] = Process(name, command, log, popen)
 
     def kill(self, name: str) -> None:
-        """SIGKILL: no clean-up at all, as a crash."""
+        """Send SIGKILL: no clean-up at all, as a crash."""
         p = self.procs.pop(name)
         p.popen.kill()
         p.popen.wait()
 
     def alive(self, name: str) -> bool:
+        """Tell whether node ``name`` was started and has not exited."""
         return name in self.procs and self.procs[name].popen.poll() is None
 
     def dead(self) -> list[tuple[str, int]]:
+        """Return the started nodes that have exited, with their exit codes."""
         return [
             (n, p.popen.returncode) for n, p in self.procs.items() if p.popen.poll() is not None
         ]
 
     def interrupt(self, names=None, timeout: float = 10.0) -> list[tuple[str, int, float]]:
-        """SIGINT (Ctrl-C) to each, all at once, as closing every shell's process; returns
-        (name, exit code, seconds it took), a code of None if it had to be killed.
+        """Send SIGINT (Ctrl-C) to each, all at once, as closing every shell's process.
+
+        Returns
+        -------
+        list of tuple
+            (name, exit code, seconds it took) per node; a code of None if it had to be
+            killed after ``timeout`` seconds.
         """
         names = list(self.procs) if names is None else list(names)
         t0 = time.monotonic()
@@ -144,10 +157,11 @@ class ByHandGraph:
         return out
 
     def logs(self) -> dict[str, str]:
-        """Every log written so far, by file stem (``hinf``, ``hinf.1`` after a restart)."""
+        """Return every log written so far, by file stem (``hinf``, ``hinf.1`` after a restart)."""
         return {f.stem: f.read_text(errors='replace') for f in sorted(self.log_dir.glob('*.log'))}
 
     def close(self) -> None:
+        """Kill what still runs and remove the Fast DDS segments the dead left."""
         for p in self.procs.values():
             if p.popen.poll() is None:
                 p.popen.kill()
@@ -173,9 +187,9 @@ MAX_STALL_MS = 500
 #: 50 ms, then 10 ms around the worst), in the ROS-free loop at 250 Hz (the controller
 #: stalled, the motor holding its last command for its 50 ms watchdog, then off):
 #: 0.096, 0.288 and 0.923 rad, all in the swing-up, 0.65-0.7 s after the step
-#: (tests/test_headroom.py recomputes them), with a margin for the moments in between. Held up less than the watchdog, the loop only
-#: sees a delay: 60 ms leaves it within 0.03 rad wherever it falls. A miss beyond these
-#: is the loop's, whatever the machine did.
+#: (tests/test_headroom.py recomputes them), with a margin for the moments in between.
+#: Held up less than the watchdog, the loop only sees a delay: 60 ms leaves it within
+#: 0.03 rad wherever it falls. A miss beyond these is the loop's, whatever the machine did.
 STALL_MISS_RAD = {50: 0.12, 100: 0.35, 200: 1.0}
 
 
@@ -188,8 +202,9 @@ MAX_RUN_QUEUE_PER_CORE = 2.0
 
 
 def run_queue_per_core() -> float:
-    """The machine's 1-minute load average per core: its headroom where the graph's own
-    figures are not there yet (the graph still starting).
+    """Return the machine's 1-minute load average per core.
+
+    Its headroom where the graph's own figures are not there yet (the graph still starting).
     """
     return os.getloadavg()[0] / (os.cpu_count() or 1)
 
@@ -222,12 +237,14 @@ class RunHeadroom:
 
     @property
     def sim_per_wall(self) -> float:
+        """Sim time over wall time in the stretch (NaN for an empty stretch)."""
         return self.loop.sim_s / self.wall_s if self.wall_s > 0 else math.nan
 
     def shortfall(self) -> list[str]:
-        """Why the machine did not hold the rate over this stretch: the loop's own reasons,
-        then sim time and late drops beyond this module's bounds; empty where it held
-        (then a check's verdict stands).
+        """Return why the machine did not hold the rate over this stretch.
+
+        The loop's own reasons, then sim time and late drops beyond this module's bounds;
+        empty where it held (then a check's verdict stands).
         """
         out = self.loop.shortfall()
         if self.sim_per_wall < MIN_SIM_PER_WALL:
@@ -245,8 +262,10 @@ class RunHeadroom:
         return out
 
     def miss_reason(self, error: float, band: float) -> str | None:
-        """Where the rod missed its target by ``error`` [rad] (more than ``band``): why
-        the machine may have done it (a node held up longer than the motor's watchdog in
+        """Return why the machine may have made the rod miss its target, or None.
+
+        Where the rod missed its target by ``error`` [rad] (more than ``band``): why the
+        machine may have done it (a node held up longer than the motor's watchdog in
         the stretch, and a stall that long can leave the rod that far off:
         ``STALL_MISS_RAD``), for ``pytest.skip``; None where the miss is the loop's.
         """
@@ -262,7 +281,7 @@ class RunHeadroom:
         )
 
     def describe(self) -> str:
-        """Every figure, in one line."""
+        """Return every figure, in one line."""
         held = (
             f'held up over {self.stalled_ms} ms ({self.held_up} samples taken over 50 ms late)'
             if self.stalled_ms
@@ -276,8 +295,9 @@ class RunHeadroom:
         )
 
     def skip_reason(self) -> str | None:
-        """None where the machine held the rate; else why not, with the figures: what a
-        test passes to ``pytest.skip``, so that the report shows it.
+        """Return why the machine did not hold the rate, with the figures; None if it did.
+
+        What a test passes to ``pytest.skip``, so that the report shows it.
         """
         reasons = self.shortfall()
         if not reasons:
@@ -326,19 +346,27 @@ class HeadroomMonitor:
             )
 
     def mark(self) -> float:
-        """The wall time (monotonic) a stretch begins or ends at."""
+        """Return the wall time (monotonic) a stretch begins or ends at."""
         return self.clock()
 
     def plant(self) -> str | None:
-        """The name of the node that reports the loop (the plant), once it has."""
+        """Return the name of the node that reports the loop (the plant), once it has."""
         for name, reports in self.reports.items():
             if any('loop published' in values for _, values in reports):
                 return name
         return None
 
     def between(self, start: float, end: float) -> RunHeadroom:
-        """The stretch from the newest report at or before ``start`` (from the run's
-        start if none) to the newest at or before ``end``.
+        """Return the stretch between two marks, as the nodes measured it.
+
+        From the newest report at or before ``start`` (from the run's start if none) to the
+        newest at or before ``end``.
+
+        Raises
+        ------
+        RuntimeError
+            If no plant has reported its loop on ``/diagnostics``, or it reported
+            nothing before the stretch ended.
         """
         plant = self.plant()
         if plant is None:
@@ -374,8 +402,9 @@ class HeadroomMonitor:
         )
 
     def _increase(self, keys, start: float, end: float, most: bool = False) -> int:
-        """How much the counters named by ``keys`` grew from ``start`` to ``end``, over
-        every node (``most``: in the node where they grew most); a node restarted in
+        """Return how much the counters named by ``keys`` grew from ``start`` to ``end``.
+
+        Over every node (``most``: in the node where they grew most); a node restarted in
         between (its running counts went back) counts from zero again. (A reason's
         counter appears once it is not zero.)
         """
@@ -412,8 +441,9 @@ def _restarted(previous: dict, values: dict) -> bool:
 
 
 def remove_orphaned_shm(folder: str = '/dev/shm') -> int:
-    """Remove the shared-memory segments of Fast DDS participants that died without
-    cleaning up (a SIGKILLed node leaves them), as ``fastdds shm clean`` does: a segment
+    """Remove the shared-memory segments of Fast DDS participants that died uncleanly.
+
+    A SIGKILLed node leaves them; as ``fastdds shm clean`` does, a segment
     ``fastrtps_<id>`` is orphaned when no process holds the lock on its ``_el`` file.
     Returns how many were removed. (Its ports, ``fastrtps_port<N>``, Fast DDS itself
     takes over when it finds them dead.)
@@ -448,7 +478,7 @@ def remove_orphaned_shm(folder: str = '/dev/shm') -> int:
 
 
 def _ros_value(value) -> str:
-    """A parameter value as ``-p`` takes it (YAML)."""
+    """Return a parameter value as ``-p`` takes it (YAML)."""
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, (list, tuple)):
