@@ -1,5 +1,6 @@
-"""A Foxglove layout for a scenario's graph, built with the SDK's own layout model
-(``foxglove.layouts``): the 3-D panel of the rig (``markers``, frame ``world``, seen along
+"""A Foxglove layout for a scenario's graph, built with the SDK's own layout model.
+
+With ``foxglove.layouts``: the 3-D panel of the rig (``markers``, frame ``world``, seen along
 the pivot axis), a Parameters panel and a Publish panel for the reference (live, through
 the bridge), beside plots of θ with r, the torque commanded and applied, the motor
 voltages, and σ where the switched controller runs. Topic names are the graph's, so a
@@ -58,7 +59,21 @@ def _plot(title: str, series: list[tuple[str, str]]) -> fl.PlotPanel:
 
 
 def scenario_layout(namespace: str, *, voltages: bool = True, switched: bool = False) -> fl.Layout:
-    """The layout for a graph in ``namespace`` (e.g. ``/breganon_pi_step``)."""
+    """Build the layout for a graph in ``namespace`` (e.g. ``/breganon_pi_step``).
+
+    Parameters
+    ----------
+    namespace : str
+        The graph's namespace; every topic of the layout is under it.
+    voltages : bool
+        Plot the motor voltages (a rig with a voltage model).
+    switched : bool
+        Plot σ, the switched controller's index.
+
+    Returns
+    -------
+    foxglove.layouts.Layout
+    """
     ns = namespace.rstrip('/')
     plots = [
         _plot(
@@ -157,7 +172,7 @@ def scenario_layout(namespace: str, *, voltages: bool = True, switched: bool = F
 
 
 def layout_json(scenario) -> str:
-    """The layout of a scenario's graph, as the JSON file the apps import."""
+    """Return the layout of a scenario's graph, as the JSON file the apps import."""
     layout = scenario_layout(
         scenario.namespace,
         voltages=scenario.rig_has_voltages(),

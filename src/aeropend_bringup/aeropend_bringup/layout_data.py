@@ -1,5 +1,7 @@
-"""The layout-data format the Foxglove app and Lichtblick import (*Layouts* → *Import from
-file*) and export, made from a layout built with foxglove-sdk's layout model (ROS-free).
+"""The layout data the Foxglove app and Lichtblick import, from foxglove-sdk's layout model.
+
+The format the apps import (*Layouts* → *Import from file*) and export, made from a
+layout built with foxglove-sdk's layout model (ROS-free).
 
 The SDK writes a layout as a nested ``{version, content}`` tree of splits and panels (what
 its notebook and remote-layout APIs take). The apps' import takes the exported *layout
@@ -47,8 +49,9 @@ def _key(title: str | None, taken: set[str], panel_type: str) -> str:
 
 
 def _mosaic(node: dict, configs: dict[str, dict]) -> str | dict:
-    """The mosaic tree of one SDK node (panel or split), its panels' configs in
-    ``configs``.
+    """Return the mosaic tree of one SDK node (panel or split).
+
+    Its panels' configs go into ``configs``.
     """
     if node['type'] == 'panel':
         key = _key(node.get('title'), set(configs), node['panelType'])
@@ -79,7 +82,7 @@ def _mosaic(node: dict, configs: dict[str, dict]) -> str | dict:
 
 
 def layout_data(layout) -> dict[str, Any]:
-    """The exported layout data of a ``foxglove.layouts.Layout``."""
+    """Return the exported layout data of a ``foxglove.layouts.Layout``."""
     tree = _drop_none(json.loads(layout.to_json()))
     configs: dict[str, dict] = {}
     mosaic = _mosaic(tree['content'], configs)
