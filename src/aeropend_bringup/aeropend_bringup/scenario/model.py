@@ -1,5 +1,6 @@
-"""The scenario model: what a scenario file says, loaded and checked, and the parameter file
-its graph's executables start with.
+"""The scenario model: what a scenario file says, loaded and checked.
+
+And the parameter file its graph's executables start with.
 
 A scenario names the graph to run (plant, motor, reference, one controller or several
 behind a selector, viz), each node's parameters, the run's duration and what to measure.
@@ -102,13 +103,14 @@ class Scenario:
 
     @property
     def clock_topic(self) -> str:
-        """The run's /clock, remapped into its namespace: two runs on one domain must not
-        share a clock.
+        """The run's /clock, remapped into its namespace.
+
+        Two runs on one domain must not share a clock.
         """
         return f'{self.namespace}/clock'
 
     def remaps(self) -> list[str]:
-        """The ``--ros-args`` remapping rules every node of the run gets."""
+        """Return the ``--ros-args`` remapping rules every node of the run gets."""
         return ['-r', f'/clock:={self.clock_topic}']
 
     def parameters(self, node: str, mode: str, bag_dir: Path | None = None) -> dict[str, Any]:
@@ -158,8 +160,9 @@ class Scenario:
         return params
 
     def mismatch(self) -> str:
-        """What the rig does that the controllers do not know of, in one line ('none'):
-        plant rig values other than the controllers', a torque disturbance, encoder
+        """Say what the rig does that the controllers do not know of, in one line ('none').
+
+        Plant rig values other than the controllers', a torque disturbance, encoder
         quantization and noise, motor gain errors.
         """
         plant, motor = self.nodes.get('plant', {}), self.nodes.get('motor', {})
@@ -209,7 +212,7 @@ class Scenario:
 
 
 def scenario_files() -> dict[str, Traversable]:
-    """The scenario files this package installs.
+    """Return the scenario files this package installs.
 
     Returns
     -------
@@ -221,12 +224,12 @@ def scenario_files() -> dict[str, Traversable]:
 
 
 def scenario_names() -> list[str]:
-    """The names of the installed scenarios, sorted."""
+    """Return the names of the installed scenarios, sorted."""
     return sorted(scenario_files())
 
 
 def load_scenario(name_or_path: str) -> Scenario:
-    """A scenario, checked, by its name or from a YAML file.
+    """Load a scenario, checked, by its name or from a YAML file.
 
     Parameters
     ----------
@@ -299,7 +302,7 @@ def load_scenario(name_or_path: str) -> Scenario:
 
 
 def with_controller(scenario: Scenario, choice: str) -> Scenario:
-    """The scenario run by another controller.
+    """Return the scenario run by another controller.
 
     The plant, motor and reference stay, so a comparison needs no extra files. On a rig
     without an operating point of its own (breganon2021) the switched design is

@@ -1,6 +1,7 @@
-"""A scenario's graph as separate processes: the installed executables found as ``ros2 run``
-finds them, started with the run's parameter file, watched, and stopped with SIGINT (so
-that the recorder finalizes its bag).
+"""A scenario's graph as separate processes: found, started, watched and stopped.
+
+The installed executables are found as ``ros2 run`` finds them, started with the run's
+parameter file, watched, and stopped with SIGINT (so that the recorder finalizes its bag).
 
 Each process writes its output to ``<out_dir>/logs/<name>.log``; a node that exits early
 is reported with the tail of that log.
@@ -21,7 +22,7 @@ from .model import Scenario, ScenarioError, write_params_file
 
 
 def executable(package: str, name: str) -> Path:
-    """An installed executable: ``<prefix>/lib/<package>/<name>`` as ``ros2 run`` finds it.
+    """Find an installed executable, ``<prefix>/lib/<package>/<name>``, as ``ros2 run`` does.
 
     Parameters
     ----------
@@ -119,7 +120,7 @@ def _command(scenario: Scenario, name: str, params_file: Path) -> list[str]:
 
 
 def remote_commands(scenario: Scenario, out_dir: Path, remote: tuple[str, ...]) -> list[str]:
-    """The command lines that start the ``remote`` nodes of a run in ``out_dir``.
+    """Return the command lines that start the ``remote`` nodes of a run in ``out_dir``.
 
     Parameters
     ----------
@@ -139,7 +140,7 @@ def remote_commands(scenario: Scenario, out_dir: Path, remote: tuple[str, ...]) 
 
 
 def log_tail(out_dir: Path, name: str, lines: int = 5) -> str:
-    """The last ``lines`` lines of a node's log, joined by ``|`` ('' if there is none)."""
+    """Return the last ``lines`` lines of a node's log, joined by ``|`` ('' if none)."""
     try:
         return ' | '.join((out_dir / 'logs' / f'{name}.log').read_text().splitlines()[-lines:])
     except OSError:
@@ -147,7 +148,7 @@ def log_tail(out_dir: Path, name: str, lines: int = 5) -> str:
 
 
 def exited(procs: dict[str, subprocess.Popen], out_dir: Path, plant_done: bool) -> str | None:
-    """What is wrong if a node of the graph has exited, or None.
+    """Say what is wrong if a node of the graph has exited, or return None.
 
     Parameters
     ----------
@@ -170,7 +171,10 @@ def exited(procs: dict[str, subprocess.Popen], out_dir: Path, plant_done: bool) 
     ]
     if not dead:
         return None
-    return f'node {dead[0]} exited with code {procs[dead[0]].returncode}: {log_tail(out_dir, dead[0])}'
+    return (
+        f'node {dead[0]} exited with code {procs[dead[0]].returncode}: '
+        f'{log_tail(out_dir, dead[0])}'
+    )
 
 
 def stop_processes(procs: dict[str, subprocess.Popen], out_dir: Path) -> None:

@@ -1,5 +1,6 @@
-"""The scenario runner: :func:`run` brings a scenario's graph up (separate processes or one
-process), supervises it to its duration, and returns the recorded bag.
+"""The scenario runner: :func:`run` brings a scenario's graph up and returns its bag.
+
+The graph runs as separate processes or in one process, supervised to its duration.
 
 It ties the other three modules together: :mod:`.model` says what runs, :mod:`.processes`
 starts and stops the executables, :mod:`.supervisor` decides when the loop starts and
@@ -69,7 +70,7 @@ class Live:
 def make_nodes_in_process(
     scenario: Scenario, mode: str, bag_dir: Path, context: Context
 ) -> list[Node]:
-    """The graph's nodes, recorder included, built in this process.
+    """Build the graph's nodes, recorder included, in this process.
 
     Parameters
     ----------
