@@ -1,5 +1,7 @@
-"""The scenario supervisor: a node of the runner's own that brings a graph up, starts its
-loop, follows it to the scenario's duration and lets the recorder drain.
+"""The scenario supervisor: the runner's own node that brings a graph up and follows it.
+
+It starts the graph's loop, follows it to the scenario's duration and lets the recorder
+drain.
 
 Its states (:class:`SupervisorState`), in order:
 
@@ -155,9 +157,10 @@ class Supervisor:
         node.create_subscription(JointState, 'applied_torque', on_applied, CONTROL_QOS, raw=True)
 
     def _intruder(self) -> str | None:
-        """A node or publisher on this run's names that is not this run's: another run of
-        the same scenario on this domain, a stray ``ros2 topic pub``. It would silently
-        mix its samples into this run; the run stops instead.
+        """Name a node or publisher on this run's names that is not this run's, or None.
+
+        Another run of the same scenario on this domain, a stray ``ros2 topic pub``: it
+        would silently mix its samples into this run; the run stops instead.
         """
         ns = self.scenario.namespace
         names = [(n, s) for n, s in self.node.get_node_names_and_namespaces() if s == ns]
@@ -183,7 +186,7 @@ class Supervisor:
         return None
 
     def _graph_ready(self) -> str | None:
-        """What is still missing from the graph, or None."""
+        """Name what is still missing from the graph, or return None."""
         ns = self.scenario.namespace
         present = {(n, s) for n, s in self.node.get_node_names_and_namespaces()}
         for name in self.scenario.graph + ['recorder']:
@@ -205,8 +208,9 @@ class Supervisor:
         return None
 
     def _unmatched(self) -> str | None:
-        """An endpoint of the graph that has not matched every compatible peer the graph
-        shows, from the reports of the nodes themselves; or None.
+        """Name an endpoint that has not matched every compatible peer, or return None.
+
+        Every peer the graph shows, from the reports of the nodes themselves.
         """
         ns = self.scenario.namespace
 
