@@ -1,6 +1,7 @@
 """Tests of aeropend_control.hinf against Breganon et al. (2021), Sec. 2-4.
 
-Run: cd /work/main && PYTHONPATH=src/aeropend_control .venv/bin/python -m pytest tests/test_hinf.py -q
+Run: ``make setup`` (the tests import the installed copy), then
+``.venv/bin/python -m pytest tests/test_hinf.py -q``.
 Every expected number comes either from the paper or from an independent computation
 in this file; nothing the module computes is hard-coded into it.
 """
@@ -88,7 +89,8 @@ def test_central_gamma1_reproduces_eq_3_18(designs):
     db = np.abs(20 * np.log10(np.abs(kc / kp)))
     phase = np.abs(np.degrees(np.angle(kc / kp)))
     print(
-        f'central(gamma=1) vs eq. 3.18: max |dB| = {db.max():.4f}, max |dphase| = {phase.max():.3f} deg'
+        f'central(gamma=1) vs eq. 3.18: max |dB| = {db.max():.4f}, '
+        f'max |dphase| = {phase.max():.3f} deg'
     )
     assert db.max() < 0.5
     assert phase.max() < 2.0
@@ -223,7 +225,8 @@ def test_published_step_against_paper(steps):
 def test_optimal_faster_with_larger_control(steps):
     for name, r in steps.items():
         print(
-            f'{name}: peak {r["peak"]:.4f}, OS {r["overshoot_percent"]:.3f} %, |u|max {r["u_peak"]:.4f}'
+            f'{name}: peak {r["peak"]:.4f}, OS {r["overshoot_percent"]:.3f} %, '
+            f'|u|max {r["u_peak"]:.4f}'
         )
     ratio = steps['optimal']['u_peak'] / steps['published']['u_peak']
     print(f'control peak ratio optimal/published = {ratio:.3f}')
@@ -265,8 +268,9 @@ def test_discretize_is_control_sample_system_bit_for_bit(designs, dt):
     for design in list(designs.values()) + filters:
         for method in hinf.DISCRETIZATION_METHODS:
             ref = control.sample_system(design.ss(), dt, method=method)
+            # strict: discretize returns its four matrices, A, B, C and D, as ref has them
             for got, want in zip(
-                hinf.discretize(design, dt, method), (ref.A, ref.B, ref.C, ref.D)
+                hinf.discretize(design, dt, method), (ref.A, ref.B, ref.C, ref.D), strict=True
             ):
                 want = np.asarray(want, dtype=np.float64)
                 assert got.shape == want.shape and got.tobytes() == want.tobytes(), (
@@ -304,7 +308,8 @@ def test_discretization_overshoot_deltas(designs, steps):
     d_100t = hinf.linear_step(k, J, B, dt=1e-2, method='tustin')['overshoot_percent'] - os_c
     d_100z = hinf.linear_step(k, J, B, dt=1e-2, method='zoh')['overshoot_percent'] - os_c
     print(
-        f'overshoot deltas (pp): 1 kHz Tustin {d_1k:.4f}, 100 Hz Tustin {d_100t:.4f}, 100 Hz ZOH {d_100z:.4f}'
+        f'overshoot deltas (pp): 1 kHz Tustin {d_1k:.4f}, 100 Hz Tustin {d_100t:.4f}, '
+        f'100 Hz ZOH {d_100z:.4f}'
     )
     assert abs(d_1k) < 0.1
     assert 0.8 <= d_100z <= 1.3  # "about 1 %"
