@@ -119,7 +119,8 @@ def message_definition(type_name: str) -> str:
 
     The type's own ``.msg`` text comes first, then every (transitive) dependency
     exactly once, depth first in sorted order like rosbag2's
-    LocalMessageDefinitionSource, each preceded by ``\\n`` + 80 ``=`` + ``\\nMSG: pkg/Type\\n``.
+    LocalMessageDefinitionSource, each preceded by a newline, 80 ``=``, a newline and
+    ``MSG: pkg/Type`` with its newline.
 
     Parameters
     ----------

@@ -21,7 +21,7 @@ class MessageDefinitionNotFound(LookupError):
 
 
 def describe_error(exc: BaseException) -> str:
-    """An exception met reading a file, in a few words (a truncated file says so)."""
+    """Describe an exception met reading a file in a few words (a truncated file says so)."""
     if isinstance(exc, (EOFError, struct.error, EndOfFile)):
         detail = f': {exc}' if str(exc) else ''
         return f'unexpected end of file ({type(exc).__name__}{detail})'
@@ -29,7 +29,7 @@ def describe_error(exc: BaseException) -> str:
 
 
 def yaml_problem(exc: yaml.YAMLError) -> str:
-    """A YAML parser error in one line (its own text spans several, with the source)."""
+    """Describe a YAML parser error in one line (its own text spans several, with the source)."""
     mark = getattr(exc, 'problem_mark', None)
     where = f'line {mark.line + 1}, column {mark.column + 1}: ' if mark is not None else ''
     problem = getattr(exc, 'problem', None) or type(exc).__name__

@@ -27,7 +27,7 @@ _SAFE_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
 
 
 def parse_qos_yaml(topic: str, qos_profiles_yaml: str) -> list:
-    """A channel's ``offered_qos_profiles`` YAML string as a list of mappings.
+    """Parse a channel's ``offered_qos_profiles`` YAML string into a list of mappings.
 
     Raises
     ------
@@ -52,7 +52,7 @@ def parse_qos_yaml(topic: str, qos_profiles_yaml: str) -> list:
 
 
 def load_metadata(path: Path) -> dict:
-    """The ``rosbag2_bagfile_information`` mapping of the metadata.yaml at ``path``.
+    """Read the ``rosbag2_bagfile_information`` mapping of the metadata.yaml at ``path``.
 
     Raises
     ------
@@ -73,7 +73,7 @@ def load_metadata(path: Path) -> dict:
 
 
 def parse_lost(where: str, value: Any) -> dict[str, int]:
-    """The ``messages_lost`` custom data (a JSON object string) as ``{topic: count}``.
+    """Parse the ``messages_lost`` custom data (a JSON object string) into ``{topic: count}``.
 
     Raises
     ------

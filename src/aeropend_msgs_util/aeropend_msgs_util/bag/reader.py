@@ -21,6 +21,8 @@ from .scan import McapFile, RawMessage
 
 
 class BagMessage(NamedTuple):
+    """One message as stored: its topic, type, log and publish times and raw CDR bytes."""
+
     topic: str
     type_name: str
     log_time_ns: int
@@ -29,10 +31,11 @@ class BagMessage(NamedTuple):
 
 
 class TopicPayloads(NamedTuple):
-    """Every message of one topic: raw CDR bytes and log times, in log-time order, and
-    where each was in the bag (``position``: its index in file order among the messages
-    read, every topic's counted alike: the order they reached the recorder, which log
-    times do not keep when sim time went back).
+    """Every message of one topic: raw CDR bytes and log times, in log-time order.
+
+    ``position`` says where each was in the bag: its index in file order among the
+    messages read, every topic's counted alike. That is the order they reached the
+    recorder, which log times do not keep when sim time went back.
     """
 
     type_name: str
@@ -42,8 +45,10 @@ class TopicPayloads(NamedTuple):
 
 
 class BagReader:
-    """Read a rosbag2 MCAP bag: a bag folder (with metadata.yaml and/or .mcap files) or one
-    ``.mcap`` file. Every problem is raised as :class:`BagError` naming the file.
+    """Read a rosbag2 MCAP bag: a bag folder or one ``.mcap`` file.
+
+    A folder holds metadata.yaml and/or .mcap files. Every problem is raised as
+    :class:`BagError` naming the file.
 
     A bag whose writer was killed (no summary) is read from its complete chunks:
     :attr:`unfinished` is then true and :attr:`warning` says what was read and skipped.
@@ -97,6 +102,7 @@ class BagReader:
     # -- queries ------------------------------------------------------------------------
     @property
     def files(self) -> list[Path]:
+        """The bag's ``.mcap`` files, in the order they are read."""
         return [f.path for f in self._files]
 
     @property
@@ -106,14 +112,17 @@ class BagReader:
 
     @property
     def unfinished(self) -> bool:
-        """True if a file has no summary (its writer was killed): it is read from its
-        complete chunks, and ``aeropend reindex`` can repair it.
+        """True if a file has no summary (its writer was killed).
+
+        Such a file is read from its complete chunks, and ``aeropend reindex`` can repair
+        it.
         """
         return any(f.unfinished for f in self._files)
 
     @property
     def warning(self) -> str | None:
-        """One line saying what was read of an unfinished bag, and how to repair it;
+        """One line saying what was read of an unfinished bag, and how to repair it.
+
         None for a finished bag.
         """
         parts = [f.unfinished_warning(self.path) for f in self._files if f.unfinished]
@@ -138,11 +147,14 @@ class BagReader:
 
     @property
     def message_count(self) -> int:
+        """The number of messages in the bag, every topic's counted."""
         return sum(self.message_counts().values())
 
     def custom_data(self) -> dict[str, str]:
-        """The labels of metadata.yaml's ``custom_data`` (or, without it, of the MCAP's
-        rosbag2 metadata record); ``{}`` for a bag without any.
+        """Return the labels of metadata.yaml's ``custom_data``.
+
+        Without metadata.yaml, those of the MCAP's rosbag2 metadata record; ``{}`` for a bag
+        without any.
         """
         return self._custom()[0]
 
@@ -162,8 +174,10 @@ class BagReader:
         return custom, where
 
     def lost_counts(self) -> dict[str, int]:
-        """``{topic: messages the recorder declared lost}``, from the ``messages_lost``
-        custom data (:meth:`custom_data`); ``{}`` for a bag that does not say.
+        """Return ``{topic: messages the recorder declared lost}``.
+
+        From the ``messages_lost`` custom data (:meth:`custom_data`); ``{}`` for a bag that
+        does not say.
         """
         custom, where = self._custom()
         return parse_lost(str(where), custom.get(MESSAGES_LOST_KEY))
@@ -179,8 +193,9 @@ class BagReader:
             )
 
     def require_ros2(self, topics: Iterable[str] | None = None) -> None:
-        """Raise BagError unless every topic (of ``topics``, default all) carries CDR
-        messages with a ``ros2msg`` schema named ``pkg/msg/Type``.
+        """Raise BagError unless every topic carries CDR with a ``pkg/msg/Type`` schema.
+
+        ``topics`` default to all. A schema must be ``ros2msg`` and named ``pkg/msg/Type``.
         """
         wanted = None if topics is None else set(topics)
         for f in self._files:
@@ -202,8 +217,9 @@ class BagReader:
                     )
 
     def start_time_ns(self) -> int | None:
-        """Log time of the bag's first message on any topic (rosbag2's ``starting_time``),
-        or None for a bag without messages.
+        """Return the log time of the bag's first message on any topic.
+
+        That is rosbag2's ``starting_time``; None for a bag without messages.
         """
         starts = [f.start_time for f in self._files if f.start_time is not None]
         return min(starts) if starts else None
@@ -220,8 +236,9 @@ class BagReader:
                     yield f, raw
 
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
-        """Yield ``(topic, type_name, log_time_ns, publish_time_ns, data)`` in log-time
-        order (messages of equal log time in the order they were written).
+        """Yield every message (of ``topics``, default all) as a :class:`BagMessage`.
+
+        In log-time order; messages of equal log time in the order they were written.
         """
         items = []
         for f, raw in self._raw(topics):
@@ -240,8 +257,10 @@ class BagReader:
         yield from items
 
     def payloads(self, topics: Iterable[str] | None = None) -> dict[str, TopicPayloads]:
-        """Every message of each topic (of ``topics``, default all) as raw CDR bytes with
-        log times, in log-time order: the fast path for decoding a whole topic at once.
+        """Return every message of each topic as raw CDR bytes with log times.
+
+        ``topics`` default to all; each topic's messages in log-time order. The fast path
+        for decoding a whole topic at once.
         """
         times: dict[str, list[int]] = {}
         datas: dict[str, list[bytes]] = {}
@@ -274,8 +293,9 @@ class BagReader:
         return out
 
     def decoder_for(self, topic: str) -> Callable[[bytes], Any]:
-        """mcap_ros2's decoder (CDR bytes -> object with attributes) for a topic's type,
-        built from the bag's embedded ros2msg schema.
+        """Return mcap_ros2's decoder (CDR bytes -> object) for a topic's type.
+
+        Built from the bag's embedded ros2msg schema; the objects have attributes.
         """
         decoder = self._decoder_cache.get(topic)
         if decoder is not None:
@@ -298,8 +318,10 @@ class BagReader:
         raise BagError(f'{self.path}: no topic {topic}')
 
     def decoded(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, Any]]:
-        """Yield ``(topic, log_time_ns, message)`` with messages decoded from the embedded
-        ros2msg schema by mcap_ros2 (dynamic objects with attributes).
+        """Yield ``(topic, log_time_ns, message)``, each message decoded.
+
+        Decoded from the embedded ros2msg schema by mcap_ros2 (dynamic objects with
+        attributes).
         """
         for message in self.messages(topics):
             decoder = self.decoder_for(message.topic)

@@ -149,8 +149,10 @@ def reindex(bag: str | os.PathLike[str]) -> ReindexReport:
 
 
 def _add_listed_empty_topics(writer: BagWriter, meta: dict | None, dropped: list) -> None:
-    """Topics an old metadata.yaml lists that the MCAP never got a channel of (added, but
-    killed before their first message was flushed): kept, empty, if their type is known.
+    """Keep, empty, the topics an old metadata.yaml lists that the MCAP has no channel of.
+
+    Such a topic was added, but the writer was killed before its first message was
+    flushed. It is kept if its type is known.
     """
     for entry in (meta or {}).get('topics_with_message_count') or []:
         topic_meta = entry.get('topic_metadata') if isinstance(entry, dict) else None

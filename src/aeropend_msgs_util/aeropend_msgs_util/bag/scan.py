@@ -36,16 +36,16 @@ class RawMessage(NamedTuple):
 
 
 class McapFile:
-    """One MCAP file: its schemas, channels and counts, from its summary or a front-to-back
-    read; and its messages, always read front to back.
+    """One MCAP file: its schemas, channels and counts, and its messages front to back.
 
-    Messages are read in file order with mcap's StreamReader (the SeekingReader's log-time
-    merge is slower: docs/notes/bag-storage.md): a chunk's records come out only once the
-    whole chunk was read and its CRC checked, so what it yields before a failure is
-    complete. A file with
-    no readable footer/summary is *unfinished* (a killed writer): it is read up to the
-    first record that cannot be read, and what was left (a truncated last chunk) is said
-    in :attr:`tail`. In a finished file such a record is corruption: BagError.
+    The schemas, channels and counts come from the summary, or from a front-to-back read
+    when there is none. Messages are read in file order with mcap's StreamReader (the
+    SeekingReader's log-time merge is slower: docs/notes/bag-storage.md): a chunk's
+    records come out only once the whole chunk was read and its CRC checked, so what it
+    yields before a failure is complete. A file with no readable footer/summary is
+    *unfinished* (a killed writer): it is read up to the first record that cannot be
+    read, and what was left (a truncated last chunk) is said in :attr:`tail`. In a
+    finished file such a record is corruption: BagError.
     """
 
     def __init__(self, path: Path) -> None:
@@ -93,6 +93,7 @@ class McapFile:
 
     @property
     def message_count(self) -> int:
+        """The number of messages in the file, every channel's counted."""
         return sum(self.counts.values())
 
     def _scan(self) -> None:
@@ -107,13 +108,16 @@ class McapFile:
         self.start_time = start
 
     def channel_ids(self, topics: set[str] | None) -> set[int] | None:
+        """Return the ids of the channels of ``topics`` (None: all, and None back)."""
         if topics is None:
             return None
         return {cid for cid, ch in self.channels.items() if ch.topic in topics}
 
     def walk(self, channel_ids: set[int] | None) -> Iterator[RawMessage]:
-        """Messages (of ``channel_ids``, None = all) in file order; schemas and channels
-        found on the way are added to :attr:`schemas` and :attr:`channels`.
+        """Yield the messages (of ``channel_ids``, None = all) in file order.
+
+        Schemas and channels found on the way are added to :attr:`schemas` and
+        :attr:`channels`.
         """
         good_end = len(MCAP_MAGIC)  # where the last completely read record ends
         try:
@@ -144,7 +148,7 @@ class McapFile:
             self.tail = self._describe_tail(exc, good_end)
 
     def _describe_tail(self, exc: Exception, good_end: int) -> str:
-        """What an unfinished file holds after its last complete record ('' if nothing)."""
+        """Describe what an unfinished file holds after its last complete record ('': none)."""
         try:
             size = self.path.stat().st_size
             with open(self.path, 'rb') as f:
@@ -164,6 +168,7 @@ class McapFile:
         )
 
     def unfinished_warning(self, bag: Path) -> str:
+        """Return the one-line warning for this unfinished file of the bag at ``bag``."""
         tail = f', skipped {self.tail}' if self.tail else ''
         return (
             f'{self.path}: unfinished bag (no summary: recorder killed?): read '
@@ -172,7 +177,10 @@ class McapFile:
         )
 
     def rosbag2_metadata(self) -> dict | None:
-        """The serialized bag metadata a finished file carries (rosbag2 metadata record)."""
+        """Return the bag metadata of a finished file's rosbag2 metadata record, parsed.
+
+        None if there is none, or the file is unfinished (it is not searched for one).
+        """
         if not self.indexed:
             return None
         try:

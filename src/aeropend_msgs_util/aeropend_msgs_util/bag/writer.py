@@ -168,14 +168,17 @@ class BagWriter:
     # -- properties ---------------------------------------------------------------------
     @property
     def closed(self) -> bool:
+        """True once :meth:`close` ran (or the file never opened)."""
         return self._closed
 
     @property
     def message_count(self) -> int:
+        """The number of messages written so far, every topic's counted."""
         return self._count
 
     @property
     def topics(self) -> dict[str, str]:
+        """``{topic: type_name}`` for every topic added."""
         return {t.name: t.type_name for t in self._topics.values()}
 
     @property
@@ -311,7 +314,7 @@ class BagWriter:
         info.lost = int(count)
 
     def metadata(self) -> dict[str, Any]:
-        """The ``rosbag2_bagfile_information`` mapping for the messages written so far."""
+        """Return the ``rosbag2_bagfile_information`` mapping of the messages so far."""
         start = self._min_time if self._min_time is not None else 0
         duration = (self._max_time - self._min_time) if self._count else 0
         custom = dict(self.custom_data or {})
