@@ -5,7 +5,7 @@ process id collides one time in 90. A run that is not given ``ROS_DOMAIN_ID`` cl
 free one with an exclusive lock file (``/tmp/aeropend-domains/<id>.lock``, held by the
 process until it exits, released by the kernel even after a SIGKILL). A run that is
 given one shares it knowingly; the scenario runner then keeps its /clock in its own
-namespace and stops on a foreign publisher (see ``scenario``).
+namespace and stops on a foreign publisher (see aeropend_bringup's ``scenario``).
 """
 
 from __future__ import annotations
@@ -24,8 +24,25 @@ _held: dict[int, int] = {}  # domain id -> open lock file descriptor
 
 
 def claim_domain(start: int | None = None) -> int:
-    """A domain id no other aeropend run on this host holds, locked until this process
-    exits or ``release_domain`` is called. Raises RuntimeError if all are taken.
+    """Claim a domain id that no other aeropend run on this host holds.
+
+    The id stays locked until this process exits or :func:`release_domain` is called.
+
+    Parameters
+    ----------
+    start : int, optional
+        Where the search in :data:`DOMAINS` begins (modulo its length); by default the
+        process id, so that runs started together try different ids first.
+
+    Returns
+    -------
+    int
+        The claimed domain id.
+
+    Raises
+    ------
+    RuntimeError
+        Every id in :data:`DOMAINS` is held.
     """
     LOCK_DIR.mkdir(parents=True, exist_ok=True)
     first = (os.getpid() if start is None else start) % len(DOMAINS)
@@ -48,6 +65,7 @@ def claim_domain(start: int | None = None) -> int:
 
 
 def release_domain(domain: int) -> None:
+    """Release a domain id this process claimed; an id it does not hold is ignored."""
     fd = _held.pop(domain, None)
     if fd is not None:
         os.close(fd)

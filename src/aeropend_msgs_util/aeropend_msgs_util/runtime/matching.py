@@ -24,12 +24,26 @@ MATCHED_TOPIC = '_matched'  # under the node's name: <ns>/<node>/_matched
 
 
 def compatible(writer_qos, reader_qos) -> bool:
-    """Whether a writer and a reader with these QoS profiles can ever match."""
+    """Tell whether a writer and a reader with these QoS profiles can ever match."""
     return qos_check_compatible(writer_qos, reader_qos)[0] != QoSCompatibility.ERROR
 
 
 def matched_counts(node, skip=()) -> dict[str, dict[str, int]]:
-    """The fewest matched peers per topic over the node's publishers and subscriptions."""
+    """Count the fewest matched peers per topic over a node's endpoints.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node whose publishers and subscriptions are counted.
+    skip : collection of endpoints
+        Endpoints left out (the reporter's own publisher).
+
+    Returns
+    -------
+    dict
+        ``{'pub': {topic: matched readers}, 'sub': {topic: matched writers}}``, the
+        fewest over the node's endpoints on each topic.
+    """
     out: dict[str, dict[str, int]] = {'pub': {}, 'sub': {}}
     for kind, endpoints, count in (
         ('pub', node.publishers, lambda e: e.get_subscription_count()),
@@ -44,10 +58,12 @@ def matched_counts(node, skip=()) -> dict[str, dict[str, int]]:
 
 
 class MatchReporter:
-    """Publishes ``matched_counts(node)`` on ``~/_matched`` when it changes, checked every
-    ``period`` wall seconds (wall time: sim time does not move before the loop starts)
-    for the first ``fast_for`` seconds, when a supervisor waits on it, then every
-    ``slow_period`` (a restarted peer; and the check costs the loop a few hundred µs).
+    """Publish ``matched_counts(node)`` on ``~/_matched`` whenever it changes.
+
+    The counts are checked every ``period`` wall seconds (wall time: sim time does not
+    move before the loop starts) for the first ``fast_for`` seconds, when a supervisor
+    waits on them, then every ``slow_period``: a peer may restart, and a check costs the
+    loop a few hundred µs.
     """
 
     def __init__(
@@ -63,6 +79,7 @@ class MatchReporter:
         )
 
     def report(self) -> None:
+        """Publish the counts if they changed (the timer's callback)."""
         text = json.dumps(matched_counts(self.node, skip=(self.pub,)), sort_keys=True)
         if text != self.last:
             self.last = text

@@ -19,25 +19,42 @@ NS_PER_S = 1_000_000_000
 
 
 def ns_to_time(ns: int) -> Time:
+    """Convert integer nanoseconds to a builtin_interfaces/Time."""
     sec, nanosec = divmod(int(ns), NS_PER_S)
     return Time(sec=sec, nanosec=nanosec)
 
 
 def time_to_ns(stamp: Time) -> int:
+    """Convert a builtin_interfaces/Time to integer nanoseconds."""
     return stamp.sec * NS_PER_S + stamp.nanosec
 
 
 def seconds_to_ns(seconds: float) -> int:
+    """Convert seconds to integer nanoseconds, rounded to the nearest."""
     return int(round(seconds * NS_PER_S))
 
 
 def clock(ns: int) -> Clock:
+    """Build a rosgraph_msgs/Clock at ``ns`` nanoseconds."""
     return Clock(clock=ns_to_time(ns))
 
 
 def joint_state(
     ns: int, names=(PIVOT,), *, position=(), velocity=(), effort=(), frame_id: str = ''
 ) -> JointState:
+    """Build a sensor_msgs/JointState stamped ``ns`` nanoseconds.
+
+    Parameters
+    ----------
+    ns : int
+        The stamp, in nanoseconds.
+    names : sequence of str
+        The joint names (by default the pivot alone).
+    position, velocity, effort : sequence of float
+        The joint values, converted to float; empty by default.
+    frame_id : str
+        The header's frame.
+    """
     msg = JointState()
     msg.header.stamp = ns_to_time(ns)
     msg.header.frame_id = frame_id
@@ -49,12 +66,14 @@ def joint_state(
 
 
 def stamp_ns(msg) -> int:
+    """Return a stamped message's header stamp in integer nanoseconds."""
     return time_to_ns(msg.header.stamp)
 
 
 class JointSample:
-    """One JointState message, built once and refilled for every sample of a stream:
-    constructing a message costs about 15 times refilling one, at 1 kHz in every node.
+    """One JointState message, built once and refilled for every sample of a stream.
+
+    Constructing a message costs about 15 times refilling one, at 1 kHz in every node.
     A publisher serializes the message when ``publish`` is called, so refilling it
     afterwards is safe.
     """
@@ -65,6 +84,7 @@ class JointSample:
         self.values = getattr(self.msg, field)  # an array.array: item writes are cheap
 
     def fill(self, ns: int, *values: float) -> JointState:
+        """Restamp the message at ``ns`` and set its first values; return it."""
         self.stamp.sec, self.stamp.nanosec = divmod(ns, NS_PER_S)
         for i, v in enumerate(values):
             self.values[i] = v
@@ -79,5 +99,6 @@ class ClockSample:
         self.stamp = self.msg.clock
 
     def fill(self, ns: int) -> Clock:
+        """Set the clock to ``ns`` nanoseconds; return the message."""
         self.stamp.sec, self.stamp.nanosec = divmod(ns, NS_PER_S)
         return self.msg

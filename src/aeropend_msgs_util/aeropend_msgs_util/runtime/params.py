@@ -29,6 +29,22 @@ class ParameterError(ValueError):
 
 @dataclass(frozen=True)
 class Spec:
+    """One parameter: its name, default, description and the values it accepts.
+
+    Attributes
+    ----------
+    name, default, description
+        As declared; the default's type is the parameter's type.
+    min, max : float, optional
+        The accepted range, inclusive; with both, also the descriptor's range.
+    choices : tuple of str, optional
+        The accepted values of a string parameter.
+    read_only : bool
+        Set only at start-up.
+    check : callable, optional
+        A further check of a value: the reason it is refused, or None.
+    """
+
     name: str
     default: Any
     description: str
@@ -39,6 +55,7 @@ class Spec:
     check: Callable[[Any], str | None] | None = None
 
     def descriptor(self) -> ParameterDescriptor:
+        """Return the ParameterDescriptor to declare the parameter with."""
         text = self.description
         if self.choices:
             text += f' (one of: {", ".join(self.choices)})'
@@ -59,7 +76,7 @@ class Spec:
         return d
 
     def reason(self, value: Any) -> str | None:
-        """Why ``value`` is refused, or None."""
+        """Return why ``value`` is refused, or None."""
         if isinstance(value, float) and not math.isfinite(value):
             return f"'{self.name}' must be finite, got {value}"
         if isinstance(value, (list, tuple)) and any(
@@ -77,8 +94,10 @@ class Spec:
 
 
 def as_double(param: Parameter, default: Any) -> Parameter:
-    """An integer (array) given for a double (array) parameter, as that double: 500 means
-    500.0 for ``rate_hz``, not a type error.
+    """Convert an integer (array) given for a double (array) parameter to that double.
+
+    500 means 500.0 for ``rate_hz``, not a type error. Any other parameter is returned
+    as it is.
     """
     if isinstance(default, float) and param.type_ == Parameter.Type.INTEGER:
         return Parameter(param.name, value=float(param.value))
@@ -93,8 +112,9 @@ def as_double(param: Parameter, default: Any) -> Parameter:
 
 
 def accept_integers(node: Node, name: str, default: Any) -> None:
-    """Let a double (or double-array) parameter take an integer override at start-up:
-    ``-p rate_hz:=500`` and ``rate_hz: 500`` in a params file.
+    """Let a double (or double-array) parameter take an integer override at start-up.
+
+    As in ``-p rate_hz:=500`` and ``rate_hz: 500`` in a params file.
     """
     overrides = getattr(node, '_parameter_overrides', {})
     if name in overrides:
@@ -105,6 +125,19 @@ class ValidatedParameters:
     """Mixin for rclpy nodes: declare specs, validate at start and on every set request."""
 
     def declare_validated(self: Node, specs: list[Spec]) -> dict[str, Any]:
+        """Declare ``specs`` and validate the values the node starts with.
+
+        Returns
+        -------
+        dict
+            ``{name: value}`` of the parameters declared.
+
+        Raises
+        ------
+        ParameterError
+            A value (given with ``-p`` or a params file) that a spec or :meth:`validate`
+            refuses.
+        """
         self._specs = getattr(self, '_specs', {})
         if not getattr(self, '_validation_installed', False):
             self.add_pre_set_parameters_callback(self._coerce_integers)
@@ -130,6 +163,7 @@ class ValidatedParameters:
         return values
 
     def parameter_values(self: Node) -> dict[str, Any]:
+        """Return ``{name: value}`` of every validated parameter declared so far."""
         return {
             name: self.get_parameter(name).value
             for name in self._specs
@@ -180,11 +214,17 @@ class ValidatedParameters:
 
 
 def undeclared_overrides(nodes: list[Node]) -> str:
-    """Parameters given to these nodes (``-p``, ``--params-file``) that none of them
-    declares. A wrong rig key for a node that has a rig is an error, returned as its
-    text: ignored, it would silently simulate another rig (``rig.L1`` where the key is
-    ``l1``). Others are only warned about (in a process of several nodes each takes the
-    parameters it has, and a rig file given to a node without a rig is harmless).
+    """Check for parameters given to these nodes that none of them declares.
+
+    Given with ``-p`` or ``--params-file``. A wrong rig key for a node that has a rig is
+    an error: ignored, it would silently simulate another rig (``rig.L1`` where the key
+    is ``l1``). Others are only warned about: in a process of several nodes each takes
+    the parameters it has, and a rig file given to a node without a rig is harmless.
+
+    Returns
+    -------
+    str
+        The error's text, or ``''`` if there is none.
     """
     declared = {p for n in nodes for p in n._parameters}
     given = {p for n in nodes for p in getattr(n, '_parameter_overrides', {})}

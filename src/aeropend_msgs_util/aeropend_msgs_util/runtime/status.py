@@ -1,6 +1,8 @@
-"""What a node says about itself: repeating warnings throttled (with how many were held
-back), state changes logged once each (a flapping state summed up), and its counters
-on ``diagnostics``.
+"""What a node says about itself: throttled warnings, logged states, diagnostics.
+
+Repeating warnings are throttled (saying how many were held back), state changes are
+logged once each (a flapping state summed up), and the node's counters go out on
+``diagnostics``.
 
 rclpy's own ``throttle_duration_sec`` throttles per call site, so one helper that logs for
 every input of a node would silence all but one of them: :class:`Throttle` keys on what
@@ -27,8 +29,9 @@ OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.E
 
 
 class Throttle:
-    """Logs a repeating message at most once per ``period`` wall seconds per key, saying
-    how many times it happened in between.
+    """Log a repeating message at most once per ``period`` wall seconds per key.
+
+    Each report says how many times the message came in between.
     """
 
     def __init__(self, logger, period: float = 1.0) -> None:
@@ -36,6 +39,7 @@ class Throttle:
         self._last: dict[str, tuple[float, int]] = {}
 
     def warn(self, key: str, text: str) -> None:
+        """Log ``text`` as a warning unless ``key`` was reported within the period."""
         now = time.monotonic()
         last, held = self._last.get(key, (-1e9, 0))
         if now - last < self.period:
@@ -48,12 +52,13 @@ class Throttle:
 
 
 class StateLog:
-    """A node's state in words: ``state`` is always the current one (diagnostics show
-    it), and each change is logged at once (info, or warning for the states named in
-    ``warn_states``) until the state flaps.
+    """A node's state in words, each change logged at once until the state flaps.
 
-    A state that flaps (a loaded machine: the plant's unpowered/running, the motor's
-    watchdog tripped/cleared, over a thousand times in eight minutes) would drown
+    ``state`` is always the current one (diagnostics show it); a change is logged at
+    info, or warning for the states named in ``warn_states``.
+
+    A state that flaps (on a loaded machine: the plant's unpowered/running, the motor's
+    watchdog tripped/cleared; figures in docs/notes/node-runtime.md) would drown
     everything else in the log. So once ``burst`` changes have been logged within
     ``window_s`` seconds, further changes are held and summed up once per window, in
     one line: how many changes, how long in each state, and the state it is in now
@@ -93,7 +98,7 @@ class StateLog:
 
     @classmethod
     def of(cls, node, initial: str, warn_states: tuple[str, ...] = (), **kwargs) -> StateLog:
-        """A node's state log, flushed by a one-second wall-time timer of the node."""
+        """Make a node's state log, flushed by a one-second wall-time timer of the node."""
         log = cls(node.get_logger(), initial, warn_states, **kwargs)
         node.create_timer(1.0, log.flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
         return log
@@ -130,8 +135,9 @@ class StateLog:
         return True
 
     def flush(self) -> None:
-        """Close a summing-up window that is over: say what it held, or, if nothing
-        changed in it, go back to logging each change.
+        """Close a summing-up window that is over.
+
+        Say what it held or, if nothing changed in it, go back to logging each change.
         """
         w = self._window
         if w is None:
@@ -180,14 +186,15 @@ class _FlapWindow:
         self.spent: dict[str, float] = {}  # state -> seconds in it within the window
 
     def left(self, state: str, entered: float, now: float) -> None:
-        """``state``, entered at ``entered``, lasted until ``now``."""
+        """Count the time in ``state``, entered at ``entered``, until ``now``."""
         self.spent[state] = self.spent.get(state, 0.0) + now - max(entered, self.start)
 
 
 class Diagnostics:
-    """Publishes ``values()`` (a mapping of names to numbers or words) and ``level()``
-    (OK, WARN or ERROR) as this node's DiagnosticStatus on ``diagnostics`` every
-    ``period`` wall seconds.
+    """Publish a node's DiagnosticStatus on ``diagnostics`` every ``period`` wall seconds.
+
+    The status carries ``values()`` (a mapping of names to numbers or words), ``level()``
+    (OK, WARN or ERROR) and ``message()``.
     """
 
     def __init__(
@@ -205,6 +212,7 @@ class Diagnostics:
         )
 
     def status(self) -> DiagnosticStatus:
+        """Return the node's DiagnosticStatus as it is now."""
         return DiagnosticStatus(
             level=self.level(),
             name=self.node.get_fully_qualified_name(),
@@ -214,6 +222,7 @@ class Diagnostics:
         )
 
     def publish(self) -> None:
+        """Publish :meth:`status`, stamped with the node's clock (the timer's callback)."""
         msg = DiagnosticArray(status=[self.status()])
         msg.header.stamp = self.node.get_clock().now().to_msg()
         self.pub.publish(msg)

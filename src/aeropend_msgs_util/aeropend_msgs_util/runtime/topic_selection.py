@@ -20,7 +20,13 @@ EXCLUDED = frozenset({'/rosout', '/parameter_events'})
 
 
 def import_message(type_name: str):
-    """``'pkg/msg/Type'`` -> the generated Python message class."""
+    """Import the generated Python message class of ``'pkg/msg/Type'``.
+
+    Raises
+    ------
+    ValueError
+        Not a ``pkg/msg/Type`` name.
+    """
     parts = type_name.split('/')
     if len(parts) != 3:
         raise ValueError(f'not a message type name: {type_name!r}')
@@ -29,12 +35,16 @@ def import_message(type_name: str):
 
 
 def is_hidden(name: str) -> bool:
+    """Tell whether a topic name is hidden (a token starts with ``_``)."""
     return any(token.startswith('_') for token in name.split('/') if token)
 
 
 def sanitize_overrides(kwargs: dict) -> None:
-    """Rclpy re-infers an override's type from its value, so ``topics=[]`` would arrive as an
-    empty BYTE_ARRAY and clash with the STRING_ARRAY declaration: drop it (= unset = all).
+    """Drop an empty ``topics`` override from a node's keyword arguments, in place.
+
+    Rclpy re-infers an override's type from its value, so ``topics=[]`` would arrive as
+    an empty BYTE_ARRAY and clash with the STRING_ARRAY declaration. Dropped, it is unset,
+    which means the same: every topic.
     """
     overrides = kwargs.get('parameter_overrides')
     if overrides:
@@ -76,6 +86,7 @@ class TopicSelection:
         return str(sorted(self.requested)) if self.requested else 'all topics'
 
     def wanted(self, name: str) -> bool:
+        """Tell whether the topic ``name`` is selected."""
         if self.requested is not None:
             return name in self.requested
         if name == self.clock_topic:
@@ -86,9 +97,10 @@ class TopicSelection:
         return name.startswith(ns + '/')
 
     def new_topics(self) -> Iterator[tuple[str, str]]:
-        """``(name, type)`` of each wanted topic not taken yet that has a publisher (a
-        subscription made once offers are known can adapt its QoS to them). The caller
-        takes it or gives up on it: either way it is not offered again.
+        """Yield ``(name, type)`` of each wanted topic not taken yet that has a publisher.
+
+        Waiting for a publisher lets a subscription adapt its QoS to the offers. The
+        caller takes the topic or gives up on it: either way it is not offered again.
         """
         node = self.node
         for name, types in node.get_topic_names_and_types():
