@@ -34,18 +34,53 @@ def replay(
     start_when: Callable | None = None,
     log=print,
 ) -> dict:
-    """Replay ``bag``; with ``record``, record into that folder: the replayed topics, or
-    ``record_topics``. ``extra_nodes(context)`` returns more nodes to spin alongside.
-    Returns counts. ``loop`` needs a ``timeout`` (wall seconds) to end.
+    """Replay ``bag`` through ROS in this process, optionally recording what is published.
 
     With a recorder the replay is paced so that nothing is lost: it holds while more than
-    ``MAX_BACKLOG`` messages are in flight. In flight is ``backlog(replayer, recorder)``,
-    by default what was published minus what was recorded (right when the replayed
-    topics are the recorded ones; a caller recording other topics says how they count).
+    ``MAX_BACKLOG`` messages are in flight.
 
-    ``start_when()``: what the start still waits for once everything is connected (a
-    live client: ``replay --live --wait-for-client``), as a line saying it, or None to
-    start; it is waited for without a deadline (Ctrl-C ends the wait).
+    Parameters
+    ----------
+    bag : str or Path
+        The bag folder or ``.mcap`` file.
+    rate, loop, topics, start_offset
+        As the replay node's parameters. ``loop`` needs a ``timeout`` to end.
+    record : str or Path, optional
+        A bag folder to record into: the replayed topics (with /clock when it is
+        generated), or ``record_topics``.
+    record_topics : iterable of str, optional
+        The topics to record instead of the replayed ones.
+    custom_data : dict, optional
+        Labels for the recorded bag's ``custom_data``.
+    extra_nodes : callable, optional
+        ``extra_nodes(context)`` returns more nodes to spin alongside (e.g. a controller
+        re-evaluating recorded data); the replay then waits for subscribers on every
+        replayed topic.
+    timeout : float, optional
+        Wall seconds after which the replay stops.
+    backlog : callable, optional
+        ``backlog(replayer, recorder)``: the messages in flight. By default what was
+        published minus what was recorded, which is right when the replayed topics are
+        the recorded ones; a caller recording other topics says how they count.
+    start_when : callable, optional
+        ``start_when()`` says what the start still waits for once everything is connected
+        (a live client: ``replay --live --wait-for-client``), as a line, or None to start.
+        It is waited for without a deadline (Ctrl-C ends the wait).
+    log : callable
+        Where progress lines go.
+
+    Returns
+    -------
+    dict
+        ``{'published': messages replayed, 'recorded': messages recorded or None}``.
+
+    Raises
+    ------
+    ValueError
+        ``loop`` without a ``timeout``; a bad bag or option, as the replay node's
+        :class:`~aeropend_msgs_util.runtime.params.ParameterError` (a ValueError).
+    BagError
+        Nothing connected to the replayed topics within 30 wall seconds.
     """
     import rclpy
     from rclpy.context import Context
@@ -166,7 +201,7 @@ def replay(
 
 
 class _Pacer:
-    """Holds a replay while more than ``limit`` messages are owed to the recorder.
+    """Hold a replay while more than ``limit`` messages are owed to the recorder.
 
     Owed is ``backlog(replayer, recorder)`` minus what was written off: when the recorder
     takes nothing new for ``STALL_S`` wall seconds while messages are owed, those are

@@ -1,4 +1,4 @@
-"""replay: publishes a recorded bag's messages with their recorded timing.
+"""replay: publish a recorded bag's messages with their recorded timing.
 
 Like ``ros2 bag play`` for the options that matter here: ``rate`` (time factor),
 ``loop``, ``topics`` (a selection; empty = all), ``start_offset`` (seconds into the bag).
@@ -34,11 +34,12 @@ CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 
 
 def clock_topics(types: dict[str, str]) -> list[str]:
-    """The topics of a bag (``{topic: type}``) that carry its clock."""
+    """Return the topics of a bag (``{topic: type}``) that carry its clock, sorted."""
     return sorted(t for t, ty in types.items() if ty == CLOCK_TYPE)
 
 
 def message_class(type_name: str):
+    """Import the generated Python message class of ``'pkg/msg/Type'``."""
     pkg, kind, name = type_name.split('/')
     return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
 
@@ -56,11 +57,40 @@ def _qos(offers: list) -> QoSProfile:
 
 
 def load_messages(bag: str, topics: list[str], start_offset: float, warn=None):
-    """(topics with types, messages as (t_rel_ns, topic, raw)) of a bag, validated.
+    """Load and check the messages of a bag to replay.
 
-    Every replayed topic must be ROS 2 data of an installed type (else BagError naming
-    the file and topic, before anything is published). An unfinished bag (a killed
-    recorder) is replayed from its complete chunks, and ``warn`` gets its one-line warning.
+    Every replayed topic must be ROS 2 data of an installed type. An unfinished bag (a
+    killed recorder) is replayed from its complete chunks, and ``warn`` gets its
+    one-line warning.
+
+    Parameters
+    ----------
+    bag : str
+        The bag folder or ``.mcap`` file.
+    topics : list of str
+        The topics to replay; empty: all.
+    start_offset : float
+        Seconds after the bag's start (over all its topics, as ``ros2 bag play``).
+    warn : callable, optional
+        Called with the warning of an unfinished bag.
+
+    Returns
+    -------
+    types : dict
+        ``{topic: type}`` of the replayed topics.
+    qos : dict
+        ``{topic: offered QoS profiles}`` from metadata.yaml (``[]`` without).
+    messages : list of tuple
+        ``(t_rel_ns, topic, raw CDR bytes)`` in log-time order, from the start offset.
+    t0 : int
+        The log time (ns) that ``t_rel_ns`` counts from.
+
+    Raises
+    ------
+    BagError
+        A missing or bad bag, a missing or non-ROS 2 topic, a type not installed, no
+        messages, or an offset past the end (naming the file, before anything is
+        published).
     """
     with BagReader(bag) as reader:
         if reader.warning and warn is not None:
@@ -96,6 +126,12 @@ def load_messages(bag: str, topics: list[str], start_offset: float, warn=None):
 
 
 class Replayer(ValidatedParameters, Node):
+    """The replay node: publishes a bag's messages with their recorded timing.
+
+    An embedding program (:func:`~aeropend_msgs_util.nodes.replay.replay`) may set
+    ``hold`` to pause it and ``max_batch`` to cap the messages published per tick.
+    """
+
     exit_when_finished = True
 
     def __init__(self, **kwargs):
@@ -184,7 +220,7 @@ class Replayer(ValidatedParameters, Node):
         )
 
     def wait_for_subscribers(self, count: int = 1) -> bool:
-        """Whether every replayed topic has ``count`` matched subscriptions."""
+        """Tell whether every replayed topic has ``count`` matched subscriptions."""
         return all(p.get_subscription_count() >= count for p in self.publishers_.values())
 
     def _tick(self) -> None:
@@ -238,6 +274,7 @@ class Replayer(ValidatedParameters, Node):
 
 
 def main(args=None):
+    """Run the replay node (the ``replay`` executable)."""
     return node_main(Replayer, args)
 
 
