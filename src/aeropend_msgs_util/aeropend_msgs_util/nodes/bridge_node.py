@@ -1,40 +1,30 @@
-"""bridge: serves a running graph's topics live over the Foxglove WebSocket protocol, on
-Foxglove's own Python SDK (``foxglove-sdk``).
+r"""bridge: serve a running graph's topics live over the Foxglove WebSocket protocol.
 
-    ros2 run aeropend_msgs_util bridge --ros-args -r __ns:=/breganon_pi_step \\
+Built on Foxglove's own Python SDK (``foxglove-sdk``)::
+
+    ros2 run aeropend_msgs_util bridge --ros-args -r __ns:=/breganon_pi_step \
         -r /clock:=/breganon_pi_step/clock -p use_sim_time:=true
 
 then, in Foxglove: *Open connection* → *Foxglove WebSocket* → ``ws://127.0.0.1:8765``.
 
-The SDK's server negotiates the subprotocol ``foxglove.sdk.v1``: the protocol of
-``foxglove.websocket.v1`` under the name foxglove_bridge 3.x and the Foxglove app use
-(Foxglove's word: "identical to foxglove.websocket.v1"). A client that offers only the old
-name is refused by the SDK (HTTP 400); current Foxglove and Lichtblick clients offer both.
+As foxglove_bridge does, each topic is a channel (encoding ``cdr``, its full ``ros2msg``
+schema) and every message goes out as the exact CDR bytes received. The topics are those
+of ``topics`` (default: every topic of the node's namespace and its /clock, found again
+every 0.2 s, as the recorder takes them). With ``use_sim_time`` the server also tells
+clients the sim time (the *Time* capability), and a message's log time is the newest
+/clock received before it (0 before the first one).
 
-As foxglove_bridge does, each topic is a channel with message encoding ``cdr`` and its
-``ros2msg`` schema (the full message definition, as in our bags), and every message goes
-out as the exact CDR bytes received: Foxglove decodes them as it would from a ROS robot.
-The topics are those of ``topics`` (default: every topic of the node's namespace and its
-/clock, found again every 0.2 s, as the recorder takes them). With ``use_sim_time`` the
-server also tells clients the sim time (the *Time* capability), and a message's log time
-is the newest /clock received before it (0 before the first one).
+Streams are taken best-effort (latched ones reliably), so that clients never make the
+graph's writers keep samples for them. What is lost is counted on ``diagnostics`` and
+said: what the SDK drops for a slow client (:mod:`.foxglove_loss`), and gaps in a
+writer's sequence numbers before the bridge (per topic, while it has one writer).
 
-Clients come and go without touching the loop. The bridge takes every stream best-effort
-(latched ones reliably, so a late joiner still gets them): a reliable reader would have
-the graph's writers keep and resend samples for it. Between the bridge and each client the
-SDK keeps ``backlog`` messages at most and drops the oldest when a client reads too
-slowly (the SDK does not say how many; it says which client's queue overflowed, and the
-bridge tells the clients and counts overflows per client: :mod:`.foxglove_loss`);
-messages that never reached the bridge (a gap in a writer's sequence numbers) are
-counted per topic on ``diagnostics`` and said in the log.
-
-As foxglove_bridge does, the server also offers the graph's *parameters* (get and set
-every node's, through its own parameter services: :mod:`.foxglove_params`), its
-*services* (:mod:`.foxglove_services`), the *connection graph* (:mod:`.foxglove_graph`)
-and, only with ``client_publish`` true,
-*client publishing* on the topics of ``publish_topics`` (default ``reference``) and no
-other (:mod:`.foxglove_publish`). What the bridge refuses a client is said to the clients
-in a status message, and counted on ``diagnostics``.
+The server also offers the graph's *parameters* (:mod:`.foxglove_params`), *services*
+(:mod:`.foxglove_services`), *connection graph* (:mod:`.foxglove_graph`) and, only with
+``client_publish`` true, *client publishing* on the ``publish_topics`` and no other
+(:mod:`.foxglove_publish`). What it refuses a client is said to the clients in a status
+message and counted on ``diagnostics``. The subprotocol and the SDK's limits:
+docs/notes/foxglove-bridge.md.
 
 Parameters: ``host`` (default 127.0.0.1: this host only), ``port`` (8765; 0 takes any
 free port and logs it), ``backlog``, ``topics``, ``client_publish`` (false),
@@ -90,9 +80,11 @@ def _qos(offers) -> QoSProfile:
 
 
 class _Subscriptions:
-    """The SDK's server listener: which client is subscribed to which channel (called from
-    the server's threads, read from the node's: under a lock); parameters and client
-    messages go to ``parameters`` and ``publishing`` (set once the node has them).
+    """The SDK's server listener: which client is subscribed to which channel.
+
+    Called from the server's threads and read from the node's: under a lock. Parameters
+    and client messages go to ``parameters`` and ``publishing`` (set once the node has
+    them).
     """
 
     def __init__(self) -> None:
@@ -145,6 +137,15 @@ def _topic_names(names) -> str | None:
 
 
 class BridgeNode(ValidatedParameters, Node):
+    """The bridge node: a Foxglove WebSocket server for the graph of its namespace.
+
+    Raises
+    ------
+    ParameterError
+        A bad parameter, or an address the server cannot serve on (in use, not an
+        address).
+    """
+
     def __init__(self, **kwargs):
         sanitize_overrides(kwargs)
         super().__init__('bridge', **kwargs)
@@ -266,7 +267,7 @@ class BridgeNode(ValidatedParameters, Node):
         )
 
     def _say(self, text: str) -> None:
-        """A refusal, to every client (a status message) and in the log."""
+        """Say a refusal to every client (a status message) and in the log."""
         self.said += 1
         self._log.warn(f'said:{text[:40]}', text)
         if self.server is not None:
@@ -294,13 +295,14 @@ class BridgeNode(ValidatedParameters, Node):
         return len(self.listener.pairs())
 
     def watched(self, topic: str) -> bool:
-        """Whether a client is subscribed to ``topic``'s channel."""
+        """Tell whether a client is subscribed to ``topic``'s channel."""
         channel = self.channels.get(self.resolve_topic_name(topic))
         return channel is not None and any(c == channel.id() for _, c in self.listener.pairs())
 
     def not_served(self, topics) -> str | None:
-        """The first of ``topics`` the bridge does not serve yet (no channel, or its
-        subscription has not matched a writer), or None.
+        """Return the first of ``topics`` the bridge does not serve yet, or None.
+
+        Not served: no channel yet, or its subscription has not matched a writer.
         """
         for topic in topics:
             sub = self._subs.get(self.resolve_topic_name(topic))
@@ -406,6 +408,7 @@ class BridgeNode(ValidatedParameters, Node):
         self.forwarded[topic] += 1
 
     def destroy_node(self) -> None:
+        """Stop the server and the client publishers, then destroy the node."""
         server = getattr(self, 'server', None)
         if server is not None:
             self.server = None
@@ -419,6 +422,7 @@ class BridgeNode(ValidatedParameters, Node):
 
 
 def main(args=None):
+    """Run the bridge node (the ``bridge`` executable)."""
     return node_main(BridgeNode, args)
 
 

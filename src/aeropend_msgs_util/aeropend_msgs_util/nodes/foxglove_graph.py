@@ -1,6 +1,8 @@
-"""The ROS graph as the bridge shows it to Foxglove clients: which nodes it offers
-parameters of, and the *ConnectionGraph* capability's picture (who publishes, subscribes
-to and serves what), read from the DDS graph as ``ros2 node/topic/service list`` read it.
+"""The ROS graph as the bridge shows it to Foxglove clients.
+
+Which nodes it offers parameters of, and the *ConnectionGraph* capability's picture (who
+publishes, subscribes to and serves what), read from the DDS graph as ``ros2
+node/topic/service list`` read it.
 
 The bridge's own namespace is its graph (a scenario's namespace; ``/`` for a bridge run
 at the root: every node). Hidden nodes and topics (a ``_`` name part) are left out, as
@@ -30,8 +32,13 @@ def graph_nodes(node) -> list[str]:
 
 
 def graph_picture(node) -> tuple[dict, dict, dict]:
-    """``(published, subscribed, services)``: topic or service name -> sorted node
-    names, for the graph in ``node``'s namespace (its /clock too).
+    """Read who publishes, subscribes to and serves what in ``node``'s namespace.
+
+    Returns
+    -------
+    published, subscribed, services : dict
+        Topic (or service) name -> sorted full node names, for the graph in ``node``'s
+        namespace (its /clock too), hidden names left out.
     """
     ns = node.get_namespace()
     published: dict[str, list[str]] = {}
@@ -57,7 +64,7 @@ def graph_picture(node) -> tuple[dict, dict, dict]:
 
 
 def connection_graph(picture: tuple[dict, dict, dict]) -> foxglove.ConnectionGraph:
-    """The SDK's connection graph of a :func:`graph_picture`."""
+    """Build the SDK's connection graph of a :func:`graph_picture`."""
     published, subscribed, services = picture
     graph = foxglove.ConnectionGraph()
     for topic, ids in published.items():

@@ -1,15 +1,10 @@
 """What the Foxglove server drops for a slow client, said (ROS-free).
 
-foxglove-sdk 0.30.3 keeps ``message_backlog_size`` outgoing messages per client and drops
-the oldest when a client reads more slowly than the graph publishes. Its Python API has
-no count of those drops and no per-client send path; the one signal it gives is a log
-record of its Rust server, forwarded to Python's ``logging`` once the SDK's logging is
-on: ``outbox for client <address> full`` (logger
-``foxglove.websocket.connected_client.send_lossy``), when a client's queue first
-overflows. It names the client, but it is not a count: the SDK logs it once for a run of
-drops (measured: once in 311 238 messages to a client that never read), so what the
-bridge can say is *which* clients lost messages and how many times their queue
-overflowed, not how many messages each lost.
+The SDK keeps ``message_backlog_size`` outgoing messages per client and drops the oldest
+when a client reads too slowly. It gives no count of those drops, only a log record
+(``outbox for client <address> full``) once per run of drops. So the bridge says *which*
+clients lost messages and how many times their queue overflowed, not how many messages
+each lost (the SDK's behaviour and figures: docs/notes/foxglove-bridge.md).
 
 :class:`OutboxOverflows` collects those records; the bridge says each new one to the
 clients (a status message) and counts them per client on ``diagnostics``.
@@ -30,8 +25,10 @@ _FULL = re.compile(r'outbox for client (\S+) full')
 
 
 class OutboxOverflows(logging.Handler):
-    """Per-client overflow reports of the SDK's server (``emit`` runs in the SDK's
-    thread: it only records; :meth:`new` hands them to the node's thread).
+    """Per-client overflow reports of the SDK's server: a :mod:`logging` handler.
+
+    ``emit`` runs in the SDK's thread and only records; :meth:`new` hands the reports to
+    the node's thread.
     """
 
     def __init__(self) -> None:
@@ -41,6 +38,7 @@ class OutboxOverflows(logging.Handler):
         self._mutex = threading.Lock()
 
     def emit(self, record: logging.LogRecord) -> None:
+        """Record an overflow report (the SDK's thread); other records are ignored."""
         m = _FULL.search(record.getMessage())
         if m:
             with self._mutex:
@@ -48,19 +46,27 @@ class OutboxOverflows(logging.Handler):
                 self._new.append(m.group(1))
 
     def new(self) -> list[str]:
-        """Clients (addresses) reported since the last call."""
+        """Return the clients (addresses) reported since the last call."""
         with self._mutex:
             out, self._new = self._new, []
         return out
 
     def counts(self) -> dict[str, int]:
+        """Return ``{client address: overflows reported}``."""
         with self._mutex:
             return dict(self.by_client)
 
 
 def watch_outboxes() -> OutboxOverflows:
-    """Turn the SDK's logging on (INFO: it must be before a server starts, and only the
-    first call in a process counts) and listen to its overflow records.
+    """Turn the SDK's logging on and listen to its overflow records.
+
+    The level is INFO. It must be set before a server starts, and only the first call in
+    a process counts.
+
+    Returns
+    -------
+    OutboxOverflows
+        The handler; :func:`unwatch` removes it.
     """
     handler = OutboxOverflows()
     logger = logging.getLogger(LOGGER)
@@ -73,4 +79,5 @@ def watch_outboxes() -> OutboxOverflows:
 
 
 def unwatch(handler: OutboxOverflows) -> None:
+    """Stop listening with ``handler`` (the SDK's logging stays on)."""
     logging.getLogger(LOGGER).removeHandler(handler)

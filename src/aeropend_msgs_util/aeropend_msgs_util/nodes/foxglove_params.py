@@ -1,16 +1,12 @@
-"""The graph's parameters for the bridge's Foxglove clients (the *Parameters* capability),
-through each node's own ``rcl_interfaces`` parameter services, as ``ros2 param`` and
-foxglove_bridge reach them: a refusal is the node's own, with its reason.
+"""The graph's parameters for the bridge's Foxglove clients (the *Parameters* capability).
 
-A parameter is named ``<node's full name>.<parameter>`` (``/breganon_swap/selector.
-active_controller``), as foxglove_bridge names them. Setting the selector's
-``active_controller`` from the app's Parameters panel is a ``ros2 param set``: the
-selector swaps the controller (bumplessly where it tracks), or refuses with its reason.
+They go through each node's own ``rcl_interfaces`` parameter services, as ``ros2 param``
+and foxglove_bridge reach them, so a refusal is the node's own, with its reason. A
+parameter is named ``<node's full name>.<parameter>``, as foxglove_bridge names them.
 
 The SDK calls these from its own threads; the service calls go out from the bridge node
 (spun by its executor) and are waited on here, ``CALL_TIMEOUT_S`` each, asked again once
-(a response lost while a loaded graph's service endpoints still match, as
-tests/test_swap.py found).
+(why: docs/notes/foxglove-bridge.md).
 """
 
 from __future__ import annotations
@@ -47,7 +43,7 @@ class ParameterRefused(ValueError):
 
 
 def to_foxglove(name: str, value: ParameterValue) -> foxglove.Parameter | None:
-    """A ROS parameter value as the SDK's parameter (None: not set)."""
+    """Convert a ROS parameter value to the SDK's parameter ``name`` (None: not set)."""
     if value.type == RosType.PARAMETER_NOT_SET:
         return None
     native = parameter_value_to_python(value)
@@ -73,7 +69,16 @@ def _integral(v: Any) -> int:
 
 
 def to_ros(value: Any, current: int) -> ParameterValue:
-    """A client's value as a ParameterValue of the parameter's type ``current``."""
+    """Convert a client's value to a ParameterValue of the parameter's type ``current``.
+
+    A client's numbers are JSON numbers (1 for 1.0), so the type comes from the
+    parameter as it is now, not from the value.
+
+    Raises
+    ------
+    ParameterRefused
+        The type cannot hold the value, or the parameter is not set.
+    """
     out = ParameterValue(type=current)
     if value is None:
         raise ParameterRefused('a parameter cannot be unset from a client')
@@ -114,7 +119,13 @@ def to_ros(value: Any, current: int) -> ParameterValue:
 
 
 def split_name(name: str) -> tuple[str, str]:
-    """``/ns/node.param`` -> (``/ns/node``, ``param``); a node's name holds no dot."""
+    """Split ``/ns/node.param`` into (``/ns/node``, ``param``); a node's name has no dot.
+
+    Raises
+    ------
+    ParameterRefused
+        Not ``<node>.<parameter>``.
+    """
     node, dot, param = name.partition('.')
     if not dot or not node.startswith('/') or not param:
         raise ParameterRefused(f"{name!r} is not '<node>.<parameter>'")
@@ -133,9 +144,15 @@ class _Remote:
 class GraphParameters:
     """Get and set the parameters of the nodes ``nodes()`` names, for the SDK's listener.
 
-    ``node``: the bridge (it makes the service clients, from its executor's thread, in
-    :meth:`refresh`); ``say(text)``: tells the clients (a status message) what a node
-    refused and why.
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The bridge: it makes the service clients, from its executor's thread, in
+        :meth:`refresh`.
+    nodes : callable
+        Returns the full names of the graph's nodes.
+    say : callable
+        ``say(text)`` tells the clients (a status message) what a node refused and why.
     """
 
     def __init__(self, node, nodes: Callable[[], list[str]], say: Callable[[str], None]):
@@ -146,7 +163,7 @@ class GraphParameters:
         self._lock = threading.Lock()
 
     def refresh(self) -> None:
-        """Service clients for nodes that appeared (call from the node's executor)."""
+        """Make service clients for nodes that appeared (call from the node's executor)."""
         for fqn in self._nodes():
             if fqn not in self._remotes:
                 remote = _Remote(self._node, fqn)
@@ -158,7 +175,7 @@ class GraphParameters:
             return self._remotes.get(fqn)
 
     def _call(self, client, request):
-        """The response, or None if none came (the node is gone or not answering)."""
+        """Call and wait; return the response, or None (the node is gone or not answering)."""
         for _ in range(ATTEMPTS):
             if not client.service_is_ready():
                 if not client.wait_for_service(timeout_sec=CALL_TIMEOUT_S):
@@ -190,7 +207,7 @@ class GraphParameters:
         return dict(zip(names, got.values))
 
     def get(self, names: list[str]) -> list[foxglove.Parameter]:
-        """The parameters named (``[]``: every parameter of every node)."""
+        """Return the parameters named (``[]``: every parameter of every node)."""
         wanted: dict[str, list[str] | None] = {}
         if names:
             for name in names:
@@ -211,9 +228,14 @@ class GraphParameters:
         return out
 
     def set(self, parameters: list[foxglove.Parameter]) -> list[foxglove.Parameter]:
-        """Set each through its node's service; what a node refuses is said with its
-        reason. Returns the parameters' values after the request (the refused keep the
-        node's value).
+        """Set each parameter through its node's service.
+
+        What a node refuses is said to the clients with its reason.
+
+        Returns
+        -------
+        list of foxglove.Parameter
+            The parameters' values after the request (the refused keep the node's value).
         """
         by_node: dict[str, list[tuple[str, Any]]] = {}
         for p in parameters:

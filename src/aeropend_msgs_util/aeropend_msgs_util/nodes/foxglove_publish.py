@@ -1,5 +1,6 @@
-"""What the bridge's Foxglove clients may publish into the graph (the *ClientPublish*
-capability): only the topics of an allow-list, each with its graph type, in CDR.
+"""What the bridge's Foxglove clients may publish into the graph (*ClientPublish*).
+
+Only the topics of an allow-list, each with its graph type, in CDR.
 
 A web client must not reach ``torque_command``, ``applied_torque`` or the motors unless
 the user names them: the bridge offers client publishing only with ``client_publish``
@@ -33,8 +34,10 @@ DEPTH = 10
 
 
 def _type_name(schema_name: str) -> str:
-    """``sensor_msgs/JointState`` (ROS 1 style, as some clients send) or
-    ``sensor_msgs/msg/JointState`` -> ``sensor_msgs/msg/JointState``.
+    """Normalize a client's schema name to ``pkg/msg/Type``.
+
+    ``sensor_msgs/JointState`` (ROS 1 style, as some clients send) and
+    ``sensor_msgs/msg/JointState`` both give ``sensor_msgs/msg/JointState``.
     """
     parts = schema_name.split('/')
     return f'{parts[0]}/msg/{parts[1]}' if len(parts) == 2 else schema_name
@@ -48,9 +51,16 @@ class _ClientTopic:
 
 
 class ClientPublishing:
-    """The SDK listener's client-publishing half. ``node``: the bridge (publishers and
-    the graph's types); ``allowed``: full topic names a client may publish on;
-    ``say(text)``: a status message to the clients.
+    """The SDK listener's client-publishing half.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The bridge: it makes the publishers and reads the graph's types.
+    allowed : list of str
+        The full topic names a client may publish on.
+    say : callable
+        ``say(text)`` sends a status message to the clients.
     """
 
     def __init__(self, node, allowed: list[str], say: Callable[[str], None]) -> None:
@@ -67,8 +77,9 @@ class ClientPublishing:
         self._say(text)
 
     def _graph_type(self, topic: str) -> tuple[str | None, bool]:
-        """The topic's type in the graph (None: nobody uses it) and whether a reader
-        asks for TRANSIENT_LOCAL.
+        """Return the topic's type in the graph and whether a reader asks for TRANSIENT_LOCAL.
+
+        The type is None when nobody uses the topic, or when it has several.
         """
         types = {
             t for name, ts in self._node.get_topic_names_and_types() if name == topic for t in ts
@@ -80,6 +91,7 @@ class ClientPublishing:
         return (types.pop() if len(types) == 1 else None), latched
 
     def on_client_advertise(self, client, channel) -> None:
+        """Take a client's channel (make its publisher) or refuse it, saying why."""
         topic = self._node.resolve_topic_name(channel.topic)
         if topic not in self.allowed:
             self._refuse(
@@ -123,12 +135,14 @@ class ClientPublishing:
         self._node.get_logger().info(f'client {client.id} publishes on {topic} [{wanted}]')
 
     def on_client_unadvertise(self, client, client_channel_id: int) -> None:
+        """Drop a client's channel and its publisher."""
         with self._lock:
             gone = self._channels.pop((client.id, client_channel_id), None)
         if gone is not None:
             self._node.destroy_publisher(gone.publisher)
 
     def on_message_data(self, client, client_channel_id: int, data: bytes) -> None:
+        """Publish a client's message, stamped now if its stamp is zero, or refuse it."""
         with self._lock:
             target = self._channels.get((client.id, client_channel_id))
         if target is None:  # (its advertisement was refused, and said so)
@@ -150,6 +164,7 @@ class ClientPublishing:
         self.published[target.topic] += 1
 
     def close(self) -> None:
+        """Destroy the publishers of every client channel."""
         with self._lock:
             channels, self._channels = list(self._channels.values()), {}
         for c in channels:

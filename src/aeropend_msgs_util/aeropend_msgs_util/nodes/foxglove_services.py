@@ -1,11 +1,13 @@
-"""The graph's services for the bridge's Foxglove clients (the *Services* capability), as
-foxglove_bridge offers them: each service of the namespace is advertised with its request
-and response definitions (``ros2msg``, as the app's Service Call panel encodes them) and
-called through an rclpy client, CDR in and out.
+"""The graph's services for the bridge's Foxglove clients (the *Services* capability).
 
-A call waits ``CALL_TIMEOUT_S`` for the node's answer; no answer, a request that is not
-CDR of the service's request type, or a type not installed here fail the call with that
-reason (the SDK sends the client a ``serviceCallFailure`` with the error's text).
+As foxglove_bridge offers them: each service of the namespace is advertised with its
+request and response definitions (``ros2msg``, as the app's Service Call panel encodes
+them) and called through an rclpy client, CDR in and out. A service whose type is not
+installed here (or has no ``.srv`` file) is not advertised.
+
+A call waits ``CALL_TIMEOUT_S`` for the node's answer; no answer, no server, or a request
+that is not CDR of the service's request type fail the call with that reason (the SDK
+sends the client a ``serviceCallFailure`` with the error's text).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ def _srv_text(pkg: str, name: str) -> str:
 
 
 def _with_dependencies(text: str, pkg: str) -> str:
-    """A request or response text with its dependencies' definitions, each once."""
+    """Append to a request or response text its dependencies' definitions, each once."""
     sections: dict[str, str] = {}
     for dep in definition_dependencies(text, pkg):
         first, *rest = message_definition(dep).split(_SECTION)
@@ -51,7 +53,13 @@ def _with_dependencies(text: str, pkg: str) -> str:
 
 
 def service_definitions(type_name: str) -> tuple[str, str]:
-    """``(request, response)`` ros2msg definitions of ``pkg/srv/Name``."""
+    """Return the ``(request, response)`` ros2msg definitions of ``pkg/srv/Name``.
+
+    Raises
+    ------
+    ServiceCallError
+        Not a service type, no ``.srv`` file, or no ``---`` in it.
+    """
     pkg, kind, name = type_name.split('/')
     if kind != 'srv':
         raise ServiceCallError(f'not a service type: {type_name}')
@@ -62,6 +70,7 @@ def service_definitions(type_name: str) -> tuple[str, str]:
 
 
 def service_class(type_name: str) -> Any:
+    """Import the generated Python service class of ``'pkg/srv/Name'``."""
     pkg, _, name = type_name.split('/')
     return getattr(importlib.import_module(f'{pkg}.srv'), name)
 
@@ -97,8 +106,14 @@ class GraphServices:
         self.failed: dict[str, str] = {}  # services not offered, and why
 
     def refresh(self, services: dict[str, list[str]], types: dict[str, str]) -> None:
-        """Offer the services of a :func:`~.foxglove_graph.graph_picture` not offered yet,
-        and withdraw those gone. ``types``: service name -> type.
+        """Offer the services not offered yet, and withdraw those gone.
+
+        Parameters
+        ----------
+        services : dict
+            The services of a :func:`~.foxglove_graph.graph_picture`.
+        types : dict
+            Service name -> type.
         """
         new = []
         for name in sorted(set(services) - set(self._clients) - set(self.failed)):
