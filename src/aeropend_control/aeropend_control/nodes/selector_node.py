@@ -30,6 +30,7 @@ already made are not repeated.
 
 from __future__ import annotations
 
+import itertools
 from collections import deque
 
 from rclpy.node import Node
@@ -154,7 +155,7 @@ class SelectorNode(ValidatedParameters, Node):
         for c in values['switch_to']:
             if c and c not in names:
                 return f'switch_to names unknown controller {c!r}; controllers are {names}'
-        if any(b <= a for a, b in zip(values['switch_times'], values['switch_times'][1:])):
+        if any(b <= a for a, b in itertools.pairwise(values['switch_times'])):
             return "'switch_times' must be strictly increasing"
         if hasattr(self, 'latest') and values['active_controller'] != self.active:
             why = self._not_ready(values['active_controller'])

@@ -204,7 +204,8 @@ class GraphParameters:
         if got is None:
             self._say(f'{fqn}: no answer from its parameter services')
             return {}
-        return dict(zip(names, got.values))
+        # (another node's answer: a value it did not send is a parameter not reported)
+        return dict(zip(names, got.values, strict=False))
 
     def get(self, names: list[str]) -> list[foxglove.Parameter]:
         """Return the parameters named (``[]``: every parameter of every node)."""
@@ -265,7 +266,7 @@ class GraphParameters:
             if response is None:
                 self._say(f'{fqn}: no answer to setting {[p.name for p in request.parameters]}')
                 continue
-            for msg, result in zip(request.parameters, response.results):
+            for msg, result in zip(request.parameters, response.results, strict=False):
                 if not result.successful:
                     self._say(f'{fqn}: {msg.name} not set: {result.reason}')
         return self.get([p.name for p in parameters])

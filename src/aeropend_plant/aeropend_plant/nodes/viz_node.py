@@ -210,7 +210,8 @@ class VizNode(ValidatedParameters, Node):
         try:
             if self.voltages:
                 fields = decode_joint_state(data)
-                volts = dict(zip(fields.name, fields.effort))
+                # (a voltage without its name is no voltage: the arrow is not drawn)
+                volts = dict(zip(fields.name, fields.effort, strict=False))
                 values = tuple(volts[j] * self.arrow_per_volt for j in VOLTAGE_JOINTS)
             else:
                 _, tau, why = joint_value(data, PIVOT, 'effort')
