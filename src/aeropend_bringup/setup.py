@@ -18,7 +18,9 @@ setup(
     zip_safe=True,
     maintainer='aeropend developers',
     maintainer_email='aeropend@example.org',
-    description='Scenarios, the scenario runner, the by-hand graph, bag tools and the aeropend CLI.',
+    description=(
+        'Scenarios, the scenario runner, the by-hand graph, bag tools and the aeropend CLI.'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer='aeropend developers',
     maintainer_email='aeropend@example.org',
-    description='H-infinity and switched-integral controllers, reference profiles, offline simulation, metrics and the robustness study, and their ROS nodes.',
+    description=(
+        'H-infinity and switched-integral controllers, reference profiles, offline '
+        'simulation, metrics and the robustness study, and their ROS nodes.'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

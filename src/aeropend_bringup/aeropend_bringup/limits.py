@@ -1,12 +1,11 @@
-"""What the command line accepts: a range for every number, with the reason for it, and
-an estimate of the work asked for, refused up front when it would take more than a day
-or more memory than the machine has (issue 25: ``sweep --duration 1e9`` died in a
-worker with a remote traceback, ``sweep --random 1000000000000`` and ``animate --fps
-1e9`` hung building what they were asked for).
+"""What the command line accepts: a range for every number, and a cap on the work asked.
 
-The estimates are rough on purpose: they only have to tell absurd work from real work,
-orders of magnitude apart. Their constants were measured on the development machine
-(two cores, 24 GiB; see each).
+Each number option gets a range with the reason for it (:func:`ranged`). Work that would
+take more than a day or more memory than the machine has is refused up front, with the
+estimate, before anything is built (:func:`check_sweep`, :func:`check_animation`); why:
+docs/notes/bagtools.md. The estimates are rough on purpose: they only have to tell absurd
+work from real work, orders of magnitude apart. Their constants were measured on the
+development machine (two cores, 24 GiB; see each).
 """
 
 from __future__ import annotations
@@ -33,8 +32,24 @@ class TooMuchWork(ValueError):
 
 
 def ranged(convert, lo: float, hi: float, why: str, *, lo_open: bool = False):
-    """An argparse ``type``: ``convert(text)`` within ``lo``..``hi`` (``lo`` excluded if
-    ``lo_open``), finite; a value outside is refused with ``why``.
+    """Make an argparse ``type`` that accepts finite values within ``lo``..``hi``.
+
+    Parameters
+    ----------
+    convert : callable
+        ``int`` or ``float``: text to value.
+    lo, hi : float
+        The range; ``hi`` is included.
+    why : str
+        The reason for the range, said when a value is refused.
+    lo_open : bool, optional
+        Exclude ``lo`` itself.
+
+    Returns
+    -------
+    callable
+        ``parse(text)``, raising ``argparse.ArgumentTypeError`` for text that is not a
+        number, or a value outside the range or not finite.
     """
     low = f'> {lo:g}' if lo_open else f'>= {lo:g}'
     what = f'{"an integer" if convert is int else "a number"} {low} and <= {hi:g}'
@@ -70,8 +85,12 @@ def _gib(n: float) -> str:
 
 
 def refuse_beyond(what: str, seconds: float, memory: float) -> None:
-    """Raise :class:`TooMuchWork` if ``seconds`` is over a day or ``memory`` over the
-    machine's memory.
+    """Refuse work of ``seconds`` over a day or ``memory`` over the machine's.
+
+    Raises
+    ------
+    TooMuchWork
+        Naming ``what``, the estimate and the limit.
     """
     have = machine_memory()
     if seconds > DAY_S or memory > have:
@@ -84,8 +103,15 @@ def refuse_beyond(what: str, seconds: float, memory: float) -> None:
 def check_sweep(
     n_plants: int, duration: float, dt: float, chunk: int, workers: int, setups: int = 12
 ) -> None:
-    """A study of ``n_plants`` x ``setups`` cases of ``duration`` s at ``dt``, ``chunk``
-    cases per batch, ``workers`` at a time: each batch holds every sample of its cases.
+    """Refuse a sweep study that would take over a day or the machine's memory.
+
+    The study is ``n_plants`` x ``setups`` cases of ``duration`` s at ``dt``, ``chunk``
+    cases per batch, ``workers`` at a time; each batch holds every sample of its cases.
+
+    Raises
+    ------
+    TooMuchWork
+        With the estimate and the limit.
     """
     samples = duration / dt + 1
     seconds = n_plants * setups * samples * CASE_SAMPLE_S / max(workers, 1)
@@ -95,8 +121,14 @@ def check_sweep(
 
 
 def check_animation(seconds_of_bag: float, fps: float, frame_bytes: int) -> None:
-    """An animation of ``seconds_of_bag`` at ``fps``: Pillow keeps every frame in memory
-    until it writes the GIF.
+    """Refuse an animation of ``seconds_of_bag`` at ``fps`` too long or too big to make.
+
+    Pillow keeps every frame (``frame_bytes`` each) in memory until it writes the GIF.
+
+    Raises
+    ------
+    TooMuchWork
+        With the estimate and the limit.
     """
     n = math.floor(seconds_of_bag * fps) + 1
     refuse_beyond(

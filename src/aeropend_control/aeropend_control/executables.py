@@ -1,5 +1,7 @@
-"""The executables of this package (see ``aeropend_msgs_util.entry``: Ctrl-C during their
-imports stops them in one line).
+"""The executables of this package: one ``main`` per node, for ``ros2 run``.
+
+Each is ``aeropend_msgs_util.entry.main_of`` of its node module, so that Ctrl-C during
+the node's imports stops it in one line.
 """
 
 from aeropend_msgs_util.entry import main_of

@@ -2,11 +2,9 @@
 
 The rod turns freely on its pivot, and its encoder counts turns: an incremental (quadrature)
 encoder, as on both papers' rigs, counts ticks from where it was powered up, without a
-bound of its own (its counter is wide enough for any run; the plant node reports the same
-multi-turn angle). So a rod that spun, because a starved loop let it go or a hand pushed
-it, reads 50.27 rad, which is the same place of the rod as 50.27 - 16π. Refusing such an
-angle as implausible (issue 25: a bound of ±4π refused the real rod 66 741 times over
-95 s) locks the loop out of the plant for good.
+bound of its own (the plant node reports the same multi-turn angle). So a rod that spun
+reads, say, 50.27 rad, the same place of the rod as 50.27 - 16π; refusing such an angle
+would lock the loop out of the plant for good (docs/notes/controllers.md).
 
 The controller keeps its frame: the encoder angle minus a whole number of turns, zero
 until the rod is more than ``ANGLE_LIMIT`` (two turns) from the reference in it. Then the
@@ -47,8 +45,20 @@ class TurnFrame:
         self.turns = 0
 
     def local(self, theta: float, reference: float) -> tuple[float, bool]:
-        """``theta`` in the frame, and whether the frame moved to take it (the controller
-        then starts over).
+        """Return ``theta`` in the frame, moving the frame first if the rod is past the limit.
+
+        Parameters
+        ----------
+        theta : float
+            The encoder's multi-turn angle [rad].
+        reference : float
+            The reference the frame is judged against [rad].
+
+        Returns
+        -------
+        tuple of (float, bool)
+            The angle in the frame, and whether the frame moved to take it (the
+            controller then starts over).
         """
         here = theta - TURN * self.turns if self.turns else theta
         if abs(here - reference) <= self.limit:

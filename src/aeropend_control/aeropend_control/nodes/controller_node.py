@@ -208,6 +208,7 @@ class ControllerNode(ValidatedParameters, Node):
         self.shortfall.tolerance = p['windup_tolerance']
 
     def on_change(self, changed):
+        """Apply accepted changes: ``bumpless``, ``windup_tolerance``, ``max_speed``."""
         self._read_parameters(self.parameter_values())
         if 'max_speed' in changed:
             self.speed.max_speed = float(changed['max_speed'])
@@ -386,8 +387,9 @@ class ControllerNode(ValidatedParameters, Node):
         )
 
     def _applied_now(self) -> tuple[int, float] | None:
-        """Realtime: (stamp, torque) the rod got at or before our last sample
-        (``windup.applied_realtime``); says so once none came yet at all.
+        """Realtime: return (stamp, torque) the rod got at or before our last sample.
+
+        See ``windup.applied_realtime``; says so once when none came yet at all.
         """
         now = applied_realtime(self.applied, self.last_compute_ns, self.first_compute_ns, STALL_NS)
         self.unpowered = now.unpowered
@@ -396,12 +398,12 @@ class ControllerNode(ValidatedParameters, Node):
         return now.sample
 
     def _forwarded_now(self) -> tuple[int, float] | None:
-        """Realtime: (stamp, torque) of the newest forwarded command at or before our last
-        sample. Ours if it is one of our commands (computed or held: ``commanded``);
-        otherwise another controller's, though we may not have answered that sample at
-        all: under load each controller drops other late encoder samples, and waiting
-        for a stamp both answered left a standby untracked while the rod was 2 rad off,
-        winding the switched law up to 369.9 N m (issue 26).
+        """Realtime: return (stamp, torque) of the newest forwarded command by our last sample.
+
+        Ours if it is one of our commands (computed or held: ``commanded``); otherwise
+        another controller's, though we may not have answered that sample at all: each
+        controller drops its own late encoder samples (why: docs/notes/node-cores.md,
+        issue 26).
         """
         if not self.forwarded:  # (not swappable: nothing to walk through)
             return None
@@ -410,7 +412,8 @@ class ControllerNode(ValidatedParameters, Node):
     def _condition(
         self, forwarded: tuple[int, float] | None, applied: tuple[int, float] | None
     ) -> None:
-        """Bumpless transfer, then anti-windup, before a new sample (see the module).
+        """Apply bumpless transfer, then anti-windup, before a new sample (see the module).
+
         Each argument is (stamp, torque) for one of our samples: what the selector
         forwarded, what the rod got.
         """
@@ -430,9 +433,7 @@ class ControllerNode(ValidatedParameters, Node):
             self.limited = direction
 
     def _drain(self) -> None:
-        """Lockstep: handle the pending encoder samples in stamp order, as far as their
-        inputs are in.
-        """
+        """Lockstep: handle the pending encoder samples in stamp order, while inputs are in."""
         while self.pending:
             ns, theta = self.pending[0]
             if not self.grid.due(ns):
@@ -547,8 +548,10 @@ class ControllerNode(ValidatedParameters, Node):
         self.answered += 1
 
     def _in_frame(self, ns: int, theta: float, r: float) -> float:
-        """The encoder angle in whole turns from the reference (``turns``); where the
-        frame moves, the controller starts over: its state held the old frame's error.
+        """Return the encoder angle in whole turns from the reference (``turns``).
+
+        Where the frame moves, the controller starts over: its state held the old
+        frame's error.
         """
         local, moved = self.frame.local(theta, r)
         if moved:
@@ -564,8 +567,9 @@ class ControllerNode(ValidatedParameters, Node):
         return local
 
     def _hold(self, ns: int) -> None:
-        """Between samples: the last output again (a command of ours too, so that its
-        forwarded copy is known for ours).
+        """Between samples: publish the last output again.
+
+        It is a command of ours too, so that its forwarded copy is known for ours.
         """
         self.commanded[ns] = self.tau
         self._publish(ns)

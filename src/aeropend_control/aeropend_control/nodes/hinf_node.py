@@ -11,18 +11,9 @@ discretized at ``rate_hz`` (Tustin by default) and run in double precision.
 Anti-windup (``anti_windup``, on by default; see ``controller_node``): while the motor
 saturates, its watchdog holds it off or the loop stalls, the state is not advanced
 further into the limit (conditional integration), so the slow pole near z = 1 (the
-published K's near-integrator) cannot wind up; while the motors deliver, nothing changes
-(the README's scenario numbers are the same with it off). Why on: a by-hand graph
-whose motor matched the controller half a second late, with the π step in that half
-second, had the rod at 2.91 rad 9 s after the step, where it settles in 2 s otherwise;
-in the ROS-free loop half a second of motors off at the step takes the 0.05 rad settling
-from 2.7 s to over 12 s without it, 3.2 s with it (tests/test_hinf.py). It costs a
-subscription to ``applied_torque``.
-
-(A one-shot projection of the state onto the applied torque, the bumpless ``track``, was
-tried as anti-windup first and is wrong for it: held at zero output against a large
-error for a stall, it loads the slow mode, and the rod then took over ten seconds to come
-back.)
+published K's near-integrator) cannot wind up; while the motors deliver, nothing changes.
+It costs a subscription to ``applied_torque``. Why it is on, and why not the bumpless
+``track`` as anti-windup: docs/notes/controllers.md.
 """
 
 from __future__ import annotations
@@ -35,6 +26,8 @@ from .controller_node import ControllerNode
 
 
 class HinfNode(ControllerNode):
+    """The H∞ controller node: Breganon 2021's feedback-linearized loop (eq. 2.2, 3.18)."""
+
     ANTI_WINDUP = True  # (compute passes self.limited on)
 
     def __init__(self, **kwargs):
@@ -83,18 +76,22 @@ class HinfNode(ControllerNode):
         self.start()
 
     def on_change(self, changed):
+        """Apply accepted changes; ``feedback_linearization`` sets the controller's k_g."""
         super().on_change(changed)
         if 'feedback_linearization' in changed:
             self.controller.k_g = self.rig.k_g if changed['feedback_linearization'] else 0.0
 
     def track(self, tau_applied: float) -> None:
+        """Steer the state so that the last output is ``tau_applied`` (bumpless transfer)."""
         self.controller.track(tau_applied, self.last_theta)
 
     def compute(self, t_ns: int, theta: float, r: float) -> float:
+        """Return τ = k_g sin θ + K(z) e at this sample (eq. 2.2), limited by anti-windup."""
         return self.controller.command(theta, r, self.limited)
 
 
 def main(args=None):
+    """Run the hinf node until shutdown."""
     return node_main(HinfNode, args)
 
 
