@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Union
 
 import numpy as np
 
@@ -32,11 +31,13 @@ SERIES = {
     'active_controller': ('data', 0),  # std_msgs/String, latched, on each change
 }
 
-Bag = Union[str, Path, BagReader]
+Bag = str | Path | BagReader
 
 
 @dataclass
 class Series:
+    """One topic's samples: times and values, of equal length."""
+
     t: np.ndarray  # seconds (header stamps)
     v: np.ndarray  # (n,) or (n, k)
 
@@ -47,8 +48,10 @@ def open_bag(bag: Bag) -> BagReader:
 
 
 def load_series(bag: Bag, namespace: str | None = None) -> dict[str, Series]:
-    """Every known topic of a bag as stamped arrays, keyed by the topic's name relative to
-    the graph's namespace (that of the encoder topic, unless ``namespace`` is given).
+    """Read every known topic of a bag as stamped arrays.
+
+    The keys are the topics' names relative to the graph's namespace (that of the encoder
+    topic, unless ``namespace`` is given).
 
     Parameters
     ----------
@@ -67,6 +70,12 @@ def load_series(bag: Bag, namespace: str | None = None) -> dict[str, Series]:
         be made of are left out too, each kind said in a line of its ``left_out``: values
         not finite, encoder samples out of line, and every timeline but the last
         (:func:`_what_to_analyse`).
+
+    Raises
+    ------
+    BagError
+        When the namespace is not given and the bag has no encoder topic or several, or
+        a message cannot be decoded as a series of its field.
     """
     reader = open_bag(bag)
     topics = reader.topics()
@@ -98,15 +107,17 @@ def load_series(bag: Bag, namespace: str | None = None) -> dict[str, Series]:
             got = _generic_series(reader, topic, payloads[topic], field, width)
         raw[short] = got
     out = SeriesSet()
-    for short, (t, v, position, ns) in _what_to_analyse(raw, out.left_out).items():
+    for short, (t, v, _position, _ns) in _what_to_analyse(raw, out.left_out).items():
         order = np.argsort(t, kind='stable')
         out[short] = Series(t[order], v[order])
     return out
 
 
 class SeriesSet(dict):
-    """:func:`load_series`' result: a Series per topic, and ``left_out``, one line for each
-    kind of sample it left out (not finite, out of line, another timeline).
+    """The result of :func:`load_series`: a dict of topic name to :class:`Series`.
+
+    ``left_out`` holds one line for each kind of sample it left out (not finite, out of
+    line, another timeline).
     """
 
     def __init__(self) -> None:
@@ -115,9 +126,7 @@ class SeriesSet(dict):
 
 
 def _fast_series(p: TopicPayloads, field: str, width: int):
-    """(t, v, position, stamp_ns) of a topic whose type the cdr module decodes, else
-    None.
-    """
+    """Return (t, v, position, stamp_ns) of a topic the cdr module decodes, else None."""
     if width == 0:
         if p.type_name == cdr.INT32:
             return (
@@ -146,12 +155,16 @@ def _fast_series(p: TopicPayloads, field: str, width: int):
 
 
 def _generic_series(reader: BagReader, topic: str, p: TopicPayloads, field: str, width: int):
-    """(t, v, position, stamp_ns) of a topic decoded message by message by mcap_ros2 (any
-    ROS 2 type).
+    """Return (t, v, position, stamp_ns) of a topic, decoded message by message.
+
+    mcap_ros2's decoder reads any ROS 2 type.
     """
     decode = reader.decoder_for(topic)
     t, v, position, ns = [], [], [], []
-    for log_ns, data, where in zip(p.log_time_ns.tolist(), p.data, p.position.tolist()):
+    # (one entry per message in each: BagReader.payloads appends the three together)
+    for log_ns, data, where in zip(
+        p.log_time_ns.tolist(), p.data, p.position.tolist(), strict=True
+    ):
         try:
             msg = decode(data)
             if width == 0:
@@ -190,8 +203,9 @@ def _generic_series(reader: BagReader, topic: str, p: TopicPayloads, field: str,
 
 
 def _what_to_analyse(raw: dict, left_out: list[str]) -> dict:
-    """The samples a bag's numbers can be made of, and a line in ``left_out`` for each kind
-    of the others (nothing is dropped unsaid):
+    """Keep the samples a bag's numbers can be made of; say each kind of the others.
+
+    A line goes into ``left_out`` for each kind left out (nothing is dropped unsaid):
 
     - values that are not finite (a stray ``ros2 topic pub`` of a NaN: the recorder records
       every writer), on any topic;
@@ -262,8 +276,10 @@ def _what_to_analyse(raw: dict, left_out: list[str]) -> dict:
 
 
 def _timelines(ns: np.ndarray, position: np.ndarray) -> np.ndarray | None:
-    """Each encoder sample's timeline (0, 1, ...; -1: left out), its stamps judged in the
-    order the recorder got them; None when every step is simply in line (no need to).
+    """Return each encoder sample's timeline (0, 1, ...; -1: left out), or None.
+
+    The stamps are judged in the order the recorder got them; None when every step is
+    simply in line (no need to).
     """
     order = np.argsort(position, kind='stable')
     stamps = ns[order]
@@ -291,7 +307,7 @@ def _timelines(ns: np.ndarray, position: np.ndarray) -> np.ndarray | None:
 
 
 def on_encoder_grid(series: dict[str, Series], name: str) -> np.ndarray | None:
-    """A topic's values at the encoder stamps (zero-order hold); None if absent."""
+    """Return a topic's values at the encoder stamps (zero-order hold); None if absent."""
     if name not in series or len(series[name].t) == 0:
         return None
     s, t = series[name], series['encoder'].t
@@ -301,18 +317,34 @@ def on_encoder_grid(series: dict[str, Series], name: str) -> np.ndarray | None:
 
 
 def bag_metrics(bag: Bag, spec: dict | None = None) -> dict:
-    """Step metrics (kind 'step'), per-step metrics of a profile (kind 'profile') or the
+    """Measure a recorded run: its step, profile or swap metrics and its warnings.
+
+    Step metrics (kind 'step'), per-step metrics of a profile (kind 'profile') or the
     bumps of controller switches (kind 'swap'), plus what makes the run suspect; of a
     re-evaluation's bag (``open_loop: true``), its commands compared with the run's
     (kind 'open_loop': ``reevaluate.open_loop_comparison``).
 
     With no spec, a single change of the reference is read as a step, several as a profile.
 
+    Parameters
+    ----------
+    bag : path or BagReader
+        The bag, or a reader open on it.
+    spec : dict, optional
+        A scenario's ``metrics``: ``kind``, ``t_step``, ``band`` (default 0.02),
+        ``switch_times``.
+
     Returns
     -------
     dict
         The metrics (JSON-ready); ``'warnings'`` lists, one line each, whatever means the
         run is not what its numbers look like (see :func:`bag_warnings`).
+
+    Raises
+    ------
+    BagError
+        When the bag has no encoder samples or no reference, or a step spec meets a
+        reference that never changes.
     """
     reader = open_bag(bag)
     bag_path = reader.path
@@ -400,7 +432,7 @@ UNDELIVERED_TOLERANCE = 1e-3
 
 
 def comparison_row(bag: Bag, spec: dict | None = None) -> dict:
-    """One row of the README's controller comparison, from a bag.
+    """Measure one row of the README's controller comparison, from a bag.
 
     ``peak`` [rad] and ``overshoot_percent`` of the step (worst over the steps of a
     profile), ``settling_s`` (2 %, after the step; the worst step's; None if one never
@@ -442,7 +474,7 @@ def comparison_row(bag: Bag, spec: dict | None = None) -> dict:
 
 
 def bag_warnings(reader: BagReader, series: dict[str, Series]) -> list[str]:
-    """One line for each thing that makes a run not what its metrics look like.
+    """List, one line each, what makes a run not what its metrics look like.
 
     - the bag is unfinished (its recorder was killed; :attr:`BagReader.warning`);
     - a recorded topic holds no messages;
@@ -493,20 +525,22 @@ def bag_warnings(reader: BagReader, series: dict[str, Series]) -> list[str]:
 
 
 def switch_stamps(series: dict[str, Series]) -> list[float]:
-    """Stamps of the samples where the forwarded command changes hands, read from the
-    bag itself: the selector forwards a controller's float exactly, so the driver of each
-    sample is the controller whose own command equals it (exact, unlike log times).
+    """Return the stamps of the samples where the forwarded command changes hands.
+
+    They are read from the bag itself: the selector forwards a controller's float
+    exactly, so the driver of each sample is the controller whose own command equals it
+    (exact, unlike log times).
     """
     forwarded = series.get('torque_command')
     own = {
-        k.split('/')[0]: dict(zip(v.t, v.v))
+        k.split('/')[0]: dict(zip(v.t, v.v, strict=True))
         for k, v in series.items()
         if k.endswith('/torque_command')
     }
     if forwarded is None or len(own) < 2:
         return []
     stamps, driver = [], None
-    for t, v in zip(forwarded.t, forwarded.v):
+    for t, v in zip(forwarded.t, forwarded.v, strict=True):
         who = [c for c, values in own.items() if values.get(t) == v]
         if len(who) == 1 and who[0] != driver:
             if driver is not None:
@@ -516,9 +550,16 @@ def switch_stamps(series: dict[str, Series]) -> list[float]:
 
 
 def swap_metrics(t, y, r, u, t_switch: float, window: float = 2.0) -> dict:
-    """The bump of a controller switch at ``t_switch``: the applied torque at the first
-    sample of the new controller minus the one before, and the tracking error it causes
-    over the next ``window`` seconds against the error just before.
+    """Measure the bump of a controller switch at ``t_switch``.
+
+    The bump is the applied torque at the first sample of the new controller minus the
+    one before, and the tracking error it causes over the next ``window`` seconds
+    against the error just before.
+
+    Raises
+    ------
+    BagError
+        When there is no applied torque around the switch.
     """
     k = int(np.searchsorted(t, t_switch - 1e-9))
     if u is None or not 0 < k < len(t):
@@ -546,10 +587,11 @@ FORWARDED_SHARE = 0.5
 
 
 def swap_warnings(series: dict[str, Series], switches: list[dict]) -> list[str]:
-    """One line for each switch whose jump says nothing of bumpless transfer: the loop
-    was not settled before it (the rod not up: issue 26 reported a 0.064 N m jump with the
-    rod 2.01 rad off), or the new controller's commands did not drive the motors after
-    it (the selector refused them: the motors were off). Each switch also gets
+    """List, one line each, the switches whose jump says nothing of bumpless transfer.
+
+    Such a switch came when the loop was not settled before it (the rod not up; why:
+    docs/notes/bagtools.md), or the new controller's commands did not drive the motors
+    after it (the selector refused them: the motors were off). Each switch also gets
     ``settled_before`` (bool) and ``forwarded_after`` (share of encoder samples).
     """
     enc = series['encoder']
@@ -583,13 +625,15 @@ def swap_warnings(series: dict[str, Series], switches: list[dict]) -> list[str]:
 
 
 def switching_summary(s: Series) -> dict:
-    """Fraction of samples on each gain index, and switches per second."""
+    """Return the fraction of samples on each gain index, and switches per second."""
     sigma = s.v.astype(int)
     values, counts = np.unique(sigma, return_counts=True)
     span = float(s.t[-1] - s.t[0]) if len(s.t) > 1 else 0.0
     switches = int(np.count_nonzero(np.diff(sigma)))
     return {
-        'fractions': {str(int(v)): float(c) / len(sigma) for v, c in zip(values, counts)},
+        'fractions': {
+            str(int(v)): float(c) / len(sigma) for v, c in zip(values, counts, strict=True)
+        },
         'switches': switches,
         'switches_per_s': switches / span if span else None,
     }
@@ -608,15 +652,23 @@ def _jsonable(x):
 
 
 def plot_bag(bag: Bag, png: str | Path, title: str = '', warn=None) -> Path:
-    """Angle with reference, error, torque, voltages: the panels of Breganon 2021 Fig. 9.
+    """Draw angle with reference, error, torque, voltages: Breganon 2021 Fig. 9's panels.
 
     The folder of ``png`` is created first, so a place that cannot hold it fails (as an
-    OSError naming it) before the bag is read. Returns the file written (``.png`` is
-    added to a name without a suffix; a folder without one, that exists or is named
-    with a final ``/``, is refused as a ValueError naming the file to give: issue 25
-    found ``--out DIR`` writing ``DIR.png`` beside it). What :func:`load_series` left out (another
+    OSError naming it) before the bag is read. What :func:`load_series` left out (another
     timeline, samples not finite) is not drawn: ``warn(line)`` is called for each, and
     the figure's title says so.
+
+    Returns
+    -------
+    Path
+        The file written: ``.png`` is added to a name without a suffix.
+
+    Raises
+    ------
+    ValueError
+        When ``png`` is a folder without a suffix (one that exists, or a name ending in
+        ``/``), naming the file to give instead.
     """
     import matplotlib
 
@@ -669,7 +721,7 @@ def plot_bag(bag: Bag, png: str | Path, title: str = '', warn=None) -> Path:
             va='center',
             transform=ax[2].transAxes,
         )
-    for a, name in zip(ax[3:], extra):
+    for a, name in zip(ax[3:], extra, strict=True):  # (3 + len(extra) panels)
         v = series[name]
         if name == 'motor_voltages':
             a.plot(v.t, v.v[:, 0], label='left motor')

@@ -1,13 +1,13 @@
-"""The rig moving, from a bag, as a GIF (``aeropend animate BAG --out FILE.gif``): for
-people without Foxglove, and the README.
+"""The rig moving, from a bag, as a GIF: for people without Foxglove, and the README.
 
-Each frame is the ``viz`` node's drawing (``aeropend_plant.drawing.RigDrawing``) at the
-newest encoder sample of its instant, seen along the pivot axis (the x-z plane): the rod,
-the rig's propellers and counterweight, the thrust arrows from the recorded motor voltages
-of that sample (or its applied torque, on a rig without a voltage model; at the viz
-node's default scales; the viz node, live, shows the voltages of the sample before), the
-ghost rod at the reference. The rig is the bag's (its ``custom_data`` says which); the
-frames are evenly spaced in sim time, ``fps`` per second of it.
+``aeropend animate`` runs :func:`animate`. Each frame is the ``viz`` node's drawing
+(``aeropend_plant.drawing.RigDrawing``) at the newest encoder sample of its instant, seen
+along the pivot axis (the x-z plane): the rod, the rig's propellers and counterweight, the
+thrust arrows from the recorded motor voltages of that sample (or its applied torque, on
+a rig without a voltage model; at the viz node's default scales; the viz node, live,
+shows the voltages of the sample before), the ghost rod at the reference. The rig is the
+bag's (its ``custom_data`` says which); the frames are evenly spaced in sim time, ``fps``
+per second of it.
 """
 
 from __future__ import annotations
@@ -36,8 +36,9 @@ from .analysis import load_series, on_encoder_grid
 
 
 def _outline(part) -> np.ndarray | None:
-    """A box's or cylinder's outline seen along y (4 corners in x-z), or None when its axis
-    is along y (then it shows as a circle).
+    """Return a box's or cylinder's outline seen along y (4 corners in x-z), or None.
+
+    None when its axis is along y: then it shows as a circle.
     """
     a, b = axis_endpoints(part)
     axis = np.array([b[0] - a[0], b[2] - a[2]])
@@ -52,8 +53,30 @@ def _outline(part) -> np.ndarray | None:
 
 
 def frames(bag, fps: float = 20.0, frame_bytes: int = 4 * 320 * 320):
-    """``(drawing, [(t, theta, r, thrusts)...])``: the drawing of the bag's rig and what
-    each frame shows.
+    """Compute what each frame of the bag's animation shows.
+
+    Parameters
+    ----------
+    bag : path or BagReader
+        A bag whose ``custom_data`` names its rig.
+    fps : float, optional
+        Frames per second of sim time.
+    frame_bytes : int, optional
+        Memory of one frame, for :func:`~aeropend_bringup.limits.check_animation`.
+
+    Returns
+    -------
+    tuple
+        ``(drawing, [(t, theta, r, thrusts), ...])``: the ``RigDrawing`` of the bag's
+        rig, and per frame the encoder sample's stamp and angle, the reference (None if
+        absent) and the thrust arrows' lengths.
+
+    Raises
+    ------
+    BagError
+        When the bag does not name its rig or has no encoder samples.
+    TooMuchWork
+        When the animation would take over a day or the machine's memory.
     """
     reader = bag if isinstance(bag, BagReader) else BagReader(bag)
     rig_name = reader.custom_data().get('rig')
@@ -89,7 +112,13 @@ def frames(bag, fps: float = 20.0, frame_bytes: int = 4 * 320 * 320):
 def animate(
     bag, gif: str | Path, fps: float = 20.0, size_in: float = 4.0, dpi: int = 80, title: str = ''
 ) -> Path:
-    """Write the bag's animation to ``gif``; returns the file written."""
+    """Write the bag's animation to ``gif``; return the file written.
+
+    Raises
+    ------
+    ValueError
+        When ``fps`` is not a number > 0 or ``gif`` does not end in ``.gif``.
+    """
     import matplotlib
 
     matplotlib.use('Agg')
@@ -136,7 +165,8 @@ def animate(
             f'   r = {r:.3f}' if r is not None else ''
         )
         label.set_text(f'{title}\n{text}' if title else text)
-        for artist, part in zip(artists, drawing.parts(theta, r, thrusts)):
+        # (one artist per part: parts() returns the same list for every angle)
+        for artist, part in zip(artists, drawing.parts(theta, r, thrusts), strict=True):
             if artist is None or part.shape == TEXT:
                 continue
             artist.set_color(part.color[:3])

@@ -22,7 +22,13 @@ OUTPUT = 'open_loop/torque_command'
 
 
 def bag_graph(bag: str | Path) -> tuple[str, dict[str, str]]:
-    """The bag's graph namespace and its metadata labels (custom_data)."""
+    """Return the bag's graph namespace and its metadata labels (custom_data).
+
+    Raises
+    ------
+    BagError
+        When the bag has not exactly one encoder and one reference topic.
+    """
     with BagReader(bag) as reader:
         encoders = [t for t in reader.topics() if t.rsplit('/', 1)[-1] == 'encoder']
         refs = [t for t in reader.topics() if t.rsplit('/', 1)[-1] == 'reference']
@@ -36,9 +42,25 @@ def bag_graph(bag: str | Path) -> tuple[str, dict[str, str]]:
 
 
 def check_settings(make, parameters: dict, controller: str) -> None:
-    """Raise ValueError, before anything runs, if ``parameters`` name a parameter the node
-    ``make(context)`` builds does not declare (rclpy ignores such an override: a typo
-    re-evaluated the recorded controller as if changed, issue 25), or one it refuses.
+    """Refuse, before anything runs, ``parameters`` the controller node does not take.
+
+    rclpy ignores an override of a parameter a node does not declare; here it is an
+    error (why: docs/notes/bagtools.md).
+
+    Parameters
+    ----------
+    make : callable
+        ``make(context)`` builds the node, as a one-item list.
+    parameters : dict
+        The ``--set`` parameters, name to value.
+    controller : str
+        The controller's name, for the message.
+
+    Raises
+    ------
+    ValueError
+        When a name is not one of the node's parameters (the message lists those it
+        has), or the node refuses a value.
     """
     import rclpy
     from rclpy.context import Context
@@ -79,7 +101,39 @@ def reevaluate(
     rate: float = 1.0,
     log=print,
 ) -> Path:
-    """Replay encoder + reference of ``bag`` into ``controller``; return the new bag."""
+    """Replay encoder and reference of ``bag`` into ``controller``; return the new bag.
+
+    Parameters
+    ----------
+    bag : str or Path
+        The recorded run.
+    controller : {'hinf', 'switched'}
+        The controller node to feed, in lockstep, without bumpless tracking or
+        anti-windup (open loop, nothing was applied).
+    out_dir : str or Path
+        The new bag is ``out_dir/bag``.
+    rig : str, optional
+        The rig, by default the bag's ``custom_data`` ``rig``.
+    parameters : dict, optional
+        Parameters of the controller node, checked first (:func:`check_settings`).
+    rate : float, optional
+        Replay speed, as ``aeropend replay --rate``.
+    log : callable, optional
+        Where progress lines go.
+
+    Returns
+    -------
+    Path
+        The bag of the would-be commands, on ``<ns>/open_loop/torque_command``.
+
+    Raises
+    ------
+    ValueError
+        When ``controller`` or a parameter is not one of the node's.
+    BagError
+        When the bag does not say its rig and none is given, or has not one encoder
+        and one reference topic.
+    """
     import importlib
 
     from rclpy.parameter import Parameter
@@ -145,7 +199,7 @@ def reevaluate(
 
 
 def open_loop_comparison(reevaluated: str | Path, source: str | Path | None = None) -> dict:
-    """What a re-evaluation's commands say beside the run they were fed from.
+    """Compare a re-evaluation's commands with the run they were fed from.
 
     ``reevaluated``: a bag :func:`reevaluate` wrote (``open_loop: true``); ``source``:
     the bag it replayed (default: its ``source_bag`` label). On the stamps both have,
