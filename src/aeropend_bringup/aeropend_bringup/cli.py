@@ -1,36 +1,10 @@
 """aeropend: the non-ROS chores around the graph (scenarios, metrics, plots).
 
-    aeropend scenarios
-    aeropend scenario NAME --out DIR [--mode lockstep|realtime] [--in-process]
-                           [--controller hinf[:DESIGN]|switched[:GAINS]] [--no-viz]
-                           [--live [--host H] [--port P] [--wait-for-client]]
-                           [--remote NODE ...]
-    aeropend compare --out DIR [--scenarios S ...] [--controllers C ...] [--in-process]
-    aeropend metrics BAG [--json] [--strict]
-    aeropend plot BAG --out PNG
-    aeropend animate BAG --out FILE.gif [--fps F]
-    aeropend layout [--scenario NAME] --out FILE.json
-    aeropend reindex BAG
-    aeropend identify
-    aeropend design hinf [--rig RIG] [--json [--design published|central|optimal|integral]]
-    aeropend design switched [--rig RIG] [--beta B --eta E --eta-x X] [--published] [--json]
-    aeropend sweep [--rig yamanaka2024] [--random N [--sampling uniform|lhs]] [--seed S]
-                   [--duration S] [--workers W | --scheduler ADDRESS] [--chunk C]
-                   [--out DIR [--resume]] [--json]
-    aeropend replay BAG [--rate R] [--loop --timeout S] [--topics T ...] [--start-offset S]
-                        [--record OUTDIR] [--live [--host H] [--port P] [--wait-for-client]]
-    aeropend reevaluate BAG --controller hinf|switched --out DIR [--set NAME=VALUE ...]
-    aeropend export BAG --csv DIR
-
-Bad input (a missing or corrupt bag, a bad path, an unwritable folder, a bad value) is
-one line on stderr, ``aeropend: error: <path or value>: <reason>``, and exit code 2; a
-run that fails (a scenario that stalls, a node that dies) exits 1. ``metrics --strict``
-exits 1 when the bag raises warnings.
-
-:func:`build_parser` is the real parser (the docs are generated from it), :func:`main`
-runs it. Each subcommand imports inside its function what only it needs (matplotlib,
-cvxpy, Dask, the replay engine, the identification), so that ``aeropend --help`` and the
-light subcommands do not load them.
+The subcommands and their options live in one place, :func:`build_parser` (``aeropend
+--help``; the docs are generated from it); :func:`main` runs it and turns errors into one
+line on stderr and an exit code. Each subcommand imports inside its function what only it
+needs (matplotlib, cvxpy, Dask, the replay engine, the identification), so that
+``aeropend --help`` and the light subcommands do not load them.
 """
 
 from __future__ import annotations
@@ -148,7 +122,7 @@ def _print_comparison(metrics: dict, paper: dict) -> None:
 
 
 def _one_line(text) -> str:
-    """A message on one line (some carry a log tail or a parser's multi-line report)."""
+    """Put a message on one line (some carry a log tail or a parser's multi-line report)."""
     return '; '.join(line.strip() for line in str(text).splitlines() if line.strip())
 
 
@@ -157,7 +131,7 @@ def _warn(text: str) -> None:
 
 
 def _open_bag(path: str) -> BagReader:
-    """A reader of the bag, after printing what is wrong with an unfinished one."""
+    """Open a bag, printing what is wrong with it if it is unfinished."""
     reader = BagReader(path)
     if reader.warning:
         _warn(reader.warning)
@@ -165,6 +139,7 @@ def _open_bag(path: str) -> BagReader:
 
 
 def cmd_scenarios(args) -> int:
+    """List the scenarios with their descriptions."""
     for name in scenario_names():
         sc = load_scenario(name)
         print(f'{name:28s} {sc.description}')
@@ -191,6 +166,7 @@ def _live(args) -> Live | None:
 
 
 def cmd_scenario(args) -> int:
+    """Run a scenario; write its bag, metrics.json and figure; print its metrics."""
     sc = load_scenario(args.name)
     if args.controller:
         sc = with_controller(sc, args.controller)
@@ -277,6 +253,7 @@ def _controller_label(sc) -> str:
 
 
 def cmd_metrics(args) -> int:
+    """Print a bag's metrics; with ``--strict``, exit 1 on warnings."""
     metrics = analysis.bag_metrics(args.bag)
     for warning in metrics['warnings']:
         _warn(warning)
@@ -288,11 +265,13 @@ def cmd_metrics(args) -> int:
 
 
 def cmd_plot(args) -> int:
+    """Draw a bag's figure (:func:`analysis.plot_bag`); print the file written."""
     print(analysis.plot_bag(_open_bag(args.bag), args.out, warn=_warn))
     return 0
 
 
 def cmd_animate(args) -> int:
+    """Write a bag's GIF (:func:`animation.animate`); print the file written."""
     from .bagtools.animation import animate
 
     reader = _open_bag(args.bag)
@@ -302,6 +281,7 @@ def cmd_animate(args) -> int:
 
 
 def cmd_layout(args) -> int:
+    """Write a Foxglove layout for a scenario's topics."""
     from .layout import layout_json
 
     out = Path(args.out)
@@ -312,11 +292,13 @@ def cmd_layout(args) -> int:
 
 
 def cmd_reindex(args) -> int:
+    """Rebuild the summary, indexes and metadata.yaml of an unfinished bag."""
     print(reindex(args.bag))
     return 0
 
 
 def cmd_identify(args) -> int:
+    """Print Breganon 2021's identification from Table 1, by each method."""
     from aeropend_plant.identification import METHODS, TABLE_1, from_peaks
     from aeropend_plant.rig import load_rig
 
@@ -332,6 +314,7 @@ def cmd_identify(args) -> int:
 
 
 def cmd_design(args) -> int:
+    """Print the H∞ designs (a table, or one as JSON) or the switched design."""
     from aeropend_control import hinf
     from aeropend_plant.rig import load_rig
 
@@ -443,6 +426,7 @@ def _design_switched(args, rig) -> int:
 
 
 def cmd_sweep(args) -> int:
+    """Run the robustness sweep (refused first if absurd) and print its worst cases."""
     from aeropend_control.studies import sweep
     from aeropend_plant.rig import load_rig
 
@@ -504,6 +488,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_replay(args) -> int:
+    """Replay a bag, optionally recording it or serving it live to Foxglove."""
     from aeropend_msgs_util.nodes.replay import replay
     from aeropend_msgs_util.nodes.replay_node import clock_topics
 
@@ -561,6 +546,7 @@ def cmd_replay(args) -> int:
 
 
 def cmd_reevaluate(args) -> int:
+    """Re-evaluate a bag open loop and print the comparison with the run's commands."""
     from .bagtools.reevaluate import reevaluate
 
     params = {}
@@ -587,6 +573,7 @@ def cmd_reevaluate(args) -> int:
 
 
 def cmd_export(args) -> int:
+    """Write one CSV per topic of a bag; print the files."""
     from .bagtools.export import export_csv
 
     for path in export_csv(_open_bag(args.bag), args.csv):
@@ -595,7 +582,7 @@ def cmd_export(args) -> int:
 
 
 def _checked(convert, valid, what: str):
-    """An argparse ``type`` that also refuses values outside a range (e.g. ``-3``)."""
+    """Make an argparse ``type`` that also refuses values outside a range (e.g. ``-3``)."""
 
     def parse(text: str):
         try:
@@ -625,8 +612,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _benchmarks() -> Path:
-    """benchmarks/ of the repository: where `make setup` built from (AEROPEND_ROOT), or
-    above the current folder.
+    """Find the repository's benchmarks/ folder.
+
+    It is where `make setup` built from (AEROPEND_ROOT), or above the current folder.
     """
     import os
 
@@ -641,6 +629,7 @@ def _benchmarks() -> Path:
 
 
 def cmd_bench(args) -> int:
+    """Run the repository's benchmarks/run.py with the options given."""
     import importlib.util
 
     path = _benchmarks() / 'run.py'
@@ -670,7 +659,7 @@ def _live_arguments(p) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``aeropend`` argument parser, every subcommand with its options.
+    """Build the ``aeropend`` argument parser, every subcommand with its options.
 
     The documentation is generated from it; :func:`main` parses with it.
 
@@ -917,6 +906,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run ``aeropend`` with ``argv`` (default ``sys.argv[1:]``).
 
+    Bad input (a missing or corrupt bag, a bad path, an unwritable folder, a bad value) is
+    one line on stderr, ``aeropend: error: <path or value>: <reason>``; so is a run that
+    fails (a scenario that stalls, a node that dies).
+
     Parameters
     ----------
     argv : list of str, optional
@@ -925,8 +918,8 @@ def main(argv: list[str] | None = None) -> int:
     Returns
     -------
     int
-        The exit code: 0, 1 for a run that failed, 2 for bad input (one line on stderr),
-        130 for Ctrl-C.
+        The exit code: 0; 1 for a run that failed (and ``metrics --strict`` on a bag
+        with warnings); 2 for bad input; 130 for Ctrl-C.
     """
     args = build_parser().parse_args(argv)
     try:
