@@ -1,10 +1,10 @@
 """aeropend: the non-ROS chores around the graph (scenarios, metrics, plots).
 
-The subcommands and their options live in one place, :func:`build_parser` (``aeropend
---help``; the docs are generated from it); :func:`main` runs it and turns errors into one
-line on stderr and an exit code. Each subcommand imports inside its function what only it
-needs (matplotlib, cvxpy, Dask, the replay engine, the identification), so that
-``aeropend --help`` and the light subcommands do not load them.
+The subcommands and their options live in one place, :func:`build_parser`
+(``aeropend --help``; the docs are generated from it); :func:`main` runs it and turns
+errors into one line on stderr and an exit code. Each subcommand imports inside its
+function what only it needs (matplotlib, cvxpy, Dask, the replay engine, the
+identification), so that ``aeropend --help`` and the light subcommands do not load them.
 """
 
 from __future__ import annotations
