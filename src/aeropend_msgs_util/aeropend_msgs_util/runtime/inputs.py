@@ -1,27 +1,20 @@
-"""Guarded inputs: a subscription whose samples reach the node only once they passed the
-stream's checks (one writer, plausible value, stamp in line: see ``streams``), each refusal
-counted and said, the node's state untouched by it.
+"""Guarded inputs: subscriptions whose samples reach the node only once they pass checks.
 
-Inputs are raw subscriptions read straight from the CDR bytes (``cdr.joint_value``: about
-1 µs a sample where rclpy's deserialization into a message object takes 14, on every input
-of a 1 kHz loop). Message info (the DDS publication sequence number that tells writers
-apart, and the source timestamp that says how old a sample is) comes through
-:func:`with_message_info`: rclpy 7.1.6's EventsExecutor calls a callback that takes
-message info with one argument, the ``(message, info)`` tuple, where the other executors
-pass two; a plain two-argument callback then fails with "SystemError: null argument to
-internal routine" (what looked like raw subscriptions crashing it).
+A :class:`GuardedInput` applies the stream's checks of ``streams`` (one writer, plausible
+value, stamp in line); each refusal is counted and said, and leaves the node's state as it
+was. Inputs are raw subscriptions, read straight from the CDR bytes, with the message info
+(publication sequence number, source timestamp) that the checks need, taken through
+:func:`with_message_info` so that every executor calls them right.
 
 Every input also counts the samples that reached it late (``arrived over N ms late``, wall
-time from the writer's publication, for N in ``LAG_BOUNDS_MS``): a node the machine held up
-(a loaded machine, a process starting beside it) shows there, whatever it then made of the
-sample; a by-hand run's headroom reads it (``aeropend_bringup.byhand.RunHeadroom``).
+time from the writer's publication, for N in ``LAG_BOUNDS_MS``): a node the machine held
+up shows there, whatever it then made of the sample; a by-hand run's headroom reads it
+(``aeropend_bringup.byhand.RunHeadroom``).
 
 A jump in an input's stamps is corroborated by another stream of the node that follows
-the same clock (``clock_ns``): the controller's encoder by its reference and back, a
-command by the motor's /clock. Inputs that corroborate each other are ``peers``: a held
-jump on one is judged again when the other moves. Nodes follow sim time from their own
-inputs (:func:`follow_sim_time`), not from rclpy's TimeSource, whose /clock subscription
-would deliver every tick to every node a second time.
+the same clock (``clock_ns``; :func:`corroborate`). Nodes follow sim time from their own
+inputs (:func:`follow_sim_time`), not from rclpy's TimeSource. Figures and the reasons for
+these choices: docs/notes/node-runtime.md.
 """
 
 from __future__ import annotations
@@ -48,8 +41,18 @@ _TWO_ARGUMENTS = inspect.Signature(
 
 
 def count_lag(tally: Tally, lag_ns: int, reason: str) -> None:
-    """Count a lag under ``reason.format(bound)`` for every bound of ``LAG_BOUNDS_MS`` it is
-    over (a plant that caught up after a stall counts its own the same way).
+    """Count a lag under ``reason.format(bound)`` for every bound of ``LAG_BOUNDS_MS`` over.
+
+    A plant that caught up after a stall counts its own lags the same way.
+
+    Parameters
+    ----------
+    tally : Tally
+        Where the counts go.
+    lag_ns : int
+        The lag [ns].
+    reason : str
+        A format string with one ``{}`` for the bound [ms].
     """
     for ms in LAG_BOUNDS_MS:
         if lag_ns > ms * 1_000_000:
@@ -57,9 +60,11 @@ def count_lag(tally: Tally, lag_ns: int, reason: str) -> None:
 
 
 class with_message_info:
-    """A subscription callback ``fn(msg, info)`` that every rclpy executor calls right:
-    rclpy sees two required arguments (so it takes the message info), and the call
-    accepts both ``(msg, info)`` and the EventsExecutor's single ``((msg, info),)``.
+    """Wrap a subscription callback ``fn(msg, info)`` so that every rclpy executor calls it.
+
+    rclpy sees two required arguments (so it passes the message info), and the call
+    accepts both ``(msg, info)`` and the single ``((msg, info),)`` of rclpy 7.1.6's
+    EventsExecutor.
     """
 
     __signature__ = _TWO_ARGUMENTS
@@ -68,6 +73,7 @@ class with_message_info:
         self.fn = fn
 
     def __call__(self, *args) -> None:
+        """Call ``fn(msg, info)`` with the arguments in either form."""
         msg, info = args if len(args) == 2 else args[0]
         self.fn(msg, info)
 
@@ -151,6 +157,11 @@ class GuardedInput:
         return self.writer.lost
 
     def counters(self) -> dict[str, int]:
+        """Return the input's counters for diagnostics, each named after the stream.
+
+        Refusals by reason, late arrivals by bound, the samples admitted, and the
+        samples lost if there were any.
+        """
         out = {f'{self.name} {k}': v for k, v in self.tally.as_dict().items()}
         out.update({f'{self.name} {k}': v for k, v in self.lags.as_dict().items()})
         out[f'{self.name} admitted'] = self.admitted
@@ -177,8 +188,10 @@ class GuardedInput:
                 peer.recheck()
 
     def _take_queue(self, data: bytes, info: dict) -> None:
-        """Realtime: everything already waiting goes through the checks (counts and
-        timeline stay right); late samples with a newer one behind them are dropped.
+        """Take everything already waiting, check it, deliver what is still current.
+
+        Realtime: every sample goes through the checks (counts and timeline stay right);
+        late samples with a newer one behind them are dropped.
         """
         batch = [(data, info)]
         while True:
@@ -203,8 +216,9 @@ class GuardedInput:
                 self.on_sample(*sample)
 
     def _admit(self, data: bytes, info: dict, deliver: bool) -> list[tuple[int, Any]]:
-        """Checks one message; returns the samples it admits (delivered at once unless
-        ``deliver`` is False).
+        """Check one message and return the samples it admits.
+
+        They are also delivered to ``on_sample`` at once unless ``deliver`` is False.
         """
         sent = info.get('source_timestamp') if info else None
         lag = time.time_ns() - sent if sent else 0
@@ -236,7 +250,13 @@ class GuardedInput:
         return self.clock_ns() if self.clock_ns is not None else None
 
     def recheck(self) -> list[tuple[int, Any]]:
-        """A held jump, judged again against the (moved) corroborating time."""
+        """Judge a held jump again against the (moved) corroborating time.
+
+        Returns
+        -------
+        list of (int, object)
+            The samples it admitted (and delivered), if any.
+        """
         clock = self._clock()
         if clock is None:
             return []
@@ -288,17 +308,20 @@ class GuardedInput:
 
 
 def newest_stamps(*inputs: GuardedInput) -> Callable[[], list[int]]:
-    """A ``clock_ns`` for :class:`GuardedInput`: the newest stamps seen on ``inputs``, of
-    those that have had a sample (one that has had none yet, say an encoder that a stray
-    torque command came before, says nothing).
+    """Make a ``clock_ns`` for :class:`GuardedInput` from the newest stamps of ``inputs``.
+
+    Only the inputs that have had a sample count: one that has had none yet (say an
+    encoder that a stray torque command came before) says nothing.
     """
     return lambda: [i.newest_seen for i in inputs if i.newest_seen is not None]
 
 
 def corroborate(*inputs: GuardedInput) -> None:
-    """Make each input's jumps corroborated by the newest stamp seen on any of the others
-    (they follow the same clock: the plant's; one of them near the jump is enough, a
-    silent one must not veto it), and judged again when those move.
+    """Make each input's jumps corroborated by the newest stamps of the others.
+
+    The inputs follow the same clock (the plant's): one of them near the jump is enough,
+    and a silent one must not veto it. A held jump is judged again when the others move
+    (they become its ``peers``).
     """
     for i in inputs:
         others = [o for o in inputs if o is not i]
@@ -307,12 +330,12 @@ def corroborate(*inputs: GuardedInput) -> None:
 
 
 class SimTime:
-    """Sets the node's ROS clock from sim time the node reads from its own inputs, in place
-    of rclpy's TimeSource (whose best-effort /clock subscription, one per node, would take
-    every tick a second time and believe any /clock publisher). The clock moves in steps
-    of ``resolution_ns`` (setting it costs about 3 µs, and only diagnostics and logs read
-    it), and at once when time goes back. Without ``use_sim_time`` the clock stays wall
-    time and ``set`` does nothing.
+    """Set a node's ROS clock from the sim time it reads from its own inputs.
+
+    This replaces rclpy's TimeSource, which is detached from the node (why:
+    docs/notes/node-runtime.md). The clock moves in steps of ``resolution_ns`` (setting
+    it costs about 3 µs, and only diagnostics and logs read it), and at once when time
+    goes back. Without ``use_sim_time`` the clock stays wall time and a call does nothing.
     """
 
     def __init__(self, node, resolution_ns: int = 10_000_000) -> None:
@@ -324,6 +347,7 @@ class SimTime:
             self.clock = node.get_clock()
 
     def __call__(self, ns: int) -> None:
+        """Make the sim time ``ns`` (applied once it is a step on, or at once if it went back)."""
         applied = self.applied
         if not self.active or (applied is not None and 0 <= ns - applied < self.resolution_ns):
             return
@@ -335,5 +359,5 @@ class SimTime:
 
 
 def follow_sim_time(node) -> SimTime:
-    """The node's ROS clock follows the sim time given to the returned setter."""
+    """Make the node's ROS clock follow the sim time given to the returned setter."""
     return SimTime(node)

@@ -1,15 +1,19 @@
-"""The one ``main()`` every aeropend executable shares, in the ros2/demos pattern, and the
-container that hosts several nodes in one process.
+"""The ``main()`` every aeropend executable shares, and the container for several nodes.
 
-The executor is rclpy's EventsExecutor driven by ``spin_once(timeout_sec=...)``: it is the
-fastest here, while its plain ``spin()`` busy-loops without running callbacks in this
-rclpy, and the multi-threaded executor stalls at 1 kHz.
+:func:`run_nodes` follows ros2/demos: init, build the nodes, spin them in one
+EventsExecutor, finish them, shut down; a start-up problem is one line and exit code 2.
+The loop (:func:`spin_until_stopped`) calls the executor's ``spin_until_future_complete``
+on a future that never completes, with a timeout of ``SPIN_PERIOD_S``: the event loop
+runs in C++ between two checks of whether to stop. It never calls ``spin_once`` or
+``spin``.
 
-Shutdown: SIGINT and SIGTERM only set a flag (rclpy's own handler would shut the context
-down under running callbacks: "publisher's context is invalid" tracebacks from timers);
-the loop then lets each node finish (``finish(executor)``: the recorder drains its
-queue and closes its bag), destroys the nodes and shuts down. Exit code 0, within
-about a second. A second signal stops at once.
+Shutdown: SIGINT and SIGTERM only set a flag (:class:`StopOnSignal`); the loop then lets
+each node finish (``finish(executor)``: the recorder drains its queue and closes its
+bag), destroys the nodes and shuts down, exit code 0 within about a second. A second
+signal stops at once; a teardown that hangs is ended after ``STOP_DEADLINE_S``.
+
+Why this executor, this loop and these signal handlers (the alternatives measured):
+docs/notes/node-runtime.md.
 """
 
 from __future__ import annotations
@@ -46,11 +50,13 @@ class StartError(ValueError):
 
 
 def _end_if_stuck(name: str, deadline: float) -> threading.Timer:
-    """A last resort for a teardown that hangs in the middleware, after the nodes have
-    finished their work (the bag is closed): after ``deadline`` seconds, say where the
-    main thread is (one line) and exit with code 1. Should the main thread hold the
-    interpreter while it hangs, faulthandler dumps every thread's stack 2 s later and
-    exits (what it says is where to look).
+    """End the process if its teardown is still running after ``deadline`` seconds.
+
+    A last resort for a teardown that hangs in the middleware, after the nodes have
+    finished their work (the bag is closed): say where the main thread is (one line) and
+    exit with code 1. Should the main thread hold the interpreter while it hangs,
+    faulthandler dumps every thread's stack 2 s later and exits (what it says is where
+    to look).
     """
 
     def end() -> None:
@@ -79,8 +85,10 @@ def _end_if_stuck(name: str, deadline: float) -> threading.Timer:
 
 
 class StopOnSignal:
-    """SIGINT/SIGTERM set ``stopped``; a second one raises KeyboardInterrupt. Restores the
-    previous handlers on exit (a context manager).
+    """Turn SIGINT and SIGTERM into a flag, ``stopped``, within a ``with`` block.
+
+    A second signal raises KeyboardInterrupt. The handlers are installed only in the main
+    thread, and the previous ones are restored on exit.
     """
 
     def __init__(self) -> None:
@@ -105,8 +113,19 @@ class StopOnSignal:
 
 
 def check_arguments(args: list[str] | None) -> None:
-    """Refuse, in one line, ``--params-file`` paths that do not exist or are not YAML
-    (rcl would print a parser trace for them).
+    """Refuse, in one line, ``--params-file`` paths that do not exist or are not YAML.
+
+    rcl would print a parser trace for them.
+
+    Parameters
+    ----------
+    args : list of str or None
+        The command line (None: ``sys.argv``).
+
+    Raises
+    ------
+    StartError
+        A ``--params-file`` that cannot be read or is not valid YAML.
     """
     import yaml
 
@@ -129,7 +148,7 @@ def check_arguments(args: list[str] | None) -> None:
 
 
 def _rcl_reason(exc: Exception) -> str:
-    """The first sentence of an rcl error, without its source locations."""
+    """Return the first sentence of an rcl error, without its source locations."""
     return re.split(r', at /', str(exc), maxsplit=1)[0].removeprefix('failed to initialize rcl: ')
 
 
@@ -141,10 +160,21 @@ def spin_until_stopped(
 ) -> None:
     """Spin until ``should_stop()`` (checked every ``period`` wall seconds) or shutdown.
 
-    ``spin_until_future_complete`` on a future that never completes runs the
-    EventsExecutor's event loop in C++ for the whole period; ``spin_once`` would come
-    back to Python after every callback (at 1 kHz, a fifth of the loop's time went to
-    checking whether to stop).
+    Each round is ``spin_until_future_complete`` on a future that never completes, with
+    ``timeout_sec=period``: the EventsExecutor's event loop runs in C++ for the whole
+    period, and Python checks ``should_stop`` once per period, not once per callback
+    (why: docs/notes/node-runtime.md).
+
+    Parameters
+    ----------
+    executor : rclpy.executors.Executor
+        The executor the nodes were added to.
+    context : rclpy.context.Context
+        Spinning ends when it is shut down.
+    should_stop : callable
+        ``should_stop() -> bool``, checked between rounds.
+    period : float
+        Wall seconds of one round.
     """
     never = Future()
     while context.ok() and not should_stop():
@@ -152,9 +182,27 @@ def spin_until_stopped(
 
 
 def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '') -> int:
-    """Init, build the nodes, spin them in one EventsExecutor until SIGINT/SIGTERM (or
-    until every node that sets ``exit_when_finished`` reports ``finished``), finish them
-    and shut down. A start-up problem is one line on stderr and exit code 2.
+    """Run nodes in one process, one EventsExecutor, until they are stopped.
+
+    Init, build the nodes, spin them until SIGINT/SIGTERM, a node that reports
+    ``failed``, or every node that sets ``exit_when_finished`` reporting ``finished``;
+    then call each node's ``finish(executor)`` if it has one, destroy the nodes and shut
+    down.
+
+    Parameters
+    ----------
+    make_nodes : callable
+        ``make_nodes() -> iterable of Node``, called once rclpy is initialized.
+    args : list of str, optional
+        The command line for ``rclpy.init`` (None: ``sys.argv``).
+    name : str
+        How the executable is named in its messages (default: ``sys.argv[0]``'s name).
+
+    Returns
+    -------
+    int
+        The exit code: 0, 1 if a node failed, 2 for a start-up problem (said in one line
+        on stderr: a bad argument or parameter, an unknown parameter override).
     """
     name = name or os.path.basename(sys.argv[0]) or 'aeropend'
     with StopOnSignal() as signals:
@@ -227,5 +275,5 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '
 
 
 def node_main(make_node: Callable[[], Node], args=None) -> int:
-    """``main()`` of a one-node executable."""
+    """Run one node as an executable's ``main()``; see :func:`run_nodes`."""
     return run_nodes(lambda: [make_node()], args)
