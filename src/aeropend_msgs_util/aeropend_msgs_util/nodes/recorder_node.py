@@ -8,32 +8,23 @@ Parameters (all with descriptors):
   resolved against the node namespace). Unset or empty: record every topic in
   the node's namespace plus ``/clock`` (hidden topics, ``/rosout`` and
   ``/parameter_events`` excluded), rediscovered every 0.2 s of wall time.
+* ``custom_data`` (string array, read-only): ``key=value`` labels for metadata.yaml's
+  ``custom_data``.
 * ``use_sim_time`` (the standard one): if true, a message's log time is the sim time
-  at which it was received: the newest ``/clock`` received before it (the recorder
-  records /clock itself, and the EventsExecutor takes messages in the order they
-  arrived). Messages that arrive before the first /clock are held (up to
-  ``EARLY_LIMIT``) and logged at that first /clock, never at 0. Otherwise the log time
-  is the wall time of reception.
+  at which it was received: the newest ``/clock`` received before it. Messages that
+  arrive before the first /clock are held (up to ``EARLY_LIMIT``) and logged at that
+  first /clock, never at 0. Otherwise the log time is the wall time of reception.
 
-Nothing is lost silently: each writer numbers its samples (the DDS publication sequence
-number), so a gap in one topic's numbers is messages the recorder never got (the
-middleware dropped them, or its queue overflowed). Per-topic counts go to the log
-(throttled) and to ``metadata.yaml`` (``custom_data: messages_lost``). The bag is
-flushed every ``FLUSH_PERIOD_S`` of wall time (complete chunks) and metadata.yaml
-rewritten every ``METADATA_PERIOD_S``, so a SIGKILL loses well under a second of
-messages; ``aeropend reindex BAG`` repairs the bag.
+Nothing is lost silently: a gap in a writer's DDS publication sequence numbers is
+messages the recorder never got, counted per topic in the log (throttled) and in
+``metadata.yaml`` (``custom_data: messages_lost``). The bag is flushed every
+``FLUSH_PERIOD_S`` of wall time and metadata.yaml rewritten every ``METADATA_PERIOD_S``, so
+a SIGKILL loses well under a second of messages; ``aeropend reindex BAG`` repairs the bag.
 
-QoS: a topic is subscribed once at least one publisher is seen, with
-KEEP_LAST(1000) history and reliability/durability adapted to the offers like
-rosbag2 does: RELIABLE when every publisher is reliable (so a reliable
-publisher's samples are retransmitted to us, never dropped on the wire), else
-BEST_EFFORT (the only choice that matches a best-effort publisher);
-TRANSIENT_LOCAL when every publisher offers it (latched data), else VOLATILE.
-The depth 1000 queue (rather than KEEP_ALL) bounds memory and keeps a stalled
-recorder from blocking reliable publishers (with KEEP_ALL a full reader
-history makes a reliable DDS writer wait), while absorbing more than a second
-of backlog at 500 Hz. ``/clock`` follows the same rule: the aeropend plant publishes it
-reliably, and a best-effort subscription lost samples of it at 1 kHz.
+QoS: a topic is subscribed once a publisher is seen, KEEP_LAST(``RECORD_DEPTH``), RELIABLE
+if every publisher is reliable (else BEST_EFFORT), TRANSIENT_LOCAL if every publisher
+offers it (else VOLATILE), as rosbag2 adapts to the offers; ``/clock`` too. Why, and the
+figures: docs/notes/nodes.md.
 """
 
 from __future__ import annotations
@@ -87,8 +78,13 @@ def _policy_name(value) -> str:
 
 
 def qos_profiles_yaml(profiles: Iterable[QoSProfile]) -> str:
-    """Serialize QoS profiles the way rosbag2 (metadata version 9) does: a YAML list with
-    lower-case policy names and ``{sec, nsec}`` durations; '' for no profiles.
+    """Serialize QoS profiles the way rosbag2 (metadata version 9) does.
+
+    Returns
+    -------
+    str
+        A YAML list with lower-case policy names and ``{sec, nsec}`` durations; ``''``
+        for no profiles.
     """
     import yaml
 
@@ -198,6 +194,7 @@ class Recorder(Node):
     # -- public API ---------------------------------------------------------------------
     @property
     def message_count(self) -> int:
+        """Messages written to the bag so far."""
         return self._message_count
 
     @property
@@ -206,8 +203,17 @@ class Recorder(Node):
         return dict(self._types)
 
     def matched(self, topic_names: Iterable[str]) -> bool:
-        """True if every named topic has a recorder subscription with at least one matched
-        publisher (names are resolved like the ``topics`` parameter).
+        """Tell whether every named topic has a subscription with a matched publisher.
+
+        Parameters
+        ----------
+        topic_names : iterable of str
+            Topics, resolved like the ``topics`` parameter.
+
+        Returns
+        -------
+        bool
+            True if each has a recorder subscription with at least one matched publisher.
         """
         for name in topic_names:
             sub = self._subs.get(self.resolve_topic_name(name))
@@ -216,8 +222,10 @@ class Recorder(Node):
         return True
 
     def flush(self) -> None:
-        """Complete the current chunk (a SIGKILL then loses only what came since) and, every
-        ``METADATA_PERIOD_S``, bring metadata.yaml up to date.
+        """Complete the current chunk and, every ``METADATA_PERIOD_S``, update metadata.yaml.
+
+        A SIGKILL then loses only what came since. A write that fails stops the recording
+        (the node reports ``failed``).
         """
         now = time.monotonic()
         metadata = now - self._metadata_written >= METADATA_PERIOD_S
@@ -267,6 +275,7 @@ class Recorder(Node):
             )
 
     def destroy_node(self) -> None:
+        """Close the bag (:meth:`close_bag`), then destroy the node."""
         try:
             self.close_bag()
         finally:
@@ -338,7 +347,8 @@ class Recorder(Node):
         )
 
     def _count_gap(self, topic: str, seq: int | None) -> None:
-        """Messages of the topic's writer that never reached us: a gap in its numbers.
+        """Count the messages of the topic's writer that never reached us (a number gap).
+
         Numbers that go back are a new writer (a restarted node), not a loss; with
         several writers on a topic their numbers interleave, so gaps are not counted.
         """
@@ -361,11 +371,12 @@ class Recorder(Node):
         )
 
     def _first_from_writer(self, topic: str, seq: int, new: bool) -> None:
-        """The first sample from a writer (the topic's first, or a new one: numbers went
-        back, a restarted node) was its number ``seq``: it published ``seq - 1`` before
-        DDS delivered to us, which the bag cannot have. By hand, Fast DDS now and then
-        matches a restarted node's writer with this reader a second or two after the
-        writer itself reports the match: said, so a gap in the bag is never silent.
+        """Say that a writer's first sample to reach us was its number ``seq``.
+
+        The writer (the topic's first, or a new one: numbers went back, a restarted node)
+        published ``seq - 1`` samples before DDS delivered to us, which the bag cannot
+        have: counted in ``before_match`` and logged, so a gap in the bag is never silent
+        (when it happens: docs/notes/nodes.md).
         """
         if self._subs[topic].get_publisher_count() > 1:
             return  # (several writers: numbers interleave, nothing to tell)
@@ -406,7 +417,7 @@ class Recorder(Node):
                 self._tick_locked(ns)
 
     def _tick_locked(self, ns: int) -> None:
-        """The sim time is now ``ns``: what waited for the first /clock is logged at it."""
+        """Make the sim time ``ns``; what waited for the first /clock is logged at it."""
         self._sim_now = ns
         self.set_sim_time(ns)
         if self._early:
@@ -426,9 +437,11 @@ class Recorder(Node):
         self.dropped += 1
 
     def _stop_writing(self, exc: Exception) -> None:
-        """A write failed (ENOSPC: a full disk; issue 25 saw a traceback and a graph
-        running on unrecorded): keep what the bag has, say so once, ERROR on diagnostics,
-        and stop the executable non-zero so a scenario run fails. (The lock is held.)
+        """Stop recording after a failed write (ENOSPC: a full disk).
+
+        Keep what the bag has, say so once, ERROR on diagnostics, and set ``failed`` so
+        the executable stops non-zero and a scenario run fails (issue 25). The caller
+        holds the lock.
         """
         bag, self._bag = self._bag, None
         bag.abandon()
@@ -442,17 +455,28 @@ class Recorder(Node):
 
 
 def _clock_ns(data: bytes) -> int:
-    """The time in a serialized rosgraph_msgs/Clock (CDR: 4-byte header, int32 sec,
-    uint32 nanosec).
+    """Return the time [ns] in a serialized rosgraph_msgs/Clock.
+
+    CDR: a 4-byte header (its second byte says the byte order), int32 sec, uint32 nanosec.
     """
     sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
     return sec * NS_PER_S + nanosec
 
 
 def drain(executor, node: Recorder, quiet: float = 0.2, limit: float = 1.5) -> None:
-    """Take what is still queued after a stop signal: until nothing new came for
-    ``quiet`` seconds (at most ``limit``), so a stop right after the last sample was
-    published does not lose it.
+    """Take what is still queued after a stop signal.
+
+    Spin until nothing new came for ``quiet`` seconds (at most ``limit``), so a stop
+    right after the last sample was published does not lose it.
+
+    Parameters
+    ----------
+    executor : rclpy.executors.Executor
+        The executor the recorder is in.
+    node : Recorder
+        The recorder; its ``message_count`` says whether something came.
+    quiet, limit : float
+        Wall seconds.
     """
     t_end = time.monotonic() + limit
     count, t_count = node.message_count, time.monotonic()
@@ -465,8 +489,13 @@ def drain(executor, node: Recorder, quiet: float = 0.2, limit: float = 1.5) -> N
 
 
 def main(args: list[str] | None = None) -> int:
-    """Record until SIGINT/SIGTERM, then drain and finalize the bag (exit 0), or exit 2
-    with a one-line error for a bad ``bag_dir`` or parameter.
+    """Record until SIGINT/SIGTERM, then drain and finalize the bag.
+
+    Returns
+    -------
+    int
+        The exit code: 0; 1 if a write failed; 2, with a one-line error, for a bad
+        ``bag_dir`` or parameter.
     """
     return node_main(Recorder, args)
 
