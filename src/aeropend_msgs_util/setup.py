@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer='aeropend developers',
     maintainer_email='aeropend@example.org',
-    description='Recorder, live Foxglove bridge, bag reader, QoS profiles and message helpers shared by the aeropend nodes.',
+    description=(
+        'Recorder, live Foxglove bridge, bag reader, QoS profiles and message helpers '
+        'shared by the aeropend nodes.'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

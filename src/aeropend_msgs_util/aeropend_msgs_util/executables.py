@@ -1,5 +1,6 @@
-"""The executables of this package (see ``entry``: Ctrl-C during their imports stops them
-in one line).
+"""The executables of this package, as console-script entry points.
+
+Each starts from ``entry.main_of``: a Ctrl-C during its imports stops it in one line.
 """
 
 from .entry import main_of

@@ -299,9 +299,10 @@ class WriterTracker:
         return True
 
     def _succeeds(self, seq: int, now_s: float) -> bool:
-        """Another writer's sample while the followed one is in the graph: whether it now
-        takes over (the followed one silent long enough, and this the ``confirm``-th
-        consecutively numbered sample of the newcomer).
+        """Tell whether another writer's sample makes that writer the followed one.
+
+        It does when the followed writer has been silent long enough and this is the
+        ``confirm``-th consecutively numbered sample of the newcomer.
         """
         silent = now_s - self.last_s > max(self.handover_s, self.GAPS * self.gap_s)
         last = self._candidate

@@ -1,5 +1,7 @@
-"""The executables of this package (see ``aeropend_msgs_util.entry``: Ctrl-C during their
-imports stops them in one line).
+"""The executables of this package, as console-script entry points.
+
+Each starts from ``aeropend_msgs_util.entry.main_of``: a Ctrl-C during its imports stops
+it in one line.
 """
 
 from aeropend_msgs_util.entry import main_of
