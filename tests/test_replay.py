@@ -213,7 +213,10 @@ def test_reevaluation_matches_the_controllers_run_offline(tmp_path, ros_domain, 
     c = switched.SwitchedController(
         switched.design_for_rig(rig, theta0=math.pi / 4), dt=1e-3, u_limits=(-most, most)
     )
-    offline = np.array([c.step(th, None, rr)[0] for th, rr in zip(theta, r)])
+    # Two recorded topics (one sample per /clock tick each): equal in length only if the
+    # recording caught both at the same ticks, not by construction, so not strict; the
+    # length check below says whether every re-evaluated command was compared.
+    offline = np.array([c.step(th, None, rr)[0] for th, rr in zip(theta, r, strict=False)])
     assert len(got) == len(offline)
     assert np.max(np.abs(got - offline)) < 1e-12
     assert np.max(np.abs(got - src['torque_command'].v)) > 0.01  # it is another law

@@ -3,8 +3,9 @@
 Subscribes ``torque_command``; publishes ``applied_torque`` (what the rod feels, after
 the voltage clamp, stamped like the command it answers) and ``motor_voltages``.
 
-Watchdog: on every /clock tick, if the newest command is older than ``watchdog_timeout``
-of sim time plus one clock period (or none has come yet by then), both motors are
+Watchdog: on every /clock tick, if the newest command is further from the tick than
+``watchdog_timeout`` of sim time plus one clock period (older, or that far ahead of the
+clock), or none has come yet by then, both motors are
 switched off and zero torque is published for that tick, so a dead controller leaves the
 rod unpowered and a lockstep plant keeps stepping. Tripping and clearing are logged once.
 
@@ -12,11 +13,12 @@ Outage (``outage``: [start, end] of sim time, empty by default): for commands st
 [start, end) both motors are off and the rod gets nothing, as when a supply drops out; the
 ``applied_torque`` says so, so a controller's anti-windup sees the shortfall (issue 21).
 
-Commands are admitted from one writer (a second publisher on ``torque_command`` is
-refused and said, until the first has been silent for ``WRITER_HANDOVER_S``: a restarted
-controller takes over), for joint ``pivot``, finite and within ten times what the motors
-can give at ``v_max``, and in line with the command timeline: a command stamped back
-(a restarted plant) is obeyed once /clock confirms the new timeline, never on its own.
+Commands are admitted (a :class:`~aeropend_msgs_util.runtime.inputs.GuardedInput`) from
+one writer (a second publisher on ``torque_command`` is refused and said, until the first
+has gone silent and the newcomer's numbers confirm it: a restarted controller takes
+over), for joint ``pivot``, finite and within ten times what the motors can give at
+``v_max``, and in line with the command timeline: a command stamped back (a restarted
+plant) is obeyed once /clock confirms the new timeline, never on its own.
 """
 
 from __future__ import annotations
@@ -40,6 +42,13 @@ MOTOR_JOINTS = ('left_motor', 'right_motor')
 
 
 class MotorNode(ValidatedParameters, Node):
+    """The motor node: torque commands in, applied torque and motor voltages out.
+
+    Parameters are the rig's (``rig.*``) and ``allocation``, ``v_min``, ``v_max``,
+    ``idle_torque``, ``gains``, ``outage`` and ``watchdog_timeout``, each with its
+    descriptor; these seven can change at runtime. See the module docstring.
+    """
+
     def __init__(self, **kwargs):
         super().__init__('motor', **kwargs)
         self.rig = declare_rig(self)
@@ -155,6 +164,7 @@ class MotorNode(ValidatedParameters, Node):
         )
 
     def validate(self, values):
+        """Refuse a bad ``outage``, or settings the motor allocator refuses, with why."""
         outage = list(values['outage'])
         if len(outage) != 2 or not 0.0 <= outage[0] <= outage[1] < 1e9:
             return f'outage must be [start, end] with 0 <= start <= end, got {outage}'
@@ -165,6 +175,7 @@ class MotorNode(ValidatedParameters, Node):
         return None
 
     def on_change(self, changed):
+        """Apply accepted changes: a new allocator, watchdog timeout and outage."""
         self._configure(self.parameter_values())
 
     def _publish(self, ns: int, out: MotorOutput) -> None:
@@ -228,6 +239,7 @@ class MotorNode(ValidatedParameters, Node):
 
 
 def main(args=None):
+    """Run the motor node until SIGINT/SIGTERM; see ``runtime.spin.run_nodes``."""
     return node_main(MotorNode, args)
 
 
