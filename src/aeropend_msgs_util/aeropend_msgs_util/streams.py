@@ -8,27 +8,21 @@ break that, and neither may change a node's state on its own:
 
 - **A second writer** (a stray ``ros2 topic pub``, a second controller started by
   mistake). DDS numbers each writer's samples (the publication sequence number of the
-  message info): the writer a stream follows numbers its samples 1, 2, 3..., so a sample
-  whose number does not continue that count comes from another writer and is refused
-  (:class:`WriterTracker`), unless the followed writer has gone silent (it died, and a
-  restarted one takes over: a SIGKILLed writer stays in the graph for seconds). Silent
-  means for ``handover_s`` and ten of its own usual gaps (a slow lockstep run's writer
-  pauses longer), and the newcomer takes over once ``confirm`` consecutively numbered
-  samples of it confirm it, as a jump of the stamps is confirmed (issue 25: a stranger
-  with in-line stamps took over after a slow run's writer paused 0.1 s, and reset hinf).
-- **A stamp out of line**: one sample stamped 0, or far ahead. A stamp older than the
-  stream's newest is a new timeline (a restarted plant, a looping replay), and one far
-  ahead a gap (a realtime plant that skipped time), only if the clock says so too, or if
-  ``confirm`` consecutive samples continue it; until then it is held, and an in-line
-  sample refuses what was held (:class:`StampTimeline`). "In line" scales with the
-  stream's own rate: at most ``steps`` sample periods ahead. A jump back by less than one
-  period is no restart a clock can confirm (a restarted plant goes back further): it is
-  two samples out of order, and the stream wins over a lone one (issue 25: one sample
-  stamped 1 ns ahead of the next real one made the real one a jump back, and the
-  controller started over). Where the sample back is one period after the one before the
-  newest and the newest is not, the newest was the lone early one and is retracted;
-  otherwise only ``confirm`` samples confirm it (one stamped 1 ns behind the newest is
-  refused when the stream goes on).
+  message info), so a sample whose number does not continue the followed writer's count
+  comes from another writer and is refused (:class:`WriterTracker`), unless the followed
+  writer has gone silent (``handover_s`` and ten of its own usual gaps) and ``confirm``
+  consecutively numbered samples of the newcomer confirm it: a restarted node takes over.
+- **A stamp out of line**: one sample stamped 0, or far ahead (more than ``steps`` of the
+  stream's own sample periods). A stamp behind the stream's newest is a new timeline (a
+  restarted plant, a looping replay), and one far ahead a gap (a realtime plant that
+  skipped time), only if the clock says so too or ``confirm`` consecutive samples
+  continue it; until then it is held, and an in-line sample refuses what was held
+  (:class:`StampTimeline`). A jump back by less than one period is two samples out of
+  order, and the stream wins over a lone one: if the sample back is one period after the
+  one before the newest (and the newest is not), the newest was the lone early one and
+  is retracted; otherwise only ``confirm`` samples confirm the sample back.
+
+The cases that set these rules (issue 25): docs/notes/node-runtime.md.
 """
 
 from __future__ import annotations
