@@ -55,11 +55,9 @@ from aeropend_msgs_util.runtime.topic_selection import (
 )
 
 DISCOVERY_PERIOD_S = 0.2
-#: wall seconds between completed chunks (ending one costs about 1 µs per message in it:
-#: 0.7 ms at 7000 messages/s) and between rewrites of metadata.yaml: small, frequent
-#: stalls rather than large ones, for a recorder in the loop's own process. Not smaller:
-#: the MCAP writer keeps every chunk's index for the summary it writes at close (0.9 kB
-#: each): at 0.05 s the recorder grew 1.1 MB a minute, at 0.1 s half that
+#: wall seconds between completed chunks: small, frequent stalls rather than large ones,
+#: for a recorder in the loop's own process. Not smaller: the MCAP writer keeps every
+#: chunk's index until it closes the bag (figures: docs/notes/nodes.md)
 FLUSH_PERIOD_S = 0.1
 METADATA_PERIOD_S = 1.0
 RECORD_DEPTH = 1000
