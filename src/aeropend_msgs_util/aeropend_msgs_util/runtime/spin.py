@@ -4,8 +4,8 @@
 EventsExecutor, finish them, shut down; a start-up problem is one line and exit code 2.
 The loop (:func:`spin_until_stopped`) calls the executor's ``spin_until_future_complete``
 on a future that never completes, with a timeout of ``SPIN_PERIOD_S``: the event loop
-runs in C++ between two checks of whether to stop. It never calls ``spin_once`` or
-``spin``.
+runs in C++ between two checks of whether to stop. The loop never calls ``spin_once``
+or ``spin`` (a node's ``finish`` may: the recorder's drain spins once at a time).
 
 Shutdown: SIGINT and SIGTERM only set a flag (:class:`StopOnSignal`); the loop then lets
 each node finish (``finish(executor)``: the recorder drains its queue and closes its
