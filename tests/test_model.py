@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from aeropend_plant.model import Encoder, Pendulum, acceleration, rk4_step
+from aeropend_plant.model import Encoder, Pendulum, acceleration, rk4_step, rk4_step_lagged
 from aeropend_plant.rig import load_rig, rig_defaults, rig_from_params
 
 BREGANON = load_rig('breganon2021')
@@ -298,3 +298,86 @@ def test_bad_substeps_raise(substeps):
 def test_non_finite_initial_state_raises(state):
     with pytest.raises(ValueError, match='finite'):
         Pendulum(BREGANON, theta=state[0], omega=state[1])
+
+
+# --- thrust lag (rig motor_lag, issue 21) ----------------------------------------------
+
+
+def lagged(name, motor_lag, **changes):
+    return rig_from_params({**rig_defaults(name), 'motor_lag': motor_lag, **changes})
+
+
+@pytest.mark.parametrize('substeps', [1, 10])
+def test_thrust_follows_a_step_as_a_first_order_lag(substeps):
+    # z' = (tau - z)/T from rest: z(t) = tau (1 - e^(-t/T)), exactly at every sample
+    # (the lag is integrated in closed form), so 63.2 % after one time constant.
+    T, dt, tau = 0.05, 1e-3, 0.4
+    p = Pendulum(lagged('breganon2021', T), theta=math.pi, substeps=substeps)
+    z = []
+    for _ in range(200):
+        p.advance(tau, dt)
+        z.append(p.thrust)
+    t = dt * np.arange(1, 201)
+    np.testing.assert_allclose(z, tau * (1.0 - np.exp(-t / T)), rtol=1e-13, atol=1e-16)
+    assert z[49] / tau == pytest.approx(1.0 - math.exp(-1.0), rel=1e-12)  # t = T
+
+
+def test_lagged_rod_matches_an_independent_ode_solution():
+    # The rod and the thrust as one 3-state ODE, solved by scipy to 1e-12: the RK4 with
+    # the exact thrust at its stage times is 4th order, 1e-9 rad at 10 substeps of 1 ms.
+    from scipy.integrate import solve_ivp
+
+    rig = lagged('breganon2021', 0.05)
+    d, taus = 0.003, [0.2, -0.3, 0.5, 0.0]
+
+    def f(_t, x, tau):
+        theta, omega, z = x
+        return [omega, acceleration(rig, theta, omega, z + d), (tau - z) / rig.motor_lag]
+
+    p = Pendulum(rig, theta=0.3, omega=-0.2, substeps=10)
+    x = [0.3, -0.2, 0.0]
+    for tau in taus:
+        for _ in range(100):
+            p.advance(tau, 1e-3, d)
+        x = solve_ivp(f, (0.0, 0.1), x, args=(tau,), rtol=1e-12, atol=1e-14, method='DOP853').y[
+            :, -1
+        ]
+        assert (p.theta, p.omega, p.thrust) == pytest.approx(tuple(x), abs=1e-9)
+
+
+def test_lag_far_below_a_substep_is_the_instant_thrust():
+    # T -> 0 with the thrust at the torque: the lagged arithmetic is the unlagged one, bit
+    # for bit (e^(-h/T) underflows to 0). (A torque that changes at a sample is felt from
+    # the second RK4 stage on, the first seeing the thrust the rod really had: accurate
+    # once T spans a few substeps, 0.1 ms at the plant's defaults.)
+    fast, instant = Pendulum(lagged('yamanaka2024', 1e-9), 0.5), Pendulum(YAMANAKA, 0.5)
+    fast.thrust = 0.15
+    for _ in range(300):
+        fast.advance(0.15, 1e-3)
+        instant.advance(0.15, 1e-3)
+    assert (fast.theta, fast.omega) == (instant.theta, instant.omega)
+    assert fast.thrust == instant.thrust == 0.15
+    assert abs(fast.theta - 0.5) > 0.01  # it moved
+
+
+def test_no_lag_keeps_the_old_arithmetic_with_a_disturbance():
+    # motor_lag 0 (the shipped rigs): advance(tau, dt, d) is rk4_step on tau + d, as the
+    # plant node computed it before the lag existed.
+    p = Pendulum(BREGANON, theta=2.0, omega=0.1, substeps=3)
+    p.advance(0.25, 1e-3, -0.004)
+    theta, omega = 2.0, 0.1
+    for _ in range(3):
+        theta, omega = rk4_step(BREGANON, theta, omega, 0.25 + -0.004, 1e-3 / 3)
+    assert (p.theta, p.omega) == (theta, omega)
+    assert p.thrust == 0.25  # the motors' torque, without the disturbance
+
+
+def test_lagged_step_with_no_gap_is_rk4_step():
+    # Thrust already at the torque: rk4_step_lagged is rk4_step on it (no lag to follow).
+    got = rk4_step_lagged(BREGANON, 1.0, 0.5, 0.3, 0.3, 1e-4, 0.99, 0.98)
+    assert got[:2] == rk4_step(BREGANON, 1.0, 0.5, 0.3, 1e-4) and got[2] == 0.3
+
+
+def test_non_finite_initial_thrust_raises():
+    with pytest.raises(ValueError, match='finite'):
+        Pendulum(BREGANON, thrust=math.nan)

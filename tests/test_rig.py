@@ -361,3 +361,31 @@ def test_as_parameters_round_trip(name):
     assert again == rig  # dataclass equality: name, model, J, k_g, b
     assert dict(again.params) == dict(rig.params)
     assert again.as_parameters() == flat
+
+
+# --- motor lag (issue 21) -------------------------------------------------------------
+
+
+@pytest.mark.parametrize('name', ['breganon2021', 'yamanaka2024'])
+def test_motor_lag_is_off_in_the_shipped_rigs(name):
+    # The papers' thrust is instant: every number they print stays.
+    assert load_rig(name).motor_lag == 0.0
+    # A rig file from before the option (no 'motor_lag') loads, with no lag.
+    assert rig_from_params(params(name, motor_lag=None)).motor_lag == 0.0
+
+
+def test_motor_lag_is_taken():
+    rig = rig_from_params(params('breganon2021', motor_lag=0.05))
+    assert rig.motor_lag == 0.05
+    assert rig.as_parameters()['rig.motor_lag'] == 0.05
+
+
+@pytest.mark.parametrize('bad', [-0.01, 1.5, 50.0])
+def test_motor_lag_out_of_range_says_why(bad):
+    msg = error('breganon2021', motor_lag=bad)
+    assert "'motor_lag'" in msg and '[0, 1]' in msg and 'propeller' in msg
+
+
+@pytest.mark.parametrize('bad', [math.nan, math.inf, '0.05', True])
+def test_motor_lag_must_be_a_finite_number(bad):
+    assert "'motor_lag'" in error('yamanaka2024', motor_lag=bad)

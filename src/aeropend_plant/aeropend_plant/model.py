@@ -5,6 +5,16 @@ J θ'' = −k_g sin θ − b θ' + τ   (Breganon 2021 eq. 2.1, Yamanaka 2024 eq
 Fixed-step RK4 with substeps, torque held constant over a sample (the motor's zero-order
 hold): the same torque sequence always gives the same trajectory, bit for bit, which is
 what lockstep runs rely on. An adaptive solver would not.
+
+With a rig's ``motor_lag`` T > 0 the rod gets the propellers' thrust z, which follows the
+motors' held torque τ through z' = (τ − z)/T (a propeller's spin-up, issue 21). Over a
+sample τ is constant, so z(s) = τ + (z₀ − τ) e^(−s/T) exactly: RK4 on (θ, θ') takes it at
+its stage times (:func:`rk4_step_lagged`), stable for any T (no stiff third state), and z
+itself is exact. The lag lives here, with the rod, and not in the motor node: the motor
+node's ``applied_torque`` stays what the motors were driven to after the clamp, which
+anti-windup compares with the command (a lag seen there would read as a shortfall on every
+transient and stop the integrators), and the plant node and the offline closed loop
+(``aeropend_control.simulation``) both advance this same ``Pendulum``, so they agree.
 """
 
 from __future__ import annotations
@@ -55,18 +65,67 @@ def rk4_step(
     )
 
 
+def rk4_step_lagged(
+    rig: Rig,
+    theta: float,
+    omega: float,
+    thrust: float,
+    tau: float,
+    dt: float,
+    decay_half: float,
+    decay: float,
+    disturbance: float = 0.0,
+) -> tuple[float, float, float]:
+    """Take one RK4 step of length dt with the thrust lagging the held torque τ.
+
+    The thrust z(s) = τ + (z₀ − τ) e^(−s/T) is exact; ``decay_half`` = e^(−dt/2T) and
+    ``decay`` = e^(−dt/T) (computed once per sample). ``disturbance`` acts on the rod
+    without lag.
+
+    Returns
+    -------
+    tuple of (float, float, float)
+        θ, θ' and the thrust z after the step.
+    """
+    gap = thrust - tau
+    z0 = thrust + disturbance
+    z1 = tau + gap * decay_half + disturbance
+    z2 = tau + gap * decay
+    k1t, k1w = omega, acceleration(rig, theta, omega, z0)
+    k2t = omega + 0.5 * dt * k1w
+    k2w = acceleration(rig, theta + 0.5 * dt * k1t, k2t, z1)
+    k3t = omega + 0.5 * dt * k2w
+    k3w = acceleration(rig, theta + 0.5 * dt * k2t, k3t, z1)
+    k4t = omega + dt * k3w
+    k4w = acceleration(rig, theta + dt * k3t, k4t, z2 + disturbance)
+    return (
+        theta + dt / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t),
+        omega + dt / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w),
+        z2,
+    )
+
+
 @dataclass
 class Pendulum:
-    """State (θ, θ') of the rod, advanced one sample at a time."""
+    """State (θ, θ') of the rod, advanced one sample at a time.
+
+    ``thrust``: the torque the propellers give the rod [N m]; with the rig's ``motor_lag``
+    it is a state (starting at 0: the motors at rest), else the last torque advanced by.
+    """
 
     rig: Rig
     theta: float = 0.0
     omega: float = 0.0
     substeps: int = 10
+    thrust: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.theta) and math.isfinite(self.omega)):
-            raise ValueError(f'initial state must be finite, got ({self.theta}, {self.omega})')
+        if not (
+            math.isfinite(self.theta) and math.isfinite(self.omega) and math.isfinite(self.thrust)
+        ):
+            raise ValueError(
+                f'initial state must be finite, got ({self.theta}, {self.omega}, {self.thrust})'
+            )
         if (
             isinstance(self.substeps, bool)
             or not isinstance(self.substeps, int)
@@ -74,16 +133,35 @@ class Pendulum:
         ):
             raise ValueError(f'substeps must be a positive integer, got {self.substeps!r}')
 
-    def advance(self, tau: float, dt: float) -> tuple[float, float]:
-        """Integrate over one sample of length dt under constant torque τ."""
+    def advance(
+        self, tau: float, dt: float, disturbance: float | None = None
+    ) -> tuple[float, float]:
+        """Integrate over one sample of length dt under constant motor torque τ.
+
+        ``disturbance`` [N m]: a torque on the rod besides the motors', constant over the
+        sample and never lagged (None: none).
+        """
         if not math.isfinite(tau):
             raise ValueError(f'torque must be finite, got {tau!r}')
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f'dt must be finite and > 0, got {dt!r}')
         h = dt / self.substeps
         theta, omega = self.theta, self.omega
-        for _ in range(self.substeps):
-            theta, omega = rk4_step(self.rig, theta, omega, tau, h)
+        lag = self.rig.motor_lag
+        if not lag:
+            # (the papers' instant thrust: exactly the arithmetic it always was)
+            total = tau if disturbance is None else tau + disturbance
+            for _ in range(self.substeps):
+                theta, omega = rk4_step(self.rig, theta, omega, total, h)
+            self.thrust = tau
+        else:
+            decay_half, d = math.exp(-0.5 * h / lag), disturbance or 0.0
+            decay, thrust = decay_half * decay_half, self.thrust
+            for _ in range(self.substeps):
+                theta, omega, thrust = rk4_step_lagged(
+                    self.rig, theta, omega, thrust, tau, h, decay_half, decay, d
+                )
+            self.thrust = thrust
         self.theta, self.omega = theta, omega
         return theta, omega
 

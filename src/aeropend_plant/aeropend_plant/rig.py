@@ -66,6 +66,19 @@ _SCHEMA: dict[str, dict[str, tuple[str, str]]] = {
     },
 }
 
+#: optional keys of every model: key -> (default, lowest, highest, why the bounds)
+MOTOR_LAG_MAX_S = 1.0
+_OPTIONAL: dict[str, tuple[float, float, float, str]] = {
+    'motor_lag': (
+        0.0,
+        0.0,
+        MOTOR_LAG_MAX_S,
+        'a propeller spins up in tens of ms; a lag of a second or more is slower than '
+        "the rod's own swing (breganon2021: 1.1 s period), not a motor (milliseconds "
+        'given as seconds?)',
+    ),
+}
+
 
 class RigError(ValueError):
     """A rig file or parameter set is missing a key or holds a bad value."""
@@ -108,6 +121,15 @@ class Rig:
     def tau_max(self) -> float | None:
         """The largest torque the propeller gives (counterweight rig), N m, or None."""
         return self.params.get('tau_max')
+
+    @property
+    def motor_lag(self) -> float:
+        """The thrust's first-order time constant [s] (0: the papers' instant thrust).
+
+        The torque the propellers give follows the motors' torque through
+        1/(motor_lag s + 1): a propeller's spin-up (issue 21). Not in either paper.
+        """
+        return self.params.get('motor_lag', 0.0)
 
     @property
     def theta0(self) -> float | None:
@@ -184,7 +206,13 @@ def rig_from_params(params: Mapping[str, Any]) -> Rig:
             values[key] = _fit(key, flat[key])
         else:
             values[key] = _range(key, flat[key], constraint)
-    unknown = set(flat) - set(_SCHEMA[model]) - {'name', 'model'}
+    for key, (default, lo, hi, why) in _OPTIONAL.items():
+        values[key] = _number(key, flat[key]) if key in flat else default
+        if not lo <= values[key] <= hi:
+            raise RigError(
+                f"rig parameter '{key}' must lie in [{lo:g}, {hi:g}], got {values[key]!r}: {why}"
+            )
+    unknown = set(flat) - set(_SCHEMA[model]) - set(_OPTIONAL) - {'name', 'model'}
     if unknown:
         raise RigError(f"rig '{name}' has unknown parameters {sorted(unknown)}")
 

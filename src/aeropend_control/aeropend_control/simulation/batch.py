@@ -55,10 +55,17 @@ class RigArrays:
     def of(cls, rigs: Sequence) -> RigArrays:
         """Collect the arrays of a sequence of rigs (``aeropend_plant.rig.Rig``).
 
-        A rig without ``tau_max`` gets infinity there. ValueError for no rig.
+        A rig without ``tau_max`` gets infinity there. ValueError for no rig, or a rig
+        with a ``motor_lag`` (the batch's plant is ``rk4_step``, without the lag).
         """
         if not rigs:
             raise ValueError('a batch needs at least one rig')
+        lagged = sorted({r.name for r in rigs if getattr(r, 'motor_lag', 0.0)})
+        if lagged:
+            raise ValueError(
+                f'a batch does not model a thrust lag (rig motor_lag of {lagged}): run '
+                f'those cases one by one (simulation.simulate)'
+            )
         tau = [r.tau_max if r.tau_max is not None else math.inf for r in rigs]
         k_g, b, J = (
             np.array([getattr(r, k) for r in rigs], dtype=np.float64) for k in ('k_g', 'b', 'J')

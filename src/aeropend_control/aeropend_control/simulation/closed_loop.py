@@ -44,6 +44,9 @@ class SimulationResult:
     u_cmd: np.ndarray  # torque the controller asked for
     sigma: np.ndarray
     r: np.ndarray
+    #: the propellers' torque on the rod at t_k (a plant with ``thrust``: ``Pendulum``; with
+    #: the rig's ``motor_lag`` it lags ``u``, without it is ``u`` of the sample before)
+    thrust: np.ndarray | None = None
 
 
 class LinearPlant:
@@ -114,7 +117,10 @@ def run(
     t = np.arange(n) * dt
     th, om, ua, uc, rr = (np.empty(n) for _ in range(5))
     sg = np.empty(n, dtype=int)
+    thrust = np.empty(n) if hasattr(plant, 'thrust') else None
     for k in range(n):
+        if thrust is not None:
+            thrust[k] = plant.thrust
         tk = k * dt
         meas = encoder.measure(plant.theta) if encoder is not None else plant.theta
         r = reference_fn(tk)
@@ -122,7 +128,7 @@ def run(
         tau = apply(u)
         th[k], om[k], ua[k], uc[k], sg[k], rr[k] = meas, plant.omega, tau, u, s, r
         plant.advance(tau, dt)
-    return SimulationResult(t, th, om, ua, uc, sg, rr)
+    return SimulationResult(t, th, om, ua, uc, sg, rr, thrust)
 
 
 def simulate(
@@ -142,7 +148,8 @@ def simulate(
     """Run the closed loop on the nonlinear model for ``t_final`` s.
 
     The model is eq. 1 of Yamanaka 2024 and eq. 2.1 of Breganon 2021
-    (``aeropend_plant.model.Pendulum``, RK4 in ``substeps``).
+    (``aeropend_plant.model.Pendulum``, RK4 in ``substeps``), the thrust lagging the
+    actuator's torque if the rig has a ``motor_lag``: the plant node's own pendulum.
 
     Parameters
     ----------

@@ -238,6 +238,7 @@ class PlantNode(ValidatedParameters, Node):
         self.get_logger().info(
             f'{self.rig.name}: J={self.rig.J:.6g} kg m^2, k_g={self.rig.k_g:.6g} N m, '
             f'b={self.rig.b:.6g} N m s/rad; {self.mode} at {p["rate_hz"]:g} Hz'
+            + (f'; thrust lags {self.rig.motor_lag:g} s' if self.rig.motor_lag else '')
             + (
                 f'; disturbance torque {list(self.disturbance.values)} N m from t = '
                 f'{list(self.disturbance.times)} s'
@@ -401,9 +402,10 @@ class PlantNode(ValidatedParameters, Node):
             self.lockstep.published(time.monotonic())
 
     def _advance(self, tau: float) -> None:
-        if self.disturbance:  # (tau + 0.0 would turn -0.0 into 0.0: only when there is one)
-            tau += self.disturbance.at(self.t_ns / NS_PER_S)
-        self.pendulum.advance(tau, self.dt)
+        # (tau + 0.0 would turn -0.0 into 0.0: a disturbance only when there is one; it acts
+        # on the rod without the motors' lag, which the pendulum integrates: model.py)
+        d = self.disturbance.at(self.t_ns / NS_PER_S) if self.disturbance else None
+        self.pendulum.advance(tau, self.dt, d)
         if not math.isfinite(self.pendulum.theta):
             self.get_logger().error('state became non-finite; stopping the simulation')
             self.finished = self.failed = True

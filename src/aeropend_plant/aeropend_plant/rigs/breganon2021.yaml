@@ -21,3 +21,6 @@
       # eq. 2.16: V(tau) = c3 tau^3 + c2 tau^2 + c1 tau + c0, highest power first.
       left_fit: [24.1725, -16.6195, 10.7176, 0.0839]
       right_fit: [33.1576, -28.5849, 13.5630, -0.05]
+      # first-order thrust lag [s], a propeller's spin-up (issue 21; the plant integrates
+      # it with the rod, model.Pendulum); 0: the paper's instant thrust
+      motor_lag: 0.0

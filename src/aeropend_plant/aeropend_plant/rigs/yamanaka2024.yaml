@@ -21,3 +21,6 @@
       m2_range: [0.0977, 0.1194]
       I_range: [0.0058, 0.0071]
       b_range: [0.0088, 0.0108]
+      # first-order thrust lag [s], a propeller's spin-up (issue 21; the plant integrates
+      # it with the rod, model.Pendulum); 0: the paper's instant thrust
+      motor_lag: 0.0
