@@ -77,3 +77,73 @@ def test_12v_supply_saturates_the_left_motor(tmp_path, ros_domain):
     assert clamped.sum() > 50
     assert np.allclose(applied[clamped], tau_12, atol=1e-9)
     assert np.all(cmd[clamped] > tau_12)
+
+
+# --- thrust lag (rig motor_lag, issue 21) ----------------------------------------------
+
+
+class _StepCommand:
+    """An open-loop 'controller': 0 until sample k0, then ``u`` (through the real loop)."""
+
+    dt = 1e-3
+
+    def __init__(self, u, k0):
+        self.u, self.k0, self.k = u, k0, 0
+
+    def step(self, theta, omega, r):
+        self.k += 1
+        return (self.u if self.k > self.k0 else 0.0), 0
+
+
+def _lagged(motor_lag):
+    from aeropend_plant.rig import rig_defaults, rig_from_params
+
+    return rig_from_params({**rig_defaults('breganon2021'), 'motor_lag': motor_lag})
+
+
+@pytest.mark.parametrize('motor_lag', [0.05, 0.02])
+def test_lagged_torque_reaches_63_percent_after_one_time_constant(motor_lag):
+    # Through the offline closed loop (simulation.simulate: the motors' allocation, then
+    # the plant node's Pendulum): a 0.4 N m step command at t = 0.2 s. The applied torque
+    # (the motors after the clamp) steps at once; the torque the rod gets follows
+    # 1 - e^(-t/T): 63.2 % after one T, 95.0 % after three, exactly at every sample (the lag
+    # is integrated in closed form), and the left motor's fit holds 0.4 N m unclamped.
+    from aeropend_control.simulation import simulate
+
+    k0, dt = 200, 1e-3
+    res = simulate(
+        _lagged(motor_lag), _StepCommand(0.4, k0), lambda t: 0.0, 1.0, theta_init=math.pi
+    )
+    assert np.all(res.u[k0:] == pytest.approx(0.4, abs=1e-12)) and np.all(res.u[:k0] == 0.0)
+    n = int(round(motor_lag / dt))
+    assert res.thrust[k0 + n] / 0.4 == pytest.approx(1.0 - math.exp(-1.0), abs=1e-12)
+    assert res.thrust[k0 + 3 * n] / 0.4 == pytest.approx(1.0 - math.exp(-3.0), abs=1e-12)
+    t = dt * np.arange(res.t.size - k0)
+    np.testing.assert_allclose(res.thrust[k0:], 0.4 * (1.0 - np.exp(-t / motor_lag)), atol=1e-13)
+    # Without the lag the rod gets the applied torque from the sample it is applied.
+    instant = simulate(_lagged(0.0), _StepCommand(0.4, k0), lambda t: 0.0, 1.0, theta_init=math.pi)
+    assert np.array_equal(instant.thrust[1:], instant.u[:-1])
+    # And the rod lags accordingly: θ - π from rest under a lagged step is the instant
+    # response delayed by about T (the lag's area e^(-t/T) = T of torque-time missing),
+    # so the lagged rod is below it.
+    late = res.theta[k0 + 300] - math.pi
+    assert 0.0 < late < instant.theta[k0 + 300] - math.pi
+
+
+def test_lagged_pi_step_offline_differs_from_the_papers():
+    # With 50 ms of lag the published K's π step overshoots more than the paper's 7.9 %
+    # (phase lost at crossover: 60.6° -> 56.2° in hinf.loop_figures); without, it is the
+    # paper's run bit for bit (the same simulate, the same Pendulum, motor_lag 0).
+    from aeropend_control.simulation import simulate
+
+    rig = load_rig('breganon2021')
+
+    def run(r):
+        loop = hinf.FeedbackLinearizedHinf(hinf.published_design(), rig.k_g, 1e-3)
+        return simulate(r, loop, lambda t: math.pi if t >= 1.0 else 0.0, 4.0)
+
+    base, same, lag = run(rig), run(_lagged(0.0)), run(_lagged(0.05))
+    assert np.array_equal(base.theta, same.theta) and np.array_equal(base.u, same.u)
+    over = lambda res: 100.0 * (res.theta.max() - math.pi) / math.pi  # noqa: E731
+    assert over(base) == pytest.approx(7.9, abs=0.2)
+    assert over(lag) > over(base) + 0.5
