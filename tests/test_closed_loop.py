@@ -147,3 +147,18 @@ def test_lagged_pi_step_offline_differs_from_the_papers():
     over = lambda res: 100.0 * (res.theta.max() - math.pi) / math.pi  # noqa: E731
     assert over(base) == pytest.approx(7.9, abs=0.2)
     assert over(lag) > over(base) + 0.5
+
+
+def test_lagged_graph_run_is_the_offline_loop(tmp_path, ros_domain):
+    # The plant node with rig.motor_lag 0.05 and simulation.simulate advance the same
+    # Pendulum: the graph's encoder is the offline θ, sample for sample, bit for bit.
+    from aeropend_control.simulation import simulate
+
+    bag = _run(tmp_path / 'lag', 'breganon-pi-step', 2.5, plant={'rig.motor_lag': 0.05})
+    enc = load_series(bag)['encoder']
+    rig = load_rig('breganon2021')
+    loop = hinf.FeedbackLinearizedHinf(hinf.published_design(), rig.k_g, 1e-3)
+    off = simulate(_lagged(0.05), loop, lambda t: math.pi if t >= 1.0 else 0.0, 2.501)
+    assert len(enc.t) == 2501
+    assert np.array_equal(enc.v, off.theta)
+    assert 2.5 < enc.v[-1] < 3.0  # it stepped, slower than without the lag (3.39 at 2.5 s)
