@@ -34,6 +34,32 @@ def test_design_hinf_json_is_one_line_with_the_controller(capsys):
     assert d['norm'] < 1.0  # the central controller meets its gamma = 1 bound
 
 
+def test_design_hinf_margins_with_a_motor_lag(capsys):
+    # Issue 21: "with a 50 ms propeller lag the integral design's PM falls to about 20°" on
+    # Gn/(Ts + 1) (19.58°; 29.4° without). At the top the lagged gravity cancellation
+    # (hinf.lagged_plant) destabilizes it: a closed-loop pole at +0.294 1/s, which the
+    # offline nonlinear loop shows (tests/test_robust.py).
+    assert main(['design', 'hinf', '--json', '--design', 'integral']) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert 'motor_lag' not in plain and plain['phase_margin_deg'] == pytest.approx(29.4, abs=0.05)
+    assert main(['design', 'hinf', '--json', '--design', 'integral', '--motor-lag', '0.05']) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d['motor_lag'] == 0.05
+    assert d['phase_margin_deg'] == pytest.approx(19.58, abs=0.01)
+    assert d['lag_at_top']['stable'] is False
+    assert d['lag_at_top']['slowest_pole'] == pytest.approx(0.294, abs=5e-4)
+    assert main(['design', 'hinf', '--json', '--design', 'optimal', '--motor-lag', '0.05']) == 0
+    top = json.loads(capsys.readouterr().out)['lag_at_top']
+    assert top['stable'] and top['phase_margin_deg'] == pytest.approx(23.07, abs=0.01)
+    # The table says it for every design, and a lag beyond the rig's range is refused.
+    assert main(['design', 'hinf', '--motor-lag', '0.05']) == 0
+    out = capsys.readouterr().out
+    assert 'integral   UNSTABLE' in out and 'theta = pi' in out
+    with pytest.raises(SystemExit):
+        main(['design', 'hinf', '--motor-lag', '50'])
+    assert 'a propeller' in capsys.readouterr().err
+
+
 def test_metrics_and_plot_of_a_bag(tmp_path, capsys):
     # rclpy's padded bytes (what a raw subscription records; rosbags rejects them)
     bag = step_bag(tmp_path / 'bag', encode=rclpy_joint_state)

@@ -155,3 +155,40 @@ def test_design_hinf_json_prints_the_robust_rows_as_strict_json(capsys):
     assert row['phase_margin_deg'] == pytest.approx(50.56, abs=0.01)
     assert row['kg_error_stable'] == pytest.approx(0.2075, abs=5e-4)
     assert row['prefilter'] is not None
+
+
+def test_lagged_top_instability_of_the_integral_design_is_the_nonlinear_loops():
+    # hinf.lagged_plant at θ = π with a 50 ms thrust lag: the integral K's closed loop has
+    # poles at +0.294 ± 3.164j. The offline nonlinear loop (FL, Tustin at 1 kHz, the plant
+    # node's Pendulum with motor_lag 0.05, ideal actuator) from 0.1 mrad off the top grows
+    # at that rate: 0.306 1/s measured, the sample-and-hold's half sample of delay adding
+    # a little (tolerance 0.02); and it swings at 3.16 rad/s (period 1.99 s).
+    from aeropend_control.simulation import simulate
+    from aeropend_plant.rig import rig_defaults, rig_from_params
+
+    rig = load_rig('breganon2021')
+    d = hinf.design('integral', rig.J, rig.b)
+    g = control.ss(hinf.lagged_plant(rig.J, rig.b, 0.05, rig.k_g, math.pi))
+    poles = control.feedback(control.ss([], [], [], [[1.0]]), g * d.ss()).poles()
+    top = max(poles, key=lambda z: z.real)
+    assert top.real == pytest.approx(0.2937, abs=1e-4) and abs(top.imag) == pytest.approx(
+        3.164, abs=1e-3
+    )
+    lagged = rig_from_params({**rig_defaults('breganon2021'), 'motor_lag': 0.05})
+    loop = hinf.FeedbackLinearizedHinf(d, rig.k_g, 1e-3)
+    res = simulate(
+        lagged, loop, lambda t: math.pi, 20.0, theta_init=math.pi + 1e-4, actuator='ideal'
+    )
+    e = np.abs(res.theta - math.pi)
+    peak = [e[k - 2000 : k].max() for k in (10000, 20000)]  # an envelope: a period's max
+    assert math.log(peak[1] / peak[0]) / 10.0 == pytest.approx(top.real, abs=0.02)
+    # (and with the paper's instant thrust the same start settles back to the top)
+    instant = simulate(
+        rig,
+        hinf.FeedbackLinearizedHinf(d, rig.k_g, 1e-3),
+        lambda t: math.pi,
+        20.0,
+        theta_init=math.pi + 1e-4,
+        actuator='ideal',
+    )
+    assert abs(instant.theta[-1] - math.pi) < 1e-6

@@ -344,9 +344,17 @@ def cmd_design(args) -> int:
                 f"'{rig.name}' needs our design (drop --published)"
             )
         return _design_switched(args, rig)
+    lag = rig.motor_lag if args.motor_lag is None else args.motor_lag
     rows = []
     for name in hinf.DESIGN_NAMES:
         d = hinf.design(name, rig.J, rig.b)
+        lagged = (
+            {}
+            if not lag
+            else dict(
+                motor_lag=lag, lag_at_top=hinf.lagged_top_figures(d, rig.J, rig.b, rig.k_g, lag)
+            )
+        )
         step = hinf.linear_step(d, rig.J, rig.b, amplitude=args.amplitude)
         pre = d.prefilter
         rows.append(
@@ -365,7 +373,8 @@ def cmd_design(args) -> int:
                 step_peak=step['peak'],
                 step_overshoot_percent=step['overshoot_percent'],
                 step_u_peak=step['u_peak'],
-                **hinf.loop_figures(d, rig.J, rig.b, rig.k_g),
+                **hinf.loop_figures(d, rig.J, rig.b, rig.k_g, motor_lag=lag),
+                **lagged,
             )
         )
     if args.json:
@@ -391,6 +400,23 @@ def cmd_design(args) -> int:
             f'{r["gain_margin_db"]:7.2f} {r["phase_margin_deg"]:7.2f} {r["S_inf"]:7.3f} '
             f'{r["KS_inf"]:7.3f} {r["GS0"]:9.4g}'
         )
+    if lag:
+        print(
+            f'  margins above with a {lag:g} s thrust lag on Gn (the loop at theta = pi/2); '
+            f'at the top (theta = pi) the lag delays the gravity cancellation too:'
+        )
+        for r in rows:
+            top = r['lag_at_top']
+            print(
+                f'  {r["design"]:10s} '
+                + (
+                    f'PM {top["phase_margin_deg"]:6.2f} deg, disk +-'
+                    f'{top["disk_gain_margin_db"]:.2f} dB, |S|inf {top["S_inf"]:.3f}, '
+                    f'delay margin {top["delay_margin_s"]:.4f} s'
+                    if top['stable']
+                    else f'UNSTABLE: closed-loop pole at {top["slowest_pole"]:+.3f} 1/s'
+                )
+            )
     return 0
 
 
@@ -786,6 +812,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=3.141592653589793,
     )
     p.add_argument('--json', action='store_true', help='the design as one JSON line')
+    p.add_argument(
+        '--motor-lag',
+        type=ranged(float, 0, 1, "the rig's motor_lag range: a propeller, not the rod"),
+        default=None,
+        metavar='SECONDS',
+        help="hinf: margins with a first-order thrust lag (default: the rig's motor_lag, "
+        "0: the paper's instant thrust)",
+    )
     p.add_argument(
         '--beta',
         type=ranged(float, 1e-6, 1e3, "the switched node's range", lo_open=False),

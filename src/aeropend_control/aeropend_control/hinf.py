@@ -511,8 +511,57 @@ def four_block_norm(
     return float(control.linfnorm(t, tol=1e-10)[0])
 
 
+def lagged_plant(
+    J: float, b: float, motor_lag: float, k_g: float, theta: float
+) -> control.TransferFunction:
+    """The feedback-linearized loop's plant at the angle ``theta`` with a thrust lag T.
+
+    The lag delays the feedback-linearizing torque k_g sin θ too, so gravity is no longer
+    cancelled: J θ'' + b θ' = lag(v) + k_g (lag(sin θ) − sin θ). Linearized at ``theta``
+    (cos θ* = c), v → θ is 1 / ((T s + 1)(J s² + b s) + c k_g T s): at the top (θ* = π) a
+    negative damping k_g T (0.046 N m s at 50 ms, five times b), none at π/2, where this is
+    Gn/(T s + 1); at the bottom extra damping.
+    """
+    import control
+
+    T = _positive('motor_lag', motor_lag)
+    den = np.polyadd(
+        np.polymul([T, 1.0], [_positive('J', J), _positive('b', b), 0.0]),
+        [
+            0.0,
+            0.0,
+            math.cos(_finite('theta', theta)) * _positive('k_g', k_g) * T,
+            0.0,
+        ],
+    )
+    return control.tf([1.0], den)
+
+
+def lagged_top_figures(design: HinfDesign, J: float, b: float, k_g: float, motor_lag: float):
+    """The loop at the top (θ* = π, where the π step and the bias and outage rows hold the
+    rod) with the thrust lag: ``stable``, the closed loop's ``slowest_pole`` (largest real
+    part, 1/s), and if stable the :func:`loop_figures` of it (``lagged_plant``).
+    """
+    import control
+
+    g = control.ss(lagged_plant(J, b, motor_lag, k_g, math.pi))
+    k = design.ss()
+    s = control.feedback(control.ss([], [], [], [[1.0]]), g * k)
+    slowest = float(np.max(s.poles().real))
+    out: dict = {'stable': slowest < 0.0, 'slowest_pole': slowest}
+    if slowest < 0.0:
+        out.update(loop_figures(design, J, b, plant=g))
+    return out
+
+
 def loop_figures(
-    design: HinfDesign, J: float, b: float, k_g: float | None = None, motor_lag: float = 0.0
+    design: HinfDesign,
+    J: float,
+    b: float,
+    k_g: float | None = None,
+    motor_lag: float = 0.0,
+    *,
+    plant=None,
 ) -> dict:
     """Margins and sensitivities of the loop L = Gn K on the true Gn (eq. 2.4): every
     frequency-domain row of issue 21's table (:mod:`aeropend_control.margins` says how each
@@ -531,13 +580,16 @@ def loop_figures(
     largest relative error of the plant's gravity term above ``k_g`` (a negative stiffness
     at θ = π) that keeps the loop stable, up to 1. ``motor_lag`` [s] > 0: the thrust follows
     the command through 1/(motor_lag s + 1) (a propeller's spin-up, issue 21), in every
-    figure; 0 (default): the paper's instantaneous thrust.
+    figure; 0 (default): the paper's instantaneous thrust. That is Gn/(T s + 1), the loop
+    at θ = π/2: at the top the lagged gravity cancellation costs far more
+    (:func:`lagged_top_figures`). ``plant``: another plant in place of Gn (no
+    ``kg_error_stable``).
     """
     import control
 
     from . import margins
 
-    g = control.ss(nominal_plant(J, b))
+    g = control.ss(nominal_plant(J, b)) if plant is None else control.ss(plant)
     if _non_negative('motor_lag', motor_lag) > 0.0:
         g = g * control.ss(control.tf([1.0], [motor_lag, 1.0]))
     k = design.ss()
@@ -565,7 +617,7 @@ def loop_figures(
         'K0': abs(k0),
         'GS0': 0.0 if math.isinf(k0) else 1.0 / abs(k0),
     }
-    if k_g is not None:
+    if k_g is not None and plant is None:
         figures['kg_error_stable'] = margins.largest_stable_gravity_error(
             k, J, b, _positive('k_g', k_g), motor_lag=motor_lag
         )
