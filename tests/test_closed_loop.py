@@ -162,3 +162,12 @@ def test_lagged_graph_run_is_the_offline_loop(tmp_path, ros_domain):
     assert len(enc.t) == 2501
     assert np.array_equal(enc.v, off.theta)
     assert 2.5 < enc.v[-1] < 3.0  # it stepped, slower than without the lag (3.39 at 2.5 s)
+
+
+def test_the_batch_refuses_a_lagged_rig():
+    # The batch's plant is rk4_step without the lag: it says so rather than ignore it.
+    from aeropend_control.simulation.batch import RigArrays
+
+    assert len(RigArrays.of([_lagged(0.0)])) == 1
+    with pytest.raises(ValueError, match='motor_lag'):
+        RigArrays.of([_lagged(0.0), _lagged(0.05)])
