@@ -154,7 +154,9 @@ def test_lagged_graph_run_is_the_offline_loop(tmp_path, ros_domain):
     # Pendulum: the graph's encoder is the offline θ, sample for sample, bit for bit.
     from aeropend_control.simulation import simulate
 
-    bag = _run(tmp_path / 'lag', 'breganon-pi-step', 2.5, plant={'rig.motor_lag': 0.05})
+    # (the scenario breganon-pi-step-lag: the paper's π step with plant rig.motor_lag 0.05)
+    assert load_scenario('breganon-pi-step-lag').nodes['plant']['rig.motor_lag'] == 0.05
+    bag = _run(tmp_path / 'lag', 'breganon-pi-step-lag', 2.5)
     enc = load_series(bag)['encoder']
     rig = load_rig('breganon2021')
     loop = hinf.FeedbackLinearizedHinf(hinf.published_design(), rig.k_g, 1e-3)
