@@ -41,6 +41,8 @@ def step_bag(
     unfinished: bool = False,
     strays: dict | None = None,
     second_run: int = 0,
+    labels: dict | None = None,
+    chunk_size: int = 1024 * 1024,
 ) -> Path:
     """A first-order step (tau = 0.2 s) to 1 rad at t = 1 s, sampled at 1 kHz.
 
@@ -66,6 +68,10 @@ def step_bag(
         After the run, a second one of this many samples from t = 0 again (a restarted
         plant), its step twice as slow (tau = 0.4 s), logged at its sim time (so log
         times go back, as a sim-time recorder's do).
+    labels : dict, optional
+        More custom_data labels (e.g. ``planned_duration_s``).
+    chunk_size : int
+        The writer's chunk size (bytes): small ones, as the recorder's 0.1 s chunks.
 
     Returns
     -------
@@ -75,7 +81,10 @@ def step_bag(
     missing = set(missing)
     live = path.with_name(path.name + '.live') if unfinished else path
     bag = BagWriter(
-        live, custom_data={'scenario': 'synthetic'}, storage_filename=f'{path.name}_0.mcap'
+        live,
+        custom_data={'scenario': 'synthetic', **(labels or {})},
+        storage_filename=f'{path.name}_0.mcap',
+        chunk_size=chunk_size,
     )
     topics = ['encoder', 'reference'] + (['torque_command', 'applied_torque'] if torque else [])
     for topic in topics + list(empty_topics):

@@ -735,7 +735,11 @@ def test_sigkill_after_flush_loses_only_unflushed_and_reindex_repairs(tmp_path):
     assert sorted(p.name for p in bag_dir.iterdir()) == ['killed_0.mcap', 'metadata.yaml']
 
     reader = BagReader(bag_dir)
-    assert reader.indexed and not reader.unfinished and reader.warning is None
+    assert reader.indexed and not reader.unfinished
+    record = reader.repaired()  # issue 25: the bag keeps that it was repaired
+    assert record['last_complete_chunk_end_ns'] == (n - 1) * 1_000_000
+    assert record['bytes_dropped'] == 0 and record['dropped'] == ''
+    assert reader.warning.startswith(f'{bag_dir}: repaired by reindex at {record["at"]}')
     assert reader.message_counts() == {'/k/encoder': n, '/k/sigma': n, '/k/quiet': 0}
     assert list(reader.messages()) == before
     assert reader.lost_counts() == {'/k/encoder': 0, '/k/sigma': 3, '/k/quiet': 0}
@@ -814,7 +818,9 @@ def test_truncated_last_chunk_is_skipped_and_reindex_drops_it(tmp_path):
     report = reindex(bag_dir)
     assert report.kept == {'/c/encoder': kept}
     assert report.dropped == f'a truncated chunk at the end ({skipped} bytes)'
-    assert BagReader(bag_dir).warning is None
+    record = BagReader(bag_dir).repaired()
+    assert record['bytes_dropped'] == skipped and record['dropped'] == report.dropped
+    assert record['last_complete_chunk_end_ns'] == (kept - 1) * 1000
     with AnyReader([bag_dir]) as any_reader:
         (connection,) = any_reader.connections
         assert connection.msgcount == kept
@@ -945,7 +951,7 @@ def test_a_sigkilled_recorder_loses_under_a_second_and_reindex_repairs_it(
     assert stamps, 'nothing of the run survived'
     last = stamps[-1].sec * 1_000_000_000 + stamps[-1].nanosec
     assert t_kill - last < 1_000_000_000, f'lost {(t_kill - last) / 1e9:.3f} s of the run'
-    assert BagReader(bag_dir).warning is None
+    assert BagReader(bag_dir).repaired()['last_complete_chunk_end_ns'] >= last
 
 
 def test_the_recorder_says_what_a_writer_published_before_it_reached_it(tmp_path):

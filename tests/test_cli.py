@@ -123,14 +123,88 @@ def test_reindex_command_repairs_an_unfinished_bag(tmp_path, capsys):
         f'{bag}: reindexed: kept 12004 messages (/x/encoder 3001, /x/reference 3001, '
         '/x/torque_command 3001, /x/applied_torque 3001); dropped nothing\n'
     )
-    assert main(['metrics', str(bag), '--strict']) == 0
-    capsys.readouterr()
+    # issue 25 item 1: the repaired bag says so, and --strict fails on it
+    assert main(['metrics', str(bag), '--strict']) == 1
+    assert capsys.readouterr().err == (
+        f'aeropend: warning: {bag}: repaired by reindex at {BagReader(bag).repaired()["at"]}: '
+        'it holds what was flushed, up to the last complete chunk (log time 3.000 s); 0 bytes '
+        'after it were dropped\n'
+    )
     assert main(['reindex', str(bag)]) == 0
     assert capsys.readouterr().out == f'{bag}: already indexed, left as it is\n'
     assert main(['reindex', str(tmp_path / 'nope')]) == 2
     assert (
         one_error_line(capsys)
         == f'aeropend: error: {tmp_path / "nope"}: no such bag folder or .mcap file'
+    )
+
+
+def test_a_bag_cut_in_half_and_reindexed_says_so_and_fails_strict(tmp_path, capsys):
+    """Issue 25 item 1: a bag of a 3 s run cut at half its size, then reindexed, passed
+    `metrics --strict` as a complete run. It now says it was repaired, when, where its
+    last complete chunk ends and the bytes dropped, and that it ends early; every
+    reader (metrics, export, plot) warns, and --strict fails."""
+    import datetime
+
+    bag = step_bag(tmp_path / 'bag', labels={'planned_duration_s': '3.0'}, chunk_size=20_000)
+    assert main(['metrics', str(bag), '--strict']) == 0  # whole: nothing to say
+    assert capsys.readouterr().err == ''
+    mcap = bag / 'bag_0.mcap'
+    size = mcap.stat().st_size
+    mcap.write_bytes(mcap.read_bytes()[: size // 2])
+    assert main(['reindex', str(bag)]) == 0
+    assert 'dropped a truncated chunk at the end' in capsys.readouterr().out
+    reader = BagReader(bag)
+    record = reader.repaired()
+    end = reader.end_time_ns()
+    assert record['last_complete_chunk_end_ns'] == end and 0 < end < 1.5e9
+    assert 0 < record['bytes_dropped'] < size // 2
+    at = datetime.datetime.fromisoformat(record['at'].replace('Z', '+00:00'))
+    assert abs(datetime.datetime.now(datetime.UTC) - at).total_seconds() < 60
+    said = [
+        f'{bag}: repaired by reindex at {record["at"]}: it holds '
+        f'what was flushed, up to the last complete chunk (log time {end / 1e9:.3f} s); '
+        f'{record["bytes_dropped"]} bytes after it were dropped: a truncated chunk at the end '
+        f'({record["bytes_dropped"]} bytes)',
+        f'{bag}: ends early: its messages end at {end / 1e9:.3f} s of the planned 3 s '
+        f'({3 - end / 1e9:.3f} s missing; more than 0.1 s short: the run or its recording '
+        'was cut)',
+    ]
+    assert reader.warning == '; '.join(said)
+    assert main(['metrics', str(bag), '--json']) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)['warnings'][0] == reader.warning
+    assert main(['metrics', str(bag), '--strict']) == 1
+    capsys.readouterr()
+    warning = f'aeropend: warning: {reader.warning}\n'
+    assert main(['export', str(bag), '--csv', str(tmp_path / 'csv')]) == 0
+    assert capsys.readouterr().err == warning
+    assert main(['plot', str(bag), '--out', str(tmp_path / 'f.png')]) == 0
+    assert capsys.readouterr().err == warning
+
+
+def test_a_scenario_bag_that_ends_early_says_so(tmp_path, capsys):
+    """A bag whose messages end 1 s before its planned duration (not repaired: a run
+    stopped early) warns, and --strict fails; one within 0.1 s of it does not. The
+    scenario runner writes the planned duration into the recorder's labels."""
+    from aeropend_bringup.scenario import load_scenario
+
+    labels = load_scenario('breganon-pi-step').parameters('recorder', 'lockstep', Path('b'))
+    assert 'planned_duration_s=10.0' in labels['custom_data']
+    short = step_bag(tmp_path / 'short', labels={'planned_duration_s': '4.0'})
+    assert main(['metrics', str(short), '--strict']) == 1
+    assert capsys.readouterr().err == (
+        f'aeropend: warning: {short}: ends early: its messages end at 3.000 s of the planned '
+        '4 s (1.000 s missing; more than 0.1 s short: the run or its recording was cut)\n'
+    )
+    whole = step_bag(tmp_path / 'whole', labels={'planned_duration_s': '3.05'})
+    assert main(['metrics', str(whole), '--strict']) == 0
+    assert capsys.readouterr().err == ''
+    bad = step_bag(tmp_path / 'bad', labels={'planned_duration_s': 'soon'})
+    assert main(['metrics', str(bad)]) == 2
+    assert one_error_line(capsys) == (
+        f'aeropend: error: {bad / "metadata.yaml"}: custom_data planned_duration_s must be a '
+        "number of seconds > 0, got 'soon'"
     )
 
 

@@ -156,6 +156,8 @@ class Scenario:
                 f'mode={mode}',
                 'open_loop=false',
                 f'mismatch={self.mismatch()}',
+                # a bag that ends before this says so (aeropend_msgs_util.bag.integrity)
+                f'planned_duration_s={float(self.duration)!r}',
             ]
         return params
 

@@ -17,17 +17,20 @@ The layout follows what ``ros2 bag record -s mcap`` (rosbag2, Jazzy) produces:
   ``messages_lost`` (JSON ``{topic: count}``) in its ``custom_data``.
 
 A bag whose writer was killed has no summary: :class:`BagReader` reads it from its
-complete chunks and says so (:attr:`BagReader.warning`); :func:`reindex` repairs it.
+complete chunks and says so (:attr:`BagReader.warning`); :func:`reindex` repairs it, and
+the repaired bag says it was (``integrity``: a repair, a run that ended early).
 
 One concern per module, re-exported here as rosbag2_py re-exports its ``_reader``,
 ``_writer``, ``_reindexer`` and ``_message_definitions``: ``definitions``, ``metadata``,
-``writer``, ``scan`` (the low-level MCAP scan), ``reader``, ``reindex`` and ``errors``.
+``writer``, ``scan`` (the low-level MCAP scan), ``reader``, ``reindex``, ``integrity`` and
+``errors``.
 ROS-free (``mcap``, ``mcap_ros2``, ``numpy``, ``yaml`` and the ``.msg`` files on the share
 path), so it serves offline analysis, tests and CI.
 """
 
 from .definitions import DEFINITION_SEPARATOR, message_definition
 from .errors import BagError, MessageDefinitionNotFound
+from .integrity import PLANNED_DURATION_KEY, REPAIRED_KEY
 from .metadata import BAG_VERSION, MESSAGES_LOST_KEY
 from .reader import BagMessage, BagReader, TopicPayloads
 from .reindex import ReindexReport, reindex
@@ -37,6 +40,8 @@ __all__ = [
     'BAG_VERSION',
     'DEFINITION_SEPARATOR',
     'MESSAGES_LOST_KEY',
+    'PLANNED_DURATION_KEY',
+    'REPAIRED_KEY',
     'BagError',
     'BagMessage',
     'BagReader',

@@ -16,6 +16,14 @@ from mcap_ros2.decoder import DecoderFactory
 
 from ..oserrors import os_error_reason
 from .errors import BagError
+from .integrity import (
+    PLANNED_DURATION_KEY,
+    REPAIRED_KEY,
+    parse_planned_duration,
+    parse_repaired,
+    repaired_warning,
+    short_warning,
+)
 from .metadata import MESSAGES_LOST_KEY, load_metadata, parse_lost
 from .scan import McapFile, RawMessage
 
@@ -121,12 +129,36 @@ class BagReader:
 
     @property
     def warning(self) -> str | None:
-        """One line saying what was read of an unfinished bag, and how to repair it.
+        """One line saying why the bag is not a whole run; None for a whole one.
 
-        None for a finished bag.
+        What was read of an unfinished bag and how to repair it; that a bag was repaired
+        (when, and what was cut); that it ends before its planned duration
+        (:mod:`.integrity`).
         """
         parts = [f.unfinished_warning(self.path) for f in self._files if f.unfinished]
-        return '; '.join(parts) or None
+        return '; '.join(parts + self.integrity_warnings()) or None
+
+    def repaired(self) -> dict | None:
+        """Return what reindex recorded when it repaired the bag (None: not repaired)."""
+        custom, where = self._custom()
+        return parse_repaired(str(where), custom.get(REPAIRED_KEY))
+
+    def planned_duration_s(self) -> float | None:
+        """Return the run's planned duration (s of sim time) from its metadata, or None."""
+        custom, where = self._custom()
+        return parse_planned_duration(str(where), custom.get(PLANNED_DURATION_KEY))
+
+    def integrity_warnings(self) -> list[str]:
+        """One line each: the bag was repaired; it ends before its planned duration."""
+        out = []
+        record = self.repaired()
+        if record is not None:
+            out.append(repaired_warning(self.path, record))
+        planned = self.planned_duration_s()
+        short = None if planned is None else short_warning(self.path, planned, self.end_time_ns())
+        if short is not None:
+            out.append(short)
+        return out
 
     def topics(self) -> dict[str, str]:
         """``{topic: type_name}`` for every channel in the bag."""
@@ -223,6 +255,11 @@ class BagReader:
         """
         starts = [f.start_time for f in self._files if f.start_time is not None]
         return min(starts) if starts else None
+
+    def end_time_ns(self) -> int | None:
+        """Return the log time of the bag's last message on any topic (None: no messages)."""
+        ends = [f.end_time for f in self._files if f.end_time is not None]
+        return max(ends) if ends else None
 
     # -- iteration ----------------------------------------------------------------------
     def _raw(self, topics) -> Iterator[tuple[McapFile, RawMessage]]:

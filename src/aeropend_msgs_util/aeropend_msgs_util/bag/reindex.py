@@ -11,6 +11,7 @@ import yaml
 
 from ..oserrors import os_error_text
 from .errors import BagError, MessageDefinitionNotFound
+from .integrity import REPAIRED_KEY, repaired_label
 from .metadata import MESSAGES_LOST_KEY, load_metadata, parse_lost
 from .scan import McapFile
 from .writer import BagWriter
@@ -45,8 +46,10 @@ def reindex(bag: str | os.PathLike[str]) -> ReindexReport:
     and publish times and sequence number, every channel with its metadata
     (``offered_qos_profiles``, ``topic_type_hash``), every schema with its text, and the
     ``custom_data`` of the old metadata.yaml if it is readable (its ``messages_lost``
-    too). Topics the old metadata.yaml lists but the file never got to hold are kept,
-    empty, when their message definition is installed. A finished bag is left as it is.
+    too), plus a ``repaired`` label saying when, where the last complete chunk ends and
+    the bytes dropped (:mod:`.integrity`; every reader warns of it). Topics the old
+    metadata.yaml lists but the file never got to hold are kept, empty, when their message
+    definition is installed. A finished bag is left as it is.
 
     Parameters
     ----------
@@ -95,6 +98,12 @@ def reindex(bag: str | os.PathLike[str]) -> ReindexReport:
         dropped.append(source.tail)
     custom = dict((meta or {}).get('custom_data') or {})
     lost = parse_lost(str(meta_path), custom.pop(MESSAGES_LOST_KEY, None))
+    # what was cut, kept in the bag: its readers say it is a repaired one (integrity.py)
+    custom[REPAIRED_KEY] = repaired_label(
+        max((raw.log_time for raw in messages), default=None),
+        source.tail_bytes,
+        '; '.join(dropped),
+    )
     # in the bag's folder, so the replacement below is a rename on one file system
     tmp_dir = folder / f'.{files[0].name}.reindex.tmp'
     shutil.rmtree(tmp_dir, ignore_errors=True)  # left over from a reindex that was killed

@@ -66,8 +66,10 @@ class McapFile:
         self.channels: dict[int, Channel] = {}
         self.counts: dict[int, int] = {}
         self.start_time: int | None = None
+        self.end_time: int | None = None  # the log time of the last message
         self.problem = ''  # why the summary was not used
         self.tail = ''  # unfinished: what was left unread at the end, and why
+        self.tail_bytes = 0  # unfinished: the bytes of that tail
         summary = header = None
         try:
             with open(path, 'rb') as f:
@@ -86,6 +88,7 @@ class McapFile:
             stats = summary.statistics
             self.counts = {cid: stats.channel_message_counts.get(cid, 0) for cid in self.channels}
             self.start_time = stats.message_start_time if stats.message_count else None
+            self.end_time = stats.message_end_time if stats.message_count else None
         else:
             if not self.problem:
                 self.problem = 'no summary section / statistics'
@@ -99,13 +102,15 @@ class McapFile:
     def _scan(self) -> None:
         """Schemas, channels and counts of a file without a usable summary."""
         counts: dict[int, int] = {}
-        start = None
+        start = end = None
         for raw in self.walk(None):
             counts[raw.channel_id] = counts.get(raw.channel_id, 0) + 1
             if start is None or raw.log_time < start:
                 start = raw.log_time
+            if end is None or raw.log_time > end:
+                end = raw.log_time
         self.counts = {cid: counts.get(cid, 0) for cid in self.channels}
-        self.start_time = start
+        self.start_time, self.end_time = start, end
 
     def channel_ids(self, topics: set[str] | None) -> set[int] | None:
         """Return the ids of the channels of ``topics`` (None: all, and None back)."""
@@ -159,6 +164,7 @@ class McapFile:
         left = size - good_end
         if left <= 0:
             return ''
+        self.tail_bytes = left
         what = 'chunk' if opcode == bytes([Opcode.CHUNK]) else 'record'
         if isinstance(exc, (EndOfFile, struct.error)):
             return f'a truncated {what} at the end ({left} bytes)'
