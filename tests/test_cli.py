@@ -208,6 +208,51 @@ def test_a_scenario_bag_that_ends_early_says_so(tmp_path, capsys):
     )
 
 
+def test_reindex_checks_crcs_and_metadata_of_a_finished_bag(tmp_path, capsys):
+    """Issue 25 item 10: reindex called a CRC-corrupt bag, or one with a broken
+    metadata.yaml, "already indexed" and exited 0. A chunk whose bytes fail its CRC is
+    refused (one line, exit 2); a metadata.yaml that is not YAML, or whose counts are
+    wrong, is rebuilt from the file, labelled repaired, and then reads right."""
+    from mcap.reader import make_reader
+
+    corrupt = step_bag(tmp_path / 'corrupt', chunk_size=20_000)
+    mcap = corrupt / 'corrupt_0.mcap'
+    with open(mcap, 'rb') as f:
+        chunk = make_reader(f).get_summary().chunk_indexes[3]
+    data = bytearray(mcap.read_bytes())
+    middle = chunk.chunk_start_offset + chunk.chunk_length // 2
+    data[middle] ^= 0x01  # one bit of one message's payload: only the CRC can tell
+    mcap.write_bytes(bytes(data))
+    assert main(['reindex', str(corrupt)]) == 2
+    line = one_error_line(capsys)
+    assert line.startswith(f'aeropend: error: {mcap}: truncated or corrupt MCAP file '), line
+    assert 'CRCValidationError' in line and line.endswith(
+        'not reindexed: the file is finished (it has its summary), and cutting it there '
+        'would drop every good chunk after it: restore it from a copy'
+    ), line
+    assert mcap.read_bytes() == bytes(data)  # left as it was
+
+    for name, damage in (
+        ('not_yaml', lambda text: text.replace('topics_with_message_count:', '[: {')),
+        ('counts', lambda text: text.replace('message_count: 3001', 'message_count: 17', 1)),
+    ):
+        bag = step_bag(tmp_path / name, labels={'planned_duration_s': '3.0'})
+        meta = bag / 'metadata.yaml'
+        good = BagReader(bag).message_counts()
+        meta.write_text(damage(meta.read_text()))
+        assert main(['reindex', str(bag)]) == 0
+        out = capsys.readouterr().out
+        assert out.startswith(f'{bag}: reindexed: kept 12004 messages') and (
+            'unreadable metadata.yaml' in out if name == 'not_yaml' else 'counts are wrong' in out
+        ), out
+        reader = BagReader(bag)
+        assert reader.message_counts() == good
+        assert reader.custom_data()['planned_duration_s'] == '3.0'  # kept from the file
+        assert reader.repaired()['bytes_dropped'] == 0
+        assert main(['reindex', str(bag)]) == 0
+        assert capsys.readouterr().out == f'{bag}: already indexed, left as it is\n'
+
+
 def test_replay_of_an_unfinished_bag_warns_and_replays(tmp_path, capfd, ros_domain):
     bag = step_bag(tmp_path / 'bag', n=200, unfinished=True)
     assert main(['replay', str(bag)]) == 0

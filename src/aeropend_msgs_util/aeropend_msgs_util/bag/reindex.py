@@ -49,7 +49,13 @@ def reindex(bag: str | os.PathLike[str]) -> ReindexReport:
     too), plus a ``repaired`` label saying when, where the last complete chunk ends and
     the bytes dropped (:mod:`.integrity`; every reader warns of it). Topics the old
     metadata.yaml lists but the file never got to hold are kept, empty, when their message
-    definition is installed. A finished bag is left as it is.
+    definition is installed.
+
+    A finished bag is checked first: every chunk's CRC and the data section's (mcap's
+    ``validate_crcs``), and metadata.yaml (readable, naming the file, the file's message
+    counts). All good: it is left as it is ("already indexed"). A bad metadata.yaml is
+    rebuilt from the file (labelled ``repaired``, the labels the file's rosbag2 record
+    keeps); a corrupt chunk is refused.
 
     Parameters
     ----------
@@ -65,7 +71,8 @@ def reindex(bag: str | os.PathLike[str]) -> ReindexReport:
     Raises
     ------
     BagError
-        Not a bag, several MCAP files, not cdr/ros2msg data, or not writable.
+        Not a bag, several MCAP files, not cdr/ros2msg data, not writable, or a finished
+        file that fails a CRC check or cannot be read to its end.
     """
     path = Path(bag)
     meta, meta_path, dropped = None, None, []
@@ -92,10 +99,25 @@ def reindex(bag: str | os.PathLike[str]) -> ReindexReport:
         raise BagError(f'{path}: no such bag folder or .mcap file')
     source = McapFile(files[0])
     if not source.unfinished:
-        return ReindexReport(path, True, {}, '')
-    messages = list(source.walk(None))  # fills source.channels/schemas on the way
+        # finished: every chunk's CRC is checked (a corrupt one is refused: cutting the
+        # bag there would drop the good chunks after it), and metadata.yaml too
+        try:
+            messages = list(source.walk(None))
+        except BagError as exc:
+            raise BagError(
+                f'{exc}; not reindexed: the file is finished (it has its summary), and '
+                'cutting it there would drop every good chunk after it: restore it from a copy'
+            ) from None
+        problem = dropped[0] if dropped else _metadata_problem(meta_path, meta, source)
+        if not problem:
+            return ReindexReport(path, True, {}, '')
+        dropped[:] = [problem]
+    else:
+        messages = list(source.walk(None))  # fills source.channels/schemas on the way
     if source.tail:
         dropped.append(source.tail)
+    if meta is None and meta_path is not None:  # the labels the file itself keeps
+        meta = {'custom_data': (source.rosbag2_metadata() or {}).get('custom_data')}
     custom = dict((meta or {}).get('custom_data') or {})
     lost = parse_lost(str(meta_path), custom.pop(MESSAGES_LOST_KEY, None))
     # what was cut, kept in the bag: its readers say it is a repaired one (integrity.py)
@@ -155,6 +177,39 @@ def reindex(bag: str | os.PathLike[str]) -> ReindexReport:
     finally:
         shutil.rmtree(tmp_dir, ignore_errors=True)
     return ReindexReport(path, False, kept, '; '.join(dropped))
+
+
+def _metadata_problem(meta_path: Path | None, meta: dict | None, source: McapFile) -> str:
+    """Say what is wrong with a finished bag's readable metadata.yaml ('' when nothing).
+
+    It must name the MCAP file as rosbag2 does (storage ``mcap``, the file in
+    ``relative_file_paths``), and give each topic the count the file's summary has.
+    """
+    if meta_path is None or meta is None:
+        return ''  # one .mcap file, or a folder without metadata.yaml: read as it is
+    storage = meta.get('storage_identifier')
+    if storage != 'mcap':
+        return f'the metadata.yaml whose storage_identifier is {storage!r}, not "mcap"'
+    listed = meta.get('relative_file_paths')
+    if not isinstance(listed, list) or [Path(str(p)).name for p in listed] != [source.path.name]:
+        return (
+            f'the metadata.yaml whose relative_file_paths {listed!r} are not '
+            f'[{source.path.name!r}]'
+        )
+    have = {ch.topic: source.counts.get(cid, 0) for cid, ch in source.channels.items()}
+    said = {}
+    for entry in meta.get('topics_with_message_count') or []:
+        topic_meta = entry.get('topic_metadata') if isinstance(entry, dict) else None
+        if isinstance(topic_meta, dict):
+            said[topic_meta.get('name')] = entry.get('message_count')
+    wrong = [
+        f'{topic} {said.get(topic)!r} (the file has {n})'
+        for topic, n in sorted(have.items())
+        if said.get(topic) != n
+    ]
+    if wrong:
+        return f'the metadata.yaml whose message counts are wrong: {", ".join(wrong)}'
+    return ''
 
 
 def _add_listed_empty_topics(writer: BagWriter, meta: dict | None, dropped: list) -> None:

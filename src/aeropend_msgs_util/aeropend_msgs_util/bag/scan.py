@@ -146,8 +146,9 @@ class McapFile:
                     good_end = f.tell()
         except Exception as exc:
             if not self.unfinished:
+                why = f'{self.problem}; ' if self.problem else ''
                 raise BagError(
-                    f'{self.path}: truncated or corrupt MCAP file ({self.problem}; reading '
+                    f'{self.path}: truncated or corrupt MCAP file ({why}reading '
                     f'failed at byte {good_end}: {describe_error(exc)})'
                 ) from None
             self.tail = self._describe_tail(exc, good_end)
