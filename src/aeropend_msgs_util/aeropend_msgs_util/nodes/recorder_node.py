@@ -19,9 +19,12 @@ Nothing is lost silently: each writer numbers its samples (the DDS publication s
 number), so a gap in one topic's numbers is messages the recorder never got (the
 middleware dropped them, or its queue overflowed). Per-topic counts go to the log
 (throttled) and to ``metadata.yaml`` (``custom_data: messages_lost``). The bag is
-flushed every ``FLUSH_PERIOD_S`` of wall time (complete chunks) and metadata.yaml
-rewritten every ``METADATA_PERIOD_S``, so a SIGKILL loses well under a second of
-messages; ``aeropend reindex BAG`` repairs the bag.
+flushed every ``FLUSH_PERIOD_S`` of wall time (complete chunks: by a timer, and by the
+write that finds the deadline passed, so a backlog the executor works through late is
+flushed too) and metadata.yaml rewritten every ``METADATA_PERIOD_S``. A SIGKILL loses
+what came since the last chunk and what DDS still held for the recorder (see the
+README's fault table for the bound measured); ``aeropend reindex BAG`` repairs the bag,
+and the repaired bag says where it ends (``custom_data: repaired``).
 
 QoS: a topic is subscribed once at least one publisher is seen, with
 KEEP_LAST(1000) history and reliability/durability adapted to the offers like
@@ -133,6 +136,7 @@ class Recorder(Node):
         self._sim_now: int | None = None  # sim time of the newest /clock received
         self._log = Throttle(self.get_logger())
         self._metadata_written = 0.0
+        self._chunk_ended = time.monotonic()  # when the last chunk was completed
         try:
             bag_dir = self.declare_parameter(
                 'bag_dir',
@@ -223,6 +227,7 @@ class Recorder(Node):
         metadata = now - self._metadata_written >= METADATA_PERIOD_S
         with self._lock:
             if self._bag is not None:
+                self._chunk_ended = now
                 if metadata:
                     self._metadata_written = now
                     for topic, n in self.lost.items():
@@ -418,6 +423,13 @@ class Recorder(Node):
         if self._bag is not None:
             try:
                 self._bag.write(topic, data, log_time)
+                # the deadline is kept here too: on a loaded machine the flush timer
+                # fires late while the executor works through a backlog of messages
+                # (issue 25 lost 0.725 s to a SIGKILL), but the backlog passes here
+                now = time.monotonic()
+                if now - self._chunk_ended >= FLUSH_PERIOD_S:
+                    self._chunk_ended = now
+                    self._bag.flush(metadata=False)
             except (OSError, BagError) as exc:
                 self._stop_writing(exc)
             else:
