@@ -1,6 +1,6 @@
 """Two scenario runs on one ROS_DOMAIN_ID: each keeps its /clock in its own namespace, so
 two different scenarios give the very numbers each gives alone; the same scenario twice
-(the same node names) is refused with one line instead of mixing its samples."""
+(the same node names): the newcomer is refused with one line, the first run goes on."""
 
 import dataclasses
 import os
@@ -74,12 +74,26 @@ def test_two_different_scenarios_on_one_domain_give_their_own_numbers(tmp_path, 
 
 
 def test_the_same_scenario_twice_on_one_domain_is_refused_in_one_line(tmp_path, ros_domain):
+    """Issue 25 item 7: the newcomer stopped the run that was there first (a supervisor
+    stops on a foreign publisher). The first run goes on to its end; the newcomer,
+    started once the first has claimed its namespace, refuses in one line."""
     scenario_file = _short(tmp_path, SCENARIOS[0])
-    runs = [_cli(tmp_path, scenario_file, tmp_path / f'run{i}', ros_domain) for i in range(2)]
-    results = [(p.wait(timeout=300), p.communicate()[1]) for p in runs]
-    refused = [err for code, err in results if code != 0]
-    assert refused, 'two runs of one scenario on one domain both went through'
-    for err in refused:
-        lines = [line for line in err.splitlines() if line.startswith('aeropend: error')]
-        assert len(lines) == 1 and 'shares this domain' in lines[0], err[-2000:]
-        assert 'Traceback' not in err
+    first = _cli(tmp_path, scenario_file, tmp_path / 'run0', ros_domain)
+    try:
+        # its first line comes once it holds its output folder and namespace
+        assert first.stdout.readline().startswith(SCENARIOS[0]), first.stderr.read()
+        newcomer = _cli(tmp_path, scenario_file, tmp_path / 'run1', ros_domain)
+        code, err = newcomer.wait(timeout=300), newcomer.communicate()[1]
+        assert code == 2 and 'Traceback' not in err, err[-2000:]
+        (line,) = [line for line in err.splitlines() if line.strip()]
+        assert line.startswith(
+            f'aeropend: error: {SCENARIOS[0]}: not started: namespace /breganon_pi_step on '
+            f'ROS_DOMAIN_ID={ros_domain} is in use by the run of {SCENARIOS[0]} started at '
+        ), line
+        out, err = first.communicate(timeout=300)
+        assert first.returncode == 0 and 'Traceback' not in err, err[-2000:]
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait()
+    assert load_series(tmp_path / 'run0' / 'bag')['encoder'].t[-1] >= DURATION - 0.1

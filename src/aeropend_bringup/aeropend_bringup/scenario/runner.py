@@ -33,6 +33,7 @@ from aeropend_msgs_util.oserrors import os_error_reason
 from aeropend_msgs_util.runtime.isolation import isolate_environment
 from aeropend_msgs_util.runtime.params import ParameterError
 
+from .claims import RunClaimed, claim_run
 from .model import MODES, Scenario, ScenarioError
 from .processes import exited, remote_commands, start_processes, stop_processes
 from .supervisor import Supervisor
@@ -167,12 +168,24 @@ def run(
         raise ScenarioError(
             f'{out_dir}: cannot write the output folder: {os_error_reason(exc)}'
         ) from None
-    bag_dir = out_dir / 'bag'
-    if bag_dir.exists():
-        shutil.rmtree(bag_dir)
     if remote:  # other hosts: discovery beyond this one (unless the user chose otherwise)
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
     domain = isolate_environment()
+    try:  # before the old bag is removed: the run that was there first wins (issue 25)
+        claims = claim_run(scenario.name, scenario.namespace, domain, out_dir)
+    except RunClaimed as exc:
+        raise ScenarioError(f'{scenario.name}: not started: {exc}') from None
+    try:
+        return _run_claimed(scenario, out_dir, domain, mode, in_process, log, timing, live, remote)
+    finally:
+        claims.release()
+
+
+def _run_claimed(scenario, out_dir, domain, mode, in_process, log, timing, live, remote) -> Path:
+    """:func:`run`, once the output folder and the namespace on the domain are claimed."""
+    bag_dir = out_dir / 'bag'
+    if bag_dir.exists():
+        shutil.rmtree(bag_dir)
     log(f'{scenario.name}: {scenario.description}')
     log(
         f'  {mode}, {"one process" if in_process else "separate processes"}, '
