@@ -8,8 +8,10 @@ the first messages are on disk (RLIMIT_FSIZE gives EFBIG, not ENOSPC, and a tmpf
 its own needs root)."""
 
 import errno
+import os
 import time
 
+import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -18,7 +20,7 @@ from sensor_msgs.msg import JointState
 from aeropend_msgs_util.bag import BagReader
 from aeropend_msgs_util.nodes.recorder_node import Recorder
 from aeropend_msgs_util.runtime.messages import joint_state
-from aeropend_msgs_util.runtime.status import ERROR, OK
+from aeropend_msgs_util.runtime.status import ERROR, OK, WARN
 
 from inprocess import local_context, spin_until
 
@@ -69,3 +71,50 @@ def test_a_full_disk_stops_the_recorder_with_a_readable_bag(tmp_path):
     with BagReader(tmp_path / 'bag') as reader:  # unfinished, and read as such
         got = [m.log_time_ns for m in reader.messages(['/encoder'])]
     assert len(got) == 20
+
+
+def test_the_recorder_warns_before_the_disk_is_full(tmp_path):
+    """Issue 25 item 6: the recorder warns (diagnostics WARN, one log line) while the free
+    space where the bag is written is under ``min_free_mb``; 0 never warns; a bad
+    threshold is refused before a bag is created."""
+    ctx = local_context()
+    free_mb = os.statvfs(tmp_path).f_bavail * os.statvfs(tmp_path).f_frsize / 1e6
+    made = []
+    try:
+        for name, threshold, level in (
+            ('over', free_mb * 10 + 1e6, WARN),  # more than this disk has free
+            ('never', 0.0, OK),
+            ('under', max(free_mb / 10, 1e-3), OK),
+        ):
+            recorder = Recorder(
+                context=ctx,
+                parameter_overrides=[
+                    Parameter('bag_dir', value=str(tmp_path / name)),
+                    Parameter('topics', value=['/encoder']),
+                    Parameter('min_free_mb', value=threshold),
+                ],
+            )
+            made.append(recorder)
+            status = recorder.diagnostics.status()
+            assert status.level == level, (name, status.message)
+            values = {v.key: float(v.value) for v in status.values if v.key == 'free disk [MB]'}
+            assert values['free disk [MB]'] == pytest.approx(free_mb, rel=0.05, abs=50)
+            if level == WARN:
+                assert status.message.startswith(f'{values["free disk [MB]"]:.0f} MB free where')
+                assert f'under min_free_mb {threshold:g}' in status.message
+            else:
+                assert status.message == ''
+        for bad in (-1.0, float('nan'), float('inf')):
+            with pytest.raises(ValueError, match="'min_free_mb' must be a finite number"):
+                Recorder(
+                    context=ctx,
+                    parameter_overrides=[
+                        Parameter('bag_dir', value=str(tmp_path / 'bad')),
+                        Parameter('min_free_mb', value=bad),
+                    ],
+                )
+            assert not (tmp_path / 'bad').exists()
+    finally:
+        for recorder in made:
+            recorder.destroy_node()
+        rclpy.try_shutdown(context=ctx)

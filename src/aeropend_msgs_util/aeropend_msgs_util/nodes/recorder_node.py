@@ -8,6 +8,10 @@ Parameters (all with descriptors):
   resolved against the node namespace). Unset or empty: record every topic in
   the node's namespace plus ``/clock`` (hidden topics, ``/rosout`` and
   ``/parameter_events`` excluded), rediscovered every 0.2 s of wall time.
+* ``min_free_mb`` (double, read-only, default ``DEFAULT_MIN_FREE_MB``): while the bag's
+  file system has less free space than this (checked every second), one warning line
+  and WARN on ``diagnostics``; 0 never warns. A full disk then stops the recording
+  (ERROR, exit 1).
 * ``use_sim_time`` (the standard one): if true, a message's log time is the sim time
   at which it was received: the newest ``/clock`` received before it (the recorder
   records /clock itself, and the EventsExecutor takes messages in the order they
@@ -41,6 +45,8 @@ reliably, and a best-effort subscription lost samples of it at 1 kHz.
 
 from __future__ import annotations
 
+import math
+import os
 import struct
 import sys
 import threading
@@ -59,7 +65,7 @@ from aeropend_msgs_util.runtime.inputs import follow_sim_time, with_message_info
 from aeropend_msgs_util.runtime.messages import NS_PER_S
 from aeropend_msgs_util.runtime.qos import CLOCK_QOS
 from aeropend_msgs_util.runtime.spin import node_main
-from aeropend_msgs_util.runtime.status import ERROR, OK, Diagnostics, Throttle
+from aeropend_msgs_util.runtime.status import ERROR, OK, WARN, Diagnostics, Throttle
 from aeropend_msgs_util.runtime.topic_selection import (
     TopicSelection,
     import_message,
@@ -75,6 +81,10 @@ DISCOVERY_PERIOD_S = 0.2
 FLUSH_PERIOD_S = 0.1
 METADATA_PERIOD_S = 1.0
 RECORD_DEPTH = 1000
+#: free space (MB, 1e6 bytes) under which the recorder warns: a 1 kHz scenario's bag grows
+#: about 0.75 MB per second of run (7.5 MB for breganon-pi-step's 10 s), so 1000 MB is
+#: some 20 minutes of such a recording left to act in
+DEFAULT_MIN_FREE_MB = 1000.0
 EARLY_LIMIT = 100_000  # messages held before the first /clock (then counted as lost)
 
 
@@ -137,6 +147,8 @@ class Recorder(Node):
         self._log = Throttle(self.get_logger())
         self._metadata_written = 0.0
         self._chunk_ended = time.monotonic()  # when the last chunk was completed
+        self.free_mb: float | None = None  # free space where the bag is, as last checked
+        self.low_space = ''  # the warning while free space is under min_free_mb
         try:
             bag_dir = self.declare_parameter(
                 'bag_dir',
@@ -159,6 +171,21 @@ class Recorder(Node):
                 ),
             ).value
             custom_data = dict(item.split('=', 1) for item in custom if '=' in item)
+            self.min_free_mb = self.declare_parameter(
+                'min_free_mb',
+                DEFAULT_MIN_FREE_MB,
+                ParameterDescriptor(
+                    type=ParameterType.PARAMETER_DOUBLE,
+                    read_only=True,
+                    description='warn (log, diagnostics WARN) while the file system of the '
+                    'bag has less free space than this, in MB (1e6 bytes); 0: never',
+                ),
+            ).value
+            if not math.isfinite(self.min_free_mb) or self.min_free_mb < 0:
+                raise ValueError(
+                    f"parameter 'min_free_mb' must be a finite number of MB >= 0, got "
+                    f'{self.min_free_mb!r}'
+                )
             if not bag_dir or not str(bag_dir).strip():
                 raise ValueError("parameter 'bag_dir' is required and must be a non-empty path")
             self._bag = BagWriter(bag_dir, custom_data=custom_data)
@@ -186,6 +213,7 @@ class Recorder(Node):
             self,
             lambda: {
                 'messages': self._message_count,
+                **({} if self.free_mb is None else {'free disk [MB]': f'{self.free_mb:.0f}'}),
                 **({'not written (write failed)': self.dropped} if self.failed else {}),
                 'topics': len(self._types),
                 **{f'{t} lost': n for t, n in sorted(self.lost.items())},
@@ -194,9 +222,10 @@ class Recorder(Node):
                     for t, n in sorted(self.before_match.items())
                 },
             },
-            level=lambda: ERROR if self.failed else OK,
-            message=lambda: self.write_error or '',
+            level=lambda: ERROR if self.failed else WARN if self.low_space else OK,
+            message=lambda: self.write_error or self.low_space,
         )
+        self.check_free_space()
         self.get_logger().info(f'recording {self.topics} to {self._bag.mcap_path}')
 
     # -- public API ---------------------------------------------------------------------
@@ -225,6 +254,8 @@ class Recorder(Node):
         """
         now = time.monotonic()
         metadata = now - self._metadata_written >= METADATA_PERIOD_S
+        if metadata:
+            self.check_free_space()
         with self._lock:
             if self._bag is not None:
                 self._chunk_ended = now
@@ -236,6 +267,29 @@ class Recorder(Node):
                     self._bag.flush(metadata=metadata)
                 except (OSError, BagError) as exc:
                     self._stop_writing(exc)
+
+    def check_free_space(self) -> None:
+        """Warn, once each time it falls under ``min_free_mb``, that the disk is filling up.
+
+        Checked every ``METADATA_PERIOD_S`` (a statvfs: microseconds). Diagnostics say WARN
+        while it stays under; a full disk then stops the recording (ERROR).
+        """
+        try:
+            st = os.statvfs(self.bag_path)
+        except OSError:
+            return  # the bag's folder went away: the next write says so
+        self.free_mb = st.f_bavail * st.f_frsize / 1e6
+        if self.min_free_mb > 0 and self.free_mb < self.min_free_mb:
+            if not self.low_space:
+                self.low_space = (
+                    f'{self.free_mb:.0f} MB free where {self.bag_path} is written, under '
+                    f'min_free_mb {self.min_free_mb:g}: the recording stops when the disk '
+                    'is full'
+                )
+                self.get_logger().warning(self.low_space)
+        elif self.low_space:
+            self.low_space = ''
+            self.get_logger().info(f'{self.free_mb:.0f} MB free again where the bag is')
 
     def finish(self, executor) -> None:
         """After a stop signal: take what is still queued, then close the bag."""
