@@ -407,32 +407,31 @@ def test_mcap_without_summary_is_read_linearly(tmp_path):
 
 
 def test_bag_cut_in_half_is_read_as_unfinished(recorded_bag, tmp_path):
-    """The recorded bag has one chunk: cut in half, nothing complete is left, and the
-    reader says so instead of refusing the file (alone or in its folder)."""
+    """The recorded bag cut in the middle of its first chunk (its only one, unless the
+    recorder's wall-clock deadline ended more): nothing complete is left, and the reader
+    says so instead of refusing the file (alone or in its folder)."""
     from mcap.reader import make_reader
 
     bag_dir = recorded_bag[0]
     data = (bag_dir / 'recorded_0.mcap').read_bytes()
     with open(bag_dir / 'recorded_0.mcap', 'rb') as f:
-        (chunk,) = make_reader(f).get_summary().chunk_indexes
+        chunk = make_reader(f).get_summary().chunk_indexes[0]
+    half = chunk.chunk_start_offset + chunk.chunk_length // 2
     cut = tmp_path / 'cut_0.mcap'
-    cut.write_bytes(data[: len(data) // 2])
-    assert (
-        chunk.chunk_start_offset < len(data) // 2 < chunk.chunk_start_offset + chunk.chunk_length
-    )
+    cut.write_bytes(data[:half])
     reader = within(5, BagReader, cut)
     assert reader.unfinished and not reader.indexed
     assert reader.message_count == 0 and list(reader.messages()) == []
     assert reader.warning == (
         f'{cut}: unfinished bag (no summary: recorder killed?): read 0 messages from its '
         f'complete chunks, skipped a truncated chunk at the end '
-        f'({len(data) // 2 - chunk.chunk_start_offset} bytes); `aeropend reindex {cut}` '
+        f'({half - chunk.chunk_start_offset} bytes); `aeropend reindex {cut}` '
         'repairs it'
     )
     folder = tmp_path / 'cutbag'
     folder.mkdir()
     shutil.copy(bag_dir / 'metadata.yaml', folder / 'metadata.yaml')
-    (folder / 'recorded_0.mcap').write_bytes(data[: len(data) // 2])
+    (folder / 'recorded_0.mcap').write_bytes(data[:half])
     reader = within(5, BagReader, folder)
     assert reader.unfinished and f'`aeropend reindex {folder}` repairs it' in reader.warning
     # the file alone, as the warning says: rebuilt in place, empty, and finished
