@@ -321,7 +321,16 @@ def test_the_levels_hold_what_they_should():
     assert {m for m in msgs if m.startswith('runtime.')} == {f'runtime.{m}' for m in RUNTIME}
     assert {m for m in msgs if m.startswith('bag.')} == {
         f'bag.{m}'
-        for m in ('definitions', 'metadata', 'writer', 'scan', 'reader', 'reindex', 'errors')
+        for m in (
+            'definitions',
+            'metadata',
+            'writer',
+            'scan',
+            'reader',
+            'reindex',
+            'integrity',
+            'errors',
+        )
     }
     top = {m for m in msgs if '.' not in m and m not in ('bag', 'runtime', 'nodes')}
     # (entry and executables: the console scripts' light entry points, issue 25 item 9)
