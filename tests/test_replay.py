@@ -248,6 +248,25 @@ def test_reevaluate_says_how_it_compares_and_metrics_reads_its_bag(
     assert 'expected one encoder topic' not in said.out + said.err
 
 
+def test_reevaluate_of_a_repaired_bag_says_so(tmp_path, ros_domain, source_bag, capfd):
+    """Issue 25 item 1: every reader warns of a repaired, cut bag; reevaluate too (its
+    replay node logs the reader's warning)."""
+    import shutil
+
+    from aeropend_msgs_util.bag import reindex
+
+    cut = tmp_path / 'cut'
+    shutil.copytree(source_bag, cut)
+    (mcap,) = cut.glob('*.mcap')
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size * 3 // 4])
+    reindex(cut)
+    warning = BagReader(cut).warning
+    assert 'repaired by reindex' in warning and 'ends early' in warning
+    args = ['reevaluate', str(cut), '--controller', 'hinf', '--out', str(tmp_path / 're')]
+    assert main(args) == 0
+    assert warning in capfd.readouterr().err
+
+
 def test_export_writes_one_csv_per_topic(tmp_path, source_bag):
     paths = export_csv(source_bag, tmp_path / 'csv')
     # encoder, reference, torque_command, applied_torque, motor_voltages, markers, clock,
