@@ -407,32 +407,31 @@ def test_mcap_without_summary_is_read_linearly(tmp_path):
 
 
 def test_bag_cut_in_half_is_read_as_unfinished(recorded_bag, tmp_path):
-    """The recorded bag has one chunk: cut in half, nothing complete is left, and the
-    reader says so instead of refusing the file (alone or in its folder)."""
+    """The recorded bag cut in the middle of its first chunk (its only one, unless the
+    recorder's wall-clock deadline ended more): nothing complete is left, and the reader
+    says so instead of refusing the file (alone or in its folder)."""
     from mcap.reader import make_reader
 
     bag_dir = recorded_bag[0]
     data = (bag_dir / 'recorded_0.mcap').read_bytes()
     with open(bag_dir / 'recorded_0.mcap', 'rb') as f:
-        (chunk,) = make_reader(f).get_summary().chunk_indexes
+        chunk = make_reader(f).get_summary().chunk_indexes[0]
+    half = chunk.chunk_start_offset + chunk.chunk_length // 2
     cut = tmp_path / 'cut_0.mcap'
-    cut.write_bytes(data[: len(data) // 2])
-    assert (
-        chunk.chunk_start_offset < len(data) // 2 < chunk.chunk_start_offset + chunk.chunk_length
-    )
+    cut.write_bytes(data[:half])
     reader = within(5, BagReader, cut)
     assert reader.unfinished and not reader.indexed
     assert reader.message_count == 0 and list(reader.messages()) == []
     assert reader.warning == (
         f'{cut}: unfinished bag (no summary: recorder killed?): read 0 messages from its '
         f'complete chunks, skipped a truncated chunk at the end '
-        f'({len(data) // 2 - chunk.chunk_start_offset} bytes); `aeropend reindex {cut}` '
+        f'({half - chunk.chunk_start_offset} bytes); `aeropend reindex {cut}` '
         'repairs it'
     )
     folder = tmp_path / 'cutbag'
     folder.mkdir()
     shutil.copy(bag_dir / 'metadata.yaml', folder / 'metadata.yaml')
-    (folder / 'recorded_0.mcap').write_bytes(data[: len(data) // 2])
+    (folder / 'recorded_0.mcap').write_bytes(data[:half])
     reader = within(5, BagReader, folder)
     assert reader.unfinished and f'`aeropend reindex {folder}` repairs it' in reader.warning
     # the file alone, as the warning says: rebuilt in place, empty, and finished
@@ -735,7 +734,11 @@ def test_sigkill_after_flush_loses_only_unflushed_and_reindex_repairs(tmp_path):
     assert sorted(p.name for p in bag_dir.iterdir()) == ['killed_0.mcap', 'metadata.yaml']
 
     reader = BagReader(bag_dir)
-    assert reader.indexed and not reader.unfinished and reader.warning is None
+    assert reader.indexed and not reader.unfinished
+    record = reader.repaired()  # issue 25: the bag keeps that it was repaired
+    assert record['last_complete_chunk_end_ns'] == (n - 1) * 1_000_000
+    assert record['bytes_dropped'] == 0 and record['dropped'] == ''
+    assert reader.warning.startswith(f'{bag_dir}: repaired by reindex at {record["at"]}')
     assert reader.message_counts() == {'/k/encoder': n, '/k/sigma': n, '/k/quiet': 0}
     assert list(reader.messages()) == before
     assert reader.lost_counts() == {'/k/encoder': 0, '/k/sigma': 3, '/k/quiet': 0}
@@ -814,7 +817,9 @@ def test_truncated_last_chunk_is_skipped_and_reindex_drops_it(tmp_path):
     report = reindex(bag_dir)
     assert report.kept == {'/c/encoder': kept}
     assert report.dropped == f'a truncated chunk at the end ({skipped} bytes)'
-    assert BagReader(bag_dir).warning is None
+    record = BagReader(bag_dir).repaired()
+    assert record['bytes_dropped'] == skipped and record['dropped'] == report.dropped
+    assert record['last_complete_chunk_end_ns'] == (kept - 1) * 1000
     with AnyReader([bag_dir]) as any_reader:
         (connection,) = any_reader.connections
         assert connection.msgcount == kept
@@ -945,7 +950,7 @@ def test_a_sigkilled_recorder_loses_under_a_second_and_reindex_repairs_it(
     assert stamps, 'nothing of the run survived'
     last = stamps[-1].sec * 1_000_000_000 + stamps[-1].nanosec
     assert t_kill - last < 1_000_000_000, f'lost {(t_kill - last) / 1e9:.3f} s of the run'
-    assert BagReader(bag_dir).warning is None
+    assert BagReader(bag_dir).repaired()['last_complete_chunk_end_ns'] >= last
 
 
 def test_the_recorder_says_what_a_writer_published_before_it_reached_it(tmp_path):
