@@ -4,9 +4,11 @@
 # make check: lint (ruff check), format (ruff format --check) and types (mypy on the
 #             ROS-free layers); configured in pyproject.toml. The pre-commit hooks run
 #             the same tools (.pre-commit-config.yaml).
-# make test:  make check, then the test suite (on two workers, then the realtime tests
+# make test:  make check, make docs, then the test suite (on two workers, then the realtime tests
 #             alone), why any test skipped (a by-hand test on a machine that could not
 #             hold the rate says it with its figures), and the slowest tests.
+# make docs:  the Sphinx site in docs/_build/html, with -W (a warning is an error); the
+#             node reference is generated from the nodes, the CLI's from its parser.
 PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -16,11 +18,11 @@ SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.yaml' -o -name '
              -o -name '*.cfg' -o -path '*/resource/*' \) -not -path '*/__pycache__/*')
 SCENARIO ?= breganon-pi-step
 
-.PHONY: setup check demo test bench clean
+.PHONY: setup check demo test bench clean docs
 
 setup: ros2_ws/install/.built
 
-$(VENV)/.installed: requirements.txt requirements-ros.txt
+$(VENV)/.installed: requirements.txt requirements-ros.txt requirements-docs.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
 	touch $@
@@ -51,12 +53,31 @@ check: $(VENV)/.installed
 # The tests that run no realtime graph run on two workers (each claims its own ROS domain;
 # lockstep runs are deterministic, so sharing the cores makes them slower, not different);
 # the by-hand realtime tests then run alone, so that they measure the graph, not the suite.
-test: check setup
+test: check setup docs
 	$(PY) -m pytest tests -q -rs --durations=15 -m "not realtime" -n 2
 	$(PY) -m pytest tests -q -rs --durations=10 -m realtime
+
+# mermaid.js from the npm registry, pinned and checked, once: the pages load it from
+# _static, never from a CDN (offline reading; sphinxcontrib-mermaid would use a CDN).
+MERMAID := 12.4.0
+MERMAID_SHA512 := j2gvsGUFeS/53WdYLl9H5G2YtMZX9G/PlCvV3E5Pf4j5XSnK19DwazU6wki7OTcKeYKed7+qujRDLhy8NV2zBg==
+MERMAID_DIR := docs/_static/mermaid
+$(MERMAID_DIR)/.v$(MERMAID):
+	rm -rf $(MERMAID_DIR) && mkdir -p $(MERMAID_DIR)/tmp
+	cd $(MERMAID_DIR)/tmp && npm pack --silent mermaid@$(MERMAID) > /dev/null
+	test "$$(openssl dgst -sha512 -binary $(MERMAID_DIR)/tmp/mermaid-$(MERMAID).tgz \
+	  | base64 -w0)" = "$(MERMAID_SHA512)"
+	tar -xzf $(MERMAID_DIR)/tmp/mermaid-$(MERMAID).tgz -C $(MERMAID_DIR) --strip-components=2 \
+	  package/dist/mermaid.esm.min.mjs package/dist/chunks/mermaid.esm.min
+	rm -rf $(MERMAID_DIR)/tmp && touch $@
+
+# -W --keep-going: every warning, then a failure; -E: a fresh environment, so that the
+# generated node page and the autodoc'd modules are read again each time.
+docs: setup $(MERMAID_DIR)/.v$(MERMAID)
+	$(VENV)/bin/sphinx-build -q -W --keep-going -E -b html docs docs/_build/html
 
 bench: setup
 	$(VENV)/bin/aeropend bench
 
 clean:
-	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log out
+	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log out docs/_build
