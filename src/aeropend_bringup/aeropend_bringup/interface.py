@@ -110,7 +110,7 @@ def all_nodes() -> dict[str, tuple[str, str, str, str]]:
 
 
 def describe_qos(qos) -> str:
-    """Return the QoS that matter for matching in one line: ``reliable, volatile, keep last 10``."""
+    """Return the QoS that decide matching, in one line: ``reliable, volatile, keep last 10``."""
     history = (
         f'keep last {qos.depth}' if qos.history.name == 'KEEP_LAST' else qos.history.name.lower()
     )
