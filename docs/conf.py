@@ -35,7 +35,7 @@ html_static_path = ['_static']
 
 # Offline: mermaid.js is served from _static (make docs fetches the pinned npm package
 # once, with its integrity checked), not from a CDN.
-mermaid_use_local = 'mermaid/mermaid.min.js'
+mermaid_use_local = 'mermaid/mermaid.esm.min.mjs'
 mermaid_include_elk = False
 mermaid_version = ''
 
