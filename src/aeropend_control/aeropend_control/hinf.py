@@ -70,12 +70,16 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from aeropend_msgs_util.checks import finite as _finite
 from aeropend_msgs_util.checks import non_negative as _non_negative
 from aeropend_msgs_util.checks import positive as _positive
+
+if TYPE_CHECKING:  # (imported at run time by what needs it: see discretize)
+    import control
 
 __all__ = [
     'HinfDesign',
@@ -123,15 +127,17 @@ SYNTHESIS_METHODS = ('central', 'optimal')
 DISCRETIZATION_METHODS = ('tustin', 'bilinear', 'zoh', 'foh', 'euler', 'backward_diff')
 
 # Eq. 3.18 (Breganon et al. 2021): the controller printed in the paper.
-_AC_318 = [
-    [-8.85, -3.798, 32.06, -23.47],
-    [-1.24, -0.6144, 5.28, -3.909],
-    [0.923, 0.9955, -10.64, 10.21],
-    [-1.383, 0.2054, 1.114, -6.558],
-]
-_BC_318 = [[0.05739], [-1.342], [-0.6846], [-0.6302]]
-_CC_318 = [[1.372, 0.6096, -5.165, 3.776]]
-_DC_318 = [[0.0]]
+_AC_318 = np.array(
+    [
+        [-8.85, -3.798, 32.06, -23.47],
+        [-1.24, -0.6144, 5.28, -3.909],
+        [0.923, 0.9955, -10.64, 10.21],
+        [-1.383, 0.2054, 1.114, -6.558],
+    ]
+)
+_BC_318 = np.array([[0.05739], [-1.342], [-0.6846], [-0.6302]])
+_CC_318 = np.array([[1.372, 0.6096, -5.165, 3.776]])
+_DC_318 = np.array([[0.0]])
 
 
 # --------------------------------------------------------------------------- checks
@@ -278,7 +284,9 @@ def _check_stabilizing(
         )
 
 
-def _central_above_optimum(p: control.StateSpace, factor: float) -> tuple[float, tuple]:
+def _central_above_optimum(
+    p: control.StateSpace, factor: float
+) -> tuple[float, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
     """gamma_opt of ``p`` by ``control.hinfsyn`` (slycot sb10ad), then slycot sb10fd's
     central controller at ``factor`` gamma_opt: returns (gamma, (Ak, Bk, Ck, Dk)).
     SlycotError propagates.
@@ -650,7 +658,7 @@ class DiscreteController:
                 raise ValueError(f'{label} has non-finite entries')
         self._a, self._b = a, b[:, 0].copy()
         self._c, self._d = c[0, :].copy(), float(d[0, 0])
-        self._x = np.zeros(n, dtype=np.float64)
+        self._x: np.ndarray = np.zeros(n, dtype=np.float64)
         self._last: tuple[float, float] | None = None  # (e, u) of the last step
 
     def track(self, u_applied: float) -> None:
@@ -772,7 +780,7 @@ class FeedbackLinearizedHinf:
         """
         return self.gravity(theta) + self.K.step(self.F.step(r) - theta, limited)
 
-    def step(self, theta: float, omega, r: float) -> tuple[float, int]:
+    def step(self, theta: float, omega: float, r: float) -> tuple[float, int]:
         return self.command(theta, r), 0
 
     def track(self, tau_applied: float, theta: float) -> None:

@@ -94,10 +94,10 @@ def pidf(kp: float, ki: float, kd: float, tau: float, name: str = 'robust') -> H
             raise ValueError(f'PIDF {label} must be finite and positive, got {v!r}')
     return HinfDesign(
         name,
-        [[0.0, 0.0], [0.0, -1.0 / tau]],
-        [[1.0], [1.0]],
-        [[ki, -kd / tau**2]],
-        [[kp + kd / tau]],
+        np.array([[0.0, 0.0], [0.0, -1.0 / tau]]),
+        np.array([[1.0], [1.0]]),
+        np.array([[ki, -kd / tau**2]]),
+        np.array([[kp + kd / tau]]),
         None,
     )
 
@@ -111,9 +111,10 @@ def reference_model(omega: float = REFERENCE_MODEL_BANDWIDTH) -> control.Transfe
 
 def _coefficients(tf: control.TransferFunction) -> tuple[np.ndarray, np.ndarray]:
     """(numerator, denominator) of a SISO transfer function, leading zeros dropped."""
-    return tuple(
+    num, den = (
         np.trim_zeros(np.atleast_1d(np.asarray(c[0][0], float)), 'f') for c in (tf.num, tf.den)
     )
+    return num, den
 
 
 def reference_model_prefilter(
@@ -216,7 +217,7 @@ def tuning_cost(log_gains: np.ndarray, J: float, b: float) -> float:
     f = _grid_figures(np.exp(log_gains), J, b)
     if not f['stable']:
         return 1e6
-    upper = ('S_inf', 'T_inf', 'KS_inf', 'gain_margin_down_db', 'bias_peak_rad')
+    upper: tuple[str, ...] = ('S_inf', 'T_inf', 'KS_inf', 'gain_margin_down_db', 'bias_peak_rad')
     upper += ('bias_within_10mrad_s',)
     penalty = 0.0
     for key, bound in TUNING_BOUNDS.items():
@@ -226,7 +227,10 @@ def tuning_cost(log_gains: np.ndarray, J: float, b: float) -> float:
 
 
 def tune_pidf(
-    J: float, b: float, start=ROBUST_GAINS, maxiter: int = 3000
+    J: float,
+    b: float,
+    start: tuple[float, float, float, float] = ROBUST_GAINS,
+    maxiter: int = 3000,
 ) -> tuple[tuple[float, float, float, float], float]:
     """Nelder-Mead on log gains from ``start``: returns (gains, cost)."""
     res = optimize.minimize(
@@ -236,4 +240,5 @@ def tune_pidf(
         method='Nelder-Mead',
         options=dict(maxiter=maxiter, xatol=1e-7, fatol=1e-10),
     )
-    return tuple(float(x) for x in np.exp(res.x)), float(res.fun)
+    kp, ki, kd, tau = (float(x) for x in np.exp(res.x))
+    return (kp, ki, kd, tau), float(res.fun)
