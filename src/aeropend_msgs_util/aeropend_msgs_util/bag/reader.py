@@ -203,8 +203,8 @@ class BagReader:
                 if wanted is not None and ch.topic not in wanted:
                     continue
                 schema = f.schemas.get(ch.schema_id)
-                encoding = schema.encoding if schema is not None else None
-                if ch.message_encoding != 'cdr' or encoding != 'ros2msg':
+                if ch.message_encoding != 'cdr' or schema is None or schema.encoding != 'ros2msg':
+                    encoding = schema.encoding if schema is not None else None
                     raise BagError(
                         f'{f.path}: topic {ch.topic} is not ROS 2 data (message encoding '
                         f'{ch.message_encoding!r}, schema encoding {encoding!r}; expected '
@@ -307,14 +307,16 @@ class BagReader:
                 continue
             schema = f.schemas.get(channel.schema_id)
             try:
-                decoder = self._decoders.decoder_for(channel.message_encoding, schema)
+                built = self._decoders.decoder_for(channel.message_encoding, schema)
             except Exception as exc:
                 raise BagError(
                     f'{f.path}: cannot build a decoder for {topic} '
                     f'({schema.name if schema else "no schema"}): {exc}'
                 ) from None
-            self._decoder_cache[topic] = decoder
-            return decoder
+            if built is None:  # (None is for a non-CDR or schemaless topic: refused above)
+                raise BagError(f'{f.path}: no decoder for {topic}: not CDR with a ros2msg schema')
+            self._decoder_cache[topic] = built
+            return built
         raise BagError(f'{self.path}: no topic {topic}')
 
     def decoded(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, Any]]:

@@ -316,7 +316,11 @@ class BagWriter:
     def metadata(self) -> dict[str, Any]:
         """Return the ``rosbag2_bagfile_information`` mapping of the messages so far."""
         start = self._min_time if self._min_time is not None else 0
-        duration = (self._max_time - self._min_time) if self._count else 0
+        # (both are set by the first message, so by any count above 0)
+        if self._min_time is not None and self._max_time is not None:
+            duration = self._max_time - self._min_time
+        else:
+            duration = 0
         custom = dict(self.custom_data or {})
         custom[MESSAGES_LOST_KEY] = json.dumps({t.name: t.lost for t in self._topics.values()})
         return {
