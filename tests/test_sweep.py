@@ -59,3 +59,23 @@ def test_sweep_reports_worst_cases_per_controller_and_u0():
 def test_sweep_needs_a_rig_with_intervals():
     with pytest.raises(ValueError, match='intervals'):
         sweep.sweep(load_rig('breganon2021'))
+
+
+def test_a_table_row_without_its_final_error_is_refused(tmp_path):
+    # overshoot and settling may be empty (None); the final error never is: read as None
+    # it made a Case that worst_cases() could not compare (a TypeError, not a line)
+    params = ['0.1'] * len(sweep.UNCERTAIN)
+    table = tmp_path / sweep.TABLE
+    table.write_text(
+        ','.join(sweep.COLUMNS)
+        + '\n'
+        + ','.join(['corner 0', *params, 'hinf', '-', '', '1.5', '0.01'])
+        + '\n'
+        + ','.join(['corner 1', *params, 'hinf', '-', '2.0', '', ''])
+        + '\n'
+    )
+    with pytest.raises(sweep.StudyError, match='line 3 holds a cell that is not a number'):
+        sweep.read_table(table)
+    table.write_text('\n'.join(table.read_text().splitlines()[:2]) + '\n')
+    (case,) = sweep.read_table(table)
+    assert (case.overshoot, case.settling, case.final_error) == (None, 1.5, 0.01)

@@ -24,6 +24,7 @@ import itertools
 import math
 import socket
 import sys
+from collections.abc import Set
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from urllib.parse import urlsplit
@@ -41,11 +42,11 @@ UNCERTAIN = ('L1', 'L2', 'm1', 'm2', 'I', 'b')
 
 
 def corner_rigs(rig: Rig) -> list[Rig]:
-    """The 2^6 corners of the parameter box (``*_range`` of the rig file)."""
+    """Return the 2^6 corners of the parameter box (``*_range`` of the rig file)."""
     out = []
     for ends in itertools.product((0, 1), repeat=len(UNCERTAIN)):
         params = dict(rig.params, name=f'{rig.name}-corner', model=rig.model)
-        for key, end in zip(UNCERTAIN, ends):
+        for key, end in zip(UNCERTAIN, ends, strict=True):
             params[key] = params[f'{key}_range'][end]
         out.append(rig_from_params(params))
     return out
@@ -55,10 +56,11 @@ SAMPLINGS = ('uniform', 'lhs')
 
 
 def random_rigs(rig: Rig, n: int, seed: int = 0, sampling: str = 'uniform') -> list[Rig]:
-    """N rigs with parameters drawn inside the box: ``uniform`` (independent draws, numpy's
-    default generator) or ``lhs`` (a Latin hypercube, scipy.stats.qmc: each parameter's
-    range cut into n equal strata, one draw in each; for large studies it covers the six
-    dimensions evenly with no clusters or holes).
+    """Return ``n`` rigs with parameters drawn inside the box.
+
+    ``uniform``: independent draws, numpy's default generator; ``lhs``: a Latin hypercube
+    (scipy.stats.qmc: each parameter's range cut into n equal strata, one draw in each; for
+    large studies it covers the six dimensions evenly with no clusters or holes).
     """
     if sampling not in SAMPLINGS:
         raise ValueError(f'sampling must be one of {SAMPLINGS}, got {sampling!r}')
@@ -85,7 +87,7 @@ def random_rigs(rig: Rig, n: int, seed: int = 0, sampling: str = 'uniform') -> l
 def cases(
     rig: Rig, n_random: int = 0, seed: int = 0, corners: bool = True, sampling: str = 'uniform'
 ) -> list[tuple[str, Rig]]:
-    """The study's plants, labelled: ``corner i`` (the 64 corners), then ``draw i``."""
+    """Return the study's plants, labelled: ``corner i`` (the 64 corners), then ``draw i``."""
     if rig.model != 'counterweight':
         raise ValueError(
             f"the sweep needs a rig with parameter intervals (yamanaka2024), got '{rig.name}'"
@@ -103,6 +105,7 @@ _designs: dict = {}  # filled by sweep() before the pool forks; workers inherit 
 
 
 def make_controller(name: str, u0: float | None, nominal: Rig, dt: float):
+    """Return a fresh controller ``name`` of :data:`CONTROLLERS`, designed for ``nominal``."""
     if name in _HINF:  # feedback linearization with the nominal k_g
         return hinf.FeedbackLinearizedHinf(
             hinf.design(_HINF[name], nominal.J, nominal.b), nominal.k_g, dt
@@ -117,8 +120,9 @@ def make_controller(name: str, u0: float | None, nominal: Rig, dt: float):
 
 
 def setups(names: tuple[str, ...] = CONTROLLERS) -> list[tuple[str, str, float | None]]:
-    """``(controller, u0 label, u0)`` of each controller set-up: the switched ones with
-    each of the three u0 values, the H-infinity ones once.
+    """Return ``(controller, u0 label, u0)`` of each controller set-up.
+
+    The switched ones with each of the three u0 values, the H-infinity ones once.
     """
     return [
         (name, lab, u0)
@@ -129,6 +133,8 @@ def setups(names: tuple[str, ...] = CONTROLLERS) -> list[tuple[str, str, float |
 
 @dataclass(frozen=True)
 class Case:
+    """One plant under one controller set-up: its metrics (:func:`case_metrics`)."""
+
     controller: str
     u0: str
     corner: str  # the case's label: 'corner i' or 'draw i'
@@ -146,8 +152,9 @@ def eq17_profile(duration: float):
 
 
 def case_metrics(t, theta, r) -> tuple[float | None, float | None, float]:
-    """Worst overshoot and 2 % settling time over the reference steps (None: a step that
-    never settles), and the worst error at the end of a segment.
+    """Return the worst overshoot and 2 % settling time, and the worst segment-end error.
+
+    Over the reference steps; settling None: a step that never settles.
     """
     steps = profile_metrics(t, theta, r, band=0.02)
     over = [s['overshoot_percent'] for s in steps]
@@ -176,7 +183,8 @@ def _run(job) -> Case:
 
 
 def run_chunk(job) -> list[Case]:
-    """A chunk of cases under one controller set-up, as one batch (``batch.simulate``).
+    """Run a chunk of cases under one controller set-up, as one batch (``batch.simulate``).
+
     ``controller`` is a fresh one-case controller designed for the nominal rig; every case
     gets its own copy of its state.
     """
@@ -209,11 +217,13 @@ def chunk_jobs(
     dt: float,
     names: tuple[str, ...] = CONTROLLERS,
     chunk: int = 2000,
-    done: set[tuple[str, str, str]] = frozenset(),
+    done: Set[tuple[str, str, str]] = frozenset(),
 ) -> list[tuple]:
-    """The study as ``run_chunk`` jobs: every set-up × chunks of at most ``chunk`` of the
-    plants not ``done`` yet (``(controller, u0, label)``). The controllers are designed
-    here, once; a job carries its own (a Dask worker on another machine has no designs).
+    """Return the study as ``run_chunk`` jobs.
+
+    Every set-up × chunks of at most ``chunk`` of the plants not ``done`` yet
+    (``(controller, u0, label)``). The controllers are designed here, once; a job carries
+    its own (a Dask worker on another machine has no designs).
     """
     if chunk < 1:
         raise ValueError(f'chunk must be >= 1, got {chunk}')
@@ -241,10 +251,11 @@ def sweep(
     engine: str = 'batch',
     chunk: int = 2000,
 ) -> list[Case]:
-    """Every controller × u0 × (64 corners + n_random draws), in ``workers`` local
-    processes: ``engine='batch'`` a chunk of cases at a time (``run_chunk``), or
-    ``'per-case'`` one at a time (``_run``, the reference). For a table, a cluster and
-    ``--resume``, see :func:`run_study`.
+    """Run every controller × u0 × (64 corners + n_random draws).
+
+    In ``workers`` local processes: ``engine='batch'`` a chunk of cases at a time
+    (``run_chunk``), or ``'per-case'`` one at a time (``_run``, the reference). For a
+    table, a cluster and ``--resume``, see :func:`run_study`.
     """
     plants = cases(rig, n_random, seed, corners, sampling)
     if engine == 'per-case':
@@ -294,6 +305,11 @@ def _order(case: Case) -> tuple:
     )
 
 
+def _settling(case: Case) -> float:
+    # (a sort key for cases that all settled: unsettled ones are picked out first)
+    return math.inf if case.settling is None else case.settling
+
+
 def sorted_cases(items) -> list[Case]:
     """Cases in the study's order: set-up, then corners, then draws, by number."""
     return sorted(items, key=_order)
@@ -307,7 +323,7 @@ def worst_cases(cases: list[Case]) -> list[dict]:
         group = [c for c in cases if (c.controller, c.u0) == key]
         worst_os = max(group, key=lambda c: -1 if c.overshoot is None else c.overshoot)
         unsettled = [c for c in group if c.settling is None]
-        worst_st = unsettled[0] if unsettled else max(group, key=lambda c: c.settling)
+        worst_st = unsettled[0] if unsettled else max(group, key=_settling)
         worst_err = max(group, key=lambda c: c.final_error)
         rows.append(
             dict(
@@ -362,9 +378,10 @@ def _row(case: Case) -> list[str]:
 
 
 def read_table(path) -> list[Case]:
-    """The cases of a table written by :func:`run_study`, complete or partial (a study that
-    was stopped: each chunk's rows go out in one write, and a last line cut short by a
-    kill is dropped, its case run again).
+    """Return the cases of a table written by :func:`run_study`, complete or partial.
+
+    A partial table is one of a study that was stopped: each chunk's rows go out in one
+    write, and a last line cut short by a kill is dropped, its case run again.
     """
     import csv
     from pathlib import Path
@@ -387,7 +404,9 @@ def read_table(path) -> list[Case]:
         if len(row) != len(COLUMNS):
             raise StudyError(f'{path}: line {i} has {len(row)} cells, not {len(COLUMNS)}')
         try:
-            num = [None if c == '' else float(c) for c in row[n + 3 :]]
+            # overshoot and settling may be empty (None: no step, or one never settles);
+            # the final error is always a number
+            num = [None if c == '' else float(c) for c in row[n + 3 : n + 5]]
             out.append(
                 Case(
                     row[n + 1],
@@ -395,7 +414,7 @@ def read_table(path) -> list[Case]:
                     row[0],
                     num[0],
                     num[1],
-                    num[2],
+                    float(row[n + 5]),
                     tuple(float(c) for c in row[1 : n + 1]),
                 )
             )
@@ -416,8 +435,9 @@ def _write_table(path, cases: list[Case]) -> None:
 
 
 def check_reachable(address: str, timeout: float = 5.0) -> None:
-    """Raise OSError at once when nothing listens at a ``tcp://host:port`` address (a
-    refused connection is known in a millisecond; the Dask client waits out its whole
+    """Raise OSError at once when nothing listens at a ``tcp://host:port`` address.
+
+    A refused connection is known in a millisecond; the Dask client waits out its whole
     timeout before it says so).
     """
     parts = urlsplit(address if '://' in address else f'tcp://{address}')
@@ -428,8 +448,10 @@ def check_reachable(address: str, timeout: float = 5.0) -> None:
 
 
 def _executor(workers: int, scheduler: str | None):
-    """What runs the chunks: a Dask cluster (``scheduler``: its address), ``workers``
-    local processes, or this process.
+    """Return what runs the chunks, and the Dask client if any.
+
+    A Dask cluster (``scheduler``: its address), ``workers`` local processes, or this
+    process.
     """
     if scheduler:
         try:
@@ -451,8 +473,10 @@ def _executor(workers: int, scheduler: str | None):
 
 
 def _close(executor, client) -> None:
-    """Pending chunks cancelled (a chunk already running in a local process finishes
-    first: the interpreter waits for its workers), the cluster's client closed.
+    """Cancel the pending chunks and close the cluster's client.
+
+    A chunk already running in a local process finishes first: the interpreter waits for
+    its workers.
     """
     if executor is not None:
         try:
@@ -481,7 +505,9 @@ def run_study(
     progress: bool = True,
     figure: bool = True,
 ) -> list[Case]:
-    """The sweep as a study in ``out_dir``: ``sweep.csv`` (a row per case and set-up: its
+    """Run the sweep as a study in ``out_dir``.
+
+    ``sweep.csv`` (a row per case and set-up: its
     parameters and metrics), ``study.json`` (what was asked, so ``resume`` continues the
     same study) and ``sweep.png`` (:func:`plot_study`). Chunks of cases run on a Dask
     cluster, local processes or here; each finished chunk's rows are appended at once, so
@@ -599,8 +625,10 @@ def run_study(
 
 
 def plot_study(cases_: list[Case], png, title: str = '') -> None:
-    """Distributions of worst overshoot, settling time and final error per controller set-up,
-    the worst case of each marked and named; cases that never settle are counted.
+    """Plot the worst overshoot, settling time and final error per controller set-up.
+
+    Their distributions, the worst case of each marked and named; cases that never settle
+    are counted.
     """
     import matplotlib
 
@@ -615,7 +643,7 @@ def plot_study(cases_: list[Case], png, title: str = '') -> None:
         ('settling', 'worst 2 % settling [s]', False),
         ('final_error', 'worst error at a segment end [rad]', True),
     )
-    for ax, (field, ylabel, log) in zip(axes, metrics):
+    for ax, (field, ylabel, log) in zip(axes, metrics, strict=True):
         for x, key in enumerate(order, start=1):
             group = [c for c in cases_ if (c.controller, c.u0) == key]
             values = [getattr(c, field) for c in group if getattr(c, field) is not None]
