@@ -1,68 +1,14 @@
-"""Mixed-sensitivity H-infinity design of Breganon et al. (2021), Sec. 2-4.
+"""Mixed-sensitivity H-infinity design of Breganon et al. (2021), Sec. 2-4 (ROS-free).
 
-ROS-free: numpy, scipy, python-control and slycot (and, for the sampled π step,
-``aeropend_control.simulation``); python-control and slycot are imported only by what
-synthesizes, interconnects or measures a design, so the published K, discretized by
-Tustin or the zero-order hold, runs on numpy and scipy.linalg alone (a node's start-up:
-:func:`discretize`). It holds the design, the discrete controller K
-(:class:`DiscreteController`) with its reference prefilter F, and what the hinf node
-runs: feedback linearization around them (:class:`FeedbackLinearizedHinf`).
-
-Model (eq. 2.1-2.4, 2.15). With the feedback-linearizing torque
-tau = (m1 l1 + m2 l2) g sin(theta) + u (eq. 2.2) the rod obeys
-J theta'' = -b theta' + u (eq. 2.3), i.e.
-
-    Gn(s) = (1/J) / (s^2 + (b/J) s)            (eq. 2.4; 35.46/(s^2+0.305 s), eq. 2.15)
-
-Design (eq. 3.13-3.16). Weights W1 = 0.1125/(s+0.0025), W2 = (0.27 s+5.4)/(s+50),
-no W3. The augmented plant is [z1; z2; e] = [[W1, -W1 G], [0, W2], [1, -G]] [w; u]
-(eq. 3.13, built with ``control.augw``), error e = r - theta, controller u = K e,
-and T_zw = [W1 S; W2 K S] with S = 1/(1 + Gn K) (eq. 3.14/3.15).
-
-Numerical notes (all reproduced by ``tests/test_hinf.py``, nothing hard-coded):
-
-* SLICOT (sb10fd/sb10ad) rejects the pure integrator of Gn: assumption (A4),
-  rank of [A - jwI, B1; C2, D21], fails at w = 0 (slycot info = 2). The synthesis
-  plant therefore uses 1/(s + eps) in place of 1/s; gamma_opt does not depend on
-  eps (1e-3 ... 1e-5). The synthesized K then has a zero at about -eps, which on
-  the true Gn gives a closed-loop pole at about -eps (near-cancelled in r -> theta).
-* Matlab's old ``hinf`` returned the *central* controller for gamma = 1, not the
-  gamma-optimal one: ``sb10fd`` at gamma = 1 reproduces eq. 3.18 to about 0.1 dB
-  over 0.01-1000 rad/s. ``control.hinfsyn`` iterates to gamma_opt ~ 0.047; the
-  controller near it is faster (about 2 % overshoot, about 2.7x the control peak).
-* A controller *at* gamma_opt sits on the edge by construction: sb10ad stops within
-  sqrt(machine eps) of gamma_opt, where (I - X Y / gamma^2) is all but singular, the
-  realization has a pole near -3e7 rad/s, and the closed-loop mode at -eps (K cancels the
-  regularized plant pole with a zero, as an S/KS design cancels stable plant poles) is
-  lost to round-off: at eps = 1e-5 it came out at +0.53 eps with OpenBLAS's Haswell
-  kernels and -3.1 eps with Sandybridge's. So 'optimal' is, as in Matlab's ``hinfsyn``
-  (which returns a controller within a relative tolerance of gamma_opt), the central
-  controller at ``(1 + OPTIMAL_GAMMA_RTOL) gamma_opt``: its fast pole is at about
-  -1.37/rtol rad/s, and the mode at -eps is the same on every kernel to 2.4e-4 eps.
-* ``sb10fd`` does not always detect gamma < gamma_opt: for gamma in roughly
-  (0.018, 0.047) it returns a controller without error that does not stabilize the
-  loop. :func:`synthesize` therefore checks closed-loop stability itself, with a margin
-  of eps / 2 (:func:`_check_stabilizing`): the slowest mode of the regularized loop is the
-  one at about -eps, so a computed eigenvalue above -eps / 2 is a lost mode or an
-  unstable one, on any kernel.
-* Discretized controllers have poles at |z| ~ 0.999997 at 1 kHz (the W1 pole at
-  -0.0025 rad/s): keep float64 throughout.
-
-Integral design (ours, beyond the paper: :func:`integral_design`). The S/KS problem of
-eq. 3.13 lets K cancel the plant's (regularized) integrator with a zero near s = 0: eq.
-3.18's zero-frequency gain is only 0.0016 N m/rad, so a constant torque disturbance d
-leaves θ off by d G S(0) = d / K(0), 633 rad per N m, approached with the closed-loop
-pole at -3.07e-4 /s, and a 2.6 % error in k_g, a negative stiffness near θ = π, makes
-that loop unstable. Adding the input disturbance as a second exogenous input
-(``disturbance_augmented_plant``: θ = G (u + wd d), the four blocks [W1 S, -wd W1 G S;
-W2 K S, -wd W2 T]) prices G S, so K can no longer cancel the slow pole: it gets a large
-zero-frequency gain (its pole at -0.0025, W1's, acts as an integrator over the loop's
-band). The same W1 and W2 as the paper, wd = ``DISTURBANCE_WEIGHT``, and the central
-controller at ``INTEGRAL_BACKOFF`` times γ_opt (at γ_opt the realization has a pole near
--3e7 rad/s, as the two-block problem's has). Integral action puts the slow zeros of K
-into r -> θ: a one-degree-of-freedom loop overshoots by 50 % and more. A reference prefilter whose
-poles are those zeros (unit gain at s = 0) takes them out again; it acts on r alone, so
-disturbance rejection and robustness are the feedback's.
+The feedback-linearized plant Gn (eqs. 2.2-2.4, 2.15), the weights (eq. 3.16), the
+augmented plant and T_zw = [W1 S; W2 K S] (eqs. 3.13-3.15, 3.17), the synthesized and the
+printed controller K (eq. 3.18), our integral design, and what the hinf node runs: K
+discretized (:func:`discretize`), its reference prefilter F and feedback linearization
+around them (:class:`FeedbackLinearizedHinf`). python-control and slycot are imported only
+by what synthesizes, interconnects or measures a design, so a node running the published
+K starts on numpy and scipy.linalg alone. Why the synthesis plant is regularized, why
+'optimal' is the central controller just above gamma_opt, and what was measured:
+``docs/notes/hinf.md``.
 """
 
 from __future__ import annotations
@@ -150,7 +96,13 @@ def _slycot_message(exc: Exception) -> str:
 
 # --------------------------------------------------------------------------- model
 def weights() -> tuple[control.TransferFunction, control.TransferFunction]:
-    """Weighting functions of eq. 3.16: W1 = 0.1125/(s+0.0025), W2 = (0.27 s+5.4)/(s+50)."""
+    """Return the weighting functions of eq. 3.16.
+
+    Returns
+    -------
+    w1, w2 : control.TransferFunction
+        W1 = 0.1125/(s+0.0025) and W2 = (0.27 s+5.4)/(s+50).
+    """
     import control
 
     w1 = control.tf([0.1125], [1.0, 0.0025])
@@ -159,10 +111,23 @@ def weights() -> tuple[control.TransferFunction, control.TransferFunction]:
 
 
 def nominal_plant(J: float, b: float, eps: float = 0.0) -> control.TransferFunction:
-    """Feedback-linearized plant Gn(s) = (1/J) / ((s + b/J)(s + eps)) (eq. 2.4 / 2.15).
+    """Return the feedback-linearized plant Gn(s) = (1/J) / ((s + b/J)(s + eps)).
 
-    ``eps = 0`` gives the true plant of eq. 2.4 (pure integrator); ``eps > 0`` is the
-    regularized synthesis plant, with 1/s replaced by 1/(s + eps).
+    Eq. 2.4 (eq. 2.15 with the paper's numbers).
+
+    Parameters
+    ----------
+    J : float
+        Moment of inertia [kg m^2], > 0.
+    b : float
+        Viscous friction [N m s/rad], > 0.
+    eps : float, optional
+        0 (default): the true plant of eq. 2.4 (a pure integrator); > 0: the regularized
+        synthesis plant, with 1/s replaced by 1/(s + eps).
+
+    Returns
+    -------
+    control.TransferFunction
     """
     import control
 
@@ -174,11 +139,20 @@ def nominal_plant(J: float, b: float, eps: float = 0.0) -> control.TransferFunct
 
 
 def augmented_plant(J: float, b: float, eps: float) -> control.StateSpace:
-    """Mixed-sensitivity augmented plant P(s) of eq. 3.13 (no W3), via ``control.augw``.
+    """Return the mixed-sensitivity augmented plant P(s) of eq. 3.13 (no W3).
 
-    Inputs [w, u], outputs [z1, z2, e] with z1 = W1 (w - G u), z2 = W2 u, e = w - G u,
-    G = :func:`nominal_plant` (J, b, eps). Equivalent (up to a state transformation)
-    to the ``augtf`` realization printed as eq. 3.17 when ``eps = 0``.
+    Built with ``control.augw``. Inputs [w, u], outputs [z1, z2, e] with z1 = W1 (w - G u),
+    z2 = W2 u, e = w - G u, G = :func:`nominal_plant` (J, b, eps). Equivalent (up to a state
+    transformation) to the ``augtf`` realization printed as eq. 3.17 when ``eps = 0``.
+
+    Parameters
+    ----------
+    J, b, eps : float
+        As for :func:`nominal_plant`.
+
+    Returns
+    -------
+    control.StateSpace
     """
     import control
 
@@ -196,12 +170,24 @@ def augmented_plant(J: float, b: float, eps: float) -> control.StateSpace:
 class HinfDesign:
     """A SISO controller K(s) = Cc (sI - Ac)^-1 Bc + Dc acting on e = r - theta.
 
-    ``gamma`` is the gamma used by the synthesis: the bound passed to sb10fd (for
-    ``optimal`` (1 + :data:`OPTIMAL_GAMMA_RTOL`) gamma_opt, for ``integral``
-    :data:`INTEGRAL_BACKOFF` gamma_opt); ``None``
-    for the published eq. 3.18 controller (its achieved norm is what
-    :func:`mixed_sensitivity_norm` computes). ``prefilter``: a filter F(s) of the
-    reference, u = K (F r - θ), or None (u = K (r - θ)).
+    Parameters
+    ----------
+    name : str
+        What the design is (:data:`DESIGN_NAMES`, or 'prefilter', ...).
+    A, B, C, D : numpy.ndarray
+        The realization, (n, n), (n, 1), (1, n), (1, 1); stored as float64, finite.
+    gamma : float or None
+        The gamma used by the synthesis: the bound passed to sb10fd (for ``optimal``
+        (1 + :data:`OPTIMAL_GAMMA_RTOL`) gamma_opt, for ``integral``
+        :data:`INTEGRAL_BACKOFF` gamma_opt); None for the published eq. 3.18 controller
+        (its achieved norm is what :func:`mixed_sensitivity_norm` computes).
+    prefilter : HinfDesign or None, optional
+        A filter F(s) of the reference, u = K (F r - θ), or None (u = K (r - θ)).
+
+    Raises
+    ------
+    ValueError
+        If the matrices are not SISO-shaped or not finite.
     """
 
     name: str
@@ -234,14 +220,14 @@ class HinfDesign:
             object.__setattr__(self, 'gamma', float(self.gamma))
 
     def ss(self) -> control.StateSpace:
-        """The controller as a continuous-time ``control.StateSpace``."""
+        """Return the controller as a continuous-time ``control.StateSpace``."""
         import control
 
         return control.ss(self.A, self.B, self.C, self.D)
 
 
 def published_design() -> HinfDesign:
-    """The controller printed in the paper, eq. 3.18 (gamma = None: not given there)."""
+    """Return the controller printed in the paper, eq. 3.18 (gamma None: not given there)."""
     return HinfDesign('published', _AC_318, _BC_318, _CC_318, _DC_318, None)
 
 
@@ -264,10 +250,10 @@ def _closed_loop(k: control.StateSpace, g: control.StateSpace) -> control.StateS
 def _check_stabilizing(
     p: control.StateSpace, k: control.StateSpace, eps: float, what: str
 ) -> None:
-    """Raise RuntimeError unless every eigenvalue of the loop of the regularized plant
-    ``p`` closed by ``k`` has a real part below -eps / 2.
+    """Raise RuntimeError unless the loop of ``p`` closed by ``k`` is stable below -eps / 2.
 
-    The regularization puts the slowest mode of an S/KS loop at about -eps (K cancels the
+    Every eigenvalue of the loop of the regularized plant must have a real part below
+    -eps / 2. The regularization puts the slowest mode of an S/KS loop at about -eps (K cancels the
     plant pole at -eps with a zero; the four-block loop's slowest is W1's -0.0025), so
     half of eps is the margin that mode has of its own: above it, the mode is unstable or
     its computed place is round-off (a controller at gamma_opt: +0.53 eps on one OpenBLAS
@@ -287,9 +273,9 @@ def _check_stabilizing(
 def _central_above_optimum(
     p: control.StateSpace, factor: float
 ) -> tuple[float, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-    """gamma_opt of ``p`` by ``control.hinfsyn`` (slycot sb10ad), then slycot sb10fd's
-    central controller at ``factor`` gamma_opt: returns (gamma, (Ak, Bk, Ck, Dk)).
-    SlycotError propagates.
+    """Return (gamma, (Ak, Bk, Ck, Dk)): sb10fd's central controller at ``factor`` gamma_opt.
+
+    gamma_opt of ``p`` by ``control.hinfsyn`` (slycot sb10ad). SlycotError propagates.
     """
     import control
     import slycot
@@ -312,20 +298,38 @@ def synthesize(
 ) -> HinfDesign:
     """Synthesize K for the augmented plant of eq. 3.13/3.17 with 1/s -> 1/(s+eps).
 
-    ``method='central'``: slycot ``sb10fd`` at the given ``gamma`` (the central
-    controller; gamma = 1 is what Matlab's ``hinf`` returned as eq. 3.18).
-    ``method='optimal'``: gamma_opt by gamma iteration with ``control.hinfsyn`` (slycot
-    ``sb10ad``), then the central controller at (1 + ``rtol``) gamma_opt, the
-    ``gamma`` of the result (see the module notes: at gamma_opt itself the controller
-    is on the edge of stability); the ``gamma`` argument is validated but not used.
+    Parameters
+    ----------
+    J, b : float
+        As for :func:`nominal_plant`.
+    method : {'central', 'optimal'}, optional
+        'central': slycot ``sb10fd`` at the given ``gamma`` (the central controller;
+        gamma = 1 is what Matlab's ``hinf`` returned as eq. 3.18). 'optimal': gamma_opt by
+        gamma iteration with ``control.hinfsyn`` (slycot ``sb10ad``), then the central
+        controller at (1 + ``rtol``) gamma_opt (at gamma_opt itself the controller is on
+        the edge of stability: ``docs/notes/hinf.md``).
+    gamma : float, optional
+        The bound for 'central'; validated but not used by 'optimal'.
+    eps : float, optional
+        The regularization of the plant integrator (SLICOT rejects 0).
+    rtol : float, optional
+        'optimal': how far above gamma_opt.
 
-    Raises ValueError for an unknown method or non-positive / non-finite J, b,
-    gamma, eps, rtol; RuntimeError carrying slycot's message if the synthesis fails,
-    or if the returned controller does not stabilize the (regularized) loop with a
-    margin of eps / 2 (:func:`_check_stabilizing`), which sb10fd does not always
-    report when gamma < gamma_opt.
+    Returns
+    -------
+    HinfDesign
+        With the gamma used.
+
+    Raises
+    ------
+    ValueError
+        For an unknown method or non-positive / non-finite J, b, gamma, eps, rtol.
+    RuntimeError
+        Carrying slycot's message if the synthesis fails, or if the returned controller
+        does not stabilize the (regularized) loop with a margin of eps / 2
+        (:func:`_check_stabilizing`), which sb10fd does not always report when
+        gamma < gamma_opt.
     """
-    import control
     import slycot
     from slycot.exceptions import SlycotError
 
@@ -364,10 +368,22 @@ def synthesize(
 def disturbance_augmented_plant(
     J: float, b: float, eps: float, wd: float = DISTURBANCE_WEIGHT
 ) -> control.StateSpace:
-    """The plant of eq. 3.13 with a second exogenous input: inputs [r, d, u], outputs
-    [z1, z2, e], where θ = G (u + wd d), e = r - θ, z1 = W1 e, z2 = W2 u (W1, W2 of eq.
-    3.16, G = :func:`nominal_plant` (J, b, eps)). From d: z1 = -wd W1 G S d and
-    z2 = -wd W2 T d, the blocks that price an input disturbance.
+    """Return the plant of eq. 3.13 with an input disturbance as a second exogenous input.
+
+    Inputs [r, d, u], outputs [z1, z2, e], where θ = G (u + wd d), e = r - θ, z1 = W1 e,
+    z2 = W2 u (W1, W2 of eq. 3.16, G = :func:`nominal_plant` (J, b, eps)). From d:
+    z1 = -wd W1 G S d and z2 = -wd W2 T d, the blocks that price an input disturbance.
+
+    Parameters
+    ----------
+    J, b, eps : float
+        As for :func:`nominal_plant`.
+    wd : float, optional
+        The disturbance's weight [N m per rad], > 0.
+
+    Returns
+    -------
+    control.StateSpace
     """
     import control
 
@@ -386,8 +402,9 @@ def disturbance_augmented_plant(
 
 
 def _zero_prefilter(k: control.StateSpace, crossover: float) -> HinfDesign | None:
-    """F(s) with K's zeros below the crossover (in the left half-plane) as its poles and
-    unit gain at s = 0, or None if K has none there.
+    """Return F(s) with K's slow zeros as its poles, or None if K has none.
+
+    The zeros below the crossover in the left half-plane; unit gain at s = 0.
     """
     import control
 
@@ -406,15 +423,36 @@ def integral_design(
     backoff: float = INTEGRAL_BACKOFF,
     eps: float = 1e-4,
 ) -> HinfDesign:
-    """H∞ with integral action for the feedback-linearized rig (see the module notes).
+    """Synthesize H∞ with integral action for the feedback-linearized rig.
 
     γ_opt of :func:`disturbance_augmented_plant` by ``control.hinfsyn``, then slycot
-    ``sb10fd``'s central controller at ``backoff`` γ_opt (``gamma`` of the result), with
-    the reference prefilter of its slow zeros. Raises RuntimeError as
-    :func:`synthesize` does.
+    ``sb10fd``'s central controller at ``backoff`` γ_opt, with the reference prefilter of
+    its slow zeros (why: ``docs/notes/hinf.md``).
+
+    Parameters
+    ----------
+    J, b : float
+        As for :func:`nominal_plant`.
+    wd : float, optional
+        The disturbance's weight (:func:`disturbance_augmented_plant`).
+    backoff : float, optional
+        How many times gamma_opt, > 1.
+    eps : float, optional
+        The regularization of the plant integrator.
+
+    Returns
+    -------
+    HinfDesign
+        Named 'integral', with the gamma used and the prefilter.
+
+    Raises
+    ------
+    ValueError
+        For a bad argument.
+    RuntimeError
+        As :func:`synthesize` does.
     """
     import control
-    import slycot
     from slycot.exceptions import SlycotError
 
     J = _positive('J', J)
@@ -440,11 +478,24 @@ def integral_design(
 
 
 def design(name: str, J: float, b: float, prefilter: str = 'design') -> HinfDesign:
-    """Named design: 'published' (eq. 3.18; J, b only validated), 'central'
-    (sb10fd at gamma = 1, eps = 1e-4), 'optimal' (sb10fd at (1 + OPTIMAL_GAMMA_RTOL)
-    gamma_opt from hinfsyn, eps = 1e-4), 'integral' (:func:`integral_design`) or 'robust'
-    (:func:`aeropend_control.robust.robust_design`, issue 21), with the reference
-    ``prefilter`` of :func:`with_prefilter`.
+    """Return the design called ``name``, with the reference prefilter ``prefilter``.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`DESIGN_NAMES`: 'published' (eq. 3.18; J, b only validated),
+        'central' (sb10fd at gamma = 1, eps = 1e-4), 'optimal' (sb10fd at
+        (1 + OPTIMAL_GAMMA_RTOL) gamma_opt from hinfsyn, eps = 1e-4), 'integral'
+        (:func:`integral_design`) or 'robust'
+        (:func:`aeropend_control.robust.robust_design`, issue 21).
+    J, b : float
+        As for :func:`nominal_plant`.
+    prefilter : str, optional
+        One of :data:`PREFILTER_KINDS` (:func:`with_prefilter`).
+
+    Returns
+    -------
+    HinfDesign
     """
     if name not in DESIGN_NAMES:
         raise ValueError(f'unknown design {name!r}; expected one of {DESIGN_NAMES}')
@@ -467,11 +518,28 @@ def design(name: str, J: float, b: float, prefilter: str = 'design') -> HinfDesi
 
 
 def with_prefilter(design: HinfDesign, kind: str, J: float, b: float) -> HinfDesign:
-    """``design`` with the reference prefilter ``kind`` of :data:`PREFILTER_KINDS`: 'design'
-    leaves it as it is, 'none' removes it, 'zeros' is :func:`integral_design`'s (K's slow
-    zeros as poles; none if K has none below the crossover), 'model' the reference model
-    F = T_d / T (issue 21). Raises ValueError for an unknown kind or a reference model the
-    design cannot take (K not minimum phase).
+    """Return ``design`` with the reference prefilter ``kind``.
+
+    Parameters
+    ----------
+    design : HinfDesign
+        The controller.
+    kind : str
+        One of :data:`PREFILTER_KINDS`: 'design' leaves it as it is, 'none' removes it,
+        'zeros' is :func:`integral_design`'s (K's slow zeros as poles; none if K has none
+        below the crossover), 'model' the reference model F = T_d / T (issue 21).
+    J, b : float
+        The plant's (:func:`nominal_plant`).
+
+    Returns
+    -------
+    HinfDesign
+
+    Raises
+    ------
+    ValueError
+        For an unknown kind or a reference model the design cannot take (K not minimum
+        phase).
     """
     if kind not in PREFILTER_KINDS:
         raise ValueError(f'unknown prefilter {kind!r}; expected one of {PREFILTER_KINDS}')
@@ -491,10 +559,15 @@ def with_prefilter(design: HinfDesign, kind: str, J: float, b: float) -> HinfDes
 
 
 def mixed_sensitivity_norm(design: HinfDesign, J: float, b: float) -> float:
-    """||[W1 S; W2 K S]||_inf (eq. 3.15 without W3) on the TRUE Gn (pure integrator).
+    """Return ||[W1 S; W2 K S]||_inf (eq. 3.15 without W3) on the TRUE Gn (pure integrator).
 
     Computed as the lower LFT of :func:`augmented_plant` (J, b, eps=0) with K and
-    slycot's ab13dd (``control.linfnorm``). Returns ``inf`` if K does not stabilize.
+    slycot's ab13dd (``control.linfnorm``).
+
+    Returns
+    -------
+    float
+        The norm, or ``inf`` if K does not stabilize.
     """
     import control
 
@@ -508,8 +581,14 @@ def mixed_sensitivity_norm(design: HinfDesign, J: float, b: float) -> float:
 def four_block_norm(
     design: HinfDesign, J: float, b: float, wd: float = DISTURBANCE_WEIGHT
 ) -> float:
-    """||T_zw||_inf of :func:`disturbance_augmented_plant` closed by K, on the TRUE Gn
-    (the bound the integral design was synthesized for); ``inf`` if K does not stabilize.
+    """Return ||T_zw||_inf of :func:`disturbance_augmented_plant` closed by K, on the true Gn.
+
+    The bound the integral design was synthesized for.
+
+    Returns
+    -------
+    float
+        The norm, or ``inf`` if K does not stabilize.
     """
     import control
 
@@ -522,24 +601,43 @@ def four_block_norm(
 def loop_figures(
     design: HinfDesign, J: float, b: float, k_g: float | None = None, motor_lag: float = 0.0
 ) -> dict:
-    """Margins and sensitivities of the loop L = Gn K on the true Gn (eq. 2.4): every
-    frequency-domain row of issue 21's table (:mod:`aeropend_control.margins` says how each
-    is computed and why).
+    """Return the margins and sensitivities of the loop L = Gn K on the true Gn (eq. 2.4).
 
-    ``gain_margin_db``: the smallest gain change (in dB, either way: a loop with two
-    integrators also goes unstable if its gain drops) that destabilizes, as
-    ``control.margin`` reports it; ``gain_margin_up_db`` / ``gain_margin_down_db``: the
-    stable range's bounds above and below (None: no gain that way destabilizes);
-    ``phase_margin_deg`` at the crossover ``crossover_rad_s``; ``disk_margin`` α (skew 0)
-    with its ``disk_gain_margin_db`` (±) and ``disk_phase_margin_deg`` (±);
-    ``delay_margin_s``; ``S_inf``, ``T_inf``, ``KS_inf`` [N m/rad]: ||S||inf, ||T||inf,
-    ||K S||inf (slycot ab13dd); ``K0`` = K(0) [N m/rad] and ``GS0`` = |G S(j0)| =
-    1/|K(0)| [rad per N m], the steady angle error per newton metre of constant input
-    disturbance (0 for a K with a pole at 0); with ``k_g`` given, ``kg_error_stable``: the
-    largest relative error of the plant's gravity term above ``k_g`` (a negative stiffness
-    at θ = π) that keeps the loop stable, up to 1. ``motor_lag`` [s] > 0: the thrust follows
-    the command through 1/(motor_lag s + 1) (a propeller's spin-up, issue 21), in every
-    figure; 0 (default): the paper's instantaneous thrust.
+    Every frequency-domain row of issue 21's table (:mod:`aeropend_control.margins` says how
+    each is computed and why).
+
+    Parameters
+    ----------
+    design : HinfDesign
+        K, which must stabilize the loop.
+    J, b : float
+        The plant's (:func:`nominal_plant`).
+    k_g : float or None, optional
+        Given: also ``kg_error_stable``.
+    motor_lag : float, optional
+        [s] > 0: the thrust follows the command through 1/(motor_lag s + 1) (a propeller's
+        spin-up, issue 21), in every figure; 0 (default): the paper's instantaneous thrust.
+
+    Returns
+    -------
+    dict
+        ``gain_margin_db``: the smallest gain change (in dB, either way: a loop with two
+        integrators also goes unstable if its gain drops) that destabilizes, as
+        ``control.margin`` reports it; ``gain_margin_up_db`` / ``gain_margin_down_db``: the
+        stable range's bounds above and below (None: no gain that way destabilizes);
+        ``phase_margin_deg`` at the crossover ``crossover_rad_s``; ``disk_margin`` α (skew
+        0) with its ``disk_gain_margin_db`` (±) and ``disk_phase_margin_deg`` (±);
+        ``delay_margin_s``; ``S_inf``, ``T_inf``, ``KS_inf`` [N m/rad]: ||S||inf,
+        ||T||inf, ||K S||inf (slycot ab13dd); ``K0`` = K(0) [N m/rad] and ``GS0`` =
+        |G S(j0)| = 1/|K(0)| [rad per N m], the steady angle error per newton metre of
+        constant input disturbance (0 for a K with a pole at 0); with ``k_g`` given,
+        ``kg_error_stable``: the largest relative error of the plant's gravity term above
+        ``k_g`` (a negative stiffness at θ = π) that keeps the loop stable, up to 1.
+
+    Raises
+    ------
+    ValueError
+        If ``design`` does not stabilize the loop.
     """
     import control
 
@@ -584,20 +682,30 @@ def loop_figures(
 def discretize(
     design: HinfDesign, dt: float, method: str = 'tustin'
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Discretize K at sample time ``dt``: exactly what ``control.sample_system`` returns
-    (it calls ``scipy.signal.cont2discrete``), bit for bit (``tests/test_hinf.py``).
+    """Discretize K at sample time ``dt``, bit for bit as ``control.sample_system`` does.
 
-    Returns float64 (Ad, Bd, Cd, Dd). ``method`` in :data:`DISCRETIZATION_METHODS`:
-    Tustin (``'tustin'``, ``'bilinear'``), forward and backward Euler (``'euler'``,
-    ``'backward_diff'``), all three the generalized bilinear transform with α = 1/2, 0, 1
-    (Zhang, Shi and Chen 2009): Ad = (I − α dt A)⁻¹ (I + (1 − α) dt A), Bd = (I − α dt
-    A)⁻¹ dt B, Cd = C (I − α dt A)⁻¹, Dd = D + α C Bd; the zero-order hold (``'zoh'``):
-    [[Ad, Bd], [0, I]] = exp(dt [[A, B], [0, 0]]); ``'foh'`` through python-control.
+    (It calls ``scipy.signal.cont2discrete``; ``tests/test_hinf.py`` compares.) ``method``
+    in :data:`DISCRETIZATION_METHODS`: Tustin (``'tustin'``, ``'bilinear'``), forward and
+    backward Euler (``'euler'``, ``'backward_diff'``), all three the generalized bilinear
+    transform with α = 1/2, 0, 1 (Zhang, Shi and Chen 2009): Ad = (I − α dt A)⁻¹ (I + (1 −
+    α) dt A), Bd = (I − α dt A)⁻¹ dt B, Cd = C (I − α dt A)⁻¹, Dd = D + α C Bd; the
+    zero-order hold (``'zoh'``): [[Ad, Bd], [0, I]] = exp(dt [[A, B], [0, 0]]); ``'foh'``
+    through python-control. The first two, what the hinf node offers, with scipy.linalg only
+    (a node's start-up, issue 26: ``docs/notes/hinf.md``).
 
-    The first two, what the hinf node offers, with scipy.linalg only: importing
-    python-control (or scipy.signal, which loads scipy.stats and scipy.ndimage with it)
-    was most of the node's start-up, 5-24 s before a restarted hinf's first command on a
-    loaded machine, for a published K that needs neither (issue 26).
+    Parameters
+    ----------
+    design : HinfDesign
+        The continuous-time K.
+    dt : float
+        Sample time [s], > 0.
+    method : str, optional
+        One of :data:`DISCRETIZATION_METHODS`.
+
+    Returns
+    -------
+    Ad, Bd, Cd, Dd : numpy.ndarray
+        float64 copies.
     """
     dt = _positive('dt', dt)
     if method not in DISCRETIZATION_METHODS:
@@ -638,6 +746,16 @@ class DiscreteController:
     """SISO discrete state-space controller, float64, output held (ZOH) between samples.
 
     ``step(e)`` returns u_k = Cd x_k + Dd e_k, then updates x_{k+1} = Ad x_k + Bd e_k.
+
+    Parameters
+    ----------
+    Ad, Bd, Cd, Dd : numpy.ndarray
+        (n, n), (n, 1) (or (1, n)), (1, n), (1, 1), finite (:func:`discretize`'s).
+
+    Raises
+    ------
+    ValueError
+        If they are not SISO-shaped or not finite.
     """
 
     def __init__(self, Ad: np.ndarray, Bd: np.ndarray, Cd: np.ndarray, Dd: np.ndarray) -> None:
@@ -662,17 +780,18 @@ class DiscreteController:
         self._last: tuple[float, float] | None = None  # (e, u) of the last step
 
     def track(self, u_applied: float) -> None:
-        """Bumpless transfer: the minimum change of the state, already advanced to the next
-        sample, after which the next output equals the ``u_applied`` that really drove the
-        plant as long as the error stays the last one (Cd x + Dd e_last = u_applied).
-        Called while another controller drives the plant, it keeps this controller's
-        output continuous with the applied command, so taking over causes no jump.
+        """Track the command ``u_applied`` that really drove the plant (bumpless transfer).
 
-        Measured on breganon-swap: a Kalman-observer correction before the projection
-        doubled the angle deviation after switching back (28 vs 14 mrad), a decaying
-        output offset was worse still (90-880 mrad), and so was a projection weighted by
-        the observability Gramian: the slow mode (|z| = 0.999997 at 1 kHz) carries the
-        controller's memory, and any change of it shows up later.
+        The minimum change of the state, already advanced to the next sample, after which
+        the next output equals ``u_applied`` as long as the error stays the last one
+        (Cd x + Dd e_last = u_applied). Called while another controller drives the plant,
+        it keeps this controller's output continuous with the applied command, so taking
+        over causes no jump (the alternatives measured: ``docs/notes/hinf.md``).
+
+        Raises
+        ------
+        ValueError
+            If ``u_applied`` is not finite.
         """
         if self._last is None:
             return
@@ -695,16 +814,31 @@ class DiscreteController:
         self._last = None
 
     def settle(self, e: float) -> None:
-        """Put the state at rest for a constant input ``e``: x = (I - Ad)^-1 Bd e (a
-        prefilter then starts at the reference it is given, without a transient).
+        """Put the state at rest for a constant input ``e``: x = (I - Ad)^-1 Bd e.
+
+        A prefilter then starts at the reference it is given, without a transient.
         """
         n = self._x.size
         self._x = np.linalg.solve(np.eye(n) - self._a, self._b * float(e))
         self._last = None
 
     def step(self, e: float, limited: int = 0) -> float:
-        """One sample: return u_k = Cd x_k + Dd e_k, then x_{k+1} = Ad x_k + Bd e_k.
+        """Run one sample: return u_k = Cd x_k + Dd e_k, then x_{k+1} = Ad x_k + Bd e_k.
 
+        Parameters
+        ----------
+        e : float
+            The input e_k, finite.
+        limited : int, optional
+            0, or +1 / -1 (anti-windup, below).
+
+        Returns
+        -------
+        float
+            u_k.
+
+        Notes
+        -----
         ``limited`` (+1 or -1): the actuator did not deliver the last command, falling
         short upwards (+1) or downwards (-1): anti-windup by conditional integration. The
         state is not advanced when advancing it would move the output further that way
@@ -725,9 +859,19 @@ class DiscreteController:
 
 
 class ReferencePrefilter:
-    """A design's reference prefilter F(z), discretized, starting at rest at the first
-    reference it gets (so a run, a restart or a new timeline starts without a jump), or
-    the reference unchanged for a design without one.
+    """A design's reference prefilter F(z), discretized, or the reference unchanged.
+
+    It starts at rest at the first reference it gets (so a run, a restart or a new timeline
+    starts without a jump); a design without one passes the reference through.
+
+    Parameters
+    ----------
+    design : HinfDesign
+        The design whose ``prefilter`` this runs.
+    dt : float
+        Sample time [s].
+    method : str, optional
+        One of :data:`DISCRETIZATION_METHODS`.
     """
 
     def __init__(self, design: HinfDesign, dt: float, method: str = 'tustin') -> None:
@@ -749,7 +893,7 @@ class ReferencePrefilter:
             self._settled = True
 
     def step(self, r: float) -> float:
-        """F r for this sample."""
+        """Return F r for this sample."""
         if self._f is None:
             return r
         if not self._settled:
@@ -758,11 +902,23 @@ class ReferencePrefilter:
 
 
 class FeedbackLinearizedHinf:
-    """τ = k_g sin θ + K(z)(F(z) r − θ): feedback linearization (eq. 2.2) around the discrete
-    H∞ controller K and its reference prefilter F (a design without one: F = 1). What the
-    hinf node computes at each sample, and the H∞ controller of the offline loop
-    (``step(theta, omega, r) -> (u, 0)``, one gain, no σ). ``k_g = 0``: K alone on the
-    error, the linear loop of Fig. 8.
+    """τ = k_g sin θ + K(z)(F(z) r − θ): feedback linearization (eq. 2.2) around K and F.
+
+    The discrete H∞ controller K and its reference prefilter F (a design without one:
+    F = 1). What the hinf node computes at each sample, and the H∞ controller of the
+    offline loop (``step(theta, omega, r) -> (u, 0)``, one gain, no σ).
+
+    Parameters
+    ----------
+    design : HinfDesign
+        K (and its prefilter).
+    k_g : float
+        The gravity term's gain [N m] the linearization cancels; 0: K alone on the
+        error, the linear loop of Fig. 8.
+    dt : float
+        Sample time [s].
+    method : str, optional
+        One of :data:`DISCRETIZATION_METHODS`.
     """
 
     def __init__(self, design: HinfDesign, k_g: float, dt: float, method: str = 'tustin') -> None:
@@ -771,21 +927,25 @@ class FeedbackLinearizedHinf:
         self.F = ReferencePrefilter(design, dt, method)
 
     def gravity(self, theta: float) -> float:
-        """The feedback-linearizing torque k_g sin θ."""
+        """Return the feedback-linearizing torque k_g sin θ."""
         return self.k_g * math.sin(theta)
 
     def command(self, theta: float, r: float, limited: int = 0) -> float:
-        """The torque for this sample (``limited``: anti-windup, as in
-        :meth:`DiscreteController.step`).
+        """Return the torque for this sample.
+
+        ``limited``: anti-windup, as in :meth:`DiscreteController.step`.
         """
         return self.gravity(theta) + self.K.step(self.F.step(r) - theta, limited)
 
     def step(self, theta: float, omega: float, r: float) -> tuple[float, int]:
+        """Return (torque, 0): the offline loop's controller interface (``omega`` unused)."""
         return self.command(theta, r), 0
 
     def track(self, tau_applied: float, theta: float) -> None:
-        """Bumpless transfer: the applied torque less the feedback-linearizing part at
-        ``theta`` is what K should have said.
+        """Track the applied torque (bumpless transfer).
+
+        The applied torque less the feedback-linearizing part at ``theta`` is what K should
+        have said (:meth:`DiscreteController.track`).
         """
         self.K.track(tau_applied - self.gravity(theta))
 
@@ -805,21 +965,23 @@ def linear_step(
     dt: float | None = None,
     method: str = 'tustin',
 ) -> dict:
-    """Step r = amplitude (at t = 0) into the LINEAR loop u = K (r - theta), theta = Gn u.
+    """Return the step r = amplitude (at t = 0) of the LINEAR loop u = K (r - theta).
 
-    This is the loop of Fig. 8 with exact feedback linearization (eq. 2.2), so the
-    sin term cancels; the paper reports 3.386 rad / 7.78 % for r = pi (Sec. 4). A
-    design's prefilter acts on r (u = K (F r - theta)).
+    With theta = Gn u. This is the loop of Fig. 8 with exact feedback linearization (eq.
+    2.2), so the sin term cancels; the paper reports 3.386 rad / 7.78 % for r = pi (Sec. 4).
+    A design's prefilter acts on r (u = K (F r - theta)).
 
     ``dt is None``: continuous loop on the true Gn (``control.forced_response`` on a
     20001-point grid). Otherwise a sampled loop: Gn ZOH-discretized at ``dt``, K
     discretized with ``method`` and run by :class:`DiscreteController`; the peaks are
     taken at the sample instants.
 
-    Returns a dict with ``peak`` (max theta, rad), ``overshoot_percent``
-    (100 (peak - amplitude)/amplitude; the final value equals the reference because
-    of the plant integrator), ``u_peak`` (max |u|, N m), and the arrays ``t``,
-    ``theta``, ``u``.
+    Returns
+    -------
+    dict
+        ``peak`` (max theta, rad), ``overshoot_percent`` (100 (peak - amplitude)/amplitude;
+        the final value equals the reference because of the plant integrator), ``u_peak``
+        (max |u|, N m), and the arrays ``t``, ``theta``, ``u``.
     """
     import control
 
