@@ -10,9 +10,14 @@ from collections import defaultdict
 
 import rclpy
 from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 
+from aeropend_control.nodes.hinf_node import HinfNode
 from aeropend_msgs_util import cdr
+from aeropend_msgs_util.runtime.messages import stamp_ns
+from aeropend_msgs_util.runtime.qos import CONTROL_QOS
 
 
 def params(**kw) -> list[Parameter]:
@@ -87,3 +92,37 @@ class Capture:
     def publish(self, msg) -> None:
         stamp = msg.header.stamp.sec * _S + msg.header.stamp.nanosec
         self.out.append((stamp, float(getattr(msg, self.field)[0])))
+
+
+class ProbedHinf:
+    """An H-infinity controller node (lockstep unless ``mode`` says otherwise) with a probe
+    that publishes its encoder and reference and hears its commands as (stamp, torque) in
+    ``out``; returns once each side has discovered the other."""
+
+    def __init__(self, context, **overrides):
+        overrides.setdefault('mode', 'lockstep')
+        self.node = HinfNode(
+            context=context, parameter_overrides=params(use_sim_time=True, **overrides)
+        )
+        self.probe = rclpy.create_node('probe', context=context)
+        self.out: list[tuple[int, float]] = []
+        self.probe.create_subscription(
+            JointState,
+            'torque_command',
+            lambda m: self.out.append((stamp_ns(m), m.effort[0])),
+            CONTROL_QOS,
+        )
+        self.encoder = self.probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
+        self.reference = self.probe.create_publisher(JointState, 'reference', CONTROL_QOS)
+        self.executor = SingleThreadedExecutor(context=context)
+        for n in (self.node, self.probe):
+            self.executor.add_node(n)
+        spin_until(
+            self.executor,
+            lambda: (
+                self.encoder.get_subscription_count()
+                and self.reference.get_subscription_count()
+                and self.probe.count_publishers('torque_command')
+            ),
+            'discovery',
+        )

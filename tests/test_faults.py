@@ -20,42 +20,18 @@ from aeropend_msgs_util.runtime.messages import clock, joint_state, stamp_ns
 from aeropend_msgs_util.runtime.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_plant.nodes.motor_node import MotorNode
 
-from inprocess import params, spin_until
+from inprocess import ProbedHinf, params, spin_until
 
 MS = 1_000_000
 
 
-class _Controller:
+class _Controller(ProbedHinf):
     """A lockstep H-infinity node fed by a probe; ``run`` plays samples (stamp, theta)
     or injected faults and returns the commands as (stamp, torque)."""
 
     def __init__(self, context, k0=None, mode='lockstep'):
         self.k0 = K0 if k0 is None else k0  # the first sample's index: angles from 0.3 rad
-        self.node = HinfNode(
-            context=context, parameter_overrides=params(use_sim_time=True, mode=mode)
-        )
-        self.probe = rclpy.create_node('probe', context=context)
-        self.out = []
-        self.probe.create_subscription(
-            JointState,
-            'torque_command',
-            lambda m: self.out.append((stamp_ns(m), m.effort[0])),
-            CONTROL_QOS,
-        )
-        self.encoder = self.probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
-        self.reference = self.probe.create_publisher(JointState, 'reference', CONTROL_QOS)
-        self.executor = SingleThreadedExecutor(context=context)
-        for n in (self.node, self.probe):
-            self.executor.add_node(n)
-        spin_until(
-            self.executor,
-            lambda: (
-                self.encoder.get_subscription_count()
-                and self.reference.get_subscription_count()
-                and self.probe.count_publishers('torque_command')
-            ),
-            'discovery',
-        )
+        super().__init__(context, mode=mode)
 
     def run(self, script):
         for item in script:

@@ -11,14 +11,13 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from aeropend_control.nodes.hinf_node import HinfNode
 from aeropend_control.nodes.selector_node import SelectorNode
 from aeropend_msgs_util.runtime.messages import NS_PER_S, clock, joint_state, stamp_ns
 from aeropend_msgs_util.runtime.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_plant.nodes.motor_node import MotorNode
 from aeropend_plant.nodes.plant_node import PlantNode
 
-from inprocess import params, spin_until
+from inprocess import ProbedHinf, params, spin_until
 
 MS = 1_000_000
 
@@ -30,35 +29,9 @@ def _graph(context, *nodes):
     return executor
 
 
-class _ControllerBench:
+class _ControllerBench(ProbedHinf):
     """An H-infinity controller node (lockstep) with a probe that publishes its encoder
     and reference and hears its commands as (stamp, torque)."""
-
-    def __init__(self, context, **overrides):
-        self.hinf = HinfNode(
-            context=context,
-            parameter_overrides=params(use_sim_time=True, mode='lockstep', **overrides),
-        )
-        self.probe = rclpy.create_node('probe', context=context)
-        self.out = []
-        self.probe.create_subscription(
-            JointState,
-            'torque_command',
-            lambda m: self.out.append((stamp_ns(m), m.effort[0])),
-            CONTROL_QOS,
-        )
-        self.encoder = self.probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
-        self.reference = self.probe.create_publisher(JointState, 'reference', CONTROL_QOS)
-        self.executor = _graph(context, self.hinf, self.probe)
-        spin_until(
-            self.executor,
-            lambda: (
-                self.encoder.get_subscription_count()
-                and self.reference.get_subscription_count()
-                and self.probe.count_publishers('torque_command')
-            ),
-            'discovery',
-        )
 
     def sample(self, ns, theta, r=0.5):
         """Reference and encoder of one instant; returns once it is answered."""
@@ -70,13 +43,13 @@ class _ControllerBench:
 
     def close(self):
         self.executor.shutdown()
-        for n in (self.hinf, self.probe):
+        for n in (self.node, self.probe):
             n.destroy_node()
 
 
 def test_controller_starts_over_when_the_encoder_time_jumps_back(context):
     bench = _ControllerBench(context)
-    hinf, out, executor = bench.hinf, bench.out, bench.executor
+    hinf, out, executor = bench.node, bench.out, bench.executor
     try:
         thetas = [0.0002 * k * k for k in range(40)]  # a rod rising towards the reference
         refs = [0.5 + 0.01 * k for k in range(40)]  # a ramp: a stale one would show

@@ -5,19 +5,14 @@ bound of ±4π refused the real rod for good."""
 import math
 
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from sensor_msgs.msg import JointState
 
-from aeropend_control.nodes.hinf_node import HinfNode
 from aeropend_control.turns import TURN, TurnFrame
-from aeropend_msgs_util.runtime.messages import joint_state, stamp_ns
-from aeropend_msgs_util.runtime.qos import CONTROL_QOS
+from aeropend_msgs_util.runtime.messages import joint_state
 from aeropend_plant.model import Pendulum
 from aeropend_plant.nodes.rig_params import DEFAULT_RIG
 from aeropend_plant.rig import load_rig
 
-from inprocess import params, spin_until
+from inprocess import ProbedHinf, spin_until
 
 MS = 1_000_000
 
@@ -40,36 +35,12 @@ def test_the_frame_follows_a_rod_past_two_turns_to_within_half_a_turn():
     assert frame.local(0.3, math.pi) == (0.3, False)
 
 
-class _Loop:
+class _Loop(ProbedHinf):
     """A lockstep hinf node closing the loop over a probe that simulates the rod (the
     plant's model, the command applied as the torque for the next millisecond)."""
 
     def __init__(self, context, theta0, drive=lambda t: None, **over):
-        self.node = HinfNode(
-            context=context, parameter_overrides=params(use_sim_time=True, mode='lockstep', **over)
-        )
-        self.probe = rclpy.create_node('probe', context=context)
-        self.out = []
-        self.probe.create_subscription(
-            JointState,
-            'torque_command',
-            lambda m: self.out.append((stamp_ns(m), m.effort[0])),
-            CONTROL_QOS,
-        )
-        self.encoder = self.probe.create_publisher(JointState, 'encoder', CONTROL_QOS)
-        self.reference = self.probe.create_publisher(JointState, 'reference', CONTROL_QOS)
-        self.executor = SingleThreadedExecutor(context=context)
-        for n in (self.node, self.probe):
-            self.executor.add_node(n)
-        spin_until(
-            self.executor,
-            lambda: (
-                self.encoder.get_subscription_count()
-                and self.reference.get_subscription_count()
-                and self.probe.count_publishers('torque_command')
-            ),
-            'discovery',
-        )
+        super().__init__(context, **over)
         self.rod = Pendulum(load_rig(DEFAULT_RIG), theta=theta0)
         self.drive = drive  # t -> a torque that drives the rod in place of the command
         self.angles = []
