@@ -231,12 +231,15 @@ def test_every_import_under_src_is_declared():
     assert not problems, '\n'.join(problems)
 
 
-def test_requirements_txt_includes_the_ros_file_and_pins_each_package_once():
+def test_requirements_txt_includes_the_ros_and_docs_files_and_pins_each_package_once():
     pins, includes, problems = read_pins(ROOT / 'requirements.txt')
     ros_pins, ros_includes, ros_problems = read_pins(ROOT / REQUIREMENTS_ROS)
-    assert not problems + ros_problems
-    assert includes == [REQUIREMENTS_ROS] and not ros_includes
+    docs_pins, docs_includes, docs_problems = read_pins(ROOT / 'requirements-docs.txt')
+    assert not problems + ros_problems + docs_problems
+    assert includes == [REQUIREMENTS_ROS, 'requirements-docs.txt']
+    assert not ros_includes and not docs_includes
     assert not set(pins) & set(ros_pins), 'a pin in both files'
+    assert not set(pins) & set(docs_pins) and not set(ros_pins) & set(docs_pins)
     assert {name for name in pins if name.startswith('ros-jazzy-')}, "the venv's ROS wheels"
     # What a ROS install gets from rosdep instead is pinned for the venv here.
     assert {'pyyaml', 'tqdm'} <= set(pins)
