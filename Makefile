@@ -7,6 +7,7 @@
 # make test:  make check, make docs, then the test suite (on two workers, then the realtime tests
 #             alone), why any test skipped (a by-hand test on a machine that could not
 #             hold the rate says it with its figures), and the slowest tests.
+# make doctest: the numpydoc Examples of the ROS-free modules, run as doctests.
 # make docs:  the Sphinx site in docs/_build/html, with -W (a warning is an error); the
 #             node reference is generated from the nodes, the CLI's from its parser.
 PYTHON ?= python3.11
@@ -18,7 +19,7 @@ SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.yaml' -o -name '
              -o -name '*.cfg' -o -path '*/resource/*' \) -not -path '*/__pycache__/*')
 SCENARIO ?= breganon-pi-step
 
-.PHONY: setup check demo test bench clean docs
+.PHONY: setup check demo test bench clean docs doctest docs-figures
 
 setup: ros2_ws/install/.built
 
@@ -53,9 +54,20 @@ check: $(VENV)/.installed
 # The tests that run no realtime graph run on two workers (each claims its own ROS domain;
 # lockstep runs are deterministic, so sharing the cores makes them slower, not different);
 # the by-hand realtime tests then run alone, so that they measure the graph, not the suite.
-test: check setup docs
+test: check setup docs doctest
 	$(PY) -m pytest tests -q -rs --durations=15 -m "not realtime" -n 2
 	$(PY) -m pytest tests -q -rs --durations=10 -m realtime
+
+# The numpydoc Examples of the ROS-free API, run as doctests (as python-control does). They
+# are read from src/, so src/ comes first on the path (else the venv's .pth imports the
+# colcon-installed copy and pytest refuses the mismatch). Only ROS-free modules: collecting
+# a node module would import rclpy. pyproject's --strict-markers and 300 s timeout hold.
+DOCTEST_MODULES := src/aeropend_plant/aeropend_plant/rig.py \
+  src/aeropend_plant/aeropend_plant/motor.py src/aeropend_control/aeropend_control/hinf.py \
+  src/aeropend_control/aeropend_control/reference.py \
+  src/aeropend_control/aeropend_control/metrics.py src/aeropend_msgs_util/aeropend_msgs_util/cdr.py
+doctest: $(VENV)/.installed
+	PYTHONPATH=$(subst $(eval) ,:,$(addprefix src/,$(PACKAGES))) $(PY) -m pytest --doctest-modules -p no:cacheprovider -q $(DOCTEST_MODULES)
 
 # mermaid.js from the npm registry, pinned and checked, once: the pages load it from
 # _static, never from a CDN (offline reading; sphinxcontrib-mermaid would use a CDN).

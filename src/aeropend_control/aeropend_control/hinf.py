@@ -496,6 +496,17 @@ def design(name: str, J: float, b: float, prefilter: str = 'design') -> HinfDesi
     Returns
     -------
     HinfDesign
+
+    Examples
+    --------
+    The published controller (eq. 3.18) with its own prefilter, on Breganon's rig:
+
+    >>> from aeropend_control.hinf import design
+    >>> from aeropend_plant.rig import load_rig
+    >>> rig = load_rig('breganon2021')
+    >>> k = design('published', rig.J, rig.b)
+    >>> k.name, k.A.shape, k.gamma
+    ('published', (4, 4), None)
     """
     if name not in DESIGN_NAMES:
         raise ValueError(f'unknown design {name!r}; expected one of {DESIGN_NAMES}')
@@ -693,6 +704,18 @@ def loop_figures(
     ------
     ValueError
         If ``design`` does not stabilize the loop.
+
+    Examples
+    --------
+    The published controller's loop on Breganon's rig (issue 21's table):
+
+    >>> from aeropend_control.hinf import loop_figures, published_design
+    >>> from aeropend_plant.rig import load_rig
+    >>> rig = load_rig('breganon2021')
+    >>> f = loop_figures(published_design(), rig.J, rig.b)
+    >>> print(f"GM {f['gain_margin_db']:.1f} dB, PM {f['phase_margin_deg']:.1f} deg"
+    ...       f" at {f['crossover_rad_s']:.2f} rad/s, S_inf {f['S_inf']:.2f}")
+    GM 11.1 dB, PM 60.6 deg at 1.59 rad/s, S_inf 1.61
     """
     import control
 

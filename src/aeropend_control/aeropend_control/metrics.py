@@ -232,6 +232,19 @@ def step_metrics(
     Raises ValueError for NaN or inf in any input (naming it), empty or mismatched
     arrays, non-increasing t, band outside (0, 1), a window outside the data or with
     fewer than 2 points, and a zero step (r_final == y_initial).
+
+    Examples
+    --------
+    A first-order response 1 - exp(-t): rise time ln 9 = 2.197 s, 2 % settling ln 50 =
+    3.912 s, no overshoot.
+
+    >>> import numpy as np
+    >>> from aeropend_control.metrics import step_metrics
+    >>> t = np.linspace(0.0, 10.0, 1001)
+    >>> m = step_metrics(t, 1.0 - np.exp(-t), 1.0, t_step=0.0)
+    >>> print(f"rise {m['rise_time']:.3f} s, settles in {m['settling_time']:.3f} s, "
+    ...       f"overshoot {m['overshoot_percent']:.1f} %")
+    rise 2.197 s, settles in 3.912 s, overshoot 0.0 %
     """
     t, y, u, volts = _validate_common(t, y, u, volts)
     r_final = _scalar('r_final', r_final)

@@ -91,6 +91,15 @@ def make_profile(
     ------
     ReferenceError
         For any value that breaks the above, naming it.
+
+    Examples
+    --------
+    >>> from aeropend_control.reference import make_profile
+    >>> profile = make_profile([1.0, 5.0], [0.5, 0.2], ramp_time=0.5)
+    >>> print(profile.describe())
+    r = 0 rad, then 0.5 rad from t = 1 s, 0.2 rad from t = 5 s (ramps of 0.5 s)
+    >>> [profile.value(t) for t in (0.5, 1.25, 3.0, 6.0)]
+    [0.0, 0.25, 0.5, 0.2]
     """
     times, values = list(times), list(values)
     if len(times) != len(values):
@@ -141,6 +150,12 @@ def reference_eq17(t: float) -> float:
 
     0.3490 rad on [0, 10], 0.5235 on (10, 20), 0.3490 on [20, 30], 0.5235 on (30, 40],
     0.3490 otherwise (t > 40).
+
+    Examples
+    --------
+    >>> from aeropend_control.reference import reference_eq17
+    >>> [reference_eq17(t) for t in (10.0, 15.0, 20.0, 45.0)]
+    [0.349, 0.5235, 0.349, 0.349]
     """
     if 0.0 <= t <= 10.0:
         return 0.3490

@@ -196,6 +196,18 @@ def decode_joint_state(data: bytes) -> JointStateFields:
     ------
     CdrError
         The bytes are not little-endian CDR of a JointState (truncated, big-endian, ...).
+
+    Examples
+    --------
+    >>> from aeropend_msgs_util.cdr import decode_joint_state, encode_joint_state
+    >>> data = encode_joint_state(12, 500, name=['pivot'], position=[0.25], velocity=[-1.5])
+    >>> msg = decode_joint_state(data)
+    >>> msg.sec, msg.nanosec, msg.name, msg.position.tolist(), msg.effort.size
+    (12, 500, ['pivot'], [0.25], 0)
+    >>> decode_joint_state(data[:20])
+    Traceback (most recent call last):
+        ...
+    aeropend_msgs_util.cdr.CdrError: truncated at byte 20 of 20 (reading name length)
     """
     return _parse_joint_state(bytes(data))[0]
 

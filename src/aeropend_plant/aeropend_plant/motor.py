@@ -66,6 +66,17 @@ class CubicFit:
         machine precision (V(τ(V)) == V to ~1e-15). A strictly increasing cubic has p > 0
         below, so there is one real root and no complex arithmetic: about 1 µs per motor
         sample at 1 kHz, where numpy's eigenvalue-based ``roots`` took 34 µs.
+
+        Examples
+        --------
+        The left motor of Breganon's rig (eq. 2.16): the voltage for 0.05 N m, and back.
+
+        >>> from aeropend_plant.motor import CubicFit
+        >>> from aeropend_plant.rig import load_rig
+        >>> fit = CubicFit(load_rig('breganon2021').left_fit)
+        >>> volts = fit.voltage(0.05)
+        >>> round(volts, 4), round(fit.torque(volts), 9)
+        (0.5813, 0.05)
         """
         c3, c2, c1, c0 = self.c
         a, b, c = c2 / c3, c1 / c3, (c0 - volts) / c3

@@ -294,6 +294,15 @@ def load_rig(name_or_path: str | Path) -> Rig:
     ------
     RigError
         For an unknown name, an unreadable file, or a missing or bad parameter.
+
+    Examples
+    --------
+    >>> from aeropend_plant.rig import load_rig
+    >>> rig = load_rig('breganon2021')
+    >>> rig.model, rig.has_voltage_model
+    ('two_propeller', True)
+    >>> print(f'J = {rig.J:.4f} kg m^2, k_g = {rig.k_g:.4f} N m, b = {rig.b:.4f} N m s')
+    J = 0.0282 kg m^2, k_g = 0.9143 N m, b = 0.0086 N m s
     """
     path = Path(name_or_path)
     if path.suffix in ('.yaml', '.yml') or path.exists():
