@@ -8,6 +8,7 @@
 #             alone), why any test skipped (a by-hand test on a machine that could not
 #             hold the rate says it with its figures), and the slowest tests.
 # make doctest: the numpydoc Examples of the ROS-free modules, run as doctests.
+# make docs-figures: every figure in the docs, made again by the commands its pages name.
 # make docs:  the Sphinx site in docs/_build/html, with -W (a warning is an error); the
 #             node reference is generated from the nodes, the CLI's from its parser.
 PYTHON ?= python3.11
@@ -87,6 +88,20 @@ $(MERMAID_DIR)/.v$(MERMAID):
 # generated node page and the autodoc'd modules are read again each time.
 docs: setup $(MERMAID_DIR)/.v$(MERMAID)
 	$(VENV)/bin/sphinx-build -q -W --keep-going -E -b html docs docs/_build/html
+
+# Every figure of the docs, made again by the commands the pages name (docs/figures/):
+# the pi step's bag (= make demo, ~30 s), its GIF (~5 s) and figure, and the laptop sweep
+# of docs/howto/sweeps-and-hosts.md (1000 Latin-hypercube draws and the 64 corners, SWEEP_S
+# below). Not part of make test: the figures are committed, and a rerun rewrites them.
+FIGURES := docs/figures
+docs-figures: setup
+	mkdir -p $(FIGURES)
+	$(VENV)/bin/aeropend scenario breganon-pi-step --out out/breganon-pi-step
+	$(VENV)/bin/aeropend animate out/breganon-pi-step/bag --out $(FIGURES)/pi-step.gif --fps 10
+	cp out/breganon-pi-step/figure.png $(FIGURES)/breganon-pi-step.png
+	rm -rf out/docs-sweep
+	$(VENV)/bin/aeropend sweep --random 1000 --sampling lhs --out out/docs-sweep
+	cp out/docs-sweep/sweep.png $(FIGURES)/sweep-lhs-1000.png
 
 bench: setup
 	$(VENV)/bin/aeropend bench
