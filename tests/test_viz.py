@@ -248,6 +248,36 @@ def test_the_viz_node_draws_at_its_rate_and_starts_over_on_a_new_timeline(contex
         node.destroy_node()
 
 
+def test_the_viz_node_draws_a_rod_that_turned_past_two_revolutions(context):
+    """Issue 25 item 3, in the viz node: a rod that spun reads many turns (its encoder
+    counts them); it is drawn where it is, never refused as beyond 4π."""
+    from rclpy.parameter import Parameter
+
+    from aeropend_msgs_util.cdr import encode_joint_state
+    from aeropend_plant.nodes.viz_node import VizNode
+
+    node = VizNode(context=context, parameter_overrides=[Parameter('rate_hz', value=1000.0)])
+    try:
+        turns = 8 * 2 * math.pi  # 50.27 rad: the issue's spun rod
+        for k, theta in enumerate((0.25, turns + 0.25, -turns - 0.5, 1e8 + 1.0)):
+            # one sample per millisecond through the subscription's own path (read, checks)
+            node.encoder_in._on_message(
+                encode_joint_state(0, k * 1_000_000, name=['pivot'], position=[theta]), {}
+            )
+            assert node.drawn == k + 1, theta
+            rod = node.array.markers[2].pose.orientation
+            assert abs(_wrapped(angle_of((rod.x, rod.y, rod.z, rod.w)) - theta)) < 1e-6
+            assert f'θ = {theta:.3f} rad' in node.array.markers[-1].text
+        # what no encoder counts stays refused, and is counted
+        node.encoder_in._on_message(
+            encode_joint_state(0, 9_000_000, name=['pivot'], position=[1e10]), {}
+        )
+        assert node.drawn == 4
+        assert node.encoder_in.counters()['/encoder implausible'] == 1
+    finally:
+        node.destroy_node()
+
+
 # -- the animation and the layouts -----------------------------------------------------------
 
 

@@ -22,14 +22,14 @@ from __future__ import annotations
 
 import math
 
+from aeropend_msgs_util.plausible import ENCODER_LIMIT
+
+__all__ = ['ANGLE_LIMIT', 'ENCODER_LIMIT', 'TURN', 'TurnFrame']
+
 #: one turn of the rod [rad]
 TURN = 2.0 * math.pi
 #: a rod more than this from the reference (two turns) moves the frame
 ANGLE_LIMIT = 2.0 * TURN
-#: |encoder angle| beyond this is no count of the rod [rad]: 1e9 rad (at 100 rad/s, the
-#: fastest plausible rod, 116 days of spinning) is where a double still resolves the
-#: angle to 1.2e-7 rad, finer than any encoder (a 4096-count one resolves 1.5e-3 rad)
-ENCODER_LIMIT = 1e9
 
 
 class TurnFrame:

@@ -11,6 +11,13 @@ import math
 
 from .cdr import PIVOT, CdrError, decode_clock, joint_value
 
+#: |encoder angle| beyond this is no count of the rod [rad]. The rod turns freely and its
+#: incremental encoder counts turns without a bound of its own, so a rod that spun reads
+#: many turns (aeropend_control.turns). 1e9 rad (at 100 rad/s, the fastest plausible rod,
+#: 116 days of spinning) is where a double still resolves the angle to 1.2e-7 rad, finer
+#: than any encoder (a 4096-count one resolves 1.5e-3 rad).
+ENCODER_LIMIT = 1e9
+
 
 def pivot_sample(data: bytes, field: str, limit: float) -> tuple[int, float | None, str | None]:
     """Read the pivot's ``field`` value from a serialized JointState, if it is plausible.

@@ -16,9 +16,12 @@ to the drawn sample come after it: the arrows show the torque of the sample befo
 
 Time jumps follow the controllers' policy (``inputs.GuardedInput``): encoder and
 reference corroborate each other's jumps; on a confirmed new timeline (a restarted
-plant) the node starts drawing afresh. Samples that are not the pivot's, not finite or
-beyond 4π are refused and counted; a voltage or torque that cannot be read draws no
-arrow (counted as ``arrows not drawn``).
+plant) the node starts drawing afresh. The rod is drawn at the encoder's multi-turn
+angle as it reads (a rod that spun reads many turns, ``plausible.ENCODER_LIMIT``; the
+drawing is the same place of the rod, and the label says the count); a reference
+beyond two turns is no setpoint (as in the controllers). Samples that are not the
+pivot's, not finite or beyond those bounds are refused and counted; a voltage or torque
+that cannot be read draws no arrow (counted as ``arrows not drawn``).
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from aeropend_msgs_util.cdr import PIVOT, CdrError, decode_joint_state, joint_value
-from aeropend_msgs_util.plausible import pivot_sample
+from aeropend_msgs_util.plausible import ENCODER_LIMIT, pivot_sample
 from aeropend_msgs_util.runtime.inputs import (
     GuardedInput,
     corroborate,
@@ -57,7 +60,8 @@ from ..drawing import (
 )
 from .rig_params import declare_rig
 
-ANGLE_LIMIT = 4.0 * math.pi  # as the controllers: beyond it a value is no angle of the rod
+#: a reference beyond two turns either way is no setpoint of this rod (as the controllers)
+REFERENCE_LIMIT = 4.0 * math.pi
 MARKER_TYPES = {
     CYLINDER: Marker.CYLINDER,
     SPHERE: Marker.SPHERE,
@@ -116,7 +120,8 @@ class VizNode(ValidatedParameters, Node):
             JointState,
             'encoder',
             CONTROL_QOS,
-            read=lambda d: pivot_sample(d, 'position', ANGLE_LIMIT),
+            # (never the controllers' two turns: a rod that spun past them is still drawn)
+            read=lambda d: pivot_sample(d, 'position', ENCODER_LIMIT),
             on_sample=self._on_encoder,
             on_new_timeline=self._start_over,
         )
@@ -125,7 +130,7 @@ class VizNode(ValidatedParameters, Node):
             JointState,
             'reference',
             CONTROL_QOS,
-            read=lambda d: pivot_sample(d, 'position', ANGLE_LIMIT),
+            read=lambda d: pivot_sample(d, 'position', REFERENCE_LIMIT),
             on_sample=self._on_reference,
             on_new_timeline=lambda ns: self._forget_reference(),
         )
