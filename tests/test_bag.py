@@ -994,3 +994,80 @@ def test_the_recorder_says_what_a_writer_published_before_it_reached_it(tmp_path
         talker.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown(context=ctx)
+
+
+def test_a_writer_restarted_beside_its_dead_one_still_says_what_it_published_first(
+    tmp_path, ros_domain
+):
+    """A SIGKILLed plant's writer stays in the graph for its Fast DDS lease (20 s), so a
+    plant restarted within it made two writers on /encoder, and the recorder said nothing
+    of the 2452 samples the new one published before it reached the recorder (a by-hand
+    bag, benchmarks/restart_bags.py; a SIGINTed plant's were said). Here the dead writer
+    is one that stays silent, and the new one publishes its first 20 while the recorder
+    is stopped (SIGSTOP: it cannot match it), the rest once it is back: what it published
+    before is said."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.duration import Duration
+    from sensor_msgs.msg import JointState
+
+    from aeropend_bringup.scenario import executable
+
+    log = tmp_path / 'recorder.log'
+    with open(log, 'w') as out:
+        recorder = subprocess.Popen(
+            [
+                str(executable('aeropend_msgs_util', 'recorder')),
+                '--ros-args',
+                '-p',
+                f'bag_dir:={tmp_path / "bag"}',
+                '-p',
+                'topics:=[/joint_states]',
+            ],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
+    contexts = [Context(), Context()]  # the old plant's participant, the new one's
+    for ctx in contexts:
+        rclpy.init(context=ctx, domain_id=ros_domain)
+    try:
+        old = rclpy.create_node('old_plant', context=contexts[0])
+        dead = old.create_publisher(JointState, 'joint_states', 10)
+        deadline = time.monotonic() + 30
+        while dead.get_subscription_count() < 1:
+            assert time.monotonic() < deadline and recorder.poll() is None, log.read_text()
+            time.sleep(0.05)
+        for _ in range(5):
+            dead.publish(JointState(name=['pivot'], position=[0.0]))
+        assert dead.wait_for_all_acked(Duration(seconds=10))
+        recorder.send_signal(signal.SIGSTOP)
+        try:
+            new = rclpy.create_node('new_plant', context=contexts[1])
+            pub = new.create_publisher(JointState, 'joint_states', 10)
+            for _ in range(20):
+                pub.publish(JointState(name=['pivot'], position=[1.0]))
+            assert pub.get_subscription_count() == 0
+        finally:
+            recorder.send_signal(signal.SIGCONT)
+        deadline = time.monotonic() + 30
+        while pub.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, 'the recorder never matched the new writer'
+            time.sleep(0.05)
+        for _ in range(3):
+            pub.publish(JointState(name=['pivot'], position=[1.0]))
+        assert pub.wait_for_all_acked(Duration(seconds=10))
+        assert dead.get_subscription_count() == 1  # the dead writer is still in the graph
+        recorder.send_signal(signal.SIGINT)
+        assert recorder.wait(timeout=20) == 0
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+            recorder.wait()
+        for ctx in contexts:
+            rclpy.try_shutdown(context=ctx)
+    text = log.read_text()
+    assert (
+        '/joint_states: the first sample from a new publisher was its number 21: the 20 it '
+        'published before they reached this recorder are not in the bag'
+    ) in text, text
+    assert '(8 messages; none lost)' in text, text

@@ -134,6 +134,7 @@ class Recorder(Node):
         self.dropped = 0  # messages not written since
         self._sequences: dict[str, int] = {}  # topic -> last publication sequence number
         self._several_writers: set[str] = set()  # topics whose losses cannot be counted
+        self._writer_gids: dict[str, set[bytes]] = {}  # topic -> every writer seen on it
         self.lost: dict[str, int] = {}  # topic -> messages known lost
         #: topic -> messages its writers published before reaching us (not losses: a
         #: volatile reader gets what is published once it is matched; said, not counted)
@@ -408,37 +409,59 @@ class Recorder(Node):
     def _count_gap(self, topic: str, seq: int | None) -> None:
         """Count the messages of the topic's writer that never reached us (a number gap).
 
-        Numbers that go back are a new writer (a restarted node), not a loss; with
-        several writers on a topic their numbers interleave, so gaps are not counted.
+        Numbers that do not follow on are told apart by the writers the graph shows
+        (:meth:`_writers`): a writer never seen before is a new one (a restarted node,
+        whose numbers start again: :meth:`_first_from_writer`), not a loss; with several
+        known writers their numbers interleave, so gaps are not counted; a gap in the
+        only writer's numbers is a loss.
         """
         if seq is None:
             return
         last = self._sequences.get(topic)
         self._sequences[topic] = seq
-        if (last is None or seq <= last) and seq > 1 and topic not in self._several_writers:
-            self._first_from_writer(topic, seq, new=last is not None)
-        if last is None or seq <= last + 1 or topic in self._several_writers:
+        if (last is not None and seq == last + 1) or topic in self._several_writers:
             return
-        if self._subs[topic].get_publisher_count() > 1:
+        fresh, writers = self._writers(topic)
+        if fresh or last is None:
+            self._first_from_writer(topic, seq, new=last is not None, writers=writers)
+        elif writers > 1:
             self._several_writers.add(topic)  # (e.g. diagnostics: every node writes it)
-            return
-        self.lost[topic] += seq - last - 1
-        self._log.warn(
-            f'lost:{topic}',
-            f'{topic}: {seq - last - 1} message(s) lost before '
-            f'reaching the recorder; {self.lost[topic]} so far',
-        )
+        elif seq <= last:
+            self._first_from_writer(topic, seq, new=True, writers=writers)
+        else:
+            self.lost[topic] += seq - last - 1
+            self._log.warn(
+                f'lost:{topic}',
+                f'{topic}: {seq - last - 1} message(s) lost before '
+                f'reaching the recorder; {self.lost[topic]} so far',
+            )
 
-    def _first_from_writer(self, topic: str, seq: int, new: bool) -> None:
+    def _writers(self, topic: str) -> tuple[bool, int]:
+        """Return whether the topic has a writer never seen before, and how many it has.
+
+        By the writers' GIDs: a SIGKILLed node's writer stays in the graph for its Fast
+        DDS lease (20 s by default), so a node restarted within it makes two writers, of
+        which one is new. (Counting them alone hid the 2452 samples a restarted plant
+        published before it reached the recorder, and `metrics` analysed a timeline that
+        seemed to start 2.45 s late.)
+        """
+        gids = {bytes(i.endpoint_gid) for i in self.get_publishers_info_by_topic(topic)}
+        seen = self._writer_gids.setdefault(topic, set())
+        fresh = bool(gids - seen)
+        seen |= gids
+        return fresh, len(gids)
+
+    def _first_from_writer(self, topic: str, seq: int, new: bool, writers: int) -> None:
         """Say that a writer's first sample to reach us was its number ``seq``.
 
-        The writer (the topic's first, or a new one: numbers went back, a restarted node)
-        published ``seq - 1`` samples before DDS delivered to us, which the bag cannot
-        have: counted in ``before_match`` and logged, so a gap in the bag is never silent
-        (when it happens: docs/notes/nodes.md).
+        The writer (the topic's first, or a new one: a restarted node) published
+        ``seq - 1`` samples before DDS delivered to us, which the bag cannot have:
+        counted in ``before_match`` and logged, so a gap in the bag is never silent
+        (when it happens: docs/notes/nodes.md). Of a topic's first sample with several
+        writers (numbers interleave), nothing is said.
         """
-        if self._subs[topic].get_publisher_count() > 1:
-            return  # (several writers: numbers interleave, nothing to tell)
+        if seq <= 1 or (not new and writers > 1):
+            return
         self.before_match[topic] = self.before_match.get(topic, 0) + seq - 1
         text = (
             f'{topic}: the first sample from {"a new" if new else "its"} publisher was '
