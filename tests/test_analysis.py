@@ -11,7 +11,7 @@ from aeropend_bringup.bagtools.analysis import SERIES, bag_metrics, load_series
 from aeropend_msgs_util import cdr
 from aeropend_msgs_util.bag import BagReader, BagWriter
 
-from synthetic import JOINT_STATE, NS, rclpy_joint_state, step_bag
+from synthetic import JOINT_STATE, NS, rclpy_joint_state, restart_bag, step_bag
 
 
 def generic_series(bag):
@@ -294,3 +294,49 @@ def test_a_bag_across_a_plant_restart_is_measured_on_its_last_timeline(tmp_path)
     said = []
     plot_bag(bag, tmp_path / 'figure.png', warn=said.append)
     assert said == [line] and (tmp_path / 'figure.png').stat().st_size > 0
+
+
+def test_a_real_plant_restart_is_measured_on_the_new_run_alone(tmp_path):
+    """The shape a SIGKILLed plant restarted by hand leaves in a realtime bag
+    (``benchmarks/restart_bags.py``; ``synthetic.restart_bag``): the new timeline starts
+    at 0 again, but its first encoder sample recorded is a later one (Fast DDS matched
+    the new plant late: 2.452 s in one bag, 0.73 and 0.854 s in others); the nodes that
+    lived on come first, stamped before it; the old controller's and motor's answers to
+    the old plant's last tick come after its last encoder sample. The last timeline is
+    what reached the recorder after the restart, and nothing of the old run is in it:
+    an old answer (5 N m here), stamped inside the new run's span when the new run is
+    the longer one, was drawn and exported as the new run's."""
+    series = load_series(restart_bag(tmp_path / 'bag', old_end_ms=800, new_end_ms=1000))
+    assert series.timelines == 2
+    assert series.timeline_spans == [
+        '1: t = 0.5..0.8 s (301 encoder samples)',
+        '2: t = 0.2..1 s (801 encoder samples)',
+    ]
+    enc = series['encoder']
+    assert len(enc.t) == 801 and enc.t[0] == pytest.approx(0.2) and enc.t[-1] == 1.0
+    for name in ('torque_command', 'applied_torque'):
+        u = series[name]
+        assert np.max(np.abs(u.v)) == pytest.approx(0.5), f'{name}: an old answer taken'
+        # the new run's own from just before its first encoder sample (20 periods) on
+        assert u.t[0] >= 0.2 - 0.02 - 1e-9 and len(u.t) == len(np.unique(u.t))
+    m = bag_metrics(restart_bag(tmp_path / 'short', old_end_ms=800, new_end_ms=600))
+    assert m['samples']['encoder'] == 401 and m['t_end'] == pytest.approx(0.6)
+
+
+def test_a_controller_or_motor_restarted_mid_run_is_said(tmp_path):
+    """By hand, hinf SIGKILLed and started again left 2.5 s without torque_command, the
+    motor 1.4 s without applied_torque (benchmarks/restart_bags.py); the plant's
+    timeline goes on, and `metrics` measured the step with no warning (`--strict` 0).
+    A gap under COMMAND_GAP_S (a loaded machine's stall) is not one."""
+    from aeropend_bringup.bagtools.analysis import COMMAND_GAP_S
+
+    m = bag_metrics(step_bag(tmp_path / 'killed', torque_gap=(1500, 2900)))
+    lines = [w for w in m['warnings'] if 'gap(s) over' in w]
+    assert lines == [
+        f'{name}: 1 gap(s) over {COMMAND_GAP_S:g} s while the encoder went on, the '
+        f'longest 1.401 s after t = 1.4990 s (the {who} stopped or was restarted: these '
+        f'metrics include its absence)'
+        for name, who in (('torque_command', 'controller'), ('applied_torque', 'motor'))
+    ], m['warnings']
+    short = bag_metrics(step_bag(tmp_path / 'stall', torque_gap=(1500, 1900)))
+    assert not [w for w in short['warnings'] if 'gap(s) over' in w], short['warnings']

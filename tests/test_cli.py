@@ -10,7 +10,7 @@ import pytest
 from aeropend_bringup.cli import main
 from aeropend_msgs_util.bag import BagReader
 
-from synthetic import rclpy_joint_state, step_bag
+from synthetic import rclpy_joint_state, restart_bag, step_bag
 
 
 def test_identify_prints_the_two_readings(capsys):
@@ -124,6 +124,42 @@ def test_metrics_and_plot_say_what_they_left_out(tmp_path, capsys):
         assert 'overshoot' in out and err.startswith(f'aeropend: warning: {says}'), err
         assert main(['plot', str(bag), '--out', str(tmp_path / f'{bag.name}.png')]) == 0
         assert capsys.readouterr().err.startswith(f'aeropend: warning: {says}')
+
+
+def test_every_bag_command_names_a_real_plant_restart(tmp_path, capsys):
+    """Issue 25 item 10 on the shape of a real by-hand bag with a plant restart
+    (``synthetic.restart_bag``): metrics and plot analyse the last timeline and say so,
+    ``--strict`` fails; export said nothing and wrote each CSV by log time, the two runs
+    interleaved; reevaluate fed the controller both runs interleaved (622 start-overs
+    on a real bag, minutes, exit 0): it refuses in one line."""
+    bag = restart_bag(tmp_path / 'bag')
+    says = (
+        'the bag holds 2 timelines (the stamps went back: a plant restarted, a replay '
+        'looped): analysed the last, t = 0.2..1 s (801 encoder samples); left out '
+        't = 0.5..0.8 s (301 encoder samples)'
+    )
+    assert main(['metrics', str(bag), '--json']) == 0
+    out, err = capsys.readouterr()
+    assert err == f'aeropend: warning: {says}\n' and json.loads(out)['samples']['encoder'] == 801
+    assert main(['metrics', str(bag), '--strict']) == 1
+    assert capsys.readouterr().err == f'aeropend: warning: {says}\n'
+    assert main(['plot', str(bag), '--out', str(tmp_path / 'f.png')]) == 0
+    assert capsys.readouterr().err == f'aeropend: warning: {says}\n'
+    spans = '1: t = 0.5..0.8 s (301 encoder samples); 2: t = 0.2..1 s (801 encoder samples)'
+    assert main(['export', str(bag), '--csv', str(tmp_path / 'csv')]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith('aeropend: warning: the bag holds 2 timelines') and spans in err
+    assert len(err.splitlines()) == 1
+    rows = (tmp_path / 'csv' / 'x__encoder.csv').read_text().splitlines()[1:]
+    stamps = [int(r.split(',')[1]) * 10**9 + int(r.split(',')[2]) for r in rows]
+    back = [i for i in range(1, len(stamps)) if stamps[i] < stamps[i - 1]]
+    assert len(stamps) == 1102 and back == [301], 'not in the order recorded'
+    code = main(['reevaluate', str(bag), '--controller', 'hinf', '--rig', 'breganon2021',
+                 '--out', str(tmp_path / 're')])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert err.startswith('aeropend: error: ') and 'cannot re-evaluate a bag of 2 timelines' in err
+    assert spans in err and not (tmp_path / 're').exists()
 
 
 def test_unfinished_bag_is_read_with_one_warning_line(tmp_path, capsys):

@@ -602,7 +602,7 @@ def cmd_export(args) -> int:
     """Write one CSV per topic of a bag; print the files."""
     from .bagtools.export import export_csv
 
-    for path in export_csv(_open_bag(args.bag), args.csv):
+    for path in export_csv(_open_bag(args.bag), args.csv, warn=_warn):
         print(path)
     return 0
 

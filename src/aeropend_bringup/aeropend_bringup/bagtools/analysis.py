@@ -107,7 +107,7 @@ def load_series(bag: Bag, namespace: str | None = None) -> dict[str, Series]:
             got = _generic_series(reader, topic, payloads[topic], field, width)
         raw[short] = got
     out = SeriesSet()
-    for short, (t, v, _position, _ns) in _what_to_analyse(raw, out.left_out).items():
+    for short, (t, v, _position, _ns) in _what_to_analyse(raw, out).items():
         order = np.argsort(t, kind='stable')
         out[short] = Series(t[order], v[order])
     return out
@@ -117,12 +117,16 @@ class SeriesSet(dict):
     """The result of :func:`load_series`: a dict of topic name to :class:`Series`.
 
     ``left_out`` holds one line for each kind of sample it left out (not finite, out of
-    line, another timeline).
+    line, another timeline); ``timelines`` how many timelines the encoder's stamps hold
+    (1: one run; more: a plant restarted, a replay looped, and only the last is kept),
+    and ``timeline_spans`` one line for each of them, in the bag's order.
     """
 
     def __init__(self) -> None:
         super().__init__()
         self.left_out: list[str] = []
+        self.timelines = 1
+        self.timeline_spans: list[str] = []
 
 
 def _fast_series(p: TopicPayloads, field: str, width: int):
@@ -202,10 +206,11 @@ def _generic_series(reader: BagReader, topic: str, p: TopicPayloads, field: str,
     )
 
 
-def _what_to_analyse(raw: dict, left_out: list[str]) -> dict:
+def _what_to_analyse(raw: dict, found: SeriesSet) -> dict:
     """Keep the samples a bag's numbers can be made of; say each kind of the others.
 
-    A line goes into ``left_out`` for each kind left out (nothing is dropped unsaid):
+    A line goes into ``found.left_out`` for each kind left out (nothing is dropped
+    unsaid), and ``found.timelines`` counts the encoder's timelines:
 
     - values that are not finite (a stray ``ros2 topic pub`` of a NaN: the recorder records
       every writer), on any topic;
@@ -214,8 +219,12 @@ def _what_to_analyse(raw: dict, left_out: list[str]) -> dict:
       a jump is a new timeline only if the samples after it continue it);
     - every timeline but the last, when the stamps went back (a plant restarted, a replay
       looped): its encoder samples, and on the other topics what came before the last
-      timeline's or is stamped outside its span (each run on its own, never overlaid).
+      timeline's, is stamped outside its span, or came before its first encoder sample
+      stamped after it (the old nodes' answers to the old plant's last ticks, recorded
+      after them: a real restart's shape, ``tests/synthetic.restart_bag``), so each run
+      is on its own, never overlaid.
     """
+    left_out = found.left_out
     out = {}
     for short, (t, v, position, ns) in raw.items():
         if v.dtype != object and len(v):
@@ -247,18 +256,23 @@ def _what_to_analyse(raw: dict, left_out: list[str]) -> dict:
     if not earlier:
         out['encoder'] = (t[keep], v[keep], position[keep], ns[keep])
         return out
+    found.timelines = len(earlier) + 1
     spans = [
         f't = {t[timeline == k].min():.6g}..{t[timeline == k].max():.6g} s '
         f'({int(np.sum(timeline == k))} encoder samples)'
         for k in earlier
     ]
     lo, hi = t[keep].min(), t[keep].max()
+    found.timeline_spans = [f'{i + 1}: {span}' for i, span in enumerate(spans)] + [
+        f'{len(spans) + 1}: t = {lo:.6g}..{hi:.6g} s ({int(keep.sum())} encoder samples)'
+    ]
     left_out.append(
         f'the bag holds {len(earlier) + 1} timelines (the stamps went back: a '
         f'plant restarted, a replay looped): analysed the last, t = {lo:.6g}..'
         f'{hi:.6g} s ({int(keep.sum())} encoder samples); left out ' + ', '.join(spans)
     )
     start = int(position[(timeline >= 0) & ~keep].max()) + 1  # after the earlier ones
+    first = int(position[keep].min())  # the last timeline's first encoder sample
     margin = 20 * float(np.median(np.diff(np.sort(t[keep])))) if keep.sum() > 1 else 0.0
     for short, (ts, vs, ps, nss) in out.items():
         if short == 'encoder':
@@ -271,6 +285,9 @@ def _what_to_analyse(raw: dict, left_out: list[str]) -> dict:
                 mine[before[np.argmax(ps[before])]] = True
         else:
             mine &= (ts >= lo - margin) & (ts <= hi + margin)
+            # recorded before the last timeline's first encoder sample, stamped after it:
+            # the old controller's and motor's answers to the old plant's last ticks
+            mine &= ~((ps < first) & (ts > lo + margin))
         out[short] = (ts[mine], vs[mine], ps[mine], nss[mine])
     return out
 
@@ -484,7 +501,10 @@ def bag_warnings(reader: BagReader, series: dict[str, Series]) -> list[str]:
     - encoder samples are missing: spacings of the stamps longer than 1.5 median
       periods (how many samples, the largest gap);
     - the recorder declared lost messages (``messages_lost`` in metadata.yaml);
-    - what :func:`load_series` left out (``series.left_out``).
+    - what :func:`load_series` left out (``series.left_out``);
+    - the commands or applied torques stopped for over ``COMMAND_GAP_S`` while the
+      encoder went on (a controller or motor killed and restarted: the plant's timeline
+      goes on, so nothing else in the bag tells).
     """
     warnings = []
     if reader.warning:
@@ -515,6 +535,10 @@ def bag_warnings(reader: BagReader, series: dict[str, Series]) -> list[str]:
             f'{m.GAP_FACTOR:g} x the median period of {gaps.period * 1e3:.4g} ms); largest '
             f'gap {gaps.largest * 1e3:.4g} ms, ending at t = {gaps.largest_at:.4f} s'
         )
+    for name, who in (('torque_command', 'controller'), ('applied_torque', 'motor')):
+        line = _command_gaps(series, name, who)
+        if line:
+            warnings.append(line)
     lost = {t: n for t, n in reader.lost_counts().items() if n}
     if lost:
         warnings.append(
@@ -522,6 +546,38 @@ def bag_warnings(reader: BagReader, series: dict[str, Series]) -> list[str]:
             + ', '.join(f'{t} {n}' for t, n in lost.items())
         )
     return warnings
+
+
+#: A command topic silent this long [s] while the encoder goes on is a node that stopped:
+#: ten times the motor's 50 ms watchdog (the motors were off), and less than a killed
+#: node takes to come back by hand (1.4 s for a motor, 2.5 s for hinf, on two cores);
+#: a loaded machine's stalls stay under it (the by-hand graph's ``MAX_STALL_MS``).
+COMMAND_GAP_S = 0.5
+
+
+def _command_gaps(series: dict[str, Series], name: str, who: str) -> str | None:
+    """One line for the gaps over ``COMMAND_GAP_S`` in topic ``name`` (None: none).
+
+    Within the encoder's span (a node that starts late, or stops before the end, is
+    how a by-hand run starts and ends).
+    """
+    if name not in series or 'encoder' not in series or len(series[name].t) < 2:
+        return None
+    t, enc = series[name].t, series['encoder'].t
+    steps = np.diff(t)
+    gaps = [
+        g
+        for g in np.flatnonzero(steps > COMMAND_GAP_S)
+        if np.searchsorted(enc, t[g + 1]) - np.searchsorted(enc, t[g], side='right') > 0
+    ]
+    if not gaps:
+        return None
+    longest = gaps[np.argmax(steps[gaps])]
+    return (
+        f'{name}: {len(gaps)} gap(s) over {COMMAND_GAP_S:g} s while the encoder went on, '
+        f'the longest {steps[longest]:.3f} s after t = {t[longest]:.4f} s (the {who} '
+        f'stopped or was restarted: these metrics include its absence)'
+    )
 
 
 def switch_stamps(series: dict[str, Series]) -> list[float]:

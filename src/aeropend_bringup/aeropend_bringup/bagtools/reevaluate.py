@@ -87,6 +87,33 @@ def check_settings(make, parameters: dict, controller: str) -> None:
         )
 
 
+def one_timeline(bag: str | Path) -> None:
+    """Refuse a bag whose encoder stamps hold several timelines (a plant restarted).
+
+    A replay publishes in log-time order, and a sim-time recorder's log times went back
+    with the stamps: the controller would be fed the runs interleaved, start over
+    hundreds of times, and its commands be compared with the wrong run's (a by-hand bag
+    with one plant restart gave 622 start-overs, minutes of stalls and exit 0).
+
+    Raises
+    ------
+    BagError
+        Naming how many timelines, where each is, and what to do instead.
+    """
+    from .analysis import load_series
+
+    series = load_series(bag)
+    if series.timelines > 1:
+        raise BagError(
+            f'{bag}: cannot re-evaluate a bag of {series.timelines} timelines (the '
+            f'stamps went back: a plant restarted or a replay looped; '
+            f'{"; ".join(series.timeline_spans)}): '
+            f'a replay goes by log time, which went back too, and would feed the '
+            f'controller the runs interleaved; re-evaluate a bag of one run '
+            f'(`aeropend metrics` measures the last timeline)'
+        )
+
+
 #: parameters every node has that are no setting of the controller
 _NOT_SETTINGS = ('use_sim_time', 'start_type_description_service')
 
@@ -131,8 +158,8 @@ def reevaluate(
     ValueError
         When ``controller`` or a parameter is not one of the node's.
     BagError
-        When the bag does not say its rig and none is given, or has not one encoder
-        and one reference topic.
+        When the bag does not say its rig and none is given, has not one encoder
+        and one reference topic, or holds several timelines (:func:`one_timeline`).
     """
     import importlib
 
@@ -141,6 +168,7 @@ def reevaluate(
     if controller not in ('hinf', 'switched'):
         raise ValueError(f"controller must be 'hinf' or 'switched', got {controller!r}")
     ns, labels = bag_graph(bag)
+    one_timeline(bag)
     rig = rig or labels.get('rig')
     if not rig:
         raise BagError(

@@ -272,10 +272,14 @@ class BagReader:
                 for raw in f.walk(ids):
                     yield f, raw
 
-    def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
+    def messages(
+        self, topics: Iterable[str] | None = None, recorded_order: bool = False
+    ) -> Iterator[BagMessage]:
         """Yield every message (of ``topics``, default all) as a :class:`BagMessage`.
 
-        In log-time order; messages of equal log time in the order they were written.
+        In log-time order, messages of equal log time in the order they were written; or,
+        with ``recorded_order``, in the order they were written (which a sim-time
+        recorder's log times do not keep when a plant restarted: they went back too).
         """
         items = []
         for f, raw in self._raw(topics):
@@ -290,7 +294,8 @@ class BagReader:
                     raw.data,
                 )
             )
-        items.sort(key=lambda m: m.log_time_ns)  # stable: ties keep the written order
+        if not recorded_order:
+            items.sort(key=lambda m: m.log_time_ns)  # stable: ties keep the written order
         yield from items
 
     def payloads(self, topics: Iterable[str] | None = None) -> dict[str, TopicPayloads]:
@@ -356,13 +361,15 @@ class BagReader:
             return built
         raise BagError(f'{self.path}: no topic {topic}')
 
-    def decoded(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, Any]]:
+    def decoded(
+        self, topics: Iterable[str] | None = None, recorded_order: bool = False
+    ) -> Iterator[tuple[str, int, Any]]:
         """Yield ``(topic, log_time_ns, message)``, each message decoded.
 
         Decoded from the embedded ros2msg schema by mcap_ros2 (dynamic objects with
-        attributes).
+        attributes); in the order of :meth:`messages`.
         """
-        for message in self.messages(topics):
+        for message in self.messages(topics, recorded_order):
             decoder = self.decoder_for(message.topic)
             try:
                 value = decoder(message.data)
