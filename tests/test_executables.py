@@ -159,6 +159,46 @@ def test_sigint_and_sigterm_stop_a_node_at_once_with_code_0(context):
     watcher.destroy_node()
 
 
+TEARDOWN_PROBE = """
+import os, sys
+from rclpy.node import Node
+from aeropend_msgs_util.runtime.spin import run_nodes
+
+class Probe(Node):
+    exit_when_finished = finished = True  # the loop ends at once: straight to teardown
+
+    def __init__(self):
+        super().__init__('teardown_probe')
+
+    def destroy_node(self):
+        tids = os.listdir('/proc/self/task')
+        print(len(tids), sorted({tuple(sorted(os.sched_getaffinity(int(t)))) for t in tids}))
+        super().destroy_node()
+
+sys.exit(run_nodes(lambda: [Probe()]))
+"""
+
+
+def test_the_teardown_runs_on_one_cpu(ros_domain):
+    """Issue 25 (Ctrl-C never hangs): Fast DDS's participant deletion can spin for good
+    on two cores (eProsima/Fast-DDS#6513; spin.share_one_cpu), so run_nodes tears down
+    with every thread of the process, the middleware's included, on one CPU."""
+    import ast
+    import os
+    import sys
+
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip('one CPU here: nothing to share')
+    p = subprocess.run(
+        [sys.executable, '-c', TEARDOWN_PROBE], capture_output=True, text=True, timeout=60
+    )
+    assert p.returncode == 0, p.stderr
+    threads, affinities = p.stdout.split(' ', 1)
+    assert int(threads) >= 5, p.stdout  # (Fast DDS's own threads are there)
+    assert len(ast.literal_eval(affinities)) == 1, p.stdout
+    assert len(ast.literal_eval(affinities)[0]) == 1, p.stdout
+
+
 def test_an_integer_for_a_double_parameter_is_taken_at_runtime_too(context):
     # `ros2 param set /plant torque_timeout 1` sends an integer
     plant = PlantNode(context=context)

@@ -10,7 +10,9 @@ or ``spin`` (a node's ``finish`` may: the recorder's drain spins once at a time)
 Shutdown: SIGINT and SIGTERM only set a flag (:class:`StopOnSignal`); the loop then lets
 each node finish (``finish(executor)``: the recorder drains its queue and closes its
 bag), destroys the nodes and shuts down, exit code 0 within about a second. A second
-signal stops at once; a teardown that hangs is ended after ``STOP_DEADLINE_S``.
+signal stops at once. The teardown runs with every thread on one CPU
+(:func:`share_one_cpu`: a Fast DDS spin in participant deletion ends there); a teardown
+that hangs all the same is ended after ``STOP_DEADLINE_S``.
 
 Why this executor, this loop and these signal handlers (the alternatives measured):
 docs/notes/node-runtime.md.
@@ -82,6 +84,32 @@ def _end_if_stuck(name: str, deadline: float) -> threading.Timer:
     timer.start()
     faulthandler.dump_traceback_later(deadline + 2.0, exit=True)
     return timer
+
+
+def share_one_cpu() -> None:
+    """Put every thread of this process on one CPU, for the middleware's teardown.
+
+    Fast DDS 2.14 deletes a participant with ``set_listener(nullptr)`` and its default,
+    infinite timeout, which busy-waits for a discovery callback in flight while holding
+    the mutex that callback needs to end (eProsima/Fast-DDS#6513, open). It happens when
+    peers leave as this process does, as when Ctrl-C stops the whole graph. On two cores
+    the callback's thread, woken on the other core, loses the mutex to the spinning thread
+    each time, and the stop hangs for good (about one stop in 150 beside ``stress-ng``;
+    the gdb stacks: docs/notes/node-runtime.md). On one CPU the spinning thread is
+    preempted, sooner or later, while the mutex is free: the callback ends, so does the
+    wait. The process is ending; one CPU is all its teardown needs. Threads started
+    later inherit the CPU. Not Linux, or not allowed: nothing changes.
+    """
+    try:
+        cpu = {min(os.sched_getaffinity(0))}
+        threads = os.listdir('/proc/self/task')
+    except (AttributeError, OSError):
+        return
+    for tid in threads:
+        try:
+            os.sched_setaffinity(int(tid), cpu)
+        except OSError:  # (a thread that ended meanwhile)
+            pass
 
 
 class StopOnSignal:
@@ -260,13 +288,13 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args=None, name: str = '
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:
+            share_one_cpu()  # (before the middleware tears down: why in its docstring)
             if executor is not None:  # it ran: its teardown must end
                 _end_if_stuck(name, STOP_DEADLINE_S)
                 # The executor lets go of the nodes' entities first, then they are
-                # destroyed, as ros2/examples' executors do. Either way round, one stop
-                # in about 200 hangs inside rclpy/Fast DDS holding the GIL (measured:
-                # in executor.shutdown releasing an event handler, and in the rcl node's
-                # destruction): the timer above cannot run then, faulthandler ends it.
+                # destroyed, as ros2/examples' executors do. A teardown stuck in
+                # rclpy/Fast DDS holds the GIL: the timer above cannot run then, and
+                # faulthandler ends it.
                 executor.shutdown(1.0)
             for node in reversed(nodes):
                 node.destroy_node()
