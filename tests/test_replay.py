@@ -190,6 +190,45 @@ def test_start_offset_counts_from_the_bags_start_not_the_selections(tmp_path):
     assert t0 == 10_000_000_000 and messages[0][0] == 400_000_000
 
 
+def test_a_bag_whose_log_times_went_back_is_replayed_with_a_warning(tmp_path):
+    """Issue 25 item 10 (a real plant-restart bag, benchmarks/restart_bags.py): a sim-time
+    recorder logs a restarted plant's run from 0 again; a replay by log time (as ros2 bag
+    play) interleaves the runs, which is said once, never silently."""
+    import struct
+
+    from aeropend_msgs_util.bag import BagWriter
+    from aeropend_msgs_util.nodes.replay_node import load_messages
+
+    def text(s):
+        raw = s.encode() + b'\x00'
+        return b'\x00\x01\x00\x00' + struct.pack('<I', len(raw)) + raw
+
+    def bag(name, stamps):
+        with BagWriter(tmp_path / name) as w:
+            w.add_topic('/a', 'std_msgs/msg/String')
+            for k, ns in enumerate(stamps):
+                w.write('/a', text(f'a{k}'), ns)
+        said = []
+        _, _, messages, _ = load_messages(str(tmp_path / name), [], 0.0, warn=said.append)
+        return said, [m[0] for m in messages]
+
+    ms = 1_000_000
+    # one run, arrivals a few ms out of log-time order (jitter): no warning, sorted
+    said, times = bag('one', [10 * ms, 30 * ms, 20 * ms, 40 * ms])
+    assert said == [] and times == [0, 10 * ms, 20 * ms, 30 * ms]
+    # a run to 3 s, then the restarted plant's from 0 (twice): said, with the count
+    said, times = bag(
+        'restarts',
+        [
+            *range(0, 3000 * ms, 100 * ms),
+            *range(0, 2000 * ms, 100 * ms),
+            *range(0, 1000 * ms, 100 * ms),
+        ],
+    )
+    assert len(said) == 1 and 'go back 2 time(s)' in said[0] and 'interleave' in said[0]
+    assert times == sorted(times) and len(times) == 60
+
+
 def test_reevaluation_matches_the_controllers_run_offline(tmp_path, ros_domain, source_bag):
     rig = load_rig('breganon2021')
     src = load_series(source_bag)

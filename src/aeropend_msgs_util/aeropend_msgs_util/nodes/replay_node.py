@@ -56,12 +56,31 @@ def _qos(offers: list) -> QoSProfile:
     )
 
 
+#: log time going back by more than this [ns], in the order recorded, is a new run (a
+#: sim-time recorder logs at the plant's clock, which a restarted plant starts again at
+#: 0); the order recorded is otherwise the log times' within milliseconds (arrival)
+RESTART_BACK_NS = 500_000_000
+
+
+def log_time_restarts(log_times_ns: list[int]) -> int:
+    """Count the times log time goes back by over ``RESTART_BACK_NS``, in recorded order."""
+    newest, restarts = None, 0
+    for t in log_times_ns:
+        if newest is not None and t < newest - RESTART_BACK_NS:
+            restarts, newest = restarts + 1, t
+        else:
+            newest = t if newest is None else max(newest, t)
+    return restarts
+
+
 def load_messages(bag: str, topics: list[str], start_offset: float, warn=None):
     """Load and check the messages of a bag to replay.
 
     Every replayed topic must be ROS 2 data of an installed type. An unfinished bag (a
     killed recorder) is replayed from its complete chunks, and ``warn`` gets its
-    one-line warning.
+    one-line warning; so does a bag whose log times went back (:func:`log_time_restarts`:
+    a plant restarted under a sim-time recorder), whose runs a replay by log time
+    interleaves.
 
     Parameters
     ----------
@@ -112,8 +131,19 @@ def load_messages(bag: str, topics: list[str], start_offset: float, warn=None):
             meta = entry.get('topic_metadata', {})
             profiles = meta.get('offered_qos_profiles')
             qos[meta.get('name')] = profiles if isinstance(profiles, list) else []
-        messages = [(m.log_time_ns, m.topic, m.data) for m in reader.messages(list(available))]
+        messages = [
+            (m.log_time_ns, m.topic, m.data)
+            for m in reader.messages(list(available), recorded_order=True)
+        ]
         start = reader.start_time_ns()
+    restarts = log_time_restarts([t for t, _, _ in messages])
+    if restarts and warn is not None:
+        warn(
+            f'{bag}: its log times go back {restarts} time(s) by over '
+            f'{RESTART_BACK_NS / 1e9:g} s (a plant restarted while the recorder ran at sim '
+            f'time): replayed by log time, as ros2 bag play does, its runs interleave'
+        )
+    messages.sort(key=lambda m: m[0])  # log-time order (stable: ties keep the written one)
     if not messages:
         raise BagError(f'{bag}: no messages to replay on {sorted(available)}')
     # As ros2 bag play: the offset and the replayed timing count from the bag's start over
