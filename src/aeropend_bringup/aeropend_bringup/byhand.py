@@ -123,8 +123,13 @@ class ByHandGraph:
             (n, p.popen.returncode) for n, p in self.procs.items() if p.popen.poll() is not None
         ]
 
-    def interrupt(self, names=None, timeout: float = 10.0) -> list[tuple[str, int, float]]:
+    def interrupt(
+        self, names=None, timeout: float = 10.0, on_timeout=None
+    ) -> list[tuple[str, int, float]]:
         """Send SIGINT (Ctrl-C) to each, all at once, as closing every shell's process.
+
+        ``on_timeout(name, pid)`` is called for each one still running after ``timeout``
+        seconds, before it is killed (e.g. to read its stacks).
 
         Returns
         -------
@@ -149,6 +154,8 @@ class ByHandGraph:
         for name in names:
             p = self.procs.pop(name)
             if name not in ended:
+                if on_timeout is not None and p.popen.poll() is None:
+                    on_timeout(name, p.popen.pid)
                 p.popen.kill()
                 p.popen.wait()
                 ended[name] = (None, time.monotonic() - t0)
