@@ -217,3 +217,57 @@ def test_a_stranger_does_not_take_over_from_a_slow_writer_that_paused():
     t += 0.8
     assert [w.admit(200 + k, t + 0.001 * k, two) for k in range(3)] == [False, False, True]
     assert w.changes == 1
+
+
+def _restarted_beside_its_dead_writer(writers=lambda: 2):
+    """A 1 kHz writer followed to number 3649, SIGKILLed, and a new one taken on.
+
+    The shape of a real by-hand restart (issue 25; the reference's /clock, load 10): the
+    dead writer stays in the graph (``writers() == 2``), the new one's first sample to
+    reach the reader is its number 407, 3 s after the old one's last; it is taken on its
+    third (at once when the dead one has left the graph: a SIGINTed writer). Returns the
+    tracker and the new writer's publication time of a number.
+    """
+    w = WriterTracker()
+    for s in range(1, 3650):  # (one writer in the graph, as before the kill)
+        assert w.admit(s, 0.001 * s, sent_s=0.001 * s)
+    sent = lambda s: 6.0 + 0.001 * s  # noqa: E731  (the new writer, from 6.0 s)
+    taken = [w.admit(s, sent(s) + 0.0005, writers, sent(s)) for s in (407, 408, 409)]
+    assert taken == ([False, False, True] if writers() > 1 else [True] * 3)
+    assert w.changes == 1
+    assert all(w.admit(s, sent(s) + 0.0005, writers, sent(s)) for s in range(410, 2153))
+    return w, sent
+
+
+@pytest.mark.parametrize('writers', [2, 1], ids=['SIGKILL: dead writer in graph', 'SIGINT'])
+def test_a_dead_writer_in_the_graph_leaves_the_next_writers_losses_losses(writers):
+    # (issue 25: after a SIGKILLed plant's restart a reader held up 0.3 s got the new
+    # plant's number 2153 0.3 s late and 2357 3 ms after it, 2154..2356 lost on the way;
+    # with the dead writer still counted the reference and the motor refused the next
+    # 412-420 ticks as a "second writer", the losses uncounted; after a SIGINTed plant's
+    # restart the same stall counted 203 lost)
+    w, sent = _restarted_beside_its_dead_writer(lambda: writers)
+    held_up = sent(2153) + 0.3
+    assert w.admit(2153, held_up, lambda: writers, sent(2153))
+    after = [
+        w.admit(s, held_up + 0.003 + 0.0001 * k, lambda: writers, sent(s))
+        for k, s in enumerate(range(2357, 2400))
+    ]
+    assert all(after) and w.lost == 203 and w.changes == 1
+
+
+def test_beside_a_dead_writer_a_stranger_still_does_not_take_over():
+    w, sent = _restarted_beside_its_dead_writer(lambda: 3)
+    # a stranger numbered just ahead of the followed writer, published right after its
+    # sample (a gap its rate cannot explain): refused, the followed writer goes on
+    assert not w.admit(2160, sent(2152) + 0.0007, lambda: 3, sent(2152) + 0.0002)
+    assert w.admit(2153, sent(2153) + 0.0005, lambda: 3, sent(2153))
+    # once a stranger has been heard, a gap is taken for it until it has been silent
+    # for the hand-over time: its next sample is refused, even numbered in line
+    assert not w.admit(2155, sent(2154) + 0.0005, lambda: 3, sent(2154))
+    assert w.admit(2154, sent(2154) + 0.0006, lambda: 3, sent(2154))
+    assert w.lost == 0 and w.changes == 1
+    # silent for longer than that, it is gone as far as the stream can tell: a loss of
+    # the followed writer is a loss again
+    later = sent(2400)
+    assert w.admit(2400, later + 0.0005, lambda: 3, later) and w.lost == 245

@@ -12,6 +12,9 @@ break that, and neither may change a node's state on its own:
   comes from another writer and is refused (:class:`WriterTracker`), unless the followed
   writer has gone silent (``handover_s`` and ten of its own usual gaps) and ``confirm``
   consecutively numbered samples of the newcomer confirm it: a restarted node takes over.
+  A gap in the followed writer's numbers is a loss, not another writer, when the graph
+  shows no other writer or the others have been as silent (a SIGKILLed writer stays in
+  the graph for its lease) and the writer's own rate explains the gap.
 - **A stamp out of line**: one sample stamped 0, or far ahead (more than ``steps`` of the
   stream's own sample periods). A stamp behind the stream's newest is a new timeline (a
   restarted plant, a looping replay), and one far ahead a gap (a realtime plant that
@@ -28,6 +31,7 @@ The cases that set these rules (issue 25): docs/notes/node-runtime.md.
 from __future__ import annotations
 
 import itertools
+import math
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -243,7 +247,12 @@ class WriterTracker:
     ----------
     window : int
         A sample numbered at most this far past the followed writer's last is its (the
-        numbers in between were lost: counted in ``lost``).
+        numbers in between were lost: counted in ``lost``) when the graph shows no other
+        writer, or when every other writer has been silent (no sample of theirs refused)
+        for the hand-over time and the followed writer's own rate of publication
+        explains the gap (a SIGKILLed writer stays in the graph for its lease, 20 s in
+        Fast DDS, but publishes nothing: it must not turn the next writer's losses into
+        refusals).
     handover_s : float
         After this much silence (wall seconds) of the followed writer, and ``GAPS`` of its
         usual gaps between samples, another writer may be its successor (a restarted
@@ -255,10 +264,14 @@ class WriterTracker:
 
     #: silence of the followed writer, in its own usual gaps, before a hand-over
     GAPS = 10
+    #: a gap in the numbering, with other (silent) writers in the graph, is a loss if the
+    #: followed writer could have published it since its last sample (by the samples'
+    #: publication times): at most this many times its usual rate
+    RATE_SLACK = 2.0
 
     def __init__(self, window: int = 1000, handover_s: float = 0.1, confirm: int = 3) -> None:
         # (with several writers in the graph, only the very next number is the followed
-        # writer's: another one may number near it)
+        # writer's unless the others are silent: another one may number near it)
         self.window, self.handover_s = int(window), float(handover_s)
         self.seq: int | None = None
         self.last_s = 0.0
@@ -266,31 +279,74 @@ class WriterTracker:
         self.changes = 0  # times the stream took a new writer
         self.confirm = int(confirm)
         self.gap_s = 0.0  # the followed writer's usual gap (a moving average) [wall s]
-        self._candidate: tuple[int, int] | None = None  # (its last number, samples seen)
+        self.sent_s: float | None = None  # when its last sample was published [wall s]
+        self.period_s = 0.0  # its usual time between two numbers, by publication [s]
+        self.others_s = -math.inf  # when another writer's sample last came [wall s]
+        # (its last number, samples seen, ``others_s`` before its run began)
+        self._candidate: tuple[int, int, float] | None = None
 
     def admit(
-        self, seq: int | None, now_s: float, writer_count: Callable[[], int] = lambda: 1
+        self,
+        seq: int | None,
+        now_s: float,
+        writer_count: Callable[[], int] = lambda: 1,
+        sent_s: float | None = None,
     ) -> bool:
         """Tell whether a sample numbered ``seq`` comes from the followed writer.
 
         ``seq`` None: the middleware does not number them. ``writer_count()`` is only asked
-        when it may not.
+        when it may not. ``sent_s``: when the sample was published (its source
+        timestamp), or None.
         """
         if seq is None:
             return True
         if self.seq is not None:
             ahead = seq - self.seq
-            if ahead == 1 or (0 < ahead <= self.window and writer_count() <= 1):
+            if ahead == 1 or (
+                0 < ahead <= self.window and self._lost(ahead, now_s, sent_s, writer_count)
+            ):
                 self.lost += ahead - 1
                 self.gap_s += 0.1 * (now_s - self.last_s - self.gap_s)
+                if sent_s is not None and self.sent_s is not None:
+                    period = (sent_s - self.sent_s) / ahead
+                    self.period_s += (0.1 if self.period_s else 1.0) * (period - self.period_s)
                 self._candidate = None
             elif writer_count() > 1 and not self._succeeds(seq, now_s):
+                self.others_s = now_s
                 return False
             else:
+                # the writer followed until now is one of the others from here on
+                before = self._candidate[2] if self._candidate is not None else self.others_s
+                self.others_s = max(before, self.last_s)
                 self.changes += 1
-                self.gap_s, self._candidate = 0.0, None
-        self.seq, self.last_s = seq, now_s
+                self.gap_s, self.period_s, self._candidate = 0.0, 0.0, None
+        self.seq, self.last_s, self.sent_s = seq, now_s, sent_s
         return True
+
+    def _silence_s(self) -> float:
+        """Return how long a writer must be silent to count as gone [wall s]."""
+        return max(self.handover_s, self.GAPS * self.gap_s)
+
+    def _lost(
+        self, ahead: int, now_s: float, sent_s: float | None, writer_count: Callable[[], int]
+    ) -> bool:
+        """Tell whether numbers up to ``ahead`` past the followed writer's last were lost.
+
+        They were when no other writer is in the graph, or when the others have been
+        silent for the hand-over time (a dead one still in the graph: issue 25, a
+        SIGKILLed plant's) and the followed writer could have published them between its
+        last sample and this one, by their publication times (a stranger numbered near
+        it, published right after one of its samples, is refused). By publication, not
+        arrival: a reader held up gets the samples before the loss late and the one
+        after it at once.
+        """
+        if writer_count() <= 1:
+            return True
+        if sent_s is None or self.sent_s is None or self.period_s <= 0.0:
+            return False
+        if now_s - self.others_s <= self._silence_s():
+            return False
+        return ahead <= self.RATE_SLACK * (sent_s - self.sent_s) / self.period_s
 
     def _succeeds(self, seq: int, now_s: float) -> bool:
         """Tell whether another writer's sample makes that writer the followed one.
@@ -298,10 +354,13 @@ class WriterTracker:
         It does when the followed writer has been silent long enough and this is the
         ``confirm``-th consecutively numbered sample of the newcomer.
         """
-        silent = now_s - self.last_s > max(self.handover_s, self.GAPS * self.gap_s)
+        silent = now_s - self.last_s > self._silence_s()
         last = self._candidate
-        run = last[1] + 1 if last is not None and seq == last[0] + 1 else 1
-        self._candidate = (seq, run) if silent else None
+        if last is not None and seq == last[0] + 1:
+            run, before = last[1] + 1, last[2]
+        else:
+            run, before = 1, self.others_s
+        self._candidate = (seq, run, before) if silent else None
         return silent and run >= self.confirm
 
 

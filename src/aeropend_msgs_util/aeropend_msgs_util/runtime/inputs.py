@@ -225,7 +225,9 @@ class GuardedInput:
         if lag > _LAG_MIN_NS:
             count_lag(self.lags, lag, 'arrived over {} ms late')
         seq = info.get('publication_sequence_number') if info else None
-        if not self.writer.admit(seq, time.monotonic(), self.sub.get_publisher_count):
+        if not self.writer.admit(
+            seq, time.monotonic(), self.sub.get_publisher_count, sent * 1e-9 if sent else None
+        ):
             self.refuse(
                 'second writer',
                 f'{self.sub.get_publisher_count()} writers on '
