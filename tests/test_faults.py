@@ -16,11 +16,12 @@ from sensor_msgs.msg import JointState
 from aeropend_control import hinf
 from aeropend_control.nodes.controller_node import STALL_NS
 from aeropend_control.nodes.hinf_node import HinfNode
+from aeropend_control.nodes.reference_node import ReferenceNode
 from aeropend_msgs_util.runtime.messages import clock, joint_state, stamp_ns
 from aeropend_msgs_util.runtime.qos import CLOCK_QOS, CONTROL_QOS
 from aeropend_plant.nodes.motor_node import MotorNode
 
-from inprocess import ProbedHinf, params, spin_until
+from inprocess import Capture, ProbedHinf, clock_bytes, params, spin_until
 
 MS = 1_000_000
 
@@ -121,6 +122,35 @@ def test_a_second_writer_on_the_encoder_is_refused(context):
     finally:
         bench.close()
         rogue_node.destroy_node()
+
+
+def test_a_silent_writer_in_the_graph_leaves_a_loss_a_loss(context):
+    # (issue 25: a SIGKILLed plant's writer stays in the graph for its lease; a restarted
+    # plant's samples lost on the way, a reader held up, were refused as a "second writer"
+    # and the reference published nothing for them. A silent writer of a live node is the
+    # same to the reader: in the graph, publishing nothing.)
+    node = ReferenceNode(context=context, parameter_overrides=params(use_sim_time=True))
+    dead, plant = (rclpy.create_node(n, context=context) for n in ('dead_plant', 'plant'))
+    for n in (dead, plant):  # (the plant's samples go in below, with their numbers)
+        n.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
+    executor = SingleThreadedExecutor(context=context)
+    for n in (node, dead, plant):
+        executor.add_node(n)
+    node.pub = out = Capture('position')
+    sub = node.clock_in.sub
+    t0 = time.time_ns()
+    try:
+        spin_until(executor, lambda: sub.get_publisher_count() == 2, 'both writers')
+        # the plant's writer at 1 kHz, numbers 201..400 lost between 200 and 401
+        for seq in [*range(1, 201), *range(401, 421)]:
+            info = {'publication_sequence_number': seq, 'source_timestamp': t0 + seq * MS}
+            sub.callback(clock_bytes(seq * MS), info)
+        assert node.clock_in.tally['second writer'] == 0 and node.clock_in.lost == 200
+        assert [s for s, _ in out.out] == [k * MS for k in [*range(1, 201), *range(401, 421)]]
+    finally:
+        executor.shutdown()
+        for n in (node, dead, plant):
+            n.destroy_node()
 
 
 class _Motor:
