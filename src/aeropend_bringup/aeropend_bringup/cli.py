@@ -23,6 +23,7 @@ from rclpy.exceptions import ParameterException
 from aeropend_control.hinf import DESIGN_NAMES as DESIGN_CHOICES
 from aeropend_msgs_util.bag import BagError, BagReader, reindex
 from aeropend_msgs_util.oserrors import os_error_text
+from aeropend_msgs_util.plausible import REFERENCE_LIMIT
 
 from .bagtools import analysis
 from .bagtools.analysis import _jsonable
@@ -797,7 +798,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         '--amplitude',
-        type=ranged(float, 0, 4 * math.pi, 'a step beyond two turns is no setpoint', lo_open=True),
+        type=ranged(
+            float, 0, REFERENCE_LIMIT, 'a step beyond two turns is no setpoint', lo_open=True
+        ),
         default=3.141592653589793,
     )
     p.add_argument('--json', action='store_true', help='the design as one JSON line')

@@ -17,6 +17,8 @@ from .cdr import PIVOT, CdrError, decode_clock, joint_value
 #: 116 days of spinning) is where a double still resolves the angle to 1.2e-7 rad, finer
 #: than any encoder (a 4096-count one resolves 1.5e-3 rad).
 ENCODER_LIMIT = 1e9
+#: |reference| beyond this (two turns either way) is no setpoint of the rod [rad]
+REFERENCE_LIMIT = 4.0 * math.pi
 
 
 def pivot_sample(data: bytes, field: str, limit: float) -> tuple[int, float | None, str | None]:

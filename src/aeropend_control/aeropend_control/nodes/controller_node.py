@@ -40,7 +40,7 @@ used.
 Inputs are guarded (``aeropend_msgs_util.runtime.inputs``): one writer each; the encoder's
 ``pivot`` position finite, a count of the rod (``turns.ENCODER_LIMIT``) and moving at
 most ``max_speed``, read in whole turns from the reference (``turns``: a rod that spun
-past two turns is followed, not locked out); a reference within ``ANGLE_LIMIT``;
+past two turns is followed, not locked out); a reference within ``plausible.REFERENCE_LIMIT``;
 torques within ten times what the motors give; stamps in line (a new timeline, a
 restarted plant or a looping replay, is followed once the clock or a few samples confirm
 it, and then the controller starts over from its initial state, as tf2 clears its buffer
@@ -61,7 +61,7 @@ from collections import deque
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from aeropend_msgs_util.plausible import SpeedCheck, pivot_sample
+from aeropend_msgs_util.plausible import REFERENCE_LIMIT, SpeedCheck, pivot_sample
 from aeropend_msgs_util.runtime.inputs import (
     GuardedInput,
     corroborate,
@@ -82,8 +82,8 @@ from ..windup import ShortfallDetector, applied_lockstep, applied_realtime
 
 #: encoder samples waiting for their inputs at most (lockstep), and stored stamps per input
 MAX_QUEUE = 1000
-#: (ANGLE_LIMIT: a reference beyond two turns either way is no setpoint of this rod; the
-#: encoder's multi-turn angle is read in a frame of whole turns, see ``turns``)
+#: (plausible.REFERENCE_LIMIT: a reference beyond two turns either way is no setpoint of
+#: this rod; the encoder's multi-turn angle is read in a frame of whole turns, see ``turns``)
 #: realtime: sim seconds without an applied torque after which the rod is taken as
 #: unpowered (the plant's default torque_timeout)
 STALL_S = 0.1
@@ -237,7 +237,7 @@ class ControllerNode(ValidatedParameters, Node):
             JointState,
             'reference',
             CONTROL_QOS,
-            read=lambda d: pivot_sample(d, 'position', ANGLE_LIMIT),
+            read=lambda d: pivot_sample(d, 'position', REFERENCE_LIMIT),
             on_sample=self._on_reference,
             on_new_timeline=self._new_reference_timeline,
         )

@@ -35,7 +35,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from aeropend_msgs_util.cdr import PIVOT, CdrError, decode_joint_state, joint_value
-from aeropend_msgs_util.plausible import ENCODER_LIMIT, pivot_sample
+from aeropend_msgs_util.plausible import ENCODER_LIMIT, REFERENCE_LIMIT, pivot_sample
 from aeropend_msgs_util.runtime.inputs import (
     GuardedInput,
     corroborate,
@@ -60,8 +60,6 @@ from ..drawing import (
 )
 from .rig_params import declare_rig
 
-#: a reference beyond two turns either way is no setpoint of this rod (as the controllers)
-REFERENCE_LIMIT = 4.0 * math.pi
 MARKER_TYPES = {
     CYLINDER: Marker.CYLINDER,
     SPHERE: Marker.SPHERE,
